@@ -1,0 +1,47 @@
+# npr-cluster: every target sets up what it needs by itself.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+WORKERS ?= 4
+PYTEST_ARGS ?=
+
+.PHONY: all venv debian-deps demo test bench lint format gallery clean
+
+all: test
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q -e '.[test,dev]'
+	touch $@
+
+venv: $(STAMP)
+
+# Debian packages the tests use (Chromium for the browser tests, shellcheck
+# for deploy scripts). Installed with apt-get when missing and we are root.
+debian-deps:
+	@bash tools/debian-deps.sh chromium shellcheck
+
+demo: venv
+	$(BIN)/npr-cluster launch builtin:phantom --workers $(WORKERS) --web 8080
+
+test: venv debian-deps
+	$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests
+
+bench: venv
+	$(BIN)/npr-cluster bench all
+
+lint: venv debian-deps
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	shellcheck deploy/*.sh tools/*.sh bench/*.sh .ci/run
+
+format: venv
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+gallery: venv
+	$(BIN)/python -m cluster.gallery docs/gallery
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache test-artifacts .cache

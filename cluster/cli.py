@@ -1,0 +1,75 @@
+"""The ``npr-cluster`` command line.
+
+Each subcommand lives in its own module under ``cluster/commands/`` and
+exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
+User errors (:class:`cluster.errors.UserError`) print one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from cluster import __version__
+from cluster.errors import UserError
+
+# Order here is the order in ``--help``.
+COMMANDS = [
+    "prep",
+    "info",
+    "render",
+    "serve",
+    "launch",
+    "client",
+    "web",
+    "keys",
+    "bench",
+]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse exits 2 on bad arguments already; keep its one-line style."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="npr-cluster",
+        description="Parallel non-photorealistic volume rendering (Lum & Ma, NPAR 2002).",
+    )
+    parser.add_argument("--version", action="version", version=f"npr-cluster {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"cluster.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"cluster.commands.{name}":
+                continue  # not built yet
+            raise
+        p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except UserError as exc:
+        print(f"npr-cluster: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("npr-cluster: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
