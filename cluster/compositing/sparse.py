@@ -1,0 +1,191 @@
+"""Sparse premultiplied images: a rectangle of pixels inside a full frame.
+
+A :class:`SparseImage` is the part of a ``(H, W)`` frame that may hold
+non-zero pixels; everything outside ``rect`` is transparent black
+(premultiplied ``(0, 0, 0, 0)``). Rectangles are ``(x0, y0, w, h)`` in pixels,
+x to the right, y down (row 0 = top). The empty rectangle is always written
+``(0, 0, 0, 0)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+Rect = tuple[int, int, int, int]
+EMPTY_RECT: Rect = (0, 0, 0, 0)
+
+
+def rect_is_empty(rect: Rect) -> bool:
+    return rect[2] <= 0 or rect[3] <= 0
+
+
+def rect_intersection(a: Rect, b: Rect) -> Rect:
+    """Largest rectangle inside both (EMPTY_RECT when they do not overlap)."""
+    x0 = max(a[0], b[0])
+    y0 = max(a[1], b[1])
+    x1 = min(a[0] + a[2], b[0] + b[2])
+    y1 = min(a[1] + a[3], b[1] + b[3])
+    if x1 <= x0 or y1 <= y0:
+        return EMPTY_RECT
+    return (x0, y0, x1 - x0, y1 - y0)
+
+
+def rect_union(a: Rect, b: Rect) -> Rect:
+    """Smallest rectangle holding both (an empty one contributes nothing)."""
+    if rect_is_empty(a):
+        return b if not rect_is_empty(b) else EMPTY_RECT
+    if rect_is_empty(b):
+        return a
+    x0 = min(a[0], b[0])
+    y0 = min(a[1], b[1])
+    x1 = max(a[0] + a[2], b[0] + b[2])
+    y1 = max(a[1] + a[3], b[1] + b[3])
+    return (x0, y0, x1 - x0, y1 - y0)
+
+
+def _check_shape(full_shape: tuple[int, int]) -> tuple[int, int]:
+    if len(full_shape) != 2:
+        raise ValueError(f"full_shape must be (height, width), got {full_shape!r}")
+    h, w = (int(v) for v in full_shape)
+    if h < 0 or w < 0:
+        raise ValueError(f"full_shape must be non-negative, got {full_shape!r}")
+    return (h, w)
+
+
+@dataclass(frozen=True, eq=False)
+class SparseImage:
+    """Premultiplied RGBA pixels of ``rect`` inside a ``full_shape`` frame.
+
+    ``data`` is ``(h, w, 4)`` float32 for ``rect = (x0, y0, w, h)``; it may be
+    a view of a larger array (``crop`` returns views), so treat it as
+    read-only unless you made it.
+    """
+
+    full_shape: tuple[int, int]
+    rect: Rect
+    data: np.ndarray
+
+    def __post_init__(self) -> None:
+        full = _check_shape(self.full_shape)
+        if len(self.rect) != 4:
+            raise ValueError(f"rect must be (x0, y0, w, h), got {self.rect!r}")
+        rect = tuple(int(v) for v in self.rect)
+        x0, y0, w, h = rect
+        if w < 0 or h < 0:
+            raise ValueError(f"rect width/height must be >= 0, got {self.rect!r}")
+        if w == 0 or h == 0:
+            rect = EMPTY_RECT
+        elif x0 < 0 or y0 < 0 or x0 + w > full[1] or y0 + h > full[0]:
+            raise ValueError(f"rect {self.rect!r} lies outside the {full[1]}x{full[0]} frame")
+        data = np.asarray(self.data)
+        if data.dtype != np.float32:
+            data = data.astype(np.float32)
+        if rect == EMPTY_RECT:
+            data = np.zeros((0, 0, 4), np.float32) if data.size == 0 else None
+            if data is None:
+                raise ValueError(f"an empty rect {self.rect!r} cannot carry pixel data")
+        elif data.shape != (h, w, 4):
+            raise ValueError(f"data shape must be (h, w, 4) = {(h, w, 4)}, got {data.shape}")
+        object.__setattr__(self, "full_shape", full)
+        object.__setattr__(self, "rect", rect)
+        object.__setattr__(self, "data", data)
+
+    # -- construction ---------------------------------------------------------
+
+    @classmethod
+    def empty(cls, full_shape: tuple[int, int]) -> SparseImage:
+        """A frame with no pixels at all."""
+        return cls(full_shape, EMPTY_RECT, np.zeros((0, 0, 4), np.float32))
+
+    @classmethod
+    def from_full(cls, array: np.ndarray) -> SparseImage:
+        """Wrap a whole ``(H, W, 4)`` frame (no copy when already float32)."""
+        array = np.asarray(array)
+        if array.ndim != 3 or array.shape[2] != 4:
+            raise ValueError(f"a full image must be (H, W, 4), got shape {array.shape}")
+        h, w = array.shape[:2]
+        return cls((h, w), (0, 0, w, h), array)
+
+    # -- queries --------------------------------------------------------------
+
+    @property
+    def is_empty(self) -> bool:
+        return self.rect == EMPTY_RECT
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.data.nbytes)
+
+    def to_full(self) -> np.ndarray:
+        """A new ``(H, W, 4)`` float32 frame with zeros outside ``rect``."""
+        out = np.zeros((*self.full_shape, 4), np.float32)
+        if not self.is_empty:
+            x0, y0, w, h = self.rect
+            out[y0 : y0 + h, x0 : x0 + w] = self.data
+        return out
+
+    # -- reshaping ------------------------------------------------------------
+
+    def crop(self, rect: Rect) -> SparseImage:
+        """The part of this image inside ``rect`` (a view; may be empty)."""
+        inter = rect_intersection(self.rect, tuple(int(v) for v in rect))
+        if rect_is_empty(inter):
+            return SparseImage.empty(self.full_shape)
+        x0, y0, w, h = inter
+        dx = x0 - self.rect[0]
+        dy = y0 - self.rect[1]
+        return SparseImage(self.full_shape, inter, self.data[dy : dy + h, dx : dx + w])
+
+    def bounding(self, threshold: float = 0.0) -> SparseImage:
+        """Shrink ``rect`` to the pixels with any channel above ``threshold``.
+
+        With ``threshold = 0`` nothing is lost: dropped pixels are exactly
+        zero (premultiplied colour can be non-zero at zero alpha, so every
+        channel is looked at, not only alpha).
+        """
+        if self.is_empty:
+            return self
+        mask = np.abs(self.data).max(axis=2) > threshold
+        rows = np.flatnonzero(mask.any(axis=1))
+        if rows.size == 0:
+            return SparseImage.empty(self.full_shape)
+        cols = np.flatnonzero(mask.any(axis=0))
+        x0, y0 = self.rect[0], self.rect[1]
+        sub = (
+            x0 + int(cols[0]),
+            y0 + int(rows[0]),
+            int(cols[-1] - cols[0] + 1),
+            int(rows[-1] - rows[0] + 1),
+        )
+        if sub == self.rect:
+            return self
+        return self.crop(sub)
+
+    def __repr__(self) -> str:
+        return f"SparseImage(full_shape={self.full_shape}, rect={self.rect})"
+
+
+def over(front: SparseImage, back: SparseImage) -> SparseImage:
+    """Premultiplied ``front + (1 - front.a) * back`` over the union of rects."""
+    if front.full_shape != back.full_shape:
+        raise ValueError(f"over: frames differ, front {front.full_shape} vs back {back.full_shape}")
+    if front.is_empty:
+        return back
+    if back.is_empty:
+        return front
+    if front.rect == back.rect:
+        fd = front.data
+        return SparseImage(front.full_shape, front.rect, fd + (1.0 - fd[..., 3:4]) * back.data)
+    union = rect_union(front.rect, back.rect)
+    ux, uy, uw, uh = union
+    out = np.zeros((uh, uw, 4), np.float32)
+    bx, by, bw, bh = back.rect
+    out[by - uy : by - uy + bh, bx - ux : bx - ux + bw] = back.data
+    fx, fy, fw, fh = front.rect
+    dst = out[fy - uy : fy - uy + fh, fx - ux : fx - ux + fw]
+    fd = front.data
+    dst *= 1.0 - fd[..., 3:4]
+    dst += fd
+    return SparseImage(front.full_shape, union, out)
