@@ -1,0 +1,324 @@
+"""``BrickRenderer``: one brick's voxels on the GPU, one ray-cast draw per frame.
+
+::
+
+    Brick --(once)--> RGBA8 3-D texture (scalar, direction, magnitude)
+    Palettes --(per frame)--> float palette table + 8^3 block occupancy
+    Camera --(per frame)--> uniforms --> draw the brick's screen rectangle
+                                     --> RGBA32F read back --> SparseImage
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import moderngl
+import numpy as np
+
+from cluster.node import packing, shaders
+from cluster.node.context import RendererError, create_context
+
+STOP_ALPHA = 1.0 - 1.0 / 2048.0
+"""Rays stop once this opaque: what lies behind changes a channel by < 1/2048."""
+
+OUTER_FACE_EPS = 1e-5
+"""World units the volume's outer faces are widened by, so float32 rounding of
+samples lying exactly on them (axis-aligned views) cannot drop them. Internal
+faces stay exact: the neighbour brick computes the same float32 sample."""
+
+PALETTE_MODES = ("texture", "ssbo")
+
+
+def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], data: np.ndarray):
+    from cluster.compositing import SparseImage
+
+    return SparseImage(full_shape=full_shape, rect=rect, data=data)
+
+
+def screen_rect(camera: Any, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
+    """``(x0, y0, w, h)`` pixels (y0 from the top) whose rays may meet box [lo, hi].
+
+    The hull of the projected corners, grown by a pixel and clipped to the
+    frame; the whole frame when a corner lies behind a perspective eye.
+    """
+    W, H = int(camera.width), int(camera.height)
+    corners = np.array(
+        [[(lo, hi)[(c >> a) & 1][a] for a in range(3)] for c in range(8)], dtype=np.float64
+    )
+    rel = corners - np.asarray(camera.eye, np.float64)
+    x = rel @ np.asarray(camera.right, np.float64)
+    y = rel @ np.asarray(camera.up, np.float64)
+    if camera.projection == "perspective":
+        depth = rel @ np.asarray(camera.forward, np.float64)
+        if np.any(depth <= 1e-6):
+            return (0, 0, W, H)
+        ty = np.tan(np.radians(camera.fov_y) / 2.0)
+        nx = x / (depth * ty * W / H)
+        ny = y / (depth * ty)
+    else:
+        h = float(camera.ortho_height)
+        nx = x / (h * W / H / 2.0)
+        ny = y / (h / 2.0)
+    px = (nx + 1.0) / 2.0 * W - 0.5
+    py = (1.0 - ny) / 2.0 * H - 0.5
+    x0 = max(0, int(np.floor(px.min())) - 1)
+    x1 = min(W, int(np.ceil(px.max())) + 2)
+    y0 = max(0, int(np.floor(py.min())) - 1)
+    y1 = min(H, int(np.ceil(py.max())) + 2)
+    if x1 <= x0 or y1 <= y0:
+        return (0, 0, 0, 0)
+    return (x0, y0, x1 - x0, y1 - y0)
+
+
+class BrickRenderer:
+    """Renders one brick with the NPR model; voxels are uploaded once.
+
+    Parameters
+    ----------
+    brick, meta
+        A :class:`cluster.volume.Brick` and the volume's ``VolumeMeta``.
+    ctx
+        A moderngl context to share; ``None`` creates (and later releases) one.
+    palette_mode
+        ``"texture"`` (float 2-D texture, the default) or ``"ssbo"``; both are
+        kept so the benchmark can compare them on the local GL.
+    """
+
+    def __init__(
+        self,
+        brick: Any,
+        meta: Any,
+        ctx: moderngl.Context | None = None,
+        palette_mode: str = "texture",
+    ) -> None:
+        if palette_mode not in PALETTE_MODES:
+            raise ValueError(f"palette_mode must be one of {PALETTE_MODES}, got {palette_mode!r}")
+        self._own_ctx = ctx is None
+        self.ctx = create_context() if ctx is None else ctx
+        self.palette_mode = palette_mode
+        self._released = False
+        self._objects: list[Any] = []
+        self._fbo: moderngl.Framebuffer | None = None
+        self._fbo_size = (0, 0)
+        self._pal_tex: Any = None
+        self._pal_rows = 0
+        self.stats: dict[str, Any] = {
+            "voxel_bytes_uploaded": 0,
+            "bytes_uploaded_total": 0,
+            "last_frame_bytes": 0,
+            "last_frame_palette_bytes": 0,
+            "last_frame_occupancy_bytes": 0,
+            "last_frame_uniform_bytes": 0,
+            "frames": 0,
+            "last_render_s": 0.0,
+            "last_rect": (0, 0, 0, 0),
+        }
+        try:
+            self._setup(brick, meta)
+        except Exception:
+            self.release()
+            raise
+
+    # -- setup ---------------------------------------------------------------
+
+    def _setup(self, brick: Any, meta: Any) -> None:
+        ctx = self.ctx
+        defines = {"PALETTE_SSBO": "1"} if self.palette_mode == "ssbo" else None
+        try:
+            self.program = ctx.program(
+                vertex_shader=shaders.source("quad.vert.glsl"),
+                fragment_shader=shaders.source("raycast.frag.glsl", defines),
+            )
+        except moderngl.Error as exc:
+            raise RendererError(f"ray-cast shader failed to build: {exc}") from exc
+        self._objects.append(self.program)
+        quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
+        self._vbo = ctx.buffer(quad.tobytes())
+        self._vao = ctx.vertex_array(self.program, [(self._vbo, "2f", "in_pos")])
+        self._objects += [self._vbo, self._vao]
+
+        self.block_min = np.ascontiguousarray(brick.block_min, np.uint8)
+        self.block_max = np.ascontiguousarray(brick.block_max, np.uint8)
+        voxels = packing.pack_voxels(brick)
+        nz, ny, nx = voxels.shape[:3]
+        self._vox = ctx.texture3d((nx, ny, nz), 4, voxels.tobytes(), alignment=1, dtype="f1")
+        self._vox.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        bz, by, bx = self.block_min.shape
+        self._occ = ctx.texture3d((bx, by, bz), 1, None, alignment=1, dtype="f1")
+        self._occ.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self._objects += [self._vox, self._occ]
+        nbytes = voxels.nbytes + self.block_min.nbytes + self.block_max.nbytes
+        self.stats["voxel_bytes_uploaded"] += voxels.nbytes
+        self.stats["bytes_uploaded_total"] += nbytes
+
+        lo = np.asarray(brick.lo_xyz, np.float64)
+        hi = np.asarray(brick.hi_xyz, np.float64)
+        half = np.asarray(meta.world_size_xyz, np.float64) / 2.0
+        tol = 1e-6 * max(1.0, float(np.max(np.abs(half))))
+        outer_lo = np.abs(lo + half) <= tol
+        outer_hi = np.abs(hi - half) <= tol
+        self.lo, self.hi = lo, hi
+        self._static = {
+            "u_vox": 0,
+            "u_occ": 1,
+            "u_texdim": (nx, ny, nz),
+            "u_nblocks": (bx, by, bz),
+            "u_origin": tuple(np.asarray(brick.origin_xyz, np.float64)),
+            "u_step": tuple(np.asarray(brick.step_xyz, np.float64)),
+            "u_inv_step": tuple(1.0 / np.asarray(brick.step_xyz, np.float64)),
+            "u_own_lo": tuple(np.where(outer_lo, lo - OUTER_FACE_EPS, lo)),
+            "u_own_hi": tuple(np.where(outer_hi, hi + OUTER_FACE_EPS, hi)),
+            "u_hi_incl": tuple(outer_hi.astype(np.float64)),
+            "u_stop_alpha": STOP_ALPHA,
+        }
+        if self.palette_mode == "texture":
+            self._static["u_pal"] = 2
+        for name, value in self._static.items():
+            self._set(name, value)
+
+    def _set(self, name: str, value: Any) -> int:
+        """Set a uniform if the compiler kept it; returns bytes sent."""
+        try:
+            uniform = self.program[name]
+        except KeyError:
+            return 0
+        if isinstance(value, np.ndarray):
+            data = value.astype(np.float32).tobytes()
+            uniform.write(data)
+            return len(data)
+        uniform.value = value
+        return 4 * (len(value) if isinstance(value, tuple) else 1)
+
+    # -- per frame -----------------------------------------------------------
+
+    def _upload_palettes(self, table: np.ndarray) -> int:
+        rows = table.shape[0]
+        data = table.tobytes()
+        if self.palette_mode == "ssbo":
+            if self._pal_tex is None or self._pal_rows != rows:
+                if self._pal_tex is not None:
+                    self._pal_tex.release()
+                self._pal_tex = self.ctx.buffer(reserve=len(data), dynamic=True)
+                self._pal_rows = rows
+            self._pal_tex.write(data)
+        else:
+            if self._pal_tex is None or self._pal_rows != rows:
+                if self._pal_tex is not None:
+                    self._pal_tex.release()
+                self._pal_tex = self.ctx.texture((256, rows), 4, dtype="f4")
+                self._pal_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+                self._pal_rows = rows
+            self._pal_tex.write(data)
+        return len(data)
+
+    def _fbo_for(self, w: int, h: int) -> moderngl.Framebuffer:
+        if self._fbo is None or self._fbo_size[0] < w or self._fbo_size[1] < h:
+            if self._fbo is not None:
+                self._fbo.release()
+                self._fbo_tex.release()
+            size = (max(w, self._fbo_size[0]), max(h, self._fbo_size[1]))
+            self._fbo_tex = self.ctx.texture(size, 4, dtype="f4")
+            self._fbo = self.ctx.framebuffer(color_attachments=[self._fbo_tex])
+            self._fbo_size = size
+        return self._fbo
+
+    def render(self, palettes: Any, camera: Any):
+        """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage."""
+        if self._released:
+            raise RuntimeError("BrickRenderer.render() after release()")
+        t0 = time.perf_counter()
+        W, H = int(camera.width), int(camera.height)
+        rect = screen_rect(camera, self.lo, self.hi)
+        x0, y0, w, h = rect
+        self.stats["last_rect"] = rect
+        if w == 0 or h == 0:
+            self._count(0, 0, 0, t0)
+            return _sparse_image((H, W), (0, 0, 0, 0), np.zeros((0, 0, 4), np.float32))
+
+        table = packing.pack_palettes(palettes)
+        occ = packing.block_occupancy(
+            packing.visible_indices(palettes), self.block_min, self.block_max
+        )
+        pal_bytes = self._upload_palettes(table)
+        self._occ.write((occ.astype(np.uint8) * 255).tobytes())  # R8 unorm: 255 = 1.0
+
+        k = int(np.shape(palettes.tf)[0])
+        sil = np.zeros((8, 3), np.float32)
+        sil[:k] = palettes.sil_color
+        axis = np.zeros((8, 3), np.float32)
+        axis[:k] = palettes.pos_axis
+        persp = camera.projection == "perspective"
+        if persp:
+            ty = float(np.tan(np.radians(camera.fov_y) / 2.0))
+            half = (ty * W / H, ty)
+        else:
+            hh = float(camera.ortho_height)
+            half = (hh * W / H / 2.0, hh / 2.0)
+        uniforms = {
+            "u_eye": tuple(map(float, camera.eye)),
+            "u_forward": tuple(map(float, camera.forward)),
+            "u_right": tuple(map(float, camera.right)),
+            "u_up": tuple(map(float, camera.up)),
+            "u_perspective": int(persp),
+            "u_half": half,
+            "u_size": (float(W), float(H)),
+            "u_rect_origin": (x0, y0),
+            "u_rect_h": h,
+            "u_ds": float(palettes.ds),
+            "u_corr_exp": float(palettes.corr_exponent),
+            "u_nsets": k,
+            "u_view_dir": tuple(map(float, palettes.view_dir)),
+            "u_radius": float(palettes.radius),
+            "u_depth_near": tuple(map(float, palettes.depth_near)),
+            "u_depth_far": tuple(map(float, palettes.depth_far)),
+            "u_sil_color": sil,
+            "u_pos_axis": axis,
+        }
+        uni_bytes = sum(self._set(name, value) for name, value in uniforms.items())
+
+        fbo = self._fbo_for(w, h)
+        fbo.use()
+        fbo.viewport = (0, 0, w, h)
+        self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        self._vox.use(0)
+        self._occ.use(1)
+        if self.palette_mode == "ssbo":
+            self._pal_tex.bind_to_storage_buffer(0)
+        else:
+            self._pal_tex.use(2)
+        self._vao.render(moderngl.TRIANGLE_STRIP)
+        raw = fbo.read(viewport=(0, 0, w, h), components=4, dtype="f4")
+        data = np.frombuffer(raw, np.float32).reshape(h, w, 4)[::-1].copy()
+        self._count(pal_bytes, occ.nbytes, uni_bytes, t0)
+        return _sparse_image((H, W), rect, data)
+
+    def _count(self, pal: int, occ: int, uni: int, t0: float) -> None:
+        s = self.stats
+        s["last_frame_palette_bytes"] = pal
+        s["last_frame_occupancy_bytes"] = occ
+        s["last_frame_uniform_bytes"] = uni
+        s["last_frame_bytes"] = pal + occ + uni
+        s["bytes_uploaded_total"] += pal + occ + uni
+        s["frames"] += 1
+        s["last_render_s"] = time.perf_counter() - t0
+
+    # -- lifetime ------------------------------------------------------------
+
+    def release(self) -> None:
+        """Free every GL object (and the context if this renderer made it); idempotent."""
+        if self._released:
+            return
+        self._released = True
+        for obj in [self._fbo, getattr(self, "_fbo_tex", None), self._pal_tex, *self._objects]:
+            if obj is not None:
+                obj.release()
+        self._objects.clear()
+        if self._own_ctx:
+            self.ctx.release()
+
+    def __enter__(self) -> BrickRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
