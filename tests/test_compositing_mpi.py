@@ -14,11 +14,13 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECK = ROOT / "tests" / "mpi" / "compositing_check.py"
+NOSPIN = ROOT / "tests" / "mpi" / "compositing_nospin.py"
 TIMEOUT_S = 120
 TOLERANCE = 1e-6
 
@@ -32,7 +34,7 @@ def mpiexec() -> Path:
     return path
 
 
-def run_check(ranks: int, *args: str) -> list[dict]:
+def run_check(ranks: int, *args: str, script: Path = CHECK) -> Any:
     """Run the check program; fail (not hang) when it overruns its time."""
     cmd = [
         str(mpiexec()),
@@ -43,7 +45,7 @@ def run_check(ranks: int, *args: str) -> list[dict]:
         sys.executable,
         "-m",
         "mpi4py",  # an exception on any rank aborts the whole job
-        str(CHECK),
+        str(script),
         *args,
     ]
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
@@ -99,3 +101,10 @@ def test_strategies_match_serial(ranks: int) -> None:
         gathered = by_key[(layout, big, "dense", "gather")]
         # The baseline: every non-root rank sends its whole image.
         assert sorted(gathered["bytes_sent"])[1:] == [dense["image_bytes"] + 48] * (workers - 1)
+
+
+def test_waiting_rank_does_not_spin() -> None:
+    result = run_check(2, script=NOSPIN)
+    # The root waited about half a second; polling would burn all of it.
+    assert result["wall_s"] >= 0.3
+    assert result["cpu_s"] < 0.25 * result["wall_s"], result
