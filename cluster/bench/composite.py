@@ -1,0 +1,261 @@
+"""Compositing benchmark: time per frame and bytes per rank, per strategy.
+
+``run()`` starts ``mpiexec -n P`` for each worker count with this module as
+the MPI program (``--worker``). Each rank makes a premultiplied image of the
+frame, dense (every pixel) or sparse (the rank's own tile of the frame grown
+by a quarter on each side, like a brick's footprint on screen), and every
+strategy composites ``repeats`` frames after one warm-up. Per frame the
+slowest rank's ``compose`` time counts (and, separately, compose plus
+collection on rank 0); bytes are per rank, headers included, beside binary
+swap's bound of ``(1 - 1/P)`` images per rank for dense images.
+
+Timings on an oversubscribed machine (more ranks than cores) measure CPU
+sharing as much as communication; the byte counts do not depend on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_SIZES = (512, 1024)
+DEFAULT_WORKERS = (2, 3, 4, 5, 8)
+STRATEGY_NAMES = ("binary-swap", "direct-send", "gather")
+DENSITIES = ("dense", "sparse")
+TIMEOUT_S = 600
+
+
+# -- the MPI side ----------------------------------------------------------------
+
+
+def _image(rank: int, size: int, workers: int, density: str, seed: int) -> Any:
+    from cluster.compositing import SparseImage, split_rect
+
+    rng = np.random.default_rng([seed, rank, size])
+    frame = np.zeros((size, size, 4), np.float32)
+    if density == "dense":
+        x0, y0, w, h = 0, 0, size, size
+    else:
+        tx, ty, tw, th = split_rect((0, 0, size, size), workers)[rank]
+        x0, y0 = max(0, tx - tw // 4), max(0, ty - th // 4)
+        w = min(size, tx + tw + tw // 4) - x0
+        h = min(size, ty + th + th // 4) - y0
+    alpha = rng.uniform(0.05, 1.0, (h, w, 1)).astype(np.float32)
+    frame[y0 : y0 + h, x0 : x0 + w, :3] = rng.uniform(0, 1, (h, w, 3)) * alpha
+    frame[y0 : y0 + h, x0 : x0 + w, 3:] = alpha
+    return SparseImage.from_full(frame)
+
+
+def _worker(sizes: list[int], repeats: int, seed: int) -> None:
+    from mpi4py import MPI
+
+    from cluster.compositing import compose, gather
+
+    comm = MPI.COMM_WORLD
+    rank, workers = comm.Get_rank(), comm.Get_size()
+    order = [int(v) for v in np.random.default_rng([seed, workers]).permutation(workers)]
+    records = []
+    for size in sizes:
+        for density in DENSITIES:
+            image = _image(rank, size, workers, density, seed)
+            for strategy in STRATEGY_NAMES:
+                compose_s, total_s, sent = [], [], []
+                for frame in range(repeats + 1):
+                    stats: dict[str, Any] = {}
+                    comm.Barrier()
+                    piece = compose(comm, image, order, strategy, stats)
+                    gather(comm, piece, 0, stats)
+                    local = np.array([stats["compose_s"], stats["compose_s"] + stats["gather_s"]])
+                    times = np.empty(2)
+                    comm.Allreduce(local, times, op=MPI.MAX)
+                    if frame:  # the first frame is a warm-up
+                        compose_s.append(float(times[0]))
+                        total_s.append(float(times[1]))
+                    sent = comm.gather(stats["bytes_sent"], 0)
+                if rank == 0:
+                    image_bytes = size * size * 16
+                    records.append(
+                        {
+                            "size": size,
+                            "workers": workers,
+                            "strategy": strategy,
+                            "density": density,
+                            "compose_s": statistics.median(compose_s),
+                            "frame_s": statistics.median(total_s),
+                            "bytes_per_rank_mean": float(np.mean(sent)),
+                            "bytes_per_rank_max": int(max(sent)),
+                            "bound_bytes": (1 - 1 / workers) * image_bytes,
+                            "image_bytes": image_bytes,
+                        }
+                    )
+    if rank == 0:
+        print("RESULT " + json.dumps(records), flush=True)
+
+
+# -- the launching side ----------------------------------------------------------
+
+
+def _launch(workers: int, sizes: tuple[int, ...], repeats: int, seed: int) -> list[dict]:
+    mpiexec = Path(sys.executable).parent / "mpiexec"
+    if not mpiexec.exists():
+        raise RuntimeError(f"no mpiexec beside {sys.executable}")
+    root = Path(__file__).resolve().parents[2]
+    cmd = [
+        str(mpiexec),
+        "-launcher",
+        "fork",
+        "-n",
+        str(workers),
+        sys.executable,
+        "-m",
+        "mpi4py",
+        "-m",
+        "cluster.bench.composite",
+        "--worker",
+        "--sizes",
+        ",".join(str(s) for s in sizes),
+        "--repeats",
+        str(repeats),
+        "--seed",
+        str(seed),
+    ]
+    path = os.environ.get("PYTHONPATH")
+    env = dict(os.environ, PYTHONPATH=str(root) + (os.pathsep + path if path else ""))
+    proc = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        out, err = proc.communicate(timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        message = f"compositing bench with {workers} ranks ran over {TIMEOUT_S} s"
+        raise RuntimeError(message) from None
+    lines = [line for line in out.splitlines() if line.startswith("RESULT ")]
+    if proc.returncode != 0 or len(lines) != 1:
+        raise RuntimeError(f"compositing bench with {workers} ranks failed:\n{err[-2000:]}")
+    return json.loads(lines[0][len("RESULT ") :])
+
+
+def run(
+    quick: bool = False,
+    sizes: tuple[int, ...] = DEFAULT_SIZES,
+    workers: tuple[int, ...] = DEFAULT_WORKERS,
+    repeats: int | None = None,
+    seed: int = 0,
+) -> dict:
+    """Measure every strategy for each worker count and frame size."""
+    if repeats is None:
+        repeats = 3 if quick else 10
+    records: list[dict] = []
+    for count in workers:
+        records += _launch(count, tuple(sizes), repeats, seed)
+    return {
+        "sizes": list(sizes),
+        "workers": list(workers),
+        "repeats": repeats,
+        "cores": os.cpu_count(),
+        "records": records,
+    }
+
+
+def headlines(results: dict) -> list:
+    """Binary swap against its byte bound and against the gather baseline."""
+    from cluster.bench.report import Headline
+
+    rows = []
+    recs = results["records"]
+    size = max(results["sizes"])
+
+    def find(strategy: str, density: str, p: int) -> dict | None:
+        for r in recs:
+            if (r["strategy"], r["density"], r["size"], r["workers"]) == (
+                strategy,
+                density,
+                size,
+                p,
+            ):
+                return r
+        return None
+
+    for p in results["workers"]:
+        bs = find("binary-swap", "dense", p)
+        ga = find("gather", "dense", p)
+        if bs is None or ga is None:
+            continue
+        power = p & (p - 1) == 0
+        rows.append(
+            Headline(
+                name=f"binary swap bytes/rank, dense {size}^2, P={p}",
+                value=bs["bytes_per_rank_max"] / 1e6,
+                unit="MB",
+                baseline="(1-1/P) bound",
+                baseline_value=bs["bound_bytes"] / 1e6,
+                bar="<= 1.05 x bound" if power else "",
+                passed=(bs["bytes_per_rank_max"] <= 1.05 * bs["bound_bytes"]) if power else None,
+                note="" if power else "folded ranks send one whole image",
+            )
+        )
+        rows.append(
+            Headline(
+                name=f"binary swap compose, dense {size}^2, P={p}",
+                value=bs["compose_s"] * 1e3,
+                unit="ms/frame",
+                baseline="gather",
+                baseline_value=ga["compose_s"] * 1e3,
+                note=f"{results.get('cores')} cores, oversubscribed" if p > 2 else "",
+            )
+        )
+    return rows
+
+
+def table(results: dict) -> str:
+    """A markdown table of every record."""
+    lines = [
+        "| size | P | strategy | density | compose ms | +collect ms | MB/rank mean | "
+        "MB/rank max | bound MB |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results["records"]:
+        lines.append(
+            f"| {r['size']} | {r['workers']} | {r['strategy']} | {r['density']} "
+            f"| {r['compose_s'] * 1e3:.1f} | {r['frame_s'] * 1e3:.1f} "
+            f"| {r['bytes_per_rank_mean'] / 1e6:.2f} | {r['bytes_per_rank_max'] / 1e6:.2f} "
+            f"| {r['bound_bytes'] / 1e6:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cluster.bench.composite")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--sizes", default=",".join(str(s) for s in DEFAULT_SIZES))
+    parser.add_argument("--workers", default=",".join(str(p) for p in DEFAULT_WORKERS))
+    parser.add_argument("--repeats", type=int, default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, default=None, help="also write the results here")
+    args = parser.parse_args(argv)
+    sizes = tuple(int(s) for s in args.sizes.split(","))
+    if args.worker:
+        _worker(list(sizes), args.repeats or 1, args.seed)
+        return 0
+    workers = tuple(int(p) for p in args.workers.split(","))
+    results = run(sizes=sizes, workers=workers, repeats=args.repeats, seed=args.seed)
+    print(table(results))
+    if args.json is not None:
+        args.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
