@@ -1,0 +1,228 @@
+"""A blocking Python client for the service (DEALER socket, protocol v1).
+
+Every call sends one request and waits for the reply with the same id, at
+most ``timeout`` seconds; frames pushed by a subscription that arrive in the
+meantime are kept for :meth:`Client.stream`. When the host is gone the call
+raises :class:`ClientTimeout` instead of hanging.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections import deque
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import zmq
+
+from cluster.host import protocol as P
+from cluster.host.encode import decode
+
+Frame = tuple[np.ndarray, dict[str, Any]]
+
+
+class ClientError(Exception):
+    """The host answered with an error (``code``, ``field`` as in the protocol)."""
+
+    def __init__(self, message: str, code: str | None = None, field: str | None = None) -> None:
+        super().__init__(message)
+        self.code = code
+        self.field = field
+
+
+class ClientTimeout(ClientError, TimeoutError):
+    """No reply within the timeout (the host is gone, busy or unreachable)."""
+
+
+class Client:
+    """Connect to ``address`` (e.g. ``tcp://127.0.0.1:5555``).
+
+    ``keys`` (a :class:`cluster.security.ClientKeys`) enables CURVE.
+    """
+
+    def __init__(self, address: str, timeout: float = 10.0, keys: Any = None) -> None:
+        self.address = address
+        self.timeout = float(timeout)
+        self._ctx = zmq.Context()
+        sock = self._ctx.socket(zmq.DEALER)
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.setsockopt(zmq.RCVHWM, 16)
+        if keys is not None:
+            from cluster import security
+
+            security.apply_client(sock, keys)
+        try:
+            sock.connect(address)
+        except zmq.ZMQError as exc:
+            sock.close(0)
+            self._ctx.term()
+            raise ClientError(f"cannot connect to {address!r}: {exc}") from None
+        self._sock = sock
+        self._ids = itertools.count(1)
+        self._pushed: deque[tuple[dict[str, Any], bytes]] = deque()
+        self._subscription: Any = None
+        self._closed = False
+
+    # ------------------------------------------------------------ plumbing
+
+    def _receive(self, deadline: float) -> tuple[dict[str, Any], bytes | None]:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0 or not self._sock.poll(int(remaining * 1000) + 1, zmq.POLLIN):
+            raise ClientTimeout(
+                f"no reply from {self.address} within {self.timeout:g} s (is the service running?)",
+                code="timeout",
+            )
+        frames = self._sock.recv_multipart()
+        try:
+            header, payload = P.parse_reply(frames)
+        except P.ProtocolError as exc:
+            raise ClientError(f"bad reply from {self.address}: {exc}", exc.code) from None
+        if header.get("type") == P.ERROR and header.get("id") is None:
+            raise ClientError(
+                f"service error: {header.get('message')}", header.get("code"), header.get("field")
+            )
+        return header, payload
+
+    def request(self, type: str, t: float | None = None, **body: Any) -> Frame | dict[str, Any]:
+        """Send a request, return the reply header (or ``(image, header)`` for frames)."""
+        rid = next(self._ids)
+        self._sock.send_multipart(P.make_request(type, rid, t, **body))
+        deadline = time.monotonic() + self.timeout
+        while True:
+            header, payload = self._receive(deadline)
+            if header.get("id") != rid:
+                if header.get("type") == P.FRAME and payload is not None:
+                    self._keep_pushed(header, payload)
+                continue
+            if header["type"] == P.ERROR:
+                raise ClientError(
+                    str(header.get("message")), header.get("code"), header.get("field")
+                )
+            if header["type"] == P.FRAME:
+                assert payload is not None
+                return self._decode(header, payload), header
+            return header
+
+    def _keep_pushed(self, header: dict[str, Any], payload: bytes) -> None:
+        if self._subscription is None or header.get("id") != self._subscription:
+            return
+        self._pushed.append((header, payload))
+        while len(self._pushed) > 4:  # only the newest matter
+            self._pushed.popleft()
+
+    @staticmethod
+    def _decode(header: dict[str, Any], payload: bytes) -> np.ndarray:
+        image = decode(payload, header["encoding"], header.get("shape") or [0, 0])
+        if image.shape[:2] != (header["height"], header["width"]):
+            raise ClientError(
+                f"frame is {image.shape[1]}x{image.shape[0]}, header says "
+                f"{header['width']}x{header['height']}"
+            )
+        return image
+
+    # ------------------------------------------------------------ requests
+
+    def hello(self) -> dict[str, Any]:
+        """Protocol version, volume info, workers, current view/style, version."""
+        return self.request(P.HELLO)  # type: ignore[return-value]
+
+    def set_view(
+        self, view: dict[str, Any], patch: bool = False, t: float | None = None
+    ) -> dict[str, Any]:
+        """Replace (``patch=False``) or merge-patch the view; the ``ok`` reply."""
+        return self.request(P.SET_VIEW, t, view=view, patch=patch)  # type: ignore[return-value]
+
+    def patch_view(self, patch: dict[str, Any], t: float | None = None) -> dict[str, Any]:
+        return self.set_view(patch, patch=True, t=t)
+
+    def set_style(
+        self, style: dict[str, Any] | str, patch: bool = False, t: float | None = None
+    ) -> dict[str, Any]:
+        """Replace the style (a document or ``"preset:NAME"``); the ``ok`` reply."""
+        return self.request(P.SET_STYLE, t, style=style, patch=patch)  # type: ignore[return-value]
+
+    def patch_style(self, patch: dict[str, Any], t: float | None = None) -> dict[str, Any]:
+        """RFC 7386 merge patch over the current style."""
+        return self.set_style(patch, patch=True, t=t)
+
+    def frame(
+        self, encoding: str = "raw", quality: int = P.DEFAULT_QUALITY, t: float | None = None
+    ) -> Frame:
+        """The current frame: ``(RGB uint8 (H, W, 3), header)``."""
+        return self.request(P.FRAME, t, encoding=encoding, quality=quality)  # type: ignore[return-value]
+
+    def stats(self) -> dict[str, Any]:
+        return self.request(P.STATS)  # type: ignore[return-value]
+
+    def subscribe(self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY) -> dict[str, Any]:
+        rid = next(self._ids)
+        self._subscription = rid
+        self._pushed.clear()
+        self._sock.send_multipart(
+            P.make_request(P.SUBSCRIBE, rid, None, encoding=encoding, quality=quality)
+        )
+        deadline = time.monotonic() + self.timeout
+        while True:
+            header, payload = self._receive(deadline)
+            if header.get("type") == P.FRAME and payload is not None:
+                self._keep_pushed(header, payload)
+            elif header.get("id") == rid:
+                if header["type"] == P.ERROR:
+                    self._subscription = None
+                    raise ClientError(str(header.get("message")), header.get("code"))
+                return header
+
+    def unsubscribe(self) -> dict[str, Any]:
+        reply = self.request(P.UNSUBSCRIBE)
+        self._subscription = None
+        self._pushed.clear()
+        return reply  # type: ignore[return-value]
+
+    def next_frame(self) -> Frame:
+        """The next pushed frame of the subscription (waits up to ``timeout``)."""
+        if self._subscription is None:
+            raise ClientError("next_frame() needs subscribe() first")
+        deadline = time.monotonic() + self.timeout
+        while not self._pushed:
+            header, payload = self._receive(deadline)
+            if header.get("type") == P.FRAME and payload is not None:
+                self._keep_pushed(header, payload)
+        header, payload = self._pushed.popleft()
+        return self._decode(header, payload), header
+
+    def stream(
+        self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY, frames: int | None = None
+    ) -> Iterator[Frame]:
+        """Subscribe and yield frames as the state changes (``frames`` = stop after N)."""
+        self.subscribe(encoding, quality)
+        try:
+            count = 0
+            while frames is None or count < frames:
+                yield self.next_frame()
+                count += 1
+        finally:
+            if not self._closed:
+                try:
+                    self.unsubscribe()
+                except ClientError:
+                    pass
+
+    # ------------------------------------------------------------ lifetime
+
+    def close(self) -> None:
+        """Close the socket (linger 0); idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._sock.close(0)
+        self._ctx.term()
+
+    release = close
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

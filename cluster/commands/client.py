@@ -1,0 +1,86 @@
+"""``npr-cluster client snapshot|orbit``: the thin client on the command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from cluster.errors import UserError
+from cluster.host.protocol import DEFAULT_BIND
+
+NAME = "client"
+HELP = "talk to a running service: save a snapshot, or orbit N frames and print fps"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="client_command", metavar="ACTION", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--connect", default=DEFAULT_BIND, help="service address")
+    common.add_argument("--timeout", type=float, default=30.0, help="seconds per reply")
+    common.add_argument("--key", help="CURVE client key folder or .key_secret file")
+    common.add_argument("--server-key", help="the server's public .key (with --key FILE)")
+    s = sub.add_parser("snapshot", parents=[common], help="save the current frame")
+    s.add_argument("--view", help="view document V.json to set first")
+    s.add_argument("--style", help="style document S.json or preset:NAME to set first")
+    s.add_argument("-o", "--output", required=True, help="output image (.png or .jpg)")
+    o = sub.add_parser("orbit", parents=[common], help="spin the camera, print fps + stages")
+    o.add_argument("--frames", type=int, default=36, help="frames in one turn (default 36)")
+    o.add_argument("--encoding", default="jpeg", choices=["jpeg", "png", "raw"])
+    o.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+
+
+def _read_json(path: str, what: str) -> Any:
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"{what} file {path!r} not found") from None
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{what} file {path!r} is not valid JSON: {exc}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    from cluster.client import Client, ClientError
+
+    keys = None
+    if args.key:
+        from cluster import security
+
+        keys = security.load_client(args.key, args.server_key)
+    try:
+        with Client(args.connect, timeout=args.timeout, keys=keys) as client:
+            if args.client_command == "snapshot":
+                return _snapshot(client, args)
+            return _orbit(client, args)
+    except ClientError as exc:
+        raise UserError(f"client: {exc}") from None
+
+
+def _snapshot(client: Any, args: argparse.Namespace) -> int:
+    if args.style:
+        doc = args.style if args.style.startswith("preset:") else _read_json(args.style, "style")
+        client.set_style(doc)
+    if args.view:
+        client.set_view(_read_json(args.view, "view"))
+    out = Path(args.output)
+    encoding = "jpeg" if out.suffix.lower() in (".jpg", ".jpeg") else "png"
+    image, header = client.frame("raw")
+    from PIL import Image
+
+    try:
+        Image.fromarray(image, "RGB").save(out, format="JPEG" if encoding == "jpeg" else "PNG")
+    except OSError as exc:
+        raise UserError(f"cannot write {out}: {exc}") from None
+    print(f"{out}: {header['width']}x{header['height']}, state version {header['version']}")
+    return 0
+
+
+def _orbit(client: Any, args: argparse.Namespace) -> int:
+    from cluster.client.orbit import format_table, orbit
+
+    if args.frames < 1:
+        raise UserError(f"--frames must be at least 1, got {args.frames}")
+    result = orbit(client, args.frames, args.encoding)
+    print(json.dumps(result) if args.json else format_table(result))
+    return 0

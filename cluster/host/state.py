@@ -1,0 +1,92 @@
+"""The shared render state on the host: view + style, validated and versioned.
+
+Pure Python over :mod:`cluster.style`; no sockets, no MPI. Every accepted
+update bumps ``version``; a rejected one leaves everything as it was, so the
+workers (who only ever get :meth:`State.snapshot`) never see invalid state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from cluster.errors import UserError
+from cluster.style import Style, View
+
+
+class StateError(UserError):
+    """An update was rejected; ``what`` is ``"view"`` or ``"style"``."""
+
+    def __init__(self, what: str, message: str) -> None:
+        super().__init__(message)
+        self.what = what
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """What one frame shows: the state at ``version``."""
+
+    version: int
+    style_version: int
+    view: dict[str, Any]
+    style: dict[str, Any]
+    background: tuple[float, float, float]
+
+
+class State:
+    """Last writer wins; ``version`` counts accepted updates."""
+
+    def __init__(self, style: Style, view: View, meta: Any = None) -> None:
+        self.style = style
+        self.view = view
+        self.meta = meta
+        self.version = 0
+        self.style_version = 0
+        self._view_dict = view.to_dict()
+        self._style_dict = style.to_dict()
+
+    def set_view(self, doc: Any, patch: bool = False) -> dict[str, Any]:
+        """Replace (or merge-patch) the view; returns the full new document."""
+        try:
+            view = self.view.patch(doc) if patch else View.from_dict(doc)
+        except UserError as exc:
+            raise StateError("view", str(exc)) from None
+        except (TypeError, ValueError) as exc:
+            raise StateError("view", f"view rejected: {exc}") from None
+        self.view = view
+        self._view_dict = view.to_dict()
+        self.version += 1
+        return self._view_dict
+
+    def set_style(self, doc: Any, patch: bool = False) -> dict[str, Any]:
+        """Replace (or merge-patch) the style, or load ``"preset:NAME"``."""
+        try:
+            if isinstance(doc, str):
+                style = self._preset(doc)
+            else:
+                style = self.style.patch(doc) if patch else Style.from_dict(doc)
+        except UserError as exc:
+            raise StateError("style", str(exc)) from None
+        except (TypeError, ValueError) as exc:
+            raise StateError("style", f"style rejected: {exc}") from None
+        self.style = style
+        self._style_dict = style.to_dict()
+        self.version += 1
+        self.style_version += 1
+        return self._style_dict
+
+    def _preset(self, name: str) -> Style:
+        try:
+            from cluster.style import load_style
+        except ImportError:
+            raise StateError("style", f"style presets are not available ({name!r})") from None
+        return load_style(name, self.meta)
+
+    def snapshot(self) -> Snapshot:
+        return Snapshot(
+            self.version,
+            self.style_version,
+            self._view_dict,
+            self._style_dict,
+            tuple(float(c) for c in self.style.background),  # type: ignore[arg-type]
+        )

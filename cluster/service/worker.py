@@ -1,0 +1,178 @@
+"""The worker loop (ranks 1..P): one brick, render, compose, gather, report.
+
+Each worker opens only its own brick of the prepared file, builds palettes
+from the validated view and style the host broadcasts, renders with the GL
+:class:`~cluster.node.BrickRenderer`, composites among the workers'
+communicator and gathers the result to the host over the world.
+
+A failure while rendering does not stall the others: the worker composites an
+empty image instead (so every collective completes), then reports the error
+to the host, which tells the clients and shuts the job down. A failure
+anywhere else (compositing itself) is reported and the job aborted.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+import traceback
+from typing import Any
+
+from mpi4py import MPI
+
+from cluster.service import mpi as wire
+
+#: Failure injection for tests: the worker of world rank NPR_CLUSTER_FAIL_RANK
+#: (default 1) raises while rendering frame number NPR_CLUSTER_FAIL_AFTER + 1.
+FAIL_AFTER_ENV = "NPR_CLUSTER_FAIL_AFTER"
+FAIL_RANK_ENV = "NPR_CLUSTER_FAIL_RANK"
+#: Seconds a worker waits for the host's shutdown after SIGINT/SIGTERM.
+SIGNAL_GRACE_S = 5.0
+#: Longest error text sent to the host.
+MAX_ERROR_CHARS = 4000
+
+
+class InjectedFailure(RuntimeError):
+    """Raised on purpose by the failure-injection hook."""
+
+
+def _short(exc: BaseException) -> str:
+    text = f"{type(exc).__name__}: {exc}"
+    return text[:MAX_ERROR_CHARS]
+
+
+class _Signals:
+    """Workers leave shutdown to the host; a signal only starts a grace timer."""
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.since is None:
+            self.since = time.monotonic()
+
+    def check(self) -> None:
+        if self.since is not None and time.monotonic() - self.since > SIGNAL_GRACE_S:
+            raise SystemExit("worker: no shutdown from the host after a signal")
+
+
+def _fail_after() -> tuple[int | None, int]:
+    raw = os.environ.get(FAIL_AFTER_ENV)
+    rank = int(os.environ.get(FAIL_RANK_ENV, "1"))
+    return (int(raw) if raw else None), rank
+
+
+def run_worker(world: MPI.Comm, workers: MPI.Comm, path: str, strategy: str) -> int:
+    """Serve frames until the host broadcasts shutdown; returns the exit status."""
+    rank = world.Get_rank()
+    signals = _Signals()
+    renderer = None
+    try:
+        from cluster.node import BrickRenderer, create_context
+        from cluster.volume import open_prepared
+
+        with open_prepared(path) as prepared:
+            meta = prepared.meta
+            brick = prepared.brick(rank - 1)
+        renderer = BrickRenderer(brick, meta, create_context())
+    except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
+        wire.send_object(world, {"rank": rank, "error": _short(exc)}, 0, wire.TAG_READY)
+        _wait_shutdown(world, signals)
+        return 1
+    wire.send_object(world, {"rank": rank, "error": None}, 0, wire.TAG_READY)
+
+    try:
+        with renderer:
+            _loop(world, workers, renderer, meta, strategy, signals)
+    except SystemExit:
+        raise
+    except BaseException as exc:  # noqa: BLE001 - the collectives are broken now
+        message = f"worker rank {rank}: {_short(exc)}"
+        traceback.print_exc(file=sys.stderr)
+        print(f"npr-cluster serve: {message}", file=sys.stderr, flush=True)
+        try:
+            wire.wait_request(
+                world.isend({"rank": rank, "error": message}, dest=0, tag=wire.TAG_ERROR),
+                timeout=2.0,
+            )
+        except Exception:  # noqa: BLE001 - aborting anyway
+            pass
+        time.sleep(1.0)  # let the host tell its clients if it can
+        world.Abort(1)
+    return 0
+
+
+def _wait_shutdown(world: MPI.Comm, signals: _Signals) -> None:
+    while True:
+        cmd = wire.bcast_command(world, None, 0, idle=signals.check)
+        if cmd.get("cmd") == wire.CMD_SHUTDOWN:
+            return
+
+
+def _loop(
+    world: MPI.Comm,
+    workers: MPI.Comm,
+    renderer: Any,
+    meta: Any,
+    strategy: str,
+    signals: _Signals,
+) -> None:
+    from cluster.compositing import SparseImage, compose, gather, visibility_order
+    from cluster.style import Camera, Style, View, build_palettes
+
+    rank = world.Get_rank()
+    fail_after, fail_rank = _fail_after()
+    rendered = 0
+    style_key: Any = None
+    style: Style | None = None
+    while True:
+        cmd = wire.bcast_command(world, None, 0, idle=signals.check)
+        if cmd.get("cmd") == wire.CMD_SHUTDOWN:
+            return
+        if cmd.get("cmd") != wire.CMD_FRAME:
+            continue
+        times: dict[str, Any] = {}
+        error = None
+        view = View.from_dict(cmd["view"])
+        camera = Camera.from_view(view)
+        image = None
+        try:
+            t0 = time.perf_counter()
+            if style is None or cmd["style_version"] != style_key:
+                style = Style.from_dict(cmd["style"])
+                style_key = cmd["style_version"]
+            palettes = build_palettes(style, view, meta, camera)
+            t1 = time.perf_counter()
+            if fail_after is not None and rank == fail_rank and rendered >= fail_after:
+                raise InjectedFailure(f"injected failure after {fail_after} frames")
+            image = renderer.render(palettes, camera)
+            t2 = time.perf_counter()
+            times["palette"] = t1 - t0
+            times["render"] = t2 - t1
+            readback = renderer.stats.get("last_readback_s")
+            if readback is not None:
+                times["readback"] = float(readback)
+            times["upload_bytes"] = float(renderer.stats.get("last_frame_bytes", 0))
+            rendered += 1
+        except Exception as exc:  # noqa: BLE001 - reported; collectives go on
+            error = f"worker rank {rank}: {_short(exc)}"
+            traceback.print_exc(file=sys.stderr)
+            image = SparseImage.empty((view.size[1], view.size[0]))
+        order = visibility_order(meta.tree, camera)
+        cstats: dict[str, Any] = {}
+        piece = compose(workers, image, order, strategy, cstats)
+        gstats: dict[str, Any] = {}
+        gather(world, piece, 0, gstats)
+        times["compose"] = float(cstats.get("compose_s", 0.0))
+        for i, seconds in enumerate(cstats.get("rounds", [])):
+            times[f"swap_{i}"] = float(seconds)
+        times["gather"] = float(gstats.get("gather_s", 0.0))
+        times["bytes_sent"] = float(cstats.get("bytes_sent", 0)) + float(
+            gstats.get("gather_bytes_sent", 0)
+        )
+        report = {"rank": rank, "seq": cmd["seq"], "times": times, "error": error}
+        wire.send_object(world, report, 0, wire.TAG_REPORT)
