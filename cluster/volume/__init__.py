@@ -1,0 +1,49 @@
+"""cluster.volume: from an input volume to the prepared brick file (pure numpy + h5py).
+
+::
+
+    .h5 / .nrrd / .raw+.json / builtin:phantom
+        | load()            readers.py, phantom.py       -> Volume (z, y, x)
+        | prepare()         prepare.py
+        |   Lloyd-Max       quantize.py   256 levels from a fine histogram
+        |   k-d split       kdtree.py     one brick per worker, world transform
+        |   gradients +     resample.py   central differences on ghosted regions,
+        |   cubic resample                Catmull-Rom to B^3 texels
+        |   normals         codebook.py   240 relaxed icosahedral directions, O(1) lookup
+        v
+    prepared .h5  (fileformat.py: write_prepared / open_prepared; cache.py: resolve)
+
+The file layout and the ``info --json`` keys are documented in docs/format.md.
+"""
+
+from .cache import resolve
+from .codebook import NO_GRADIENT, codebook_errors, direction_index, directions
+from .fileformat import PreparedFile, is_prepared, open_prepared, prepare_file, write_prepared
+from .kdtree import World, kd_split
+from .prepare import prepare
+from .quantize import lloyd_max
+from .readers import load
+from .types import FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
+
+__all__ = [
+    "FORMAT_VERSION",
+    "NO_GRADIENT",
+    "Brick",
+    "Prepared",
+    "PreparedFile",
+    "Volume",
+    "VolumeMeta",
+    "World",
+    "codebook_errors",
+    "direction_index",
+    "directions",
+    "is_prepared",
+    "kd_split",
+    "lloyd_max",
+    "load",
+    "open_prepared",
+    "prepare",
+    "prepare_file",
+    "resolve",
+    "write_prepared",
+]

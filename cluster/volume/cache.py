@@ -1,0 +1,132 @@
+"""``resolve()``: turn any VOLUME argument into a prepared file, preparing and caching on demand.
+
+Cache folder: ``$NPR_CLUSTER_CACHE``, default ``~/.cache/npr-cluster``. Key:
+SHA-256 over the input's bytes (built-ins: their canonical name), the HDF5
+dataset name, workers, brick and the format version. Concurrent callers (the
+ranks of one job) serialise on a lock file, so one prepares and the rest reuse.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import re
+from pathlib import Path
+
+from cluster.errors import UserError
+
+from .fileformat import is_prepared, open_prepared, prepare_file
+from .readers import canonical_builtin, is_builtin, load
+from .types import FORMAT_VERSION
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("NPR_CLUSTER_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "npr-cluster"
+
+
+def _content_hash(path: Path) -> str:
+    h = hashlib.sha256()
+    files = [path]
+    from .readers import sidecar_path
+
+    side = sidecar_path(path)
+    if side is not None and path.suffix.lower() == ".raw":
+        files.append(side)
+    for f in files:
+        try:
+            with open(f, "rb") as fh:
+                for block in iter(lambda fh=fh: fh.read(1 << 22), b""):
+                    h.update(block)
+        except OSError as exc:
+            raise UserError(f"cannot read input file '{f}': {exc.strerror}") from None
+    return h.hexdigest()
+
+
+def cache_key(volume_arg: str | Path, workers: int, brick: int, dataset: str | None = None) -> str:
+    """Hex key of one (input, parameters) pair."""
+    if is_builtin(volume_arg):
+        ident = "builtin:" + canonical_builtin(str(volume_arg))
+    else:
+        path = Path(volume_arg)
+        if not path.is_file():
+            raise UserError(f"input file '{path}' not found")
+        ident = "sha256:" + _content_hash(path)
+    text = f"{ident}|dataset={dataset or ''}|workers={workers}|brick={brick}|v{FORMAT_VERSION}"
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def cache_path(
+    volume_arg: str | Path, workers: int, brick: int, dataset: str | None = None
+) -> Path:
+    if is_builtin(volume_arg):
+        stem = canonical_builtin(str(volume_arg)).replace("builtin:", "").replace("@", "-")
+    else:
+        stem = Path(volume_arg).stem
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:40]
+    key = cache_key(volume_arg, workers, brick, dataset)
+    return cache_dir() / f"{stem}-w{workers}-b{brick}-{key}.h5"
+
+
+@contextlib.contextmanager
+def _lock(path: Path):
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_suffix(".lock"), "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _valid(path: Path, workers: int) -> bool:
+    try:
+        with open_prepared(path) as pf:
+            return pf.meta.workers == workers
+    except UserError:
+        return False
+
+
+def resolve(
+    volume_arg: str | Path,
+    workers: int,
+    brick: int = 256,
+    progress: bool = True,
+    dataset: str | None = None,
+) -> Path:
+    """A prepared file for ``volume_arg`` with ``workers`` bricks.
+
+    A prepared file is returned as is when its worker count matches; otherwise
+    its original input is prepared again (when still known: a built-in or an
+    existing file), else UserError. Any other input is prepared into the cache
+    (once; later calls return the cached file).
+    """
+    from .prepare import check_params
+
+    check_params(workers, brick)
+    if not is_builtin(volume_arg):
+        path = Path(volume_arg)
+        if not path.exists():
+            raise UserError(f"volume '{path}' not found")
+        if is_prepared(path):
+            with open_prepared(path) as pf:
+                meta = pf.meta
+            if meta.workers == workers:
+                return path
+            source = meta.source
+            if is_builtin(source) or (source and Path(source).is_file()):
+                return resolve(source, workers, meta.brick, progress, meta.dataset)
+            raise UserError(
+                f"prepared file '{path}' has {meta.workers} bricks but {workers} workers were "
+                f"asked for, and its input '{source}' is not available to prepare it again"
+            )
+    target = cache_path(volume_arg, workers, brick, dataset)
+    with _lock(target):
+        if target.is_file() and _valid(target, workers):
+            return target
+        volume = load(volume_arg, dataset=dataset, progress=progress)
+        prepare_file(volume, target, workers, brick, progress)
+    return target

@@ -1,0 +1,232 @@
+"""From a :class:`Volume` to prepared bricks: statistics, then one brick at a time.
+
+::
+
+    Volume --stats--> levels, thresholds, histograms, MSEs, magnitude scale
+           --kd_split--> tree + voxel ranges (+ ghosts from the resampling taps)
+           --per brick, per slab of texel rows--> gradients (float32, ghosted region)
+                 -> Catmull-Rom resample -> scalar index / magnitude byte / direction index
+           -> Brick (+ 8^3 block min/max)
+
+Never holds full-volume float arrays: the peak is the input plus one brick's
+uint8 texels plus one slab's float32 temporaries.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from cluster.errors import UserError
+
+from .codebook import NO_GRADIENT, direction_index, directions
+from .kdtree import World, kd_split, world_box
+from .quantize import fine_histogram, lloyd_max, mse, uniform_levels, value_range
+from .resample import block_summary, brick_taps, resample_fields, texel_geometry
+from .types import FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
+
+MIN_BRICK, MAX_BRICK = 8, 1024
+MAGNITUDE_PERCENTILE = 99.9
+MAGNITUDE_SAMPLES = 8_000_000
+SLAB_TEXELS = 1 << 20  # texels per processing slab
+HISTOGRAM_BINS = 256
+
+
+def check_params(workers: int, brick: int) -> None:
+    if not isinstance(workers, int | np.integer) or workers < 1:
+        raise UserError(f"--workers must be an integer >= 1, got {workers}")
+    if not isinstance(brick, int | np.integer) or not MIN_BRICK <= brick <= MAX_BRICK:
+        raise UserError(f"--brick must be in [{MIN_BRICK}, {MAX_BRICK}], got {brick}")
+
+
+def _bar(progress: bool, total: int, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not progress, leave=False, unit="slab")
+
+
+def quantiser(volume: Volume, vrange: tuple[float, float]) -> dict[str, Any]:
+    """Levels, thresholds, histograms and both MSEs from the fine histogram."""
+    data = volume.data
+    counts, edges = fine_histogram(data, vrange)
+    centres = (edges[:-1] + edges[1:]) / 2
+    if data.dtype.itemsize == 1 and data.dtype.kind in "iu":
+        base = float(np.iinfo(data.dtype).min)
+        levels = base + np.arange(256, dtype=np.float64)
+        thresholds = levels[:-1] + 0.5
+    else:
+        levels, thresholds = lloyd_max(counts, 256, edges)
+    uni = uniform_levels(vrange[0], vrange[1], 256)
+    idx = np.searchsorted(thresholds, centres, side="right")
+    top = vrange[1] if vrange[1] > vrange[0] else vrange[0] + 1.0
+    hist, hedges = np.histogram(
+        centres, bins=HISTOGRAM_BINS, range=(vrange[0], top), weights=counts
+    )
+    return {
+        "levels": levels,
+        "thresholds": thresholds,
+        "mse_lloyd_max": mse(counts, centres, levels, thresholds),
+        "mse_uniform": mse(counts, centres, uni, (uni[:-1] + uni[1:]) / 2),
+        "histogram": hist.astype(np.int64),
+        "histogram_edges": hedges,
+        "index_histogram": np.bincount(idx, weights=counts, minlength=256).astype(np.int64),
+    }
+
+
+def magnitude_scale(data: np.ndarray, spacing_zyx, percentile: float = MAGNITUDE_PERCENTILE):
+    """Percentile of |grad| over a regular voxel lattice (every voxel for small volumes)."""
+    shape = data.shape
+    total = int(np.prod(shape))
+    stride = max(1, int(np.ceil((total / MAGNITUDE_SAMPLES) ** (1 / 3))))
+    sel = [np.arange(0, n, stride) for n in shape]
+    nbr = [
+        (np.clip(s - 1, 0, n - 1), np.clip(s + 1, 0, n - 1))
+        for s, n in zip(sel, shape, strict=True)
+    ]
+    mags = []
+    zs = sel[0]
+    chunk = max(1, (1 << 22) // max(1, len(sel[1]) * len(sel[2])))
+    for c0 in range(0, len(zs), chunk):
+        zc = zs[c0 : c0 + chunk]
+        zm, zp = nbr[0][0][c0 : c0 + chunk], nbr[0][1][c0 : c0 + chunk]
+        rows = np.asarray(data[zc], dtype=np.float32)
+        yx = np.ix_(sel[1], sel[2])
+        gz = (
+            np.asarray(data[zp], np.float32)[:, yx[0], yx[1]]
+            - np.asarray(data[zm], np.float32)[:, yx[0], yx[1]]
+        ) / (2 * spacing_zyx[0])
+        gy = (
+            rows[:, nbr[1][1][:, None], sel[2][None, :]]
+            - rows[:, nbr[1][0][:, None], sel[2][None, :]]
+        ) / (2 * spacing_zyx[1])
+        gx = (
+            rows[:, sel[1][:, None], nbr[2][1][None, :]]
+            - rows[:, sel[1][:, None], nbr[2][0][None, :]]
+        ) / (2 * spacing_zyx[2])
+        mags.append(np.sqrt(gx * gx + gy * gy + gz * gz).ravel())
+    m = np.concatenate(mags)
+    scale = float(np.percentile(m, percentile))
+    if scale <= 0:
+        scale = float(m.max())
+    return scale if scale > 0 else 1.0
+
+
+def build_meta(volume: Volume, workers: int, brick: int, progress: bool = False) -> VolumeMeta:
+    """Everything but the voxels (statistics over the whole volume, k-d tree, bricks)."""
+    check_params(workers, brick)
+    from tqdm import tqdm
+
+    steps = tqdm(total=3, desc="statistics", disable=not progress, leave=False)
+    shape = volume.shape_zyx
+    world = World(shape, tuple(float(s) for s in volume.spacing_zyx))  # type: ignore[arg-type]
+    vrange = value_range(volume.data)
+    steps.update()
+    q = quantiser(volume, vrange)
+    steps.update()
+    scale = magnitude_scale(volume.data, world.spacing_zyx)
+    steps.update()
+    steps.close()
+    tree, boxes = kd_split(shape, world.spacing_zyx, workers)
+    bricks = []
+    for i, (vlo, vhi) in enumerate(boxes):
+        lo, hi = world_box(world, vlo, vhi)
+        taps = brick_taps(world, lo, hi, brick)
+        bricks.append(
+            {
+                "index": i,
+                "lo_xyz": lo.tolist(),
+                "hi_xyz": hi.tolist(),
+                "voxel_lo_zyx": list(vlo),
+                "voxel_hi_zyx": list(vhi),
+                "ghost_lo_zyx": [t.lo for t in taps],
+                "ghost_hi_zyx": [t.hi for t in taps],
+            }
+        )
+    return VolumeMeta(
+        format_version=FORMAT_VERSION,
+        shape_zyx=shape,
+        spacing_zyx=world.spacing_zyx,
+        dtype=str(volume.data.dtype.newbyteorder("=")),
+        value_range=vrange,
+        levels=q["levels"],
+        magnitude_scale=scale,
+        directions=np.array(directions()),
+        histogram=q["histogram"],
+        histogram_edges=q["histogram_edges"],
+        index_histogram=q["index_histogram"],
+        world_size_xyz=tuple(float(v) for v in world.world_size_xyz),  # type: ignore[arg-type]
+        dref=world.dref,
+        radius=world.radius,
+        workers=int(workers),
+        brick=int(brick),
+        tree=tree,
+        bricks=bricks,
+        thresholds=q["thresholds"],
+        scale=world.scale,
+        mse_lloyd_max=q["mse_lloyd_max"],
+        mse_uniform=q["mse_uniform"],
+        name=volume.name,
+        source=volume.source,
+        dataset=volume.dataset,
+    )
+
+
+def quantise_texels(
+    scalar: np.ndarray, grad_xyz: np.ndarray, thresholds: np.ndarray, scale: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Float texels -> (scalar index, direction index, magnitude byte), all uint8.
+
+    Direction is 255 ("no gradient") where the magnitude byte rounds to 0.
+    """
+    s_idx = np.searchsorted(thresholds, scalar, side="right").astype(np.uint8)
+    mag = np.sqrt(np.einsum("...i,...i->...", grad_xyz, grad_xyz))
+    mbyte = np.minimum(np.rint(mag * np.float32(255.0 / scale)), 255).astype(np.uint8)
+    direction = np.full(scalar.shape, NO_GRADIENT, dtype=np.uint8)
+    live = mbyte > 0
+    direction[live] = direction_index(-grad_xyz[live])
+    return s_idx, direction, mbyte
+
+
+def iter_bricks(volume: Volume, meta: VolumeMeta, progress: bool = False) -> Iterator[Brick]:
+    """Compute each brick in turn (one brick's texels in memory at a time)."""
+    world = World(meta.shape_zyx, meta.spacing_zyx)
+    b = meta.brick
+    rows = max(1, SLAB_TEXELS // (b * b))
+    thresholds = np.asarray(meta.thresholds, dtype=np.float32)
+    nslabs = -(-b // rows)
+    bar = _bar(progress, nslabs * len(meta.bricks), "bricks")
+    for info in meta.bricks:
+        lo, hi = np.array(info["lo_xyz"]), np.array(info["hi_xyz"])
+        taps = brick_taps(world, lo, hi, b)
+        scalar = np.empty((b, b, b), np.uint8)
+        direction = np.empty((b, b, b), np.uint8)
+        magnitude = np.empty((b, b, b), np.uint8)
+        for t0 in range(0, b, rows):
+            t1 = min(b, t0 + rows)
+            f, g = resample_fields(volume.data, meta.spacing_zyx, taps, (t0, t1))
+            s, d, m = quantise_texels(f, g, thresholds, meta.magnitude_scale)
+            scalar[t0:t1], direction[t0:t1], magnitude[t0:t1] = s, d, m
+            bar.update()
+        bmin, bmax = block_summary(scalar)
+        origin, step = texel_geometry(lo, hi, b)
+        yield Brick(
+            index=int(info["index"]),
+            scalar=scalar,
+            direction=direction,
+            magnitude=magnitude,
+            origin_xyz=origin,
+            step_xyz=step,
+            lo_xyz=lo,
+            hi_xyz=hi,
+            block_min=bmin,
+            block_max=bmax,
+        )
+    bar.close()
+
+
+def prepare(volume: Volume, workers: int, brick: int = 256, progress: bool = True) -> Prepared:
+    """Prepare a volume in memory: meta plus every brick (see :func:`prepare_file` for big ones)."""
+    meta = build_meta(volume, workers, brick, progress)
+    return Prepared(meta, list(iter_bricks(volume, meta, progress)))
