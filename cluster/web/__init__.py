@@ -1,0 +1,23 @@
+"""The browser client: an aiohttp gateway and a plain HTML/CSS/JS page.
+
+The gateway serves the page and bridges each browser WebSocket to its own
+ZeroMQ DEALER connection to the host (``cluster.host.protocol`` defines the
+wire format; this package only uses its helpers)::
+
+    browser page  --WebSocket (JSON inputs, binary frames)-->  gateway.py
+        ^                                                        |
+        |  newest frame wins: one frame in flight per page,   session.py
+        |  inputs coalesced while it is out                       |
+        +---------------------------------------------  hostlink.py (zmq.asyncio DEALER)
+                                                                  |
+                                                           host ROUTER (rank 0)
+
+``security.py`` checks the per-launch token and the WebSocket Origin,
+``metrics.py`` keeps the input-to-display latencies that pages report
+(served as ``GET /metrics``). The page itself is in ``static/``; the
+browser-side message format is described in ``docs/web.md``.
+"""
+
+from cluster.web.gateway import GatewayConfig, create_app, run_gateway
+
+__all__ = ["GatewayConfig", "create_app", "run_gateway"]

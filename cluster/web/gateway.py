@@ -1,0 +1,188 @@
+"""The aiohttp application: page, static files, WebSocket bridge, metrics.
+
+Routes::
+
+    GET /            the page (index.html)
+    GET /static/...  its CSS and JavaScript (no build step)
+    GET /ws?token=T  WebSocket; token and Origin checked before the upgrade
+    GET /metrics     JSON: latency p50/p95 reported by pages, counters
+    GET /presets     JSON: names of the built-in style presets
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import zmq.asyncio
+from aiohttp import web
+
+from cluster.web import security
+from cluster.web.hostlink import HostLink
+from cluster.web.metrics import Metrics
+from cluster.web.session import Quality, Session
+
+log = logging.getLogger(__name__)
+
+STATIC = Path(str(resources.files("cluster.web") / "static"))
+
+#: Keys of the application state (aiohttp wants typed AppKeys).
+CONFIG = web.AppKey("config", object)
+METRICS = web.AppKey("metrics", Metrics)
+ZMQ = web.AppKey("zmq", zmq.asyncio.Context)
+SOCKETS = web.AppKey("sockets", set)
+
+
+@dataclass
+class GatewayConfig:
+    """What the gateway needs; the ``web`` command builds it from arguments."""
+
+    connect: str = "tcp://127.0.0.1:5555"
+    host: str = "127.0.0.1"
+    port: int = 8080
+    token: str = field(default_factory=security.new_token)
+    quality: int = 90
+    draft_quality: int = 50
+    timeout_s: float = 30.0
+    curve: Any = None  # cluster.security.ClientKeys or None
+
+    def url(self, port: int | None = None) -> str:
+        host = self.host
+        if host in ("0.0.0.0", "", "::"):
+            host = "127.0.0.1"
+        if ":" in host:
+            host = f"[{host}]"
+        return f"http://{host}:{port or self.port}/?token={self.token}"
+
+
+def preset_names() -> list[str]:
+    """Names of the built-in presets, from ``cluster.style.presets``."""
+    try:
+        from cluster.style import presets
+    except ImportError:
+        log.warning("cluster.style.presets is not available; the page lists no presets")
+        return []
+    return list(presets.names())
+
+
+async def _index(request: web.Request) -> web.StreamResponse:
+    return web.FileResponse(
+        STATIC / "index.html", headers={"Cache-Control": "no-store", "X-Frame-Options": "DENY"}
+    )
+
+
+async def _favicon(request: web.Request) -> web.Response:
+    return web.Response(status=204)
+
+
+async def _metrics(request: web.Request) -> web.Response:
+    return web.json_response(request.app[METRICS].snapshot())
+
+
+async def _presets(request: web.Request) -> web.Response:
+    return web.json_response({"presets": preset_names()})
+
+
+async def _websocket(request: web.Request) -> web.StreamResponse:
+    config: GatewayConfig = request.app[CONFIG]  # type: ignore[assignment]
+    metrics = request.app[METRICS]
+    if not security.token_ok(request.query.get("token"), config.token):
+        metrics.rejected_connections += 1
+        raise web.HTTPForbidden(text="missing or wrong token (use the URL printed at start)")
+    origin = request.headers.get("Origin")
+    if not security.origin_ok(origin, request.headers.get("Host")):
+        metrics.rejected_connections += 1
+        raise web.HTTPForbidden(text=f"origin {origin!r} is not this gateway's page")
+    ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 20)
+    await ws.prepare(request)
+    request.app[SOCKETS].add(ws)
+    metrics.sessions_open += 1
+    metrics.sessions_total += 1
+    link = HostLink(request.app[ZMQ], config.connect, timeout=config.timeout_s, curve=config.curve)
+    session = Session(
+        ws,
+        link,
+        metrics,
+        quality=Quality(config.quality, config.draft_quality),
+        presets=preset_names(),
+    )
+    link._on_broadcast = session.on_host_broadcast
+    try:
+        await session.run()
+    finally:
+        metrics.sessions_open -= 1
+        request.app[SOCKETS].discard(ws)
+        await link.close()
+        await ws.close()
+    return ws
+
+
+async def _on_shutdown(app: web.Application) -> None:
+    for ws in list(app[SOCKETS]):
+        await ws.close(code=1001, message=b"gateway shutting down")
+
+
+async def _on_cleanup(app: web.Application) -> None:
+    app[ZMQ].term()
+
+
+def create_app(config: GatewayConfig) -> web.Application:
+    """The gateway as an aiohttp application (tests run it with aiohttp's runner)."""
+    app = web.Application()
+    app[CONFIG] = config
+    app[METRICS] = Metrics()
+    app[ZMQ] = zmq.asyncio.Context()
+    app[SOCKETS] = set()
+    app.router.add_get("/", _index)
+    app.router.add_get("/ws", _websocket)
+    app.router.add_get("/metrics", _metrics)
+    app.router.add_get("/favicon.ico", _favicon)
+    app.router.add_get("/presets", _presets)
+    app.router.add_static("/static/", STATIC, show_index=False)
+    app.on_shutdown.append(_on_shutdown)
+    app.on_cleanup.append(_on_cleanup)
+    return app
+
+
+async def start(config: GatewayConfig) -> tuple[web.AppRunner, int]:
+    """Start serving; returns the runner and the bound port (for ``port=0``)."""
+    runner = web.AppRunner(create_app(config), access_log=None)
+    await runner.setup()
+    site = web.TCPSite(runner, config.host, config.port)
+    try:
+        await site.start()
+    except OSError as exc:
+        await runner.cleanup()
+        from cluster.errors import UserError
+
+        raise UserError(
+            f"cannot listen on {config.host}:{config.port} (--host/--port): {exc.strerror}"
+        ) from None
+    port = config.port
+    server = site._server  # the bound socket tells the real port for --port 0
+    if server is not None and getattr(server, "sockets", None):
+        port = server.sockets[0].getsockname()[1]
+    return runner, port
+
+
+def run_gateway(config: GatewayConfig, ready: Any = None) -> None:
+    """Serve until interrupted; prints the URL (with the token) once listening."""
+
+    async def main() -> None:
+        runner, port = await start(config)
+        url = config.url(port)
+        print(f"npr-cluster web: open {url}", flush=True)
+        if ready is not None:
+            ready(url)
+        try:
+            await asyncio.Event().wait()
+        finally:
+            await runner.cleanup()
+
+    with contextlib.suppress(KeyboardInterrupt):
+        asyncio.run(main())

@@ -1,0 +1,132 @@
+"""One ZeroMQ DEALER connection to the host, used by one browser session.
+
+Requests get increasing integer ids; a single reader task matches replies to
+the waiting callers by id. Messages with ``id`` None (service-wide errors such
+as ``worker_failure`` or ``shutdown``) go to ``on_broadcast``. Framing and
+validation are ``cluster.host.protocol``'s.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import itertools
+import logging
+from collections.abc import Callable
+from typing import Any
+
+import zmq
+import zmq.asyncio
+
+from cluster.host import protocol
+
+log = logging.getLogger(__name__)
+
+Reply = tuple[dict[str, Any], bytes | None]
+
+
+class HostError(Exception):
+    """The host answered a request with an ``error`` reply (or not at all)."""
+
+    def __init__(self, code: str, message: str, field: str | None = None) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+        self.field = field
+
+
+class HostLink:
+    """An async request/reply channel to the host over a DEALER socket."""
+
+    def __init__(
+        self,
+        context: zmq.asyncio.Context,
+        endpoint: str,
+        *,
+        timeout: float = 30.0,
+        curve: Any = None,
+        on_broadcast: Callable[[dict[str, Any]], None] | None = None,
+    ) -> None:
+        self.endpoint = endpoint
+        self.timeout = timeout
+        self._socket = context.socket(zmq.DEALER)
+        self._socket.setsockopt(zmq.LINGER, 0)
+        if curve is not None:
+            from cluster.security import apply_client
+
+            apply_client(self._socket, curve)
+        self._socket.connect(endpoint)
+        self._ids = itertools.count(1)
+        self._waiting: dict[int, asyncio.Future[Reply]] = {}
+        self._on_broadcast = on_broadcast
+        self._reader: asyncio.Task[None] | None = None
+        self._closed = False
+
+    async def request(self, kind: str, t: float | None = None, **body: Any) -> Reply:
+        """Send one request and wait for its reply.
+
+        Raises :class:`HostError` for an ``error`` reply or a timeout.
+        """
+        if self._closed:
+            raise HostError("closed", "the connection to the host is closed")
+        if self._reader is None:
+            self._reader = asyncio.create_task(self._read_loop())
+        rid = next(self._ids)
+        fut: asyncio.Future[Reply] = asyncio.get_running_loop().create_future()
+        self._waiting[rid] = fut
+        try:
+            await self._socket.send_multipart(protocol.make_request(kind, id=rid, t=t, **body))
+            header, pixels = await asyncio.wait_for(fut, self.timeout)
+        except TimeoutError:
+            raise HostError(
+                "timeout",
+                f"the host at {self.endpoint} did not answer {kind!r} within {self.timeout:g} s",
+            ) from None
+        finally:
+            self._waiting.pop(rid, None)
+        if header.get("type") == protocol.ERROR:
+            raise HostError(
+                str(header.get("code", "error")),
+                str(header.get("message", "the host reported an error")),
+                header.get("field"),
+            )
+        return header, pixels
+
+    async def _read_loop(self) -> None:
+        while True:
+            try:
+                frames = await self._socket.recv_multipart(copy=True)
+            except (zmq.ZMQError, asyncio.CancelledError):
+                return
+            try:
+                header, pixels = protocol.parse_reply(frames)
+            except protocol.ProtocolError as exc:
+                log.warning("dropping a malformed reply from the host: %s", exc.message)
+                continue
+            rid = header.get("id")
+            fut = self._waiting.get(rid) if isinstance(rid, int) else None
+            if fut is not None and not fut.done():
+                fut.set_result((header, pixels))
+            elif rid is None and self._on_broadcast is not None:
+                self._on_broadcast(header)
+            # else: a late reply to a request that timed out; drop it.
+
+    async def close(self) -> None:
+        """Stop the reader and close the socket (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._reader is not None:
+            self._reader.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._reader
+        for fut in self._waiting.values():
+            if not fut.done():
+                fut.set_exception(HostError("closed", "the connection to the host closed"))
+        self._socket.close(linger=0)
+
+    async def __aenter__(self) -> HostLink:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.close()

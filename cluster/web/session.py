@@ -1,0 +1,327 @@
+"""One browser session: page messages in, coalesced host requests, frames out.
+
+Streaming rule (newest frame wins): at most one ``frame`` request is out to
+the host and at most one frame is on its way to the page (the page acks each
+frame once drawn). Inputs that arrive meanwhile only overwrite the pending
+view/style, so a burst of drags becomes one update at the newest state
+instead of a queue of stale frames.
+
+Page -> gateway messages are JSON text (see ``docs/web.md``)::
+
+    {"type": "view",    "view": {...}, "t": ms, "draft": true}
+    {"type": "style",   "style": {...}, "patch": false, "t": ms, "draft": false, "sid": n}
+    {"type": "preset",  "name": "tone", "t": ms}
+    {"type": "still",   "t": ms}            # one full-quality frame of the current state
+    {"type": "ack",     "seq": n}           # frame n is on screen
+    {"type": "latency", "samples": [ms, ...]}
+
+Gateway -> page: JSON ``hello`` / ``style`` / ``view`` / ``error`` / ``status``
+messages, and binary frames: a little-endian uint32 header length, that many
+bytes of JSON header, then the image file (JPEG).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import struct
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from aiohttp import WSMsgType, web
+
+from cluster.host import protocol
+from cluster.web.hostlink import HostError, HostLink
+from cluster.web.metrics import Metrics
+
+log = logging.getLogger(__name__)
+
+#: How long the gateway waits for the page to ack a frame before sending the
+#: next one anyway (a page that lost a message must not stall forever).
+ACK_TIMEOUT_S = 2.0
+#: Largest page message accepted (a style document is a few KiB).
+MAX_PAGE_MESSAGE = 256 * 1024
+PAGE_TYPES = ("view", "style", "preset", "still", "ack", "latency")
+
+
+@dataclass
+class Quality:
+    full: int = 90
+    draft: int = 50
+
+
+class PageError(Exception):
+    """A page message that the gateway cannot use; reported back to the page."""
+
+
+def _timestamp(msg: dict[str, Any]) -> float | None:
+    t = msg.get("t")
+    if t is None:
+        return None
+    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+        raise PageError(f"'t' must be a finite number, got {t!r}")
+    return float(t)
+
+
+def parse_page_message(text: str) -> dict[str, Any]:
+    """Decode and shape-check one page message; :class:`PageError` names the problem."""
+    if len(text) > MAX_PAGE_MESSAGE:
+        raise PageError(f"message is {len(text)} characters, more than {MAX_PAGE_MESSAGE}")
+    try:
+        msg = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PageError(f"message is not JSON: {exc.msg} at character {exc.pos}") from None
+    if not isinstance(msg, dict):
+        raise PageError(f"message must be a JSON object, got {type(msg).__name__}")
+    kind = msg.get("type")
+    if kind not in PAGE_TYPES:
+        raise PageError(f"unknown message type {kind!r}; known: {', '.join(PAGE_TYPES)}")
+    _timestamp(msg)
+    if kind == "view" and not isinstance(msg.get("view"), dict):
+        raise PageError("a 'view' message needs an object field 'view'")
+    if kind == "style":
+        if not isinstance(msg.get("style"), dict):
+            raise PageError("a 'style' message needs an object field 'style'")
+        if not isinstance(msg.get("patch", False), bool):
+            raise PageError(f"'patch' must be true or false, got {msg.get('patch')!r}")
+    if kind == "preset" and not isinstance(msg.get("name"), str):
+        raise PageError("a 'preset' message needs a string field 'name'")
+    if kind == "latency" and not isinstance(msg.get("samples"), list):
+        raise PageError("a 'latency' message needs a list field 'samples'")
+    return msg
+
+
+def pack_frame(header: dict[str, Any], pixels: bytes) -> bytes:
+    """Binary WebSocket message of one frame: ``<u32 len><JSON header><image>``."""
+    head = json.dumps(header, separators=(",", ":")).encode()
+    return struct.pack("<I", len(head)) + head + bytes(pixels)
+
+
+class Session:
+    """Bridges one WebSocket to one host connection until either side closes."""
+
+    def __init__(
+        self,
+        ws: web.WebSocketResponse,
+        link: HostLink,
+        metrics: Metrics,
+        *,
+        quality: Quality,
+        presets: list[str],
+    ) -> None:
+        self.ws = ws
+        self.link = link
+        self.metrics = metrics
+        self.quality = quality
+        self.presets = presets
+        self._send_lock = asyncio.Lock()
+        self._wake = asyncio.Event()
+        self._acked = asyncio.Event()
+        self._acked.set()
+        self._sent_seq = 0
+        # Pending inputs (overwritten by newer ones until the loop takes them).
+        self._view: dict[str, Any] | None = None
+        # ("doc" | "preset", document or name, patch flag, page's edit id "sid")
+        self._style: tuple[str, Any, bool, Any] | None = None
+        self._still = False
+        self._draft = False
+        self._input_t: float | None = None
+
+    # ------------------------------------------------------------ sending
+    async def send_json(self, msg: dict[str, Any]) -> None:
+        if self.ws.closed:
+            return
+        async with self._send_lock:
+            with contextlib.suppress(ConnectionResetError):
+                await self.ws.send_str(json.dumps(msg, separators=(",", ":")))
+
+    async def send_error(
+        self, message: str, request: str | None, code: str = "error", field: str | None = None
+    ) -> None:
+        await self.send_json(
+            {"type": "error", "request": request, "code": code, "message": message, "field": field}
+        )
+
+    def on_host_broadcast(self, header: dict[str, Any]) -> None:
+        """Service-wide messages (id None) from the host: forward errors to the page."""
+        if header.get("type") == protocol.ERROR:
+            code = str(header.get("code"))
+            fatal = code in (protocol.E_WORKER, protocol.E_SHUTDOWN)
+            msg = {
+                "type": "error",
+                "request": None,
+                "code": code,
+                "message": str(header.get("message", "")),
+                "fatal": fatal,
+            }
+            asyncio.get_running_loop().create_task(self.send_json(msg))
+
+    # ------------------------------------------------------------ main
+    async def run(self) -> None:
+        await self.send_json({"type": "status", "message": f"connecting to {self.link.endpoint}"})
+        try:
+            hello, _ = await self.link.request(protocol.HELLO)
+        except HostError as exc:
+            self.metrics.host_errors += 1
+            await self.send_error(exc.message, "hello", exc.code)
+            return
+        await self.send_json(
+            {
+                "type": "hello",
+                "server": hello.get("server"),
+                "workers": hello.get("workers"),
+                "strategy": hello.get("strategy"),
+                "volume": hello.get("volume", {}),
+                "view": hello.get("view", {}),
+                "style": hello.get("style", {}),
+                "version": hello.get("version"),
+                "presets": self.presets,
+                "quality": {"full": self.quality.full, "draft": self.quality.draft},
+            }
+        )
+        loop_task = asyncio.create_task(self._frame_loop())
+        try:
+            await self._read_page()
+        finally:
+            loop_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await loop_task
+
+    async def _read_page(self) -> None:
+        async for raw in self.ws:
+            if raw.type == WSMsgType.TEXT:
+                try:
+                    msg = parse_page_message(raw.data)
+                except PageError as exc:
+                    await self.send_error(str(exc), "message", "bad_message")
+                    continue
+                self._take(msg)
+            elif raw.type == WSMsgType.BINARY:
+                await self.send_error("the page sends JSON text, not binary", "message")
+            elif raw.type == WSMsgType.ERROR:
+                log.info("websocket closed with %s", self.ws.exception())
+                return
+
+    def _take(self, msg: dict[str, Any]) -> None:
+        kind = msg["type"]
+        if kind == "ack":
+            if msg.get("seq") == self._sent_seq:
+                self._acked.set()
+            return
+        if kind == "latency":
+            self.metrics.add_latency(msg["samples"])
+            return
+        self.metrics.inputs += 1
+        if kind == "view":
+            if self._view is not None:
+                self.metrics.inputs_coalesced += 1
+            self._view = msg["view"]
+        elif kind == "style":
+            if self._style is not None:
+                self.metrics.inputs_coalesced += 1
+            self._style = ("doc", msg["style"], bool(msg.get("patch", False)), msg.get("sid"))
+        elif kind == "preset":
+            self._style = ("preset", msg["name"], False, None)
+        elif kind == "still":
+            self._still = True
+        if kind != "still":
+            self._draft = self._draft or bool(msg.get("draft", False))
+        t = _timestamp(msg)
+        if t is not None and (self._input_t is None or t < self._input_t):
+            self._input_t = t  # the oldest input not yet on screen: honest latency
+        self._wake.set()
+
+    async def _frame_loop(self) -> None:
+        while True:
+            await self._wake.wait()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._acked.wait(), ACK_TIMEOUT_S)
+            self._wake.clear()
+            view, style, still = self._view, self._style, self._still
+            draft, t = self._draft, self._input_t
+            self._view, self._style, self._still = None, None, False
+            self._draft, self._input_t = False, None
+            if view is None and style is None and not still:
+                continue
+            changed = False
+            if style is not None:
+                changed |= await self._apply_style(style)
+            if view is not None:
+                changed |= await self._apply_view(view)
+            if changed or still:
+                # A still request after drafting wins over the draft flag.
+                await self._send_frame(draft=draft and not still, t=t)
+
+    async def _apply_style(self, style: tuple[str, Any, bool, Any]) -> bool:
+        kind, value, patch, sid = style
+        doc = f"preset:{value}" if kind == "preset" else value
+        try:
+            reply, _ = await self.link.request(protocol.SET_STYLE, style=doc, patch=patch)
+        except HostError as exc:
+            self.metrics.host_errors += 1
+            await self.send_error(
+                exc.message, "preset" if kind == "preset" else "style", exc.code, exc.field
+            )
+            return False
+        await self.send_json(
+            {
+                "type": "style",
+                "style": reply.get("style"),
+                "version": reply.get("version"),
+                "source": kind,
+                "sid": sid,
+            }
+        )
+        return True
+
+    async def _apply_view(self, view: dict[str, Any]) -> bool:
+        try:
+            reply, _ = await self.link.request(protocol.SET_VIEW, view=view)
+        except HostError as exc:
+            self.metrics.host_errors += 1
+            await self.send_error(exc.message, "view", exc.code, exc.field)
+            return False
+        await self.send_json(
+            {"type": "view", "view": reply.get("view"), "version": reply.get("version")}
+        )
+        return True
+
+    async def _send_frame(self, *, draft: bool, t: float | None) -> None:
+        quality = self.quality.draft if draft else self.quality.full
+        start = time.perf_counter()
+        try:
+            header, pixels = await self.link.request(
+                protocol.FRAME, t=t, encoding="jpeg", quality=quality
+            )
+        except HostError as exc:
+            self.metrics.host_errors += 1
+            await self.send_error(exc.message, "frame", exc.code, exc.field)
+            return
+        self._sent_seq += 1
+        out = {
+            "seq": self._sent_seq,
+            "host_seq": header.get("seq"),
+            "version": header.get("version"),
+            "width": header.get("width"),
+            "height": header.get("height"),
+            "encoding": header.get("encoding"),
+            "bytes": header.get("bytes", len(pixels or b"")),
+            "quality": quality,
+            "draft": draft,
+            "input_t": header.get("t", t),
+            "fps": header.get("fps"),
+            "stats": header.get("stats", {}),
+            "gateway_ms": round((time.perf_counter() - start) * 1000.0, 3),
+        }
+        self._acked.clear()
+        self.metrics.frames_sent += 1
+        self.metrics.frames_draft += int(draft)
+        if self.ws.closed:
+            return
+        async with self._send_lock:
+            with contextlib.suppress(ConnectionResetError):
+                await self.ws.send_bytes(pack_frame(out, pixels or b""))

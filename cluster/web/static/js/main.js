@@ -1,0 +1,379 @@
+// The page: one WebSocket to the gateway, a canvas of streamed frames, mouse
+// navigation, the style panels and a status line.
+//
+// Streaming: the gateway sends at most one frame at a time and waits for our
+// ack; if a frame still arrives while the previous one is being decoded,
+// only the newest is kept (stale ones are dropped, never queued). Inputs are
+// sent as "draft" (lower JPEG quality); 300 ms after the last input the page
+// asks for one full-quality "still" frame.
+//
+// Test hooks: window.__npr (state, counters, last frame identity) and
+// data-testid attributes on the controls.
+
+import { orbit, pan, zoom } from "./camera.js";
+import { StylePanels } from "./panels.js";
+import { clone, fnv1a, percentile } from "./util.js";
+
+const STILL_DELAY_MS = 300;
+const LATENCY_WINDOW = 200;
+const $ = (id) => document.getElementById(id);
+
+const hooks = {
+  state: "connecting",
+  connected: false,
+  hello: null,
+  stateVersion: null,
+  frameCount: 0,
+  framesDropped: 0,
+  lastFrameHash: null,
+  lastFrame: null,
+  drafts: 0,
+  stills: 0,
+  style: null,
+  view: null,
+  errors: [],
+  lastError: null,
+  latency: { p50: null, p95: null, count: 0 },
+  fps: 0,
+  sent: 0,
+  /** Pixel statistics of the canvas (for "is it blank?" checks). */
+  pixelStats() {
+    const c = $("view");
+    const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+    let sum = 0;
+    let sum2 = 0;
+    const seen = new Set();
+    for (let i = 0; i < d.length; i += 4) {
+      const g = (d[i] + d[i + 1] + d[i + 2]) / 3;
+      sum += g;
+      sum2 += g * g;
+      if (seen.size < 4096) seen.add((d[i] << 16) | (d[i + 1] << 8) | d[i + 2]);
+    }
+    const n = d.length / 4;
+    const mean = sum / n;
+    return { mean, std: Math.sqrt(Math.max(0, sum2 / n - mean * mean)), distinct: seen.size, width: c.width, height: c.height };
+  },
+};
+window.__npr = hooks;
+
+// ------------------------------------------------------------------ status
+function setConn(state) {
+  hooks.state = state;
+  hooks.connected = state === "open";
+  const el = $("conn");
+  el.textContent = state;
+  el.className = `conn ${state}`;
+}
+
+function showError(message, detail = {}) {
+  const entry = { message, ...detail, at: Date.now() };
+  hooks.errors.push(entry);
+  hooks.lastError = entry;
+  const el = $("error");
+  el.textContent = detail.request ? `${detail.request}: ${message}` : message;
+  el.hidden = false;
+  console.error("npr-cluster:", message, detail);
+}
+
+function clearError() {
+  $("error").hidden = true;
+}
+$("error").addEventListener("click", clearError);
+
+const fmtMs = (v) => (v === null || v === undefined ? "-" : v < 10 ? v.toFixed(1) : v.toFixed(0));
+
+function renderTimings(stats) {
+  const parts = [];
+  for (const [stage, value] of Object.entries(stats || {})) {
+    if (stage === "bytes_sent") continue;
+    const v = value && typeof value === "object" ? value.max : value;
+    if (typeof v === "number") parts.push(`${stage} ${fmtMs(v * 1000)}`);
+  }
+  $("timings").textContent = parts.length ? `ms: ${parts.join(" · ")}` : "";
+}
+
+// ------------------------------------------------------------------ socket
+const params = new URLSearchParams(location.search);
+const token = params.get("token") || "";
+const sizeParam = /^(\d+)x(\d+)$/.exec(params.get("size") || "");
+const wsUrl = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws?token=${encodeURIComponent(token)}`;
+
+let ws = null;
+let initialView = null;
+let view = null;
+let accepted = null; // last style the host accepted
+let stillTimer = null;
+let lastStyleSent = 0;
+
+function send(msg) {
+  if (!ws || ws.readyState !== WebSocket.OPEN) {
+    showError(`not connected (${hooks.state}); input not sent`);
+    return false;
+  }
+  ws.send(JSON.stringify(msg));
+  hooks.sent += 1;
+  return true;
+}
+
+/** After any draft input: one full-quality frame once input pauses. */
+function scheduleStill() {
+  clearTimeout(stillTimer);
+  stillTimer = setTimeout(() => send({ type: "still" }), STILL_DELAY_MS);
+}
+
+function sendView(draft) {
+  hooks.view = view;
+  send({ type: "view", view, t: performance.now(), draft });
+  if (draft) scheduleStill();
+}
+
+function sendStyle(style, draft, patch = false) {
+  lastStyleSent += 1;
+  send({ type: "style", style, patch, t: performance.now(), draft, sid: lastStyleSent });
+  if (draft) scheduleStill();
+}
+
+const panels = new StylePanels({ onEdit: (style, final) => sendStyle(style, !final) });
+
+function connect() {
+  setConn("connecting");
+  ws = new WebSocket(wsUrl);
+  ws.binaryType = "arraybuffer";
+  ws.onopen = () => setConn("open");
+  ws.onclose = (ev) => {
+    setConn("closed");
+    if (ev.code !== 1000) showError(`connection closed (code ${ev.code}${ev.reason ? `: ${ev.reason}` : ""})`);
+  };
+  ws.onerror = () => {
+    setConn("error");
+    showError("WebSocket error (wrong token, or the gateway is down?)");
+  };
+  ws.onmessage = (ev) => {
+    if (typeof ev.data === "string") onJson(JSON.parse(ev.data));
+    else onFrame(ev.data);
+  };
+}
+
+function onJson(msg) {
+  switch (msg.type) {
+    case "status":
+      $("frame-info").textContent = msg.message;
+      break;
+    case "hello":
+      onHello(msg);
+      break;
+    case "style":
+      accepted = msg.style;
+      hooks.style = clone(msg.style);
+      hooks.stateVersion = Math.max(hooks.stateVersion ?? 0, msg.version ?? 0);
+      // Refresh the panels only when no newer edit of ours is on its way.
+      if (msg.source === "preset" || msg.sid === undefined || msg.sid === lastStyleSent) {
+        panels.setStyle(msg.style);
+        clearError();
+      }
+      break;
+    case "view":
+      hooks.view = msg.view;
+      break;
+    case "error":
+      showError(msg.message, { request: msg.request, code: msg.code, field: msg.field });
+      if ((msg.request === "style" || msg.request === "preset") && accepted) {
+        // The host keeps its previous style; so do the panels.
+        lastStyleSent += 1;
+        panels.setStyle(accepted);
+      }
+      if (msg.fatal) setConn("closed");
+      break;
+    default:
+      showError(`unknown message from the gateway: ${JSON.stringify(msg).slice(0, 120)}`);
+  }
+}
+
+function onHello(msg) {
+  hooks.hello = msg;
+  accepted = msg.style;
+  hooks.style = clone(msg.style);
+  hooks.stateVersion = msg.version;
+  view = clone(msg.view);
+  if (sizeParam) view.size = [Number(sizeParam[1]), Number(sizeParam[2])];
+  initialView = clone(view);
+  panels.setVolume(msg.volume);
+  panels.setStyle(msg.style);
+  const sel = $("preset");
+  sel.replaceChildren(new Option("(choose)", ""));
+  for (const name of msg.presets || []) sel.append(new Option(name, name));
+  $("frame-info").textContent = `${msg.server || "host"} · ${msg.workers ?? "?"} workers · ${msg.strategy || ""}`;
+  if (sizeParam) sendView(false);
+  send({ type: "still" });
+}
+
+// ------------------------------------------------------------------ frames
+const canvas = $("view");
+const ctx2d = canvas.getContext("2d");
+let decoding = false;
+let waiting = null; // newest frame that arrived while decoding
+const shownAt = [];
+const latencies = [];
+let unreported = [];
+
+function onFrame(buffer) {
+  if (decoding) {
+    if (waiting) {
+      hooks.framesDropped += 1;
+      ackFrame(waiting.header);
+    }
+    waiting = parseFrame(buffer);
+    return;
+  }
+  showFrame(parseFrame(buffer));
+}
+
+function parseFrame(buffer) {
+  const n = new DataView(buffer).getUint32(0, true);
+  const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buffer, 4, n)));
+  return { header, image: new Uint8Array(buffer, 4 + n) };
+}
+
+function ackFrame(header) {
+  send({ type: "ack", seq: header.seq });
+}
+
+async function showFrame({ header, image }) {
+  if (hooks.lastFrame && header.version < hooks.lastFrame.version) {
+    hooks.framesDropped += 1; // older state than what is on screen
+    ackFrame(header);
+    return;
+  }
+  decoding = true;
+  try {
+    const bitmap = await createImageBitmap(new Blob([image], { type: "image/jpeg" }));
+    if (canvas.width !== bitmap.width || canvas.height !== bitmap.height) {
+      canvas.width = bitmap.width;
+      canvas.height = bitmap.height;
+    }
+    ctx2d.drawImage(bitmap, 0, 0);
+    bitmap.close();
+    const now = performance.now();
+    hooks.frameCount += 1;
+    hooks.lastFrameHash = fnv1a(image);
+    hooks.lastFrame = header;
+    hooks.stateVersion = Math.max(hooks.stateVersion ?? 0, header.version ?? 0);
+    if (header.draft) hooks.drafts += 1;
+    else hooks.stills += 1;
+    if (typeof header.input_t === "number") {
+      const ms = now - header.input_t;
+      latencies.push(ms);
+      unreported.push(Math.round(ms * 100) / 100);
+      if (latencies.length > LATENCY_WINDOW) latencies.shift();
+      hooks.latency = { p50: percentile(latencies, 50), p95: percentile(latencies, 95), count: latencies.length };
+      $("latency").textContent = `latency p50 ${fmtMs(hooks.latency.p50)} / p95 ${fmtMs(hooks.latency.p95)} ms`;
+    }
+    shownAt.push(now);
+    while (shownAt.length && now - shownAt[0] > 2000) shownAt.shift();
+    hooks.fps = shownAt.length > 1 ? ((shownAt.length - 1) * 1000) / (now - shownAt[0]) : 0;
+    $("fps").textContent = `${hooks.fps.toFixed(1)} fps`;
+    $("version").textContent = `v ${header.version}`;
+    $("frame-info").textContent =
+      `${header.width}x${header.height} · ${(header.bytes / 1024).toFixed(1)} kB · q${header.quality}${header.draft ? " draft" : ""}`;
+    renderTimings(header.stats);
+  } catch (err) {
+    showError(`could not decode frame ${header.seq}: ${err}`);
+  } finally {
+    decoding = false;
+    ackFrame(header);
+  }
+  if (waiting) {
+    const next = waiting;
+    waiting = null;
+    showFrame(next);
+  }
+}
+
+setInterval(() => {
+  if (unreported.length && ws && ws.readyState === WebSocket.OPEN) {
+    send({ type: "latency", samples: unreported });
+    unreported = [];
+  }
+}, 1000);
+
+// ------------------------------------------------------------------ navigation
+let drag = null;
+canvas.addEventListener("pointerdown", (ev) => {
+  if (!view || ev.button !== 0) return;
+  drag = { x: ev.clientX, y: ev.clientY, pan: ev.shiftKey };
+  canvas.setPointerCapture(ev.pointerId);
+});
+canvas.addEventListener("pointermove", (ev) => {
+  if (!drag) return;
+  const r = canvas.getBoundingClientRect();
+  const k = canvas.height / Math.max(1, r.height); // CSS px -> canvas px
+  const dx = (ev.clientX - drag.x) * k;
+  const dy = (ev.clientY - drag.y) * k;
+  if (dx === 0 && dy === 0) return;
+  drag.x = ev.clientX;
+  drag.y = ev.clientY;
+  view = drag.pan || ev.shiftKey ? pan(view, dx, dy, canvas.height) : orbit(view, dx, dy, canvas.height);
+  sendView(true);
+});
+const endDrag = (ev) => {
+  if (!drag) return;
+  drag = null;
+  if (canvas.hasPointerCapture(ev.pointerId)) canvas.releasePointerCapture(ev.pointerId);
+};
+canvas.addEventListener("pointerup", endDrag);
+canvas.addEventListener("pointercancel", endDrag);
+canvas.addEventListener(
+  "wheel",
+  (ev) => {
+    if (!view) return;
+    ev.preventDefault();
+    view = zoom(view, ev.deltaY);
+    sendView(true);
+  },
+  { passive: false },
+);
+canvas.addEventListener("dblclick", () => {
+  if (!initialView) return;
+  view = clone(initialView);
+  sendView(false);
+});
+
+// ------------------------------------------------------------------ presets and files
+$("preset").addEventListener("change", (ev) => {
+  const name = ev.target.value;
+  if (!name) return;
+  send({ type: "preset", name, t: performance.now() });
+  ev.target.value = "";
+});
+
+$("save").addEventListener("click", () => {
+  if (!accepted) return;
+  const blob = new Blob([JSON.stringify(accepted, null, 2) + "\n"], { type: "application/json" });
+  const a = document.createElement("a");
+  a.href = URL.createObjectURL(blob);
+  a.download = "style.json";
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+});
+
+$("load").addEventListener("change", async (ev) => {
+  const file = ev.target.files[0];
+  ev.target.value = "";
+  if (!file) return;
+  let doc;
+  try {
+    doc = JSON.parse(await file.text());
+  } catch (err) {
+    showError(`style file ${file.name} is not JSON: ${err.message}`, { request: "load" });
+    return;
+  }
+  if (!doc || typeof doc !== "object" || Array.isArray(doc)) {
+    showError(`style file ${file.name} must hold a JSON object`, { request: "load" });
+    return;
+  }
+  sendStyle(doc, false);
+});
+
+connect();
