@@ -176,3 +176,11 @@ def test_split_rect_partitions_the_frame(shape, parts) -> None:
     if width * height >= 100 * parts:
         # Near-equal shares: each within a couple of rows/columns of 1/parts.
         assert max(areas) <= 1.05 * width * height / parts + 2 * max(shape)
+
+
+def test_bounding_of_strided_data() -> None:
+    # Fortran-ordered pixels (channel stride != 4 bytes) take the copying path.
+    frame = np.zeros((*SHAPE, 4), np.float32)
+    frame[2:4, 6:9] = 0.5
+    image = SparseImage.from_full(np.asfortranarray(frame))
+    assert image.bounding().rect == (6, 2, 3, 2)
