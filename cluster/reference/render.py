@@ -1,0 +1,161 @@
+"""Numpy reference renderer of one brick (SPEC section 3), for small sizes.
+
+Every pixel's ray meets the planes of the global lattice ``dot(p, forward) =
+n * ds``; the samples the brick owns (``lo <= p < hi``, ``<=`` on the
+volume's outer upper faces) are classified unit by unit at their 8 texel
+neighbours and blended trilinearly (post-classification), combined per set
+and pass, and composited front to back (smallest ``n`` nearest). Written
+independently of the GL shader; it shares only the palettes and the camera.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from cluster.compositing import SparseImage
+from cluster.style.camera import Camera
+from cluster.style.palettes import Palettes
+
+_EPS = 1e-9
+
+
+def _plane_range(brick: Any, forward: np.ndarray, ds: float) -> tuple[int, int]:
+    lo = np.asarray(brick.lo_xyz, dtype=np.float64)
+    hi = np.asarray(brick.hi_xyz, dtype=np.float64)
+    corners = np.array([[(lo, hi)[(c >> a) & 1][a] for a in range(3)] for c in range(8)])
+    proj = corners @ forward
+    return math.ceil(proj.min() / ds - 1e-6), math.floor(proj.max() / ds + 1e-6)
+
+
+def _outer_faces(brick: Any, meta: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Per axis: is the brick's lower / upper face on the volume's outer face?"""
+    face = 0.5 * np.asarray(meta.world_size_xyz, dtype=np.float64)
+    lower = np.asarray(brick.lo_xyz, dtype=np.float64) <= -face + _EPS
+    upper = np.asarray(brick.hi_xyz, dtype=np.float64) >= face - _EPS
+    return lower, upper
+
+
+def _corr(a: np.ndarray, exponent: float) -> np.ndarray:
+    return 1.0 - (1.0 - np.clip(a, 0.0, 1.0)) ** exponent
+
+
+def _over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
+    return front + (1.0 - front[..., 3:4]) * back
+
+
+def classify(brick: Any, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray]:
+    """Post-classified unit outputs at world points ``p`` ``(S, 3)``, per set.
+
+    Returns arrays with a leading set axis ``K``: ``tf`` (K, S, 4), ``tone``
+    (K, S, 3), ``sil`` (K, S), ``spec`` (K, S, 3), ``g1``, ``g2`` (K, S).
+    """
+    origin = np.asarray(brick.origin_xyz, dtype=np.float64)
+    step = np.asarray(brick.step_xyz, dtype=np.float64)
+    shape_xyz = np.array(brick.scalar.shape[::-1])
+    t = (p - origin) / step
+    base = np.floor(t)
+    frac = t - base
+    base = base.astype(np.int64)
+    k = pal.count
+    s_n = len(p)
+    out = {
+        "tf": np.zeros((k, s_n, 4)),
+        "tone": np.zeros((k, s_n, 3)),
+        "sil": np.zeros((k, s_n)),
+        "spec": np.zeros((k, s_n, 3)),
+        "g1": np.zeros((k, s_n)),
+        "g2": np.zeros((k, s_n)),
+    }
+    for corner in range(8):
+        offs = np.array([(corner >> a) & 1 for a in range(3)])
+        idx = np.clip(base + offs, 0, shape_xyz - 1)
+        w = np.prod(np.where(offs == 1, frac, 1.0 - frac), axis=1)
+        zyx = (idx[:, 2], idx[:, 1], idx[:, 0])
+        s = brick.scalar[zyx]
+        d = brick.direction[zyx]
+        m = brick.magnitude[zyx]
+        out["tf"] += w[None, :, None] * pal.tf[:, s]
+        out["tone"] += w[None, :, None] * pal.tone[:, d]
+        out["sil"] += w[None, :] * pal.sil[:, d]
+        out["spec"] += w[None, :, None] * pal.spec[:, d]
+        out["g1"] += w[None, :] * pal.g1[:, m]
+        out["g2"] += w[None, :] * pal.g2[:, m]
+    return out
+
+
+def shade(brick: Any, pal: Palettes, p: np.ndarray) -> np.ndarray:
+    """Premultiplied RGBA ``(S, 4)`` of samples at world points ``p`` (all owned)."""
+    u = classify(brick, pal, p)
+    r = pal.radius
+    z = np.clip((p @ pal.view_dir.astype(np.float64) + r) / (2 * r), 0.0, 1.0)[:, None]
+    depth = pal.depth_near + (pal.depth_far - pal.depth_near) * z  # (S, 3)
+    e = pal.corr_exponent
+    acc = np.zeros((len(p), 4))
+    for k in range(pal.count):
+        ux = np.clip((p @ pal.pos_axis[k].astype(np.float64) + r) / (2 * r), 0.0, 1.0) * 255.0
+        i0 = np.minimum(np.floor(ux).astype(np.int64), 254)
+        f = (ux - i0)[:, None]
+        pos = pal.pos[k, i0] * (1 - f) + pal.pos[k, i0 + 1] * f  # (S, 4)
+        c = u["tf"][k]
+        ca = c[:, 3]
+        a1 = _corr(ca * u["g1"][k] * pos[:, 3], e)
+        p1 = np.concatenate(
+            [a1[:, None] * c[:, :3] * u["tone"][k] * depth * pos[:, :3], a1[:, None]], axis=1
+        )
+        am = _corr(ca * u["g2"][k] * pos[:, 3], e)
+        a_s = _corr(ca * u["sil"][k] * u["g2"][k] * pos[:, 3], e)
+        rgb2 = a_s[:, None] * pal.sil_color[k] + am[:, None] * u["spec"][k]
+        p2 = np.concatenate([rgb2, a_s[:, None]], axis=1)
+        acc = _over(p2, _over(p1, acc))
+    return acc
+
+
+def render_brick(
+    brick: Any, meta: Any, palettes: Palettes, camera: Camera, max_samples: int = 1 << 18
+) -> SparseImage:
+    """Full-frame premultiplied RGBA image of one brick (row 0 = top).
+
+    Samples behind the eye (ray parameter < 0) are not drawn. ``max_samples``
+    bounds the working set: planes are processed in chunks of that many
+    pixel-samples, front to back.
+    """
+    h, w = camera.height, camera.width
+    origins, dirs = camera.rays()
+    o = origins.reshape(-1, 3)
+    d = dirs.reshape(-1, 3)
+    fwd = camera.forward
+    ds = palettes.ds
+    lo = np.asarray(brick.lo_xyz, dtype=np.float64)
+    hi = np.asarray(brick.hi_xyz, dtype=np.float64)
+    # Internal faces split exactly (lo <= p < hi, the same p in both bricks);
+    # outer faces get a rounding tolerance and include the upper face.
+    outer_lo, outer_hi = _outer_faces(brick, meta)
+    lo_t = np.where(outer_lo, lo - _EPS, lo)
+    hi_t = np.where(outer_hi, hi + _EPS, hi)
+    n_first, n_last = _plane_range(brick, fwd, ds)
+
+    o_f = o @ fwd
+    d_f = d @ fwd
+    colour = np.zeros((len(o), 4))
+    trans = np.ones(len(o))
+    chunk = max(1, max_samples // max(1, len(o)))
+    for n0 in range(n_first, n_last + 1, chunk):
+        planes = np.arange(n0, min(n0 + chunk, n_last + 1))
+        t = (planes[None, :] * ds - o_f[:, None]) / d_f[:, None]  # (P, C)
+        p = o[:, None, :] + t[..., None] * d[:, None, :]  # (P, C, 3)
+        inside_hi = np.where(outer_hi, p <= hi_t, p < hi_t)
+        owned = (t >= 0) & np.all(p >= lo_t, axis=-1) & np.all(inside_hi, axis=-1)
+        rgba = np.zeros(t.shape + (4,))
+        if owned.any():
+            rgba[owned] = shade(brick, palettes, p[owned])
+        # Front to back within the chunk: transmittance before each plane.
+        a = rgba[..., 3]
+        before = np.cumprod(np.concatenate([np.ones((len(o), 1)), 1 - a[:, :-1]], axis=1), axis=1)
+        weight = (trans[:, None] * before)[..., None]
+        colour += (weight * rgba).sum(axis=1)
+        trans = trans * before[:, -1] * (1 - a[:, -1])
+    data = colour.reshape(h, w, 4).astype(np.float32)
+    return SparseImage(full_shape=(h, w), rect=(0, 0, w, h), data=data)
