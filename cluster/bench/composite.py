@@ -3,7 +3,8 @@
 ``run()`` starts ``mpiexec -n P`` for each worker count with this module as
 the MPI program (``--worker``). Each rank makes a premultiplied image of the
 frame, dense (every pixel) or sparse (the rank's own tile of the frame grown
-by a quarter on each side, like a brick's footprint on screen), and every
+by a quarter on each side, like a brick's footprint on screen; ranks next
+to each other in the visibility order get neighbouring tiles), and every
 strategy composites ``repeats`` frames after one warm-up. Per frame the
 slowest rank's ``compose`` time counts (and, separately, compose plus
 collection on rank 0); bytes are per rank, headers included, beside binary
@@ -37,7 +38,7 @@ TIMEOUT_S = 600
 # -- the MPI side ----------------------------------------------------------------
 
 
-def _image(rank: int, size: int, workers: int, density: str, seed: int) -> Any:
+def _image(rank: int, position: int, size: int, workers: int, density: str, seed: int) -> Any:
     from cluster.compositing import SparseImage, split_rect
 
     rng = np.random.default_rng([seed, rank, size])
@@ -45,7 +46,10 @@ def _image(rank: int, size: int, workers: int, density: str, seed: int) -> Any:
     if density == "dense":
         x0, y0, w, h = 0, 0, size, size
     else:
-        tx, ty, tw, th = split_rect((0, 0, size, size), workers)[rank]
+        # The tile of the rank's place in the visibility order: neighbours in
+        # the order get neighbouring tiles, as the screen footprints of k-d
+        # subtrees are (split_rect halves recursively, like the tree).
+        tx, ty, tw, th = split_rect((0, 0, size, size), workers)[position]
         x0, y0 = max(0, tx - tw // 4), max(0, ty - th // 4)
         w = min(size, tx + tw + tw // 4) - x0
         h = min(size, ty + th + th // 4) - y0
@@ -66,7 +70,7 @@ def _worker(sizes: list[int], repeats: int, seed: int) -> None:
     records = []
     for size in sizes:
         for density in DENSITIES:
-            image = _image(rank, size, workers, density, seed)
+            image = _image(rank, order.index(rank), size, workers, density, seed)
             for strategy in STRATEGY_NAMES:
                 compose_s, total_s, sent = [], [], []
                 for frame in range(repeats + 1):
@@ -158,9 +162,11 @@ def run(
     if repeats is None:
         repeats = 3 if quick else 10
     records: list[dict] = []
+    load_before = os.getloadavg()[0]
     for count in workers:
         records += _launch(count, tuple(sizes), repeats, seed)
     return {
+        "loadavg_1min": [load_before, os.getloadavg()[0]],  # other work on the machine
         "sizes": list(sizes),
         "workers": list(workers),
         "repeats": repeats,
