@@ -70,7 +70,9 @@ def run(size: int = 512, workers: int = 8, brick: int = 256) -> dict:
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     with tempfile.TemporaryDirectory() as tmp:
-        proc = ctx.Process(target=_child, args=(size, workers, brick, Path(tmp) / "bench.h5", queue))
+        proc = ctx.Process(
+            target=_child, args=(size, workers, brick, Path(tmp) / "bench.h5", queue)
+        )
         proc.start()
         result = queue.get()
         proc.join()

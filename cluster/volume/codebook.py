@@ -108,8 +108,13 @@ def directions() -> np.ndarray:
 
 def angular_errors(vectors: np.ndarray, code: np.ndarray | None = None) -> np.ndarray:
     """Angle in degrees between each unit vector and its nearest codebook vector."""
-    code = directions() if code is None else code
-    dots = (vectors @ code.T).max(axis=1)
+    if code is None or np.array_equal(code, directions()):
+        nearest = directions()[direction_index(vectors)]
+        dots = np.einsum("ij,ij->i", vectors, nearest)
+    else:
+        dots = np.concatenate(
+            [(vectors[i : i + 65536] @ code.T).max(axis=1) for i in range(0, len(vectors), 65536)]
+        )
     return np.degrees(np.arccos(np.clip(dots, -1.0, 1.0)))
 
 
@@ -160,7 +165,7 @@ def _lookup() -> tuple[np.ndarray, np.ndarray]:
     g = GRID
     edges = np.linspace(-1.0, 1.0, g + 1)
     centres = (edges[:-1] + edges[1:]) / 2
-    cand_lists: list[np.ndarray] = []
+    masks: list[np.ndarray] = []
     for face in range(6):
         uc, wc = np.meshgrid(centres, centres, indexing="ij")
         m = _cell_dirs(face, uc, wc).reshape(-1, 3)
@@ -174,16 +179,14 @@ def _lookup() -> tuple[np.ndarray, np.ndarray]:
                 rho = np.maximum(rho, ang)
         ang = np.arccos(np.clip(m @ code.T, -1.0, 1.0))  # (cells, K)
         bound = ang.min(axis=1) + 2.0 * rho + 1e-6
-        for row, b in zip(ang, bound, strict=True):
-            cand_lists.append(np.flatnonzero(row <= b))
-    width = max(len(c) for c in cand_lists)
-    cand = np.empty((len(cand_lists), width), dtype=np.uint8)
-    count = np.empty(len(cand_lists), dtype=np.uint8)
-    for i, c in enumerate(cand_lists):
-        cand[i, : len(c)] = c
-        cand[i, len(c) :] = c[0]
-        count[i] = len(c)
-    return cand, count
+        masks.append(ang <= bound[:, None])
+    mask = np.concatenate(masks)
+    count = mask.sum(axis=1)
+    # Candidates of each cell in index order (stable sort puts the True entries first).
+    order = np.argsort(~mask, axis=1, kind="stable")[:, : count.max()]
+    pad = np.arange(order.shape[1])[None, :] >= count[:, None]
+    cand = np.where(pad, order[:, :1], order).astype(np.uint8)
+    return cand, count.astype(np.uint8)
 
 
 def direction_index(vectors: np.ndarray, eps: float = 1e-12) -> np.ndarray:

@@ -18,7 +18,7 @@ from collections.abc import Iterator
 import numpy as np
 
 FINE_BINS = 65536
-DP_BINS = 1024
+DP_BINS = 512
 LLOYD_ITERATIONS = 300
 
 
@@ -65,9 +65,8 @@ def _dp_partition(w: np.ndarray, x: np.ndarray, levels: int) -> np.ndarray:
     return starts
 
 
-def _levels_from_thresholds(
-    w: np.ndarray, x: np.ndarray, sums, thresholds: np.ndarray, old: np.ndarray
-) -> np.ndarray:
+def _levels_from_thresholds(w: np.ndarray, x: np.ndarray, sums, thresholds: np.ndarray):
+    """Centroid of each cell; an empty cell gets the middle of its interval."""
     cw, cwx, _ = sums
     bounds = np.concatenate([[0], np.searchsorted(x, thresholds, side="right"), [len(x)]])
     mass = cw[bounds[1:]] - cw[bounds[:-1]]
@@ -112,15 +111,20 @@ def lloyd_max(
 
     # Exact DP on (a coarsened copy of) the occupied bins.
     if w.size > DP_BINS:
-        group = np.minimum((np.arange(w.size) * DP_BINS) // w.size, DP_BINS - 1)
-        cw_ = np.bincount(group, weights=w)
-        cx_ = np.bincount(group, weights=w * x) / cw_
+        # Coarse groups: half cut evenly by bin, half by equal mass, so dense
+        # peaks keep fine resolution where the optimum needs it.
+        half = DP_BINS // 2
+        by_bin = (np.arange(half) * w.size) // half
+        cum = np.cumsum(w)
+        by_mass = np.searchsorted(cum, np.linspace(0, cum[-1], half, endpoint=False), "right")
+        starts_ = np.unique(np.concatenate([by_bin, by_mass, [0]]))
+        starts_ = starts_[starts_ < w.size]
+        cw_ = np.add.reduceat(w, starts_)
+        cx_ = np.add.reduceat(w * x, starts_) / cw_
     else:
         cw_, cx_ = w, x
     starts = _dp_partition(cw_, cx_, levels)
-    sums = _cluster_sums(cw_, cx_)
-    ends = np.concatenate([starts[1:], [len(cw_)]])
-    lv = (sums[1][ends] - sums[1][starts]) / (sums[0][ends] - sums[0][starts])
+    lv = np.add.reduceat(cw_ * cx_, starts) / np.add.reduceat(cw_, starts)
 
     # Polish on the full histogram (Lloyd never increases the error).
     sums = _cluster_sums(w, x)
@@ -144,7 +148,7 @@ def _lloyd(w, x, sums, lv, iterations: int = LLOYD_ITERATIONS) -> np.ndarray:
         if prev is not None and np.array_equal(bounds, prev):
             break
         prev = bounds
-        lv = _levels_from_thresholds(w, x, sums, t, lv)
+        lv = _levels_from_thresholds(w, x, sums, t)
     lv = np.maximum.accumulate(lv)
     # Keep levels strictly increasing (empty cells may tie their neighbours).
     for i in range(1, len(lv)):

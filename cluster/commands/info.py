@@ -1,0 +1,125 @@
+"""``npr-cluster info FILE [--json]``: describe an input volume or a prepared file.
+
+The ``--json`` keys are documented in docs/format.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import numpy as np
+
+NAME = "info"
+HELP = "describe an input volume or a prepared brick file"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "file", metavar="FILE", help="input volume, builtin:phantom or prepared file"
+    )
+    parser.add_argument("--dataset", default=None, metavar="NAME", help="HDF5 dataset name")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def describe(target: str, dataset: str | None = None) -> dict[str, Any]:
+    """The ``info`` record of a file (see docs/format.md for the keys)."""
+    from pathlib import Path
+
+    from cluster.volume.codebook import codebook_errors
+    from cluster.volume.fileformat import is_prepared, open_prepared
+    from cluster.volume.quantize import value_range
+    from cluster.volume.readers import is_builtin, load
+
+    if not is_builtin(target) and is_prepared(Path(target)):
+        with open_prepared(target) as pf:
+            m = pf.meta
+        mean_err, max_err = codebook_errors(np.asarray(m.directions))
+        bricks = [
+            {
+                k: b[k]
+                for k in (
+                    "index",
+                    "voxel_lo_zyx",
+                    "voxel_hi_zyx",
+                    "ghost_lo_zyx",
+                    "ghost_hi_zyx",
+                    "lo_xyz",
+                    "hi_xyz",
+                )
+            }
+            for b in m.bricks
+        ]
+        return {
+            "kind": "prepared",
+            "path": str(target),
+            "format_version": m.format_version,
+            "shape_zyx": list(m.shape_zyx),
+            "dtype": m.dtype,
+            "spacing_zyx": list(m.spacing_zyx),
+            "value_range": list(m.value_range),
+            "workers": m.workers,
+            "brick": m.brick,
+            "bricks": bricks,
+            "tree": m.tree,
+            "mse_lloyd_max": m.mse_lloyd_max,
+            "mse_uniform": m.mse_uniform,
+            "magnitude_scale": m.magnitude_scale,
+            "codebook_size": int(len(m.directions)),
+            "codebook_mean_error_deg": mean_err,
+            "codebook_max_error_deg": max_err,
+            "world_size_xyz": list(m.world_size_xyz),
+            "dref": m.dref,
+            "radius": m.radius,
+            "scale": m.scale,
+            "source": m.source,
+            "dataset": m.dataset,
+        }
+    vol = load(target, dataset=dataset)
+    return {
+        "kind": "input",
+        "path": str(target),
+        "shape_zyx": list(vol.shape_zyx),
+        "dtype": str(vol.data.dtype.newbyteorder("=")),
+        "spacing_zyx": list(vol.spacing_zyx),
+        "value_range": list(value_range(vol.data)),
+        "dataset": vol.dataset,
+    }
+
+
+def _text(rec: dict[str, Any]) -> str:
+    lines = [
+        f"{rec['path']}: {rec['kind']} volume",
+        f"  shape (z, y, x)   {tuple(rec['shape_zyx'])}",
+        f"  dtype             {rec['dtype']}",
+        f"  spacing (z, y, x) {tuple(rec['spacing_zyx'])}",
+        f"  value range       {rec['value_range'][0]:g} .. {rec['value_range'][1]:g}",
+    ]
+    if rec["kind"] == "prepared":
+        lines += [
+            f"  format version    {rec['format_version']}",
+            f"  workers           {rec['workers']}",
+            f"  brick             {rec['brick']}^3 texels",
+            f"  MSE Lloyd-Max     {rec['mse_lloyd_max']:.6g}",
+            f"  MSE uniform       {rec['mse_uniform']:.6g}",
+            f"  codebook error    mean {rec['codebook_mean_error_deg']:.2f} deg, "
+            f"max {rec['codebook_max_error_deg']:.2f} deg ({rec['codebook_size']} directions)",
+            f"  magnitude scale   {rec['magnitude_scale']:.6g}",
+            "  bricks (voxel range z, y, x; [with ghosts]):",
+        ]
+        for b in rec["bricks"]:
+            own = " ".join(
+                f"{lo}:{hi}" for lo, hi in zip(b["voxel_lo_zyx"], b["voxel_hi_zyx"], strict=True)
+            )
+            gh = " ".join(
+                f"{lo}:{hi}" for lo, hi in zip(b["ghost_lo_zyx"], b["ghost_hi_zyx"], strict=True)
+            )
+            lines.append(f"    {b['index']:3d}  {own}  [{gh}]")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    rec = describe(args.file, args.dataset)
+    print(json.dumps(rec) if args.json else _text(rec))
+    return 0

@@ -1,0 +1,33 @@
+"""``npr-cluster prep INPUT -o OUT.h5 --workers P [--brick 256] [--dataset NAME]``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+NAME = "prep"
+HELP = "prepare a volume (HDF5, NRRD, raw+JSON, builtin:phantom) into a k-d brick file"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", metavar="INPUT", help="volume file or builtin:phantom[@N]")
+    parser.add_argument("-o", "--output", required=True, metavar="OUT.h5", help="prepared file")
+    parser.add_argument("--workers", type=int, required=True, metavar="P", help="bricks (>= 1)")
+    parser.add_argument("--brick", type=int, default=256, metavar="B", help="texels per axis")
+    parser.add_argument("--dataset", default=None, metavar="NAME", help="HDF5 dataset name")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    from cluster.volume.fileformat import check_output, prepare_file
+    from cluster.volume.prepare import check_params
+    from cluster.volume.readers import load
+
+    check_params(args.workers, args.brick)
+    check_output(args.output)
+    progress = not args.quiet
+    volume = load(args.input, dataset=args.dataset, progress=progress)
+    path = prepare_file(volume, args.output, args.workers, args.brick, progress)
+    if progress:
+        print(f"wrote {path} ({args.workers} bricks of {args.brick}^3)", file=sys.stderr)
+    return 0
