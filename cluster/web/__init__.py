@@ -18,6 +18,6 @@ wire format; this package only uses its helpers)::
 browser-side message format is described in ``docs/web.md``.
 """
 
-from cluster.web.gateway import GatewayConfig, create_app, run_gateway
+from cluster.web.gateway import BackgroundGateway, GatewayConfig, create_app, run_gateway
 
-__all__ = ["GatewayConfig", "create_app", "run_gateway"]
+__all__ = ["BackgroundGateway", "GatewayConfig", "create_app", "run_gateway"]

@@ -186,3 +186,68 @@ def run_gateway(config: GatewayConfig, ready: Any = None) -> None:
 
     with contextlib.suppress(KeyboardInterrupt):
         asyncio.run(main())
+
+
+class BackgroundGateway:
+    """The gateway on its own event loop in a daemon thread (tests, notebooks).
+
+    ``with BackgroundGateway(config) as gw: gw.url`` - stopped on exit.
+    """
+
+    def __init__(self, config: GatewayConfig) -> None:
+        import threading
+
+        self.config = config
+        self.port: int | None = None
+        self._loop = asyncio.new_event_loop()
+        self._runner: web.AppRunner | None = None
+        self._error: BaseException | None = None
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._main, name="npr-web", daemon=True)
+        self._thread.start()
+        self._ready.wait(30)
+        if self._error is not None:
+            raise self._error
+        if self.port is None:
+            raise RuntimeError("the gateway did not start within 30 s")
+
+    def _main(self) -> None:
+        asyncio.set_event_loop(self._loop)
+        try:
+            self._runner, self.port = self._loop.run_until_complete(start(self.config))
+        except BaseException as exc:  # handed to the starting thread
+            self._error = exc
+            self._ready.set()
+            return
+        self._ready.set()
+        self._loop.run_forever()
+        self._loop.run_until_complete(self._runner.cleanup())
+        self._loop.close()
+
+    @property
+    def url(self) -> str:
+        return self.config.url(self.port)
+
+    @property
+    def base(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def metrics(self) -> dict[str, Any]:
+        """The gateway's metrics snapshot, read on its own loop."""
+
+        async def snap() -> dict[str, Any]:
+            assert self._runner is not None
+            return self._runner.app[METRICS].snapshot()
+
+        return asyncio.run_coroutine_threadsafe(snap(), self._loop).result(10)
+
+    def close(self) -> None:
+        if self._thread.is_alive():
+            self._loop.call_soon_threadsafe(self._loop.stop)
+            self._thread.join(10)
+
+    def __enter__(self) -> BackgroundGateway:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -15,8 +15,12 @@ Page -> gateway messages are JSON text (see ``docs/web.md``)::
     {"type": "ack",     "seq": n}           # frame n is on screen
     {"type": "latency", "samples": [ms, ...]}
 
+Every input may carry ``n``, the page's counter of its inputs; frames echo the
+newest ``n`` they include as ``input_n``, and a batch of inputs that yields no
+frame (e.g. a rejected style) is answered by ``{"type": "done", "input_n": n}``.
+
 Gateway -> page: JSON ``hello`` / ``style`` / ``view`` / ``error`` / ``status``
-messages, and binary frames: a little-endian uint32 header length, that many
+/ ``done`` messages, and binary frames: a little-endian uint32 header length, that many
 bytes of JSON header, then the image file (JPEG).
 """
 
@@ -130,6 +134,7 @@ class Session:
         self._still = False
         self._draft = False
         self._input_t: float | None = None
+        self._input_n: Any = None  # the page's counter of its newest input
 
     # ------------------------------------------------------------ sending
     async def send_json(self, msg: dict[str, Any]) -> None:
@@ -230,6 +235,9 @@ class Session:
             self._still = True
         if kind != "still":
             self._draft = self._draft or bool(msg.get("draft", False))
+        n = msg.get("n")
+        if isinstance(n, int) and not isinstance(n, bool):
+            self._input_n = n if self._input_n is None else max(n, self._input_n)
         t = _timestamp(msg)
         if t is not None and (self._input_t is None or t < self._input_t):
             self._input_t = t  # the oldest input not yet on screen: honest latency
@@ -242,7 +250,7 @@ class Session:
                 await asyncio.wait_for(self._acked.wait(), ACK_TIMEOUT_S)
             self._wake.clear()
             view, style, still = self._view, self._style, self._still
-            draft, t = self._draft, self._input_t
+            draft, t, n = self._draft, self._input_t, self._input_n
             self._view, self._style, self._still = None, None, False
             self._draft, self._input_t = False, None
             if view is None and style is None and not still:
@@ -252,9 +260,13 @@ class Session:
                 changed |= await self._apply_style(style)
             if view is not None:
                 changed |= await self._apply_view(view)
+            sent = False
             if changed or still:
                 # A still request after drafting wins over the draft flag.
-                await self._send_frame(draft=draft and not still, t=t)
+                sent = await self._send_frame(draft=draft and not still, t=t, n=n)
+            if not sent:
+                # Tell the page its inputs up to n are handled (rejected ones too).
+                await self.send_json({"type": "done", "input_n": n})
 
     async def _apply_style(self, style: tuple[str, Any, bool, Any]) -> bool:
         kind, value, patch, sid = style
@@ -290,7 +302,7 @@ class Session:
         )
         return True
 
-    async def _send_frame(self, *, draft: bool, t: float | None) -> None:
+    async def _send_frame(self, *, draft: bool, t: float | None, n: Any) -> bool:
         quality = self.quality.draft if draft else self.quality.full
         start = time.perf_counter()
         try:
@@ -300,7 +312,7 @@ class Session:
         except HostError as exc:
             self.metrics.host_errors += 1
             await self.send_error(exc.message, "frame", exc.code, exc.field)
-            return
+            return False
         self._sent_seq += 1
         out = {
             "seq": self._sent_seq,
@@ -313,6 +325,7 @@ class Session:
             "quality": quality,
             "draft": draft,
             "input_t": header.get("t", t),
+            "input_n": n,
             "fps": header.get("fps"),
             "stats": header.get("stats", {}),
             "gateway_ms": round((time.perf_counter() - start) * 1000.0, 3),
@@ -321,7 +334,8 @@ class Session:
         self.metrics.frames_sent += 1
         self.metrics.frames_draft += int(draft)
         if self.ws.closed:
-            return
+            return True
         async with self._send_lock:
             with contextlib.suppress(ConnectionResetError):
                 await self.ws.send_bytes(pack_frame(out, pixels or b""))
+        return True

@@ -36,6 +36,12 @@ const hooks = {
   latency: { p50: null, p95: null, count: 0 },
   fps: 0,
   sent: 0,
+  sentN: 0,
+  handledN: 0,
+  /** True when every input sent is handled and no still frame is pending. */
+  idle() {
+    return hooks.connected && !stillTimer && !decoding && !waiting && hooks.handledN >= hooks.sentN;
+  },
   /** Pixel statistics of the canvas (for "is it blank?" checks). */
   pixelStats() {
     const c = $("view");
@@ -104,11 +110,18 @@ let view = null;
 let accepted = null; // last style the host accepted
 let stillTimer = null;
 let lastStyleSent = 0;
+let inputN = 0; // counter of inputs sent; the gateway echoes the newest handled
+let handledN = 0;
 
 function send(msg) {
   if (!ws || ws.readyState !== WebSocket.OPEN) {
     showError(`not connected (${hooks.state}); input not sent`);
     return false;
+  }
+  if (msg.type !== "ack" && msg.type !== "latency") {
+    inputN += 1;
+    msg.n = inputN;
+    hooks.sentN = inputN;
   }
   ws.send(JSON.stringify(msg));
   hooks.sent += 1;
@@ -118,7 +131,15 @@ function send(msg) {
 /** After any draft input: one full-quality frame once input pauses. */
 function scheduleStill() {
   clearTimeout(stillTimer);
-  stillTimer = setTimeout(() => send({ type: "still" }), STILL_DELAY_MS);
+  stillTimer = setTimeout(() => {
+    stillTimer = null;
+    send({ type: "still" });
+  }, STILL_DELAY_MS);
+}
+
+function markHandled(n) {
+  if (typeof n === "number" && n > handledN) handledN = n;
+  hooks.handledN = handledN;
 }
 
 function sendView(draft) {
@@ -174,6 +195,9 @@ function onJson(msg) {
       break;
     case "view":
       hooks.view = msg.view;
+      break;
+    case "done":
+      markHandled(msg.input_n);
       break;
     case "error":
       showError(msg.message, { request: msg.request, code: msg.code, field: msg.field });
@@ -280,6 +304,7 @@ async function showFrame({ header, image }) {
     showError(`could not decode frame ${header.seq}: ${err}`);
   } finally {
     decoding = false;
+    markHandled(header.input_n);
     ackFrame(header);
   }
   if (waiting) {

@@ -1,0 +1,315 @@
+"""The page in headless Chromium (Playwright) against the gateway and a fake
+host (cluster.web.fakehost): fast checks of every interaction. The same
+flows against the real MPI service are in test_web_service.py, which imports
+the helpers below."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from cluster.web import BackgroundGateway, GatewayConfig
+from cluster.web.fakehost import FakeHost, preset_style
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+TOKEN = "browser-test-token"
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
+
+
+# ---------------------------------------------------------------- helpers (shared)
+
+
+def need_browser():
+    """Playwright's sync API, or skip when Chromium or Playwright is missing."""
+    if not CHROMIUM.exists():
+        pytest.skip("Debian chromium (/usr/bin/chromium) is not installed; `make test` installs it")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("playwright is not installed in this environment")
+    return sync_playwright
+
+
+class PageDriver:
+    """A page of the web client with waits on its test hooks (window.__npr)."""
+
+    def __init__(self, page: Any) -> None:
+        self.page = page
+        self.console: list[str] = []
+        page.on("console", lambda m: self.console.append(f"{m.type}: {m.text}"))
+        page.on("pageerror", lambda e: self.console.append(f"pageerror: {e}"))
+
+    def hooks(self) -> dict[str, Any]:
+        return self.page.evaluate(
+            "JSON.parse(JSON.stringify({state: __npr.state, stateVersion: __npr.stateVersion,"
+            " frameCount: __npr.frameCount, lastFrameHash: __npr.lastFrameHash,"
+            " lastFrame: __npr.lastFrame, style: __npr.style, errors: __npr.errors,"
+            " latency: __npr.latency, drafts: __npr.drafts, stills: __npr.stills}))"
+        )
+
+    def wait_frame(self, after: int = 0, still: bool = True, timeout_s: float = 60) -> dict:
+        """Wait for frame number > ``after`` (a full-quality one if ``still``)."""
+        cond = f"__npr.frameCount > {after}"
+        if still:
+            cond += " && __npr.lastFrame && !__npr.lastFrame.draft"
+        self.page.wait_for_function(f"window.__npr && {cond}", timeout=timeout_s * 1000)
+        return self.hooks()
+
+    def settle(self, timeout_s: float = 60) -> dict:
+        """Wait until every input sent is handled and the still frame is shown."""
+        try:
+            self.page.wait_for_function("window.__npr && __npr.idle()", timeout=timeout_s * 1000)
+        except Exception as exc:
+            raise AssertionError(f"page did not settle: {exc}\n" + "\n".join(self.console)) from exc
+        return self.hooks()
+
+    def pixel_stats(self) -> dict[str, Any]:
+        return self.page.evaluate("__npr.pixelStats()")
+
+    def set_range(self, testid: str, value: float) -> None:
+        self.page.evaluate(
+            """([id, v]) => {
+                const el = document.querySelector(`[data-testid=${id}]`);
+                el.value = v;
+                el.dispatchEvent(new Event('input', {bubbles: true}));
+                el.dispatchEvent(new Event('change', {bubbles: true}));
+            }""",
+            [testid, value],
+        )
+
+    def drag_canvas(self, dx: float, dy: float, steps: int = 8, shift: bool = False) -> None:
+        box = self.page.locator("[data-testid=canvas]").bounding_box()
+        x0, y0 = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        if shift:
+            self.page.keyboard.down("Shift")
+        self.page.mouse.move(x0, y0)
+        self.page.mouse.down()
+        for i in range(1, steps + 1):
+            self.page.mouse.move(x0 + dx * i / steps, y0 + dy * i / steps)
+            time.sleep(0.02)
+        self.page.mouse.up()
+        if shift:
+            self.page.keyboard.up("Shift")
+
+    def upload(self, name: str, data: bytes) -> None:
+        self.page.set_input_files(
+            "[data-testid=load-style]",
+            files=[{"name": name, "mimeType": "application/json", "buffer": data}],
+        )
+
+    def error_text(self) -> str:
+        loc = self.page.locator("[data-testid=error]")
+        return loc.inner_text() if loc.is_visible() else ""
+
+
+def open_page(browser: Any, url: str) -> PageDriver:
+    page = browser.new_page(viewport={"width": 1280, "height": 1000})
+    driver = PageDriver(page)
+    page.goto(url)
+    return driver
+
+
+# ---------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_playwright = need_browser()
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def fake_gateway():
+    with FakeHost(delay_s=0.01) as host:
+        cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
+        with BackgroundGateway(cfg) as gw:
+            gw.host = host
+            yield gw
+
+
+@pytest.fixture(scope="module")
+def page(browser, fake_gateway):
+    """One page for the module (opening one costs seconds); tests start from
+    whatever state the previous one left and settle first."""
+    driver = open_page(browser, fake_gateway.url + "&size=160x160")
+    driver.wait_frame()
+    yield driver
+    driver.page.close()
+
+
+# ---------------------------------------------------------------- tests
+
+
+def test_page_loads_and_shows_a_frame(page):
+    h = page.hooks()
+    assert h["state"] == "open" and h["frameCount"] >= 1
+    stats = page.pixel_stats()
+    assert (stats["width"], stats["height"]) == (160, 160)
+    assert stats["std"] > 10 and stats["distinct"] > 20  # not a blank canvas
+    assert "160x160" in page.page.locator("[data-testid=frame-info]").inner_text()
+    assert "render" in page.page.locator("[data-testid=timings]").inner_text()
+
+
+def test_drag_gives_newer_version_different_image_then_a_still(page):
+    before = page.settle()
+    page.drag_canvas(60, 25)
+    after = page.settle()
+    assert after["stateVersion"] > before["stateVersion"]
+    assert after["lastFrameHash"] != before["lastFrameHash"]
+    assert after["drafts"] > before["drafts"]  # drafts while dragging ...
+    assert not after["lastFrame"]["draft"]  # ... then one full-quality still
+    assert after["lastFrame"]["quality"] == 90
+
+
+def test_wheel_and_double_click_reset(page, fake_gateway):
+    start = page.settle()
+    page.page.mouse.move(*_canvas_centre(page))
+    page.page.mouse.wheel(0, 300)
+    zoomed = page.settle()
+    assert fake_gateway.host.view.ortho_height > 1.2 + 1e-6
+    assert zoomed["lastFrameHash"] != start["lastFrameHash"]
+    page.page.locator("[data-testid=canvas]").dblclick()
+    page.settle()
+    assert fake_gateway.host.view.ortho_height == pytest.approx(1.2)
+
+
+def _canvas_centre(page: PageDriver) -> tuple[float, float]:
+    box = page.page.locator("[data-testid=canvas]").bounding_box()
+    return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+
+
+def test_silhouette_width_changes_image(page, fake_gateway):
+    before = page.settle()
+    page.set_range("sil-width", 0.7)
+    after = page.settle()
+    assert after["style"]["sets"][0]["silhouette"]["width"] == pytest.approx(0.7)
+    assert fake_gateway.host.style.sets[0].silhouette.width == pytest.approx(0.7)
+    assert after["lastFrameHash"] != before["lastFrameHash"]
+
+
+def test_add_rename_reorder_disable_remove_sets(page, fake_gateway):
+    before = page.settle()
+    page.page.locator("[data-testid=set-add]").click()
+    two = page.settle()
+    assert len(two["style"]["sets"]) == 2
+    assert two["lastFrameHash"] != before["lastFrameHash"]
+    page.page.locator("[data-testid=set-name]").fill("skin")
+    page.page.locator("[data-testid=set-name]").press("Enter")
+    page.settle()
+    assert [s.name for s in fake_gateway.host.style.sets][1] == "skin"
+    page.page.locator("[data-testid=set-up]").click()
+    page.settle()
+    assert [s.name for s in fake_gateway.host.style.sets][0] == "skin"
+    page.page.locator("[data-testid=set-enabled-0]").uncheck()
+    page.settle()
+    assert fake_gateway.host.style.sets[0].enabled is False
+    page.page.locator("[data-testid=set-remove]").click()
+    one = page.settle()
+    assert len(one["style"]["sets"]) == 1
+
+
+def test_transfer_editor_add_and_remove_points(page, fake_gateway):
+    page.settle()
+    n0 = len(fake_gateway.host.style.sets[0].transfer.points)
+    tf = page.page.locator("[data-testid=tf-editor]")
+    box = tf.bounding_box()
+    tf.dblclick(position={"x": box["width"] * 0.3, "y": box["height"] * 0.3})
+    page.settle()
+    pts = fake_gateway.host.style.sets[0].transfer.points
+    assert len(pts) == n0 + 1
+    added = [p for p in pts if abs(p[4] - 0.7) < 0.1]
+    assert added, pts  # height on the canvas is opacity (0.3 from the top = ~0.7)
+    # Right-click the new point removes it again.
+    tf.click(position={"x": box["width"] * 0.3, "y": box["height"] * 0.3}, button="right")
+    page.settle()
+    assert len(fake_gateway.host.style.sets[0].transfer.points) == n0
+
+
+def test_cel_toggle_moves_tone_keys_close(page, fake_gateway):
+    page.settle()
+    page.page.locator("[data-testid=tone-cel]").check()
+    page.settle()
+    keys = fake_gateway.host.style.sets[0].tone.keys
+    gaps = [b[0] - a[0] for a, b in zip(keys, keys[1:], strict=False)]
+    assert len(keys) == 4 and min(gaps) < 0.1  # an abrupt step at N.L = 0
+    page.page.locator("[data-testid=tone-cel]").uncheck()
+    page.settle()
+    keys = fake_gateway.host.style.sets[0].tone.keys
+    assert [k[0] for k in keys] == [-1.0, 1.0]
+
+
+def test_preset_menu_and_preset_json_upload_change_the_style(page, fake_gateway):
+    page.settle()
+    page.page.select_option("[data-testid=preset-select]", "illustration")
+    after = page.settle()
+    assert after["style"] == preset_style("illustration").to_dict()
+    doc = preset_style("depth-cue").to_dict()
+    page.upload("depth-cue.json", json.dumps(doc).encode())
+    after = page.settle()
+    assert after["style"] == doc
+    assert fake_gateway.host.style.to_dict() == doc
+
+
+def test_bad_uploads_show_errors_and_keep_frame_and_style(page, fake_gateway):
+    before = page.settle()
+    page.upload("broken.json", b"{ not json")
+    page.page.wait_for_function("__npr.errors.length > 0")
+    assert "not JSON" in page.error_text()
+    bad = json.loads(json.dumps(before["style"]))
+    bad["sets"][0]["silhouette"]["width"] = 5
+    page.upload("bad.json", json.dumps(bad).encode())
+    page.page.wait_for_function("__npr.errors.length > 1")
+    text = page.error_text()
+    assert "sets[0].silhouette.width" in text and "5" in text  # the host's own message
+    time.sleep(0.5)
+    after = page.hooks()
+    assert after["frameCount"] == before["frameCount"]
+    assert after["lastFrameHash"] == before["lastFrameHash"]
+    assert after["style"] == before["style"]
+    slider = page.page.locator("[data-testid=sil-width]").input_value()
+    assert float(slider) == pytest.approx(before["style"]["sets"][0]["silhouette"]["width"])
+
+
+def test_latency_readout_and_metrics(page, fake_gateway):
+    page.settle()
+    page.drag_canvas(-40, 30)
+    after = page.settle()
+    lat = after["latency"]
+    assert lat["count"] >= 1 and lat["p50"] > 0 and lat["p95"] >= lat["p50"]
+    text = page.page.locator("[data-testid=latency]").inner_text()
+    assert "p50" in text and any(ch.isdigit() for ch in text)
+    time.sleep(1.3)  # the page reports once a second
+    snap = fake_gateway.metrics()
+    assert snap["latency_ms"]["count"] >= 1 and snap["latency_ms"]["p95"] is not None
+
+
+def test_wrong_token_is_refused_and_shown(browser, fake_gateway):
+    driver = open_page(browser, fake_gateway.base + "/?token=not-the-token")
+    driver.page.wait_for_function("__npr.state === 'closed' || __npr.state === 'error'")
+    driver.page.wait_for_function("__npr.errors.length > 0")
+    assert driver.hooks()["frameCount"] == 0
+    assert driver.error_text()
+    driver.page.close()
+
+
+def test_screenshot_artifact(page, artifacts):
+    page.settle()
+    path = artifacts / "web-fake-host.png"
+    page.page.screenshot(path=str(path), full_page=True)
+    assert path.stat().st_size > 10_000

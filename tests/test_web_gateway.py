@@ -1,0 +1,199 @@
+"""The gateway against a fake host (cluster.web.fakehost), without a browser:
+admission (token, Origin), the hello, coalescing of inputs with one frame in
+flight, host rejections passed through, metrics."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import struct
+
+import aiohttp
+import pytest
+
+from cluster.web import BackgroundGateway, GatewayConfig
+from cluster.web.fakehost import FakeHost
+
+pytestmark = pytest.mark.timeout(60)
+
+TOKEN = "gateway-test-token"
+
+
+@pytest.fixture(scope="module")
+def gateway():
+    with FakeHost(delay_s=0.05) as host:
+        with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
+            gw.host = host
+            yield gw
+
+
+def _ws_url(gw, token=TOKEN):
+    q = f"?token={token}" if token is not None else ""
+    return f"ws://127.0.0.1:{gw.port}/ws{q}"
+
+
+async def _recv_json(ws, kind, timeout=10):
+    while True:
+        msg = await asyncio.wait_for(ws.receive(), timeout)
+        if msg.type == aiohttp.WSMsgType.TEXT:
+            data = json.loads(msg.data)
+            if data["type"] == kind:
+                return data
+        elif msg.type != aiohttp.WSMsgType.BINARY:
+            raise AssertionError(f"socket ended: {msg.type}")
+
+
+async def _recv_frame(ws, timeout=10):
+    texts = []
+    while True:
+        msg = await asyncio.wait_for(ws.receive(), timeout)
+        if msg.type == aiohttp.WSMsgType.BINARY:
+            (n,) = struct.unpack("<I", msg.data[:4])
+            return json.loads(msg.data[4 : 4 + n]), msg.data[4 + n :], texts
+        if msg.type != aiohttp.WSMsgType.TEXT:
+            raise AssertionError(f"socket ended: {msg.type}")
+        texts.append(json.loads(msg.data))
+
+
+def run(coro):
+    return asyncio.run(asyncio.wait_for(coro, 45))
+
+
+@pytest.mark.parametrize(
+    ("token", "origin"),
+    [(None, None), ("wrong-token-xyz", None), (TOKEN, "http://evil.example")],
+    ids=["missing-token", "wrong-token", "foreign-origin"],
+)
+def test_rejected_connections(gateway, token, origin):
+    async def go():
+        headers = {"Origin": origin} if origin else {}
+        async with aiohttp.ClientSession() as s:
+            with pytest.raises(aiohttp.WSServerHandshakeError) as info:
+                await s.ws_connect(_ws_url(gateway, token), headers=headers)
+            return info.value.status
+
+    assert run(go()) == 403
+
+
+def test_page_and_static_files_are_served(gateway):
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            out = {}
+            for path in ("/", "/static/js/main.js", "/static/app.css", "/presets", "/metrics"):
+                async with s.get(gateway.base + path) as r:
+                    out[path] = (r.status, r.content_type, await r.text())
+            return out
+
+    out = run(go())
+    assert out["/"][0] == 200 and "<canvas" in out["/"][2]
+    assert out["/static/js/main.js"][0] == 200
+    assert "javascript" in out["/static/js/main.js"][1]
+    assert out["/static/app.css"][1] == "text/css"
+    assert isinstance(json.loads(out["/presets"][2])["presets"], list)
+    assert "latency_ms" in json.loads(out["/metrics"][2])
+
+
+def test_hello_then_frame_with_echoed_timestamp(gateway):
+    async def go():
+        origin = f"http://127.0.0.1:{gateway.port}"
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(_ws_url(gateway), headers={"Origin": origin}) as ws:
+                hello = await _recv_json(ws, "hello")
+                await ws.send_json({"type": "still"})
+                h1, jpeg, _ = await _recv_frame(ws)
+                await ws.send_json({"type": "ack", "seq": h1["seq"]})
+                view = dict(hello["view"], eye=[0, 2, 2])
+                await ws.send_json({"type": "view", "view": view, "t": 1234.5, "draft": True})
+                h2, _, texts = await _recv_frame(ws)
+                return hello, h1, jpeg, h2, texts
+
+    hello, h1, jpeg, h2, texts = run(go())
+    assert hello["volume"]["histogram"] and hello["style"]["sets"]
+    assert jpeg[:2] == b"\xff\xd8"
+    assert not h1["draft"] and h1["quality"] == 90
+    assert h2["draft"] and h2["quality"] == 50
+    assert h2["input_t"] == 1234.5
+    assert h2["version"] > h1["version"]
+    assert any(t["type"] == "view" and t["view"]["eye"] == [0, 2, 2] for t in texts)
+
+
+def test_burst_of_inputs_is_coalesced_newest_wins(gateway):
+    """40 views sent at once while frames are slow (50 ms each): far fewer
+    frames than inputs, and the last frame shows the last view's version."""
+    last_eye = [0.05 * 39, 0.0, 3.0]
+
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(_ws_url(gateway)) as ws:
+                hello = await _recv_json(ws, "hello")
+                before = gateway.host.requests.count("frame")
+                for i in range(40):
+                    view = dict(hello["view"], eye=[0.05 * i, 0.0, 3.0])
+                    await ws.send_json({"type": "view", "view": view, "t": float(i), "draft": True})
+                frames = []
+                final_version = None
+                while final_version is None or not frames or frames[-1][1] < final_version:
+                    msg = await asyncio.wait_for(ws.receive(), 10)
+                    if msg.type == aiohttp.WSMsgType.TEXT:
+                        data = json.loads(msg.data)
+                        if data["type"] == "view" and data["view"]["eye"] == last_eye:
+                            final_version = data["version"]
+                        continue
+                    (n,) = struct.unpack("<I", msg.data[:4])
+                    h = json.loads(msg.data[4 : 4 + n])
+                    frames.append((h["seq"], h["version"], h["input_t"]))
+                    await ws.send_json({"type": "ack", "seq": h["seq"]})
+                return frames, gateway.host.requests.count("frame") - before
+
+    frames, host_frames = run(go())
+    assert 1 <= len(frames) < 20, frames
+    assert host_frames == len(frames)
+    # The echoed timestamp is the oldest input folded into each frame, so it grows.
+    ts = [f[2] for f in frames]
+    assert ts == sorted(ts) and ts[0] == 0.0
+
+
+def test_rejected_style_reports_host_message_and_keeps_state(gateway):
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(_ws_url(gateway)) as ws:
+                hello = await _recv_json(ws, "hello")
+                bad = json.loads(json.dumps(hello["style"]))
+                bad["sets"][0]["silhouette"]["width"] = 1.7
+                await ws.send_json({"type": "style", "style": bad, "sid": 1})
+                err = await _recv_json(ws, "error")
+                await ws.send_json({"type": "preset", "name": "no-such-preset"})
+                err2 = await _recv_json(ws, "error")
+                await ws.send_json({"type": "bogus"})
+                err3 = await _recv_json(ws, "error")
+                return hello, err, err2, err3
+
+    hello, err, err2, err3 = run(go())
+    assert err["request"] == "style" and err["code"] == "bad_style"
+    assert "sets[0].silhouette.width" in err["message"] and "1.7" in err["message"]
+    assert err2["request"] == "preset" and "no-such-preset" in err2["message"]
+    assert err3["code"] == "bad_message" and "bogus" in err3["message"]
+    assert (
+        gateway.host.style.sets[0].silhouette.width
+        == hello["style"]["sets"][0]["silhouette"]["width"]
+    )
+
+
+def test_latency_samples_reach_metrics(gateway):
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(_ws_url(gateway)) as ws:
+                await _recv_json(ws, "hello")
+                await ws.send_json({"type": "latency", "samples": [10, 20, 30, 40, "x"]})
+                await ws.send_json({"type": "still"})
+                await _recv_frame(ws)  # the latency message was handled before
+            async with s.get(gateway.base + "/metrics") as r:
+                return await r.json()
+
+    snap = run(go())
+    assert snap["latency_ms"]["count"] >= 4
+    assert (
+        snap["latency_ms"]["p50"] is not None
+        and snap["latency_ms"]["p95"] >= snap["latency_ms"]["p50"]
+    )
+    assert snap["frames_sent"] >= 1 and snap["rejected_connections"] >= 0
