@@ -79,7 +79,7 @@ class Client:
             header, payload = P.parse_reply(frames)
         except P.ProtocolError as exc:
             raise ClientError(f"bad reply from {self.address}: {exc}", exc.code) from None
-        if header.get("type") == P.ERROR and header.get("id") is None:
+        if header.get("type") == P.ERROR and header.get("code") in (P.E_WORKER, P.E_SHUTDOWN):
             raise ClientError(
                 f"service error: {header.get('message')}", header.get("code"), header.get("field")
             )
@@ -104,6 +104,15 @@ class Client:
                 assert payload is not None
                 return self._decode(header, payload), header
             return header
+
+    def post(self, type: str, t: float | None = None, **body: Any) -> int:
+        """Send a request without waiting; its reply is skipped later. Returns its id.
+
+        For bursts of updates (dragging a slider): the host coalesces them.
+        """
+        rid = next(self._ids)
+        self._sock.send_multipart(P.make_request(type, rid, t, **body))
+        return rid
 
     def _keep_pushed(self, header: dict[str, Any], payload: bytes) -> None:
         if self._subscription is None or header.get("id") != self._subscription:

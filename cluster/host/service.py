@@ -35,7 +35,7 @@ from cluster.host.stats import FrameLog, FrameWindow, aggregate
 from cluster.service import mpi as wire
 
 #: Host poll timeout when idle, and while output or work is pending (seconds).
-IDLE_POLL_S = 0.05
+IDLE_POLL_S = 0.1
 BUSY_POLL_S = 0.005
 #: Control replies kept for a peer that does not read (then the oldest go).
 MAX_CONTROL = 64
@@ -161,6 +161,7 @@ class HostService:
         if self.front.poll(BUSY_POLL_S if busy else IDLE_POLL_S):
             for identity, frames in self.front.receive_all():
                 self.handle(identity, frames)
+            self._flush_all()  # replies go out before a (slow) render starts
         self._check_worker_errors()
         if self._frame_due():
             self._deliver()

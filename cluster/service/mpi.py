@@ -24,9 +24,13 @@ TAG_ERROR = 13  # worker -> host: an unexpected failure outside a frame's render
 CMD_FRAME = "frame"
 CMD_SHUTDOWN = "shutdown"
 
-#: Idle back-off: first sleep and cap (seconds).
+#: Idle back-off: first sleep and cap (seconds). After IDLE_RELAX_S of waiting
+#: the cap rises to IDLE_MAX_SLEEP_S: a long-idle service costs almost nothing,
+#: and the first frame after a pause is at most that much later.
 MIN_SLEEP_S = 50e-6
 MAX_SLEEP_S = 10e-3
+IDLE_RELAX_S = 2.0
+IDLE_MAX_SLEEP_S = 25e-3
 
 
 def wait_request(
@@ -38,18 +42,25 @@ def wait_request(
 ) -> None:
     """Wait for one request by Test + sleep; ``idle()`` is called between tests.
 
+    Waits with an ``idle`` callback (waiting for the next command) relax their
+    back-off cap after IDLE_RELAX_S.
+
     ``idle`` may raise to abandon the wait (the request is then left pending;
     only do that on the way to exit). ``timeout`` raises TimeoutError.
     """
     sleep = MIN_SLEEP_S
-    deadline = None if timeout is None else time.monotonic() + timeout
+    start = time.monotonic()
+    deadline = None if timeout is None else start + timeout
+    cap = max_sleep
     while not request.Test():
         if idle is not None:
             idle()
+            if cap < IDLE_MAX_SLEEP_S and time.monotonic() - start > IDLE_RELAX_S:
+                cap = max(cap, IDLE_MAX_SLEEP_S)
         if deadline is not None and time.monotonic() > deadline:
             raise TimeoutError(f"MPI request still pending after {timeout} s")
         time.sleep(sleep)
-        sleep = min(sleep * 1.5, max_sleep)
+        sleep = min(sleep * 1.5, cap)
 
 
 def bcast_command(

@@ -1,0 +1,190 @@
+"""``npr-cluster launch [VOLUME] --workers P``: mpiexec + serve (+ web) in one go.
+
+Starts ``mpiexec -n P+1 python -m cluster.cli serve ...`` in its own process
+group, with a fair ``LP_NUM_THREADS`` per rank, prints the address, and on
+Ctrl-C / SIGTERM asks the service to stop (mpiexec forwards the signal to the
+ranks; the host broadcasts shutdown to the workers) and waits for every rank
+to exit, killing the group only if it does not within a grace period.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from cluster.commands.serve import STRATEGY_NAMES
+from cluster.errors import UserError
+from cluster.host.protocol import DEFAULT_BIND
+
+NAME = "launch"
+HELP = "start mpiexec with the service (rank 0 host + P workers), optionally the web gateway"
+DEFAULT_VOLUME = "builtin:phantom"
+#: Seconds the ranks get to exit after the stop signal before the group is killed.
+GRACE_S = 15.0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("volume", nargs="?", default=DEFAULT_VOLUME, help="default builtin:phantom")
+    p.add_argument("--workers", "-P", type=int, required=True, help="rendering ranks P >= 1")
+    p.add_argument("--bind", default=DEFAULT_BIND, help=f"endpoint (default {DEFAULT_BIND})")
+    p.add_argument("--web", type=int, metavar="PORT", help="also start the browser gateway")
+    p.add_argument("--mpiexec", help="mpiexec to use (default: the one next to this Python)")
+    p.add_argument("--strategy", default="binary-swap", choices=STRATEGY_NAMES)
+    p.add_argument("--brick", type=int, default=256)
+    p.add_argument("--log", metavar="FILE", help="per-frame JSON lines (passed to serve)")
+    p.add_argument("--style", help="initial style: S.json or preset:NAME")
+    p.add_argument("--view", help="initial view: V.json")
+    p.add_argument("--keys", metavar="DIR", help="CURVE key folder (serve and web)")
+    p.add_argument("--insecure", action="store_true", help="see serve --insecure")
+
+
+def find_mpiexec(explicit: str | None) -> str:
+    """``--mpiexec``, else the mpich wheel's mpiexec beside ``sys.executable``, else PATH."""
+    if explicit:
+        path = shutil.which(explicit) or (explicit if Path(explicit).is_file() else None)
+        if path is None:
+            raise UserError(f"--mpiexec {explicit!r} not found or not executable")
+        return path
+    beside = Path(sys.executable).parent / "mpiexec"
+    if beside.is_file():
+        return str(beside)
+    found = shutil.which("mpiexec")
+    if found is None:
+        raise UserError("no mpiexec found beside this Python or on PATH; pass --mpiexec PATH")
+    return found
+
+
+def fair_threads(workers: int, cores: int | None = None) -> int:
+    """llvmpipe threads per rank: the cores shared out among the P renderers."""
+    if cores is None:
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # not Linux
+            cores = os.cpu_count() or 1
+    return max(1, cores // max(1, workers))
+
+
+def concrete_bind(bind: str) -> str:
+    """Replace port 0 by a free port, so the address can be printed and shared."""
+    if not (bind.startswith("tcp://") and bind.rsplit(":", 1)[-1] in ("0", "*")):
+        return bind
+    host = bind[len("tcp://") :].rsplit(":", 1)[0]
+    probe_host = "127.0.0.1" if host in ("*", "0.0.0.0") else host.strip("[]")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((probe_host, 0))
+        port = s.getsockname()[1]
+    return f"tcp://{host}:{port}"
+
+
+def connect_address(bind: str) -> str:
+    """Where a local client connects for a given bind address."""
+    head, port = bind.rsplit(":", 1)
+    host = head[len("tcp://") :] if head.startswith("tcp://") else None
+    if host in ("*", "0.0.0.0"):
+        return f"tcp://127.0.0.1:{port}"
+    return bind
+
+
+def serve_command(args: argparse.Namespace, bind: str) -> list[str]:
+    cmd = [sys.executable, "-m", "cluster.cli", "serve", args.volume, "--bind", bind]
+    cmd += ["--strategy", args.strategy, "--brick", str(args.brick)]
+    for flag in ("log", "style", "view", "keys"):
+        value = getattr(args, flag)
+        if value:
+            cmd += [f"--{flag}", str(value)]
+    if args.insecure:
+        cmd.append("--insecure")
+    return cmd
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.workers < 1:
+        raise UserError(f"--workers must be at least 1, got {args.workers}")
+    if args.web is not None and not 0 <= args.web <= 65535:
+        raise UserError(f"--web must be a port in [0, 65535], got {args.web}")
+    mpiexec = find_mpiexec(args.mpiexec)
+    bind = concrete_bind(args.bind)
+    address = connect_address(bind)
+    env = dict(os.environ)
+    env["LP_NUM_THREADS"] = str(fair_threads(args.workers))
+    cmd = [mpiexec, "-n", str(args.workers + 1), *serve_command(args, bind)]
+    print(
+        f"npr-cluster launch: {args.workers} workers (LP_NUM_THREADS={env['LP_NUM_THREADS']}), "
+        f"service at {address}",
+        flush=True,
+    )
+    procs: dict[str, subprocess.Popen[Any]] = {}
+    stop: list[int] = []
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop.append(signum)
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        procs["service"] = subprocess.Popen(cmd, env=env, start_new_session=True)
+        if args.web is not None:
+            _start_web(args, address, procs)
+        return _supervise(procs, stop)
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        for proc in procs.values():
+            _stop(proc, signal.SIGTERM, GRACE_S)
+
+
+def _start_web(args: argparse.Namespace, address: str, procs: dict[str, Any]) -> None:
+    if importlib.util.find_spec("cluster.web") is None:
+        print("npr-cluster launch: cluster.web is not available; no web gateway", flush=True)
+        return
+    token = secrets.token_urlsafe(18)
+    cmd = [sys.executable, "-m", "cluster.cli", "web", "--connect", address]
+    cmd += ["--port", str(args.web), "--token", token]
+    if args.keys:
+        cmd += ["--key", str(args.keys)]
+    procs["web"] = subprocess.Popen(cmd, start_new_session=True)
+    print(f"npr-cluster launch: web page at http://127.0.0.1:{args.web}/?token={token}", flush=True)
+
+
+def _supervise(procs: dict[str, subprocess.Popen[Any]], stop: list[int]) -> int:
+    service = procs["service"]
+    while True:
+        if stop:
+            # mpiexec forwards SIGTERM to every rank; the host then shuts the
+            # workers down and all ranks finalise.
+            rc = _stop(service, signal.SIGTERM, GRACE_S)
+            return 0 if rc in (0, -signal.SIGTERM, 143) else rc
+        rc = service.poll()
+        if rc is not None:
+            if rc != 0:
+                print(f"npr-cluster launch: service exited with status {rc}", file=sys.stderr)
+            return rc
+        web = procs.get("web")
+        if web is not None and web.poll() is not None:
+            print(f"npr-cluster launch: web gateway exited ({web.returncode})", file=sys.stderr)
+            procs.pop("web")
+        time.sleep(0.1)
+
+
+def _stop(proc: subprocess.Popen[Any], sig: int, grace: float) -> int:
+    """Signal ``proc``, wait ``grace`` seconds, then kill its process group."""
+    if proc.poll() is not None:
+        return proc.returncode
+    try:
+        proc.send_signal(sig)
+        return proc.wait(timeout=grace)
+    except subprocess.TimeoutExpired:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        return proc.wait()
