@@ -197,3 +197,31 @@ def test_latency_samples_reach_metrics(gateway):
         and snap["latency_ms"]["p95"] >= snap["latency_ms"]["p50"]
     )
     assert snap["frames_sent"] >= 1 and snap["rejected_connections"] >= 0
+
+
+def test_notebook_example_in_docs_runs(tmp_path, monkeypatch):
+    """The notebook snippet of docs/web.md, run against the fake host."""
+    import re
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "web.md").read_text()
+    section = text.split("## From a notebook", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    with FakeHost() as host:
+        code = code.replace("tcp://127.0.0.1:5555", host.endpoint)
+        monkeypatch.setattr(plt, "show", lambda: None)
+        scope: dict = {}
+        exec(compile(code, "docs/web.md", "exec"), scope)
+        image = scope["image"]
+        assert image.shape == (320, 320, 3) and image.dtype.name == "uint8"
+        assert host.style.sets[0].silhouette.width == 0.35
+        assert host.style.background == (0.12, 0.12, 0.14)
+        assert host.view.eye == (1.8, 1.2, 2.0)
+        plt.savefig(tmp_path / "notebook.png")
+        plt.close("all")
+    assert (tmp_path / "notebook.png").stat().st_size > 1000

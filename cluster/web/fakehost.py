@@ -182,7 +182,19 @@ class FakeHost:
             t0 = time.perf_counter()
             rgb = draw(self.view, self.style)
             t1 = time.perf_counter()
-            jpeg = simplejpeg.encode_jpeg(rgb, quality=req.body["quality"], colorspace="RGB")
+            encoding = req.body["encoding"]
+            if encoding == "raw":
+                pixels = rgb.tobytes()
+            elif encoding == "png":
+                import io
+
+                from PIL import Image
+
+                buf = io.BytesIO()
+                Image.fromarray(rgb).save(buf, format="PNG")
+                pixels = buf.getvalue()
+            else:
+                pixels = simplejpeg.encode_jpeg(rgb, quality=req.body["quality"], colorspace="RGB")
             t2 = time.perf_counter()
             self.seq += 1
             h, w = rgb.shape[:2]
@@ -190,7 +202,7 @@ class FakeHost:
                 "id": req.id,
                 "version": self.version,
                 "seq": self.seq,
-                "encoding": "jpeg",
+                "encoding": encoding,
                 "width": w,
                 "height": h,
                 "shape": [h, w, 3],
@@ -204,7 +216,7 @@ class FakeHost:
             }
             if req.t is not None:
                 header["t"] = req.t
-            return protocol.make_frame(header, jpeg)
+            return protocol.make_frame(header, pixels)
         if req.type == protocol.STATS:
             return protocol.make_reply(
                 protocol.STATS, req.id, version=self.version, frames=self.seq
@@ -222,3 +234,25 @@ class FakeHost:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m cluster.web.fakehost [--bind tcp://127.0.0.1:5555]``: page development."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m cluster.web.fakehost", description=__doc__)
+    parser.add_argument("--bind", default=protocol.DEFAULT_BIND)
+    parser.add_argument("--delay", type=float, default=0.0, help="seconds added to each frame")
+    args = parser.parse_args(argv)
+    with FakeHost(args.bind, delay_s=args.delay) as host:
+        print(f"fake host listening on {host.endpoint} (Ctrl-C stops)", flush=True)
+        try:
+            while True:
+                time.sleep(1)
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import signal
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -176,11 +177,16 @@ def run_gateway(config: GatewayConfig, ready: Any = None) -> None:
     async def main() -> None:
         runner, port = await start(config)
         url = config.url(port)
-        print(f"npr-cluster web: open {url}", flush=True)
+        print(
+            f"npr-cluster web: open {url} (service at {config.connect}; Ctrl-C stops)", flush=True
+        )
         if ready is not None:
             ready(url)
+        stop = asyncio.Event()
+        with contextlib.suppress(NotImplementedError):  # no signal handlers on some platforms
+            asyncio.get_running_loop().add_signal_handler(signal.SIGTERM, stop.set)
         try:
-            await asyncio.Event().wait()
+            await stop.wait()
         finally:
             await runner.cleanup()
 

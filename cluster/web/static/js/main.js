@@ -91,7 +91,7 @@ const fmtMs = (v) => (v === null || v === undefined ? "-" : v < 10 ? v.toFixed(1
 function renderTimings(stats) {
   const parts = [];
   for (const [stage, value] of Object.entries(stats || {})) {
-    if (stage === "bytes_sent") continue;
+    if (stage.includes("bytes")) continue; // sizes, not times
     const v = value && typeof value === "object" ? value.max : value;
     if (typeof v === "number") parts.push(`${stage} ${fmtMs(v * 1000)}`);
   }

@@ -1,0 +1,239 @@
+"""The page in headless Chromium against the real service: ``npr-cluster
+serve`` under mpiexec (P = 2 workers, builtin:phantom@32, 16^3 bricks) and the
+``npr-cluster web`` command as a subprocess, at 256x256."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import aiohttp
+import pytest
+from test_web_browser import CHROMIUM, CHROMIUM_ARGS, PageDriver, need_browser, open_page
+
+ROOT = Path(__file__).resolve().parent.parent
+MPIEXEC = Path(sys.executable).parent / "mpiexec"
+TOKEN = "service-test-token"
+SIZE = "256x256"
+
+pytestmark = [pytest.mark.browser, pytest.mark.mpi, pytest.mark.slow, pytest.mark.timeout(240)]
+
+
+class Proc:
+    """A child in its own process group under a hard deadline; output collected."""
+
+    def __init__(self, cmd: list[str], deadline_s: int = 300, env: dict | None = None) -> None:
+        self.lines: list[str] = []
+        self.proc = subprocess.Popen(
+            ["timeout", "-s", "KILL", str(deadline_s), *cmd],
+            cwd=ROOT,
+            env={**os.environ, **(env or {})},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+        )
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    def wait_for(self, pattern: str, timeout_s: float) -> re.Match:
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for line in list(self.lines):
+                m = rx.search(line)
+                if m:
+                    return m
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        self.stop()
+        raise RuntimeError(f"no line matching {pattern!r}:\n" + "\n".join(self.lines))
+
+    def stop(self, grace_s: float = 20.0) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)  # `timeout` passes it on
+            try:
+                self.proc.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(self.proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.proc.wait(timeout=10)
+        self._reader.join(timeout=5)
+
+
+@pytest.fixture(scope="module")
+def service():
+    if not MPIEXEC.exists():
+        pytest.skip("mpiexec (the mpich wheel) is not installed beside this Python")
+    cmd = [str(MPIEXEC), "-n", "3", sys.executable, "-m", "cluster.cli", "serve"]
+    cmd += ["builtin:phantom@32", "--brick", "16", "--bind", "tcp://127.0.0.1:0"]
+    proc = Proc(cmd, env={"LP_NUM_THREADS": "1"})
+    try:
+        address = proc.wait_for(r"listening on (tcp://\S+)", 180).group(1)
+        yield address
+    finally:
+        proc.stop()
+
+
+@pytest.fixture(scope="module")
+def gateway(service):
+    cmd = [sys.executable, "-m", "cluster.cli", "web", "--connect", service]
+    cmd += ["--port", "0", "--token", TOKEN]
+    proc = Proc(cmd)
+    try:
+        url = proc.wait_for(r"open (http://\S+)", 60).group(1)
+        yield url
+    finally:
+        proc.stop()
+
+
+@pytest.fixture(scope="module")
+def page(gateway):
+    sync_playwright = need_browser()
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        driver = open_page(browser, f"{gateway}&size={SIZE}")
+        driver.wait_frame(timeout_s=120)
+        driver.settle(timeout_s=120)
+        yield driver
+        browser.close()
+
+
+def base(url: str) -> str:
+    return url.split("/?", 1)[0]
+
+
+def test_page_shows_a_rendered_frame(page: PageDriver):
+    h = page.settle()
+    assert h["state"] == "open" and h["frameCount"] >= 1
+    stats = page.pixel_stats()
+    assert (stats["width"], stats["height"]) == (256, 256)
+    assert stats["std"] > 3 and stats["distinct"] > 50, stats  # the phantom, not a blank canvas
+    timings = page.page.locator("[data-testid=timings]").inner_text()
+    assert "render" in timings and "compose" in timings
+
+
+def test_drag_gives_newer_version_and_different_image(page: PageDriver):
+    before = page.settle()
+    page.drag_canvas(70, 20)
+    after = page.settle()
+    assert after["stateVersion"] > before["stateVersion"]
+    assert after["lastFrame"]["version"] > before["lastFrame"]["version"]
+    assert after["lastFrameHash"] != before["lastFrameHash"]
+    assert not after["lastFrame"]["draft"]
+
+
+def test_silhouette_width_changes_image(page: PageDriver):
+    before = page.settle()
+    width = before["style"]["sets"][0]["silhouette"]["width"]
+    page.set_range("sil-width", 0.9 if width < 0.5 else 0.05)
+    after = page.settle()
+    assert after["style"]["sets"][0]["silhouette"]["width"] != width
+    assert after["lastFrameHash"] != before["lastFrameHash"]
+
+
+def test_adding_a_second_set_changes_image(page: PageDriver):
+    before = page.settle()
+    n = len(before["style"]["sets"])
+    page.page.locator("[data-testid=set-add]").click()
+    after = page.settle()
+    assert len(after["style"]["sets"]) == n + 1
+    assert after["lastFrameHash"] != before["lastFrameHash"]
+
+
+def test_saved_preset_json_loads_back(page: PageDriver, tmp_path):
+    page.settle()
+    page.page.select_option("[data-testid=preset-select]", "illustration")
+    illustration = page.settle()["style"]
+    with page.page.expect_download() as dl:
+        page.page.locator("[data-testid=save-style]").click()
+    saved = tmp_path / "illustration.json"
+    dl.value.save_as(saved)
+    assert json.loads(saved.read_text()) == illustration
+    page.page.select_option("[data-testid=preset-select]", "plain")
+    plain = page.settle()
+    assert plain["style"] != illustration
+    page.upload("illustration.json", saved.read_bytes())
+    after = page.settle()
+    assert after["style"] == illustration
+    assert after["lastFrameHash"] != plain["lastFrameHash"]
+
+
+def test_invalid_uploads_show_error_and_keep_frame(page: PageDriver):
+    before = page.settle()
+    n_err = len(before["errors"])
+    page.upload("broken.json", b'{"sets": [')
+    page.page.wait_for_function(f"__npr.errors.length > {n_err}")
+    assert "not JSON" in page.error_text()
+    bad = json.loads(json.dumps(before["style"]))
+    bad["sets"][0]["silhouette"]["opacity"] = 3.5
+    page.upload("out-of-range.json", json.dumps(bad).encode())
+    page.page.wait_for_function(f"__npr.errors.length > {n_err + 1}")
+    after = page.settle()
+    text = page.error_text()
+    assert "sets[0].silhouette.opacity" in text and "3.5" in text
+    assert after["frameCount"] == before["frameCount"]
+    assert after["lastFrameHash"] == before["lastFrameHash"]
+    assert after["style"] == before["style"]
+
+
+def test_latency_readout_and_gateway_metrics(page: PageDriver, gateway):
+    page.settle()
+    page.drag_canvas(-50, -30)
+    after = page.settle()
+    assert after["latency"]["count"] >= 1 and after["latency"]["p50"] > 0
+    assert re.search(r"p50 \d", page.page.locator("[data-testid=latency]").inner_text())
+    time.sleep(1.3)  # pages report once a second
+
+    with urllib.request.urlopen(base(gateway) + "/metrics", timeout=10) as r:
+        snap = json.load(r)
+    assert snap["latency_ms"]["count"] >= 1
+    assert snap["latency_ms"]["p95"] >= snap["latency_ms"]["p50"] > 0
+
+
+@pytest.mark.parametrize(
+    ("token", "origin"),
+    [(None, None), ("wrong-token-123", None), (TOKEN, "http://attacker.example")],
+    ids=["missing-token", "wrong-token", "foreign-origin"],
+)
+def test_gateway_rejects(gateway, token, origin):
+    ws_url = base(gateway).replace("http://", "ws://") + "/ws"
+    if token:
+        ws_url += f"?token={token}"
+
+    async def go():
+        headers = {"Origin": origin} if origin else {}
+        async with aiohttp.ClientSession() as s:
+            with pytest.raises(aiohttp.WSServerHandshakeError) as info:
+                await s.ws_connect(ws_url, headers=headers)
+            return info.value.status
+
+    # Playwright's sync API owns this thread's event loop; use another thread.
+    with ThreadPoolExecutor(1) as pool:
+        assert pool.submit(asyncio.run, go()).result(30) == 403
+
+
+def test_screenshot(page: PageDriver, artifacts):
+    page.page.select_option("[data-testid=preset-select]", "illustration")
+    page.settle()
+    path = artifacts / "web-service.png"
+    page.page.screenshot(path=str(path), full_page=True)
+    assert path.stat().st_size > 20_000
