@@ -2,7 +2,8 @@
 
 ``run(size=512, workers=8, brick=256)`` prepares ``builtin:phantom@size`` into a
 temporary file in a child process (so the peak RSS is the preparation's own)
-and returns a dict of stage seconds, ``peak_rss_bytes``, ``input_bytes`` and
+and returns a dict of stage wall seconds, ``cpu_seconds`` (the machine may be
+shared), ``peak_rss_bytes``, ``input_bytes`` and
 ``rss_ratio`` (peak / input size).
 """
 
@@ -50,13 +51,15 @@ def _child(size: int, workers: int, brick: int, out: Path, queue) -> None:
     times["bricks"] = compute
     times["write"] = total_bricks - compute
     times["total"] = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    peak = usage.ru_maxrss * 1024  # KiB on Linux
     queue.put(
         {
             "size": size,
             "workers": workers,
             "brick": brick,
             "seconds": times,
+            "cpu_seconds": usage.ru_utime + usage.ru_stime,
             "peak_rss_bytes": peak,
             "input_bytes": int(vol.data.nbytes),
             "rss_ratio": peak / vol.data.nbytes,

@@ -78,9 +78,13 @@ def apply_axis(a: np.ndarray, taps: AxisTaps, axis: int, offset: int) -> np.ndar
     w = taps.weight.astype(np.float32)
     shape = [1] * a.ndim
     shape[axis] = -1
-    out = np.take(a, idx[:, 0], axis=axis) * w[:, 0].reshape(shape)
+    out = np.take(a, idx[:, 0], axis=axis)
+    out *= w[:, 0].reshape(shape)
+    tmp = np.empty_like(out)
     for k in range(1, 4):
-        out += np.take(a, idx[:, k], axis=axis) * w[:, k].reshape(shape)
+        np.take(a, idx[:, k], axis=axis, out=tmp)
+        tmp *= w[:, k].reshape(shape)
+        out += tmp
     return out
 
 
