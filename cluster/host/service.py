@@ -75,6 +75,7 @@ class CachedFrame:
     breakdown: dict[str, dict[str, float]]
     encoded: dict[tuple[str, int], bytes] = field(default_factory=dict)
     encode_s: float = 0.0
+    logged: bool = False
 
 
 class WorkerFailure(Exception):
@@ -298,7 +299,9 @@ class HostService:
             sub.sent_version = cache.snapshot.version
         self._flush_all()
         self.last_send_s = time.perf_counter() - t0
-        self._log_frame(cache)
+        if not cache.logged:  # one line per rendered frame, at its first delivery
+            cache.logged = True
+            self._log_frame(cache)
 
     @staticmethod
     def _with_t(frames: list[Any], t: Any) -> bytes:

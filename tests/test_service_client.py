@@ -1,0 +1,256 @@
+"""The real service under mpiexec (P = 2): client round trips, coalescing,
+the per-frame log, the client CLI, worker failure, clean shutdown, launch."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "mpi"))
+from service_harness import MPIEXEC, ROOT, Service, feature_style  # noqa: E402
+
+pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(240)]
+
+VOLUME = "builtin:phantom@24"
+
+
+@pytest.fixture(scope="module")
+def env_cache(tmp_path_factory):
+    path = tmp_path_factory.mktemp("npr-cache")
+    old = os.environ.get("NPR_CLUSTER_CACHE")
+    os.environ["NPR_CLUSTER_CACHE"] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop("NPR_CLUSTER_CACHE", None)
+    else:
+        os.environ["NPR_CLUSTER_CACHE"] = old
+
+
+@pytest.fixture(scope="module")
+def service(env_cache, tmp_path_factory):
+    if not MPIEXEC.is_file():
+        pytest.skip("no mpiexec beside this Python")
+    log = tmp_path_factory.mktemp("log") / "frames.jsonl"
+    svc = Service(2, VOLUME, 16, log=log)
+    svc.log_path = log
+    try:
+        svc.wait_ready()
+        yield svc
+    finally:
+        if svc.proc.poll() is None:
+            svc.stop()
+
+
+def client(svc, timeout=60.0):
+    from cluster.client import Client
+
+    return Client(svc.address, timeout=timeout)
+
+
+def test_round_trips_and_encodings(service):
+    with client(service) as c:
+        hello = c.hello()
+        assert hello["workers"] == 2 and hello["volume"]["shape_zyx"] == [24, 24, 24]
+        assert len(hello["volume"]["histogram"]) + 1 == len(hello["volume"]["histogram_edges"])
+        c.set_style(feature_style(hello["volume"]["value_range"]))
+        reply = c.set_view({"eye": [1.0, 1.5, 2.5], "size": [33, 21]}, t=1.5)
+        raw, h = c.frame("raw", t=99.0)
+        assert raw.shape == (21, 33, 3) and h["version"] == reply["version"] and h["t"] == 99.0
+        png, hp = c.frame("png")
+        assert np.array_equal(png, raw) and hp["seq"] == h["seq"]
+        jpeg, _ = c.frame("jpeg", quality=95)
+        assert np.abs(jpeg.astype(int) - raw.astype(int)).mean() < 6
+        stages = h["stats"]
+        for stage in ("palette", "render", "compose", "gather", "encode", "bytes_sent", "total"):
+            assert stage in stages, stage
+            assert stages[stage]["max"] >= stages[stage]["mean"] >= 0
+        assert "swap_0" in stages  # P = 2: one binary-swap round
+        stats = c.stats()
+        assert stats["frames"] >= 1 and stats["workers"] == 2 and "render" in stats["mean"]
+
+
+def test_errors_and_versions(service):
+    from cluster.client import ClientError
+
+    with client(service) as c:
+        v0 = c.hello()["version"]
+        with pytest.raises(ClientError) as info:
+            c.patch_style({"sets": [{"tone": {"keys": [[-1, 0, 0, 0], [1, 2, 0, 0]]}}]})
+        assert info.value.code == "bad_style" and "sets[0].tone.keys" in str(info.value)
+        with pytest.raises(ClientError, match="size"):
+            c.patch_view({"size": [0, 10]})
+        assert c.hello()["version"] == v0
+        r1 = c.patch_view({"size": [16, 16]})
+        r2 = c.patch_style({"sampling": 1.5})
+        assert (r1["version"], r2["version"]) == (v0 + 1, v0 + 2)
+        _, h = c.frame("raw")
+        assert h["version"] == v0 + 2
+
+
+def test_burst_is_coalesced_and_final_frame_shows_last_update(service):
+    from cluster.client.orbit import orbit_eye
+    from cluster.host import protocol as P
+
+    with client(service) as c, client(service) as probe:
+        base = c.set_view({"size": [48, 40]})["view"]
+        c.subscribe("raw")
+        c.next_frame()
+        n = 40
+        for i in range(1, n + 1):
+            c.post(P.SET_VIEW, view={"eye": orbit_eye(base, 0.05 * i)}, patch=True)
+        final = c.hello()["version"]
+        frames = []
+        while True:
+            image, header = c.next_frame()
+            frames.append(image)
+            if header["version"] == final:
+                break
+        assert len(frames) < n / 2, f"{len(frames)} frames for {n} updates"
+        c.unsubscribe()
+        # The same view asked for fresh, by another client, renders the same.
+        expected, _ = probe.frame("raw")
+        assert np.abs(frames[-1].astype(int) - expected.astype(int)).max() <= 1
+
+
+def test_log_has_one_json_line_per_frame(service):
+    with client(service) as c:
+        before = c.stats()["frames"]
+    lines = [json.loads(x) for x in service.log_path.read_text().splitlines()]
+    frames = [x for x in lines if "seq" in x]
+    assert len(frames) == before
+    assert all("render" in x["stats"] and "send" in x["stats"] for x in frames)
+    assert [x["seq"] for x in frames] == sorted(x["seq"] for x in frames)
+
+
+def test_client_cli_snapshot_and_orbit(service, tmp_path):
+    from PIL import Image
+
+    style = tmp_path / "s.json"
+    style.write_text(json.dumps({"background": [0, 0, 0]}))
+    view = tmp_path / "v.json"
+    view.write_text(json.dumps({"size": [20, 10]}))
+    out = tmp_path / "snap.png"
+    cli = [sys.executable, "-m", "cluster.cli", "client"]
+    common = ["--connect", service.address, "--timeout", "60"]
+    r = subprocess.run(
+        [*cli, "snapshot", *common, "--style", str(style), "--view", str(view), "-o", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert r.returncode == 0, r.stderr
+    with Image.open(out) as img:
+        assert img.size == (20, 10)
+        assert np.asarray(img.convert("RGB"))[0, 0].tolist() == [0, 0, 0]  # background
+    r = subprocess.run(
+        [*cli, "orbit", *common, "--frames", "4", "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert r.returncode == 0, r.stderr
+    result = json.loads(r.stdout)
+    assert result["frames"] == 4 and result["fps"] > 0 and "render" in result["stages"]
+    r = subprocess.run(
+        [*cli, "orbit", *common, "--frames", "2"], cwd=ROOT, capture_output=True, text=True
+    )
+    assert r.returncode == 0 and "fps" in r.stdout and "render" in r.stdout
+    r = subprocess.run(
+        [*cli, "snapshot", *common, "--view", str(tmp_path / "missing.json"), "-o", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "missing.json" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_clean_shutdown_leaves_no_rank(service):
+    """Last in the module: SIGTERM, every rank exits 0, no process is left."""
+    from cluster.client import ClientError
+
+    pids = service.rank_pids()
+    assert len(pids) == 3
+    with client(service, timeout=15) as c:
+        c.hello()
+        service.proc.send_signal(signal.SIGTERM)
+        with pytest.raises(ClientError) as info:
+            for _ in range(300):
+                c.stats()
+                time.sleep(0.05)
+        assert info.value.code == "shutdown"
+    assert service.proc.wait(timeout=20) == 0
+    assert "stopped (SIGTERM)" in service.output
+    time.sleep(0.2)
+    assert not [p for p in pids if Path(f"/proc/{p}").exists()]
+
+
+def test_worker_failure_exits_nonzero_with_message(env_cache):
+    from cluster.client import ClientError
+
+    svc = Service(2, VOLUME, 16, env={"NPR_CLUSTER_FAIL_AFTER": "1", "NPR_CLUSTER_FAIL_RANK": "2"})
+    try:
+        svc.wait_ready()
+        pids = svc.rank_pids()
+        with client(svc, timeout=30) as c:
+            c.set_view({"size": [16, 16]})
+            c.frame("raw")  # frame 1 renders
+            c.patch_view({"eye": [0, 3, 0.1]})
+            with pytest.raises(ClientError) as info:
+                c.frame("raw")
+            t0 = time.monotonic()
+            assert info.value.code == "worker_failure"
+            assert "injected failure" in str(info.value) and "rank 2" in str(info.value)
+        rc = svc.proc.wait(timeout=10)
+        waited = time.monotonic() - t0
+        assert rc != 0
+        assert "injected failure" in svc.output
+        print(f"worker failure: job exited {rc} {waited:.2f} s after the error reply")
+        time.sleep(0.2)
+        assert not [p for p in pids if Path(f"/proc/{p}").exists()]
+    finally:
+        if svc.proc.poll() is None:
+            svc.kill()
+
+
+def test_launch_starts_and_stops_everything(env_cache):
+    from cluster.client import Client
+
+    if not MPIEXEC.is_file():
+        pytest.skip("no mpiexec beside this Python")
+    proc = subprocess.Popen(
+        ["timeout", "-s", "KILL", "120", sys.executable, "-m", "cluster.cli", "launch", VOLUME]
+        + ["--workers", "1", "--brick", "16", "--bind", "tcp://127.0.0.1:0"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        first = proc.stdout.readline()
+        assert "service at tcp://127.0.0.1:" in first and "LP_NUM_THREADS=" in first
+        address = first.rsplit("service at ", 1)[1].strip()
+        ready = proc.stdout.readline()
+        assert "listening on" in ready, ready
+        with Client(address, timeout=60) as c:
+            assert c.hello()["workers"] == 1
+            _, h = c.frame("raw")
+            assert h["width"] == c.hello()["view"]["size"][0]
+        proc.send_signal(signal.SIGINT)  # `timeout` forwards it to launch
+        rest, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 0, rest
+        assert "stopped" in rest
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
