@@ -35,14 +35,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The full parser, or with ``only`` just that subcommand (faster start-up:
+    each command module imports its heavy dependencies, GL, MPI, zmq)."""
     parser = _Parser(
         prog="npr-cluster",
         description="Parallel non-photorealistic volume rendering (Lum & Ma, NPAR 2002).",
     )
     parser.add_argument("--version", action="version", version=f"npr-cluster {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMANDS:
+    for name in COMMANDS if only is None else [only]:
         try:
             module = importlib.import_module(f"cluster.commands.{name}")
         except ModuleNotFoundError as exc:
@@ -56,7 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    first = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(first if first in COMMANDS and "-h" not in argv[:1] else None)
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help()
