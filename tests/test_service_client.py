@@ -254,3 +254,16 @@ def test_launch_starts_and_stops_everything(env_cache):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+
+
+def test_serve_user_errors_exit_2_on_every_rank(env_cache, tmp_path):
+    base = [sys.executable, "-m", "cluster.cli", "serve"]
+    cases = [
+        ([str(MPIEXEC), "-n", "2", *base, str(tmp_path / "missing.h5")], "not found"),
+        ([*base, VOLUME], "at least 2 MPI ranks"),
+        ([str(MPIEXEC), "-n", "2", *base, VOLUME, "--bind", "tcp://0.0.0.0:0"], "CURVE"),
+    ]
+    for cmd, message in cases:
+        r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, (cmd, r.stdout, r.stderr)
+        assert message in r.stderr and "Traceback" not in r.stderr
