@@ -147,12 +147,17 @@ def _start_web(args: argparse.Namespace, address: str, procs: dict[str, Any]) ->
         print("npr-cluster launch: cluster.web is not available; no web gateway", flush=True)
         return
     token = secrets.token_urlsafe(18)
+    port = args.web
+    if port == 0:  # pick one now so the printed URL is the real one
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
     cmd = [sys.executable, "-m", "cluster.cli", "web", "--connect", address]
-    cmd += ["--port", str(args.web), "--token", token]
+    cmd += ["--port", str(port), "--token", token]
     if args.keys:
         cmd += ["--key", str(args.keys)]
     procs["web"] = subprocess.Popen(cmd, start_new_session=True)
-    print(f"npr-cluster launch: web page at http://127.0.0.1:{args.web}/?token={token}", flush=True)
+    print(f"npr-cluster launch: web page at http://127.0.0.1:{port}/?token={token}", flush=True)
 
 
 def _supervise(procs: dict[str, subprocess.Popen[Any]], stop: list[int]) -> int:
