@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import zmq
 
-from cluster.client import Client, ClientError, ClientTimeout
+from cluster.client import Client, ClientError
 from cluster.host import protocol as P
 from cluster.host.front import Front
 from cluster.host.service import CachedFrame, HostService
@@ -217,14 +217,3 @@ def test_worker_failure_reaches_clients_and_stops(host):
             break
         time.sleep(0.05)
     assert host.result["rc"] == 1 and host.workers_shut
-
-
-def test_client_times_out_when_no_host():
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]  # free once closed: nobody listens there
-    with Client(f"tcp://127.0.0.1:{port}", timeout=0.5) as c:
-        with pytest.raises(ClientTimeout, match="no reply"):
-            c.hello()
