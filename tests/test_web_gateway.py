@@ -225,3 +225,30 @@ def test_notebook_example_in_docs_runs(tmp_path, monkeypatch):
         plt.savefig(tmp_path / "notebook.png")
         plt.close("all")
     assert (tmp_path / "notebook.png").stat().st_size > 1000
+
+
+def test_one_frame_in_flight_until_the_page_acks(gateway):
+    """Without an ack the gateway holds the next frame (up to ACK_TIMEOUT_S);
+    the ack releases it at once, showing the newest input."""
+    from cluster.web.session import ACK_TIMEOUT_S
+
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(_ws_url(gateway)) as ws:
+                hello = await _recv_json(ws, "hello")
+                await ws.send_json({"type": "still"})
+                first, _, _ = await _recv_frame(ws)
+                for i in range(3):
+                    view = dict(hello["view"], eye=[0.1 * i, 0.5, 3.0])
+                    await ws.send_json({"type": "view", "view": view, "draft": True})
+                with pytest.raises(TimeoutError):
+                    await _recv_frame(ws, timeout=ACK_TIMEOUT_S / 4)
+                await ws.send_json({"type": "ack", "seq": first["seq"]})
+                second, _, texts = await _recv_frame(ws, timeout=ACK_TIMEOUT_S / 2)
+                return first, second, texts
+
+    first, second, texts = run(go())
+    assert second["seq"] == first["seq"] + 1
+    views = [t["view"]["eye"] for t in texts if t["type"] == "view"]
+    assert views[-1] == [0.2, 0.5, 3.0]  # only the newest of the three was applied
+    assert len(views) == 1

@@ -234,6 +234,8 @@ def test_gateway_rejects(gateway, token, origin):
 def test_screenshot(page: PageDriver, artifacts):
     page.page.select_option("[data-testid=preset-select]", "illustration")
     page.settle()
+    page.drag_canvas(45, -35)
+    page.settle()
     path = artifacts / "web-service.png"
     page.page.screenshot(path=str(path), full_page=True)
     assert path.stat().st_size > 20_000

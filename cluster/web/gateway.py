@@ -112,7 +112,7 @@ async def _websocket(request: web.Request) -> web.StreamResponse:
         quality=Quality(config.quality, config.draft_quality),
         presets=preset_names(),
     )
-    link._on_broadcast = session.on_host_broadcast
+    link.on_broadcast = session.on_host_broadcast
     try:
         await session.run()
     finally:

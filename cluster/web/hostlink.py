@@ -58,7 +58,8 @@ class HostLink:
         self._socket.connect(endpoint)
         self._ids = itertools.count(1)
         self._waiting: dict[int, asyncio.Future[Reply]] = {}
-        self._on_broadcast = on_broadcast
+        #: Called with the header of each service-wide message (``id`` None).
+        self.on_broadcast = on_broadcast
         self._reader: asyncio.Task[None] | None = None
         self._closed = False
 
@@ -107,8 +108,8 @@ class HostLink:
             fut = self._waiting.get(rid) if isinstance(rid, int) else None
             if fut is not None and not fut.done():
                 fut.set_result((header, pixels))
-            elif rid is None and self._on_broadcast is not None:
-                self._on_broadcast(header)
+            elif rid is None and self.on_broadcast is not None:
+                self.on_broadcast(header)
             # else: a late reply to a request that timed out; drop it.
 
     async def close(self) -> None:

@@ -40,7 +40,9 @@ const hooks = {
   handledN: 0,
   /** True when every input sent is handled and no still frame is pending. */
   idle() {
-    return hooks.connected && !stillTimer && !decoding && !waiting && hooks.handledN >= hooks.sentN;
+    return (
+      hooks.connected && !stillTimer && !decoding && !waiting && !reading && hooks.handledN >= hooks.sentN
+    );
   },
   /** Pixel statistics of the canvas (for "is it blank?" checks). */
   pixelStats() {
@@ -170,8 +172,12 @@ function connect() {
     showError("WebSocket error (wrong token, or the gateway is down?)");
   };
   ws.onmessage = (ev) => {
-    if (typeof ev.data === "string") onJson(JSON.parse(ev.data));
-    else onFrame(ev.data);
+    try {
+      if (typeof ev.data === "string") onJson(JSON.parse(ev.data));
+      else onFrame(ev.data);
+    } catch (err) {
+      showError(`bad message from the gateway: ${err}`);
+    }
   };
 }
 
@@ -383,16 +389,20 @@ $("save").addEventListener("click", () => {
   setTimeout(() => URL.revokeObjectURL(a.href), 1000);
 });
 
+let reading = false; // a style file is being read (not yet sent)
 $("load").addEventListener("change", async (ev) => {
   const file = ev.target.files[0];
   ev.target.value = "";
   if (!file) return;
   let doc;
+  reading = true;
   try {
     doc = JSON.parse(await file.text());
   } catch (err) {
     showError(`style file ${file.name} is not JSON: ${err.message}`, { request: "load" });
     return;
+  } finally {
+    reading = false;
   }
   if (!doc || typeof doc !== "object" || Array.isArray(doc)) {
     showError(`style file ${file.name} must hold a JSON object`, { request: "load" });
