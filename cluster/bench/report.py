@@ -37,6 +37,10 @@ def machine() -> dict[str, Any]:
         "cpus": os.cpu_count(),
         "processor": platform.processor() or platform.machine(),
     }
+    try:  # the machine is shared: other work at the time skews every figure
+        info["loadavg"] = list(os.getloadavg())
+    except OSError:  # pragma: no cover - not on this platform
+        pass
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
@@ -48,6 +52,30 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     return info
+
+
+def spread(values: list[float]) -> dict[str, float]:
+    """Median and min-max of repeated measurements (noisy machines: never the mean)."""
+    if not values:
+        raise ValueError("spread() of no values")
+    ordered = sorted(float(v) for v in values)
+    n = len(ordered)
+    mid = n // 2
+    median = ordered[mid] if n % 2 else 0.5 * (ordered[mid - 1] + ordered[mid])
+    return {"median": median, "min": ordered[0], "max": ordered[-1], "n": n}
+
+
+def percentile(values: list[float], q: float) -> float:
+    """The ``q``-th percentile (0..100) by linear interpolation between order statistics."""
+    if not values:
+        raise ValueError("percentile() of no values")
+    if not 0 <= q <= 100:
+        raise ValueError(f"percentile q must be in [0, 100], got {q}")
+    ordered = sorted(float(v) for v in values)
+    pos = (len(ordered) - 1) * q / 100
+    lo = int(pos)
+    hi = min(lo + 1, len(ordered) - 1)
+    return ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
 
 
 def git_revision() -> str:

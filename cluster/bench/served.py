@@ -1,0 +1,222 @@
+"""The whole service under mpiexec, for the service-level suites (scaling, latency, gpu).
+
+::
+
+    resolve(volume, P)  --(prepared file, cached per P)-->  ServiceRun(path, P)
+        mpiexec -n P+1 python -m cluster.cli serve PATH --bind tcp://127.0.0.1:PORT
+        <-- cluster.client.Client: measure_orbit() / latency probes
+
+The service runs in its own process group under a hard deadline; leaving the
+``with`` block (or an error) sends SIGTERM (mpiexec forwards it, the host
+shuts the workers down) and kills the group if it has not exited after a
+grace period, so a benchmark never leaves ranks behind.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from cluster.bench.report import spread
+
+LISTEN = re.compile(r"listening on (tcp://\S+)")
+ROOT = Path(__file__).resolve().parents[2]
+#: Seconds the ranks get to exit after SIGTERM before the group is killed.
+GRACE_S = 20.0
+#: Stages whose figures are bytes, not seconds.
+BYTE_STAGES = ("bytes_sent", "upload_bytes")
+
+
+def orbit_views(frames: int, size: int, distance: float = 3.0, elevation: float = 0.35) -> list:
+    """A fixed orbit: ``frames`` eyes evenly spaced around the vertical axis.
+
+    The same views for every configuration, so frame times compare like for
+    like. ``elevation`` (radians) lifts the eye off the equator so no split
+    plane is seen exactly edge-on.
+    """
+    views = []
+    for i in range(frames):
+        a = 2 * math.pi * (i + 0.5) / frames
+        eye = [
+            distance * math.cos(elevation) * math.sin(a),
+            distance * math.sin(elevation),
+            distance * math.cos(elevation) * math.cos(a),
+        ]
+        views.append({"eye": eye, "center": [0, 0, 0], "up": [0, 1, 0], "size": [size, size]})
+    return views
+
+
+class ServiceRun:
+    """``mpiexec -n P+1 ... serve PATH`` with ``LP_NUM_THREADS=threads`` per rank."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        workers: int,
+        threads: int = 1,
+        strategy: str = "binary-swap",
+        deadline_s: float = 1800.0,
+        mpiexec: str | None = None,
+        env: dict[str, str] | None = None,
+    ) -> None:
+        from cluster.commands.launch import concrete_bind, find_mpiexec
+
+        self.workers = workers
+        self.threads = threads
+        bind = concrete_bind("tcp://127.0.0.1:0")
+        cmd = [find_mpiexec(mpiexec), "-n", str(workers + 1), sys.executable, "-m", "cluster.cli"]
+        cmd += ["serve", str(path), "--bind", bind, "--strategy", strategy]
+        full_env = dict(os.environ)
+        full_env["LP_NUM_THREADS"] = str(threads)
+        py_path = full_env.get("PYTHONPATH")
+        full_env["PYTHONPATH"] = str(ROOT) + (os.pathsep + py_path if py_path else "")
+        full_env.update(env or {})
+        self.lines: list[str] = []
+        self.proc = subprocess.Popen(
+            ["timeout", "-s", "KILL", str(int(deadline_s)), *cmd],
+            cwd=ROOT,
+            env=full_env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+        )
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        self.address: str | None = None
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    def wait_ready(self, timeout: float = 300.0) -> str:
+        """The service's address once the host prints it; RuntimeError if it dies."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for line in list(self.lines):
+                m = LISTEN.search(line)
+                if m:
+                    self.address = m.group(1)
+                    return self.address
+            if self.proc.poll() is not None:
+                tail = "\n".join(self.lines[-30:])
+                raise RuntimeError(f"service exited ({self.proc.returncode}):\n{tail}")
+            time.sleep(0.05)
+        self.stop()
+        raise RuntimeError(f"service not ready after {timeout} s")
+
+    def stop(self) -> int | None:
+        """SIGTERM (forwarded to the ranks by mpiexec); kill the group on expiry."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=GRACE_S)
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(self.proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.proc.wait(timeout=10)
+        self._reader.join(timeout=5)
+        return self.proc.returncode
+
+    release = stop
+
+    def __enter__(self) -> ServiceRun:
+        self.wait_ready()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def stage_values(header: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """The ``{stage: {max, mean}}`` breakdown of a frame header, plus derived stages.
+
+    ``exposed_composite`` is the part of the host's wait that is not the
+    slowest renderer: ``host_gather - max(palette) - max(render)``. A rank's
+    ``compose`` time (max over ranks) also holds the time it waited for a
+    slower partner to finish rendering; this figure does not.
+    """
+    stats = {k: dict(v) for k, v in header.get("stats", {}).items()}
+
+    def mx(name: str) -> float:
+        return float(stats.get(name, {}).get("max", 0.0))
+
+    if "host_gather" in stats:
+        exposed = mx("host_gather") - mx("palette") - mx("render")
+        stats["exposed_composite"] = {"max": max(0.0, exposed), "mean": max(0.0, exposed)}
+    if "total" in stats and "host_gather" in stats:
+        conv = max(0.0, mx("total") - mx("host_gather"))
+        stats["host_convert"] = {"max": conv, "mean": conv}
+    return stats
+
+
+def measure_orbit(
+    client: Any,
+    views: list[dict[str, Any]],
+    style: str | dict[str, Any],
+    warmup: int = 1,
+    encoding: str = "jpeg",
+) -> dict[str, Any]:
+    """Set ``style``, render ``warmup`` frames, then one frame per view.
+
+    Per frame: the client's wall time of ``set_view`` + ``frame`` (what a
+    user waits for) and the host's stage breakdown. Returns the raw frames
+    and medians / min-max of each figure.
+    """
+    client.set_style(style)
+    for view in views[:warmup]:
+        client.set_view(view)
+        client.frame(encoding)
+    frames = []
+    t_start = time.perf_counter()
+    for view in views:
+        t0 = time.perf_counter()
+        reply = client.set_view(view)
+        _, header = client.frame(encoding)
+        dt = time.perf_counter() - t0
+        if header["version"] < reply["version"]:
+            raise RuntimeError(f"frame shows version {header['version']} < {reply['version']}")
+        frames.append({"frame_s": dt, "stages": stage_values(header)})
+    elapsed = time.perf_counter() - t_start
+    return summarise(frames, elapsed)
+
+
+def summarise(frames: list[dict[str, Any]], elapsed: float) -> dict[str, Any]:
+    """Medians and min-max over frames of the frame time and of each stage's max."""
+    names = sorted({name for f in frames for name in f["stages"]})
+    stages = {}
+    for name in names:
+        vals = [f["stages"][name]["max"] for f in frames if name in f["stages"]]
+        means = [f["stages"][name]["mean"] for f in frames if name in f["stages"]]
+        stages[name] = {"max": spread(vals), "mean": spread(means)}
+    frame = spread([f["frame_s"] for f in frames])
+    return {
+        "frames": frames,
+        "elapsed_s": elapsed,
+        "fps": len(frames) / elapsed if elapsed > 0 else 0.0,
+        "fps_median": 1.0 / frame["median"] if frame["median"] > 0 else 0.0,
+        "frame_s": frame,
+        "stages": stages,
+    }
+
+
+def gl_renderer() -> str:
+    """The GL_RENDERER string of a context like the workers' (asks the renderer package)."""
+    from cluster.node import create_context
+
+    ctx = create_context()
+    try:
+        return str(ctx.info.get("GL_RENDERER", "unknown"))
+    finally:
+        ctx.release()
