@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
 
 ROWS_PER_SET = 5
 ROW_TF, ROW_TONE_SIL, ROW_SPEC, ROW_GRAD, ROW_POS = range(ROWS_PER_SET)
@@ -32,6 +33,33 @@ def pack_palettes(pal: Any) -> np.ndarray:
     sets[:, ROW_POS] = pal.pos
     out[-1, :, 3] = tf[:, :, 3].max(axis=0)
     return out
+
+
+def block_range(scalar: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]:
+    """Min and max of ``scalar`` over each ``block^3`` block, widened by one texel.
+
+    Block ``b`` along an axis summarises texels ``[block b, block b + block]``
+    (inclusive): every trilinear sample whose lower neighbour lies in the
+    block reads only texels it covers. Same layout as ``Brick.block_min``.
+    """
+    lo = np.asarray(scalar)
+    hi = lo
+    for axis in range(3):
+        n = lo.shape[axis]
+        nb = -(-n // block)
+        pad = [(0, 0)] * 3
+        pad[axis] = (0, nb * block + 1 - n)
+        lo_p = np.pad(lo, pad, mode="edge")
+        hi_p = np.pad(hi, pad, mode="edge")
+        shape = list(lo_p.shape)
+        shape[axis : axis + 1] = [nb, block]
+        body = [slice(None)] * 3
+        body[axis] = slice(0, nb * block)
+        nxt = [slice(None)] * 3
+        nxt[axis] = slice(block, nb * block + 1, block)
+        lo = np.minimum(lo_p[tuple(body)].reshape(shape).min(axis=axis + 1), lo_p[tuple(nxt)])
+        hi = np.maximum(hi_p[tuple(body)].reshape(shape).max(axis=axis + 1), hi_p[tuple(nxt)])
+    return lo.astype(np.uint8), hi.astype(np.uint8)
 
 
 def visible_indices(pal: Any) -> np.ndarray:
@@ -61,3 +89,32 @@ def pack_voxels(brick: Any) -> np.ndarray:
     out[..., 1] = brick.direction
     out[..., 2] = brick.magnitude
     return out
+
+
+def empty_distance(occupied: np.ndarray) -> np.ndarray:
+    """``uint8`` per block: 0 if occupied, else its chessboard distance to one.
+
+    A block at distance ``d`` sits in the middle of an empty cube of
+    ``2 d - 1`` blocks a side, so a ray can jump out of that whole cube at
+    once instead of block by block.
+    """
+    if occupied.all():
+        return np.zeros(occupied.shape, np.uint8)
+    if not occupied.any():
+        return np.full(occupied.shape, 255, np.uint8)
+    dist = ndimage.distance_transform_cdt(~occupied, metric="chessboard")
+    return np.minimum(dist, 255).astype(np.uint8)
+
+
+def occupied_texel_box(occupied: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Texel-coordinate box ``(lo_xyz, hi_xyz)`` of the occupied blocks, or None.
+
+    Block ``b`` holds the samples whose ``floor(t)`` lies in
+    ``[block b, block (b + 1))``, so that is its texel-coordinate extent.
+    """
+    if not occupied.any():
+        return None
+    ks, js, is_ = (np.flatnonzero(occupied.any(axis=axes)) for axes in ((1, 2), (0, 2), (0, 1)))
+    lo = np.array([is_[0], js[0], ks[0]], np.float64) * block
+    hi = (np.array([is_[-1], js[-1], ks[-1]], np.float64) + 1) * block
+    return lo, hi

@@ -27,7 +27,12 @@ OUTER_FACE_EPS = 1e-5
 samples lying exactly on them (axis-aligned views) cannot drop them. Internal
 faces stay exact: the neighbour brick computes the same float32 sample."""
 
-PALETTE_MODES = ("texture", "ssbo")
+PALETTE_MODES = ("ubo", "texture", "ssbo")
+
+SKIP_BLOCK = 4
+"""Edge of the empty-space-skipping blocks, in texels. The brick's own 8^3
+``block_min``/``block_max`` are used when this is 8; finer blocks are computed
+once from the texels and cut the transparent samples shaded near surfaces."""
 
 
 def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], data: np.ndarray):
@@ -81,8 +86,9 @@ class BrickRenderer:
     ctx
         A moderngl context to share; ``None`` creates (and later releases) one.
     palette_mode
-        ``"texture"`` (float 2-D texture, the default) or ``"ssbo"``; both are
-        kept so the benchmark can compare them on the local GL.
+        Where palettes live: ``"ubo"`` (uniform buffers, the default and the
+        fastest on llvmpipe), ``"texture"`` (a float 2-D texture) or
+        ``"ssbo"``; all are kept so the benchmark can compare them.
     """
 
     def __init__(
@@ -90,10 +96,14 @@ class BrickRenderer:
         brick: Any,
         meta: Any,
         ctx: moderngl.Context | None = None,
-        palette_mode: str = "texture",
+        palette_mode: str = "ubo",
+        block: int = SKIP_BLOCK,
     ) -> None:
         if palette_mode not in PALETTE_MODES:
             raise ValueError(f"palette_mode must be one of {PALETTE_MODES}, got {palette_mode!r}")
+        if block not in (1, 2, 4, 8, 16, 32):
+            raise ValueError(f"block must be a power of two in 1..32, got {block!r}")
+        self.block = block
         self._own_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
         self.palette_mode = palette_mode
@@ -103,6 +113,7 @@ class BrickRenderer:
         self._fbo_size = (0, 0)
         self._pal_tex: Any = None
         self._pal_rows = 0
+        self._ubos: list[moderngl.Buffer] = []
         self.stats: dict[str, Any] = {
             "voxel_bytes_uploaded": 0,
             "bytes_uploaded_total": 0,
@@ -124,22 +135,17 @@ class BrickRenderer:
 
     def _setup(self, brick: Any, meta: Any) -> None:
         ctx = self.ctx
-        defines = {"PALETTE_SSBO": "1"} if self.palette_mode == "ssbo" else None
-        try:
-            self.program = ctx.program(
-                vertex_shader=shaders.source("quad.vert.glsl"),
-                fragment_shader=shaders.source("raycast.frag.glsl", defines),
-            )
-        except moderngl.Error as exc:
-            raise RendererError(f"ray-cast shader failed to build: {exc}") from exc
-        self._objects.append(self.program)
+        self._programs: dict[int, tuple[moderngl.Program, moderngl.VertexArray]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
-        self._vao = ctx.vertex_array(self.program, [(self._vbo, "2f", "in_pos")])
-        self._objects += [self._vbo, self._vao]
+        self._objects.append(self._vbo)
 
-        self.block_min = np.ascontiguousarray(brick.block_min, np.uint8)
-        self.block_max = np.ascontiguousarray(brick.block_max, np.uint8)
+        if self.block == 8:
+            self.block_min = np.ascontiguousarray(brick.block_min, np.uint8)
+            self.block_max = np.ascontiguousarray(brick.block_max, np.uint8)
+        else:
+            self.block_min, self.block_max = packing.block_range(brick.scalar, self.block)
+        self._last_occ: np.ndarray | None = None
         voxels = packing.pack_voxels(brick)
         nz, ny, nx = voxels.shape[:3]
         self._vox = ctx.texture3d((nx, ny, nz), 4, voxels.tobytes(), alignment=1, dtype="f1")
@@ -159,6 +165,10 @@ class BrickRenderer:
         outer_lo = np.abs(lo + half) <= tol
         outer_hi = np.abs(hi - half) <= tol
         self.lo, self.hi = lo, hi
+        self._origin = np.asarray(brick.origin_xyz, np.float64)
+        self._step = np.asarray(brick.step_xyz, np.float64)
+        self._own_lo = np.where(outer_lo, lo - OUTER_FACE_EPS, lo)
+        self._own_hi = np.where(outer_hi, hi + OUTER_FACE_EPS, hi)
         self._static = {
             "u_vox": 0,
             "u_occ": 1,
@@ -167,15 +177,42 @@ class BrickRenderer:
             "u_origin": tuple(np.asarray(brick.origin_xyz, np.float64)),
             "u_step": tuple(np.asarray(brick.step_xyz, np.float64)),
             "u_inv_step": tuple(1.0 / np.asarray(brick.step_xyz, np.float64)),
-            "u_own_lo": tuple(np.where(outer_lo, lo - OUTER_FACE_EPS, lo)),
-            "u_own_hi": tuple(np.where(outer_hi, hi + OUTER_FACE_EPS, hi)),
+            "u_own_lo": tuple(self._own_lo),
+            "u_own_hi": tuple(self._own_hi),
             "u_hi_incl": tuple(outer_hi.astype(np.float64)),
             "u_stop_alpha": STOP_ALPHA,
+            "u_block_shift": int(self.block).bit_length() - 1,
         }
         if self.palette_mode == "texture":
             self._static["u_pal"] = 2
-        for name, value in self._static.items():
-            self._set(name, value)
+        self._use_program(1)  # build the common one-set program now: fail early
+
+    def _use_program(self, nsets: int) -> None:
+        """Select (building on first use) the program compiled for ``nsets`` sets.
+
+        The set count is a compile-time constant so the compiler unrolls the
+        per-set loop and indexes the palette blocks with constants.
+        """
+        if nsets not in self._programs:
+            defines = {"NSETS": str(nsets)}
+            if self.palette_mode == "ubo":
+                defines["PALETTE_UBO"] = "1"
+            elif self.palette_mode == "ssbo":
+                defines["PALETTE_SSBO"] = "1"
+            try:
+                program = self.ctx.program(
+                    vertex_shader=shaders.source("quad.vert.glsl"),
+                    fragment_shader=shaders.source("raycast.frag.glsl", defines),
+                )
+            except moderngl.Error as exc:
+                raise RendererError(f"ray-cast shader failed to build: {exc}") from exc
+            vao = self.ctx.vertex_array(program, [(self._vbo, "2f", "in_pos")])
+            self._objects += [vao, program]
+            self._programs[nsets] = (program, vao)
+            self.program, self._vao = program, vao
+            for name, value in self._static.items():
+                self._set(name, value)
+        self.program, self._vao = self._programs[nsets]
 
     def _set(self, name: str, value: Any) -> int:
         """Set a uniform if the compiler kept it; returns bytes sent."""
@@ -195,7 +232,18 @@ class BrickRenderer:
     def _upload_palettes(self, table: np.ndarray) -> int:
         rows = table.shape[0]
         data = table.tobytes()
-        if self.palette_mode == "ssbo":
+        if self.palette_mode == "ubo":
+            # One buffer per set: a single buffer bound at offsets went wrong
+            # on llvmpipe (Mesa 22) once it reached 64 KiB.
+            per_set = packing.ROWS_PER_SET * 256 * 16
+            if not self._ubos:
+                self._ubos = [self.ctx.buffer(reserve=per_set, dynamic=True) for _ in range(8)]
+                self._ubos.append(self.ctx.buffer(reserve=256 * 16, dynamic=True))
+            k = (rows - 1) // packing.ROWS_PER_SET
+            for i in range(k):
+                self._ubos[i].write(data[i * per_set : (i + 1) * per_set])
+            self._ubos[8].write(data[k * per_set :])
+        elif self.palette_mode == "ssbo":
             if self._pal_tex is None or self._pal_rows != rows:
                 if self._pal_tex is not None:
                     self._pal_tex.release()
@@ -211,6 +259,18 @@ class BrickRenderer:
                 self._pal_rows = rows
             self._pal_tex.write(data)
         return len(data)
+
+    def _walk_box(self, occ: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """World box of the blocks that may be visible, within the owned box."""
+        box = packing.occupied_texel_box(occ, self.block)
+        if box is None:
+            return None
+        t_lo, t_hi = box
+        lo = np.maximum(self._origin + t_lo * self._step, self._own_lo)
+        hi = np.minimum(self._origin + t_hi * self._step, self._own_hi)
+        if np.any(hi < lo):
+            return None
+        return lo, hi
 
     def _fbo_for(self, w: int, h: int) -> moderngl.Framebuffer:
         if self._fbo is None or self._fbo_size[0] < w or self._fbo_size[1] < h:
@@ -229,25 +289,30 @@ class BrickRenderer:
             raise RuntimeError("BrickRenderer.render() after release()")
         t0 = time.perf_counter()
         W, H = int(camera.width), int(camera.height)
-        rect = screen_rect(camera, self.lo, self.hi)
+        occ = packing.block_occupancy(
+            packing.visible_indices(palettes), self.block_min, self.block_max
+        )
+        walk = self._walk_box(occ)
+        rect = (0, 0, 0, 0) if walk is None else screen_rect(camera, *walk)
         x0, y0, w, h = rect
         self.stats["last_rect"] = rect
-        if w == 0 or h == 0:
+        if walk is None or w == 0 or h == 0:
             self._count(0, 0, 0, t0)
             return _sparse_image((H, W), (0, 0, 0, 0), np.zeros((0, 0, 4), np.float32))
 
         table = packing.pack_palettes(palettes)
-        occ = packing.block_occupancy(
-            packing.visible_indices(palettes), self.block_min, self.block_max
-        )
         pal_bytes = self._upload_palettes(table)
-        self._occ.write((occ.astype(np.uint8) * 255).tobytes())  # R8 unorm: 255 = 1.0
+        occ_bytes = 0
+        if self._last_occ is None or not np.array_equal(occ, self._last_occ):
+            # Occupancy changes only with the transfer functions, not the view.
+            dist = packing.empty_distance(occ)
+            self._occ.write(dist.tobytes())
+            self._last_occ = occ
+            occ_bytes = dist.nbytes
 
         k = int(np.shape(palettes.tf)[0])
-        sil = np.zeros((8, 3), np.float32)
-        sil[:k] = palettes.sil_color
-        axis = np.zeros((8, 3), np.float32)
-        axis[:k] = palettes.pos_axis
+        sil = np.ascontiguousarray(palettes.sil_color, np.float32).reshape(k, 3)
+        axis = np.ascontiguousarray(palettes.pos_axis, np.float32).reshape(k, 3)
         persp = camera.projection == "perspective"
         if persp:
             ty = float(np.tan(np.radians(camera.fov_y) / 2.0))
@@ -255,6 +320,7 @@ class BrickRenderer:
         else:
             hh = float(camera.ortho_height)
             half = (hh * W / H / 2.0, hh / 2.0)
+        self._use_program(k)
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
@@ -267,13 +333,14 @@ class BrickRenderer:
             "u_rect_h": h,
             "u_ds": float(palettes.ds),
             "u_corr_exp": float(palettes.corr_exponent),
-            "u_nsets": k,
             "u_view_dir": tuple(map(float, palettes.view_dir)),
             "u_radius": float(palettes.radius),
             "u_depth_near": tuple(map(float, palettes.depth_near)),
             "u_depth_far": tuple(map(float, palettes.depth_far)),
             "u_sil_color": sil,
             "u_pos_axis": axis,
+            "u_walk_lo": tuple(walk[0]),
+            "u_walk_hi": tuple(walk[1]),
         }
         uni_bytes = sum(self._set(name, value) for name, value in uniforms.items())
 
@@ -283,14 +350,18 @@ class BrickRenderer:
         self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         self._vox.use(0)
         self._occ.use(1)
-        if self.palette_mode == "ssbo":
+        if self.palette_mode == "ubo":
+            for i in range(8):
+                self._ubos[min(i, k - 1)].bind_to_uniform_block(i)
+            self._ubos[8].bind_to_uniform_block(8)
+        elif self.palette_mode == "ssbo":
             self._pal_tex.bind_to_storage_buffer(0)
         else:
             self._pal_tex.use(2)
         self._vao.render(moderngl.TRIANGLE_STRIP)
         raw = fbo.read(viewport=(0, 0, w, h), components=4, dtype="f4")
         data = np.frombuffer(raw, np.float32).reshape(h, w, 4)[::-1].copy()
-        self._count(pal_bytes, occ.nbytes, uni_bytes, t0)
+        self._count(pal_bytes, occ_bytes, uni_bytes, t0)
         return _sparse_image((H, W), rect, data)
 
     def _count(self, pal: int, occ: int, uni: int, t0: float) -> None:
@@ -310,10 +381,18 @@ class BrickRenderer:
         if self._released:
             return
         self._released = True
-        for obj in [self._fbo, getattr(self, "_fbo_tex", None), self._pal_tex, *self._objects]:
+        for obj in [
+            self._fbo,
+            getattr(self, "_fbo_tex", None),
+            self._pal_tex,
+            *self._ubos,
+            *self._objects,
+        ]:
             if obj is not None:
                 obj.release()
         self._objects.clear()
+        self._programs.clear()
+        self._ubos.clear()
         if self._own_ctx:
             self.ctx.release()
 

@@ -4,18 +4,21 @@
 // where it crosses the global planes dot(p, forward) = n * ds; the brick keeps
 // the samples it owns (lo <= p < hi), so split renders composite to the whole.
 
-#include "palettes.glsl"
 
 uniform sampler3D u_vox;       // r = scalar index, g = direction index, b = magnitude
-uniform sampler3D u_occ;       // per 8^3 block: 1 if some enabled set can be visible
+uniform sampler3D u_occ;       // per block: 0 if possibly visible, else distance (in
+                               // blocks, /255) to the nearest such block
 uniform ivec3 u_texdim;        // texels per axis (x, y, z); B^3 for a brick
-uniform ivec3 u_nblocks;       // 8^3 blocks per axis (x, y, z)
+uniform ivec3 u_nblocks;       // skipping blocks per axis (x, y, z)
+uniform int u_block_shift;     // log2 of the block edge in texels
 uniform vec3 u_origin;         // world centre of texel (0, 0, 0)
 uniform vec3 u_inv_step;       // 1 / texel spacing
 uniform vec3 u_step;
 uniform vec3 u_own_lo;         // owned box (outer faces already widened by a hair)
 uniform vec3 u_own_hi;
 uniform vec3 u_hi_incl;        // 1 where the upper face is the volume's (p <= hi)
+uniform vec3 u_walk_lo;        // box of possibly visible blocks (per frame), within the owned box
+uniform vec3 u_walk_hi;
 
 uniform vec3 u_eye;
 uniform vec3 u_forward;
@@ -29,30 +32,23 @@ uniform int u_rect_h;
 
 uniform float u_ds;
 uniform float u_corr_exp;
-uniform int u_nsets;
+// NSETS (1..8, the number of enabled sets) is #defined by the renderer.
 uniform vec3 u_view_dir;
 uniform float u_radius;
 uniform vec3 u_depth_near;
 uniform vec3 u_depth_far;
-uniform vec3 u_sil_color[8];
-uniform vec3 u_pos_axis[8];
+uniform vec3 u_sil_color[NSETS];
+uniform vec3 u_pos_axis[NSETS];
 uniform float u_stop_alpha;
 
 out vec4 frag;
+
+#include "palettes.glsl"
 
 float corr(float a) {
     a = clamp(a, 0.0, 1.0);
     if (u_corr_exp == 1.0) return a;
     return 1.0 - pow(1.0 - a, u_corr_exp);
-}
-
-vec4 pos_palette(int k, vec3 p) {
-    float u = (dot(p, u_pos_axis[k]) + u_radius) / (2.0 * u_radius);
-    float x = clamp(u, 0.0, 1.0) * 255.0;
-    int i0 = min(int(floor(x)), 254);
-    float f = x - float(i0);
-    int row = ROWS_PER_SET * k + ROW_POS;
-    return mix(PAL(row, i0), PAL(row, i0 + 1), f);
 }
 
 // Ray parameter interval of the ray inside box [lo, hi] (slab test).
@@ -79,7 +75,8 @@ void main() {
         dir = u_forward;
     }
     vec3 inv_dir = 1.0 / dir;   // +-inf on axis-parallel rays is what the slab test wants
-    vec2 span = box_interval(o, inv_dir, u_own_lo, u_own_hi);
+    // Only the part of the owned box holding possibly visible blocks is walked.
+    vec2 span = box_interval(o, inv_dir, u_walk_lo, u_walk_hi);
     if (u_perspective != 0) span.x = max(span.x, 0.0);
     frag = vec4(0.0);
     if (!(span.x <= span.y)) return;
@@ -91,79 +88,68 @@ void main() {
     ivec3 bmax = u_texdim - 1;
     vec4 acc = vec4(0.0);
 
-    while (n <= n_end) {
-        // p from n afresh: neighbouring bricks classify shared-face samples alike.
-        float t = (float(n) * u_ds - of) / df;
-        vec3 p = o + t * dir;
-        bvec3 above_lo = greaterThanEqual(p, u_own_lo);
-        bvec3 below_hi = bvec3(
-            p.x < u_own_hi.x || (u_hi_incl.x > 0.5 && p.x <= u_own_hi.x),
-            p.y < u_own_hi.y || (u_hi_incl.y > 0.5 && p.y <= u_own_hi.y),
-            p.z < u_own_hi.z || (u_hi_incl.z > 0.5 && p.z <= u_own_hi.z));
-        if (!(all(above_lo) && all(below_hi)) || (u_perspective != 0 && t < 0.0)) {
-            n++;
-            continue;
-        }
-        vec3 tc = (p - u_origin) * u_inv_step;
-        vec3 fl = floor(tc);
-        ivec3 i0 = clamp(ivec3(fl), ivec3(0), bmax);
-        ivec3 blk = min(i0 >> 3, u_nblocks - 1);
-        if (texelFetch(u_occ, blk, 0).r < 0.5) {
-            // Empty block: jump to the first lattice plane at or past its exit.
-            vec3 blo = u_origin + vec3(blk * 8) * u_step;
-            vec3 bhi = u_origin + vec3(blk * 8 + 8) * u_step;
-            float t_exit = box_interval(o, inv_dir, blo, bhi).y;
-            n = max(n + 1, int(ceil((of + t_exit * df) / u_ds)));
-            continue;
-        }
-        vec3 w = tc - fl;
-        ivec3 i1 = min(i0 + 1, bmax);
+    // Two nested loops keep SIMD lanes together on llvmpipe: the inner one
+    // (cheap: block skips, 8 texel reads) runs until every lane has found its
+    // next visible sample, then all lanes shade together.
+    for (;;) {
+        bool found = false;
+        vec3 p;
         float wt[8];
         ivec3 vi[8];
-        for (int c = 0; c < 8; c++) {
-            ivec3 sel = ivec3(c & 1, (c >> 1) & 1, (c >> 2) & 1);
-            ivec3 at = ivec3(sel.x == 1 ? i1.x : i0.x, sel.y == 1 ? i1.y : i0.y,
-                             sel.z == 1 ? i1.z : i0.z);
-            vec3 ws = mix(vec3(1.0) - w, w, vec3(sel));
-            wt[c] = ws.x * ws.y * ws.z;
-            vi[c] = ivec3(texelFetch(u_vox, at, 0).rgb * 255.0 + 0.5);
-        }
-        int last_row = ROWS_PER_SET * u_nsets;
-        if (u_nsets > 1) {
-            float any_a = 0.0;
-            for (int c = 0; c < 8; c++) any_a += PAL(last_row, vi[c].x).a;
-            if (any_a <= 0.0) {
+        while (n <= n_end) {
+            // p from n afresh: neighbouring bricks classify shared-face samples alike.
+            float t = (float(n) * u_ds - of) / df;
+            p = o + t * dir;
+            bvec3 above_lo = greaterThanEqual(p, u_own_lo);
+            bvec3 below_hi = bvec3(
+                p.x < u_own_hi.x || (u_hi_incl.x > 0.5 && p.x <= u_own_hi.x),
+                p.y < u_own_hi.y || (u_hi_incl.y > 0.5 && p.y <= u_own_hi.y),
+                p.z < u_own_hi.z || (u_hi_incl.z > 0.5 && p.z <= u_own_hi.z));
+            if (!(all(above_lo) && all(below_hi)) || (u_perspective != 0 && t < 0.0)) {
                 n++;
                 continue;
             }
+            vec3 tc = (p - u_origin) * u_inv_step;
+            vec3 fl = floor(tc);
+            ivec3 i0 = clamp(ivec3(fl), ivec3(0), bmax);
+            ivec3 blk = min(i0 >> u_block_shift, u_nblocks - 1);
+            float empty = texelFetch(u_occ, blk, 0).r * 255.0;
+            if (empty > 0.5) {
+                // Inside an empty cube of blocks: jump to the first lattice
+                // plane at or past its exit (staying on the global lattice).
+                ivec3 r = ivec3(int(empty + 0.5) - 1);
+                vec3 blo = u_origin + vec3((blk - r) << u_block_shift) * u_step;
+                vec3 bhi = u_origin + vec3((blk + r + 1) << u_block_shift) * u_step;
+                float t_exit = box_interval(o, inv_dir, blo, bhi).y;
+                n = max(n + 1, int(ceil((of + t_exit * df) / u_ds)));
+                continue;
+            }
+            vec3 w = tc - fl;
+            ivec3 i1 = min(i0 + 1, bmax);
+            float any_a = 0.0;
+            for (int c = 0; c < 8; c++) {
+                ivec3 sel = ivec3(c & 1, (c >> 1) & 1, (c >> 2) & 1);
+                ivec3 at = ivec3(sel.x == 1 ? i1.x : i0.x, sel.y == 1 ? i1.y : i0.y,
+                                 sel.z == 1 ? i1.z : i0.z);
+                vec3 ws = mix(vec3(1.0) - w, w, vec3(sel));
+                wt[c] = ws.x * ws.y * ws.z;
+                vi[c] = ivec3(texelFetch(u_vox, at, 0).rgb * 255.0 + 0.5);
+                any_a += wt[c] * ANYPAL(vi[c].x).a;
+            }
+            if (any_a > 0.0) {
+                found = true;
+                break;
+            }
+            n++;
         }
+        if (!found) break;
+
         float z = clamp((dot(p, u_view_dir) + u_radius) / (2.0 * u_radius), 0.0, 1.0);
         vec3 dcue = mix(u_depth_near, u_depth_far, z);
         // Layers of one sample, front first: P2_K, P1_K, ..., P2_1, P1_1.
-        for (int k = u_nsets - 1; k >= 0; k--) {
-            int base = ROWS_PER_SET * k;
-            vec4 tf = vec4(0.0);
-            for (int c = 0; c < 8; c++) tf += wt[c] * PAL(base + ROW_TF, vi[c].x);
-            if (tf.a <= 0.0) continue;
-            vec4 ts = vec4(0.0);
-            vec3 sp = vec3(0.0);
-            vec2 g = vec2(0.0);
-            for (int c = 0; c < 8; c++) {
-                ts += wt[c] * PAL(base + ROW_TONE_SIL, vi[c].y);
-                sp += wt[c] * PAL(base + ROW_SPEC, vi[c].y).rgb;
-                g += wt[c] * PAL(base + ROW_GRAD, vi[c].z).rg;
-            }
-            vec4 pos = pos_palette(k, p);
-            float am = corr(tf.a * g.y * pos.a);
-            float as_ = corr(tf.a * ts.a * g.y * pos.a);
-            float a1 = corr(tf.a * g.x * pos.a);
-            vec4 p2 = vec4(as_ * u_sil_color[k] + am * sp, as_);
-            vec4 p1 = vec4(a1 * tf.rgb * ts.rgb * dcue * pos.rgb, a1);
-            acc += (1.0 - acc.a) * p2;
-            acc += (1.0 - acc.a) * p1;
-        }
-        if (acc.a > u_stop_alpha) break;
+#include "shade_sets.glsl"
         n++;
+        if (acc.a > u_stop_alpha) break;
     }
     frag = acc;
 }
