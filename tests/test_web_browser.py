@@ -241,6 +241,46 @@ def test_transfer_editor_add_and_remove_points(page, fake_gateway):
     assert len(fake_gateway.host.style.sets[0].transfer.points) == n0
 
 
+def test_scene_specular_gradient_and_position_controls_reach_the_host(page, fake_gateway):
+    page.settle()
+    p = page.page
+    p.locator("[data-testid=background]").fill("#336699")
+    p.locator("[data-testid=depth-enabled]").uncheck()
+    p.locator("[data-testid=depth-far]").fill("#ff0000")
+    p.locator("[data-testid=light-x]").fill("0.25")
+    p.locator("[data-testid=light-x]").press("Enter")
+    page.set_range("sampling", 2)
+    page.set_range("spec-strength", 1.5)
+    page.set_range("spec-shininess", 64)
+    p.locator("[data-testid=spec-color]").fill("#00ff00")
+    p.locator("[data-testid=pos-enabled]").check()
+    p.select_option("[data-testid=pos-space]", "object")
+    p.locator("[data-testid=pos-ay]").fill("1")
+    p.locator("[data-testid=pos-ay]").press("Enter")
+    p.locator("[data-testid=pos-az]").fill("0")
+    p.locator("[data-testid=pos-az]").press("Enter")
+    # Drag the last G2 point down to half height.
+    g2 = p.locator("[data-testid=g2-editor]")
+    box = g2.bounding_box()
+    last = fake_gateway.host.style.sets[0].gradient.outline[-1]
+    y_of = lambda f: box["y"] + 6 + (1 - f / 2) * (box["height"] - 12)  # noqa: E731 (yMax 2)
+    p.mouse.move(box["x"] + box["width"] - 6, y_of(last[1]))
+    p.mouse.down()
+    p.mouse.move(box["x"] + box["width"] - 6, y_of(0.5), steps=4)
+    p.mouse.up()
+    page.settle()
+    st = fake_gateway.host.style
+    assert st.background == pytest.approx((0.2, 0.4, 0.6))
+    assert st.depth_cue.enabled is False and st.depth_cue.far == (1.0, 0.0, 0.0)
+    assert st.light[0] == pytest.approx(0.25) and st.sampling == 2
+    s0 = st.sets[0]
+    assert (s0.specular.strength, s0.specular.shininess) == (1.5, 64)
+    assert s0.specular.color == (0.0, 1.0, 0.0)
+    assert s0.position.enabled and s0.position.space == "object"
+    assert s0.position.axis == pytest.approx((0.0, 1.0, 0.0))
+    assert s0.gradient.outline[-1][1] == pytest.approx(0.5, abs=0.05)
+
+
 def test_cel_toggle_moves_tone_keys_close(page, fake_gateway):
     page.settle()
     page.page.locator("[data-testid=tone-cel]").check()

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import re
+from typing import TYPE_CHECKING
 
 from cluster.errors import UserError
+
+if TYPE_CHECKING:
+    from cluster.web import GatewayConfig
 
 NAME = "web"
 HELP = "browser gateway: serves the page and bridges WebSocket <-> ZeroMQ"
@@ -41,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--server-key", default=None, help="the server's public CURVE key file")
 
 
-def config_from_args(args: argparse.Namespace):
+def config_from_args(args: argparse.Namespace) -> GatewayConfig:
     """Validate the arguments and build a :class:`cluster.web.GatewayConfig`."""
     from cluster.web import GatewayConfig
     from cluster.web.security import new_token

@@ -32,12 +32,6 @@ log = logging.getLogger(__name__)
 
 STATIC = Path(str(resources.files("cluster.web") / "static"))
 
-#: Keys of the application state (aiohttp wants typed AppKeys).
-CONFIG = web.AppKey("config", object)
-METRICS = web.AppKey("metrics", Metrics)
-ZMQ = web.AppKey("zmq", zmq.asyncio.Context)
-SOCKETS = web.AppKey("sockets", set)
-
 
 @dataclass
 class GatewayConfig:
@@ -59,6 +53,13 @@ class GatewayConfig:
         if ":" in host:
             host = f"[{host}]"
         return f"http://{host}:{port or self.port}/?token={self.token}"
+
+
+#: Keys of the application state (aiohttp wants typed AppKeys).
+CONFIG = web.AppKey("config", GatewayConfig)
+METRICS = web.AppKey("metrics", Metrics)
+ZMQ = web.AppKey("zmq", zmq.asyncio.Context)
+SOCKETS = web.AppKey("sockets", set)
 
 
 def preset_names() -> list[str]:
@@ -90,7 +91,7 @@ async def _presets(request: web.Request) -> web.Response:
 
 
 async def _websocket(request: web.Request) -> web.StreamResponse:
-    config: GatewayConfig = request.app[CONFIG]  # type: ignore[assignment]
+    config = request.app[CONFIG]
     metrics = request.app[METRICS]
     if not security.token_ok(request.query.get("token"), config.token):
         metrics.rejected_connections += 1
@@ -164,10 +165,8 @@ async def start(config: GatewayConfig) -> tuple[web.AppRunner, int]:
         raise UserError(
             f"cannot listen on {config.host}:{config.port} (--host/--port): {exc.strerror}"
         ) from None
-    port = config.port
-    server = site._server  # the bound socket tells the real port for --port 0
-    if server is not None and getattr(server, "sockets", None):
-        port = server.sockets[0].getsockname()[1]
+    # The bound address tells the real port when asked for port 0.
+    port = runner.addresses[0][1] if runner.addresses else config.port
     return runner, port
 
 

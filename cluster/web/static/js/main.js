@@ -210,7 +210,7 @@ function onJson(msg) {
       if ((msg.request === "style" || msg.request === "preset") && accepted) {
         // The host keeps its previous style; so do the panels.
         lastStyleSent += 1;
-        panels.setStyle(accepted);
+        panels.setStyle(accepted, true);
       }
       if (msg.fatal) setConn("closed");
       break;

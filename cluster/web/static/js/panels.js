@@ -23,6 +23,12 @@ const SET_COLOURS = [
 
 const $ = (id) => document.getElementById(id);
 
+/** Set a control's value unless the user is editing it right now (has focus):
+ * a host reply must not overwrite half-typed input. */
+function setValue(el, value) {
+  if (document.activeElement !== el) el.value = value;
+}
+
 /** SPEC defaults for the parts of a new set (the transfer is made per volume). */
 function defaultSet(name, transfer) {
   return {
@@ -61,7 +67,11 @@ export class StylePanels {
     this._syncTfRange();
   }
 
-  setStyle(style) {
+  /** Replace the working style; `force` also overwrites the control being edited. */
+  setStyle(style, force = false) {
+    if (force && document.activeElement && document.activeElement !== document.body) {
+      document.activeElement.blur();
+    }
     this.style = clone(style);
     this.selected = clamp(this.selected, 0, this.style.sets.length - 1);
     this._refresh();
@@ -201,7 +211,7 @@ export class StylePanels {
     const out = $(`${id}-out`);
     this._ranges = this._ranges || [];
     this._ranges.push(() => {
-      el.value = get();
+      setValue(el, get());
       if (out) out.textContent = round(get(), 3);
     });
     const apply = (final) => {
@@ -215,7 +225,7 @@ export class StylePanels {
   _colour(id, get, set) {
     const el = $(id);
     this._colours = this._colours || [];
-    this._colours.push(() => (el.value = rgbToHex(get())));
+    this._colours.push(() => setValue(el, rgbToHex(get())));
     el.addEventListener("input", () => {
       set(hexToRgb(el.value));
       this._emit(false);
@@ -279,7 +289,7 @@ export class StylePanels {
     });
   }
   _refreshLight() {
-    ["x", "y", "z"].forEach((a, i) => ($(`light-${a}`).value = round(this.style.light[i], 3)));
+    ["x", "y", "z"].forEach((a, i) => setValue($(`light-${a}`), round(this.style.light[i], 3)));
     this._drawLightPad();
   }
   _drawLightPad() {
@@ -461,7 +471,7 @@ export class StylePanels {
     for (const f of [...this._ranges, ...this._colours, ...this._checks]) f();
     this._refreshLight();
     this._renderSetList();
-    $("set-name").value = s.name;
+    setValue($("set-name"), s.name);
     $("tf-space").value = s.transfer.space || "index";
     this._syncTfRange();
     this.tf.setPoints(s.transfer.points);
@@ -475,7 +485,7 @@ export class StylePanels {
     this.g1.setPoints(s.gradient.tone);
     this.g2.setPoints(s.gradient.outline);
     $("pos-space").value = s.position.space;
-    ["ax", "ay", "az"].forEach((id, i) => ($(`pos-${id}`).value = round(s.position.axis[i], 3)));
+    ["ax", "ay", "az"].forEach((id, i) => setValue($(`pos-${id}`), round(s.position.axis[i], 3)));
     this.pos.setPoints(s.position.points);
     this._syncPointColour(this.pos, "pos-color");
   }

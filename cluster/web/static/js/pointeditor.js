@@ -32,6 +32,9 @@ export class PointEditor {
   }
 
   setPoints(points) {
+    // Mid-drag, the local points are the newest; replacing them would also
+    // orphan the point being dragged.
+    if (this.dragging) return;
     this.points = clone(points || []);
     this.points.sort((a, b) => a[0] - b[0]);
     this.selected = clamp(this.selected, 0, Math.max(0, this.points.length - 1));
