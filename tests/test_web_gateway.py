@@ -252,3 +252,16 @@ def test_one_frame_in_flight_until_the_page_acks(gateway):
     views = [t["view"]["eye"] for t in texts if t["type"] == "view"]
     assert views[-1] == [0.2, 0.5, 3.0]  # only the newest of the three was applied
     assert len(views) == 1
+
+
+def test_service_wide_errors_reach_the_page_as_fatal(gateway):
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(_ws_url(gateway)) as ws:
+                await _recv_json(ws, "hello")
+                gateway.host.broadcast_error("worker_failure", "rank 2: GL context lost")
+                return await _recv_json(ws, "error")
+
+    err = run(go())
+    assert err["fatal"] is True and err["code"] == "worker_failure"
+    assert err["request"] is None and "rank 2" in err["message"]

@@ -110,6 +110,8 @@ class FakeHost:
         self.version = 1
         self.seq = 0
         self.requests: list[str] = []
+        self._clients: set[bytes] = set()
+        self._broadcasts: list[tuple[str, str]] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="fake-host", daemon=True)
         self._thread.start()
@@ -121,9 +123,14 @@ class FakeHost:
         poller = zmq.Poller()
         poller.register(self._sock, zmq.POLLIN)
         while not self._stop.is_set():
+            while self._broadcasts:
+                code, message = self._broadcasts.pop(0)
+                for ident in self._clients:
+                    self._reply(ident, protocol.make_error(None, code, message))
             if not poller.poll(50):
                 continue
             ident, *frames = self._sock.recv_multipart()
+            self._clients.add(ident)
             try:
                 req = protocol.parse_request(frames)
             except protocol.ProtocolError as exc:
@@ -222,6 +229,11 @@ class FakeHost:
                 protocol.STATS, req.id, version=self.version, frames=self.seq
             )
         return protocol.make_error(req.id, protocol.E_UNKNOWN_REQUEST, f"fake host: {req.type}")
+
+    def broadcast_error(self, code: str, message: str) -> None:
+        """Send an ``error`` with id None to every client seen (as the host
+        does for ``worker_failure`` and ``shutdown``)."""
+        self._broadcasts.append((code, message))
 
     def close(self) -> None:
         self._stop.set()

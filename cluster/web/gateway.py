@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ipaddress
 import logging
 import signal
 from dataclasses import dataclass, field
@@ -170,6 +171,15 @@ async def start(config: GatewayConfig) -> tuple[web.AppRunner, int]:
     return runner, port
 
 
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 def run_gateway(config: GatewayConfig, ready: Any = None) -> None:
     """Serve until interrupted; prints the URL (with the token) once listening."""
 
@@ -179,6 +189,12 @@ def run_gateway(config: GatewayConfig, ready: Any = None) -> None:
         print(
             f"npr-cluster web: open {url} (service at {config.connect}; Ctrl-C stops)", flush=True
         )
+        if not _is_loopback(config.host):
+            print(
+                f"npr-cluster web: warning: listening on {config.host}, reachable from the "
+                "network; only the token guards the service",
+                flush=True,
+            )
         if ready is not None:
             ready(url)
         stop = asyncio.Event()
