@@ -58,7 +58,7 @@ class FakeHost(HostService):
 
             raise WorkerFailure(self.fail_with)
 
-    def shutdown_workers(self) -> None:
+    def shutdown_workers(self, status: int = 0) -> None:
         self.workers_shut = True
 
 

@@ -46,6 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--view", help="initial view: V.json")
     p.add_argument("--keys", metavar="DIR", help="CURVE key folder (serve and web)")
     p.add_argument("--insecure", action="store_true", help="see serve --insecure")
+    p.add_argument("--state", metavar="FILE", help="save/resume view + style (see serve --state)")
+    p.add_argument("--frame-timeout", type=float, metavar="S", help="see serve --frame-timeout")
 
 
 def find_mpiexec(explicit: str | None) -> str:
@@ -98,10 +100,10 @@ def connect_address(bind: str) -> str:
 def serve_command(args: argparse.Namespace, bind: str) -> list[str]:
     cmd = [sys.executable, "-m", "cluster.cli", "serve", args.volume, "--bind", bind]
     cmd += ["--strategy", args.strategy, "--brick", str(args.brick)]
-    for flag in ("log", "style", "view", "keys"):
-        value = getattr(args, flag)
+    for flag in ("log", "style", "view", "keys", "state", "frame_timeout"):
+        value = getattr(args, flag, None)
         if value:
-            cmd += [f"--{flag}", str(value)]
+            cmd += [f"--{flag.replace('_', '-')}", str(value)]
     if args.insecure:
         cmd.append("--insecure")
     return cmd
@@ -171,13 +173,26 @@ def _supervise(procs: dict[str, subprocess.Popen[Any]], stop: list[int]) -> int:
         rc = service.poll()
         if rc is not None:
             if rc != 0:
-                print(f"npr-cluster launch: service exited with status {rc}", file=sys.stderr)
-            return rc
+                print(f"npr-cluster launch: {describe_exit(rc)}", file=sys.stderr, flush=True)
+            return rc if rc > 0 else 1
         web = procs.get("web")
         if web is not None and web.poll() is not None:
             print(f"npr-cluster launch: web gateway exited ({web.returncode})", file=sys.stderr)
             procs.pop("web")
         time.sleep(0.1)
+
+
+def describe_exit(rc: int) -> str:
+    """One line about a service that ended with status ``rc`` (negative = signal)."""
+    if rc < 0:
+        try:
+            name = signal.Signals(-rc).name
+        except ValueError:
+            name = f"signal {-rc}"
+        return f"service killed by {name}"
+    if rc == 2:
+        return "service exited with status 2 (bad arguments or input; see the message above)"
+    return f"service exited with status {rc} (a rank failed; see the messages above)"
 
 
 def _stop(proc: subprocess.Popen[Any], sig: int, grace: float) -> int:

@@ -31,6 +31,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--insecure", action="store_true", help="allow a network-reachable bind without CURVE"
     )
+    p.add_argument(
+        "--state",
+        metavar="FILE",
+        help="save view + style to FILE on every change and resume from it on start",
+    )
+    p.add_argument(
+        "--frame-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="abort the job when one frame takes longer than S seconds (default 120)",
+    )
 
 
 def _initial_style(arg: str | None, meta: Any) -> Any:
@@ -105,6 +117,16 @@ def _prepare_host(args: argparse.Namespace, workers: int) -> dict[str, Any]:
         )
     style = _initial_style(args.style, meta)
     view = _initial_view(args.view)
+    if args.frame_timeout is not None and not args.frame_timeout > 0:
+        raise UserError(f"--frame-timeout must be a positive number, got {args.frame_timeout}")
+    if args.state:
+        from cluster.host import persist
+
+        persist.check_writable(args.state)
+        restored = persist.restore(args.state, _warn)
+        if restored is not None:
+            view, style = restored
+            print(f"npr-cluster serve: resumed view and style from {args.state}", flush=True)
     try:
         log = FrameLog(args.log)
     except OSError as exc:
@@ -113,7 +135,14 @@ def _prepare_host(args: argparse.Namespace, workers: int) -> dict[str, Any]:
     return {"path": path, "meta": meta, "style": style, "view": view, "log": log, "front": front}
 
 
+def _warn(message: str) -> None:
+    print(f"npr-cluster serve: warning: {message}", file=sys.stderr, flush=True)
+
+
 def run(args: argparse.Namespace) -> int:
+    import os
+    import socket
+
     from mpi4py import MPI
 
     from cluster.service import mpi as wire
@@ -131,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
     if rank == 0:
         try:
             setup = _prepare_host(args, workers)
-            wire.bcast_command(world, {"path": setup["path"]})
+            host = (socket.gethostname(), os.getpid())
+            wire.bcast_command(world, {"path": setup["path"], "host": host})
         except UserError as exc:
             wire.bcast_command(world, {"error": str(exc)})
             raise
@@ -142,33 +172,56 @@ def run(args: argparse.Namespace) -> int:
         got = wire.bcast_command(world, None)
         if "error" in got:
             return 2
-        setup = {"path": got["path"]}
+        setup = {"path": got["path"], "host": got.get("host")}
 
     comm = world.Split(0 if rank > 0 else MPI.UNDEFINED, rank)
     if rank > 0:
         from cluster.service.worker import run_worker
 
-        return run_worker(world, comm, setup["path"], args.strategy)
+        return run_worker(world, comm, setup["path"], args.strategy, setup["host"])
     return _run_host(world, args, setup, workers)
 
 
 def _run_host(world: Any, args: argparse.Namespace, setup: dict[str, Any], workers: int) -> int:
-    from cluster.host.service import HostService, WorkerFailure
+    from cluster.host.liveness import FRAME_TIMEOUT_S, Watchdog
+    from cluster.host.service import HostService, WorkerFailure, WorkerStartError
     from cluster.host.state import State
 
     front, log = setup["front"], setup["log"]
     state = State(setup["style"], setup["view"], setup["meta"])
     info = volume_info(setup["meta"], args.volume)
-    host = HostService(world, front, state, info, args.strategy, log)
+    persist_fn = None
+    if args.state:
+        from cluster.host import persist
+
+        def persist_fn(st: State) -> None:
+            persist.save(args.state, st.view.to_dict(), st.style.to_dict())
+
+    host = HostService(world, front, state, info, args.strategy, log, persist=persist_fn)
     host.install_signals()
+    watchdog = None
     try:
         try:
             host.wait_ready()
+        except WorkerStartError as exc:
+            print(f"npr-cluster: {exc}", file=sys.stderr, flush=True)
+            log.write({"event": "error", "message": str(exc)})
+            host.shutdown_workers(2)
+            return 2
         except WorkerFailure as exc:
             print(f"npr-cluster serve: {exc}", file=sys.stderr, flush=True)
             log.write({"event": "error", "message": str(exc)})
-            host.shutdown_workers()
+            host.shutdown_workers(1)
             return 1
+
+        def on_failure(message: str) -> None:
+            # Runs on the watchdog thread: no zmq or log calls here (the main
+            # thread owns them); MPI_Abort is safe at MPI_THREAD_MULTIPLE.
+            print(f"npr-cluster serve: {message}", file=sys.stderr, flush=True)
+            world.Abort(1)
+
+        timeout = args.frame_timeout or FRAME_TIMEOUT_S
+        watchdog = host.watchdog = Watchdog(host.worker_processes, on_failure, timeout)
         print(
             f"npr-cluster serve: listening on {front.address} ({workers} workers, {args.strategy})",
             flush=True,
@@ -183,5 +236,7 @@ def _run_host(world: Any, args: argparse.Namespace, setup: dict[str, Any], worke
         world.Abort(1)
         return 1
     finally:
+        if watchdog is not None:
+            watchdog.stop()
         front.close(linger_s=0.5)
         log.close()

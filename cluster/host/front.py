@@ -17,7 +17,7 @@ from cluster.host.protocol import MAX_HEADER_BYTES
 
 #: Per-peer send queue (messages). Small on purpose: a subscriber that does
 #: not read holds at most this many frames in ZeroMQ, plus one in the host.
-SNDHWM = 2
+SNDHWM = 4
 #: Incoming requests buffered per peer before ZeroMQ stops reading from it.
 RCVHWM = 1000
 
@@ -81,15 +81,22 @@ class Front:
 
     def send(self, identity: bytes, frames: list[Any]) -> str:
         """Send one message to a peer: SENT, FULL or GONE; never blocks."""
-        try:
-            self._sock.send_multipart([identity, *frames], flags=zmq.NOBLOCK, copy=False)
-        except zmq.Again:
-            return FULL
-        except zmq.ZMQError as exc:
-            if exc.errno == errno.EHOSTUNREACH:
-                return GONE
-            raise
-        return SENT
+        for attempt in range(2):
+            try:
+                self._sock.send_multipart([identity, *frames], flags=zmq.NOBLOCK, copy=False)
+            except zmq.Again:
+                if attempt == 0:
+                    # The I/O thread may have drained the pipe already; reading
+                    # EVENTS makes this thread process that news (never blocks).
+                    self._sock.getsockopt(zmq.EVENTS)
+                    continue
+                return FULL
+            except zmq.ZMQError as exc:
+                if exc.errno == errno.EHOSTUNREACH:
+                    return GONE
+                raise
+            return SENT
+        return FULL
 
     def _stop_auth(self) -> None:
         if self._auth is not None:

@@ -32,6 +32,15 @@ DEFAULT_BIND = "tcp://127.0.0.1:5555"
 MAX_HEADER_BYTES = 1 << 20
 #: Longest accepted request id when it is a string.
 MAX_ID_CHARS = 128
+#: Deepest nesting of maps/arrays inside a request header (a style document
+#: is 5 deep: ``sets[0].transfer.points[0][0]``). Deeper data is refused here,
+#: before the merge patch or the style validator could recurse into it.
+MAX_DEPTH = 12
+#: Most maps, arrays and scalars in one request header (a full style with 8
+#: sets of 256 control points each is about 20,000).
+MAX_NODES = 100_000
+#: Longest excerpt of a client's value quoted back in an error message.
+MAX_QUOTE_CHARS = 60
 
 # Request types (client -> host).
 HELLO = "hello"
@@ -64,6 +73,7 @@ E_BAD_VIEW = "bad_view"  # the view document was rejected (message names the fie
 E_BAD_STYLE = "bad_style"  # the style document was rejected (message names the field)
 E_WORKER = "worker_failure"  # a worker raised; the service is going down
 E_SHUTDOWN = "shutdown"  # the service is shutting down
+E_INTERNAL = "internal_error"  # the host failed to handle a request; it keeps serving
 ERROR_CODES = (
     E_BAD_MESSAGE,
     E_UNKNOWN_REQUEST,
@@ -73,6 +83,7 @@ ERROR_CODES = (
     E_BAD_STYLE,
     E_WORKER,
     E_SHUTDOWN,
+    E_INTERNAL,
 )
 
 #: Per-frame stage names in the ``stats`` breakdown (seconds, except
@@ -126,6 +137,37 @@ def unpack(data: bytes) -> dict[str, Any]:
     return obj
 
 
+def quote(value: Any) -> str:
+    """``repr(value)`` cut to MAX_QUOTE_CHARS, for error messages (never echo megabytes)."""
+    text = repr(value)
+    if len(text) > MAX_QUOTE_CHARS:
+        text = text[: MAX_QUOTE_CHARS - 3] + "..."
+    return text
+
+
+def check_structure(obj: Any, max_depth: int = MAX_DEPTH, max_nodes: int = MAX_NODES) -> None:
+    """Refuse data nested deeper than ``max_depth`` or with more than ``max_nodes`` items.
+
+    Iterative, so hostile input cannot exhaust the Python stack here.
+    """
+    todo: list[tuple[Any, int]] = [(obj, 0)]
+    nodes = 0
+    while todo:
+        item, depth = todo.pop()
+        nodes += 1
+        if nodes > max_nodes:
+            raise ProtocolError(E_BAD_MESSAGE, f"header has more than {max_nodes} items")
+        if isinstance(item, dict):
+            children: Any = item.values()
+        elif isinstance(item, list | tuple):
+            children = item
+        else:
+            continue
+        if depth >= max_depth:
+            raise ProtocolError(E_BAD_MESSAGE, f"header is nested deeper than {max_depth} levels")
+        todo.extend((child, depth + 1) for child in children)
+
+
 def _strip_delimiter(frames: list[bytes]) -> list[bytes]:
     if frames and len(frames[0]) == 0:
         return list(frames[1:])
@@ -176,13 +218,13 @@ def _encoding_fields(header: dict[str, Any]) -> dict[str, Any]:
     if encoding not in ENCODINGS:
         raise ProtocolError(
             E_BAD_VALUE,
-            f"encoding must be one of {', '.join(ENCODINGS)}, got {encoding!r}",
+            f"encoding must be one of {', '.join(ENCODINGS)}, got {quote(encoding)}",
             "encoding",
         )
     quality = header.get("quality", DEFAULT_QUALITY)
     if isinstance(quality, bool) or not isinstance(quality, int) or not 1 <= quality <= 100:
         raise ProtocolError(
-            E_BAD_VALUE, f"quality must be an integer in [1, 100], got {quality!r}", "quality"
+            E_BAD_VALUE, f"quality must be an integer in [1, 100], got {quote(quality)}", "quality"
         )
     return {"encoding": encoding, "quality": quality}
 
@@ -190,7 +232,9 @@ def _encoding_fields(header: dict[str, Any]) -> dict[str, Any]:
 def _patch_flag(header: dict[str, Any]) -> bool:
     patch = header.get("patch", False)
     if not isinstance(patch, bool):
-        raise ProtocolError(E_BAD_MESSAGE, f"patch must be true or false, got {patch!r}", "patch")
+        raise ProtocolError(
+            E_BAD_MESSAGE, f"patch must be true or false, got {quote(patch)}", "patch"
+        )
     return patch
 
 
@@ -207,6 +251,7 @@ def parse_request(frames: list[bytes]) -> Request:
             E_BAD_MESSAGE, f"a request is exactly one header frame, got {len(frames)} frames"
         )
     header = unpack(frames[0])
+    check_structure(header)
     rid = header.get("id")
     if rid is not None and _peek_id(header) is None:
         raise ProtocolError(
@@ -217,7 +262,8 @@ def parse_request(frames: list[bytes]) -> Request:
     version = header.get("v", PROTOCOL_VERSION)
     if version != PROTOCOL_VERSION:
         raise ProtocolError(
-            E_VERSION, f"protocol version {version!r} not supported, host speaks {PROTOCOL_VERSION}"
+            E_VERSION,
+            f"protocol version {quote(version)} not supported, host speaks {PROTOCOL_VERSION}",
         )
     kind = header.get("type")
     if not isinstance(kind, str):
@@ -225,12 +271,12 @@ def parse_request(frames: list[bytes]) -> Request:
     if kind not in REQUEST_TYPES:
         raise ProtocolError(
             E_UNKNOWN_REQUEST,
-            f"unknown request type {kind!r}; known: {', '.join(REQUEST_TYPES)}",
+            f"unknown request type {quote(kind)}; known: {', '.join(REQUEST_TYPES)}",
             "type",
         )
     t = header.get("t")
     if t is not None and not _number(t):
-        raise ProtocolError(E_BAD_MESSAGE, f"t must be a finite number, got {t!r}", "t")
+        raise ProtocolError(E_BAD_MESSAGE, f"t must be a finite number, got {quote(t)}", "t")
 
     body: dict[str, Any] = {}
     if kind == SET_VIEW:
@@ -241,9 +287,11 @@ def parse_request(frames: list[bytes]) -> Request:
     elif kind == SET_STYLE:
         style = header.get("style")
         if isinstance(style, str):
-            if not style.startswith("preset:"):
+            if not style.startswith("preset:") or len(style) > MAX_ID_CHARS:
                 raise ProtocolError(
-                    E_BAD_STYLE, f"style as a string must be 'preset:NAME', got {style!r}", "style"
+                    E_BAD_STYLE,
+                    f"style as a string must be 'preset:NAME', got {quote(style)}",
+                    "style",
                 )
         elif not isinstance(style, dict):
             raise ProtocolError(

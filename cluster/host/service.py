@@ -20,6 +20,7 @@ import signal
 import sys
 import time
 from collections import OrderedDict, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,12 +38,20 @@ from cluster.service import mpi as wire
 #: Host poll timeout when idle, and while output or work is pending (seconds).
 IDLE_POLL_S = 0.1
 BUSY_POLL_S = 0.005
-#: Control replies kept for a peer that does not read (then the oldest go).
-MAX_CONTROL = 64
+#: Replies (not pushed frames) queued for a peer that does not read fast
+#: enough: at most this many messages and bytes per peer, and bytes over all
+#: peers; beyond that the oldest go (counted in ``stats.dropped_replies``).
+#: A client may pipeline up to ZeroMQ's receive queue (RCVHWM) of requests
+#: and still get every reply.
+MAX_CONTROL = 1024
+MAX_CONTROL_BYTES = 16 << 20
+MAX_QUEUED_BYTES = 256 << 20
 #: Peers remembered (for error broadcasts); least recently seen are forgotten.
 MAX_PEERS = 1024
 #: Longest wait for the workers' per-frame reports after the gather.
 REPORT_TIMEOUT_S = 30.0
+#: Longest wait for the workers to take the shutdown broadcast.
+SHUTDOWN_TIMEOUT_S = 10.0
 
 
 @dataclass
@@ -56,7 +65,8 @@ class Subscription:
 @dataclass
 class Peer:
     identity: bytes
-    control: deque = field(default_factory=lambda: deque(maxlen=MAX_CONTROL))
+    control: deque = field(default_factory=deque)
+    control_bytes: int = 0
     frame: list[Any] | None = None  # the one undelivered pushed frame
     subscription: Subscription | None = None
 
@@ -82,6 +92,14 @@ class WorkerFailure(Exception):
     """A worker reported an error; the service must go down."""
 
 
+class WorkerStartError(WorkerFailure):
+    """Workers could not load their bricks because of bad input (exit status 2)."""
+
+
+def _size(frames: list[Any]) -> int:
+    return sum(len(f) for f in frames)
+
+
 class HostService:
     """Rank 0 of ``npr-cluster serve``."""
 
@@ -93,8 +111,16 @@ class HostService:
         info: dict[str, Any],
         strategy: str,
         log: FrameLog,
+        persist: Callable[[State], None] | None = None,
     ) -> None:
         self.world = world
+        self.persist = persist
+        self.saved_version = state.version
+        self.watchdog: Any = None
+        self.queued_bytes = 0
+        self.dropped_replies = 0
+        self.internal_errors = 0
+        self.worker_processes: dict[int, tuple[str, int]] = {}
         self.front = front
         self.state = state
         self.info = info
@@ -124,9 +150,15 @@ class HostService:
     def wait_ready(self, timeout: float | None = None) -> None:
         """Wait for every worker to load its brick; WorkerFailure if one could not."""
         got = wire.collect_objects(self.world, self.worker_ranks, wire.TAG_READY, timeout=timeout)
-        errors = [r["error"] for _, r in sorted(got.items()) if r.get("error")]
-        if errors:
-            raise WorkerFailure("; ".join(f"worker failed to start: {e}" for e in errors))
+        self.worker_processes = {
+            rank: (str(r["host"]), int(r["pid"])) for rank, r in got.items() if "pid" in r
+        }
+        failed = [r for _, r in sorted(got.items()) if r.get("error")]
+        if failed and all(r.get("user") for r in failed):
+            # Bad input (a damaged prepared file): one line, exit status 2.
+            raise WorkerStartError("; ".join(dict.fromkeys(r["error"] for r in failed)))
+        if failed:
+            raise WorkerFailure("; ".join(f"worker failed to start: {r['error']}" for r in failed))
 
     def run(self) -> int:
         """Serve until a signal or a worker failure; returns the exit status."""
@@ -139,11 +171,23 @@ class HostService:
             self._fail(str(exc))
         else:
             self._goodbye(P.E_SHUTDOWN, f"service stopping ({self.stop_reason})")
-        self.shutdown_workers()
+        self.shutdown_workers(status)
         return status
 
-    def shutdown_workers(self) -> None:
-        wire.bcast_command(self.world, {"cmd": wire.CMD_SHUTDOWN})
+    def shutdown_workers(self, status: int = 0) -> None:
+        """Tell the workers to exit with ``status``; abort the job if they do not listen."""
+        try:
+            wire.bcast_command(
+                self.world, {"cmd": wire.CMD_SHUTDOWN, "status": status}, timeout=SHUTDOWN_TIMEOUT_S
+            )
+        except TimeoutError:
+            print(
+                f"npr-cluster serve: workers did not take the shutdown within "
+                f"{SHUTDOWN_TIMEOUT_S:g} s; aborting the job",
+                file=sys.stderr,
+                flush=True,
+            )
+            self.world.Abort(1)
 
     def _fail(self, message: str) -> None:
         print(f"npr-cluster serve: {message}", file=sys.stderr, flush=True)
@@ -162,6 +206,7 @@ class HostService:
         if self.front.poll(BUSY_POLL_S if busy else IDLE_POLL_S):
             for identity, frames in self.front.receive_all():
                 self.handle(identity, frames)
+            self._save_state()  # accepted changes are on disk before their replies go out
             self._flush_all()  # replies go out before a (slow) render starts
         self._check_worker_errors()
         if self._frame_due():
@@ -180,16 +225,51 @@ class HostService:
         if peer is None:
             peer = self.peers[identity] = Peer(identity)
             while len(self.peers) > MAX_PEERS:
-                self.peers.popitem(last=False)
+                self._forget(next(iter(self.peers.values())))
         else:
             self.peers.move_to_end(identity)
         return peer
 
-    def _reply(self, peer: Peer, frames: list[bytes]) -> None:
+    def _save_state(self) -> None:
+        if self.persist is None or self.state.version == self.saved_version:
+            return
+        self.saved_version = self.state.version
+        try:
+            self.persist(self.state)
+        except (OSError, ValueError) as exc:
+            print(f"npr-cluster serve: warning: cannot save --state: {exc}", file=sys.stderr)
+
+    def _reply(self, peer: Peer, frames: list[Any]) -> None:
+        """Queue a reply for ``peer``; bounded per peer and over all peers."""
+        size = _size(frames)
         peer.control.append(frames)
+        peer.control_bytes += size
+        self.queued_bytes += size
+        while len(peer.control) > MAX_CONTROL or peer.control_bytes > MAX_CONTROL_BYTES:
+            self._drop_oldest(peer)
+        while self.queued_bytes > MAX_QUEUED_BYTES:
+            self._drop_oldest(max(self.peers.values(), key=lambda p: p.control_bytes))
+
+    def _drop_oldest(self, peer: Peer) -> None:
+        size = _size(peer.control.popleft())
+        peer.control_bytes -= size
+        self.queued_bytes -= size
+        self.dropped_replies += 1
 
     def handle(self, identity: bytes, frames: list[bytes]) -> None:
+        """One request; whatever goes wrong, the peer gets an error and the host goes on."""
         peer = self._peer(identity)
+        try:
+            self._handle(peer, identity, frames)
+        except Exception as exc:  # noqa: BLE001 - a host bug must not stop the service
+            self.internal_errors += 1
+            text = f"{type(exc).__name__}: {exc}"[:200]
+            print(f"npr-cluster serve: request failed on the host: {text}", file=sys.stderr)
+            rid = P.request_id_of(frames)
+            message = f"request failed on the host: {text}"
+            self._reply(peer, P.make_error(rid, P.E_INTERNAL, message))
+
+    def _handle(self, peer: Peer, identity: bytes, frames: list[bytes]) -> None:
         try:
             req = P.parse_request(frames)
         except P.ProtocolError as exc:
@@ -253,6 +333,9 @@ class HostService:
             "fps": self.window.fps(),
             "frames": self.window.count,
             "dropped": self.dropped,
+            "dropped_replies": self.dropped_replies,
+            "internal_errors": self.internal_errors,
+            "queued_bytes": self.queued_bytes,
             "version": self.state.version,
             "subscribers": subs,
             "workers": len(self.worker_ranks),
@@ -283,7 +366,7 @@ class HostService:
             frames = self._frame_message(cache, req.id, req.body["encoding"], req.body["quality"])
             if req.t is not None:
                 frames[0] = self._with_t(frames, req.t)
-            peer.control.append(frames)
+            self._reply(peer, frames)
         self.frame_requests = []
         for peer in self._stale_subscribers():
             sub = peer.subscription
@@ -343,6 +426,8 @@ class HostService:
 
         self.seq += 1
         t0 = time.perf_counter()
+        if self.watchdog is not None:
+            self.watchdog.frame_started()
         wire.bcast_command(
             self.world,
             {
@@ -358,6 +443,8 @@ class HostService:
         reports = wire.collect_objects(
             self.world, self.worker_ranks, wire.TAG_REPORT, timeout=REPORT_TIMEOUT_S
         )
+        if self.watchdog is not None:
+            self.watchdog.frame_done()
         errors = [r["error"] for _, r in sorted(reports.items()) if r.get("error")]
         if errors:
             raise WorkerFailure("; ".join(errors))
@@ -408,7 +495,9 @@ class HostService:
             if outcome == GONE:
                 self._forget(peer)
                 return
-            peer.control.popleft()
+            size = _size(peer.control.popleft())
+            peer.control_bytes -= size
+            self.queued_bytes -= size
         if peer.frame is not None:
             outcome = self.front.send(peer.identity, peer.frame)
             if outcome == GONE:
@@ -417,4 +506,7 @@ class HostService:
                 peer.frame = None
 
     def _forget(self, peer: Peer) -> None:
+        self.queued_bytes -= peer.control_bytes
+        peer.control.clear()
+        peer.control_bytes = 0
         self.peers.pop(peer.identity, None)

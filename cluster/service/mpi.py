@@ -69,11 +69,14 @@ def bcast_command(
     root: int = 0,
     *,
     idle: Callable[[], None] | None = None,
+    timeout: float | None = None,
 ) -> dict[str, Any]:
     """Broadcast a small dict from ``root`` without busy-waiting anywhere.
 
     Two non-blocking broadcasts: the payload length, then the pickled payload.
-    Non-root ranks pass ``None`` and get the dict.
+    Non-root ranks pass ``None`` and get the dict. ``timeout`` (seconds, each
+    step) raises TimeoutError; the broadcast is then broken, so only use it on
+    the way to exit.
     """
     rank = comm.Get_rank()
     size = np.zeros(1, np.int64)
@@ -81,10 +84,10 @@ def bcast_command(
     if rank == root:
         payload = pickle.dumps(command, protocol=pickle.HIGHEST_PROTOCOL)
         size[0] = len(payload)
-    wait_request(comm.Ibcast(size, root=root), idle=idle)
+    wait_request(comm.Ibcast(size, root=root), idle=idle, timeout=timeout)
     buf = bytearray(payload) if rank == root else bytearray(int(size[0]))
     # The payload follows the size at once: a short wait, no idle callback.
-    wait_request(comm.Ibcast(buf, root=root), max_sleep=1e-3)
+    wait_request(comm.Ibcast(buf, root=root), max_sleep=1e-3, timeout=timeout)
     return command if rank == root else pickle.loads(bytes(buf))  # type: ignore[return-value]
 
 

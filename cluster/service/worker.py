@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import sys
 import time
 import traceback
@@ -32,6 +33,8 @@ FAIL_RANK_ENV = "NPR_CLUSTER_FAIL_RANK"
 SIGNAL_GRACE_S = 5.0
 #: Longest error text sent to the host.
 MAX_ERROR_CHARS = 4000
+#: Seconds between checks that the host process (on this machine) still exists.
+HOST_CHECK_S = 0.5
 
 
 class InjectedFailure(RuntimeError):
@@ -44,10 +47,17 @@ def _short(exc: BaseException) -> str:
 
 
 class _Signals:
-    """Workers leave shutdown to the host; a signal only starts a grace timer."""
+    """Workers leave shutdown to the host; a signal only starts a grace timer.
 
-    def __init__(self) -> None:
+    ``check`` (the idle callback while waiting for the next command) also
+    notices a host process on this machine that has vanished, so a worker
+    never waits forever for a dead host even if the MPI launcher misses it.
+    """
+
+    def __init__(self, host: tuple[str, int] | None = None) -> None:
         self.since: float | None = None
+        self.host_pid = host[1] if host and host[0] == socket.gethostname() else None
+        self._next_host_check = 0.0
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._handle)
 
@@ -56,8 +66,16 @@ class _Signals:
             self.since = time.monotonic()
 
     def check(self) -> None:
-        if self.since is not None and time.monotonic() - self.since > SIGNAL_GRACE_S:
+        now = time.monotonic()
+        if self.since is not None and now - self.since > SIGNAL_GRACE_S:
             raise SystemExit("worker: no shutdown from the host after a signal")
+        if self.host_pid is not None and now >= self._next_host_check:
+            self._next_host_check = now + HOST_CHECK_S
+            from cluster.host.liveness import process_alive
+
+            if not process_alive(self.host_pid):
+                print("npr-cluster serve: worker: the host is gone; exiting", file=sys.stderr)
+                os._exit(1)
 
 
 def _fail_after() -> tuple[int | None, int]:
@@ -66,28 +84,54 @@ def _fail_after() -> tuple[int | None, int]:
     return (int(raw) if raw else None), rank
 
 
-def run_worker(world: MPI.Comm, workers: MPI.Comm, path: str, strategy: str) -> int:
-    """Serve frames until the host broadcasts shutdown; returns the exit status."""
+def _load_brick(path: str, index: int) -> tuple[Any, Any]:
+    """``(meta, brick)``; a damaged file becomes a UserError naming file and brick."""
+    from cluster.errors import UserError
+    from cluster.volume import open_prepared
+
+    try:
+        with open_prepared(path) as prepared:
+            return prepared.meta, prepared.brick(index)
+    except UserError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise UserError(
+            f"prepared file '{path}' is damaged: cannot read brick {index}: {exc}"
+        ) from None
+
+
+def run_worker(
+    world: MPI.Comm,
+    workers: MPI.Comm,
+    path: str,
+    strategy: str,
+    host: tuple[str, int] | None = None,
+) -> int:
+    """Serve frames until the host broadcasts shutdown; returns the exit status.
+
+    ``host`` is the host's ``(host name, pid)``, for the liveness check.
+    """
+    from cluster.errors import UserError
+
     rank = world.Get_rank()
-    signals = _Signals()
+    signals = _Signals(host)
     renderer = None
+    me = {"rank": rank, "host": socket.gethostname(), "pid": os.getpid()}
     try:
         from cluster.node import BrickRenderer, create_context
-        from cluster.volume import open_prepared
 
-        with open_prepared(path) as prepared:
-            meta = prepared.meta
-            brick = prepared.brick(rank - 1)
+        meta, brick = _load_brick(path, rank - 1)
         renderer = BrickRenderer(brick, meta, create_context())
     except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
-        wire.send_object(world, {"rank": rank, "error": _short(exc)}, 0, wire.TAG_READY)
-        _wait_shutdown(world, signals)
-        return 1
-    wire.send_object(world, {"rank": rank, "error": None}, 0, wire.TAG_READY)
+        user = isinstance(exc, UserError)
+        error = str(exc) if user else _short(exc)
+        wire.send_object(world, {**me, "error": error, "user": user}, 0, wire.TAG_READY)
+        return _wait_shutdown(world, signals)
+    wire.send_object(world, {**me, "error": None}, 0, wire.TAG_READY)
 
     try:
         with renderer:
-            _loop(world, workers, renderer, meta, strategy, signals)
+            return _loop(world, workers, renderer, meta, strategy, signals)
     except SystemExit:
         raise
     except BaseException as exc:  # noqa: BLE001 - the collectives are broken now
@@ -106,11 +150,12 @@ def run_worker(world: MPI.Comm, workers: MPI.Comm, path: str, strategy: str) -> 
     return 0
 
 
-def _wait_shutdown(world: MPI.Comm, signals: _Signals) -> None:
+def _wait_shutdown(world: MPI.Comm, signals: _Signals) -> int:
+    """Wait for the host's shutdown; the exit status it asks for (default 1)."""
     while True:
         cmd = wire.bcast_command(world, None, 0, idle=signals.check)
         if cmd.get("cmd") == wire.CMD_SHUTDOWN:
-            return
+            return int(cmd.get("status", 1)) or 1
 
 
 def _loop(
@@ -120,7 +165,7 @@ def _loop(
     meta: Any,
     strategy: str,
     signals: _Signals,
-) -> None:
+) -> int:
     from cluster.compositing import SparseImage, compose, gather, visibility_order
     from cluster.style import Camera, Style, View, build_palettes
 
@@ -132,7 +177,7 @@ def _loop(
     while True:
         cmd = wire.bcast_command(world, None, 0, idle=signals.check)
         if cmd.get("cmd") == wire.CMD_SHUTDOWN:
-            return
+            return int(cmd.get("status", 0))
         if cmd.get("cmd") != wire.CMD_FRAME:
             continue
         times: dict[str, Any] = {}
