@@ -265,3 +265,34 @@ def test_service_wide_errors_reach_the_page_as_fatal(gateway):
     err = run(go())
     assert err["fatal"] is True and err["code"] == "worker_failure"
     assert err["request"] is None and "rank 2" in err["message"]
+
+
+def test_coalesced_merge_patches_keep_every_effect(gateway):
+    """Patches queued behind an unacked frame are all applied, in order; a
+    whole document replaces what was queued before it."""
+
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(_ws_url(gateway)) as ws:
+                hello = await _recv_json(ws, "hello")
+                await ws.send_json({"type": "still"})
+                first, _, _ = await _recv_frame(ws)
+                doc = json.loads(json.dumps(hello["style"]))
+                doc["background"] = [0.5, 0.5, 0.5]
+                doc["sampling"] = 3
+                ops = [
+                    {"style": {"sampling": 0.5}, "patch": True},  # replaced by the document
+                    {"style": doc, "patch": False},
+                    {"style": {"background": [0, 0, 0]}, "patch": True},
+                    {"style": {"light": [0, 1, 1]}, "patch": True},
+                ]
+                for op in ops:
+                    await ws.send_json({"type": "style", **op})
+                await ws.send_json({"type": "ack", "seq": first["seq"]})
+                _, _, texts = await _recv_frame(ws)
+                return texts
+
+    texts = run(go())
+    st = gateway.host.style
+    assert st.background == (0.0, 0.0, 0.0) and st.sampling == 3 and st.light == (0, 1, 1)
+    assert len([t for t in texts if t["type"] == "style"]) == 1  # folded into one request

@@ -39,6 +39,7 @@ from typing import Any
 from aiohttp import WSMsgType, web
 
 from cluster.host import protocol
+from cluster.style import merge_patch
 from cluster.web.hostlink import HostError, HostLink
 from cluster.web.metrics import Metrics
 
@@ -56,6 +57,16 @@ PAGE_TYPES = ("view", "style", "preset", "still", "ack", "latency")
 class Quality:
     full: int = 90
     draft: int = 50
+
+
+@dataclass
+class StyleOp:
+    """One pending style change from the page."""
+
+    kind: str  # "doc" or "preset"
+    value: Any  # the document (or patch), or the preset name
+    patch: bool  # value is an RFC 7386 merge patch
+    sid: Any  # the page's edit id, echoed in the reply
 
 
 class PageError(Exception):
@@ -129,8 +140,9 @@ class Session:
         self._sent_seq = 0
         # Pending inputs (overwritten by newer ones until the loop takes them).
         self._view: dict[str, Any] | None = None
-        # ("doc" | "preset", document or name, patch flag, page's edit id "sid")
-        self._style: tuple[str, Any, bool, Any] | None = None
+        # Pending style operations, applied in order: a whole document or a
+        # preset replaces everything before it, merge patches queue behind.
+        self._styles: list[StyleOp] = []
         self._still = False
         self._draft = False
         self._input_t: float | None = None
@@ -226,11 +238,11 @@ class Session:
                 self.metrics.inputs_coalesced += 1
             self._view = msg["view"]
         elif kind == "style":
-            if self._style is not None:
-                self.metrics.inputs_coalesced += 1
-            self._style = ("doc", msg["style"], bool(msg.get("patch", False)), msg.get("sid"))
+            self._queue_style(
+                StyleOp("doc", msg["style"], bool(msg.get("patch", False)), msg.get("sid"))
+            )
         elif kind == "preset":
-            self._style = ("preset", msg["name"], False, None)
+            self._queue_style(StyleOp("preset", msg["name"], False, None))
         elif kind == "still":
             self._still = True
         if kind != "still":
@@ -249,15 +261,15 @@ class Session:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._acked.wait(), ACK_TIMEOUT_S)
             self._wake.clear()
-            view, style, still = self._view, self._style, self._still
+            view, styles, still = self._view, self._styles, self._still
             draft, t, n = self._draft, self._input_t, self._input_n
-            self._view, self._style, self._still = None, None, False
+            self._view, self._styles, self._still = None, [], False
             self._draft, self._input_t = False, None
-            if view is None and style is None and not still:
+            if view is None and not styles and not still:
                 continue
             changed = False
-            if style is not None:
-                changed |= await self._apply_style(style)
+            for op in styles:
+                changed |= await self._apply_style(op)
             if view is not None:
                 changed |= await self._apply_view(view)
             sent = False
@@ -268,8 +280,22 @@ class Session:
                 # Tell the page its inputs up to n are handled (rejected ones too).
                 await self.send_json({"type": "done", "input_n": n})
 
-    async def _apply_style(self, style: tuple[str, Any, bool, Any]) -> bool:
-        kind, value, patch, sid = style
+    def _queue_style(self, op: StyleOp) -> None:
+        """Coalesce: newest wins, without losing the effect of merge patches."""
+        pending = self._styles
+        if pending:
+            self.metrics.inputs_coalesced += 1
+        if not op.patch:
+            self._styles = [op]
+        elif pending and pending[-1].kind == "doc" and not pending[-1].patch:
+            # A patch over a whole pending document: apply it here (exact).
+            last = pending[-1]
+            pending[-1] = StyleOp("doc", merge_patch(last.value, op.value), False, op.sid)
+        else:
+            pending.append(op)
+
+    async def _apply_style(self, op: StyleOp) -> bool:
+        kind, value, patch, sid = op.kind, op.value, op.patch, op.sid
         doc = f"preset:{value}" if kind == "preset" else value
         try:
             reply, _ = await self.link.request(protocol.SET_STYLE, style=doc, patch=patch)
