@@ -153,20 +153,26 @@ def _launch(workers: int, sizes: tuple[int, ...], repeats: int, seed: int) -> li
 
 def run(
     quick: bool = False,
-    sizes: tuple[int, ...] = DEFAULT_SIZES,
-    workers: tuple[int, ...] = DEFAULT_WORKERS,
+    sizes: tuple[int, ...] | None = None,
+    workers: tuple[int, ...] | None = None,
     repeats: int | None = None,
     seed: int = 0,
 ) -> dict:
-    """Measure every strategy for each worker count and frame size."""
+    """Measure every strategy for each worker count and frame size.
+
+    quick: 128^2 only, P = 2, 3, 4, 3 frames.
+    """
+    sizes = sizes or ((128,) if quick else DEFAULT_SIZES)
+    workers = workers or ((2, 3, 4) if quick else DEFAULT_WORKERS)
     if repeats is None:
         repeats = 3 if quick else 10
     records: list[dict] = []
-    load_before = os.getloadavg()[0]
+    load_before = os.getloadavg()
     for count in workers:
         records += _launch(count, tuple(sizes), repeats, seed)
     return {
-        "loadavg_1min": [load_before, os.getloadavg()[0]],  # other work on the machine
+        "loadavg_before": list(load_before),  # other work on the machine
+        "loadavg_after": list(os.getloadavg()),
         "sizes": list(sizes),
         "workers": list(workers),
         "repeats": repeats,
@@ -175,54 +181,118 @@ def run(
     }
 
 
+#: The issue's bars are stated at this frame size (the smallest measured one if absent).
+BAR_SIZE = 512
+BAR_WORKERS = 8
+
+
+def find(results: dict, strategy: str, density: str, size: int, p: int) -> dict | None:
+    """The record of one (strategy, density, size, P), or None."""
+    for r in results["records"]:
+        if (r["strategy"], r["density"], r["size"], r["workers"]) == (strategy, density, size, p):
+            return r
+    return None
+
+
 def headlines(results: dict) -> list:
-    """Binary swap against its byte bound and against the gather baseline."""
+    """Binary swap's bytes against the (1-1/P) bound, sparse against dense, and speed."""
     from cluster.bench.report import Headline
 
     rows = []
-    recs = results["records"]
-    size = max(results["sizes"])
-
-    def find(strategy: str, density: str, p: int) -> dict | None:
-        for r in recs:
-            if (r["strategy"], r["density"], r["size"], r["workers"]) == (
-                strategy,
-                density,
-                size,
-                p,
-            ):
-                return r
-        return None
-
+    size = BAR_SIZE if BAR_SIZE in results["sizes"] else min(results["sizes"])
     for p in results["workers"]:
-        bs = find("binary-swap", "dense", p)
-        ga = find("gather", "dense", p)
-        if bs is None or ga is None:
+        bs = find(results, "binary-swap", "dense", size, p)
+        sp = find(results, "binary-swap", "sparse", size, p)
+        if bs is None:
             continue
         power = p & (p - 1) == 0
+        ratio_mean = bs["bytes_per_rank_mean"] / bs["bound_bytes"]
         rows.append(
             Headline(
-                name=f"binary swap bytes/rank, dense {size}^2, P={p}",
+                name=f"binary swap bytes/rank (max over ranks), dense {size}^2, P={p}",
                 value=bs["bytes_per_rank_max"] / 1e6,
                 unit="MB",
-                baseline="(1-1/P) bound",
+                baseline="(1-1/P) image bound",
                 baseline_value=bs["bound_bytes"] / 1e6,
-                bar="<= 1.05 x bound" if power else "",
-                passed=(bs["bytes_per_rank_max"] <= 1.05 * bs["bound_bytes"]) if power else None,
-                note="" if power else "folded ranks send one whole image",
+                bar="<= 1.05 x bound",
+                passed=bs["bytes_per_rank_max"] <= 1.05 * bs["bound_bytes"],
+                note=f"mean over ranks = {ratio_mean:.3f} x bound"
+                + ("" if power else "; the folded rank sends one whole image"),
             )
         )
-        rows.append(
-            Headline(
-                name=f"binary swap compose, dense {size}^2, P={p}",
-                value=bs["compose_s"] * 1e3,
-                unit="ms/frame",
-                baseline="gather",
-                baseline_value=ga["compose_s"] * 1e3,
-                note=f"{results.get('cores')} cores, oversubscribed" if p > 2 else "",
+        if sp is not None:
+            rows.append(
+                Headline(
+                    name=f"binary swap bytes/rank (max), sparse {size}^2, P={p}",
+                    value=sp["bytes_per_rank_max"] / 1e6,
+                    unit="MB",
+                    baseline="dense",
+                    baseline_value=bs["bytes_per_rank_max"] / 1e6,
+                    bar="< dense",
+                    passed=sp["bytes_per_rank_max"] < bs["bytes_per_rank_max"],
+                )
             )
-        )
+    p = BAR_WORKERS if BAR_WORKERS in results["workers"] else max(results["workers"])
+    for density in DENSITIES:
+        bs = find(results, "binary-swap", density, size, p)
+        ds = find(results, "direct-send", density, size, p)
+        ga = find(results, "gather", density, size, p)
+        if bs is None or ds is None or ga is None:
+            continue
+        for other, rec in (("direct send", ds), ("gather-to-root", ga)):
+            rows.append(
+                Headline(
+                    name=f"binary swap compose+collect, {density} {size}^2, P={p}",
+                    value=bs["frame_s"] * 1e3,
+                    unit="ms/frame",
+                    baseline=other,
+                    baseline_value=rec["frame_s"] * 1e3,
+                    bar=f"< {other}" if p == BAR_WORKERS else "",
+                    passed=(bs["frame_s"] < rec["frame_s"]) if p == BAR_WORKERS else None,
+                    note=f"median of {results['repeats']}; {results.get('cores')} cores, {p} ranks",
+                )
+            )
     return rows
+
+
+def plot(results: dict, out_dir: Path) -> list[Path]:
+    """Time per frame and bytes per rank against P, per strategy, size and density."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    sizes, ps = results["sizes"], results["workers"]
+    for what, key, ylabel in (
+        ("time", "frame_s", "compose + collect, ms/frame (median)"),
+        ("bytes", "bytes_per_rank_max", "MB sent per rank (max over ranks)"),
+    ):
+        fig, axes = plt.subplots(
+            len(DENSITIES), len(sizes), figsize=(4.5 * len(sizes), 7), squeeze=False
+        )
+        for i, density in enumerate(DENSITIES):
+            for j, size in enumerate(sizes):
+                ax = axes[i][j]
+                for strategy in STRATEGY_NAMES:
+                    recs = [find(results, strategy, density, size, p) for p in ps]
+                    xs = [p for p, r in zip(ps, recs, strict=True) if r]
+                    scale = 1e3 if what == "time" else 1e-6
+                    ys = [r[key] * scale for r in recs if r]
+                    ax.plot(xs, ys, marker="o", label=strategy)
+                if what == "bytes":
+                    bound = [(1 - 1 / p) * size * size * 16 / 1e6 for p in ps]
+                    ax.plot(ps, bound, "k--", label="(1-1/P) image")
+                ax.set_title(f"{density}, {size}^2", fontsize=9)
+                ax.set_xlabel("ranks P")
+                ax.set_ylabel(ylabel, fontsize=8)
+        axes[0][0].legend(fontsize=7)
+        fig.tight_layout()
+        path = out_dir / f"composite_{what}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
 
 
 def table(results: dict) -> str:

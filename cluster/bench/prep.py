@@ -1,6 +1,7 @@
 """Benchmark of ``prep``: seconds per stage and peak RSS, measured in a fresh process.
 
-``run(size=512, workers=8, brick=256)`` prepares ``builtin:phantom@size`` into a
+``run(quick=False, size=512, workers=8, brick=256)`` (quick: a 128^3 volume
+into 64^3 bricks) prepares ``builtin:phantom@size`` into a
 temporary file in a child process (so the peak RSS is the preparation's own)
 and returns a dict of stage wall seconds, ``cpu_seconds`` (the machine may be
 shared), ``peak_rss_bytes``, ``input_bytes`` and
@@ -68,8 +69,15 @@ def _child(size: int, workers: int, brick: int, out: Path, queue) -> None:
     )
 
 
-def run(size: int = 512, workers: int = 8, brick: int = 256) -> dict:
+def run(
+    quick: bool = False, size: int | None = None, workers: int = 8, brick: int | None = None
+) -> dict:
     """Prepare builtin:phantom@size for ``workers`` bricks in a child process; stage timings."""
+    import os
+
+    size = size or (128 if quick else 512)
+    brick = brick or (64 if quick else 256)
+    load_before = os.getloadavg()
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     with tempfile.TemporaryDirectory() as tmp:
@@ -79,9 +87,53 @@ def run(size: int = 512, workers: int = 8, brick: int = 256) -> dict:
         proc.start()
         result = queue.get()
         proc.join()
+    result["loadavg_before"] = list(load_before)
+    result["loadavg_after"] = list(os.getloadavg())
     return result
+
+
+def headlines(results: dict) -> list:
+    from cluster.bench.report import Headline
+
+    s = results["seconds"]
+    where = f"phantom@{results['size']} into {results['workers']} x {results['brick']}^3"
+    return [
+        Headline(
+            name=f"prep wall time, {where}",
+            value=s["total"],
+            unit="s",
+            baseline="CPU seconds",
+            baseline_value=results["cpu_seconds"],
+            note="shared machine: CPU time is the steadier figure",
+        ),
+        Headline(
+            name=f"prep peak RSS / input size, {where}",
+            value=results["rss_ratio"],
+            unit="x",
+            baseline="input MB",
+            baseline_value=results["input_bytes"] / 1e6,
+        ),
+    ]
+
+
+def plot(results: dict, out_dir: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stages = [k for k in results["seconds"] if k != "total"]
+    fig, ax = plt.subplots(figsize=(5.5, 3.5))
+    ax.barh(stages, [results["seconds"][k] for k in stages], color="tab:green")
+    ax.set_xlabel("seconds (wall)")
+    ax.set_title(f"prep phantom@{results['size']}, {results['workers']} bricks")
+    fig.tight_layout()
+    path = out_dir / "prep_stages.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return [path]
 
 
 if __name__ == "__main__":
     args = [int(a) for a in sys.argv[1:]]
-    print(json.dumps(run(*args), indent=2))
+    print(json.dumps(run(False, *args), indent=2))

@@ -3,25 +3,35 @@
 The model (documented in docs/performance.md) splits a frame into stages
 that run one after another on the critical path::
 
-    frame = render(P) + composite(P) + gather + encode + broadcast
+    frame = k * R / P + palette + composite(P) + gather + host + broadcast
 
-- ``render(P) = R / P``: the volume is split into P equal bricks, each node
-  renders its brick; ``R`` is the measured single-node render time of the
-  whole volume (samples scale with voxels, so a brick costs 1/P of it).
-- ``composite(P)``: binary swap, ``log2 P`` rounds; round ``i`` sends
+- ``R``: the measured render time of the whole volume by one rank on one
+  core (``single_node_render_s`` of the scaling suite: the ``render`` stage
+  at P = 1). Each of P nodes renders a brick of 1/P of the volume. The
+  number of samples does not depend on the brick resolution (samples lie on
+  the global plane lattice, one voxel of the original volume apart), so a
+  brick costs 1/P of R.
+- ``k``: load imbalance, the measured median over frames of max/mean of the
+  render stage over ranks at the largest measured P (a brick's screen
+  footprint, hence its work, depends on the view); 1 when unknown.
+- ``palette``: the per-node palette build, measured; it does not shrink with P.
+- ``composite(P)``: binary swap, ``ceil(log2 P)`` rounds; round ``i`` sends
   ``S / 2^i`` bytes (``S`` = one full image) over one link and blends the
   received half: ``sum_i (alpha + S/2^i / B + c * N / 2^i)`` with link
-  bandwidth ``B``, per-message latency ``alpha`` and measured blend cost ``c``
-  per pixel (N pixels).
+  bandwidth ``B``, per-message latency ``alpha`` and measured blend cost
+  ``c`` per pixel (N pixels).
 - ``gather``: the host receives the whole image once through its own link:
-  ``S / B`` (pieces arrive in parallel but share the host's link).
-- ``encode``: measured on the host (JPEG of the frame); ``broadcast``: one
-  small message, ``alpha`` per tree level.
+  ``S / B + alpha * P`` (pieces arrive in parallel but share the host's link).
+- ``host``: over the background, to 8 bits and JPEG on the host, measured
+  (the scaling suite's ``host_convert`` + ``encode``; a synthetic JPEG timing
+  when no scaling run is saved); ``broadcast``: one small message, ``alpha``
+  per tree level.
 
-Assumptions: one node per brick, no overlap between stages (the paper's
-pipeline is not overlapped either), dense images (sparse ones only help),
-8-bit RGBA pixels on the wire as in the paper (4 bytes/pixel; our own
-float32 wire format would be 4x), switched full-duplex links, alpha = 50 us.
+Assumptions: one node per brick, each as fast as one measured core; no
+overlap between stages (the paper's pipeline is not overlapped either);
+dense images (sparse ones only help); switched full-duplex links;
+alpha = 50 us. Two wire formats: the paper's 8-bit RGBA (4 bytes/pixel) and
+ours (float32 RGBA, 16 bytes/pixel).
 """
 
 from __future__ import annotations
@@ -42,6 +52,11 @@ PAPER = {  # Lum & Ma 2002, 8 render nodes (GeForce3) on 100 Mb/s, 512^3 at 512x
     "four passes": 1.2,
 }
 ALPHA_S = 50e-6
+#: Bytes per pixel on the wire: the paper's 8-bit RGBA and our float32 RGBA.
+WIRE = {"rgba8": 4, "float32": 16}
+#: Saved suites that may hold ``single_node_render_s``, in order of preference.
+SOURCES = ("scaling", "render", "gpu")
+STYLE_LABELS = (("one_set", "two passes"), ("two_sets", "four passes"))
 
 
 def _measure_blend_per_pixel(n: int = 512) -> float:
@@ -68,23 +83,65 @@ def _measure_jpeg(n: int = 512) -> float:
     return float(np.median(times))
 
 
-def _render_times(results_dir: Path) -> dict[str, float]:
-    """Single-node render time of the whole volume, per pass count, from saved runs."""
-    out: dict[str, float] = {}
-    for name in ("gpu", "scaling", "render"):
-        path = results_dir / f"{name}.json"
-        if not path.is_file():
+def _load(results_dir: Path, name: str) -> dict | None:
+    path = results_dir / f"{name}.json"
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return None
+    return doc.get("results", doc)
+
+
+def _imbalance(frames: list[dict]) -> float:
+    ratios = [
+        f["stages"]["render"]["max"] / f["stages"]["render"]["mean"]
+        for f in frames
+        if f.get("stages", {}).get("render", {}).get("mean", 0) > 0
+    ]
+    return float(np.median(ratios)) if ratios else 1.0
+
+
+def _median_stage(style_result: dict, name: str) -> float:
+    st = style_result.get("stages", {}).get(name)
+    return 0.0 if st is None else float(st["max"]["median"])
+
+
+def fixed_costs(scaling: dict) -> dict:
+    """Imbalance at the largest P; palette and host costs at the smallest, per pass count."""
+    configs = scaling["configs"]
+    base, big = configs[0], configs[-1]
+    out: dict = {"imbalance": {}, "palette_s": {}, "host_s": {}, "imbalance_p": big["workers"]}
+    for key, label in STYLE_LABELS:
+        if key not in base or key not in big:
             continue
-        try:
-            doc = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            continue
-        r = doc.get("results", doc)
-        for key, label in (("one_set", "two passes"), ("two_sets", "four passes")):
-            v = r.get("single_node_render_s", {}).get(key)
-            if v and label not in out:
-                out[label] = float(v)
-                out[f"{label} source"] = name  # type: ignore[assignment]
+        out["imbalance"][label] = _imbalance(big[key].get("frames", []))
+        out["palette_s"][label] = _median_stage(base[key], "palette")
+        out["host_s"][label] = _median_stage(base[key], "host_convert") + _median_stage(
+            base[key], "encode"
+        )
+    return out
+
+
+def measured_costs(results_dir: Path) -> dict:
+    """Render cost per pass count and the per-frame fixed costs, from saved runs.
+
+    The render cost comes from the first of scaling, render, gpu that has
+    ``single_node_render_s``; imbalance, palette and host costs from the
+    scaling run when there is one.
+    """
+    out: dict = {"render_s": {}, "source": None}
+    for name in SOURCES:
+        r = _load(results_dir, name)
+        single = (r or {}).get("single_node_render_s") or {}
+        found = {label: float(single[key]) for key, label in STYLE_LABELS if single.get(key)}
+        if found:
+            out["render_s"], out["source"] = found, name
+            break
+    scaling = _load(results_dir, "scaling")
+    if scaling and scaling.get("configs"):
+        out.update(fixed_costs(scaling))
     return out
 
 
@@ -96,8 +153,17 @@ def predict(
     blend_px: float,
     encode_s: float,
     bytes_per_pixel: int = 4,
+    imbalance: float = 1.0,
+    palette_s: float = 0.0,
 ) -> dict[str, float]:
-    """Per-stage seconds and fps for one configuration (see module docstring)."""
+    """Per-stage seconds and fps for one configuration (see module docstring).
+
+    ``encode_s`` is the whole host cost (over background, 8 bit, JPEG).
+    """
+    if nodes < 1:
+        raise ValueError(f"nodes must be >= 1, got {nodes}")
+    if bandwidth <= 0:
+        raise ValueError(f"bandwidth must be > 0 bit/s, got {bandwidth}")
     image = pixels * bytes_per_pixel
     rounds = int(math.ceil(math.log2(nodes))) if nodes > 1 else 0
     comp = sum(
@@ -106,7 +172,7 @@ def predict(
     )
     gather = image / (bandwidth / 8) + ALPHA_S * nodes
     bcast = ALPHA_S * max(rounds, 1)
-    render = render_s / nodes
+    render = imbalance * render_s / nodes + palette_s
     total = render + comp + gather + encode_s + bcast
     return {
         "render_s": render,
@@ -119,68 +185,130 @@ def predict(
     }
 
 
-def run(quick: bool = False) -> dict:
-    pixels = 512 * 512
-    blend = _measure_blend_per_pixel()
-    encode = _measure_jpeg()
-    measured = _render_times(RESULTS_DIR)
-    # Without a saved render run, fall back to the paper's implied GeForce3 cost:
-    # 2.0 fps at 8 nodes leaves ~ (0.5 s - network) for rendering; keep it explicit.
+def check_here(scaling: dict) -> list[dict]:
+    """The model's render term on this machine against the measured render stage.
+
+    Here P ranks share the machine's cores, so the slowest rank's render
+    wall time is predicted as ``k_P * R / min(P, cores)`` (``k_P`` the
+    measured imbalance at that P). The rest of the frame runs over loopback,
+    not links, so the model's network terms are not checked here.
+    """
+    rows = []
+    cores = int(scaling.get("cores", 2))
+    base = scaling["configs"][0]
+    for c in scaling["configs"]:
+        for key, _ in STYLE_LABELS:
+            if key not in c or key not in base:
+                continue
+            r1 = base[key]["stages"]["render"]["max"]["median"] * min(base["workers"], cores)
+            k = _imbalance(c[key].get("frames", []))
+            predicted = k * r1 / min(c["workers"], cores)
+            measured = c[key]["stages"]["render"]["max"]["median"]
+            rows.append(
+                {
+                    "workers": c["workers"],
+                    "style": key,
+                    "imbalance": k,
+                    "predicted_render_s": predicted,
+                    "measured_render_s": measured,
+                    "measured_frame_s": c[key]["frame_s"]["median"],
+                    "measured_over_predicted": measured / predicted if predicted > 0 else None,
+                }
+            )
+    return rows
+
+
+def project(costs: dict, blend: float, jpeg: float, pixels: int = 512 * 512) -> dict:
+    """Predictions per pass count, wire format, link and node count."""
     table = {}
-    for label in ("two passes", "four passes"):
-        r = measured.get(label)
-        source = measured.get(f"{label} source", "none")
-        if r is None:
-            continue
+    for label, r in costs["render_s"].items():
+        host = costs.get("host_s", {}).get(label) or jpeg
+        k = costs.get("imbalance", {}).get(label, 1.0)
+        pal = costs.get("palette_s", {}).get(label, 0.0)
+        by_wire = {
+            wire: {
+                link: {str(p): predict(r, p, bw, pixels, blend, host, bpp, k, pal) for p in NODES}
+                for link, bw in LINKS_BPS.items()
+            }
+            for wire, bpp in WIRE.items()
+        }
         table[label] = {
             "single_node_render_s": r,
-            "source": source,
-            "by_link": {
-                link: {str(p): predict(r, p, bw, pixels, blend, encode) for p in NODES}
-                for link, bw in LINKS_BPS.items()
-            },
+            "source": costs["source"],
+            "imbalance": k,
+            "palette_s": pal,
+            "host_s": host,
+            "by_wire": by_wire,
         }
-    # The paper's own configuration, for the network-only share at 8 nodes.
+    return table
+
+
+def run(quick: bool = False) -> dict:
+    """The model from the saved scaling (or render/gpu) results; cheap either way."""
+    pixels = 512 * 512
+    blend = _measure_blend_per_pixel()
+    jpeg = _measure_jpeg()
+    costs = measured_costs(RESULTS_DIR)
     network_only = {
-        link: predict(0.0, 8, bw, pixels, blend, encode)["frame_s"]
-        for link, bw in LINKS_BPS.items()
+        wire: {
+            link: predict(0.0, 8, bw, pixels, blend, jpeg, bpp)["frame_s"]
+            for link, bw in LINKS_BPS.items()
+        }
+        for wire, bpp in WIRE.items()
     }
+    scaling = _load(RESULTS_DIR, "scaling")
     return {
         "blend_s_per_pixel": blend,
-        "jpeg_encode_s": encode,
+        "jpeg_encode_s_synthetic": jpeg,
         "alpha_s": ALPHA_S,
         "pixels": pixels,
+        "wire_bytes_per_pixel": WIRE,
         "paper_fps_8_nodes_100mbps": PAPER,
         "network_and_host_only_s_8_nodes": network_only,
-        "predictions": table,
+        "measured_costs": costs,
+        "predictions": project(costs, blend, jpeg, pixels),
+        "check_on_this_machine": check_here(scaling) if scaling and scaling.get("configs") else [],
     }
 
 
 def headlines(results: dict) -> list[Headline]:
     heads = []
     for label, t in results["predictions"].items():
-        p8 = t["by_link"]["100 Mb/s"]["8"]["fps"]
-        heads.append(
-            Headline(
-                name=f"predicted fps, 8 nodes, 100 Mb/s, {label}",
-                value=p8,
-                unit="fps",
-                baseline="paper",
-                baseline_value=PAPER[label],
-                note=f"render cost from {t['source']}.json",
+        for wire in WIRE:
+            p8 = t["by_wire"][wire]["100 Mb/s"]["8"]
+            heads.append(
+                Headline(
+                    name=f"predicted fps, 8 nodes, 100 Mb/s, {wire} wire, {label}",
+                    value=p8["fps"],
+                    unit="fps",
+                    baseline="paper (GeForce3)",
+                    baseline_value=PAPER[label],
+                    note=f"render {p8['render_s']:.2f} s/frame from {t['source']}.json "
+                    "(one llvmpipe core per node)",
+                )
             )
-        )
         for link in ("1 Gb/s", "10 Gb/s"):
             heads.append(
                 Headline(
-                    name=f"predicted fps, 256 nodes, {link}, {label}",
-                    value=t["by_link"][link]["256"]["fps"],
+                    name=f"predicted fps, 256 nodes, {link}, rgba8 wire, {label}",
+                    value=t["by_wire"]["rgba8"][link]["256"]["fps"],
                     unit="fps",
                 )
             )
-    if not heads:
+    net = results["network_and_host_only_s_8_nodes"]["rgba8"]["100 Mb/s"]
+    heads.append(
+        Headline(
+            name="fps ceiling at 8 nodes, 100 Mb/s, rgba8 (network + host only)",
+            value=1 / net,
+            unit="fps",
+            baseline="paper, two passes",
+            baseline_value=PAPER["two passes"],
+            note="what any renderer could reach on the paper's network",
+        )
+    )
+    if not results["predictions"]:
         heads.append(
-            Headline("predictions", None, "", note="no render/scaling/gpu results saved yet")
+            Headline("predictions", None, "", note="no scaling/render/gpu results saved yet")
         )
     return heads
 
@@ -194,14 +322,22 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     paths = []
     for label, t in results["predictions"].items():
         fig, ax = plt.subplots(figsize=(6, 4))
-        for link, rows in t["by_link"].items():
-            ax.plot(NODES, [rows[str(p)]["fps"] for p in NODES], marker="o", label=link)
+        for wire, style in (("rgba8", "-"), ("float32", ":")):
+            for link, rows in t["by_wire"][wire].items():
+                ax.plot(
+                    NODES,
+                    [rows[str(p)]["fps"] for p in NODES],
+                    style,
+                    marker="o",
+                    label=f"{link}, {wire}",
+                )
         ax.scatter([8], [PAPER[label]], color="k", marker="*", s=120, label="paper (100 Mb/s)")
         ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
         ax.set_xlabel("render nodes")
         ax.set_ylabel("predicted fps (512^3 at 512x512)")
         ax.set_title(f"Projection, {label}")
-        ax.legend()
+        ax.legend(fontsize=7)
         fig.tight_layout()
         path = out_dir / f"projection_{label.replace(' ', '_')}.png"
         fig.savefig(path, dpi=90)

@@ -89,10 +89,9 @@ def git_revision() -> str:
         return "unknown"
 
 
-def write_suite(suite: str, results: dict, headlines: list[Headline], out_dir: Path) -> Path:
-    """Save one suite's figures with the context needed to read them later."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    doc = {
+def suite_document(suite: str, results: dict, headlines: list[Headline]) -> dict[str, Any]:
+    """One suite's figures with the context needed to read them later."""
+    return {
         "suite": suite,
         "measured": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "git_revision": git_revision(),
@@ -101,11 +100,20 @@ def write_suite(suite: str, results: dict, headlines: list[Headline], out_dir: P
         "headlines": [dataclasses.asdict(h) for h in headlines],
         "results": results,
     }
-    path = out_dir / f"{suite}.json"
-    tmp = path.with_suffix(".json.tmp")
+
+
+def write_document(doc: dict[str, Any], path: Path) -> Path:
+    """Write a suite document atomically (temp name + rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(doc, indent=1, default=_jsonable))
     tmp.replace(path)
     return path
+
+
+def write_suite(suite: str, results: dict, headlines: list[Headline], out_dir: Path) -> Path:
+    """Save one suite's figures as ``out_dir/SUITE.json``."""
+    return write_document(suite_document(suite, results, headlines), out_dir / f"{suite}.json")
 
 
 def _jsonable(obj: Any) -> Any:

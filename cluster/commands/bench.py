@@ -14,10 +14,14 @@ NAME = "bench"
 HELP = "run benchmarks; write bench/results/SUITE.json, PNG plots and README.md"
 
 SUITES = ["prep", "render", "composite", "scaling", "latency", "projection", "soak"]
+#: Suites run only by name, not by ``all`` (``gpu`` is meant for a GPU machine: bench/gpu.sh).
+EXTRA_SUITES = ["gpu"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("suite", choices=[*SUITES, "all"], help="which suite ('all' runs each)")
+    p.add_argument(
+        "suite", choices=[*SUITES, *EXTRA_SUITES, "all"], help="which suite ('all' runs each)"
+    )
     p.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
     p.add_argument("--out", default="bench/results", help="results folder")
 

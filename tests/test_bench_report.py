@@ -1,0 +1,198 @@
+"""Benchmark framework: JSON documents, the results README, statistics helpers,
+and the pure parts of each suite (headlines and plots from synthetic results)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cluster.bench import composite, latency, prep, report, scaling
+from cluster.bench.report import Headline
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def test_spread_and_percentile_against_sorted_lists():
+    assert report.spread([3.0, 1.0, 2.0]) == {"median": 2.0, "min": 1.0, "max": 3.0, "n": 3}
+    assert report.spread([4, 1, 3, 2])["median"] == 2.5
+    values = list(range(101))
+    assert report.percentile(values, 50) == 50
+    assert report.percentile(values, 95) == 95
+    assert report.percentile([0.0, 10.0], 25) == 2.5
+    with pytest.raises(ValueError, match="q must be"):
+        report.percentile(values, 101)
+    with pytest.raises(ValueError):
+        report.spread([])
+
+
+def test_machine_records_load_average():
+    info = report.machine()
+    assert len(info["loadavg"]) == 3 and all(v >= 0 for v in info["loadavg"])
+    assert info["cpus"] >= 1
+
+
+def test_suite_json_and_readme_table(tmp_path):
+    heads = [
+        Headline("speed", 2.5, "fps", "before", 1.25, ">= 2", True),
+        Headline("bytes", 1.2, "MB", "bound", 1.0, "<= 1.05 x", False, note="folded"),
+        Headline("info", None, ""),
+    ]
+    path = report.write_suite("demo", {"x": [1, 2]}, heads, tmp_path)
+    doc = json.loads(path.read_text())
+    assert doc["suite"] == "demo" and doc["results"] == {"x": [1, 2]}
+    assert {"git_revision", "command_line", "machine", "measured"} <= set(doc)
+    assert "loadavg" in doc["machine"]
+    (tmp_path / "broken.json").write_text("{not json")  # ignored, not fatal
+    readme = report.write_readme(tmp_path).read_text()
+    rows = [line for line in readme.splitlines() if line.startswith("| demo |")]
+    assert len(rows) == 3
+    assert "2.50 fps" in rows[0] and "before 1.25" in rows[0] and "| met |" in rows[0]
+    assert "**missed**" in rows[1] and "folded" in rows[1]
+    assert "| - |" in rows[2].replace(" - ", "| - |")  # no value renders as a dash
+
+
+def _style_result(frame_s, render, palette=0.01, host_gather=None, compose=0.05):
+    host_gather = render + palette + 0.02 if host_gather is None else host_gather
+    frames = []
+    for dt in frame_s:
+        stages = {
+            "render": {"max": render, "mean": render / 1.2},
+            "palette": {"max": palette, "mean": palette},
+            "host_gather": {"max": host_gather, "mean": host_gather},
+            "compose": {"max": compose, "mean": compose / 2},
+            "total": {"max": host_gather + 0.001, "mean": host_gather + 0.001},
+            "encode": {"max": 0.002, "mean": 0.002},
+        }
+        frames.append({"frame_s": dt, "stages": scaling_stage_values(stages)})
+    from cluster.bench.served import summarise
+
+    return summarise(frames, sum(frame_s))
+
+
+def scaling_stage_values(stages):
+    from cluster.bench.served import stage_values
+
+    return stage_values({"stats": stages})
+
+
+def test_stage_values_derives_exposed_compositing():
+    st = scaling_stage_values(
+        {
+            "render": {"max": 1.0, "mean": 0.5},
+            "palette": {"max": 0.1, "mean": 0.1},
+            "host_gather": {"max": 1.4, "mean": 1.4},
+            "total": {"max": 1.5, "mean": 1.5},
+        }
+    )
+    assert st["exposed_composite"]["max"] == pytest.approx(0.3)
+    assert st["host_convert"]["max"] == pytest.approx(0.1)
+
+
+def synthetic_scaling():
+    configs = []
+    for p, t in ((1, 10.0), (2, 5.5), (4, 5.2), (8, 6.0)):
+        c = {"workers": p, "threads": 1}
+        for key in scaling.STYLES:
+            c[key] = _style_result([t, t * 1.1, t * 0.9], render=t * 0.9)
+        configs.append(c)
+    results = {
+        "volume": "builtin:phantom@512",
+        "image": 512,
+        "cores": 2,
+        "configs": configs,
+        "reference_threads": None,
+    }
+    base = configs[0]
+    for c in configs:
+        for key in scaling.STYLES:
+            c[key]["speedup"] = c[key]["fps_median"] / base[key]["fps_median"]
+            c[key]["ideal"] = min(c["workers"], 2)
+    results["single_node_render_s"] = {
+        k: base[k]["stages"]["render"]["max"]["median"] for k in scaling.STYLES
+    }
+    return results
+
+
+def test_scaling_headlines_apply_the_bars(tmp_path):
+    results = synthetic_scaling()
+    heads = {h.name: h for h in scaling.headlines(results)}
+    p2 = heads["speed-up vs P=1, P=2, one set (2 passes)"]
+    assert p2.value == pytest.approx(10.0 / 5.5) and p2.baseline_value == 2
+    assert p2.passed is True  # 1.82 >= 0.8 * 2
+    p8 = heads["speed-up vs P=1, P=8, one set (2 passes)"]
+    assert p8.value == pytest.approx(10.0 / 6.0) and p8.passed is True  # 1.67 >= 1.2
+    share = heads["compositing + gather share, P=8, one set (2 passes)"]
+    # exposed = host_gather - palette - render = 0.02 s of a 6 s frame
+    assert share.value == pytest.approx(100 * 0.02 / 6.0) and share.passed is True
+    paths = scaling.plot(results, tmp_path)
+    assert all(p.stat().st_size > 1000 for p in paths)
+    rows = scaling.breakdown_rows(results["configs"][3]["one_set"])
+    assert sum(v for _, v in rows) == pytest.approx(6.0)  # stack adds up to the frame
+
+
+def synthetic_composite():
+    records = []
+    for p in (2, 3, 4, 8):
+        for strategy in composite.STRATEGY_NAMES:
+            for density in composite.DENSITIES:
+                image = 512 * 512 * 16
+                bound = (1 - 1 / p) * image
+                sent = bound * (1.001 if p & (p - 1) == 0 else 1.5)
+                if density == "sparse":
+                    sent *= 0.4
+                records.append(
+                    {
+                        "size": 512,
+                        "workers": p,
+                        "strategy": strategy,
+                        "density": density,
+                        "compose_s": 0.01,
+                        "frame_s": {"binary-swap": 0.02, "direct-send": 0.03}.get(strategy, 0.05),
+                        "bytes_per_rank_mean": bound,
+                        "bytes_per_rank_max": sent,
+                        "bound_bytes": bound,
+                        "image_bytes": image,
+                    }
+                )
+    return {"sizes": [512], "workers": [2, 3, 4, 8], "repeats": 3, "cores": 2, "records": records}
+
+
+def test_composite_headlines_and_plots(tmp_path):
+    results = synthetic_composite()
+    heads = composite.headlines(results)
+    by_name = {h.name: h for h in heads}
+    assert by_name["binary swap bytes/rank (max over ranks), dense 512^2, P=8"].passed is True
+    assert by_name["binary swap bytes/rank (max over ranks), dense 512^2, P=3"].passed is False
+    assert by_name["binary swap bytes/rank (max), sparse 512^2, P=4"].passed is True
+    speed = [h for h in heads if h.name.startswith("binary swap compose+collect")]
+    assert len(speed) == 4 and all(h.passed for h in speed)
+    assert {h.baseline for h in speed} == {"direct send", "gather-to-root"}
+    assert [p.name for p in composite.plot(results, tmp_path)] == [
+        "composite_time.png",
+        "composite_bytes.png",
+    ]
+
+
+def test_latency_and_prep_headlines(tmp_path):
+    lat = {
+        "volume": "builtin:phantom@32",
+        "image": 64,
+        "workers": 2,
+        "frame_s": {"median": 0.1, "min": 0.1, "max": 0.1, "n": 3},
+        "orbit": {"inputs": 30, "rate_hz": 30.0, "p50_s": 0.15, "p95_s": 0.19,
+                  "latency_s": [0.1, 0.15, 0.19]},
+        "burst": {"updates": 1000, "send_s": 0.05, "until_last_shown_s": 0.3,
+                  "frames_rendered": 2},
+    }  # fmt: skip
+    heads = latency.headlines(lat)
+    assert heads[0].value == pytest.approx(150) and heads[0].baseline_value == pytest.approx(100)
+    assert heads[2].value == 2 and heads[2].baseline_value == 1000
+    assert latency.plot(lat, tmp_path)[0].is_file()
+    pr = {
+        "size": 64, "workers": 2, "brick": 32, "cpu_seconds": 1.5, "rss_ratio": 3.0,
+        "input_bytes": 64**3 * 2, "seconds": {"load": 0.1, "statistics": 0.2, "bricks": 1.0,
+                                                "write": 0.1, "total": 1.4},
+    }  # fmt: skip
+    assert prep.headlines(pr)[0].value == 1.4
+    assert prep.plot(pr, tmp_path)[0].is_file()
