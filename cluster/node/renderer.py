@@ -139,6 +139,7 @@ class BrickRenderer:
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
         self._objects.append(self._vbo)
+        self._default_fbo = ctx.detect_framebuffer(0)
 
         if self.block == 8:
             self.block_min = np.ascontiguousarray(brick.block_min, np.uint8)
@@ -360,6 +361,9 @@ class BrickRenderer:
             self._pal_tex.use(2)
         self._vao.render(moderngl.TRIANGLE_STRIP)
         raw = fbo.read(viewport=(0, 0, w, h), components=4, dtype="f4")
+        # Leave the default framebuffer bound: moderngl rebinds "the bound
+        # framebuffer" after creating one, which is an error once ours is gone.
+        self._default_fbo.use()
         data = np.frombuffer(raw, np.float32).reshape(h, w, 4)[::-1].copy()
         self._count(pal_bytes, occ_bytes, uni_bytes, t0)
         return _sparse_image((H, W), rect, data)
