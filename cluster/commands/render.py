@@ -1,0 +1,189 @@
+"""``npr-cluster render VOLUME --style S.json --view V.json -o out.png [--workers P]``.
+
+One process renders every brick in turn with one GL context, composites them
+in visibility order over the background and writes an 8-bit PNG::
+
+    resolve(VOLUME, P) -> prepared file -> P x BrickRenderer (voxels uploaded once)
+    style + view -> palettes, camera -> render each brick -> composite_serial -> PNG
+
+``--orbit N`` turns the eye about the view's up axis through ``center`` and
+writes ``out_000.png`` ... (``--gif``: also ``out.gif``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cluster.errors import UserError
+
+NAME = "render"
+HELP = "render one offline frame (or an orbit) of a volume to PNG"
+
+DEFAULT_STYLE = "preset:tone-silhouette"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "volume", metavar="VOLUME", help="prepared file, input volume or builtin:phantom[@N]"
+    )
+    p.add_argument(
+        "--style",
+        default=DEFAULT_STYLE,
+        metavar="S.json",
+        help=f"style JSON or preset:NAME (default {DEFAULT_STYLE})",
+    )
+    p.add_argument(
+        "--view", default=None, metavar="V.json", help="view JSON (default: the default view)"
+    )
+    p.add_argument("-o", "--output", required=True, metavar="out.png", help="PNG to write")
+    p.add_argument(
+        "--workers", type=int, default=1, metavar="P", help="bricks to split into (default 1)"
+    )
+    p.add_argument(
+        "--brick", type=int, default=256, metavar="B", help="texels per brick axis (default 256)"
+    )
+    p.add_argument("--size", default=None, metavar="WxH", help="image size, overrides the view's")
+    p.add_argument(
+        "--orbit", type=int, default=0, metavar="N", help="write an N-frame turntable instead"
+    )
+    p.add_argument("--gif", action="store_true", help="with --orbit: also write an animated GIF")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UserError(f"--size must be WxH (e.g. 512x512), got {text!r}") from None
+    if not (1 <= w <= 4096 and 1 <= h <= 4096):
+        raise UserError(f"--size must be between 1x1 and 4096x4096, got {text!r}")
+    return w, h
+
+
+def orbit_views(view: Any, frames: int) -> Iterator[Any]:
+    """``frames`` views with the eye turned about ``view.up`` through ``view.center``."""
+    center = np.asarray(view.center, np.float64)
+    axis = np.asarray(view.up, np.float64)
+    axis = axis / np.linalg.norm(axis)
+    rel = np.asarray(view.eye, np.float64) - center
+    for i in range(frames):
+        a = 2.0 * math.pi * i / frames
+        # Rodrigues' rotation of the eye offset about the up axis.
+        r = (
+            rel * math.cos(a)
+            + np.cross(axis, rel) * math.sin(a)
+            + axis * (axis @ rel) * (1.0 - math.cos(a))
+        )
+        yield view.patch({"eye": [float(v) for v in center + r]})
+
+
+def to_rgb8(image: np.ndarray, background: Any) -> np.ndarray:
+    """Premultiplied RGBA float over an opaque background -> (H, W, 3) uint8."""
+    bg = np.asarray(background, np.float32)
+    rgb = image[..., :3] + (1.0 - image[..., 3:4]) * bg
+    return (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+class OfflineRenderer:
+    """All bricks of one prepared file on one GL context, rendered in turn."""
+
+    def __init__(self, prepared_path: str | Path, ctx: Any = None) -> None:
+        from cluster.node import BrickRenderer, create_context
+        from cluster.volume import open_prepared
+
+        self._own_ctx = ctx is None
+        self.ctx = create_context() if ctx is None else ctx
+        self.renderers: list[Any] = []
+        try:
+            with open_prepared(prepared_path) as pf:
+                self.meta = pf.meta
+                for i in range(self.meta.workers):
+                    self.renderers.append(BrickRenderer(pf.brick(i), self.meta, self.ctx))
+        except Exception:
+            self.release()
+            raise
+
+    def render(self, style: Any, view: Any) -> tuple[np.ndarray, Any]:
+        """Composited premultiplied RGBA ``(H, W, 4)`` float32 and the frame's palettes."""
+        from cluster.compositing import composite_serial, visibility_order
+        from cluster.style import Camera, build_palettes
+
+        cam = Camera.from_view(view)
+        pal = build_palettes(style, view, self.meta, cam)
+        images = [r.render(pal, cam) for r in self.renderers]
+        order = visibility_order(self.meta.tree, cam)
+        return composite_serial(images, order).to_full(), pal
+
+    def release(self) -> None:
+        for r in self.renderers:
+            r.release()
+        self.renderers.clear()
+        if self._own_ctx and self.ctx is not None:
+            self.ctx.release()
+            self.ctx = None
+
+    def __enter__(self) -> OfflineRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def _save_png(rgb: np.ndarray, path: Path) -> None:
+    from PIL import Image
+
+    try:
+        Image.fromarray(rgb).save(path)
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc}") from exc
+
+
+def run(args: argparse.Namespace) -> int:
+    from cluster.style import load_style, load_view
+    from cluster.volume import resolve
+
+    out = Path(args.output)
+    if out.suffix.lower() != ".png":
+        raise UserError(f"-o must name a .png file, got {str(out)!r}")
+    if not out.parent.is_dir():
+        raise UserError(f"output folder {str(out.parent)!r} does not exist")
+    if args.orbit < 0 or args.orbit > 3600:
+        raise UserError(f"--orbit must be in 0..3600, got {args.orbit}")
+    if args.gif and not args.orbit:
+        raise UserError("--gif needs --orbit N")
+    view = load_view(args.view)
+    if args.size:
+        w, h = parse_size(args.size)
+        view = view.patch({"size": [w, h]})
+    path = resolve(args.volume, args.workers, args.brick, progress=not args.quiet)
+
+    t0 = time.perf_counter()
+    with OfflineRenderer(path) as offline:
+        style = load_style(args.style, offline.meta)
+        views = list(orbit_views(view, args.orbit)) if args.orbit else [view]
+        frames = []
+        for i, v in enumerate(views):
+            image, pal = offline.render(style, v)
+            rgb = to_rgb8(image, pal.background)
+            target = out if not args.orbit else out.with_name(f"{out.stem}_{i:03d}{out.suffix}")
+            _save_png(rgb, target)
+            frames.append(rgb)
+    if args.gif:
+        from PIL import Image
+
+        gif = out.with_suffix(".gif")
+        first, *rest = (Image.fromarray(f) for f in frames)
+        first.save(gif, save_all=True, append_images=rest, duration=80, loop=0)
+    if not args.quiet:
+        dt = time.perf_counter() - t0
+        what = f"{len(frames)} frames" if args.orbit else str(out)
+        print(f"rendered {what} ({args.workers} bricks) in {dt:.2f} s", file=sys.stderr)
+    return 0
