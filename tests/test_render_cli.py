@@ -14,8 +14,7 @@ SMALL = ["builtin:phantom@24", "--brick", "26", "--size", "48x48", "--quiet"]
 MIN_PSNR_DB = 26.0
 """Workers 3 vs 1. Each brick is resampled on its own (1 worker: 24 texels for
 24 voxels; 3 workers: 24 texels for 8-12 voxels, cubic upsampling), so the
-texels and hence the pixels differ somewhat; measured 29.5 dB. A wrong brick
-order or ownership seam costs far more (a missing brick: < 15 dB)."""
+texels and hence the pixels differ somewhat; measured 29.5 dB."""
 
 
 def psnr(a: np.ndarray, b: np.ndarray) -> float:

@@ -1,0 +1,255 @@
+"""Renderer benchmark: one 256^3 brick of bunny_ct at 512 x 512 on llvmpipe.
+
+Figures (medians over an orbit of ``frames`` views, seconds per frame, wall
+and process CPU):
+
+- ``npr_1set``: one set with every feature on (tone, silhouette, specular,
+  gradient factors, position fade, depth cue), both passes;
+- ``npr_2sets``: the same plus a second, translucent set;
+- ``palette_modes``: the one-set frame with palettes in uniform buffers,
+  a float texture and a storage buffer;
+- ``palettes_8sets_ms``: building the palettes of an 8-set style;
+- ``vtk_gpu`` / ``vtk_fixed``: the same brick texels, image size, colour and
+  opacity transfer function, shading on, through VTK's
+  vtkGPUVolumeRayCastMapper (EGL, offscreen, on the same llvmpipe) and
+  vtkFixedPointVolumeRayCastMapper, when ``vtk`` is importable (the optional
+  ``peer`` extra).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cluster.bench.report import Headline
+
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+BAR_VS_VTK_GPU = 1.0
+
+
+def _orbit(frames: int, size: int, radius: float = 3.0) -> list[Any]:
+    from cluster.style import View
+
+    views = []
+    for i in range(frames):
+        a = 2.0 * math.pi * i / frames
+        eye = [radius * math.sin(a), 0.6, radius * math.cos(a)]
+        views.append(View.from_dict({"eye": eye, "size": [size, size], "ortho_height": 1.3}))
+    return views
+
+
+def _styles(meta: Any) -> dict[str, Any]:
+    from cluster.style import Style, presets
+
+    doc = presets.document("tone-silhouette", meta)
+    full = dict(doc["sets"][0])
+    full["specular"] = {"enabled": True, "strength": 0.4, "shininess": 24}
+    full["gradient"] = {
+        "tone": [[0, 0.6], [0.3, 1], [1, 1]],
+        "outline": [[0, 0], [0.15, 1], [1, 1]],
+    }
+    full["position"] = {
+        "enabled": True,
+        "space": "object",
+        "axis": [0, 1, 0],
+        "points": [[0, 1, 1, 1, 0.5], [1, 1, 1, 1, 1]],
+    }
+    base = {"depth_cue": {"enabled": True}, "sets": [full]}
+    pts = [p for p in full["transfer"]["points"]]
+    lo = float(pts[0][0])
+    # A faint set below the shell threshold (the inside of the bunny and its table).
+    second = dict(full, name="faint", position={"enabled": False})
+    second["transfer"] = {
+        "space": full["transfer"].get("space", "value"),
+        "points": [
+            [lo * 0.3, 0.3, 0.4, 0.9, 0.0],
+            [lo * 0.6, 0.3, 0.4, 0.9, 0.03],
+            [lo * 0.9, 0.3, 0.4, 0.9, 0.0],
+        ],
+    }
+    eight = dict(base, sets=[dict(full, name=f"s{i}") for i in range(8)])
+    return {
+        "one": Style.from_dict(base),
+        "two": Style.from_dict(dict(base, sets=[full, second])),
+        "eight": Style.from_dict(eight),
+    }
+
+
+def _time_npr(renderer: Any, style: Any, views: list[Any], meta: Any) -> dict[str, float]:
+    from cluster.style import Camera, build_palettes
+
+    walls, cpus = [], []
+    for v in views:
+        cam = Camera.from_view(v)
+        t, c = time.perf_counter(), time.process_time()
+        renderer.render(build_palettes(style, v, meta, cam), cam)
+        walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
+    return {
+        "median_s": float(np.median(walls)),
+        "min_s": float(np.min(walls)),
+        "median_cpu_s": float(np.median(cpus)),
+        "frames": len(walls),
+    }
+
+
+def _vtk_times(brick: Any, meta: Any, style: Any, views: list[Any], size: int) -> dict[str, Any]:
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    try:
+        import vtk
+        from vtk.util import numpy_support
+    except ImportError as exc:
+        return {"available": False, "reason": str(exc)}
+    from cluster.style import Camera, build_palettes
+
+    pal = build_palettes(style, views[0], meta, Camera.from_view(views[0]))
+    img = vtk.vtkImageData()
+    nz, ny, nx = brick.scalar.shape
+    img.SetDimensions(nx, ny, nz)
+    img.SetSpacing(*map(float, brick.step_xyz))
+    img.SetOrigin(*map(float, brick.origin_xyz))
+    arr = numpy_support.numpy_to_vtk(
+        np.ascontiguousarray(brick.scalar).ravel(), deep=True, array_type=vtk.VTK_UNSIGNED_CHAR
+    )
+    img.GetPointData().SetScalars(arr)
+    out: dict[str, Any] = {"available": True, "version": vtk.vtkVersion.GetVTKVersion()}
+    for name, cls in (
+        ("gpu", vtk.vtkGPUVolumeRayCastMapper),
+        ("fixed", vtk.vtkFixedPointVolumeRayCastMapper),
+    ):
+        mapper = cls()
+        mapper.SetInputData(img)
+        mapper.SetAutoAdjustSampleDistances(0)
+        mapper.SetSampleDistance(float(pal.ds))
+        prop = vtk.vtkVolumeProperty()
+        ctf, otf = vtk.vtkColorTransferFunction(), vtk.vtkPiecewiseFunction()
+        for i in range(256):  # the same TF, per index
+            r, g, b, a = (float(v) for v in pal.tf[0, i])
+            ctf.AddRGBPoint(i, r, g, b)
+            otf.AddPoint(i, a)
+        prop.SetColor(ctf)
+        prop.SetScalarOpacity(otf)
+        prop.SetScalarOpacityUnitDistance(float(meta.dref))
+        prop.SetInterpolationTypeToLinear()
+        prop.ShadeOn()
+        prop.SetSpecular(0.4)
+        prop.SetSpecularPower(24)
+        volume = vtk.vtkVolume()
+        volume.SetMapper(mapper)
+        volume.SetProperty(prop)
+        ren = vtk.vtkRenderer()
+        ren.AddVolume(volume)
+        ren.SetBackground(1, 1, 1)
+        win = vtk.vtkRenderWindow()
+        win.SetOffScreenRendering(1)
+        win.AddRenderer(ren)
+        win.SetSize(size, size)
+        cam = ren.GetActiveCamera()
+        cam.ParallelProjectionOn()
+        times = []
+        for k, v in enumerate([views[0], *views]):
+            cam.SetPosition(*v.eye)
+            cam.SetFocalPoint(*v.center)
+            cam.SetViewUp(*v.up)
+            cam.SetParallelScale(v.ortho_height / 2)
+            ren.ResetCameraClippingRange()
+            t = time.perf_counter()
+            win.Render()
+            if k:  # the first render uploads the volume
+                times.append(time.perf_counter() - t)
+        out[name] = {"median_s": float(np.median(times)), "frames": len(times)}
+        out["window"] = type(win).__name__
+        win.Finalize()
+    return out
+
+
+def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
+    """Time the NPR renderer (and VTK's mappers when present) on one brick."""
+    from cluster.node import BrickRenderer, create_context
+    from cluster.node.context import describe
+    from cluster.style import build_palettes
+    from cluster.volume import open_prepared, resolve
+
+    source = DATA / "bunny_ct.h5"
+    if quick or not source.is_file():
+        volume, brick_n = "builtin:phantom@96", 96
+        frames, size = min(frames, 4), min(size, 256)
+    else:
+        volume, brick_n = str(source), 256
+    path = resolve(volume, 1, brick_n, progress=False)
+    with open_prepared(path) as pf:
+        meta, brick = pf.meta, pf.brick(0)
+    styles = _styles(meta)
+    views = _orbit(frames, size)
+    results: dict[str, Any] = {
+        "volume": Path(volume).name,
+        "brick": brick_n,
+        "size": size,
+        "lp_num_threads": os.environ.get("LP_NUM_THREADS", "(llvmpipe default)"),
+    }
+    ctx = create_context()
+    try:
+        results["gl"] = describe(ctx)
+        with BrickRenderer(brick, meta, ctx) as r:
+            _time_npr(r, styles["one"], views[:1], meta)  # warm-up: compile, first upload
+            results["npr_1set"] = _time_npr(r, styles["one"], views, meta)
+            _time_npr(r, styles["two"], views[:1], meta)
+            results["npr_2sets"] = _time_npr(r, styles["two"], views, meta)
+            results["voxel_bytes_uploaded"] = r.stats["voxel_bytes_uploaded"]
+            results["last_frame_bytes"] = r.stats["last_frame_bytes"]
+        modes = {}
+        for mode in ("ubo", "texture", "ssbo"):
+            with BrickRenderer(brick, meta, ctx, palette_mode=mode) as r:
+                _time_npr(r, styles["one"], views[:1], meta)
+                modes[mode] = _time_npr(r, styles["one"], views[: max(2, frames // 3)], meta)
+        results["palette_modes"] = modes
+    finally:
+        ctx.release()
+    t = []
+    for v in views[:5] * 4:
+        t0 = time.perf_counter()
+        build_palettes(styles["eight"], v, meta)
+        t.append(time.perf_counter() - t0)
+    results["palettes_8sets_ms"] = float(np.median(t) * 1e3)
+    results["vtk"] = _vtk_times(brick, meta, styles["one"], views, size)
+    gpu = results["vtk"].get("gpu")
+    if gpu:
+        results["ratio_vs_vtk_gpu"] = results["npr_1set"]["median_s"] / gpu["median_s"]
+        results["ratio_vs_vtk_fixed"] = (
+            results["npr_1set"]["median_s"] / results["vtk"]["fixed"]["median_s"]
+        )
+    return results
+
+
+def headlines(results: dict) -> list[Headline]:
+    one = results["npr_1set"]["median_s"]
+    gpu = results.get("vtk", {}).get("gpu")
+    heads = [
+        Headline(
+            "NPR frame, 1 set, all features",
+            round(one, 3),
+            "s",
+            "VTK GPU ray cast" if gpu else "",
+            round(gpu["median_s"], 3) if gpu else None,
+            f"<= {BAR_VS_VTK_GPU}x VTK GPU mapper",
+            passed=(one <= BAR_VS_VTK_GPU * gpu["median_s"]) if gpu else None,
+            note=f"{results['volume']} {results['brick']}^3, {results['size']}^2",
+        ),
+        Headline("NPR frame, 2 sets", round(results["npr_2sets"]["median_s"], 3), "s"),
+        Headline(
+            "palettes for 8 sets",
+            round(results["palettes_8sets_ms"], 3),
+            "ms",
+            bar="< 1 ms",
+            passed=results["palettes_8sets_ms"] < 1.0,
+        ),
+    ]
+    fixed = results.get("vtk", {}).get("fixed")
+    if fixed:
+        heads.append(Headline("VTK fixed-point ray cast", round(fixed["median_s"], 3), "s"))
+    return heads
