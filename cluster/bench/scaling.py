@@ -70,7 +70,7 @@ def measure_config(
         assert svc.address is not None
         with Client(svc.address, timeout=600.0) as client:
             for key, style in (styles or STYLES).items():
-                out[key] = measure_orbit(client, views, style, warmup=warmup)
+                out[key] = measure_orbit(client, views, style, warmup=warmup, cpu=svc.cpu_seconds)
     return out
 
 
@@ -126,6 +126,16 @@ def composite_share(style_result: dict[str, Any]) -> float:
     return exposed / style_result["frame_s"]["median"]
 
 
+def _frame_note(r: dict[str, Any]) -> str:
+    fs = r["frame_s"]
+    note = f"frame {fs['median']:.2f} s (min {fs['min']:.2f}, max {fs['max']:.2f})"
+    if "cpu_s_per_frame" in r:
+        note += f"; job CPU {r['cpu_s_per_frame']:.2f} s/frame"
+    if "loadavg_1min" in r:
+        note += f"; load avg {r['loadavg_1min'][0]:.1f}"
+    return note
+
+
 def headlines(results: dict) -> list[Headline]:
     rows: list[Headline] = []
     n_cores = results["cores"]
@@ -136,13 +146,12 @@ def headlines(results: dict) -> list[Headline]:
         for c in configs:
             r = c[key]
             p = c["workers"]
-            fs = r["frame_s"]
             rows.append(
                 Headline(
                     name=f"fps, P={p}, {label}, {results['image']}^2",
                     value=r["fps_median"],
                     unit="fps",
-                    note=f"frame {fs['median']:.2f} s (min {fs['min']:.2f}, max {fs['max']:.2f})",
+                    note=_frame_note(r),
                 )
             )
             if p == configs[0]["workers"]:

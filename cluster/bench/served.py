@@ -31,6 +31,7 @@ LISTEN = re.compile(r"listening on (tcp://\S+)")
 ROOT = Path(__file__).resolve().parents[2]
 #: Seconds the ranks get to exit after SIGTERM before the group is killed.
 GRACE_S = 20.0
+CLK_TCK = os.sysconf("SC_CLK_TCK")
 #: Stages whose figures are bytes, not seconds.
 BYTE_STAGES = ("bytes_sent", "upload_bytes")
 
@@ -131,6 +132,31 @@ class ServiceRun:
 
     release = stop
 
+    def cpu_seconds(self) -> float:
+        """User + system CPU seconds of every live process of the job (ranks, mpiexec).
+
+        On a shared machine the wall time depends on what else runs; the CPU
+        time the job itself used per frame does not (much).
+        """
+        children: dict[int, list[int]] = {}
+        for entry in os.listdir("/proc"):
+            if entry.isdigit():
+                try:
+                    stat = Path(f"/proc/{entry}/stat").read_text()
+                except OSError:
+                    continue
+                children.setdefault(int(stat.rsplit(")", 1)[1].split()[1]), []).append(int(entry))
+        total, todo = 0, [self.proc.pid]
+        while todo:
+            pid = todo.pop()
+            todo.extend(children.get(pid, []))
+            try:
+                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            total += int(fields[11]) + int(fields[12])
+        return total / CLK_TCK
+
     def __enter__(self) -> ServiceRun:
         self.wait_ready()
         return self
@@ -167,18 +193,23 @@ def measure_orbit(
     style: str | dict[str, Any],
     warmup: int = 1,
     encoding: str = "jpeg",
+    cpu: Any = None,
 ) -> dict[str, Any]:
     """Set ``style``, render ``warmup`` frames, then one frame per view.
 
     Per frame: the client's wall time of ``set_view`` + ``frame`` (what a
     user waits for) and the host's stage breakdown. Returns the raw frames
-    and medians / min-max of each figure.
+    and medians / min-max of each figure; with ``cpu`` (a callable giving the
+    job's CPU seconds) also the CPU seconds the job used per frame and the
+    load average around the orbit.
     """
     client.set_style(style)
     for view in views[:warmup]:
         client.set_view(view)
         client.frame(encoding)
     frames = []
+    load = os.getloadavg()[0]
+    cpu0 = cpu() if cpu else None
     t_start = time.perf_counter()
     for view in views:
         t0 = time.perf_counter()
@@ -189,7 +220,11 @@ def measure_orbit(
             raise RuntimeError(f"frame shows version {header['version']} < {reply['version']}")
         frames.append({"frame_s": dt, "stages": stage_values(header)})
     elapsed = time.perf_counter() - t_start
-    return summarise(frames, elapsed)
+    out = summarise(frames, elapsed)
+    out["loadavg_1min"] = [load, os.getloadavg()[0]]
+    if cpu0 is not None:
+        out["cpu_s_per_frame"] = (cpu() - cpu0) / len(views)
+    return out
 
 
 def summarise(frames: list[dict[str, Any]], elapsed: float) -> dict[str, Any]:
