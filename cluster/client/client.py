@@ -49,6 +49,9 @@ class Client:
         sock = self._ctx.socket(zmq.DEALER)
         sock.setsockopt(zmq.LINGER, 0)
         sock.setsockopt(zmq.RCVHWM, 16)
+        # A DEALER with no live connection (host gone, CURVE handshake refused)
+        # blocks on send; bound that wait like every other.
+        sock.setsockopt(zmq.SNDTIMEO, max(1, int(self.timeout * 1000)))
         if keys is not None:
             from cluster import security
 
@@ -85,10 +88,20 @@ class Client:
             )
         return header, payload
 
+    def _send(self, frames: list[bytes]) -> None:
+        try:
+            self._sock.send_multipart(frames)
+        except zmq.Again:
+            raise ClientTimeout(
+                f"cannot send to {self.address} within {self.timeout:g} s (no connection: "
+                "is the service running, and does it accept this client's key?)",
+                code="timeout",
+            ) from None
+
     def request(self, type: str, t: float | None = None, **body: Any) -> Frame | dict[str, Any]:
         """Send a request, return the reply header (or ``(image, header)`` for frames)."""
         rid = next(self._ids)
-        self._sock.send_multipart(P.make_request(type, rid, t, **body))
+        self._send(P.make_request(type, rid, t, **body))
         deadline = time.monotonic() + self.timeout
         while True:
             header, payload = self._receive(deadline)
@@ -111,7 +124,7 @@ class Client:
         For bursts of updates (dragging a slider): the host coalesces them.
         """
         rid = next(self._ids)
-        self._sock.send_multipart(P.make_request(type, rid, t, **body))
+        self._send(P.make_request(type, rid, t, **body))
         return rid
 
     def _keep_pushed(self, header: dict[str, Any], payload: bytes) -> None:
@@ -169,9 +182,7 @@ class Client:
         rid = next(self._ids)
         self._subscription = rid
         self._pushed.clear()
-        self._sock.send_multipart(
-            P.make_request(P.SUBSCRIBE, rid, None, encoding=encoding, quality=quality)
-        )
+        self._send(P.make_request(P.SUBSCRIBE, rid, None, encoding=encoding, quality=quality))
         deadline = time.monotonic() + self.timeout
         while True:
             header, payload = self._receive(deadline)
