@@ -1,0 +1,102 @@
+"""The browser gateway under hostile input (its public entry points, a fake host).
+
+Admission: no token, a wrong token and a foreign Origin are refused with 403
+before any WebSocket exists; the right token (with the page's own Origin) is
+admitted. Hostile WebSocket messages (not JSON, JSON of the wrong shape, a
+binary frame, bad documents, one over the 1 MiB message cap) never take the
+gateway down: a fresh session still gets a hello and a frame.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import aiohttp
+import pytest
+
+from cluster.web import BackgroundGateway, GatewayConfig
+from cluster.web.fakehost import FakeHost
+
+pytestmark = pytest.mark.timeout(90)
+
+TOKEN = "reliability-test-token"
+
+
+@pytest.fixture(scope="module")
+def gateway():
+    with FakeHost() as host:
+        with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
+            yield gw
+
+
+def url(gw, token=TOKEN):
+    return f"ws://127.0.0.1:{gw.port}/ws" + (f"?token={token}" if token is not None else "")
+
+
+async def first(ws, want, timeout=15):
+    """The first TEXT message of type ``want`` (or True for any binary frame)."""
+    while True:
+        msg = await asyncio.wait_for(ws.receive(), timeout)
+        if msg.type == aiohttp.WSMsgType.BINARY and want == "frame":
+            return True
+        if msg.type == aiohttp.WSMsgType.TEXT and json.loads(msg.data).get("type") == want:
+            return json.loads(msg.data)
+        if msg.type not in (aiohttp.WSMsgType.TEXT, aiohttp.WSMsgType.BINARY):
+            return None
+
+
+@pytest.mark.parametrize(
+    ("token", "origin"),
+    [(None, None), ("", None), ("x" * 24, None), (TOKEN + "x", None), (TOKEN, "http://evil.test")],
+)
+def test_admission_is_refused_without_the_token(gateway, token, origin):
+    async def go():
+        headers = {"Origin": origin} if origin else {}
+        async with aiohttp.ClientSession() as s:
+            with pytest.raises(aiohttp.WSServerHandshakeError) as info:
+                await s.ws_connect(url(gateway, token), headers=headers)
+            return info.value.status
+
+    assert asyncio.run(go()) == 403
+    assert gateway.metrics()["rejected_connections"] >= 1
+
+
+def test_hostile_websocket_messages_do_not_take_the_gateway_down(gateway):
+    origin = {"Origin": f"http://127.0.0.1:{gateway.port}"}
+    junk = [
+        "not json at all",
+        "[1, 2, 3]",
+        '{"type": 5}',
+        '{"type": "explode"}',
+        '{"type": "view", "view": {"eye": [NaN, 0, 1]}}',
+        '{"type": "view", "view": "x"}',
+        '{"type": "style", "style": {"sets": [{"silhouette": {"width": 7}}]}, "patch": true}',
+        '{"type": "preset", "name": {"a": 1}}',
+        '{"type": "ack", "seq": "x"}',
+        '{"type": "latency", "samples": [1e400, -1, "x"]}',
+        json.dumps({"type": "view", "view": {"size": [100000, 1]}}),
+    ]
+
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(url(gateway), headers=origin) as ws:
+                assert await first(ws, "hello")
+                for text in junk:
+                    await ws.send_str(text)
+                await ws.send_bytes(b"\x00\x01binary junk")
+                await asyncio.sleep(0.5)
+            try:  # over the 1 MiB cap: the gateway closes this socket only
+                async with s.ws_connect(url(gateway), headers=origin) as ws:
+                    await first(ws, "hello")
+                    await ws.send_str(json.dumps({"type": "view", "pad": "x" * (2 << 20)}))
+                    await asyncio.wait_for(ws.receive(), 10)
+            except (TimeoutError, aiohttp.ClientError):
+                pass
+            async with s.ws_connect(url(gateway), headers=origin) as ws:
+                hello = await first(ws, "hello")
+                assert hello is not None and "view" in hello
+                await ws.send_str(json.dumps({"type": "still"}))
+                return await first(ws, "frame")
+
+    assert asyncio.run(asyncio.wait_for(go(), 60))
