@@ -295,7 +295,7 @@ def test_stuck_worker_is_caught_by_the_frame_timeout(cache):
         svc.wait_ready()
         everything = svc.pids()
         ranks = ranks_of(svc.proc.pid)
-        with Client(svc.address, timeout=8) as c:
+        with Client(svc.address, timeout=5) as c:
             c.set_view({"size": [16, 16]})
             c.frame("raw")
             os.kill(ranks[1], signal.SIGSTOP)

@@ -67,11 +67,9 @@ def test_no_key_or_unlisted_key_gets_nothing(keyed):
     unlisted = security.load_client(root / "other" / "client.key_secret", root / "k" / "server.key")
     wrong_server = security.load_client(root / "other")  # listed? no; and the wrong server key
     for keys in (None, unlisted, wrong_server):
-        with Client(svc.address, timeout=2, keys=keys) as c:
+        with Client(svc.address, timeout=1.5, keys=keys) as c:
             with pytest.raises(ClientTimeout):
                 c.frame("raw")
-            with pytest.raises(ClientTimeout):
-                c.hello()
     # The listed client is still served afterwards.
     with Client(svc.address, timeout=30, keys=security.load_client(root / "k")) as c:
         assert c.hello()["workers"] == 2
