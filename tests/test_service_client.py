@@ -60,6 +60,10 @@ def test_round_trips_and_encodings(service):
         hello = c.hello()
         assert hello["workers"] == 2 and hello["volume"]["shape_zyx"] == [24, 24, 24]
         assert len(hello["volume"]["histogram"]) + 1 == len(hello["volume"]["histogram_edges"])
+        levels = hello["volume"]["levels"]
+        assert len(levels) == 256 and levels == sorted(levels)
+        assert len(hello["volume"]["index_histogram"]) == 256
+        assert sum(hello["volume"]["index_histogram"]) == 24**3
         c.set_style(feature_style(hello["volume"]["value_range"]))
         reply = c.set_view({"eye": [1.0, 1.5, 2.5], "size": [33, 21]}, t=1.5)
         raw, h = c.frame("raw", t=99.0)

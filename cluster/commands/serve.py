@@ -84,6 +84,8 @@ def volume_info(meta: Any, name: str) -> dict[str, Any]:
         "value_range",
         "histogram",
         "histogram_edges",
+        "index_histogram",
+        "levels",
         "world_size_xyz",
         "dref",
         "radius",
