@@ -167,3 +167,19 @@ def test_resolve_prepared_file_with_lost_source(counting, tmp_path):
     src.unlink()
     with pytest.raises(UserError, match="2 bricks but 4 workers"):
         resolve(out, 4)
+
+
+def test_damaged_brick_is_a_user_error(tmp_path, prepared):
+    """A corrupt compressed chunk names the file and the brick, not an h5py traceback."""
+    path = write_prepared(prepared, tmp_path / "p.h5")
+    with h5py.File(path, "r") as fh:
+        chunk = fh["bricks/1/scalar"].id.get_chunk_info(0)
+    data = bytearray(path.read_bytes())
+    for i in range(chunk.byte_offset, chunk.byte_offset + chunk.size):
+        data[i] ^= 0x5A
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(bytes(data))
+    with open_prepared(bad) as pf:
+        pf.brick(0)  # the other bricks are still readable
+        with pytest.raises(UserError, match=r"damaged: cannot read brick 1"):
+            pf.brick(1)

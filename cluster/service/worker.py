@@ -85,19 +85,11 @@ def _fail_after() -> tuple[int | None, int]:
 
 
 def _load_brick(path: str, index: int) -> tuple[Any, Any]:
-    """``(meta, brick)``; a damaged file becomes a UserError naming file and brick."""
-    from cluster.errors import UserError
+    """``(meta, brick)``; a damaged file raises a UserError naming file and brick."""
     from cluster.volume import open_prepared
 
-    try:
-        with open_prepared(path) as prepared:
-            return prepared.meta, prepared.brick(index)
-    except UserError:
-        raise
-    except (OSError, KeyError, ValueError, TypeError) as exc:
-        raise UserError(
-            f"prepared file '{path}' is damaged: cannot read brick {index}: {exc}"
-        ) from None
+    with open_prepared(path) as prepared:
+        return prepared.meta, prepared.brick(index)
 
 
 def run_worker(

@@ -209,19 +209,25 @@ class PreparedFile:
         """Read brick ``i`` only."""
         if not 0 <= i < self.meta.workers:
             raise UserError(f"brick index must be in [0, {self.meta.workers - 1}], got {i}")
-        g = self._fh[f"bricks/{i}"]
-        return Brick(
-            index=i,
-            scalar=g["scalar"][()],
-            direction=g["direction"][()],
-            magnitude=g["magnitude"][()],
-            origin_xyz=np.asarray(g.attrs["origin_xyz"]),
-            step_xyz=np.asarray(g.attrs["step_xyz"]),
-            lo_xyz=np.asarray(g.attrs["lo_xyz"]),
-            hi_xyz=np.asarray(g.attrs["hi_xyz"]),
-            block_min=g["block_min"][()],
-            block_max=g["block_max"][()],
-        )
+        try:
+            g = self._fh[f"bricks/{i}"]
+            return Brick(
+                index=i,
+                scalar=g["scalar"][()],
+                direction=g["direction"][()],
+                magnitude=g["magnitude"][()],
+                origin_xyz=np.asarray(g.attrs["origin_xyz"]),
+                step_xyz=np.asarray(g.attrs["step_xyz"]),
+                lo_xyz=np.asarray(g.attrs["lo_xyz"]),
+                hi_xyz=np.asarray(g.attrs["hi_xyz"]),
+                block_min=g["block_min"][()],
+                block_max=g["block_max"][()],
+            )
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            # h5py reports bad compressed chunks or missing objects this way.
+            raise UserError(
+                f"prepared file '{self.path}' is damaged: cannot read brick {i}: {exc}"
+            ) from None
 
     def close(self) -> None:
         """Close the file (idempotent)."""
