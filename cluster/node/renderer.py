@@ -18,14 +18,11 @@ import numpy as np
 
 from cluster.node import packing, shaders
 from cluster.node.context import RendererError, create_context
+from cluster.volume.types import OUTER_FACE_EPS
 
 STOP_ALPHA = 1.0 - 1.0 / 2048.0
 """Rays stop once this opaque: what lies behind changes a channel by < 1/2048."""
 
-OUTER_FACE_EPS = 1e-5
-"""World units the volume's outer faces are widened by, so float32 rounding of
-samples lying exactly on them (axis-aligned views) cannot drop them. Internal
-faces stay exact: the neighbour brick computes the same float32 sample."""
 
 PALETTE_MODES = ("ubo", "texture", "ssbo")
 

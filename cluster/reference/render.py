@@ -18,13 +18,16 @@ import numpy as np
 from cluster.compositing import SparseImage
 from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes
+from cluster.volume.types import OUTER_FACE_EPS
 
 _EPS = 1e-9
 
 
 def _plane_range(brick: Any, forward: np.ndarray, ds: float) -> tuple[int, int]:
-    lo = np.asarray(brick.lo_xyz, dtype=np.float64)
-    hi = np.asarray(brick.hi_xyz, dtype=np.float64)
+    # Over the box widened by the outer-face tolerance (a superset is harmless:
+    # ownership is decided per sample).
+    lo = np.asarray(brick.lo_xyz, dtype=np.float64) - OUTER_FACE_EPS
+    hi = np.asarray(brick.hi_xyz, dtype=np.float64) + OUTER_FACE_EPS
     corners = np.array([[(lo, hi)[(c >> a) & 1][a] for a in range(3)] for c in range(8)])
     proj = corners @ forward
     return math.ceil(proj.min() / ds - 1e-6), math.floor(proj.max() / ds + 1e-6)
@@ -133,8 +136,8 @@ def render_brick(
     # Internal faces split exactly (lo <= p < hi, the same p in both bricks);
     # outer faces get a rounding tolerance and include the upper face.
     outer_lo, outer_hi = _outer_faces(brick, meta)
-    lo_t = np.where(outer_lo, lo - _EPS, lo)
-    hi_t = np.where(outer_hi, hi + _EPS, hi)
+    lo_t = np.where(outer_lo, lo - OUTER_FACE_EPS, lo)
+    hi_t = np.where(outer_hi, hi + OUTER_FACE_EPS, hi)
     n_first, n_last = _plane_range(brick, fwd, ds)
 
     o_f = o @ fwd

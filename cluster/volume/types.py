@@ -10,6 +10,12 @@ import numpy as np
 FORMAT_VERSION = 1
 """Version of the prepared-file layout (docs/format.md); part of every cache key."""
 
+OUTER_FACE_EPS = 1e-5
+"""Sample ownership: world units by which the volume's *outer* faces are widened
+(the upper one inclusive), so float32 rounding of samples lying on them cannot
+drop them. Internal faces stay exact (``lo <= p < hi``): neighbouring bricks
+compute the same sample. Every renderer uses this one value."""
+
 FORMAT_NAME = "npr-cluster-prepared"
 """Value of the root ``format`` attribute that marks a prepared file."""
 
