@@ -73,7 +73,16 @@ def test_round_trips_and_encodings(service):
         jpeg, _ = c.frame("jpeg", quality=95)
         assert np.abs(jpeg.astype(int) - raw.astype(int)).mean() < 6
         stages = h["stats"]
-        for stage in ("palette", "render", "compose", "gather", "encode", "bytes_sent", "total"):
+        for stage in (
+            "palette",
+            "render",
+            "readback",
+            "compose",
+            "gather",
+            "encode",
+            "bytes_sent",
+            "total",
+        ):
             assert stage in stages, stage
             assert stages[stage]["max"] >= stages[stage]["mean"] >= 0
         assert "swap_0" in stages  # P = 2: one binary-swap round

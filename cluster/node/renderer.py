@@ -296,6 +296,7 @@ class BrickRenderer:
         self.stats["last_rect"] = rect
         if walk is None or w == 0 or h == 0:
             self._count(0, 0, 0, t0)
+            self.stats["last_readback_s"] = 0.0
             return _sparse_image((H, W), (0, 0, 0, 0), np.zeros((0, 0, 4), np.float32))
 
         table = packing.pack_palettes(palettes)
@@ -357,7 +358,10 @@ class BrickRenderer:
         else:
             self._pal_tex.use(2)
         self._vao.render(moderngl.TRIANGLE_STRIP)
+        self.ctx.finish()  # so the read below times the readback alone
+        t_read = time.perf_counter()
         raw = fbo.read(viewport=(0, 0, w, h), components=4, dtype="f4")
+        self.stats["last_readback_s"] = time.perf_counter() - t_read
         # Leave the default framebuffer bound: moderngl rebinds "the bound
         # framebuffer" after creating one, which is an error once ours is gone.
         self._default_fbo.use()

@@ -189,10 +189,10 @@ def _loop(
             image = renderer.render(palettes, camera)
             t2 = time.perf_counter()
             times["palette"] = t1 - t0
-            times["render"] = t2 - t1
-            readback = renderer.stats.get("last_readback_s")
-            if readback is not None:
-                times["readback"] = float(readback)
+            # The renderer times its readback; report it as its own stage.
+            readback = float(renderer.stats.get("last_readback_s", 0.0))
+            times["render"] = t2 - t1 - readback
+            times["readback"] = readback
             times["upload_bytes"] = float(renderer.stats.get("last_frame_bytes", 0))
             rendered += 1
         except Exception as exc:  # noqa: BLE001 - reported; collectives go on
