@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 WORKERS ?= 4
 PYTEST_ARGS ?=
 
-.PHONY: all venv debian-deps demo test bench lint format gallery clean
+.PHONY: all venv debian-deps gl-deps demo test bench lint format gallery clean
 
 all: test
 
@@ -18,17 +18,22 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # Debian packages the tests use (Chromium for the browser tests, shellcheck
-# for deploy scripts). Installed with apt-get when missing and we are root.
+# for deploy scripts, EGL + Mesa llvmpipe for headless GL). Installed with
+# apt-get when missing and we are root.
+GL_DEBS := libegl1 libegl-mesa0 libgl1-mesa-dri
 debian-deps:
-	@bash tools/debian-deps.sh chromium shellcheck
+	@bash tools/debian-deps.sh chromium shellcheck $(GL_DEBS)
 
-demo: venv
+gl-deps:
+	@bash tools/debian-deps.sh $(GL_DEBS)
+
+demo: venv gl-deps
 	$(BIN)/npr-cluster launch builtin:phantom --workers $(WORKERS) --web 8080
 
 test: venv debian-deps
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests
 
-bench: venv
+bench: venv gl-deps
 	$(BIN)/npr-cluster bench all
 
 lint: venv debian-deps
@@ -40,7 +45,7 @@ format: venv
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-gallery: venv
+gallery: venv gl-deps
 	$(BIN)/python -m cluster.gallery docs/gallery
 
 clean:
