@@ -39,7 +39,8 @@ def _label(rgb: np.ndarray, text: str) -> np.ndarray:
 
 
 def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> list:
-    from cluster.commands.render import OfflineRenderer, to_rgb8
+    from cluster.commands.render import OfflineRenderer
+    from cluster.host.encode import to_rgb8
     from cluster.style import View, presets
     from cluster.volume import resolve
 

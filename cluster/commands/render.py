@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from cluster.errors import UserError
+from cluster.host.encode import to_rgb8  # the one float -> 8-bit step (served frames too)
 
 NAME = "render"
 HELP = "render one offline frame (or an orbit) of a volume to PNG"
@@ -83,13 +84,6 @@ def orbit_views(view: Any, frames: int) -> Iterator[Any]:
             + axis * (axis @ rel) * (1.0 - math.cos(a))
         )
         yield view.patch({"eye": [float(v) for v in center + r]})
-
-
-def to_rgb8(image: np.ndarray, background: Any) -> np.ndarray:
-    """Premultiplied RGBA float over an opaque background -> (H, W, 3) uint8."""
-    bg = np.asarray(background, np.float32)
-    rgb = image[..., :3] + (1.0 - image[..., 3:4]) * bg
-    return (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
 class OfflineRenderer:
