@@ -6,12 +6,8 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import re
-import signal
-import subprocess
 import sys
-import threading
 import time
 import urllib.request
 from concurrent.futures import ThreadPoolExecutor
@@ -21,7 +17,8 @@ import aiohttp
 import pytest
 from test_web_browser import CHROMIUM, CHROMIUM_ARGS, PageDriver, need_browser, open_page
 
-ROOT = Path(__file__).resolve().parent.parent
+from cluster.service.job import Job, ServiceJob
+
 MPIEXEC = Path(sys.executable).parent / "mpiexec"
 TOKEN = "service-test-token"
 SIZE = "256x256"
@@ -29,66 +26,13 @@ SIZE = "256x256"
 pytestmark = [pytest.mark.browser, pytest.mark.mpi, pytest.mark.slow, pytest.mark.timeout(240)]
 
 
-class Proc:
-    """A child in its own process group under a hard deadline; output collected."""
-
-    def __init__(self, cmd: list[str], deadline_s: int = 300, env: dict | None = None) -> None:
-        self.lines: list[str] = []
-        self.proc = subprocess.Popen(
-            ["timeout", "-s", "KILL", str(deadline_s), *cmd],
-            cwd=ROOT,
-            env={**os.environ, **(env or {})},
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            start_new_session=True,
-        )
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_for(self, pattern: str, timeout_s: float) -> re.Match:
-        rx = re.compile(pattern)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for line in list(self.lines):
-                m = rx.search(line)
-                if m:
-                    return m
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        self.stop()
-        raise RuntimeError(f"no line matching {pattern!r}:\n" + "\n".join(self.lines))
-
-    def stop(self, grace_s: float = 20.0) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)  # `timeout` passes it on
-            try:
-                self.proc.wait(timeout=grace_s)
-            except subprocess.TimeoutExpired:
-                try:
-                    os.killpg(self.proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                self.proc.wait(timeout=10)
-        self._reader.join(timeout=5)
-
-
 @pytest.fixture(scope="module")
 def service():
     if not MPIEXEC.exists():
         pytest.skip("mpiexec (the mpich wheel) is not installed beside this Python")
-    cmd = [str(MPIEXEC), "-n", "3", sys.executable, "-m", "cluster.cli", "serve"]
-    cmd += ["builtin:phantom@32", "--brick", "16", "--bind", "tcp://127.0.0.1:0"]
-    proc = Proc(cmd, env={"LP_NUM_THREADS": "1"})
+    proc = ServiceJob("builtin:phantom@32", 2, "--brick", "16", threads=1)
     try:
-        address = proc.wait_for(r"listening on (tcp://\S+)", 180).group(1)
-        yield address
+        yield proc.wait_ready(180)
     finally:
         proc.stop()
 
@@ -97,7 +41,7 @@ def service():
 def gateway(service):
     cmd = [sys.executable, "-m", "cluster.cli", "web", "--connect", service]
     cmd += ["--port", "0", "--token", TOKEN]
-    proc = Proc(cmd)
+    proc = Job(cmd)
     try:
         url = proc.wait_for(r"open (http://\S+)", 60).group(1)
         yield url

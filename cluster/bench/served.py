@@ -16,22 +16,13 @@ from __future__ import annotations
 
 import math
 import os
-import re
-import signal
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
 
 from cluster.bench.report import spread
+from cluster.service.job import GRACE_S, ROOT, ServiceJob, cpu_seconds
 
-LISTEN = re.compile(r"listening on (tcp://\S+)")
-ROOT = Path(__file__).resolve().parents[2]
-#: Seconds the ranks get to exit after SIGTERM before the group is killed.
-GRACE_S = 20.0
-CLK_TCK = os.sysconf("SC_CLK_TCK")
 #: Stages whose figures are bytes, not seconds.
 BYTE_STAGES = ("bytes_sent", "upload_bytes")
 
@@ -55,8 +46,12 @@ def orbit_views(frames: int, size: int, distance: float = 3.0, elevation: float 
     return views
 
 
-class ServiceRun:
-    """``mpiexec -n P+1 ... serve PATH`` with ``LP_NUM_THREADS=threads`` per rank."""
+class ServiceRun(ServiceJob):
+    """``mpiexec -n P+1 ... serve PATH`` with ``LP_NUM_THREADS=threads`` per rank.
+
+    A ``ServiceJob`` on a port chosen up front, with the repository first on
+    ``PYTHONPATH``; entering the ``with`` block waits until it listens.
+    """
 
     def __init__(
         self,
@@ -68,69 +63,26 @@ class ServiceRun:
         mpiexec: str | None = None,
         env: dict[str, str] | None = None,
     ) -> None:
-        from cluster.commands.launch import concrete_bind, find_mpiexec
+        from cluster.commands.launch import concrete_bind
 
-        self.workers = workers
-        self.threads = threads
-        bind = concrete_bind("tcp://127.0.0.1:0")
-        cmd = [find_mpiexec(mpiexec), "-n", str(workers + 1), sys.executable, "-m", "cluster.cli"]
-        cmd += ["serve", str(path), "--bind", bind, "--strategy", strategy]
-        full_env = dict(os.environ)
-        full_env["LP_NUM_THREADS"] = str(threads)
-        py_path = full_env.get("PYTHONPATH")
-        full_env["PYTHONPATH"] = str(ROOT) + (os.pathsep + py_path if py_path else "")
-        full_env.update(env or {})
-        self.lines: list[str] = []
-        self.proc = subprocess.Popen(
-            ["timeout", "-s", "KILL", str(int(deadline_s)), *cmd],
-            cwd=ROOT,
-            env=full_env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            start_new_session=True,
+        py_path = os.environ.get("PYTHONPATH")
+        py_path = str(ROOT) + (os.pathsep + py_path if py_path else "")
+        super().__init__(
+            path,
+            workers,
+            "--strategy",
+            strategy,
+            bind=concrete_bind("tcp://127.0.0.1:0"),
+            mpiexec=mpiexec,
+            threads=threads,
+            deadline_s=deadline_s,
+            env={"PYTHONPATH": py_path, **(env or {})},
         )
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-        self.address: str | None = None
+        self.threads = threads
 
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_ready(self, timeout: float = 300.0) -> str:
+    def wait_ready(self, timeout_s: float = 300.0, grace_s: float = GRACE_S) -> str:
         """The service's address once the host prints it; RuntimeError if it dies."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for line in list(self.lines):
-                m = LISTEN.search(line)
-                if m:
-                    self.address = m.group(1)
-                    return self.address
-            if self.proc.poll() is not None:
-                tail = "\n".join(self.lines[-30:])
-                raise RuntimeError(f"service exited ({self.proc.returncode}):\n{tail}")
-            time.sleep(0.05)
-        self.stop()
-        raise RuntimeError(f"service not ready after {timeout} s")
-
-    def stop(self) -> int | None:
-        """SIGTERM (forwarded to the ranks by mpiexec); kill the group on expiry."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=GRACE_S)
-            except subprocess.TimeoutExpired:
-                try:
-                    os.killpg(self.proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                self.proc.wait(timeout=10)
-        self._reader.join(timeout=5)
-        return self.proc.returncode
-
-    release = stop
+        return super().wait_ready(timeout_s, grace_s)
 
     def cpu_seconds(self) -> float:
         """User + system CPU seconds of every live process of the job (ranks, mpiexec).
@@ -138,31 +90,11 @@ class ServiceRun:
         On a shared machine the wall time depends on what else runs; the CPU
         time the job itself used per frame does not (much).
         """
-        children: dict[int, list[int]] = {}
-        for entry in os.listdir("/proc"):
-            if entry.isdigit():
-                try:
-                    stat = Path(f"/proc/{entry}/stat").read_text()
-                except OSError:
-                    continue
-                children.setdefault(int(stat.rsplit(")", 1)[1].split()[1]), []).append(int(entry))
-        total, todo = 0, [self.proc.pid]
-        while todo:
-            pid = todo.pop()
-            todo.extend(children.get(pid, []))
-            try:
-                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            total += int(fields[11]) + int(fields[12])
-        return total / CLK_TCK
+        return cpu_seconds(self.pids())
 
     def __enter__(self) -> ServiceRun:
         self.wait_ready()
         return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
 
 def stage_values(header: dict[str, Any]) -> dict[str, dict[str, float]]:

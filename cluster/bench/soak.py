@@ -17,14 +17,11 @@ from __future__ import annotations
 
 import math
 import os
-import re
-import signal
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
+
+from cluster.service.job import ServiceJob, descendants
 
 VOLUME = "builtin:phantom@24"
 BRICK = 16
@@ -34,32 +31,11 @@ FRAMES = 2000
 QUICK_FRAMES = 200
 RSS_GROWTH_BAR = 0.10
 START_TIMEOUT_S = 180.0
-LISTEN = re.compile(r"listening on (tcp://\S+)")
+#: Hard limit on the whole run (2,000 frames take well under a minute).
+DEADLINE_S = 1800.0
 
 
 # -- processes ---------------------------------------------------------------------
-
-
-def _children() -> dict[int, list[int]]:
-    out: dict[int, list[int]] = {}
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                stat = Path(f"/proc/{entry}/stat").read_text()
-            except OSError:
-                continue
-            out.setdefault(int(stat.rsplit(")", 1)[1].split()[1]), []).append(int(entry))
-    return out
-
-
-def descendants(pid: int) -> list[int]:
-    """``pid`` and every live process below it."""
-    kids, out, todo = _children(), [], [pid]
-    while todo:
-        p = todo.pop()
-        out.append(p)
-        todo.extend(kids.get(p, []))
-    return out
 
 
 def mpi_rank(pid: int) -> int | None:
@@ -99,57 +75,6 @@ def fd_count(pid: int) -> int:
     return len(os.listdir(f"/proc/{pid}/fd"))
 
 
-class Job:
-    """``mpiexec ... serve`` in its own process group, output read by a thread."""
-
-    def __init__(self, workers: int, extra: list[str] | None = None) -> None:
-        mpiexec = Path(sys.executable).parent / "mpiexec"
-        cmd = [str(mpiexec), "-n", str(workers + 1), sys.executable, "-m", "cluster.cli"]
-        cmd += ["serve", VOLUME, "--brick", str(BRICK), "--bind", "tcp://127.0.0.1:0"]
-        cmd += extra or []
-        env = dict(os.environ)
-        env.setdefault("LP_NUM_THREADS", "1")
-        self.lines: list[str] = []
-        self.proc = subprocess.Popen(
-            cmd,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            start_new_session=True,
-        )
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_ready(self, timeout: float = START_TIMEOUT_S) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for line in list(self.lines):
-                m = LISTEN.search(line)
-                if m:
-                    return m.group(1)
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        self.stop()
-        raise RuntimeError("service did not start:\n" + "\n".join(self.lines[-20:]))
-
-    def stop(self, grace: float = 20.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=grace)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(timeout=10)
-        return self.proc.returncode
-
-
 # -- the soak ----------------------------------------------------------------------
 
 
@@ -170,10 +95,10 @@ def soak(frames: int, sample_every: int = 20, style_every: int = 5) -> dict[str,
     from cluster.client import Client
     from cluster.client.orbit import orbit_eye
 
-    job = Job(WORKERS)
+    job = ServiceJob(VOLUME, WORKERS, "--brick", str(BRICK), deadline_s=DEADLINE_S)
     samples: list[dict[str, Any]] = []
     try:
-        address = job.wait_ready()
+        address = job.wait_ready(START_TIMEOUT_S)
         ranks = ranks_of(job.proc.pid)
         if len(ranks) != WORKERS + 1:
             raise RuntimeError(f"found ranks {sorted(ranks)}, expected 0..{WORKERS}")

@@ -25,6 +25,7 @@ from typing import Any
 from cluster.commands.serve import STRATEGY_NAMES
 from cluster.errors import UserError
 from cluster.host.protocol import DEFAULT_BIND
+from cluster.service.job import serve_command, stop_group
 
 NAME = "launch"
 HELP = "start mpiexec with the service (rank 0 host + P workers), optionally the web gateway"
@@ -97,9 +98,9 @@ def connect_address(bind: str) -> str:
     return bind
 
 
-def serve_command(args: argparse.Namespace, bind: str) -> list[str]:
-    cmd = [sys.executable, "-m", "cluster.cli", "serve", args.volume, "--bind", bind]
-    cmd += ["--strategy", args.strategy, "--brick", str(args.brick)]
+def serve_options(args: argparse.Namespace) -> list[str]:
+    """The ``serve`` options after VOLUME and ``--bind`` that launch passes on."""
+    cmd = ["--strategy", args.strategy, "--brick", str(args.brick)]
     for flag in ("log", "style", "view", "keys", "state", "frame_timeout"):
         value = getattr(args, flag, None)
         if value:
@@ -119,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     address = connect_address(bind)
     env = dict(os.environ)
     env["LP_NUM_THREADS"] = str(fair_threads(args.workers))
-    cmd = [mpiexec, "-n", str(args.workers + 1), *serve_command(args, bind)]
+    cmd = serve_command(args.volume, args.workers, *serve_options(args), bind=bind, mpiexec=mpiexec)
     print(
         f"npr-cluster launch: {args.workers} workers (LP_NUM_THREADS={env['LP_NUM_THREADS']}), "
         f"service at {address}",
@@ -141,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         for sig, handler in old.items():
             signal.signal(sig, handler)
         for proc in procs.values():
-            _stop(proc, signal.SIGTERM, GRACE_S)
+            stop_group(proc, GRACE_S, kill_wait_s=None)
 
 
 def _start_web(args: argparse.Namespace, address: str, procs: dict[str, Any]) -> None:
@@ -168,7 +169,7 @@ def _supervise(procs: dict[str, subprocess.Popen[Any]], stop: list[int]) -> int:
         if stop:
             # mpiexec forwards SIGTERM to every rank; the host then shuts the
             # workers down and all ranks finalise.
-            rc = _stop(service, signal.SIGTERM, GRACE_S)
+            rc = stop_group(service, GRACE_S, kill_wait_s=None)
             return 0 if rc in (0, -signal.SIGTERM, 143) else rc
         rc = service.poll()
         if rc is not None:
@@ -193,18 +194,3 @@ def describe_exit(rc: int) -> str:
     if rc == 2:
         return "service exited with status 2 (bad arguments or input; see the message above)"
     return f"service exited with status {rc} (a rank failed; see the messages above)"
-
-
-def _stop(proc: subprocess.Popen[Any], sig: int, grace: float) -> int:
-    """Signal ``proc``, wait ``grace`` seconds, then kill its process group."""
-    if proc.poll() is not None:
-        return proc.returncode
-    try:
-        proc.send_signal(sig)
-        return proc.wait(timeout=grace)
-    except subprocess.TimeoutExpired:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        return proc.wait()

@@ -10,4 +10,8 @@
 
 Only small dicts travel as commands (the validated view and style, never
 invalid state); pixels only move in compositing and the final gather.
+
+``job.py`` is the other side: running the whole service (or any child) from
+outside, in its own process group under a hard deadline (``Job``,
+``ServiceJob``), for the launcher, the benchmarks and the tests.
 """

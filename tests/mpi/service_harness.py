@@ -1,32 +1,34 @@
 """Test harness: run ``npr-cluster serve`` under mpiexec without ever hanging.
 
-The service runs in its own process group with a hard deadline; on teardown
-(or expiry) the group gets SIGTERM, then SIGKILL. Output is collected by a
-reader thread so a full pipe can never block the ranks.
+``Service`` is a ``cluster.service.job.ServiceJob``: the service runs in its
+own process group with a hard deadline; on teardown (or expiry) the group
+gets SIGTERM, then SIGKILL. Output is collected by a reader thread so a full
+pipe can never block the ranks.
 """
 
 from __future__ import annotations
 
-import os
-import re
-import signal
-import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
+from cluster.service.job import ROOT, ServiceJob, cpu_seconds
+
+__all__ = ["MPIEXEC", "ROOT", "Service", "feature_style", "orbit_views", "render_offline"]
+
+#: The mpich wheel's mpiexec; the tests skip when it is absent.
 MPIEXEC = Path(sys.executable).parent / "mpiexec"
-LISTEN = re.compile(r"listening on (tcp://\S+)")
-CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
-class Service:
-    """``mpiexec -n P+1 python -m cluster.cli serve VOLUME ...`` as a fixture."""
+class Service(ServiceJob):
+    """``mpiexec -n P+1 python -m cluster.cli serve VOLUME ...`` as a fixture.
+
+    A ``cluster.service.job.ServiceJob`` with the tests' defaults (a small
+    phantom, 16^3 bricks, a 240 s deadline), ``--log FILE`` and a way to find
+    the rank processes.
+    """
 
     def __init__(
         self,
@@ -38,71 +40,15 @@ class Service:
         deadline_s: float = 240.0,
         log: Path | None = None,
     ) -> None:
-        self.workers = workers
-        cmd = [str(MPIEXEC), "-n", str(workers + 1), sys.executable, "-m", "cluster.cli"]
-        cmd += ["serve", volume, "--bind", "tcp://127.0.0.1:0", "--brick", str(brick)]
+        options = ["--brick", str(brick)]
         if log is not None:
-            cmd += ["--log", str(log)]
-        cmd += extra or []
-        full_env = dict(os.environ)
-        full_env.setdefault("LP_NUM_THREADS", "1")
-        full_env.update(env or {})
-        self.lines: list[str] = []
-        self.started = time.monotonic()
-        self.proc = subprocess.Popen(
-            ["timeout", "-s", "KILL", str(int(deadline_s)), *cmd],
-            cwd=ROOT,
-            env=full_env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            start_new_session=True,
-        )
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-        self.address: str | None = None
+            options += ["--log", str(log)]
+        options += extra or []
+        super().__init__(volume, workers, *options, deadline_s=deadline_s, env=env)
 
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    @property
-    def output(self) -> str:
-        return "\n".join(self.lines)
-
-    def wait_ready(self, timeout: float = 120.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for line in list(self.lines):
-                m = LISTEN.search(line)
-                if m:
-                    self.address = m.group(1)
-                    return self.address
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"service exited ({self.proc.returncode}):\n{self.output}")
-            time.sleep(0.05)
-        self.kill()
-        raise RuntimeError(f"service not ready after {timeout} s:\n{self.output}")
-
-    def pids(self) -> list[int]:
-        """Every live process below ours (mpiexec, its proxy, the ranks)."""
-        children: dict[int, list[int]] = {}
-        for entry in os.listdir("/proc"):
-            if not entry.isdigit():
-                continue
-            try:
-                stat = Path(f"/proc/{entry}/stat").read_text()
-            except OSError:
-                continue
-            ppid = int(stat.rsplit(")", 1)[1].split()[1])
-            children.setdefault(ppid, []).append(int(entry))
-        out, todo = [], [self.proc.pid]
-        while todo:
-            pid = todo.pop()
-            out.append(pid)
-            todo.extend(children.get(pid, []))
-        return out
+    def wait_ready(self, timeout_s: float = 120.0, grace_s: float = 0.0) -> str:
+        """The address; a service that is not ready in time is killed at once."""
+        return super().wait_ready(timeout_s, grace_s)
 
     def rank_pids(self) -> list[int]:
         """The python rank processes (children that run cluster.cli serve)."""
@@ -117,34 +63,7 @@ class Service:
                     found.append(pid)
         return found
 
-    @staticmethod
-    def cpu_seconds(pids: list[int]) -> float:
-        total = 0
-        for pid in pids:
-            try:
-                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            total += int(fields[11]) + int(fields[12])  # utime + stime
-        return total / CLK_TCK
-
-    def stop(self, timeout: float = 20.0) -> int:
-        """SIGTERM to mpiexec (forwarded to the ranks); kill the group on expiry."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)  # `timeout` forwards it to mpiexec
-            try:
-                self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self.kill()
-        self._reader.join(timeout=5)
-        return self.proc.returncode
-
-    def kill(self) -> None:
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        self.proc.wait(timeout=10)
+    cpu_seconds = staticmethod(cpu_seconds)
 
 
 def feature_style(value_range: list[float]) -> dict[str, Any]:
