@@ -132,6 +132,7 @@ class HostService:
         self.window = FrameWindow()
         self.cache: CachedFrame | None = None
         self.seq = 0
+        self._sent_style_version: Any = None  # workers hold the style of this version
         self.dropped = 0
         self.last_send_s = 0.0
         self.last_update: tuple[int, bytes, Any] | None = None  # (version, identity, t)
@@ -428,17 +429,19 @@ class HostService:
         t0 = time.perf_counter()
         if self.watchdog is not None:
             self.watchdog.frame_started()
-        wire.bcast_command(
-            self.world,
-            {
-                "cmd": wire.CMD_FRAME,
-                "seq": self.seq,
-                "version": snap.version,
-                "style_version": snap.style_version,
-                "view": snap.view,
-                "style": snap.style,
-            },
-        )
+        command = {
+            "cmd": wire.CMD_FRAME,
+            "seq": self.seq,
+            "version": snap.version,
+            "style_version": snap.style_version,
+            "view": snap.view,
+        }
+        if snap.style_version != self._sent_style_version:
+            # Workers keep the last style; send it only when it changed, so a
+            # frame command is one small broadcast.
+            command["style"] = snap.style
+        wire.bcast_command(self.world, command)
+        self._sent_style_version = snap.style_version
         image = gather(self.world, None, 0)
         reports = wire.collect_objects(
             self.world, self.worker_ranks, wire.TAG_REPORT, timeout=REPORT_TIMEOUT_S

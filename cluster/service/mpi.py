@@ -63,6 +63,13 @@ def wait_request(
         sleep = min(sleep * 1.5, cap)
 
 
+#: Bytes of the one fixed-size broadcast per command: an 8-byte length, then
+#: the pickled command inline when it fits (a frame command without a changed
+#: style is a few hundred bytes). A larger command sends the rest in a second
+#: broadcast.
+INLINE_BYTES = 4096
+
+
 def bcast_command(
     comm: MPI.Comm,
     command: dict[str, Any] | None,
@@ -73,22 +80,35 @@ def bcast_command(
 ) -> dict[str, Any]:
     """Broadcast a small dict from ``root`` without busy-waiting anywhere.
 
-    Two non-blocking broadcasts: the payload length, then the pickled payload.
-    Non-root ranks pass ``None`` and get the dict. ``timeout`` (seconds, each
-    step) raises TimeoutError; the broadcast is then broken, so only use it on
-    the way to exit.
+    One non-blocking broadcast of ``INLINE_BYTES`` (length + pickled payload);
+    only a payload that does not fit follows in a second broadcast. Non-root
+    ranks pass ``None`` and get the dict. ``timeout`` (seconds, each step)
+    raises TimeoutError; the broadcast is then broken, so only use it on the
+    way to exit.
     """
     rank = comm.Get_rank()
-    size = np.zeros(1, np.int64)
+    head = np.zeros(INLINE_BYTES, np.uint8)
+    room = INLINE_BYTES - 8
     payload = b""
     if rank == root:
         payload = pickle.dumps(command, protocol=pickle.HIGHEST_PROTOCOL)
-        size[0] = len(payload)
-    wait_request(comm.Ibcast(size, root=root), idle=idle, timeout=timeout)
-    buf = bytearray(payload) if rank == root else bytearray(int(size[0]))
-    # The payload follows the size at once: a short wait, no idle callback.
-    wait_request(comm.Ibcast(buf, root=root), max_sleep=1e-3, timeout=timeout)
-    return command if rank == root else pickle.loads(bytes(buf))  # type: ignore[return-value]
+        head[:8] = np.frombuffer(np.int64(len(payload)).tobytes(), np.uint8)
+        inline = payload[:room]
+        head[8 : 8 + len(inline)] = np.frombuffer(inline, np.uint8)
+    wait_request(comm.Ibcast(head, root=root), idle=idle, timeout=timeout)
+    if rank == root:
+        if len(payload) > room:
+            rest = bytearray(payload[room:])
+            wait_request(comm.Ibcast(rest, root=root), max_sleep=1e-3, timeout=timeout)
+        return command  # type: ignore[return-value]
+    size = int(head[:8].view(np.int64)[0])
+    data = head[8 : 8 + min(size, room)].tobytes()
+    if size > room:
+        rest = bytearray(size - room)
+        # The rest follows at once: a short wait, no idle callback.
+        wait_request(comm.Ibcast(rest, root=root), max_sleep=1e-3, timeout=timeout)
+        data += bytes(rest)
+    return pickle.loads(data)
 
 
 def send_object(comm: MPI.Comm, obj: Any, dest: int, tag: int) -> None:

@@ -179,9 +179,11 @@ def _loop(
         image = None
         try:
             t0 = time.perf_counter()
-            if style is None or cmd["style_version"] != style_key:
+            if "style" in cmd:  # sent only when it changed
                 style = Style.from_dict(cmd["style"])
                 style_key = cmd["style_version"]
+            if style is None or cmd["style_version"] != style_key:
+                raise RuntimeError(f"no style for style version {cmd['style_version']}")
             palettes = build_palettes(style, view, meta, camera)
             t1 = time.perf_counter()
             if fail_after is not None and rank == fail_rank and rendered >= fail_after:
