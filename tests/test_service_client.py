@@ -17,6 +17,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
 from service_harness import MPIEXEC, ROOT, Service, feature_style  # noqa: E402
 
+from cluster.service.job import Job  # noqa: E402
+
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(240)]
 
 VOLUME = "builtin:phantom@24"
@@ -201,7 +203,7 @@ def test_clean_shutdown_leaves_no_rank(service):
                 c.stats()
                 time.sleep(0.05)
         assert info.value.code == "shutdown"
-    assert service.proc.wait(timeout=20) == 0
+    assert service.wait(20) == 0
     assert "stopped (SIGTERM)" in service.output
     time.sleep(0.2)
     assert not [p for p in pids if Path(f"/proc/{p}").exists()]
@@ -223,7 +225,7 @@ def test_worker_failure_exits_nonzero_with_message(env_cache):
             t0 = time.monotonic()
             assert info.value.code == "worker_failure"
             assert "injected failure" in str(info.value) and "rank 2" in str(info.value)
-        rc = svc.proc.wait(timeout=10)
+        rc = svc.wait(10)
         waited = time.monotonic() - t0
         assert rc != 0
         assert "injected failure" in svc.output
@@ -240,33 +242,27 @@ def test_launch_starts_and_stops_everything(env_cache):
 
     if not MPIEXEC.is_file():
         pytest.skip("no mpiexec beside this Python")
-    proc = subprocess.Popen(
-        ["timeout", "-s", "KILL", "120", sys.executable, "-m", "cluster.cli", "launch", VOLUME]
-        + ["--workers", "1", "--brick", "16", "--bind", "tcp://127.0.0.1:0"],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-    )
+    cmd = [sys.executable, "-m", "cluster.cli", "launch", VOLUME, "--workers", "1"]
+    job = Job([*cmd, "--brick", "16", "--bind", "tcp://127.0.0.1:0"], deadline_s=120)
     try:
-        first = proc.stdout.readline()
+        job.wait_for("listening on", 90)
+        first = job.lines[0]
         assert "service at tcp://127.0.0.1:" in first and "LP_NUM_THREADS=" in first
         address = first.rsplit("service at ", 1)[1].strip()
-        ready = proc.stdout.readline()
-        assert "listening on" in ready, ready
+        ready = job.lines[1]
+        assert "listening on" in ready, job.output
         with Client(address, timeout=60) as c:
             assert c.hello()["workers"] == 1
             _, h = c.frame("raw")
             assert h["width"] == c.hello()["view"]["size"][0]
-        proc.send_signal(signal.SIGINT)  # `timeout` forwards it to launch
-        rest, _ = proc.communicate(timeout=30)
-        assert proc.returncode == 0, rest
+        job.proc.send_signal(signal.SIGINT)  # `timeout` forwards it to launch
+        rc = job.wait(30)
+        rest = "\n".join(job.lines[2:])
+        assert rc == 0, rest
         assert "stopped" in rest
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        if job.proc.poll() is None:
+            job.kill()
 
 
 def test_serve_user_errors_exit_2_on_every_rank(env_cache, tmp_path):
@@ -280,3 +276,42 @@ def test_serve_user_errors_exit_2_on_every_rank(env_cache, tmp_path):
         r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert r.returncode == 2, (cmd, r.stdout, r.stderr)
         assert message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_served_frame_equals_render_command(service, env_cache, tmp_path):
+    """The served raw frame equals `npr-cluster render --workers 2` of the same volume."""
+    from PIL import Image
+
+    from cluster.cli import main
+
+    view = {"eye": [1.6, 0.9, 2.1], "up": [0, 1, 0], "size": [40, 32]}
+    with client(service) as c:
+        style = feature_style(c.hello()["volume"]["value_range"])
+        c.set_style(style)
+        c.set_view(view)
+        served, _ = c.frame("raw")
+    (tmp_path / "s.json").write_text(json.dumps(style))
+    (tmp_path / "v.json").write_text(json.dumps(view))
+    out = tmp_path / "offline.png"
+    args = ["render", VOLUME, "--workers", "2", "--brick", "16", "--quiet"]
+    args += ["--style", str(tmp_path / "s.json"), "--view", str(tmp_path / "v.json")]
+    assert main([*args, "-o", str(out)]) == 0
+    offline = np.asarray(Image.open(out).convert("RGB"))
+    assert offline.shape == served.shape == (32, 40, 3)
+    assert served.std() > 5, "the frame must show something"
+    diff = np.abs(offline.astype(int) - served.astype(int)).max()
+    assert diff <= 1, f"served frame differs from the render command by {diff}/255"
+
+
+def test_stream_yields_a_frame_per_state_change(service):
+    with client(service) as c, client(service) as other:
+        stream = c.stream(encoding="raw", frames=3)
+        first, h0 = next(stream)
+        versions = [h0["version"]]
+        for k in range(2):
+            other.patch_view({"eye": [0.3 * (k + 1), 0.5, 2.5]})
+            _, h = next(stream)
+            versions.append(h["version"])
+        stream.close()
+        assert versions == sorted(versions) and len(set(versions)) == 3
+        assert first.shape[2] == 3

@@ -93,28 +93,15 @@ def feature_style(value_range: list[float]) -> dict[str, Any]:
 
 
 def render_offline(path: str | Path, view: dict[str, Any], style: dict[str, Any]) -> np.ndarray:
-    """The frame rendered in this process: all bricks, serial compositing, RGB8."""
-    from cluster.compositing import composite_serial, visibility_order
+    """The frame as ``npr-cluster render`` makes it (its OfflineRenderer), RGB8."""
+    from cluster.commands.render import OfflineRenderer
     from cluster.host.encode import to_rgb8
-    from cluster.node import BrickRenderer, create_context
-    from cluster.style import Camera, Style, View, build_palettes
-    from cluster.volume import open_prepared
+    from cluster.style import Style, View
 
     st, vw = Style.from_dict(style), View.from_dict(view)
-    camera = Camera.from_view(vw)
-    ctx = create_context()
-    images = {}
-    try:
-        with open_prepared(path) as pf:
-            meta = pf.meta
-            palettes = build_palettes(st, vw, meta, camera)
-            for i in range(meta.workers):
-                with BrickRenderer(pf.brick(i), meta, ctx) as renderer:
-                    images[i] = renderer.render(palettes, camera)
-        image = composite_serial(images, visibility_order(meta.tree, camera))
-    finally:
-        ctx.release()
-    return to_rgb8(image.to_full(), st.background)
+    with OfflineRenderer(path) as offline:
+        image, palettes = offline.render(st, vw)
+    return to_rgb8(image, palettes.background)
 
 
 def orbit_views(size: tuple[int, int]) -> list[dict[str, Any]]:
