@@ -315,3 +315,52 @@ def test_stream_yields_a_frame_per_state_change(service):
         stream.close()
         assert versions == sorted(versions) and len(set(versions)) == 3
         assert first.shape[2] == 3
+
+
+@pytest.mark.browser
+def test_launch_with_web_serves_the_page_and_stops_every_process(env_cache):
+    """`launch --web` (what `make demo` runs): the printed URL serves the page,
+    a wrong token is refused, and Ctrl-C leaves no process of the job behind."""
+    import re
+    import urllib.error
+    import urllib.request
+
+    if not MPIEXEC.is_file():
+        pytest.skip("no mpiexec beside this Python")
+    cmd = [sys.executable, "-m", "cluster.cli", "launch", VOLUME, "--workers", "1"]
+    cmd += ["--brick", "16", "--bind", "tcp://127.0.0.1:0", "--web", "0"]
+    job = Job(cmd, deadline_s=120)
+    try:
+        url = job.wait_for(r"web page at (http://127\.0\.0\.1:\d+/\?token=\S+)", 90).group(1)
+        job.wait_for("listening on", 90)
+        pids = job.pids()
+        assert len(pids) >= 4, pids  # launch, mpiexec, 2 ranks (+ gateway)
+        deadline = time.monotonic() + 30
+        while True:  # the gateway may come up a moment after printing
+            try:
+                with urllib.request.urlopen(url, timeout=5) as r:
+                    page = r.read().decode()
+                break
+            except (urllib.error.URLError, ConnectionError):
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.3)
+        assert "<canvas" in page
+        base = re.sub(r"\?token=.*", "", url)
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(base + "ws?token=wrong", timeout=5)
+        assert err.value.code in (400, 403)
+        job.proc.send_signal(signal.SIGINT)
+        assert job.wait(30) == 0, job.output
+        for pid in pids:
+            assert not Path(f"/proc/{pid}").exists() or _is_zombie(pid), f"pid {pid} left"
+    finally:
+        if job.proc.poll() is None:
+            job.kill()
+
+
+def _is_zombie(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ", 1)[1].startswith("Z")
+    except (OSError, IndexError):
+        return True
