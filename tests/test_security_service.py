@@ -66,13 +66,18 @@ def test_no_key_or_unlisted_key_gets_nothing(keyed):
     svc, root = keyed
     unlisted = security.load_client(root / "other" / "client.key_secret", root / "k" / "server.key")
     wrong_server = security.load_client(root / "other")  # listed? no; and the wrong server key
-    for keys in (None, unlisted, wrong_server):
-        with Client(svc.address, timeout=1.5, keys=keys) as c:
-            with pytest.raises(ClientTimeout):
-                c.frame("raw")
-    # The listed client is still served afterwards.
-    with Client(svc.address, timeout=30, keys=security.load_client(root / "k")) as c:
-        assert c.hello()["workers"] == 2
+    with Client(svc.address, timeout=30, keys=security.load_client(root / "k")) as listed:
+        before = listed.stats()
+        for keys in (None, unlisted, wrong_server):
+            with Client(svc.address, timeout=1.5, keys=keys) as c:
+                with pytest.raises(ClientTimeout):
+                    c.frame("raw")
+        # Nothing reached the host: no new client, no frame rendered for them;
+        # and the listed client is still served.
+        after = listed.stats()
+        assert after["clients"] == before["clients"]
+        assert after["frames"] == before["frames"]
+        assert listed.hello()["workers"] == 2
 
 
 def test_client_cli_key_options(keyed, tmp_path):

@@ -339,6 +339,7 @@ class HostService:
             "queued_bytes": self.queued_bytes,
             "version": self.state.version,
             "subscribers": subs,
+            "clients": len(self.peers),
             "workers": len(self.worker_ranks),
             "strategy": self.strategy,
             "last": self.window.last,
