@@ -50,6 +50,18 @@ def test_suite_json_and_readme_table(tmp_path):
     assert "2.50 fps" in rows[0] and "before 1.25" in rows[0] and "| met |" in rows[0]
     assert "**missed**" in rows[1] and "folded" in rows[1]
     assert "| - |" in rows[2].replace(" - ", "| - |")  # no value renders as a dash
+    # gpu.json is expected by default: absent, the README says it was not measured
+    gpu = [line for line in readme.splitlines() if line.startswith("| gpu |")]
+    assert len(gpu) == 1 and "**not measured**" in gpu[0]
+    notes = readme.split("## Not measured", 1)[1]
+    assert "- **gpu**: the GPU run (`bench/gpu.sh` -> `bench/results/gpu.json`)" in notes
+    assert "was not measured" in notes and "'not drawn'" in notes
+    listed = report.write_readme(tmp_path, expected=["demo", "scaling"]).read_text()
+    assert "| scaling | **not measured** |" in listed and "| gpu |" not in listed
+    assert "| demo | **not measured**" not in listed
+    report.write_suite("gpu", {}, [Headline("fps", 3.0, "fps")], tmp_path)
+    with_gpu = report.write_readme(tmp_path).read_text()
+    assert "not drawn" not in with_gpu and "| gpu | fps | 3.00 fps |" in with_gpu
 
 
 def _style_result(frame_s, render, palette=0.01, host_gather=None, compose=0.05):
@@ -136,6 +148,7 @@ def synthetic_composite():
     for p in (2, 3, 4, 8):
         for strategy in composite.STRATEGY_NAMES:
             for density in composite.DENSITIES:
+                f = {"binary-swap": 0.02, "direct-send": 0.03}.get(strategy, 0.05)
                 image = 512 * 512 * 16
                 bound = (1 - 1 / p) * image
                 sent = bound * (1.001 if p & (p - 1) == 0 else 1.5)
@@ -147,8 +160,8 @@ def synthetic_composite():
                         "workers": p,
                         "strategy": strategy,
                         "density": density,
-                        "compose_s": 0.01,
-                        "frame_s": {"binary-swap": 0.02, "direct-send": 0.03}.get(strategy, 0.05),
+                        **composite._spread("compose_s", [0.012, 0.01, 0.009]),
+                        **composite._spread("frame_s", [f * 0.9, f, f * 1.3]),
                         "bytes_per_rank_mean": bound,
                         "bytes_per_rank_max": sent,
                         "bound_bytes": bound,
@@ -168,6 +181,12 @@ def test_composite_headlines_and_plots(tmp_path):
     speed = [h for h in heads if h.name.startswith("binary swap compose+collect")]
     assert len(speed) == 4 and all(h.passed for h in speed)
     assert {h.baseline for h in speed} == {"direct send", "gather-to-root"}
+    assert speed[0].value == pytest.approx(20.0)  # the median of the repeats, in ms
+    assert "min-max 18.0-26.0 ms vs 27.0-39.0 ms" in speed[0].note
+    rec = composite.find(results, "gather", "dense", 512, 8)
+    assert rec["frame_s_raw"] == pytest.approx([0.045, 0.05, 0.065])
+    assert rec["frame_s_min"] <= rec["frame_s"] <= rec["frame_s_max"]
+    assert "| 18.0-26.0 |" in composite.table(results)
     assert [p.name for p in composite.plot(results, tmp_path)] == [
         "composite_time.png",
         "composite_bytes.png",
@@ -194,5 +213,12 @@ def test_latency_and_prep_headlines(tmp_path):
         "input_bytes": 64**3 * 2, "seconds": {"load": 0.1, "statistics": 0.2, "bricks": 1.0,
                                                 "write": 0.1, "total": 1.4},
     }  # fmt: skip
-    assert prep.headlines(pr)[0].value == 1.4
+    ph = prep.headlines(pr)
+    assert ph[0].value == 1.4 and ph[0].bar == "<= 60 s" and ph[0].passed is True
+    assert ph[1].bar == "<= 4 x" and ph[1].passed is True
+    assert "stated for 512^3" in ph[0].note
+    slow = dict(pr, size=512, rss_ratio=4.2, seconds=dict(pr["seconds"], total=61.0))
+    sh = prep.headlines(slow)
+    assert sh[0].passed is False and sh[1].passed is False
+    assert "stated for" not in sh[0].note
     assert prep.plot(pr, tmp_path)[0].is_file()

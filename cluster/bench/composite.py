@@ -7,7 +7,9 @@ by a quarter on each side, like a brick's footprint on screen; ranks next
 to each other in the visibility order get neighbouring tiles), and every
 strategy composites ``repeats`` frames after one warm-up. Per frame the
 slowest rank's ``compose`` time counts (and, separately, compose plus
-collection on rank 0); bytes are per rank, headers included, beside binary
+collection on rank 0). Each record keeps every repeat (``compose_s_raw``,
+``frame_s_raw``) beside its median (``compose_s``, ``frame_s``) and min-max
+(``*_min``, ``*_max``). Bytes are per rank, headers included, beside binary
 swap's bound of ``(1 - 1/P)`` images per rank for dense images.
 
 Timings on an oversubscribed machine (more ranks than cores) measure CPU
@@ -59,6 +61,16 @@ def _image(rank: int, position: int, size: int, workers: int, density: str, seed
     return SparseImage.from_full(frame)
 
 
+def _spread(key: str, values: list[float]) -> dict[str, Any]:
+    """``key`` (the median), ``key_min``, ``key_max`` and every repeat as ``key_raw``."""
+    return {
+        key: statistics.median(values),
+        f"{key}_min": min(values),
+        f"{key}_max": max(values),
+        f"{key}_raw": list(values),
+    }
+
+
 def _worker(sizes: list[int], repeats: int, seed: int) -> None:
     from mpi4py import MPI
 
@@ -93,8 +105,8 @@ def _worker(sizes: list[int], repeats: int, seed: int) -> None:
                             "workers": workers,
                             "strategy": strategy,
                             "density": density,
-                            "compose_s": statistics.median(compose_s),
-                            "frame_s": statistics.median(total_s),
+                            **_spread("compose_s", compose_s),
+                            **_spread("frame_s", total_s),
                             "bytes_per_rank_mean": float(np.mean(sent)),
                             "bytes_per_rank_max": int(max(sent)),
                             "bound_bytes": (1 - 1 / workers) * image_bytes,
@@ -194,6 +206,13 @@ def find(results: dict, strategy: str, density: str, size: int, p: int) -> dict 
     return None
 
 
+def _range_ms(record: dict) -> str:
+    lo, hi = record.get("frame_s_min"), record.get("frame_s_max")
+    if lo is None or hi is None:  # a record saved before min-max were kept
+        return "?"
+    return f"{lo * 1e3:.1f}-{hi * 1e3:.1f} ms"
+
+
 def headlines(results: dict) -> list:
     """Binary swap's bytes against the (1-1/P) bound, sparse against dense, and speed."""
     from cluster.bench.report import Headline
@@ -249,7 +268,8 @@ def headlines(results: dict) -> list:
                     baseline_value=rec["frame_s"] * 1e3,
                     bar=f"< {other}" if p == BAR_WORKERS else "",
                     passed=(bs["frame_s"] < rec["frame_s"]) if p == BAR_WORKERS else None,
-                    note=f"median of {results['repeats']}; {results.get('cores')} cores, {p} ranks",
+                    note=f"median of {results['repeats']} (min-max {_range_ms(bs)} vs "
+                    f"{_range_ms(rec)}); {results.get('cores')} cores, {p} ranks",
                 )
             )
     return rows
@@ -265,7 +285,7 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     paths = []
     sizes, ps = results["sizes"], results["workers"]
     for what, key, ylabel in (
-        ("time", "frame_s", "compose + collect, ms/frame (median)"),
+        ("time", "frame_s", "compose + collect, ms/frame (median, min-max)"),
         ("bytes", "bytes_per_rank_max", "MB sent per rank (max over ranks)"),
     ):
         fig, axes = plt.subplots(
@@ -277,9 +297,17 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
                 for strategy in STRATEGY_NAMES:
                     recs = [find(results, strategy, density, size, p) for p in ps]
                     xs = [p for p, r in zip(ps, recs, strict=True) if r]
+                    found = [r for r in recs if r]
                     scale = 1e3 if what == "time" else 1e-6
-                    ys = [r[key] * scale for r in recs if r]
-                    ax.plot(xs, ys, marker="o", label=strategy)
+                    ys = [r[key] * scale for r in found]
+                    if what == "time" and all(f"{key}_min" in r for r in found):
+                        err = [
+                            [(r[key] - r[f"{key}_min"]) * scale for r in found],
+                            [(r[f"{key}_max"] - r[key]) * scale for r in found],
+                        ]
+                        ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=strategy)
+                    else:
+                        ax.plot(xs, ys, marker="o", label=strategy)
                 if what == "bytes":
                     bound = [(1 - 1 / p) * size * size * 16 / 1e6 for p in ps]
                     ax.plot(ps, bound, "k--", label="(1-1/P) image")
@@ -298,14 +326,15 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
 def table(results: dict) -> str:
     """A markdown table of every record."""
     lines = [
-        "| size | P | strategy | density | compose ms | +collect ms | MB/rank mean | "
-        "MB/rank max | bound MB |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| size | P | strategy | density | compose ms | +collect ms | +collect min-max ms "
+        "| MB/rank mean | MB/rank max | bound MB |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results["records"]:
         lines.append(
             f"| {r['size']} | {r['workers']} | {r['strategy']} | {r['density']} "
             f"| {r['compose_s'] * 1e3:.1f} | {r['frame_s'] * 1e3:.1f} "
+            f"| {_range_ms(r).removesuffix(' ms')} "
             f"| {r['bytes_per_rank_mean'] / 1e6:.2f} | {r['bytes_per_rank_max'] / 1e6:.2f} "
             f"| {r['bound_bytes'] / 1e6:.2f} |"
         )

@@ -92,11 +92,21 @@ def run(
     return result
 
 
+#: The foundation issue's bars, stated for a 512^3 volume into 8 bricks.
+BAR_TOTAL_S = 60.0
+BAR_RSS_RATIO = 4.0
+BAR_SIZE = 512
+
+
 def headlines(results: dict) -> list:
+    """Wall time against <= 60 s and peak RSS against <= 4 x the input's size."""
     from cluster.bench.report import Headline
 
     s = results["seconds"]
     where = f"phantom@{results['size']} into {results['workers']} x {results['brick']}^3"
+    scope = "" if results["size"] == BAR_SIZE else f"; the bars are stated for {BAR_SIZE}^3"
+    rss = results.get("peak_rss_bytes")
+    peak = f"peak RSS {rss / 1e6:.0f} MB" if rss is not None else "peak RSS not recorded"
     return [
         Headline(
             name=f"prep wall time, {where}",
@@ -104,7 +114,9 @@ def headlines(results: dict) -> list:
             unit="s",
             baseline="CPU seconds",
             baseline_value=results["cpu_seconds"],
-            note="shared machine: CPU time is the steadier figure",
+            bar=f"<= {BAR_TOTAL_S:g} s",
+            passed=s["total"] <= BAR_TOTAL_S,
+            note="shared machine: CPU time is the steadier figure" + scope,
         ),
         Headline(
             name=f"prep peak RSS / input size, {where}",
@@ -112,6 +124,9 @@ def headlines(results: dict) -> list:
             unit="x",
             baseline="input MB",
             baseline_value=results["input_bytes"] / 1e6,
+            bar=f"<= {BAR_RSS_RATIO:g} x",
+            passed=results["rss_ratio"] <= BAR_RSS_RATIO,
+            note=peak + scope,
         ),
     ]
 

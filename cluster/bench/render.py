@@ -1,7 +1,9 @@
 """Renderer benchmark: one 256^3 brick of bunny_ct at 512 x 512 on llvmpipe.
 
-Figures (medians over an orbit of ``frames`` views, seconds per frame, wall
-and process CPU):
+Figures (over an orbit of ``frames`` views, seconds per frame, wall and
+process CPU): every configuration keeps each frame's wall time
+(``frame_s``) beside its median, min and max (``median_s``, ``min_s``,
+``max_s``); ``plot()`` draws the medians with min-max bars, ours beside VTK's.
 
 - ``npr_1set``: one set with every feature on (tone, silhouette, specular,
   gradient factors, position fade, depth cue), both passes;
@@ -90,12 +92,22 @@ def _time_npr(renderer: Any, style: Any, views: list[Any], meta: Any) -> dict[st
         renderer.render(build_palettes(style, v, meta, cam), cam)
         walls.append(time.perf_counter() - t)
         cpus.append(time.process_time() - c)
-    return {
+    return _summary(walls, cpus)
+
+
+def _summary(walls: list[float], cpus: list[float] | None = None) -> dict[str, Any]:
+    """Every frame's wall time (and CPU time) with their median and min-max."""
+    out: dict[str, Any] = {
+        "frame_s": [float(w) for w in walls],
         "median_s": float(np.median(walls)),
         "min_s": float(np.min(walls)),
-        "median_cpu_s": float(np.median(cpus)),
+        "max_s": float(np.max(walls)),
         "frames": len(walls),
     }
+    if cpus is not None:
+        out["cpu_s"] = [float(c) for c in cpus]
+        out["median_cpu_s"] = float(np.median(cpus))
+    return out
 
 
 def _vtk_times(brick: Any, meta: Any, style: Any, views: list[Any], size: int) -> dict[str, Any]:
@@ -162,7 +174,7 @@ def _vtk_times(brick: Any, meta: Any, style: Any, views: list[Any], size: int) -
             win.Render()
             if k:  # the first render uploads the volume
                 times.append(time.perf_counter() - t)
-        out[name] = {"median_s": float(np.median(times)), "frames": len(times)}
+        out[name] = _summary(times)
         out["window"] = type(win).__name__
         win.Finalize()
     return out
@@ -226,6 +238,13 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
     return results
 
 
+def _range(rec: dict) -> str:
+    """``min-max s over N frames`` of one timing record."""
+    if "max_s" not in rec:  # saved before max was kept
+        return f"min {rec.get('min_s', float('nan')):.3f} s"
+    return f"min-max {rec['min_s']:.3f}-{rec['max_s']:.3f} s over {rec['frames']} frames"
+
+
 def headlines(results: dict) -> list[Headline]:
     one = results["npr_1set"]["median_s"]
     gpu = results.get("vtk", {}).get("gpu")
@@ -238,9 +257,15 @@ def headlines(results: dict) -> list[Headline]:
             round(gpu["median_s"], 3) if gpu else None,
             f"<= {BAR_VS_VTK_GPU}x VTK GPU mapper",
             passed=(one <= BAR_VS_VTK_GPU * gpu["median_s"]) if gpu else None,
-            note=f"{results['volume']} {results['brick']}^3, {results['size']}^2",
+            note=f"{results['volume']} {results['brick']}^3, {results['size']}^2; "
+            f"ours {_range(results['npr_1set'])}" + (f", VTK GPU {_range(gpu)}" if gpu else ""),
         ),
-        Headline("NPR frame, 2 sets", round(results["npr_2sets"]["median_s"], 3), "s"),
+        Headline(
+            "NPR frame, 2 sets",
+            round(results["npr_2sets"]["median_s"], 3),
+            "s",
+            note=_range(results["npr_2sets"]),
+        ),
         Headline(
             "palettes for 8 sets",
             round(results["palettes_8sets_ms"], 3),
@@ -251,5 +276,70 @@ def headlines(results: dict) -> list[Headline]:
     ]
     fixed = results.get("vtk", {}).get("fixed")
     if fixed:
-        heads.append(Headline("VTK fixed-point ray cast", round(fixed["median_s"], 3), "s"))
+        heads.append(
+            Headline(
+                "VTK fixed-point ray cast",
+                round(fixed["median_s"], 3),
+                "s",
+                "NPR, 1 set",
+                round(one, 3),
+                note=_range(fixed),
+            )
+        )
     return heads
+
+
+#: The configurations of the plot: (label, path in the results, ours?).
+CONFIGS = (
+    ("ours, 1 set", ("npr_1set",), True),
+    ("ours, 2 sets", ("npr_2sets",), True),
+    ("VTK GPU ray cast", ("vtk", "gpu"), False),
+    ("VTK fixed-point", ("vtk", "fixed"), False),
+)
+
+
+def configurations(results: dict) -> list[tuple[str, dict, bool]]:
+    """(label, timing record, ours?) of each configuration that was measured."""
+    out = []
+    for label, keys, ours in CONFIGS:
+        rec: Any = results
+        for k in keys:
+            rec = rec.get(k) if isinstance(rec, dict) else None
+        if isinstance(rec, dict) and "median_s" in rec:
+            out.append((label, rec, ours))
+    return out
+
+
+def plot(results: dict, out_dir: Path) -> list[Path]:
+    """Bar chart of the median frame time with min-max bars (and each frame as a dot)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    configs = configurations(results)
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    xs = np.arange(len(configs))
+    med = [rec["median_s"] for _, rec, _ in configs]
+    lo = [rec["median_s"] - rec.get("min_s", rec["median_s"]) for _, rec, _ in configs]
+    hi = [rec.get("max_s", rec["median_s"]) - rec["median_s"] for _, rec, _ in configs]
+    colours = ["tab:blue" if ours else "tab:gray" for _, _, ours in configs]
+    ax.bar(xs, med, yerr=[lo, hi], capsize=5, color=colours)
+    for x, (_, rec, _) in zip(xs, configs, strict=True):
+        frames = rec.get("frame_s", [])
+        ax.plot(np.full(len(frames), x + 0.25), frames, "k.", markersize=3)
+    ax.set_xticks(xs, [label for label, _, _ in configs], fontsize=8)
+    ax.set_ylabel("seconds per frame (median, min-max; dots: frames)", fontsize=8)
+    vtk = results.get("vtk", {})
+    tail = f", VTK {vtk['version']}" if vtk.get("available") else ", VTK not available"
+    ax.set_title(
+        f"one brick: {results['volume']} {results['brick']}^3 at {results['size']}^2, "
+        f"llvmpipe{tail}",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "render.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return [path]

@@ -9,10 +9,24 @@ import os
 import platform
 import subprocess
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 RESULTS_DIR = Path("bench") / "results"
+
+#: Why an expected suite may have no JSON in the results folder; the README
+#: says so in a row of its own rather than leaving the suite silently out.
+MISSING_REASONS = {
+    "gpu": (
+        "the GPU run (`bench/gpu.sh` -> `bench/results/gpu.json`) was not measured: "
+        "no GPU machine was lent to the task that produced these results (the device "
+        "tool's status said 'not drawn'); run `bench/gpu.sh` on an NVIDIA machine and "
+        "commit its gpu.json, and this row gives way to its figures"
+    ),
+}
+#: Suites the results README expects by default (the command passes every suite).
+EXPECTED_SUITES = ("gpu",)
 
 
 @dataclasses.dataclass
@@ -89,13 +103,20 @@ def git_revision() -> str:
         return "unknown"
 
 
-def suite_document(suite: str, results: dict, headlines: list[Headline]) -> dict[str, Any]:
-    """One suite's figures with the context needed to read them later."""
+def suite_document(
+    suite: str, results: dict, headlines: list[Headline], command_line: str | None = None
+) -> dict[str, Any]:
+    """One suite's figures with the context needed to read them later.
+
+    ``command_line`` defaults to this process's arguments (``npr-cluster ...``).
+    """
+    if command_line is None:
+        command_line = " ".join(["npr-cluster", *sys.argv[1:]])
     return {
         "suite": suite,
         "measured": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "git_revision": git_revision(),
-        "command_line": " ".join(["npr-cluster", *sys.argv[1:]]),
+        "command_line": command_line,
         "machine": machine(),
         "headlines": [dataclasses.asdict(h) for h in headlines],
         "results": results,
@@ -111,9 +132,16 @@ def write_document(doc: dict[str, Any], path: Path) -> Path:
     return path
 
 
-def write_suite(suite: str, results: dict, headlines: list[Headline], out_dir: Path) -> Path:
+def write_suite(
+    suite: str,
+    results: dict,
+    headlines: list[Headline],
+    out_dir: Path,
+    command_line: str | None = None,
+) -> Path:
     """Save one suite's figures as ``out_dir/SUITE.json``."""
-    return write_document(suite_document(suite, results, headlines), out_dir / f"{suite}.json")
+    doc = suite_document(suite, results, headlines, command_line)
+    return write_document(doc, out_dir / f"{suite}.json")
 
 
 def _jsonable(obj: Any) -> Any:
@@ -141,14 +169,22 @@ def _fmt(v: float | None) -> str:
     return f"{v:.3g}"
 
 
-def write_readme(out_dir: Path) -> Path:
-    """Regenerate the table of every headline figure from the saved JSON."""
+def write_readme(out_dir: Path, expected: Iterable[str] = EXPECTED_SUITES) -> Path:
+    """Regenerate the table of every headline figure from the saved JSON.
+
+    Each suite in ``expected`` without a readable ``SUITE.json`` gets a row
+    saying it was not measured and why (:data:`MISSING_REASONS`).
+    """
     rows = []
+    found = set()
     for path in sorted(out_dir.glob("*.json")):
         try:
             doc = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError):
             continue
+        if not isinstance(doc, dict) or "suite" not in doc:
+            continue
+        found.add(doc["suite"])
         for h in doc.get("headlines", []):
             verdict = {True: "met", False: "**missed**", None: ""}[h.get("passed")]
             rows.append(
@@ -158,6 +194,14 @@ def write_readme(out_dir: Path) -> Path:
             )
         rows_src = f"{doc['suite']}: {doc.get('measured', '?')}, rev {doc.get('git_revision', '?')}"
         rows.append(f"| | _{rows_src}_ | | | | | |")
+    missing = [s for s in dict.fromkeys(expected) if s not in found]
+    notes = []
+    for suite in missing:
+        reason = MISSING_REASONS.get(
+            suite, f"not run: no {suite}.json here (`npr-cluster bench {suite}` writes it)"
+        )
+        rows.append(f"| {suite} | **not measured** | - | | | | see _Not measured_ below |")
+        notes.append(f"- **{suite}**: {reason}.")
     lines = [
         "# Benchmark results",
         "",
@@ -172,6 +216,8 @@ def write_readme(out_dir: Path) -> Path:
         *rows,
         "",
     ]
+    if notes:
+        lines += ["## Not measured", "", *notes, ""]
     path = out_dir / "README.md"
     path.write_text("\n".join(lines))
     return path

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -16,6 +17,7 @@ HELP = "run benchmarks; write bench/results/SUITE.json, PNG plots and README.md"
 SUITES = ["prep", "render", "composite", "scaling", "latency", "projection", "soak"]
 #: Suites run only by name, not by ``all`` (``gpu`` is meant for a GPU machine: bench/gpu.sh).
 EXTRA_SUITES = ["gpu"]
+DEFAULT_OUT = "bench/results"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,7 +25,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "suite", choices=[*SUITES, *EXTRA_SUITES, "all"], help="which suite ('all' runs each)"
     )
     p.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
-    p.add_argument("--out", default="bench/results", help="results folder")
+    p.add_argument("--out", default=DEFAULT_OUT, help="results folder")
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The command that reproduces this run (recorded in each suite's JSON)."""
+    words = ["npr-cluster", NAME, args.suite]
+    if args.quick:
+        words.append("--quick")
+    if args.out != DEFAULT_OUT:
+        words += ["--out", str(args.out)]
+    return shlex.join(words)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
             failed.append(suite)
             continue
         heads: list[Headline] = module.headlines(results) if hasattr(module, "headlines") else []
-        path = write_suite(suite, results, heads, out)
+        path = write_suite(suite, results, heads, out, command_line(args))
         if hasattr(module, "plot"):
             for png in module.plot(results, out):
                 print(f"bench: wrote {png}", file=sys.stderr)
@@ -59,6 +71,6 @@ def run(args: argparse.Namespace) -> int:
             base = f" (baseline {h.baseline} {h.baseline_value})" if h.baseline else ""
             print(f"  {suite:10s} {h.name}: {h.value} {h.unit}{base} {h.bar}")
         print(f"bench: {suite} done in {time.perf_counter() - t0:.1f} s -> {path}", file=sys.stderr)
-    readme = write_readme(out)
+    readme = write_readme(out, expected=[*SUITES, *EXTRA_SUITES])
     print(f"bench: table in {readme}", file=sys.stderr)
     return 1 if failed else 0

@@ -1,0 +1,128 @@
+"""``npr-cluster bench SUITE --quick --out TMP`` end to end: JSON, plots, README.
+
+Runs three cheap suites in process through :func:`cluster.cli.main` (prep
+in a child process, composite under ``mpiexec``, projection from the saved
+scaling results of the checkout) into one temporary folder, then reads back
+what each wrote.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cluster import cli
+from cluster.bench import composite
+
+ROOT = Path(__file__).resolve().parent.parent
+
+pytestmark = pytest.mark.timeout(120)
+
+SUITES = ("prep", "composite", "projection")
+
+
+@pytest.fixture(scope="module")
+def bench_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Run each quick suite once, from the repository root (git revision, saved results)."""
+    out = tmp_path_factory.mktemp("bench")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(ROOT)
+        for suite in SUITES:
+            rc = cli.main(["bench", suite, "--quick", "--out", str(out)])
+            assert rc == 0, f"bench {suite} exited {rc}"
+    return out
+
+
+def _document(out: Path, suite: str) -> dict:
+    doc = json.loads((out / f"{suite}.json").read_text())
+    assert doc["suite"] == suite
+    assert {"headlines", "machine", "git_revision", "command_line", "results"} <= set(doc)
+    assert doc["headlines"], f"{suite} has no headline figures"
+    assert doc["machine"]["cpus"] >= 1 and "loadavg" in doc["machine"]
+    assert doc["git_revision"] != "unknown"
+    # the command that reproduces the run, not the test runner's own arguments
+    assert shlex.split(doc["command_line"]) == [
+        "npr-cluster", "bench", suite, "--quick", "--out", str(out),
+    ]  # fmt: skip
+    return doc
+
+
+def _readme_rows(out: Path, suite: str) -> list[str]:
+    readme = (out / "README.md").read_text()
+    return [line for line in readme.splitlines() if line.startswith(f"| {suite} |")]
+
+
+@pytest.mark.slow
+def test_prep_quick_writes_json_with_bars_plot_and_readme_row(bench_out):
+    doc = _document(bench_out, "prep")
+    r = doc["results"]
+    assert r["size"] == 128 and r["brick"] == 64  # quick really is small
+    assert r["seconds"]["total"] > 0 and r["peak_rss_bytes"] > r["input_bytes"] > 0
+    bars = {h["bar"]: h for h in doc["headlines"]}
+    assert set(bars) == {"<= 60 s", "<= 4 x"}
+    assert bars["<= 60 s"]["passed"] == (r["seconds"]["total"] <= 60)
+    assert bars["<= 4 x"]["passed"] == (r["rss_ratio"] <= 4)
+    assert (bench_out / "prep_stages.png").stat().st_size > 1000
+    rows = _readme_rows(bench_out, "prep")
+    assert len(rows) == len(doc["headlines"]) and "not measured" not in rows[0]
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_composite_quick_keeps_every_repeat(bench_out):
+    doc = _document(bench_out, "composite")
+    r = doc["results"]
+    assert r["sizes"] == [128] and r["workers"] == [2, 3, 4] and r["repeats"] == 3
+    per_p = len(composite.STRATEGY_NAMES) * len(composite.DENSITIES)
+    assert len(r["records"]) == per_p * len(r["workers"])
+    for rec in r["records"]:
+        for key in ("compose_s", "frame_s"):
+            raw = rec[f"{key}_raw"]
+            assert len(raw) == r["repeats"]
+            assert rec[f"{key}_min"] == min(raw) and rec[f"{key}_max"] == max(raw)
+            assert sorted(raw)[1] == pytest.approx(rec[key])  # median of three
+        # compose is part of compose + collect, frame by frame (max over ranks each)
+        assert all(c <= f for c, f in zip(rec["compose_s_raw"], rec["frame_s_raw"], strict=True))
+    for name in ("composite_time.png", "composite_bytes.png"):
+        assert (bench_out / name).stat().st_size > 1000
+    assert len(_readme_rows(bench_out, "composite")) == len(doc["headlines"])
+
+
+@pytest.mark.slow
+def test_projection_quick_writes_json_plot_and_readme_row(bench_out):
+    doc = _document(bench_out, "projection")
+    if not (ROOT / "bench" / "results" / "scaling.json").is_file():
+        pytest.skip("no saved scaling results in the checkout: projection draws no plot")
+    assert doc["results"]["measured_costs"]["source"] == "scaling"
+    assert (bench_out / "projection_two_passes.png").stat().st_size > 1000
+    assert len(_readme_rows(bench_out, "projection")) == len(doc["headlines"])
+
+
+@pytest.mark.slow
+def test_readme_names_the_suites_that_were_not_run(bench_out):
+    readme = (bench_out / "README.md").read_text()
+    for suite in ("render", "scaling", "latency", "soak", "gpu"):
+        assert _readme_rows(bench_out, suite) == [
+            f"| {suite} | **not measured** | - | | | | see _Not measured_ below |"
+        ]
+    notes = readme.split("## Not measured", 1)[1]
+    assert "- **gpu**: the GPU run (`bench/gpu.sh` -> `bench/results/gpu.json`)" in notes
+    assert "- **prep**" not in notes
+
+
+def test_unknown_suite_exits_2_with_one_line(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "cluster.cli", "bench", "nosuch", "--out", str(tmp_path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert "invalid choice: 'nosuch'" in proc.stderr and "Traceback" not in proc.stderr
+    assert not any(tmp_path.iterdir())  # nothing written

@@ -1,0 +1,95 @@
+"""The render suite: per-frame figures of every configuration, headlines, plot."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from cluster.bench import render
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def synthetic(vtk: bool = True) -> dict:
+    results = {
+        "volume": "bunny_ct.h5",
+        "brick": 256,
+        "size": 512,
+        "npr_1set": render._summary([0.6, 0.5, 0.7, 0.55], [1.2, 1.0, 1.4, 1.1]),
+        "npr_2sets": render._summary([0.9, 0.8, 1.0]),
+        "palettes_8sets_ms": 0.7,
+        "vtk": {"available": False, "reason": "No module named 'vtk'"},
+    }
+    if vtk:
+        results["vtk"] = {
+            "available": True,
+            "version": "9.x",
+            "gpu": render._summary([4.0, 5.0, 4.5]),
+            "fixed": render._summary([0.65, 0.6, 0.7]),
+        }
+    return results
+
+
+def test_summary_keeps_every_frame_beside_median_and_min_max():
+    s = render._summary([0.6, 0.5, 0.7, 0.55], [1.2, 1.0, 1.4, 1.1])
+    assert s["frame_s"] == [0.6, 0.5, 0.7, 0.55] and s["frames"] == 4
+    assert (s["min_s"], s["median_s"], s["max_s"]) == (0.5, pytest.approx(0.575), 0.7)
+    assert s["cpu_s"] == [1.2, 1.0, 1.4, 1.1] and s["median_cpu_s"] == pytest.approx(1.15)
+    assert "cpu_s" not in render._summary([1.0])
+
+
+def test_headlines_compare_with_vtk_and_carry_the_spread():
+    heads = {h.name: h for h in render.headlines(synthetic())}
+    one = heads["NPR frame, 1 set, all features"]
+    assert one.value == 0.575 and one.baseline_value == 4.5 and one.passed is True
+    assert "ours min-max 0.500-0.700 s over 4 frames" in one.note
+    assert "VTK GPU min-max 4.000-5.000 s" in one.note
+    fixed = heads["VTK fixed-point ray cast"]
+    assert fixed.value == 0.65 and fixed.baseline_value == 0.575
+    no_vtk = {h.name: h for h in render.headlines(synthetic(vtk=False))}
+    assert no_vtk["NPR frame, 1 set, all features"].passed is None
+    assert "VTK fixed-point ray cast" not in no_vtk
+
+
+def _bars(path) -> int:
+    """How many bars (tab:blue for ours, tab:gray for VTK) cross the fullest row."""
+    rgb = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    blue = np.abs(rgb - [31, 119, 180]).max(axis=2) < 16
+    gray = np.abs(rgb - [127, 127, 127]).max(axis=2) < 16
+    row = (blue | gray)[int(np.argmax((blue | gray).sum(axis=1)))]
+    padded = np.concatenate([[0], row.astype(int), [0]])
+    starts, stops = np.flatnonzero(np.diff(padded) == 1), np.flatnonzero(np.diff(padded) == -1)
+    return int(np.sum(stops - starts > 10))
+
+
+def test_plot_draws_one_bar_per_configuration(tmp_path):
+    assert [label for label, _, _ in render.configurations(synthetic())] == [
+        "ours, 1 set",
+        "ours, 2 sets",
+        "VTK GPU ray cast",
+        "VTK fixed-point",
+    ]
+    assert [ours for _, _, ours in render.configurations(synthetic())] == [True, True, False, False]
+    (path,) = render.plot(synthetic(), tmp_path)
+    assert path.name == "render.png"
+    assert _bars(path) == 4
+    (path2,) = render.plot(synthetic(vtk=False), tmp_path / "novtk")
+    assert len(render.configurations(synthetic(vtk=False))) == 2
+    assert _bars(path2) == 2
+
+
+@pytest.mark.gl
+@pytest.mark.slow
+def test_quick_run_records_frames_of_every_configuration(tmp_path):
+    results = render.run(quick=True, frames=3)
+    labels = [label for label, _, _ in render.configurations(results)]
+    expected = ["ours, 1 set", "ours, 2 sets"]
+    if results["vtk"].get("available"):
+        expected += ["VTK GPU ray cast", "VTK fixed-point"]
+    assert labels == expected
+    for _, rec, _ in render.configurations(results):
+        assert len(rec["frame_s"]) == rec["frames"] == 3
+        assert rec["min_s"] == min(rec["frame_s"]) and rec["max_s"] == max(rec["frame_s"])
+        assert rec["min_s"] <= rec["median_s"] <= rec["max_s"]
+    assert render.plot(results, tmp_path)[0].stat().st_size > 1000
