@@ -28,7 +28,7 @@ gl-deps:
 	@bash tools/debian-deps.sh $(GL_DEBS)
 
 demo: venv gl-deps
-	$(BIN)/npr-cluster launch builtin:phantom --workers $(WORKERS) --web 8080
+	$(BIN)/npr-cluster launch builtin:phantom --workers $(WORKERS) --web 8080 --style preset:tone-silhouette
 
 test: venv debian-deps
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests
