@@ -5,15 +5,23 @@ tone-silhouette, depth-cue, illustration) on the built-in phantom and on each
 real volume found in ``../shared/data`` (missing ones are skipped), as small
 PNGs ``<volume>_<preset>.png``, plus ``figure8_<volume>.png``: a labelled
 montage of the sequence on a real CT, for the README.
+
+It also renders the feature strips for docs/style.md, ``feature_<group>.png``:
+per group of style fields, 2-4 labelled panels of the built-in phantom, each
+the same base style with one field changed (``--features``: only these).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from cluster.errors import UserError
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 BRICK = 128
@@ -58,9 +66,237 @@ def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> l
     return images
 
 
+# --- Feature strips: one style field varied per strip, for docs/style.md ------
+
+FEATURE_SOURCE = "builtin:phantom@128"
+FEATURE_BRICK = 128
+FEATURE_SIZE = 160
+FEATURE_VIEW = {"eye": [1.2, 1.4, 2.4], "ortho_height": 1.0}
+LABEL_BAND = 16
+
+Panel = tuple[str, dict]
+
+
+def _patched(base: dict, top: dict | None = None, **set0: Any) -> dict:
+    """``base`` with a merge patch on the document and one on its first set."""
+    from cluster.style import merge_patch
+
+    doc = merge_patch(copy.deepcopy(base), top or {})
+    if set0:
+        doc["sets"] = [merge_patch(doc["sets"][0], set0), *doc["sets"][1:]]
+    return doc
+
+
+def _scaled_tf(points: list[list[float]], factor: float) -> list[list[float]]:
+    return [[v, r, g, b, min(1.0, a * factor)] for v, r, g, b, a in points]
+
+
+def feature_panels(meta: Any) -> dict[str, list[Panel]]:
+    """Per field group, the labelled style documents of its strip.
+
+    Within a strip every panel is one base document with one field changed,
+    and the label names the value shown. The usual base is the
+    ``tone-silhouette`` preset for this volume with the depth cue off and a
+    transfer function that shows only the dense parts (so the outer shell
+    hides nothing); the opacity and position strips keep the preset's shell,
+    the specular strip darkens the tone keys so highlights show, and the sets
+    strip takes the ``illustration`` preset apart.
+    """
+    from cluster.style import presets
+
+    c = presets.classify(meta)
+    d = presets.DENSE_COLOUR
+    top = max(c.top, c.t_dense + 2 * c.ramp)
+
+    def window(lo: float, ramp: float) -> dict:
+        """Opaque-ish dense colour from ``lo`` (ramping over ``2 ramp``) to the top."""
+        pts = [[lo - ramp, *d, 0.0], [lo + ramp, *d, c.a_dense], [top + 1.0, *d, c.a_dense]]
+        return {"space": "value", "points": pts}
+
+    # Base: the tone-silhouette preset with only the dense parts visible, so
+    # the NPR terms are not hidden behind the outer shell.
+    preset = presets.document("tone-silhouette", meta)
+    both = preset["sets"][0]["transfer"]["points"]
+    base = _patched(preset, {"depth_cue": {"enabled": False}}, transfer=window(c.t_dense, c.ramp))
+    sil = base["sets"][0]["silhouette"]
+    cool, warm = [0.25, 0.3, 0.6], [1.0, 0.85, 0.5]
+    narrow = c.t_dense + 0.7 * (top - c.t_dense)
+    # A window closed on both sides: one value band (the phantom's block) and
+    # the thin iso-shells where other boundaries pass through it.
+    band = c.t_dense + 0.1 * (top - c.t_dense)
+    pts = [[band - 2 * c.ramp, *d, 0.0], [band - c.ramp, *d, c.a_dense]]
+    pts += [[band + c.ramp, *d, c.a_dense], [band + 2 * c.ramp, *d, 0.0]]
+    bounded = {"space": "value", "points": pts}
+    # Darker tone keys for the specular strip, so white highlights stand out.
+    dark = _patched(base, tone={"keys": [[-1, 0.12, 0.14, 0.3], [1, 0.55, 0.45, 0.28]]})
+
+    def spec(strength: float, shininess: float) -> dict:
+        return {"enabled": True, "strength": strength, "shininess": shininess}
+
+    def fade(space: str, axis: list[float]) -> dict:
+        """Opacity x0.05 over the first 45 % along ``axis``, full from 70 %."""
+        pts = [[0, 1, 1, 1, 0.05], [0.45, 1, 1, 1, 0.05], [0.7, 1, 1, 1, 1], [1, 1, 1, 1, 1]]
+        return {"enabled": True, "space": space, "axis": axis, "points": pts}
+
+    strong_cue = {"enabled": True, "near": [1, 1, 1], "far": [0.2, 0.3, 0.9]}
+    edges = [[0, 0.05], [0.3, 1], [1, 1]]
+    sharp = [[0, 0], [0.5, 0], [0.7, 1], [1, 1]]
+    illus = presets.document("illustration", meta)
+    inner, shell = illus["sets"]
+    return {
+        "transfer-opacity": [
+            (f"shell + dense, a x{k:g}", _patched(preset, transfer={"points": _scaled_tf(both, k)}))
+            for k in (0.25, 1.0, 4.0)
+        ],
+        "transfer-window": [
+            (f"from {narrow:.0f}: vessels", _patched(base, transfer=window(narrow, c.ramp))),
+            (f"from {c.t_dense:.0f}: dense", base),
+            (f"from {c.t_shell:.0f}: + shell", preset),
+            (f"band {band - c.ramp:.0f}..{band + c.ramp:.0f}", _patched(base, transfer=bounded)),
+        ],
+        "tone": [
+            ("tone off", _patched(base, tone={"enabled": False})),
+            ("smooth (default keys)", base),
+            (
+                "cel (step at N.L = 0.2)",
+                _patched(
+                    base, tone={"keys": [[-1, *cool], [0.2, *cool], [0.2, *warm], [1, *warm]]}
+                ),
+            ),
+            (
+                "three bands, grey",
+                _patched(
+                    base,
+                    tone={
+                        "keys": [
+                            [-1, 0.3, 0.3, 0.3],
+                            [-0.2, 0.3, 0.3, 0.3],
+                            [-0.2, 0.65, 0.65, 0.65],
+                            [0.5, 0.65, 0.65, 0.65],
+                            [0.5, 1, 1, 1],
+                            [1, 1, 1, 1],
+                        ]
+                    },
+                ),
+            ),
+        ],
+        "silhouette-width": [("silhouette off", _patched(base, silhouette={"enabled": False}))]
+        + [
+            (f"width {w:g}", _patched(base, silhouette={**sil, "width": w, "fade": 0.1}))
+            for w in (0.1, 0.3, 0.6)
+        ],
+        "silhouette-look": [
+            ("opacity 0.3", _patched(base, silhouette={"opacity": 0.3})),
+            ("opacity 1", base),
+            ("color [0.8, 0.1, 0.1]", _patched(base, silhouette={"color": [0.8, 0.1, 0.1]})),
+            ("fade 0 (hard edge)", _patched(base, silhouette={"fade": 0.0})),
+        ],
+        "specular": [
+            ("specular off", dark),
+            ("strength 0.5, shininess 8", _patched(dark, specular=spec(0.5, 8))),
+            ("strength 0.5, shininess 64", _patched(dark, specular=spec(0.5, 64))),
+            ("strength 1.5, shininess 64", _patched(dark, specular=spec(1.5, 64))),
+        ],
+        "gradient": [
+            ("base: tone, outline default", base),
+            ("tone [[0,0.05],[0.3,1]]", _patched(base, gradient={"tone": edges})),
+            ("outline flat [[0,1],[1,1]]", _patched(base, gradient={"outline": [[0, 1], [1, 1]]})),
+            ("outline [[0.5,0],[0.7,1]]", _patched(base, gradient={"outline": sharp})),
+        ],
+        "position": [
+            ("position off", preset),
+            ("view [0,0,-1]: near fades", _patched(preset, position=fade("view", [0, 0, -1]))),
+            ("object [0,1,0]: bottom fades", _patched(preset, position=fade("object", [0, 1, 0]))),
+        ],
+        "depth-cue": [
+            ("depth cue off", base),
+            ("on (default colours)", _patched(base, {"depth_cue": {"enabled": True}})),
+            ("near [1,1,1], far [0.2,0.3,0.9]", _patched(base, {"depth_cue": strong_cue})),
+        ],
+        "light": [
+            ("light [-0.4,0.5,1]", base),
+            ("light [1,0,0.3]", _patched(base, {"light": [1, 0, 0.3]})),
+            ("light [0,-1,0.3]", _patched(base, {"light": [0, -1, 0.3]})),
+        ],
+        "sampling": [
+            (f"sampling {k:g}", _patched(base, {"sampling": k})) for k in (4.0, 2.0, 1.0, 0.5)
+        ],
+        "background": [
+            (f"background {b}", _patched(base, {"background": b}))
+            for b in ([1, 1, 1], [0, 0, 0], [0.2, 0.3, 0.45])
+        ],
+        "sets": [
+            ("1 set: inner", {**illus, "sets": [inner]}),
+            ("1 set: shell", {**illus, "sets": [shell]}),
+            ("2 sets: inner + shell", illus),
+        ],
+    }
+
+
+def _labelled(rgb: np.ndarray, text: str) -> np.ndarray:
+    """``rgb`` with a white band below it holding ``text``."""
+    from PIL import Image, ImageDraw
+
+    h, w = rgb.shape[:2]
+    im = Image.new("RGB", (w, h + LABEL_BAND), (255, 255, 255))
+    im.paste(Image.fromarray(rgb), (0, 0))
+    ImageDraw.Draw(im).text((4, h + 2), text, fill=(20, 20, 20))
+    return np.asarray(im)
+
+
+def render_features(
+    out: Path,
+    ctx: Any = None,
+    source: str = FEATURE_SOURCE,
+    brick: int = FEATURE_BRICK,
+    size: int = FEATURE_SIZE,
+    groups: list[str] | None = None,
+) -> dict[str, list[tuple[str, np.ndarray]]]:
+    """Render the feature strips as ``out/feature_<group>.png``.
+
+    Returns, per group, the panels' labels and unlabelled 8-bit images.
+    """
+    from PIL import Image
+
+    from cluster.commands.render import OfflineRenderer
+    from cluster.host.encode import to_rgb8
+    from cluster.style import Style, View
+    from cluster.volume import resolve
+
+    path = resolve(source, 1, brick, progress=False)
+    view = View.from_dict({"size": [size, size], **FEATURE_VIEW})
+    done: dict[str, list[tuple[str, np.ndarray]]] = {}
+    with OfflineRenderer(path, ctx) as offline:
+        strips = feature_panels(offline.meta)
+        unknown = sorted(set(groups or []) - set(strips))
+        if unknown:
+            raise UserError(f"unknown feature group(s) {unknown} (known: {', '.join(strips)})")
+        for group, panels in strips.items():
+            if groups is not None and group not in groups:
+                continue
+            images = []
+            for label, doc in panels:
+                image, pal = offline.render(Style.from_dict(doc), view)
+                images.append((label, to_rgb8(image, pal.background)))
+            row = np.concatenate([_labelled(rgb, text) for text, rgb in images], axis=1)
+            Image.fromarray(row).save(out / f"feature_{group}.png", optimize=True)
+            done[group] = images
+    return done
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cluster.gallery", description=__doc__)
     parser.add_argument("out", type=Path, help="folder for the PNGs (e.g. docs/gallery)")
+    parser.add_argument(
+        "--features", action="store_true", help="only the feature strips (feature_<group>.png)"
+    )
+    parser.add_argument(
+        "--group",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="only this feature group (repeatable), e.g. --group tone",
+    )
     args = parser.parse_args(argv)
     from PIL import Image
 
@@ -70,6 +306,14 @@ def main(argv: list[str] | None = None) -> int:
     ctx = create_context()
     montage_done = False
     try:
+        try:
+            strips = render_features(args.out, ctx, groups=args.group)
+        except UserError as exc:
+            print(f"gallery: {exc}", file=sys.stderr)
+            return 2
+        print(f"gallery: {len(strips)} feature strips", file=sys.stderr)
+        if args.features:
+            return 0
         for name, (source, view_patch) in VOLUMES.items():
             if not source.startswith("builtin:"):
                 if not (DATA / source).is_file():
