@@ -26,6 +26,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
 from service_harness import MPIEXEC, ROOT, Service  # noqa: E402
 
+from cluster.service.job import Job  # noqa: E402
+
 pytestmark = [pytest.mark.mpi, pytest.mark.slow, pytest.mark.timeout(240)]
 
 VOLUME = "builtin:phantom@24"
@@ -70,7 +72,7 @@ def test_sigkill_of_a_worker_ends_the_job(cache):
         os.kill(ranks[2], signal.SIGKILL)
         rc = svc.proc.wait(timeout=30)
         waited = time.monotonic() - t0
-        svc._reader.join(timeout=5)
+        svc.wait(5)  # and its output is all read
         print(f"SIGKILL worker: job exited {rc} after {waited:.2f} s\n{svc.output[-600:]}")
         assert rc != 0 and waited < EXIT_WITHIN_S
         # hydra's "BAD TERMINATION ... signal 9" banner, or the watchdog's line.
@@ -85,41 +87,30 @@ def test_sigkill_of_a_worker_ends_the_job(cache):
 def test_launch_reports_a_killed_worker(cache):
     from cluster.bench.soak import ranks_of
 
-    env = dict(os.environ, NPR_CLUSTER_CACHE=str(cache), LP_NUM_THREADS="1")
-    proc = subprocess.Popen(
-        ["timeout", "-s", "KILL", "120", sys.executable, "-m", "cluster.cli", "launch", VOLUME]
-        + ["--workers", "2", "--brick", "16", "--bind", "tcp://127.0.0.1:0"],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-    )
+    env = {"NPR_CLUSTER_CACHE": str(cache), "LP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "cluster.cli", "launch", VOLUME, "--workers", "2"]
+    job = Job([*cmd, "--brick", "16", "--bind", "tcp://127.0.0.1:0"], deadline_s=120, env=env)
     try:
         deadline = time.monotonic() + 90
         ranks = {}
         while len(ranks) < 3 and time.monotonic() < deadline:
             time.sleep(0.3)
-            ranks = ranks_of(proc.pid)
+            ranks = ranks_of(job.pid)
         assert len(ranks) == 3
         time.sleep(2.0)  # let the ranks load their bricks
-        everything = Service.pids(type("P", (), {"proc": proc})())
+        everything = job.pids()
         t0 = time.monotonic()
         os.kill(ranks[1], signal.SIGKILL)
-        out, _ = proc.communicate(timeout=30)
+        rc = job.wait(30)
         waited = time.monotonic() - t0
-        print(
-            f"launch after SIGKILL of rank 1: exit {proc.returncode} in {waited:.2f} s\n"
-            + out[-800:]
-        )
-        assert proc.returncode not in (0, None) and waited < EXIT_WITHIN_S + 2
+        out = job.output
+        print(f"launch after SIGKILL of rank 1: exit {rc} in {waited:.2f} s\n" + out[-800:])
+        assert rc not in (0, None) and waited < EXIT_WITHIN_S + 2
         assert "npr-cluster launch: service" in out
         assert not wait_gone(everything)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        if job.proc.poll() is None:
+            job.kill()
 
 
 @pytest.fixture(scope="module")
@@ -305,7 +296,7 @@ def test_stuck_worker_is_caught_by_the_frame_timeout(cache):
                 c.frame("raw")
         rc = svc.proc.wait(timeout=30)
         waited = time.monotonic() - t0
-        svc._reader.join(timeout=5)
+        svc.wait(5)  # and its output is all read
         print(f"stuck worker: job exited {rc} {waited:.2f} s after the frame request")
         assert rc != 0
         assert "frame has been in progress for more than 2 s" in svc.output

@@ -189,6 +189,46 @@ def test_client_cli_snapshot_and_orbit(service, tmp_path):
     assert r.returncode == 2 and "missing.json" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_served_frame_equals_render_command(service, env_cache, tmp_path):
+    """The served raw frame equals `npr-cluster render --workers 2` of the same volume."""
+    from PIL import Image
+
+    from cluster.cli import main
+
+    view = {"eye": [1.6, 0.9, 2.1], "up": [0, 1, 0], "size": [40, 32]}
+    with client(service) as c:
+        style = feature_style(c.hello()["volume"]["value_range"])
+        c.set_style(style)
+        c.set_view(view)
+        served, _ = c.frame("raw")
+    (tmp_path / "s.json").write_text(json.dumps(style))
+    (tmp_path / "v.json").write_text(json.dumps(view))
+    out = tmp_path / "offline.png"
+    args = ["render", VOLUME, "--workers", "2", "--brick", "16", "--quiet"]
+    args += ["--style", str(tmp_path / "s.json"), "--view", str(tmp_path / "v.json")]
+    assert main([*args, "-o", str(out)]) == 0
+    offline = np.asarray(Image.open(out).convert("RGB"))
+    assert offline.shape == served.shape == (32, 40, 3)
+    assert served.std() > 5, "the frame must show something"
+    diff = np.abs(offline.astype(int) - served.astype(int)).max()
+    assert diff <= 1, f"served frame differs from the render command by {diff}/255"
+
+
+def test_stream_yields_a_frame_per_state_change(service):
+    with client(service) as c, client(service) as other:
+        stream = c.stream(encoding="raw", frames=3)
+        first, h0 = next(stream)
+        versions = [h0["version"]]
+        for k in range(2):
+            other.patch_view({"eye": [0.3 * (k + 1), 0.5, 2.5]})
+            _, h = next(stream)
+            versions.append(h["version"])
+        stream.close()
+        assert versions == sorted(versions) and len(set(versions)) == 3
+        assert first.shape[2] == 3
+
+
+@pytest.mark.browser
 def test_clean_shutdown_leaves_no_rank(service):
     """Last in the module: SIGTERM, every rank exits 0, no process is left."""
     from cluster.client import ClientError
@@ -278,46 +318,6 @@ def test_serve_user_errors_exit_2_on_every_rank(env_cache, tmp_path):
         assert message in r.stderr and "Traceback" not in r.stderr
 
 
-def test_served_frame_equals_render_command(service, env_cache, tmp_path):
-    """The served raw frame equals `npr-cluster render --workers 2` of the same volume."""
-    from PIL import Image
-
-    from cluster.cli import main
-
-    view = {"eye": [1.6, 0.9, 2.1], "up": [0, 1, 0], "size": [40, 32]}
-    with client(service) as c:
-        style = feature_style(c.hello()["volume"]["value_range"])
-        c.set_style(style)
-        c.set_view(view)
-        served, _ = c.frame("raw")
-    (tmp_path / "s.json").write_text(json.dumps(style))
-    (tmp_path / "v.json").write_text(json.dumps(view))
-    out = tmp_path / "offline.png"
-    args = ["render", VOLUME, "--workers", "2", "--brick", "16", "--quiet"]
-    args += ["--style", str(tmp_path / "s.json"), "--view", str(tmp_path / "v.json")]
-    assert main([*args, "-o", str(out)]) == 0
-    offline = np.asarray(Image.open(out).convert("RGB"))
-    assert offline.shape == served.shape == (32, 40, 3)
-    assert served.std() > 5, "the frame must show something"
-    diff = np.abs(offline.astype(int) - served.astype(int)).max()
-    assert diff <= 1, f"served frame differs from the render command by {diff}/255"
-
-
-def test_stream_yields_a_frame_per_state_change(service):
-    with client(service) as c, client(service) as other:
-        stream = c.stream(encoding="raw", frames=3)
-        first, h0 = next(stream)
-        versions = [h0["version"]]
-        for k in range(2):
-            other.patch_view({"eye": [0.3 * (k + 1), 0.5, 2.5]})
-            _, h = next(stream)
-            versions.append(h["version"])
-        stream.close()
-        assert versions == sorted(versions) and len(set(versions)) == 3
-        assert first.shape[2] == 3
-
-
-@pytest.mark.browser
 def test_launch_with_web_serves_the_page_and_stops_every_process(env_cache):
     """`launch --web` (what `make demo` runs): the printed URL serves the page,
     a wrong token is refused, and Ctrl-C leaves no process of the job behind."""

@@ -8,6 +8,7 @@ is taken without MPI.
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 import time
 
@@ -54,6 +55,14 @@ def test_line_printed_just_before_exit_is_still_found():
     time.sleep(0.5)  # the child has exited before anyone looks
     assert job.wait_for(r"ready at (\d)", 5).group(1) == "7"
     assert job.stop() == 0
+
+
+def test_wait_gives_the_status_once_all_output_is_read():
+    job = Job(["sh", "-c", "sleep 0.3; for i in 1 2 3; do echo line $i; done; exit 5"])
+    with pytest.raises(subprocess.TimeoutExpired):
+        job.wait(0.05)
+    assert job.wait(10) == 5
+    assert job.lines == ["line 1", "line 2", "line 3"]
 
 
 def test_timeout_kills_a_child_that_ignores_sigterm_and_its_children():

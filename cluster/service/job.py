@@ -5,6 +5,7 @@
     Job(cmd, deadline_s)          timeout -s KILL DEADLINE CMD...   (own session)
         reader thread  --->  .lines / .output      (a full pipe never blocks it)
     .wait_for(regex, timeout_s)  ->  re.Match, or RuntimeError with the output tail
+    .wait(timeout_s)             exit status once it ends by itself (output all read)
     .stop(grace_s)               SIGTERM, then SIGKILL of the whole group -> returncode
 
 The child runs in its own session (so its process group holds it and
@@ -219,6 +220,15 @@ class Job:
                     f"{timeout_s} s; last output:\n{self.tail()}"
                 )
             time.sleep(0.05)
+
+    def wait(self, timeout_s: float) -> int:
+        """Wait for the job to exit by itself and its output to be read; the exit status.
+
+        ``subprocess.TimeoutExpired`` when it is still running after ``timeout_s``.
+        """
+        rc = self.proc.wait(timeout=timeout_s)
+        self._reader.join(timeout=5)
+        return rc
 
     def stop(self, grace_s: float = GRACE_S) -> int:
         """SIGTERM, then SIGKILL of the group after ``grace_s``; the exit status."""
