@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 import traceback
 from typing import Any
 
@@ -220,6 +221,9 @@ def _run_host(world: Any, args: argparse.Namespace, setup: dict[str, Any], worke
             # Runs on the watchdog thread: no zmq or log calls here (the main
             # thread owns them); MPI_Abort is safe at MPI_THREAD_MULTIPLE.
             print(f"npr-cluster serve: {message}", file=sys.stderr, flush=True)
+            # mpiexec forwards our output through its proxies; give it a moment
+            # to pass the line on before Abort tears them down.
+            time.sleep(0.5)
             world.Abort(1)
 
         timeout = args.frame_timeout or FRAME_TIMEOUT_S
