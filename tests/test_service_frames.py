@@ -62,7 +62,21 @@ def cache_dir(tmp_path_factory) -> Path:
         os.environ["NPR_CLUSTER_CACHE"] = old
 
 
-@pytest.fixture(scope="module", params=CONFIGS, ids=lambda c: f"P{c[0]}-{c[1]}-b{c[2]}")
+def _config_id(c: tuple[int, str, int]) -> str:
+    return f"P{c[0]}-{c[1]}-b{c[2]}"
+
+
+def with_configs(*configs):
+    """Run a test against the services of these configs (one service per config
+    for the whole module: the fixture is cached by its parameter value)."""
+    return pytest.mark.parametrize("served", list(configs), indirect=True, ids=_config_id)
+
+
+def config(workers: int, strategy: str = "binary-swap") -> tuple[int, str, int]:
+    return next(c for c in CONFIGS if c[0] == workers and c[1] == strategy)
+
+
+@pytest.fixture(scope="module")
 def served(request, cache_dir):
     if not MPIEXEC.is_file():
         pytest.skip("no mpiexec beside this Python")
@@ -99,6 +113,7 @@ def _save_diff(artifacts: Path, name: str, image: np.ndarray, expected: np.ndarr
     Image.fromarray(np.hstack([image, expected, out])).save(artifacts / f"{name}.png")
 
 
+@with_configs(*CONFIGS)
 def test_served_frames_equal_offline_render(served, artifacts):
     client = served["client"]
     for i, view in enumerate(orbit_views(SIZE)):
@@ -121,9 +136,8 @@ def test_served_frames_equal_offline_render(served, artifacts):
             assert other <= 1, f"{served['strategy']} differs from binary swap by {other}"
 
 
+@with_configs(config(3), config(8))
 def test_odd_image_sizes(served):
-    if served["workers"] not in (3, 8):
-        pytest.skip("odd sizes are checked at P = 3 and 8")
     client = served["client"]
     for size in ([1, 1], [997, 1], [1, 97], [37, 23]):
         reply = client.set_view({"eye": [1.2, 0.7, 2.4], "size": size})
@@ -133,9 +147,8 @@ def test_odd_image_sizes(served):
         assert np.abs(image.astype(int) - expected.astype(int)).max() <= 1, size
 
 
+@with_configs(config(2))  # near-native bricks (26 texels for a 24^3 volume split in two)
 def test_split_matches_unsplit_render(served, artifacts):
-    if served["workers"] != 2:
-        pytest.skip("the split-vs-unsplit check runs at P = 2 with near-native bricks")
     from cluster.volume import open_prepared, resolve
 
     with open_prepared(served["path"]) as pf:
@@ -185,9 +198,8 @@ def test_split_matches_unsplit_render(served, artifacts):
     assert seam_ok, f"seam: band error {band.mean():.2f} vs elsewhere {rest.mean():.2f}"
 
 
+@with_configs(config(4))
 def test_idle_service_does_not_spin(served):
-    if served["workers"] != 4:
-        pytest.skip("idle CPU is measured at P = 4")
     svc = served["svc"]
     time.sleep(1.0)  # let the last frame's back-off settle
     pids = svc.pids()
