@@ -136,7 +136,14 @@ def test_bad_inputs_exit_2_with_one_line(capsys, tmp_path):
 
 def test_unwritable_output_folder(capsys, tmp_path):
     if os.geteuid() == 0:
-        pytest.skip("root can write anywhere")
+        # Root may write any ordinary folder; /proc/sys refuses new files even to root.
+        ro = Path("/proc/sys")
+        if not ro.is_dir() or os.access(ro, os.W_OK):
+            pytest.skip("no folder here that root cannot write")
+        rc, _, err = _run(capsys, "prep", str(_small(tmp_path)), "-o", str(ro / "o.h5"),
+                          "--workers", "2", "--quiet")  # fmt: skip
+        assert rc == 2 and "not writable" in err
+        return
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
