@@ -97,46 +97,17 @@ def test_bad_documents_name_the_field(tmp_path, capsys):
 
 
 def test_damaged_prepared_file_exits_2(tmp_path, capsys):
-    import h5py
+    from conftest import corrupt_brick
 
     good = tmp_path / "p.h5"
-    assert (
-        main(
-            [
-                "prep",
-                "builtin:phantom@24",
-                "-o",
-                str(good),
-                "--workers",
-                "2",
-                "--brick",
-                "16",
-                "--quiet",
-            ]
-        )
-        == 0
-    )
-    with h5py.File(good, "r") as fh:
-        chunk = fh["bricks/1/scalar"].id.get_chunk_info(0)
-    data = bytearray(good.read_bytes())
-    for i in range(chunk.byte_offset, chunk.byte_offset + chunk.size):
-        data[i] ^= 0x5A
-    bad = tmp_path / "bad.h5"
-    bad.write_bytes(bytes(data))
+    prep = ["prep", "builtin:phantom@24", "-o", str(good), "--workers", "2", "--brick", "16"]
+    assert main([*prep, "--quiet"]) == 0
+    bad = corrupt_brick(good, tmp_path / "bad.h5", brick=1)
     capsys.readouterr()
+    out = tmp_path / "x.png"
     code = main(
-        [
-            "render",
-            str(bad),
-            "--workers",
-            "2",
-            "--size",
-            "16x16",
-            "--quiet",
-            "-o",
-            str(tmp_path / "x.png"),
-        ]
+        ["render", str(bad), "--workers", "2", "--size", "16x16", "--quiet", "-o", str(out)]
     )
     err = capsys.readouterr().err.strip()
     assert code == 2 and "cannot read brick 1" in err and "\n" not in err
-    assert not (tmp_path / "x.png").exists()
+    assert not out.exists()

@@ -4,7 +4,6 @@ the per-frame log, the client CLI, worker failure, clean shutdown, launch."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -25,19 +24,7 @@ VOLUME = "builtin:phantom@24"
 
 
 @pytest.fixture(scope="module")
-def env_cache(tmp_path_factory):
-    path = tmp_path_factory.mktemp("npr-cache")
-    old = os.environ.get("NPR_CLUSTER_CACHE")
-    os.environ["NPR_CLUSTER_CACHE"] = str(path)
-    yield path
-    if old is None:
-        os.environ.pop("NPR_CLUSTER_CACHE", None)
-    else:
-        os.environ["NPR_CLUSTER_CACHE"] = old
-
-
-@pytest.fixture(scope="module")
-def service(env_cache, tmp_path_factory):
+def service(npr_cache, tmp_path_factory):
     if not MPIEXEC.is_file():
         pytest.skip("no mpiexec beside this Python")
     log = tmp_path_factory.mktemp("log") / "frames.jsonl"
@@ -189,7 +176,7 @@ def test_client_cli_snapshot_and_orbit(service, tmp_path):
     assert r.returncode == 2 and "missing.json" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_served_frame_equals_render_command(service, env_cache, tmp_path):
+def test_served_frame_equals_render_command(service, npr_cache, tmp_path):
     """The served raw frame equals `npr-cluster render --workers 2` of the same volume."""
     from PIL import Image
 
@@ -249,7 +236,7 @@ def test_clean_shutdown_leaves_no_rank(service):
     assert not [p for p in pids if Path(f"/proc/{p}").exists()]
 
 
-def test_worker_failure_exits_nonzero_with_message(env_cache):
+def test_worker_failure_exits_nonzero_with_message(npr_cache):
     from cluster.client import ClientError
 
     svc = Service(2, VOLUME, 16, env={"NPR_CLUSTER_FAIL_AFTER": "1", "NPR_CLUSTER_FAIL_RANK": "2"})
@@ -277,7 +264,7 @@ def test_worker_failure_exits_nonzero_with_message(env_cache):
             svc.kill()
 
 
-def test_launch_starts_and_stops_everything(env_cache):
+def test_launch_starts_and_stops_everything(npr_cache):
     from cluster.client import Client
 
     if not MPIEXEC.is_file():
@@ -305,7 +292,7 @@ def test_launch_starts_and_stops_everything(env_cache):
             job.kill()
 
 
-def test_serve_user_errors_exit_2_on_every_rank(env_cache, tmp_path):
+def test_serve_user_errors_exit_2_on_every_rank(npr_cache, tmp_path):
     base = [sys.executable, "-m", "cluster.cli", "serve"]
     cases = [
         ([str(MPIEXEC), "-n", "2", *base, str(tmp_path / "missing.h5")], "not found"),
@@ -318,7 +305,7 @@ def test_serve_user_errors_exit_2_on_every_rank(env_cache, tmp_path):
         assert message in r.stderr and "Traceback" not in r.stderr
 
 
-def test_launch_with_web_serves_the_page_and_stops_every_process(env_cache):
+def test_launch_with_web_serves_the_page_and_stops_every_process(npr_cache):
     """`launch --web` (what `make demo` runs): the printed URL serves the page,
     a wrong token is refused, and Ctrl-C leaves no process of the job behind."""
     import re

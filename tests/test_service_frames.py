@@ -12,7 +12,6 @@ and is compared with the unsplit 1-brick render (PSNR, no seam).
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -50,18 +49,6 @@ IDLE_CORE_FRACTION = 0.05
 _served: dict[tuple[int, int], np.ndarray] = {}
 
 
-@pytest.fixture(scope="module")
-def cache_dir(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("npr-cache")
-    old = os.environ.get("NPR_CLUSTER_CACHE")
-    os.environ["NPR_CLUSTER_CACHE"] = str(path)
-    yield path
-    if old is None:
-        os.environ.pop("NPR_CLUSTER_CACHE", None)
-    else:
-        os.environ["NPR_CLUSTER_CACHE"] = old
-
-
 def _config_id(c: tuple[int, str, int]) -> str:
     return f"P{c[0]}-{c[1]}-b{c[2]}"
 
@@ -77,7 +64,7 @@ def config(workers: int, strategy: str = "binary-swap") -> tuple[int, str, int]:
 
 
 @pytest.fixture(scope="module")
-def served(request, cache_dir):
+def served(request, npr_cache):
     if not MPIEXEC.is_file():
         pytest.skip("no mpiexec beside this Python")
     from cluster.client import Client

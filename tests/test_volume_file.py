@@ -171,14 +171,9 @@ def test_resolve_prepared_file_with_lost_source(counting, tmp_path):
 
 def test_damaged_brick_is_a_user_error(tmp_path, prepared):
     """A corrupt compressed chunk names the file and the brick, not an h5py traceback."""
-    path = write_prepared(prepared, tmp_path / "p.h5")
-    with h5py.File(path, "r") as fh:
-        chunk = fh["bricks/1/scalar"].id.get_chunk_info(0)
-    data = bytearray(path.read_bytes())
-    for i in range(chunk.byte_offset, chunk.byte_offset + chunk.size):
-        data[i] ^= 0x5A
-    bad = tmp_path / "bad.h5"
-    bad.write_bytes(bytes(data))
+    from conftest import corrupt_brick
+
+    bad = corrupt_brick(write_prepared(prepared, tmp_path / "p.h5"), tmp_path / "bad.h5")
     with open_prepared(bad) as pf:
         pf.brick(0)  # the other bricks are still readable
         with pytest.raises(UserError, match=r"damaged: cannot read brick 1"):
