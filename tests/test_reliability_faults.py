@@ -122,11 +122,15 @@ def damaged(cache, tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("damaged")
     good = folder / "good.h5"
+    old = os.environ.get("NPR_CLUSTER_CACHE")
     os.environ["NPR_CLUSTER_CACHE"] = str(cache)
     try:
         shutil.copy(resolve(VOLUME, 2, 16, progress=False), good)
     finally:
-        os.environ.pop("NPR_CLUSTER_CACHE", None)
+        if old is None:
+            os.environ.pop("NPR_CLUSTER_CACHE", None)
+        else:
+            os.environ["NPR_CLUSTER_CACHE"] = old
     data = good.read_bytes()
     (folder / "truncated.h5").write_bytes(data[: len(data) // 2])
     flipped = bytearray(data)
