@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 sys.path.insert(0, str(Path(__file__).parent))
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
 from fuzz_messages import KINDS, rand_message  # noqa: E402
-from service_harness import MPIEXEC, Service, feature_style  # noqa: E402
+from service_harness import feature_style, running  # noqa: E402
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -42,17 +42,9 @@ VALID_UPDATE_KIND = KINDS - 1
 
 
 @pytest.fixture(scope="module")
-def service(tmp_path_factory):
-    if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
-    cache = tmp_path_factory.mktemp("npr-cache")
-    svc = Service(2, VOLUME, 16, env={"NPR_CLUSTER_CACHE": str(cache)})
-    try:
-        svc.wait_ready()
+def service():
+    with running(2, VOLUME, 16) as svc:
         yield svc
-    finally:
-        if svc.proc.poll() is None:
-            svc.stop()
 
 
 def predict(frames: list[bytes]):

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
-from service_harness import MPIEXEC, Service, feature_style  # noqa: E402
+from service_harness import feature_style, running  # noqa: E402
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -29,18 +29,10 @@ RSS_BOUND_BYTES = 12 << 20
 
 
 @pytest.fixture(scope="module")
-def service(tmp_path_factory):
-    if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
-    cache = tmp_path_factory.mktemp("npr-cache")
-    svc = Service(2, VOLUME, 16, env={"NPR_CLUSTER_CACHE": str(cache)})
-    try:
-        svc.wait_ready()
+def service():
+    with running(2, VOLUME, 16) as svc:
         with_client(svc, lambda c: c.set_style(feature_style(c.hello()["volume"]["value_range"])))
         yield svc
-    finally:
-        if svc.proc.poll() is None:
-            svc.stop()
 
 
 def with_client(svc, fn, timeout=60.0):

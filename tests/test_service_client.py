@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
-from service_harness import MPIEXEC, ROOT, Service, feature_style  # noqa: E402
+from service_harness import MPIEXEC, ROOT, Service, feature_style, running  # noqa: E402
 
 from cluster.service.job import Job  # noqa: E402
 
@@ -25,17 +25,10 @@ VOLUME = "builtin:phantom@24"
 
 @pytest.fixture(scope="module")
 def service(npr_cache, tmp_path_factory):
-    if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
     log = tmp_path_factory.mktemp("log") / "frames.jsonl"
-    svc = Service(2, VOLUME, 16, log=log)
-    svc.log_path = log
-    try:
-        svc.wait_ready()
+    with running(2, VOLUME, 16, log=log) as svc:
+        svc.log_path = log
         yield svc
-    finally:
-        if svc.proc.poll() is None:
-            svc.stop()
 
 
 def client(svc, timeout=60.0):

@@ -8,7 +8,9 @@ pipe can never block the ranks.
 
 from __future__ import annotations
 
+import contextlib
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +66,23 @@ class Service(ServiceJob):
         return found
 
     cpu_seconds = staticmethod(cpu_seconds)
+
+
+@contextlib.contextmanager
+def running(workers: int, volume: str = "builtin:phantom@24", brick: int = 16, **kw: Any
+            ) -> Iterator[Service]:  # fmt: skip
+    """A ready service for a test module's fixture; skips without mpiexec; stopped after."""
+    import pytest
+
+    if not MPIEXEC.is_file():
+        pytest.skip("no mpiexec beside this Python")
+    svc = Service(workers, volume, brick, **kw)
+    try:
+        svc.wait_ready()
+        yield svc
+    finally:
+        if svc.proc.poll() is None:
+            svc.stop()
 
 
 def feature_style(value_range: list[float]) -> dict[str, Any]:
