@@ -9,6 +9,7 @@ that binary swap's traffic meets the ``(1 - 1/P)`` image bound.
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -70,7 +71,7 @@ def run_check(ranks: int, *args: str, script: Path = CHECK) -> Any:
     return json.loads(lines[0][len("RESULT ") :])
 
 
-@pytest.mark.parametrize("ranks", [1, 2, 3, 4, 5, 7, 8])
+@pytest.mark.parametrize("ranks", [1, 2, 3, 4, 5, 6, 7, 8, 9])
 def test_strategies_match_serial(ranks: int) -> None:
     results = run_check(ranks, "--sizes", "509x503,1x1,997x1,3x7", "--seed", str(ranks))
     layouts = {r["layout"] for r in results}
@@ -92,11 +93,12 @@ def test_strategies_match_serial(ranks: int) -> None:
         if workers == 1:
             assert dense["bytes_sent"] == [0]
             continue
-        if workers & (workers - 1) == 0:
-            bound = (1 - 1 / workers) * dense["image_bytes"]
-            assert max(dense["bytes_sent"]) <= 1.05 * bound, (layout, dense["bytes_sent"], bound)
-            # Dense images cannot beat the bound by much either: it is tight.
-            assert min(dense["bytes_sent"]) >= 0.95 * bound, (layout, dense["bytes_sent"], bound)
+        # Every P, not only powers of two: the largest rank stays within 5%
+        # of (1 - 1/P) images (headers included), and dense images cannot
+        # beat the bound by much either: it is tight.
+        bound = (1 - 1 / workers) * dense["image_bytes"]
+        assert max(dense["bytes_sent"]) <= 1.05 * bound, (layout, dense["bytes_sent"], bound)
+        assert min(dense["bytes_sent"]) >= 0.95 * bound, (layout, dense["bytes_sent"], bound)
         assert sum(sparse["bytes_sent"]) < sum(dense["bytes_sent"]), layout
         gathered = by_key[(layout, big, "dense", "gather")]
         # The baseline: every non-root rank sends its whole image.
@@ -108,3 +110,16 @@ def test_waiting_rank_does_not_spin() -> None:
     # The root waited about half a second; polling would burn all of it.
     assert result["wall_s"] >= 0.3
     assert result["cpu_s"] < 0.25 * result["wall_s"], result
+
+
+def test_radices_are_the_prime_factors_smallest_first() -> None:
+    from cluster.compositing.binary_swap import radices
+
+    assert radices(1) == []
+    assert radices(8) == [2, 2, 2]
+    assert radices(6) == [2, 3]
+    for n in range(1, 200):
+        factors = radices(n)
+        assert factors == sorted(factors)
+        assert math.prod(factors) == n
+        assert all(all(f % d for d in range(2, f)) for f in factors), (n, factors)

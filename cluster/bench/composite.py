@@ -216,6 +216,7 @@ def _range_ms(record: dict) -> str:
 def headlines(results: dict) -> list:
     """Binary swap's bytes against the (1-1/P) bound, sparse against dense, and speed."""
     from cluster.bench.report import Headline
+    from cluster.compositing.binary_swap import radices
 
     rows = []
     size = BAR_SIZE if BAR_SIZE in results["sizes"] else min(results["sizes"])
@@ -224,7 +225,7 @@ def headlines(results: dict) -> list:
         sp = find(results, "binary-swap", "sparse", size, p)
         if bs is None:
             continue
-        power = p & (p - 1) == 0
+        rounds = " x ".join(str(k) for k in radices(p))
         ratio_mean = bs["bytes_per_rank_mean"] / bs["bound_bytes"]
         rows.append(
             Headline(
@@ -235,8 +236,7 @@ def headlines(results: dict) -> list:
                 baseline_value=bs["bound_bytes"] / 1e6,
                 bar="<= 1.05 x bound",
                 passed=bs["bytes_per_rank_max"] <= 1.05 * bs["bound_bytes"],
-                note=f"mean over ranks = {ratio_mean:.3f} x bound"
-                + ("" if power else "; the folded rank sends one whole image"),
+                note=f"mean over ranks = {ratio_mean:.3f} x bound; groups of {rounds}",
             )
         )
         if sp is not None:

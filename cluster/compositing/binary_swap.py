@@ -1,18 +1,32 @@
-"""Binary swap (Ma et al. 1994) for any number of ranks, by folding.
+"""Binary swap (Ma et al. 1994) for any number of ranks, in mixed radix.
 
-Ranks are taken in visibility order (position ``i`` in ``order``), not by
+Ranks are taken in visibility order (position ``v`` in ``order``), not by
 rank number, so every group that composites together is a run of
 consecutive positions and ``over`` stays valid for any order.
 
-Non-powers of two: with ``P = 2^k + e``, the first ``e`` pairs of positions
-``(0, 1), (2, 3), ...`` fold first: the back rank of each pair sends its
-whole (bounding-rectangle) image to the front one and sits the rest of the
-frame out with an empty piece. The remaining ``2^k`` ranks swap as usual:
-in round ``r`` the virtual ranks ``v`` and ``v ^ 2^r`` split their current
-region in half across its longer side, each keeps one half (bit ``r`` of
-``v`` clear: the lower half), sends the other half's non-empty bounding
-rectangle to the partner and composites what it gets (the lower ``v`` is in
-front). After ``k`` rounds each holds ``1 / 2^k`` of the frame.
+``P`` is written as the product of its prime factors, smallest first,
+``P = k_1 * k_2 * ... * k_m``, and a position as mixed-radix digits
+``v = d_1 + k_1 * (d_2 + k_2 * (d_3 + ...))``. Round ``i`` groups the ranks
+whose digits agree everywhere except ``d_i`` (``k_i`` ranks). Every member of
+a group owns the same region; the region is cut into ``k_i`` near-square
+parts (:func:`split_rect`), the member with digit ``d_i = j`` keeps part
+``j``, sends each other member the non-empty bounding rectangle of its image
+inside that member's part, and composites the ``k_i`` parts of its own in
+digit order, which is visibility order.
+
+Why it is right: before round ``i`` a rank holds, over its region, the
+composite of the ``k_1 ... k_{i-1}`` consecutive positions that share its
+digits ``d_i, d_{i+1}, ...``; its group's members hold the ``k_i`` blocks
+next to each other in the order (``d_i = 0`` in front), so compositing them
+in digit order gives the block of ``k_1 ... k_i`` positions. After the last
+round each rank holds the whole order over its ``1 / P`` of the frame.
+
+Traffic: round ``i`` sends ``(1 - 1/k_i)`` of a region of ``1 / (k_1 ...
+k_{i-1})`` frames, and these telescope to ``1 - 1/P`` frames per rank for
+dense images, for every ``P``. A power of two is classic binary swap
+(``log2 P`` rounds, one message out and in per round); a prime ``P`` is a
+single round of direct send (``P - 1`` messages), ``P = 6`` is a round of
+pairs then a round of triples.
 """
 
 from __future__ import annotations
@@ -22,10 +36,27 @@ from collections.abc import Sequence
 from typing import Any
 
 from cluster.compositing.piece import Piece
-from cluster.compositing.regions import halves
-from cluster.compositing.sparse import SparseImage, over
+from cluster.compositing.regions import split_rect
+from cluster.compositing.serial import composite_serial
+from cluster.compositing.sparse import SparseImage
 from cluster.compositing.waiting import wait_all
-from cluster.compositing.wire import TAG_FOLD, TAG_SWAP, Inbox, Outbox
+from cluster.compositing.wire import TAG_SWAP, Inbox, Outbox
+
+
+def radices(size: int) -> list[int]:
+    """The prime factors of ``size``, smallest first (``[]`` for 1)."""
+    if size < 1:
+        raise ValueError(f"radices: size must be >= 1, got {size}")
+    out = []
+    rest, factor = size, 2
+    while factor * factor <= rest:
+        while rest % factor == 0:
+            out.append(factor)
+            rest //= factor
+        factor += 1
+    if rest > 1:
+        out.append(rest)
+    return out
 
 
 def compose_binary_swap(
@@ -38,56 +69,33 @@ def compose_binary_swap(
     mine = image.bounding()
     outbox = Outbox(comm)
 
-    p2 = 1 << (size.bit_length() - 1)
-    extra = size - p2
-    if extra and pos < 2 * extra:
-        t0 = time.perf_counter()
-        if pos % 2 == 1:
-            outbox.send(mine, order[pos - 1], TAG_FOLD)
-            wait_all(outbox.requests)
-            _account(stats, outbox, t0)
-            return Piece.nothing(full)
-        inbox = Inbox(comm, order[pos + 1], TAG_FOLD, width * height)
-        wait_all(inbox.requests)
-        behind = inbox.image(full)
-        assert behind is not None
-        mine = over(mine, behind)
-        stats["rounds"].append(time.perf_counter() - t0)
-        virtual = pos // 2
-    else:
-        virtual = pos - extra
-
-    def rank_of(v: int) -> int:
-        return order[2 * v] if v < extra else order[v + extra]
-
     region = (0, 0, width, height)
-    bit = 1
-    round_no = 0
-    while bit < p2:
+    stride = 1  # k_1 * ... * k_{i-1}: the distance between group members
+    for round_no, radix in enumerate(radices(size)):
         t0 = time.perf_counter()
-        lower, upper = halves(region)
-        in_front = virtual & bit == 0
-        keep, give = (lower, upper) if in_front else (upper, lower)
-        partner = rank_of(virtual ^ bit)
+        digit = (pos // stride) % radix
+        base = pos - digit * stride
+        members = [order[base + j * stride] for j in range(radix)]
+        parts = split_rect(region, radix)
+        keep = parts[digit]
         tag = TAG_SWAP + 2 * round_no
-        inbox = Inbox(comm, partner, tag, keep[2] * keep[3])
-        outbox.send(mine.crop(give).bounding(), partner, tag)
-        wait_all(inbox.requests + outbox.requests)
+        inboxes = {
+            j: Inbox(comm, members[j], tag, keep[2] * keep[3]) for j in range(radix) if j != digit
+        }
+        for j in range(radix):
+            if j != digit:
+                outbox.send(mine.crop(parts[j]).bounding(), members[j], tag)
+        wait_all([r for box in inboxes.values() for r in box.requests] + outbox.requests)
         outbox.requests.clear()
-        theirs = inbox.image(full)
-        assert theirs is not None
-        kept = mine.crop(keep)
-        mine = over(kept, theirs) if in_front else over(theirs, kept)
+        pieces: dict[int, SparseImage] = {digit: mine.crop(keep)}
+        for j, box in inboxes.items():
+            theirs = box.image(full)
+            assert theirs is not None
+            pieces[j] = theirs
+        mine = composite_serial(pieces, range(radix))
         region = keep
+        stride *= radix
         stats["rounds"].append(time.perf_counter() - t0)
-        bit <<= 1
-        round_no += 1
-    _account(stats, outbox, None)
-    return Piece(region, mine)
-
-
-def _account(stats: dict[str, Any], outbox: Outbox, t0: float | None) -> None:
     stats["bytes_sent"] += outbox.bytes_sent
     stats["messages_sent"] += outbox.messages_sent
-    if t0 is not None:
-        stats["rounds"].append(time.perf_counter() - t0)
+    return Piece(region, mine)

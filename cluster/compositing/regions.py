@@ -29,9 +29,3 @@ def split_rect(rect: Rect, parts: int) -> list[Rect]:
         a = (x0, y0, w, cut)
         b = (x0, y0 + cut, w, h - cut)
     return split_rect(a, lo) + split_rect(b, parts - lo)
-
-
-def halves(rect: Rect) -> tuple[Rect, Rect]:
-    """The lower and upper half of ``rect`` (binary swap's split)."""
-    a, b = split_rect(rect, 2)
-    return a, b

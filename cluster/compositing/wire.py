@@ -27,7 +27,6 @@ HEADER_BYTES = HEADER_LEN * 8
 # Tags reserved for compositing on whatever communicator is passed in; other
 # traffic on the same communicator must stay clear of [TAG_BASE, TAG_BASE+1000).
 TAG_BASE = 0x4E00
-TAG_FOLD = TAG_BASE + 2
 TAG_DIRECT = TAG_BASE + 4
 TAG_GATHER = TAG_BASE + 6
 TAG_COLLECT = TAG_BASE + 8
