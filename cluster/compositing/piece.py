@@ -12,8 +12,8 @@ from cluster.compositing.sparse import EMPTY_RECT, Rect, SparseImage
 class Piece:
     """The final composite of ``region`` (this rank's share of the frame).
 
-    ``image.rect`` lies inside ``region``; both may be empty (ranks folded
-    away by binary swap, every non-root rank of the gather strategy).
+    ``image.rect`` lies inside ``region``; both may be empty (every non-root
+    rank of the gather strategy, tiles of frames with fewer pixels than ranks).
     """
 
     region: Rect
