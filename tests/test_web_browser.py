@@ -353,3 +353,116 @@ def test_screenshot_artifact(page, artifacts):
     path = artifacts / "web-fake-host.png"
     page.page.screenshot(path=str(path), full_page=True)
     assert path.stat().st_size > 10_000
+
+
+# ---------------------------------------------------------------- other clients, reconnecting
+
+SIL_WIDTH = "Number(document.querySelector('[data-testid=sil-width]').value)"
+
+
+def test_style_and_view_from_another_client_reach_the_panels(page, fake_gateway):
+    """A second client (the Python client, straight to the host) sets the
+    silhouette width and the view: the idle page's slider and camera follow
+    within a few seconds, and a frame of that version is shown."""
+    from cluster.client import Client
+
+    before = page.settle()
+    page.page.locator("[data-testid=sil-width]").focus()  # focus alone is not editing
+    style = fake_gateway.host.style.to_dict()
+    width = 0.42 if abs(style["sets"][0]["silhouette"]["width"] - 0.42) > 0.05 else 0.63
+    for s in style["sets"]:  # the slider shows whichever set is selected
+        s["silhouette"]["width"] = width
+    with Client(fake_gateway.host.endpoint) as other:
+        version = other.set_style(style)["version"]
+        version = other.patch_view({"ortho_height": 0.95})["version"]
+    page.page.wait_for_function(f"{SIL_WIDTH} === {width}", timeout=5000)
+    page.page.wait_for_function(
+        f"__npr.lastFrame.version >= {version} && !__npr.lastFrame.draft", timeout=5000
+    )
+    after = page.settle()
+    assert after["style"]["sets"][0]["silhouette"]["width"] == pytest.approx(width)
+    assert after["lastFrameHash"] != before["lastFrameHash"]
+    assert page.page.evaluate("__npr.view.ortho_height") == pytest.approx(0.95)
+    out = page.page.locator("#sil-width-out").inner_text()
+    assert float(out) == pytest.approx(width)
+    # The page's next zoom starts from the other client's camera, not its own old one.
+    page.page.mouse.move(*_canvas_centre(page))
+    page.page.mouse.wheel(0, 100)
+    page.settle()
+    assert 0.95 < fake_gateway.host.view.ortho_height < 1.2
+
+
+def test_another_clients_style_waits_while_the_user_drags(page, fake_gateway):
+    """While a pointer is held on the page, another client's state is kept
+    pending; it is applied once the pointer is released."""
+    from cluster.client import Client
+
+    page.settle()
+    width = page.page.evaluate(SIL_WIDTH)
+    new = 0.15 if width > 0.3 else 0.55
+    page.page.mouse.move(*_canvas_centre(page))
+    page.page.mouse.down()  # holding, not moving: no input sent, but busy
+    try:
+        style = fake_gateway.host.style.to_dict()
+        for s in style["sets"]:
+            s["silhouette"]["width"] = new
+        with Client(fake_gateway.host.endpoint) as other:
+            other.set_style(style)
+        page.page.wait_for_function("__npr.statePending()", timeout=5000)
+        time.sleep(0.7)  # two retries of the settle timer
+        assert page.page.evaluate(SIL_WIDTH) == pytest.approx(width)
+        assert page.page.evaluate("__npr.statePending()")
+    finally:
+        page.page.mouse.up()
+    page.page.wait_for_function(f"{SIL_WIDTH} === {new}", timeout=5000)
+    assert page.settle()["style"]["sets"][0]["silhouette"]["width"] == pytest.approx(new)
+
+
+def test_page_reconnects_after_the_gateway_restarts(browser):
+    """The gateway goes away (closing the page's WebSocket with 1001) and comes
+    back on the same port: the page counts down, reports each failure, then
+    reconnects, reloads the hello and shows frames again."""
+    with FakeHost() as host:
+        cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
+        gw = BackgroundGateway(cfg)
+        driver = open_page(browser, gw.url + "&size=96x96")
+        try:
+            first = driver.wait_frame()
+            driver.settle()
+            gw.close()
+            driver.page.wait_for_function("__npr.state === 'reconnecting'", timeout=10_000)
+            conn = driver.page.locator("[data-testid=conn]")
+            counting = "document.querySelector('[data-testid=conn]').textContent"
+            driver.page.wait_for_function(f"{counting}.startsWith('reconnecting in')", timeout=5000)
+            # Down for long enough that at least one retry fails (1 s, then 2 s).
+            driver.page.wait_for_function(
+                "__npr.errors.some(e => e.message.startsWith('reconnect attempt'))", timeout=10_000
+            )
+            text = conn.inner_text()
+            assert text.startswith("reconnecting in") and text.endswith(" s")
+            assert driver.page.evaluate("__npr.connected") is False
+            errors = [e["message"] for e in driver.hooks()["errors"]]
+            assert any("connection closed (code 1001" in m for m in errors), errors
+            host.style = preset_style("illustration")  # changed while the page was away
+            gw = BackgroundGateway(GatewayConfig(connect=host.endpoint, port=gw.port, token=TOKEN))
+            driver.page.wait_for_function(
+                "__npr.reconnects >= 1 && __npr.state === 'open'", timeout=20_000
+            )
+            back = driver.wait_frame(after=first["frameCount"])
+            assert back["style"] == preset_style("illustration").to_dict()
+            assert page_width(driver) == pytest.approx(0.5)
+            assert conn.inner_text() == "open"
+            assert driver.error_text() == ""  # cleared on reconnect, kept in __npr.errors
+            settled = driver.settle()
+            driver.set_range("sil-width", 0.3)  # inputs work again
+            after = driver.settle()
+            assert host.style.sets[0].silhouette.width == pytest.approx(0.3)
+            assert after["frameCount"] > settled["frameCount"]
+            assert after["lastFrameHash"] != settled["lastFrameHash"]
+        finally:
+            driver.page.close()
+            gw.close()
+
+
+def page_width(driver: PageDriver) -> float:
+    return driver.page.evaluate(SIL_WIDTH)

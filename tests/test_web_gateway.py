@@ -296,3 +296,44 @@ def test_coalesced_merge_patches_keep_every_effect(gateway):
     st = gateway.host.style
     assert st.background == (0.0, 0.0, 0.0) and st.sampling == 3 and st.light == (0, 1, 1)
     assert len([t for t in texts if t["type"] == "style"]) == 1  # folded into one request
+
+
+def test_another_clients_style_reaches_the_page_as_state_and_a_frame(gateway):
+    """A style set by a second client (the Python client, straight to the host)
+    comes to an idle page as a ``state`` message with the host's documents,
+    followed by a still frame of that version; the page's own edit does not."""
+    from cluster.client import Client
+
+    async def go():
+        origin = f"http://127.0.0.1:{gateway.port}"
+        async with aiohttp.ClientSession() as s:
+            async with s.ws_connect(_ws_url(gateway), headers={"Origin": origin}) as ws:
+                hello = await _recv_json(ws, "hello")
+                await ws.send_json({"type": "still"})
+                h1, _, _ = await _recv_frame(ws)
+                await ws.send_json({"type": "ack", "seq": h1["seq"]})
+                # Our own edit: a style reply, no state message.
+                style = json.loads(json.dumps(hello["style"]))
+                style["sets"][0]["silhouette"]["width"] = 0.11
+                await ws.send_json({"type": "style", "style": style, "sid": 1})
+                h2, _, texts = await _recv_frame(ws)
+                await ws.send_json({"type": "ack", "seq": h2["seq"]})
+                own = [t["type"] for t in texts]
+                await asyncio.sleep(2.5 * 1.0)  # a few polls: nothing foreign yet
+
+                def other_client():
+                    with Client(gateway.host.endpoint) as c:
+                        return c.patch_style({"sets": [dict(style["sets"][0], name="theirs")]})
+
+                reply = await asyncio.to_thread(other_client)
+                state = await _recv_json(ws, "state", timeout=10)
+                h3, _, _ = await _recv_frame(ws, timeout=10)
+                return own, h2, reply, state, h3
+
+    own, h2, reply, state, h3 = run(go())
+    assert "style" in own and "state" not in own
+    assert state["version"] == reply["version"] > h2["version"]
+    assert state["style"]["sets"][0]["name"] == "theirs"
+    assert state["style"] == gateway.host.style.to_dict()
+    assert state["view"] == gateway.host.view.to_dict()
+    assert h3["version"] == state["version"] and not h3["draft"]

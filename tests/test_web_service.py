@@ -15,7 +15,14 @@ from pathlib import Path
 
 import aiohttp
 import pytest
-from test_web_browser import CHROMIUM, CHROMIUM_ARGS, PageDriver, need_browser, open_page
+from test_web_browser import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    SIL_WIDTH,
+    PageDriver,
+    need_browser,
+    open_page,
+)
 
 from cluster.service.job import Job, ServiceJob
 
@@ -100,6 +107,27 @@ def test_adding_a_second_set_changes_image(page: PageDriver):
     page.page.locator("[data-testid=set-add]").click()
     after = page.settle()
     assert len(after["style"]["sets"]) == n + 1
+    assert after["lastFrameHash"] != before["lastFrameHash"]
+
+
+def test_style_from_a_python_client_reaches_the_panels(page: PageDriver, service):
+    """Another client of the real service changes the silhouette width: the
+    idle page's slider follows and it shows a frame of that version."""
+    from cluster.client import Client
+
+    before = page.settle()
+    width = 0.37 if abs(page.page.evaluate(SIL_WIDTH) - 0.37) > 0.05 else 0.61
+    with Client(service, timeout=60) as other:
+        style = other.hello()["style"]
+        for s in style["sets"]:  # the slider shows whichever set is selected
+            s["silhouette"]["width"] = width
+        version = other.set_style(style)["version"]
+    page.page.wait_for_function(f"{SIL_WIDTH} === {width}", timeout=10_000)
+    page.page.wait_for_function(
+        f"__npr.lastFrame.version >= {version} && !__npr.lastFrame.draft", timeout=60_000
+    )
+    after = page.settle()
+    assert all(s["silhouette"]["width"] == pytest.approx(width) for s in after["style"]["sets"])
     assert after["lastFrameHash"] != before["lastFrameHash"]
 
 

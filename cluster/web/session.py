@@ -19,9 +19,17 @@ Every input may carry ``n``, the page's counter of its inputs; frames echo the
 newest ``n`` they include as ``input_n``, and a batch of inputs that yields no
 frame (e.g. a rejected style) is answered by ``{"type": "done", "input_n": n}``.
 
-Gateway -> page: JSON ``hello`` / ``style`` / ``view`` / ``error`` / ``status``
-/ ``done`` messages, and binary frames: a little-endian uint32 header length, that many
-bytes of JSON header, then the image file (JPEG).
+Gateway -> page: JSON ``hello`` / ``state`` / ``style`` / ``view`` / ``error`` /
+``status`` / ``done`` messages, and binary frames: a little-endian uint32 header
+length, that many bytes of JSON header, then the image file (JPEG).
+
+Other clients: the state is shared, so the session watches the host's state
+version. It knows every version its own updates produced; a version it did
+not produce (seen in a frame, in a reply that skipped a number, or in a
+``stats`` poll while the page is idle) means another client changed the
+state. The session then asks the host for ``hello`` and sends the page
+``{"type": "state", "view", "style", "version"}``, plus a still frame when
+the page has not seen that version yet.
 """
 
 from __future__ import annotations
@@ -48,6 +56,9 @@ log = logging.getLogger(__name__)
 #: How long the gateway waits for the page to ack a frame before sending the
 #: next one anyway (a page that lost a message must not stall forever).
 ACK_TIMEOUT_S = 2.0
+#: Seconds between ``stats`` polls of the host's state version (to notice
+#: other clients' changes while this page sends nothing).
+POLL_S = 1.0
 #: Largest page message accepted (a style document is a few KiB).
 MAX_PAGE_MESSAGE = 256 * 1024
 PAGE_TYPES = ("view", "style", "preset", "still", "ack", "latency")
@@ -110,6 +121,12 @@ def parse_page_message(text: str) -> dict[str, Any]:
     return msg
 
 
+def _version(header: dict[str, Any]) -> int | None:
+    """The state version in a host reply, or None when it carries none."""
+    v = header.get("version")
+    return v if isinstance(v, int) and not isinstance(v, bool) else None
+
+
 def pack_frame(header: dict[str, Any], pixels: bytes) -> bytes:
     """Binary WebSocket message of one frame: ``<u32 len><JSON header><image>``."""
     head = json.dumps(header, separators=(",", ":")).encode()
@@ -147,6 +164,15 @@ class Session:
         self._draft = False
         self._input_t: float | None = None
         self._input_n: Any = None  # the page's counter of its newest input
+        # Host transactions (a batch of inputs, a poll) one at a time, so the
+        # version bookkeeping below sees every reply in order.
+        self._host_lock = asyncio.Lock()
+        self._known_version: int | None = None  # newest version this session accounts for
+        self._frame_version: int | None = None  # version of the last frame sent to the page
+        self._stale = False  # another client changed the state; the page needs it
+        self._check = asyncio.Event()
+        self._poll_failed = False
+        self.poll_s = POLL_S
 
     # ------------------------------------------------------------ sending
     async def send_json(self, msg: dict[str, Any]) -> None:
@@ -200,13 +226,16 @@ class Session:
                 "quality": {"full": self.quality.full, "draft": self.quality.draft},
             }
         )
-        loop_task = asyncio.create_task(self._frame_loop())
+        self._known_version = _version(hello)
+        tasks = [asyncio.create_task(self._frame_loop()), asyncio.create_task(self._watch_loop())]
         try:
             await self._read_page()
         finally:
-            loop_task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await loop_task
+            for task in tasks:
+                task.cancel()
+            for task in tasks:
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
 
     async def _read_page(self) -> None:
         async for raw in self.ws:
@@ -267,18 +296,81 @@ class Session:
             self._draft, self._input_t = False, None
             if view is None and not styles and not still:
                 continue
-            changed = False
-            for op in styles:
-                changed |= await self._apply_style(op)
-            if view is not None:
-                changed |= await self._apply_view(view)
-            sent = False
-            if changed or still:
-                # A still request after drafting wins over the draft flag.
-                sent = await self._send_frame(draft=draft and not still, t=t, n=n)
-            if not sent:
-                # Tell the page its inputs up to n are handled (rejected ones too).
-                await self.send_json({"type": "done", "input_n": n})
+            async with self._host_lock:
+                changed = False
+                for op in styles:
+                    changed |= await self._apply_style(op)
+                if view is not None:
+                    changed |= await self._apply_view(view)
+                sent = False
+                if changed or still:
+                    # A still request after drafting wins over the draft flag.
+                    sent = await self._send_frame(draft=draft and not still, t=t, n=n)
+                if not sent:
+                    # Tell the page its inputs up to n are handled (rejected ones too).
+                    await self.send_json({"type": "done", "input_n": n})
+
+    # ------------------------------------------------------------ other clients
+    def _note_version(self, version: int | None, *, own: bool) -> None:
+        """Account for a state version seen in a reply (``own``: our update's)."""
+        if version is None:
+            return
+        known = self._known_version
+        if known is None:
+            self._known_version = version
+            return
+        if own:
+            # Each accepted update adds one; a larger step means another
+            # client's update landed in between.
+            if version != known + 1:
+                self._mark_stale()
+            self._known_version = max(known, version)
+        elif version > known:
+            self._mark_stale()
+
+    def _mark_stale(self) -> None:
+        self._stale = True
+        self._check.set()
+
+    async def _watch_loop(self) -> None:
+        """Poll the host's version while idle; refresh the page when stale."""
+        while True:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._check.wait(), self.poll_s)
+            self._check.clear()
+            async with self._host_lock:
+                try:
+                    if not self._stale:
+                        reply, _ = await self.link.request(protocol.STATS)
+                        self._note_version(_version(reply), own=False)
+                    if self._stale:
+                        await self._refresh_page()
+                except HostError as exc:
+                    if not self._poll_failed:  # once per outage, not once a second
+                        self.metrics.host_errors += 1
+                        await self.send_error(exc.message, "state", exc.code, exc.field)
+                    self._poll_failed = True
+                    continue
+                self._poll_failed = False
+
+    async def _refresh_page(self) -> None:
+        """Send the page the host's current view and style (set by someone else)."""
+        hello, _ = await self.link.request(protocol.HELLO)
+        self._stale = False
+        version = _version(hello)
+        self._known_version = version
+        await self.send_json(
+            {
+                "type": "state",
+                "view": hello.get("view"),
+                "style": hello.get("style"),
+                "version": version,
+            }
+        )
+        seen = self._frame_version
+        if version is not None and (seen is None or version > seen):
+            self._still = True  # the frame loop fetches one full-quality frame
+            self._wake.set()
 
     def _queue_style(self, op: StyleOp) -> None:
         """Coalesce: newest wins, without losing the effect of merge patches."""
@@ -305,6 +397,7 @@ class Session:
                 exc.message, "preset" if kind == "preset" else "style", exc.code, exc.field
             )
             return False
+        self._note_version(_version(reply), own=True)
         await self.send_json(
             {
                 "type": "style",
@@ -323,6 +416,7 @@ class Session:
             self.metrics.host_errors += 1
             await self.send_error(exc.message, "view", exc.code, exc.field)
             return False
+        self._note_version(_version(reply), own=True)
         await self.send_json(
             {"type": "view", "view": reply.get("view"), "version": reply.get("version")}
         )
@@ -340,6 +434,10 @@ class Session:
             await self.send_error(exc.message, "frame", exc.code, exc.field)
             return False
         self._sent_seq += 1
+        version = _version(header)
+        self._note_version(version, own=False)
+        if version is not None:
+            self._frame_version = max(version, self._frame_version or version)
         out = {
             "seq": self._sent_seq,
             "host_seq": header.get("seq"),

@@ -7,6 +7,17 @@
 // sent as "draft" (lower JPEG quality); 300 ms after the last input the page
 // asks for one full-quality "still" frame.
 //
+// Other clients: the state is shared (last writer wins). When the gateway
+// sees a version this page did not produce it sends a "state" message with
+// the host's view and style; the page applies it once input has settled
+// (no pointer held, no input in flight, no still pending), and only the
+// parts (view, style) this page has not changed since.
+//
+// Reconnect: when an open WebSocket closes, the page retries after 1, 2, 4,
+// 8, then every 10 s, showing the countdown in the status line and each
+// failure in the error line; a new hello reloads the state. A retry refused
+// with HTTP 403 (the gateway restarted with another token) stops the loop.
+//
 // Test hooks: window.__npr (state, counters, last frame identity) and
 // data-testid attributes on the controls.
 
@@ -15,6 +26,8 @@ import { StylePanels } from "./panels.js";
 import { clone, fnv1a, percentile } from "./util.js";
 
 const STILL_DELAY_MS = 300;
+const RETRY_FIRST_MS = 1000;
+const RETRY_MAX_MS = 10000;
 const LATENCY_WINDOW = 200;
 const $ = (id) => document.getElementById(id);
 
@@ -38,6 +51,13 @@ const hooks = {
   sent: 0,
   sentN: 0,
   handledN: 0,
+  reconnects: 0, // successful reconnections (hellos after the first)
+  retryInMs: null, // delay of the pending reconnect attempt
+  external: 0, // states set by other clients applied to the panels/camera
+  /** True while another client's state waits for input to settle. */
+  statePending() {
+    return Boolean(pendingState);
+  },
   /** True when every input sent is handled and no still frame is pending. */
   idle() {
     return (
@@ -65,11 +85,11 @@ const hooks = {
 window.__npr = hooks;
 
 // ------------------------------------------------------------------ status
-function setConn(state) {
+function setConn(state, text = state) {
   hooks.state = state;
   hooks.connected = state === "open";
   const el = $("conn");
-  el.textContent = state;
+  el.textContent = text;
   el.className = `conn ${state}`;
 }
 
@@ -117,7 +137,10 @@ let handledN = 0;
 
 function send(msg) {
   if (!ws || ws.readyState !== WebSocket.OPEN) {
-    showError(`not connected (${hooks.state}); input not sent`);
+    // Acks and latency reports belong to the old connection: drop quietly.
+    if (msg.type !== "ack" && msg.type !== "latency") {
+      showError(`not connected (${hooks.state}); input not sent`);
+    }
     return false;
   }
   if (msg.type !== "ack" && msg.type !== "latency") {
@@ -158,20 +181,42 @@ function sendStyle(style, draft, patch = false) {
 
 const panels = new StylePanels({ onEdit: (style, final) => sendStyle(style, !final) });
 
+let everOpened = false; // a socket of this page has been open: worth retrying
+let retries = 0; // failed or closed connections since the last hello
+let helloSeen = false;
+
 function connect() {
-  setConn("connecting");
-  ws = new WebSocket(wsUrl);
-  ws.binaryType = "arraybuffer";
-  ws.onopen = () => setConn("open");
-  ws.onclose = (ev) => {
-    setConn("closed");
-    if (ev.code !== 1000) showError(`connection closed (code ${ev.code}${ev.reason ? `: ${ev.reason}` : ""})`);
+  setConn(everOpened ? "reconnecting" : "connecting", everOpened ? "reconnecting now" : "connecting");
+  const sock = new WebSocket(wsUrl);
+  ws = sock;
+  let opened = false;
+  sock.binaryType = "arraybuffer";
+  sock.onopen = () => {
+    opened = true;
+    everOpened = true;
+    setConn("open");
   };
-  ws.onerror = () => {
+  sock.onclose = (ev) => {
+    if (ws !== sock) return;
+    waiting = null; // frames of the old connection are not acked there any more
+    if (opened) {
+      showError(`connection closed (code ${ev.code}${ev.reason ? `: ${ev.reason}` : ""}); reconnecting`);
+      scheduleReconnect();
+    } else if (everOpened) {
+      showError(`reconnect attempt ${retries} failed: the gateway does not answer`);
+      probeThenReconnect();
+    } else {
+      setConn("closed");
+      showError(`connection closed (code ${ev.code}${ev.reason ? `: ${ev.reason}` : ""})`);
+    }
+  };
+  sock.onerror = () => {
+    if (ws !== sock || everOpened) return; // onclose reports retries
     setConn("error");
     showError("WebSocket error (wrong token, or the gateway is down?)");
   };
-  ws.onmessage = (ev) => {
+  sock.onmessage = (ev) => {
+    if (ws !== sock) return;
     try {
       if (typeof ev.data === "string") onJson(JSON.parse(ev.data));
       else onFrame(ev.data);
@@ -179,6 +224,41 @@ function connect() {
       showError(`bad message from the gateway: ${err}`);
     }
   };
+}
+
+/** Wait 1, 2, 4, 8, then 10 s (counting down in the status line), then connect. */
+function scheduleReconnect() {
+  const delay = Math.min(RETRY_FIRST_MS * 2 ** retries, RETRY_MAX_MS);
+  retries += 1;
+  hooks.retryInMs = delay;
+  const due = performance.now() + delay;
+  const tick = () => {
+    const left = due - performance.now();
+    if (left <= 0) {
+      hooks.retryInMs = null;
+      connect();
+      return;
+    }
+    setConn("reconnecting", `reconnecting in ${Math.ceil(left / 1000)} s`);
+    setTimeout(tick, Math.min(left, 250));
+  };
+  tick();
+}
+
+/** A retry that never opened: 403 means the token is refused (stop), else retry. */
+async function probeThenReconnect() {
+  let status = null;
+  try {
+    status = (await fetch(wsUrl.replace(/^ws/, "http"), { cache: "no-store" })).status;
+  } catch {
+    status = null; // the gateway is down: keep trying
+  }
+  if (status === 403) {
+    setConn("refused", "refused");
+    showError("the gateway refuses this page's token (restarted with a new one?): open the URL it printed");
+    return;
+  }
+  scheduleReconnect();
 }
 
 function onJson(msg) {
@@ -189,10 +269,15 @@ function onJson(msg) {
     case "hello":
       onHello(msg);
       break;
+    case "state":
+      pendingState = msg;
+      applyStateWhenSettled();
+      break;
     case "style":
       accepted = msg.style;
       hooks.style = clone(msg.style);
       hooks.stateVersion = Math.max(hooks.stateVersion ?? 0, msg.version ?? 0);
+      ownStyleVersion = Math.max(ownStyleVersion, msg.version ?? 0);
       // Refresh the panels only when no newer edit of ours is on its way.
       if (msg.source === "preset" || msg.sid === undefined || msg.sid === lastStyleSent) {
         panels.setStyle(msg.style);
@@ -201,6 +286,7 @@ function onJson(msg) {
       break;
     case "view":
       hooks.view = msg.view;
+      ownViewVersion = Math.max(ownViewVersion, msg.version ?? 0);
       break;
     case "done":
       markHandled(msg.input_n);
@@ -220,21 +306,83 @@ function onJson(msg) {
 }
 
 function onHello(msg) {
+  if (helloSeen) {
+    hooks.reconnects += 1;
+    clearError(); // the errors of the outage stay in __npr.errors
+  }
+  helloSeen = true;
+  retries = 0;
+  // Inputs sent on an old connection are lost with it; frames start afresh
+  // (a restarted service counts versions from the beginning again).
+  handledN = inputN;
+  hooks.handledN = handledN;
+  shownVersion = -Infinity;
+  pendingState = null;
+  ownStyleVersion = ownViewVersion = msg.version ?? 0;
   hooks.hello = msg;
   accepted = msg.style;
   hooks.style = clone(msg.style);
   hooks.stateVersion = msg.version;
   view = clone(msg.view);
+  const resize = sizeParam && (view.size?.[0] !== Number(sizeParam[1]) || view.size?.[1] !== Number(sizeParam[2]));
   if (sizeParam) view.size = [Number(sizeParam[1]), Number(sizeParam[2])];
-  initialView = clone(view);
+  if (!initialView) initialView = clone(view);
   panels.setVolume(msg.volume);
   panels.setStyle(msg.style);
   const sel = $("preset");
   sel.replaceChildren(new Option("(choose)", ""));
   for (const name of msg.presets || []) sel.append(new Option(name, name));
   $("frame-info").textContent = `${msg.server || "host"} · ${msg.workers ?? "?"} workers · ${msg.strategy || ""}`;
-  if (sizeParam) sendView(false);
+  if (resize) sendView(false);
   send({ type: "still" });
+}
+
+// ------------------------------------------------------------------ other clients' changes
+let pendingState = null; // newest "state" from the gateway not applied yet
+let stateTimer = null;
+let ownStyleVersion = 0; // version of this page's newest accepted style edit
+let ownViewVersion = 0; // ... and view change
+const pointersDown = new Set(); // anywhere on the page: the canvas, a slider, a point
+
+window.addEventListener("pointerdown", (ev) => pointersDown.add(ev.pointerId), true);
+window.addEventListener("pointerup", (ev) => pointersDown.delete(ev.pointerId), true);
+window.addEventListener("pointercancel", (ev) => pointersDown.delete(ev.pointerId), true);
+// A release outside the window is never seen: a move without buttons ends it.
+window.addEventListener("pointermove", (ev) => ev.buttons === 0 && pointersDown.delete(ev.pointerId), true);
+window.addEventListener("blur", () => pointersDown.clear());
+
+/** True while the user is in the middle of an input (not to be disturbed). */
+function inputBusy() {
+  return Boolean(pointersDown.size || drag || stillTimer || reading || hooks.sentN > hooks.handledN);
+}
+
+function applyStateWhenSettled() {
+  if (!pendingState || stateTimer) return;
+  if (inputBusy()) {
+    stateTimer = setTimeout(() => {
+      stateTimer = null;
+      applyStateWhenSettled();
+    }, STILL_DELAY_MS);
+    return;
+  }
+  const msg = pendingState;
+  pendingState = null;
+  const version = msg.version ?? 0;
+  hooks.stateVersion = Math.max(hooks.stateVersion ?? 0, version);
+  let applied = false;
+  // A part this page changed after that version is newer than the message.
+  if (msg.style && version >= ownStyleVersion) {
+    accepted = msg.style;
+    hooks.style = clone(msg.style);
+    panels.setStyle(msg.style, false, true);
+    applied = true;
+  }
+  if (msg.view && version >= ownViewVersion) {
+    view = clone(msg.view);
+    hooks.view = view;
+    applied = true;
+  }
+  if (applied) hooks.external += 1;
 }
 
 // ------------------------------------------------------------------ frames
@@ -242,6 +390,7 @@ const canvas = $("view");
 const ctx2d = canvas.getContext("2d");
 let decoding = false;
 let waiting = null; // newest frame that arrived while decoding
+let shownVersion = -Infinity; // state version of the frame on screen (this connection)
 const shownAt = [];
 const latencies = [];
 let unreported = [];
@@ -269,7 +418,7 @@ function ackFrame(header) {
 }
 
 async function showFrame({ header, image }) {
-  if (hooks.lastFrame && header.version < hooks.lastFrame.version) {
+  if (header.version < shownVersion) {
     hooks.framesDropped += 1; // older state than what is on screen
     ackFrame(header);
     return;
@@ -287,6 +436,7 @@ async function showFrame({ header, image }) {
     hooks.frameCount += 1;
     hooks.lastFrameHash = fnv1a(image);
     hooks.lastFrame = header;
+    shownVersion = header.version;
     hooks.stateVersion = Math.max(hooks.stateVersion ?? 0, header.version ?? 0);
     if (header.draft) hooks.drafts += 1;
     else hooks.stills += 1;

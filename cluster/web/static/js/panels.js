@@ -23,10 +23,16 @@ const SET_COLOURS = [
 
 const $ = (id) => document.getElementById(id);
 
+// While a state set by another client is shown, focused sliders, colours
+// and menus follow it too (input has settled; they merely kept the focus);
+// text and number fields that have focus are still left alone.
+let settled = false;
+const TYPED = new Set(["text", "number"]);
+
 /** Set a control's value unless the user is editing it right now (has focus):
  * a host reply must not overwrite half-typed input. */
 function setValue(el, value) {
-  if (document.activeElement !== el) el.value = value;
+  if (document.activeElement !== el || (settled && !TYPED.has(el.type))) el.value = value;
 }
 
 /** SPEC defaults for the parts of a new set (the transfer is made per volume). */
@@ -67,14 +73,21 @@ export class StylePanels {
     this._syncTfRange();
   }
 
-  /** Replace the working style; `force` also overwrites the control being edited. */
-  setStyle(style, force = false) {
+  /** Replace the working style; `force` also overwrites the control being
+   * edited; `external` (another client's style, input settled) overwrites
+   * focused controls other than text fields. */
+  setStyle(style, force = false, external = false) {
     if (force && document.activeElement && document.activeElement !== document.body) {
       document.activeElement.blur();
     }
     this.style = clone(style);
     this.selected = clamp(this.selected, 0, this.style.sets.length - 1);
-    this._refresh();
+    settled = external;
+    try {
+      this._refresh();
+    } finally {
+      settled = false;
+    }
   }
 
   _emit(final) {
