@@ -466,3 +466,26 @@ def test_page_reconnects_after_the_gateway_restarts(browser):
 
 def page_width(driver: PageDriver) -> float:
     return driver.page.evaluate(SIL_WIDTH)
+
+
+def test_page_stops_retrying_when_the_restarted_gateway_refuses_its_token(browser):
+    """A gateway back with another token answers the retry with 403: the page
+    says so and stops (no silent loop)."""
+    with FakeHost() as host:
+        gw = BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN))
+        driver = open_page(browser, gw.url)
+        try:
+            driver.wait_frame()
+            gw.close()
+            driver.page.wait_for_function("__npr.state === 'reconnecting'", timeout=10_000)
+            cfg = GatewayConfig(connect=host.endpoint, port=gw.port, token="another-token-entirely")
+            gw = BackgroundGateway(cfg)
+            driver.page.wait_for_function("__npr.state === 'refused'", timeout=20_000)
+            assert "refuses this page's token" in driver.error_text()
+            rejected = gw.metrics()["rejected_connections"]
+            time.sleep(2.5)  # longer than the next back-off step would be
+            assert driver.page.evaluate("__npr.state") == "refused"
+            assert gw.metrics()["rejected_connections"] == rejected
+        finally:
+            driver.page.close()
+            gw.close()
