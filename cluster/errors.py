@@ -1,5 +1,10 @@
 """Errors that reach the user as one line and exit status 2."""
 
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
 
 class UserError(Exception):
     """Bad input from the user: a file, an argument, a document.
@@ -10,3 +15,21 @@ class UserError(Exception):
     """
 
     exit_code = 2
+
+
+def check_writable(path: str | Path, label: str = "output") -> Path:
+    """Fail early (before any work) when ``path`` cannot be written.
+
+    ``label`` names the file in the message (``output``, ``--state``).
+    """
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise UserError(f"{label} '{path}' is a folder")
+    if not parent.is_dir():
+        raise UserError(f"{label} folder '{parent}' does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UserError(f"{label} folder '{parent}' is not writable")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UserError(f"{label} file '{path}' is not writable")
+    return path

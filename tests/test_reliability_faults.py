@@ -220,7 +220,7 @@ def test_state_file_resumes_after_restart_and_damage_gives_defaults(cache, tmp_p
 
 
 def test_state_file_unit(tmp_path):
-    from cluster.errors import UserError
+    from cluster.errors import UserError, check_writable
     from cluster.host import persist
     from cluster.style import Style, View
 
@@ -243,9 +243,9 @@ def test_state_file_unit(tmp_path):
         assert len(warnings) == 1 and "damaged" in warnings[0]
         assert not path.exists() and Path(f"{path}.bad").read_bytes() == bad
     with pytest.raises(UserError, match="does not exist"):
-        persist.check_writable(tmp_path / "no" / "s.json")
+        check_writable(tmp_path / "no" / "s.json", "--state")
     with pytest.raises(UserError, match="folder"):
-        persist.check_writable(tmp_path)
+        check_writable(tmp_path, "--state")
 
 
 def test_watchdog_sees_a_vanished_worker_and_a_stuck_frame():

@@ -19,12 +19,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.volume.fileformat import check_output, prepare_file
+    from cluster.errors import check_writable
+    from cluster.volume.fileformat import prepare_file
     from cluster.volume.prepare import check_params
     from cluster.volume.readers import load
 
     check_params(args.workers, args.brick)
-    check_output(args.output)
+    check_writable(args.output)
     progress = not args.quiet
     volume = load(args.input, dataset=args.dataset, progress=progress)
     path = prepare_file(volume, args.output, args.workers, args.brick, progress)

@@ -12,7 +12,7 @@ import time
 import traceback
 from typing import Any
 
-from cluster.errors import UserError
+from cluster.errors import UserError, check_writable
 from cluster.host.protocol import DEFAULT_BIND
 
 NAME = "serve"
@@ -125,7 +125,7 @@ def _prepare_host(args: argparse.Namespace, workers: int) -> dict[str, Any]:
     if args.state:
         from cluster.host import persist
 
-        persist.check_writable(args.state)
+        check_writable(args.state, "--state")
         restored = persist.restore(args.state, _warn)
         if restored is not None:
             view, style = restored

@@ -42,18 +42,6 @@ def save(path: str | Path, view: dict[str, Any], style: dict[str, Any]) -> None:
         raise
 
 
-def check_writable(path: str | Path) -> None:
-    """UserError when ``--state`` cannot be written (checked once at start)."""
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UserError(f"--state {str(path)!r} is a folder")
-    if not parent.is_dir():
-        raise UserError(f"--state {str(path)!r}: folder {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UserError(f"--state {str(path)!r}: folder {str(parent)!r} is not writable")
-
-
 def load(path: str | Path) -> tuple[Any, Any] | None:
     """``(View, Style)`` from ``path``; None when it does not exist.
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from cluster.errors import UserError
+from cluster.errors import UserError, check_writable
 
 from .types import FORMAT_NAME, FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
 
@@ -28,25 +28,10 @@ _META_ARRAYS = (
 _BRICK_VOLUMES = ("scalar", "direction", "magnitude")
 
 
-def check_output(path: str | Path) -> Path:
-    """Fail early (before any work) when ``path`` cannot be written."""
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UserError(f"output '{path}' is a folder")
-    if not parent.is_dir():
-        raise UserError(f"output folder '{parent}' does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UserError(f"output folder '{parent}' is not writable")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise UserError(f"output file '{path}' is not writable")
-    return path
-
-
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary name in the same folder, renamed to ``path`` only on success."""
-    path = check_output(path)
+    path = check_writable(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
@@ -121,7 +106,7 @@ def prepare_file(
     """Prepare ``volume`` straight into ``path``, holding one brick in memory at a time."""
     from .prepare import build_meta, iter_bricks
 
-    check_output(path)
+    check_writable(path)
     meta = build_meta(volume, workers, brick, progress)
     return write_bricks(path, meta, iter_bricks(volume, meta, progress))
 
