@@ -277,10 +277,9 @@ def headlines(results: dict) -> list:
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
     """Time per frame and bytes per rank against P, per strategy, size and density."""
-    import matplotlib
+    from cluster.bench.report import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     paths = []
     sizes, ps = results["sizes"], results["workers"]
@@ -317,8 +316,7 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
         axes[0][0].legend(fontsize=7)
         fig.tight_layout()
         path = out_dir / f"composite_{what}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
+        save_figure(fig, path)
         paths.append(path)
     return paths
 

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from cluster.bench.report import Headline, percentile, spread
+from cluster.bench.report import Headline, percentile, pyplot, save_figure, spread
 
 VOLUME = "builtin:phantom@256"
 IMAGE = 256
@@ -202,10 +202,7 @@ def headlines(results: dict) -> list[Headline]:
 
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     lat = [v * 1e3 for v in results["orbit"]["latency_s"]]
     frame = results["frame_s"]["median"] * 1e3
@@ -219,6 +216,5 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     ax.legend()
     fig.tight_layout()
     path = out_dir / "latency_orbit.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path)
     return [path]

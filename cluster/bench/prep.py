@@ -132,10 +132,9 @@ def headlines(results: dict) -> list:
 
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
-    import matplotlib
+    from cluster.bench.report import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     stages = [k for k in results["seconds"] if k != "total"]
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
@@ -144,8 +143,7 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     ax.set_title(f"prep phantom@{results['size']}, {results['workers']} bricks")
     fig.tight_layout()
     path = out_dir / "prep_stages.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path)
     return [path]
 
 

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cluster.bench.report import RESULTS_DIR, Headline
+from cluster.bench.report import RESULTS_DIR, Headline, pyplot, save_figure
 
 LINKS_BPS = {"100 Mb/s": 100e6, "1 Gb/s": 1e9, "10 Gb/s": 10e9}
 NODES = [8, 16, 32, 64, 128, 256]
@@ -314,10 +314,7 @@ def headlines(results: dict) -> list[Headline]:
 
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     paths = []
     for label, t in results["predictions"].items():
@@ -340,7 +337,6 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
         ax.legend(fontsize=7)
         fig.tight_layout()
         path = out_dir / f"projection_{label.replace(' ', '_')}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
+        save_figure(fig, path)
         paths.append(path)
     return paths

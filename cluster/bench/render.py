@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from cluster.bench.report import Headline
+from cluster.bench.report import Headline, pyplot, save_figure
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 BAR_VS_VTK_GPU = 1.0
@@ -312,10 +312,7 @@ def configurations(results: dict) -> list[tuple[str, dict, bool]]:
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
     """Bar chart of the median frame time with min-max bars (and each frame as a dot)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     configs = configurations(results)
     fig, ax = plt.subplots(figsize=(6.5, 4))
@@ -340,6 +337,5 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     fig.tight_layout()
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "render.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path)
     return [path]

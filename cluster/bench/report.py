@@ -43,6 +43,23 @@ class Headline:
     note: str = ""
 
 
+def pyplot() -> Any:
+    """matplotlib's pyplot on the file-only Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig: Any, path: Path, dpi: int = 90) -> Path:
+    """Write a figure to ``path`` and free it."""
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
+    return path
+
+
 def machine() -> dict[str, Any]:
     """Describe the machine the figures were measured on."""
     info: dict[str, Any] = {

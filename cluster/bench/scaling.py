@@ -23,7 +23,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from cluster.bench.report import Headline
+from cluster.bench.report import Headline, pyplot, save_figure
 
 VOLUME = "builtin:phantom@512"
 IMAGE = 512
@@ -217,10 +217,7 @@ def breakdown_rows(style_result: dict[str, Any]) -> list[tuple[str, float]]:
 
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     import numpy as np
 
     paths = []
@@ -244,8 +241,7 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     fig.suptitle(f"{results['volume']} at {results['image']}^2, {results['cores']} cores")
     fig.tight_layout()
     path = out_dir / "scaling_breakdown.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path)
     paths.append(path)
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
@@ -258,7 +254,6 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     ax.legend()
     fig.tight_layout()
     path = out_dir / "scaling_speedup.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path)
     paths.append(path)
     return paths

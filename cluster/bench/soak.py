@@ -212,10 +212,9 @@ def headlines(results: dict[str, Any]) -> list:
 
 def plot(results: dict[str, Any], out_dir: Path) -> list[Path]:
     """RSS over frames, one line per rank (and fds on a second axis panel)."""
-    import matplotlib
+    from cluster.bench.report import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     samples = results["samples"]
     xs = [s["frame"] for s in samples]
@@ -236,6 +235,5 @@ def plot(results: dict[str, Any], out_dir: Path) -> list[Path]:
     fig.tight_layout()
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "soak.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
     return [path]
