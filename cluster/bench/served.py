@@ -23,9 +23,6 @@ from typing import Any
 from cluster.bench.report import spread
 from cluster.service.job import GRACE_S, ROOT, ServiceJob, cpu_seconds
 
-#: Stages whose figures are bytes, not seconds.
-BYTE_STAGES = ("bytes_sent", "upload_bytes")
-
 
 def orbit_views(frames: int, size: int, distance: float = 3.0, elevation: float = 0.35) -> list:
     """A fixed orbit: ``frames`` eyes evenly spaced around the vertical axis.

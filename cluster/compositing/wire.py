@@ -22,7 +22,6 @@ import numpy as np
 from cluster.compositing.sparse import SparseImage
 
 HEADER_LEN = 6
-HEADER_BYTES = HEADER_LEN * 8
 
 # Tags reserved for compositing on whatever communicator is passed in; other
 # traffic on the same communicator must stay clear of [TAG_BASE, TAG_BASE+1000).

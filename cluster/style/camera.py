@@ -82,26 +82,6 @@ class Camera:
         """Rotate view-space direction(s) ``(..., 3)`` to world space."""
         return np.asarray(v_view, dtype=np.float64) @ self.rotation
 
-    def projection_matrix(self, near: float, far: float) -> np.ndarray:
-        """4x4 OpenGL-style view -> clip matrix for this camera (for the GL renderer)."""
-        m = np.zeros((4, 4))
-        if self.projection == "orthographic":
-            top = self.ortho_height / 2
-            rgt = top * self.aspect
-            m[0, 0] = 1 / rgt
-            m[1, 1] = 1 / top
-            m[2, 2] = -2 / (far - near)
-            m[2, 3] = -(far + near) / (far - near)
-            m[3, 3] = 1
-        else:
-            f = 1 / math.tan(math.radians(self.fov_y) / 2)
-            m[0, 0] = f / self.aspect
-            m[1, 1] = f
-            m[2, 2] = (far + near) / (near - far)
-            m[2, 3] = 2 * far * near / (near - far)
-            m[3, 2] = -1
-        return m
-
     def pixel_ndc(self) -> tuple[np.ndarray, np.ndarray]:
         """NDC x and y of every pixel centre, each ``(H, W)``; row 0 is the top."""
         px = (np.arange(self.width) + 0.5) / self.width * 2 - 1

@@ -125,11 +125,6 @@ def _unit(v: Any) -> np.ndarray:
     return a / np.linalg.norm(a)
 
 
-def transfer_table(transfer: Transfer, levels: np.ndarray) -> np.ndarray:
-    """``TF`` RGBA at each of the 256 scalar indices, ``(256, 4)`` float64."""
-    return piecewise_many([transfer.points], _transfer_x(transfer, levels))[0]
-
-
 def _transfer_x(transfer: Transfer, levels: np.ndarray) -> np.ndarray:
     if transfer.space == "index":
         return np.arange(256, dtype=np.float64)
