@@ -1,0 +1,100 @@
+"""Frame quality: jittered sample lattices, draft levels (pure numpy).
+
+SPEC section 3: a **jittered** frame shifts each ray's sample lattice by
+``j * ds`` (samples on the planes ``dot(p, forward) = (n + j) * ds``), where
+``j`` in [0, 1) comes from a hash of the pixel's integer coordinates and the
+frame's seed, identical in every brick and in both renderers. A **draft**
+casts rays at the pixel centres of a reduced grid (ratio ``r`` per axis) and
+samples at ``s * ds`` (opacity corrected for that spacing).
+
+The offset is exact in float32 and float64 alike: a 24-bit integer over
+2^24. Seed 0 means no jitter (``j = 0``, today's still). Seed ``k >= 1``
+rotates the pixel's hash by ``k`` times the golden ratio (mod 1), so the
+offsets of passes 1..N are spread evenly over [0, 1) in every pixel and their
+running mean converges faster than independent random offsets would
+(``glsl/jitter.glsl`` is the shader's copy of :func:`jitter`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Pixel ratios a draft may use (per axis).
+RATIOS = (1.0, 0.5, 0.25, 0.125)
+#: Largest sample-spacing multiplier a draft may use.
+MAX_SPACING = 8.0
+#: round(2^24 * (sqrt(5) - 1) / 2): the golden-ratio step between seeds.
+GOLDEN_24 = 10368890
+_MASK24 = (1 << 24) - 1
+
+
+def _lowbias32(x: np.ndarray) -> np.ndarray:
+    """A 32-bit integer mixer (xor-shift-multiply), on uint32 arrays."""
+    x = x.astype(np.uint32)
+    x ^= x >> np.uint32(16)
+    x *= np.uint32(0x7FEB352D)
+    x ^= x >> np.uint32(15)
+    x *= np.uint32(0x846CA68B)
+    x ^= x >> np.uint32(16)
+    return x
+
+
+def jitter(px: np.ndarray, py: np.ndarray, seed: int) -> np.ndarray:
+    """Lattice offset ``j`` in [0, 1) of pixel(s) ``(px, py)`` for ``seed``, float64.
+
+    ``px`` and ``py`` are integer pixel coordinates (``py = 0`` at the top) of
+    the grid the rays are cast on (the reduced grid for a draft).
+    """
+    px = np.asarray(px, dtype=np.int64)
+    py = np.asarray(py, dtype=np.int64)
+    if seed == 0:
+        return np.zeros(np.broadcast(px, py).shape)
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    key = (px.astype(np.uint32) & np.uint32(0xFFFF)) | (
+        (py.astype(np.uint32) & np.uint32(0xFFFF)) << np.uint32(16)
+    )
+    h = (_lowbias32(key) >> np.uint32(8)).astype(np.int64)
+    return ((h + (int(seed) * GOLDEN_24)) & _MASK24).astype(np.float64) / float(1 << 24)
+
+
+def jitter_image(width: int, height: int, seed: int) -> np.ndarray:
+    """``(H, W)`` offsets of every pixel of a ``width`` x ``height`` grid."""
+    py, px = np.mgrid[0:height, 0:width]
+    return jitter(px, py, seed)
+
+
+def reduced_size(width: int, height: int, ratio: float) -> tuple[int, int]:
+    """Size of the reduced ray grid of a draft at ``ratio`` (at least 1 x 1)."""
+    return max(1, round(width * ratio)), max(1, round(height * ratio))
+
+
+@dataclass(frozen=True)
+class Quality:
+    """How one frame is sampled: a still (ratio 1, spacing 1) or a draft.
+
+    ``seed`` selects the jitter (0: none). ``pass_index`` / ``passes`` say
+    which refinement pass of a still this is (1-based); drafts are pass 1 of 1.
+    """
+
+    kind: str = "still"
+    ratio: float = 1.0
+    spacing: float = 1.0
+    seed: int = 0
+    pass_index: int = 1
+    passes: int = 1
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("still", "draft"):
+            raise ValueError(f"quality must be 'still' or 'draft', got {self.kind!r}")
+        if not any(math.isclose(self.ratio, r) for r in RATIOS):
+            raise ValueError(f"ratio must be one of {RATIOS}, got {self.ratio!r}")
+        if not 1.0 <= self.spacing <= MAX_SPACING:
+            raise ValueError(f"spacing must be in [1, {MAX_SPACING:g}], got {self.spacing!r}")
+        if self.kind == "still" and (self.ratio != 1.0 or self.spacing != 1.0):
+            raise ValueError("a still has ratio 1 and spacing 1")
+        if not 1 <= self.pass_index <= self.passes:
+            raise ValueError(f"pass {self.pass_index} of {self.passes} is out of range")
