@@ -9,6 +9,7 @@ what each wrote.
 from __future__ import annotations
 
 import json
+import math
 import shlex
 import subprocess
 import sys
@@ -17,13 +18,13 @@ from pathlib import Path
 import pytest
 
 from cluster import cli
-from cluster.bench import composite
+from cluster.bench import composite, quality
 
 ROOT = Path(__file__).resolve().parent.parent
 
 pytestmark = pytest.mark.timeout(120)
 
-SUITES = ("prep", "composite", "projection")
+SUITES = ("prep", "composite", "projection", "quality")
 
 
 @pytest.fixture(scope="module")
@@ -101,6 +102,33 @@ def test_projection_quick_writes_json_plot_and_readme_row(bench_out):
     assert doc["results"]["measured_costs"]["source"] == "scaling"
     assert (bench_out / "projection_two_passes.png").stat().st_size > 1000
     assert len(_readme_rows(bench_out, "projection")) == len(doc["headlines"])
+
+
+@pytest.mark.slow
+def test_quality_quick_scores_every_variant_against_the_exact_frame(bench_out):
+    doc = _document(bench_out, "quality")
+    r = doc["results"]
+    assert r["datasets"] == ["phantom"] and r["bricks"] == [32] and r["size"] == 64
+    recs = r["records"]
+    variants = {x["variant"] for x in recs}
+    alone = {f"alone:{s}" for s in r["sources"] if s != "resampling"}
+    without = {f"without:{s}@32" for s in r["sources"]}
+    assert {"product@32", "alone:resampling@32"} | alone | without <= variants
+    assert len(recs) == len(r["presets"]) * len(variants)
+    for x in recs:
+        assert 0 < x["ssim"] <= 1 and x["mse"] >= 0
+        assert x["psnr_db"] is None or x["psnr_db"] == pytest.approx(-10 * math.log10(x["mse"]))
+    # 48^3 into a 32^3 brick loses detail: resampling must be the largest source
+    assert quality.dominant(recs, "phantom", 32)[0] == "resampling"
+    by = {(x["preset"], x["variant"]): x for x in recs}
+    for preset in r["presets"]:
+        if (preset, "gl@32") in by:  # the GL frame is the numpy product frame within 2/255
+            assert by[preset, "gl@32"]["mse"] == pytest.approx(
+                by[preset, "product@32"]["mse"], rel=0.1
+            )
+    assert (bench_out / "quality_psnr_b32.png").stat().st_size > 1000
+    assert (bench_out / "quality_phantom_tone.png").stat().st_size > 1000
+    assert len(_readme_rows(bench_out, "quality")) == len(doc["headlines"])
 
 
 @pytest.mark.slow

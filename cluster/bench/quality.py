@@ -1,0 +1,263 @@
+"""Benchmark ``quality``: the product's frames against a float64 reference, error by source.
+
+For each gallery dataset (:data:`cluster.gallery.VOLUMES`, those present) and
+preset, the *exact* frame (:mod:`cluster.reference.exact`: the unquantised
+input on its own grid, exact central-difference normals, sampling 1/8) is the
+reference, and every other frame is scored against it by PSNR and SSIM
+(:mod:`cluster.bench.image_metrics`, RGB over the background, float)::
+
+    product@B       all five sources on, brick B^3 (numpy; equals the GL frame)
+    gl@B            the GL renderer's frame (when EGL is available)
+    alone:S         only source S on (resampling: alone:resampling@B)
+    without:S@B     the product with source S off: what removing S would gain
+
+The sources are ``scalars`` (8-bit Lloyd-Max), ``magnitude`` (8-bit |grad|),
+``codebook`` (240 directions), ``resampling`` (the B^3 brick grid) and
+``spacing`` (the style's sampling instead of 1/8). ``run(quick=True)``: the
+built-in phantom at 48^3, 64 x 64 pixels, two presets, brick 32.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SIZE = 256
+BRICKS = (128, 256)  # the gallery's brick and the default one
+QUICK = {"datasets": {"phantom": ("builtin:phantom@48", {"eye": [1.2, 1.4, 2.4]})}}
+_IMAGES: dict[str, np.ndarray] = {}  # comparison strips for plot(), by file stem
+
+
+def _volumes(quick: bool) -> dict[str, tuple[str, dict]]:
+    from cluster.gallery import DATA, VOLUMES
+
+    if quick:
+        return QUICK["datasets"]
+    found = {}
+    for name, (source, patch) in VOLUMES.items():
+        if source.startswith("builtin:"):
+            found[name] = (source, patch)
+        elif (DATA / source).is_file():
+            found[name] = (str(DATA / source), patch)
+        else:
+            print(f"bench quality: skipping {name}: {source} not found", file=sys.stderr)
+    return found
+
+
+def _rgb(image: np.ndarray, background: np.ndarray) -> np.ndarray:
+    a = np.asarray(image, dtype=np.float64)
+    return np.clip(a[..., :3] + (1.0 - a[..., 3:4]) * np.asarray(background, float), 0.0, 1.0)
+
+
+def _gl_frames(path: str, styles: dict, view: Any) -> dict[str, np.ndarray] | None:
+    """The GL renderer's premultiplied frame per preset, or None without EGL."""
+    try:
+        from cluster.commands.render import OfflineRenderer
+
+        with OfflineRenderer(path) as offline:
+            return {name: offline.render(style, view)[0] for name, style in styles.items()}
+    except Exception as exc:  # no EGL here: the numpy product frame stands in
+        print(f"bench quality: no GL frames ({exc!r})", file=sys.stderr)
+        return None
+
+
+def _score(records: list, ref: np.ndarray, img: np.ndarray, **fields: Any) -> None:
+    from cluster.bench.image_metrics import mse, psnr, ssim
+
+    p = psnr(ref, img)
+    records.append(
+        {
+            **fields,
+            "psnr_db": p if math.isfinite(p) else None,
+            "ssim": ssim(ref, img),
+            "mse": mse(ref, img),
+        }
+    )
+
+
+def run_dataset(
+    name: str, source: str, patch: dict, presets: list[str], bricks: tuple[int, ...], size: int
+) -> list[dict]:
+    """Every variant of every preset of one dataset, scored against its exact frame."""
+    from cluster.reference.exact import SOURCES, Sources, brick_grid, input_grid, render_exact
+    from cluster.style import View
+    from cluster.style import presets as preset_docs
+    from cluster.volume import load, open_prepared, resolve
+
+    volume = load(source, progress=False)
+    metas, paths = {}, {}
+    for b in bricks:
+        paths[b] = resolve(source, 1, b, progress=False)
+        with open_prepared(paths[b]) as pf:
+            metas[b] = pf.meta
+    meta = metas[bricks[0]]
+    view = View.from_dict({"size": [size, size], **patch})
+    styles = {p: preset_docs.get(p, meta) for p in presets}
+    fine = input_grid(volume.data, volume.spacing_zyx)
+    coarse = {b: brick_grid(volume.data, metas[b]) for b in bricks}
+    gl = {b: _gl_frames(str(paths[b]), styles, view) for b in bricks}
+    records: list[dict] = []
+    for preset, style in styles.items():
+        t0 = time.perf_counter()
+        exact, pal = render_exact(fine, style, view, meta, Sources())
+        bg = pal.background
+        ref = _rgb(exact, bg)
+        base = {"dataset": name, "preset": preset}
+
+        def score(variant: str, image: np.ndarray, ref=ref, bg=bg, base=base, **extra: Any):
+            _score(records, ref, _rgb(image, bg), **base, variant=variant, **extra)
+
+        for s in SOURCES:
+            if s != "resampling":
+                img, _ = render_exact(fine, style, view, meta, Sources.only(s))
+                score(f"alone:{s}", img, source=s, brick=None)
+        for b in bricks:
+            grid, m = coarse[b], metas[b]
+            product, _ = render_exact(grid, style, view, m, Sources.product())
+            score(f"product@{b}", product, source=None, brick=b)
+            if gl[b] is not None:
+                score(f"gl@{b}", gl[b][preset], source=None, brick=b)
+            img, _ = render_exact(grid, style, view, m, Sources.only("resampling"))
+            score(f"alone:resampling@{b}", img, source="resampling", brick=b)
+            for s in SOURCES:
+                g = fine if s == "resampling" else grid
+                img, _ = render_exact(g, style, view, m, Sources.product().without(s))
+                score(f"without:{s}@{b}", img, source=s, brick=b)
+            if preset == "tone" and b == bricks[0]:
+                diff = np.clip(np.abs(_rgb(product, bg) - ref).max(axis=2, keepdims=True) * 4, 0, 1)
+                strip = np.concatenate([ref, _rgb(product, bg), np.repeat(1 - diff, 3, 2)], axis=1)
+                _IMAGES[f"quality_{name}_{preset}"] = strip
+        print(
+            f"bench quality: {name} {preset} in {time.perf_counter() - t0:.0f} s",
+            file=sys.stderr,
+            flush=True,
+        )
+    return records
+
+
+def run(
+    quick: bool = False,
+    datasets: list[str] | None = None,
+    presets: list[str] | None = None,
+    bricks: tuple[int, ...] | None = None,
+    size: int | None = None,
+) -> dict:
+    """PSNR / SSIM records of every variant (see the module docstring)."""
+    import os
+
+    from cluster.reference.exact import REFERENCE_SAMPLING, SOURCES, compiled_available
+    from cluster.style import presets as preset_docs
+
+    presets = presets or (["tone", "tone-silhouette"] if quick else preset_docs.names())
+    bricks = bricks or ((32,) if quick else BRICKS)
+    size = size or (64 if quick else SIZE)
+    volumes = _volumes(quick)
+    if datasets:
+        volumes = {k: v for k, v in volumes.items() if k in datasets}
+    load_before = os.getloadavg()
+    records: list[dict] = []
+    t0 = time.perf_counter()
+    for name, (source, patch) in volumes.items():
+        records += run_dataset(name, source, patch, presets, bricks, size)
+    return {
+        "size": size,
+        "bricks": list(bricks),
+        "presets": presets,
+        "datasets": list(volumes),
+        "sources": list(SOURCES),
+        "reference_sampling": REFERENCE_SAMPLING,
+        "compiled": compiled_available(),
+        "records": records,
+        "seconds": time.perf_counter() - t0,
+        "loadavg_before": list(load_before),
+        "loadavg_after": list(os.getloadavg()),
+    }
+
+
+def _mean_psnr(records: list, **match: Any) -> float | None:
+    vals = [
+        r["mse"] for r in records if all(r.get(k) == v for k, v in match.items()) and r["mse"] > 0
+    ]
+    if not vals:
+        return None
+    return float(np.mean([10 * math.log10(1 / m) for m in vals]))
+
+
+def dominant(records: list, dataset: str, brick: int) -> tuple[str, float]:
+    """The source whose removal lowers the product's MSE most, and the fraction it removes."""
+    prod = {
+        r["preset"]: r["mse"]
+        for r in records
+        if r["dataset"] == dataset and r["variant"] == f"product@{brick}"
+    }
+    gain: dict[str, float] = {}
+    for r in records:
+        if r["dataset"] == dataset and r["variant"].startswith("without:") and r["brick"] == brick:
+            gain[r["source"]] = gain.get(r["source"], 0.0) + prod[r["preset"]] - r["mse"]
+    total = sum(prod.values())
+    best = max(gain, key=lambda s: gain[s])
+    return best, (gain[best] / total if total > 0 else 0.0)
+
+
+def headlines(results: dict) -> list:
+    """Per dataset: mean PSNR of the product (first brick) and the dominant source."""
+    from cluster.bench.report import Headline
+
+    recs, b = results["records"], results["bricks"][0]
+    heads = []
+    for name in results["datasets"]:
+        best, frac = dominant(recs, name, b)
+        heads.append(
+            Headline(
+                name=f"PSNR of the product frame vs exact, {name}, brick {b}, mean of presets",
+                value=_mean_psnr(recs, dataset=name, variant=f"product@{b}"),
+                unit="dB",
+                baseline=f"without {best}",
+                baseline_value=_mean_psnr(recs, dataset=name, variant=f"without:{best}@{b}"),
+                note=f"largest source: {best} ({100 * frac:.0f} % of the MSE)",
+            )
+        )
+    return heads
+
+
+def plot(results: dict, out_dir: Path) -> list[Path]:
+    from PIL import Image
+
+    from cluster.bench.report import pyplot, save_figure
+
+    plt = pyplot()
+    recs, paths = results["records"], []
+    for b in results["bricks"]:
+        fig, ax = plt.subplots(figsize=(7.5, 3.8))
+        names, srcs = results["datasets"], results["sources"]
+        width = 0.8 / (len(srcs) + 1)
+        x = np.arange(len(names))
+        prod = [_mean_psnr(recs, dataset=n, variant=f"product@{b}") or 0 for n in names]
+        ax.bar(x, prod, width, label="product", color="black")
+        for i, s in enumerate(srcs):
+            alone = f"alone:{s}@{b}" if s == "resampling" else f"alone:{s}"
+            vals = [_mean_psnr(recs, dataset=n, variant=alone) or 0 for n in names]
+            ax.bar(x + (i + 1) * width, vals, width, label=f"{s} alone")
+        ax.set_xticks(x + 0.4 - width / 2, names, rotation=15, fontsize=8)
+        ax.set_ylabel("PSNR vs exact (dB, mean of presets)")
+        ax.set_title(f"quality: each source alone vs the product (brick {b}^3)")
+        ax.legend(fontsize=7, ncol=3)
+        fig.tight_layout()
+        paths.append(save_figure(fig, out_dir / f"quality_psnr_b{b}.png"))
+    for stem, strip in _IMAGES.items():
+        path = out_dir / f"{stem}.png"
+        Image.fromarray(np.rint(strip * 255).astype(np.uint8)).save(path, optimize=True)
+        paths.append(path)
+    return paths
+
+
+if __name__ == "__main__":
+    import json
+
+    args = sys.argv[1:]
+    print(json.dumps(run(False, datasets=args or None), indent=1))
