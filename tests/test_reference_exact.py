@@ -180,3 +180,15 @@ def test_ssim_identical_constant_and_noise():
     assert 1 > s1 > s2 > 0
     with pytest.raises(ValueError, match="equal"):
         ssim(a, a[:-1])
+
+
+def test_octahedral_code_is_within_a_degree_of_every_direction():
+    from cluster.volume.codebook import random_directions
+
+    v = random_directions(20000, seed=4)
+    d = exact.octahedral(v)
+    err = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", d, v), -1, 1)))
+    assert err.max() < 1.0 and err.mean() < 0.4  # the 240 codebook: 5 deg mean, 10.5 max
+    axes = np.vstack([np.eye(3), -np.eye(3)])  # 0 falls between two codes: half a step off
+    cos = np.einsum("ij,ij->i", exact.octahedral(axes), axes)
+    assert np.all(np.degrees(np.arccos(np.minimum(cos, 1))) < 0.5)

@@ -125,8 +125,30 @@ def _exact_tf(rs: Any, value: np.ndarray, meta: Any, channels: slice = slice(1, 
     return curve(rs.transfer.points, x, channels)
 
 
-def _classify(grid_v, grid_g, style, pal, meta, cam, src: Sources) -> dict[str, np.ndarray]:
-    """Unit outputs at voxels, each ``(K, N, c)``."""
+def octahedral(normals: np.ndarray, bits: int = 8) -> np.ndarray:
+    """Unit ``normals`` (N, 3) rounded to an octahedral code of ``bits`` per coordinate, decoded.
+
+    The 16-bit direction codebook of the design in docs/performance.md ("Image
+    quality"): two bytes per texel, 65536 directions; a direction palette is a
+    256 x 256 texture evaluated at these decoded normals.
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    p = n[:, :2] / np.abs(n).sum(axis=1, keepdims=True)
+    low = n[:, 2] < 0
+    sign = np.where(p[low] >= 0, 1.0, -1.0)
+    p[low] = (1.0 - np.abs(p[low][:, ::-1])) * sign
+    top = (1 << bits) - 1
+    f = np.rint((p * 0.5 + 0.5) * top) / top * 2 - 1
+    out = np.concatenate([f, (1 - np.abs(f).sum(axis=1))[:, None]], axis=1)
+    t = np.maximum(-out[:, 2], 0.0)[:, None]
+    out[:, :2] -= np.where(out[:, :2] >= 0, t, -t)
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def _classify(
+    grid_v, grid_g, style, pal, meta, cam, src: Sources, codebook: str = "240"
+) -> dict[str, np.ndarray]:
+    """Unit outputs at voxels, each ``(K, N, c)``; ``codebook`` "oct16": see :func:`octahedral`."""
     sets = style.enabled_sets
     k, n = pal.count, len(grid_v)
     scale = float(meta.magnitude_scale)
@@ -152,7 +174,7 @@ def _classify(grid_v, grid_g, style, pal, meta, cam, src: Sources) -> dict[str, 
                     for rs in sets
                 ]
             )
-    if src.codebook or not sets:
+    if (src.codebook and codebook == "240") or not sets:
         out["tone"] = pal.tone[:, d_idx].astype(np.float64)
         out["sil"] = pal.sil[:, d_idx, None].astype(np.float64)
         out["spec"] = pal.spec[:, d_idx].astype(np.float64)
@@ -160,6 +182,9 @@ def _classify(grid_v, grid_g, style, pal, meta, cam, src: Sources) -> dict[str, 
     mag = np.sqrt(np.einsum("ij,ij->i", grid_g, grid_g))
     live = mag > 0
     normal = -grid_g / np.where(live, mag, 1.0)[:, None]
+    if src.codebook:  # the 16-bit code; "no gradient" as the 8-bit magnitude byte says
+        live &= mbyte > 0
+        normal[live] = octahedral(normal[live])
     ndl, ndv, ndh = (normal @ _lights(style, cam).T).T
     tone, sil, spec = np.ones((k, n, 3)), np.zeros((k, n, 1)), np.zeros((k, n, 3))
     for i, rs in enumerate(sets):
@@ -198,7 +223,13 @@ def _bounds(mask: np.ndarray) -> tuple[list[int], list[int]]:
 
 
 def classify_grid(
-    grid: Grid, style: Any, pal: Palettes, meta: Any, cam: Camera, src: Sources
+    grid: Grid,
+    style: Any,
+    pal: Palettes,
+    meta: Any,
+    cam: Camera,
+    src: Sources,
+    codebook: str = "240",
 ) -> _Classified | None:
     """Classify every voxel that can touch a sample with non-zero opacity (None: none can)."""
     v = grid.value
@@ -219,7 +250,9 @@ def classify_grid(
     crop = tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
     cv = v[crop]
     shape = cv.shape
-    units = _classify(cv.ravel(), grid.gradient[crop].reshape(-1, 3), style, pal, meta, cam, src)
+    units = _classify(
+        cv.ravel(), grid.gradient[crop].reshape(-1, 3), style, pal, meta, cam, src, codebook
+    )
     chans, layout, c = [], {}, 0
     for name, width in _UNITS:
         u = units[name]  # (K, N, width)
@@ -386,7 +419,13 @@ def march(
 
 
 def render_exact(
-    grid: Grid, style: Any, view: Any, meta: Any, src: Sources, compiled: bool | None = None
+    grid: Grid,
+    style: Any,
+    view: Any,
+    meta: Any,
+    src: Sources,
+    compiled: bool | None = None,
+    codebook: str = "240",
 ) -> tuple[np.ndarray, Palettes]:
     """The frame of ``style`` and ``view`` on ``grid`` with the sources ``src`` switched on.
 
@@ -397,5 +436,5 @@ def render_exact(
         style = dataclasses.replace(style, sampling=REFERENCE_SAMPLING)
     cam = Camera.from_view(view)
     pal = build_palettes(style, view, meta, cam)
-    cls = classify_grid(grid, style, pal, meta, cam, src)
+    cls = classify_grid(grid, style, pal, meta, cam, src, codebook)
     return march(grid, cls, pal, cam, compiled=compiled), pal
