@@ -7,8 +7,9 @@ reference, and every other frame is scored against it by PSNR and SSIM
 (:mod:`cluster.bench.image_metrics`, RGB over the background, float)::
 
     product@B       all five sources on, brick B^3 (numpy; equals the GL frame)
+    product16@B     the same with a 16-bit octahedral direction code (the proposed fix)
     gl@B            the GL renderer's frame (when EGL is available)
-    alone:S         only source S on (resampling: alone:resampling@B)
+    alone:S         only source S on (resampling: alone:resampling@B; codebook16: the 16-bit code)
     without:S@B     the product with source S off: what removing S would gain
 
 The sources are ``scalars`` (8-bit Lloyd-Max), ``magnitude`` (8-bit |grad|),
@@ -39,7 +40,10 @@ def _volumes(quick: bool) -> dict[str, tuple[str, dict]]:
     if quick:
         return QUICK["datasets"]
     found = {}
-    for name, (source, patch) in VOLUMES.items():
+    # the issue's volume first: its figures are the ones asked about
+    order = sorted(VOLUMES, key=lambda n: n != "vhf_head_ct")
+    for name in order:
+        source, patch = VOLUMES[name]
         if source.startswith("builtin:"):
             found[name] = (source, patch)
         elif (DATA / source).is_file():
@@ -116,10 +120,14 @@ def run_dataset(
             if s != "resampling":
                 img, _ = render_exact(fine, style, view, meta, Sources.only(s))
                 score(f"alone:{s}", img, source=s, brick=None)
+        img, _ = render_exact(fine, style, view, meta, Sources.only("codebook"), codebook="oct16")
+        score("alone:codebook16", img, source="codebook16", brick=None)
         for b in bricks:
             grid, m = coarse[b], metas[b]
             product, _ = render_exact(grid, style, view, m, Sources.product())
             score(f"product@{b}", product, source=None, brick=b)
+            img, _ = render_exact(grid, style, view, m, Sources.product(), codebook="oct16")
+            score(f"product16@{b}", img, source="codebook16", brick=b)
             if gl[b] is not None:
                 score(f"gl@{b}", gl[b][preset], source=None, brick=b)
             img, _ = render_exact(grid, style, view, m, Sources.only("resampling"))
@@ -138,6 +146,82 @@ def run_dataset(
             flush=True,
         )
     return records
+
+
+def _oct_table() -> np.ndarray:
+    """The 65536 directions of the 16-bit octahedral code, decoded (index = u + 256 v)."""
+    u = np.arange(256) / 255 * 2 - 1
+    fx, fy = (a.ravel() for a in np.meshgrid(u, u))
+    n = np.stack([fx, fy, 1 - np.abs(fx) - np.abs(fy)], axis=1)
+    t = np.maximum(-n[:, 2], 0.0)[:, None]
+    n[:, :2] -= np.where(n[:, :2] >= 0, t, -t)
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def _oct_palettes(style: Any, cam: Any, normals: np.ndarray) -> np.ndarray:
+    """Per set, the direction palettes at 65536 normals as (K, 2, 65536, 4) float32:
+    [tone rgb, sil] and [spec rgb, 0] (what a per-frame upload of the design would hold)."""
+    from cluster.reference.exact import _lights, curve
+    from cluster.style.palettes import silhouette_curve
+
+    sets = style.enabled_sets
+    ndl, ndv, ndh = (normals @ _lights(style, cam).T).T
+    # below 1e-3 the lobe is < 1e-24 at shininess >= 8: zero it rather than compute
+    # denormals, which cost ~50x on x86
+    lit = np.where(ndh > 1e-3, ndh, 0.0)
+    out = np.zeros((len(sets), 2, len(normals), 4), np.float32)
+    for i, rs in enumerate(sets):
+        out[i, 0, :, :3] = curve(rs.tone.keys, ndl)
+        sil = rs.silhouette
+        out[i, 0, :, 3] = silhouette_curve(np.abs(ndv), sil.width, sil.fade, sil.opacity)
+        sp = rs.specular
+        out[i, 1, :, :3] = (sp.strength * np.power(lit, sp.shininess))[:, None] * sp.color
+    return out
+
+
+def design_costs(quick: bool = False, repeats: int = 5) -> dict:
+    """Time and memory of the 16-bit direction code against the 240 codebook, side by side.
+
+    Per-frame palette build for 1, 2 and 8 sets (numpy, median of ``repeats``),
+    the prep-time encoding of a million gradient directions, and the bytes each
+    layout adds (palette texture per set, prepared file per texel).
+    """
+    from cluster.reference.exact import octahedral
+    from cluster.style import Camera, Style, View, build_palettes
+    from cluster.volume import direction_index, directions
+    from cluster.volume.codebook import random_directions
+
+    def median_time(fn: Any) -> float:
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        return float(np.median(times))
+
+    view = View()
+    cam = Camera.from_view(view)
+    meta = type("Meta", (), {"levels": np.arange(256.0), "directions": directions(),
+                             "dref": 1 / 256, "radius": 0.87})()  # fmt: skip
+    normals = _oct_table()
+    palettes = {}
+    for k in (1, 2, 8):
+        style = Style.from_dict({"sets": [{"name": f"s{i}"} for i in range(k)]})
+        palettes[k] = {
+            "build_palettes_240_s": median_time(lambda s=style: build_palettes(s, view, meta, cam)),
+            "oct16_direction_tables_s": median_time(lambda s=style: _oct_palettes(s, cam, normals)),
+        }
+    vectors = random_directions(100_000 if quick else 1_000_000, seed=5)
+    return {
+        "palettes_by_sets": palettes,
+        "encode_vectors": len(vectors),
+        "encode_240_s": median_time(lambda: direction_index(vectors)),
+        "encode_oct16_s": median_time(lambda: octahedral(vectors)),
+        "palette_bytes_per_set_240": 256 * 4 * 4 * 3,  # tone, sil, spec rows of 256 RGBA f32
+        "palette_bytes_per_set_oct16": 2 * 65536 * 4 * 4,  # two 256 x 256 RGBA f32 textures
+        "file_bytes_per_texel": {"240": 3, "oct16": 4},
+        "gpu_bytes_per_texel": {"240": 4, "oct16": 4},  # RGBA8: the a byte is free today
+    }
 
 
 def run(
@@ -173,6 +257,7 @@ def run(
         "reference_sampling": REFERENCE_SAMPLING,
         "compiled": compiled_available(),
         "records": records,
+        "design": design_costs(quick),
         "seconds": time.perf_counter() - t0,
         "loadavg_before": list(load_before),
         "loadavg_after": list(os.getloadavg()),

@@ -73,6 +73,23 @@ class Grid:
     step_xyz: np.ndarray
     lo_xyz: np.ndarray  # the box whose samples are drawn
     hi_xyz: np.ndarray
+    _bytes: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    def prepared_bytes(self, meta: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Scalar index, direction index and magnitude byte of every voxel, as prep makes them.
+
+        Computed once per grid and quantiser: they do not depend on the style or view.
+        """
+        key = (float(meta.magnitude_scale), np.asarray(meta.thresholds).tobytes())
+        if key not in self._bytes:
+            thresholds = np.asarray(meta.thresholds, dtype=np.float32)
+            self._bytes[key] = quantise_texels(
+                self.value.astype(np.float32),
+                self.gradient.astype(np.float32),
+                thresholds,
+                float(meta.magnitude_scale),
+            )
+        return self._bytes[key]
 
 
 def input_grid(data: np.ndarray, spacing_zyx: tuple[float, float, float]) -> Grid:
@@ -146,17 +163,13 @@ def octahedral(normals: np.ndarray, bits: int = 8) -> np.ndarray:
 
 
 def _classify(
-    grid_v, grid_g, style, pal, meta, cam, src: Sources, codebook: str = "240"
+    grid_v, grid_g, grid_bytes, style, pal, meta, cam, src: Sources, codebook: str = "240"
 ) -> dict[str, np.ndarray]:
     """Unit outputs at voxels, each ``(K, N, c)``; ``codebook`` "oct16": see :func:`octahedral`."""
     sets = style.enabled_sets
     k, n = pal.count, len(grid_v)
     scale = float(meta.magnitude_scale)
-    thresholds = np.asarray(meta.thresholds, dtype=np.float32)
-    if src.scalars or src.magnitude or src.codebook or not sets:
-        s_idx, d_idx, mbyte = quantise_texels(
-            grid_v.astype(np.float32), grid_g.astype(np.float32), thresholds, scale
-        )
+    s_idx, d_idx, mbyte = grid_bytes
     out = {}
     if src.scalars or not sets:
         out["tf"] = pal.tf[:, s_idx].astype(np.float64)
@@ -233,10 +246,9 @@ def classify_grid(
 ) -> _Classified | None:
     """Classify every voxel that can touch a sample with non-zero opacity (None: none can)."""
     v = grid.value
+    full = grid.prepared_bytes(meta)
     if src.scalars or not style.enabled_sets:
-        s_idx = np.searchsorted(
-            np.asarray(meta.thresholds, np.float32), v.astype(np.float32), "right"
-        )
+        s_idx = full[0]
         alpha = np.any(pal.tf[:, s_idx, 3] > 0, axis=0)
     else:
         alpha = np.zeros(v.shape, bool)
@@ -250,8 +262,9 @@ def classify_grid(
     crop = tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
     cv = v[crop]
     shape = cv.shape
+    part = tuple(b[crop].ravel() for b in full)
     units = _classify(
-        cv.ravel(), grid.gradient[crop].reshape(-1, 3), style, pal, meta, cam, src, codebook
+        cv.ravel(), grid.gradient[crop].reshape(-1, 3), part, style, pal, meta, cam, src, codebook
     )
     chans, layout, c = [], {}, 0
     for name, width in _UNITS:
