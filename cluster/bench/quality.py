@@ -285,6 +285,8 @@ def dominant(records: list, dataset: str, brick: int) -> tuple[str, float]:
         if r["dataset"] == dataset and r["variant"].startswith("without:") and r["brick"] == brick:
             gain[r["source"]] = gain.get(r["source"], 0.0) + prod[r["preset"]] - r["mse"]
     total = sum(prod.values())
+    if not gain:
+        return "-", 0.0
     best = max(gain, key=lambda s: gain[s])
     return best, (gain[best] / total if total > 0 else 0.0)
 
@@ -297,6 +299,8 @@ def headlines(results: dict) -> list:
     heads = []
     for name in results["datasets"]:
         best, frac = dominant(recs, name, b)
+        if best == "-":
+            continue
         heads.append(
             Headline(
                 name=f"PSNR of the product frame vs exact, {name}, brick {b}, mean of presets",
@@ -308,6 +312,63 @@ def headlines(results: dict) -> list:
             )
         )
     return heads
+
+
+def _cell(records: list, **match: Any) -> str:
+    """``PSNR / SSIM`` of the mean MSE and mean SSIM over the matching records."""
+    rows = [r for r in records if all(r.get(k) == v for k, v in match.items())]
+    if not rows:
+        return "-"
+    m = float(np.mean([r["mse"] for r in rows]))
+    p = "inf" if m == 0 else f"{10 * math.log10(1 / m):.1f}"
+    return f"{p} / {np.mean([r['ssim'] for r in rows]):.3f}"
+
+
+def markdown(results: dict, by_preset: bool = False) -> str:
+    """Tables for docs/performance.md: PSNR (dB, of the mean MSE) / mean SSIM against exact."""
+    recs, bricks = results["records"], results["bricks"]
+    alone = [s for s in results["sources"] if s != "resampling"] + ["codebook16"]
+    head = ["dataset", *(["preset"] if by_preset else [])]
+    cols = [f"product@{b}" for b in bricks] + [f"product16@{b}" for b in bricks]
+    cols += [f"alone:{s}" for s in alone] + [f"alone:resampling@{b}" for b in bricks]
+    lines = ["| " + " | ".join(head + cols) + " |", "|" + "---|" * (len(head) + len(cols))]
+    keys = (
+        [(n, p) for n in results["datasets"] for p in results["presets"]]
+        if by_preset
+        else [(n, None) for n in results["datasets"]]
+    )
+    for name, preset in keys:
+        match = {"dataset": name, **({"preset": preset} if preset else {})}
+        cells = [_cell(recs, **match, variant=c) for c in cols]
+        lines.append("| " + " | ".join([name, *([preset] if preset else []), *cells]) + " |")
+    lines += ["", "| dataset | brick | product | " + " | ".join(
+        f"without {s}" for s in results["sources"]) + " | largest |", "|" + "---|" * (
+        4 + len(results["sources"]))]  # fmt: skip
+    for name in results["datasets"]:
+        for b in bricks:
+            cells = [
+                _cell(recs, dataset=name, variant=f"without:{s}@{b}") for s in results["sources"]
+            ]
+            best, frac = dominant(recs, name, b)
+            prod = _cell(recs, dataset=name, variant=f"product@{b}")
+            row = [name, str(b), prod, *cells, f"{best} ({100 * frac:.0f} % of the MSE)"]
+            lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def merge(parts: list[dict]) -> dict:
+    """One results dict from runs of a dataset each (``python -m cluster.bench.quality``)."""
+    out = dict(parts[0])
+    for key in ("datasets", "records", "presets", "bricks"):
+        seen: list = []
+        for p in parts:
+            seen += [x for x in p[key] if key == "records" or x not in seen]
+        out[key] = seen
+    out["bricks"] = sorted(out["bricks"])
+    out["seconds"] = sum(p["seconds"] for p in parts)
+    out["loadavg_before"] = [p["loadavg_before"] for p in parts]
+    out["loadavg_after"] = [p["loadavg_after"] for p in parts]
+    return out
 
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
@@ -342,7 +403,23 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
 
 
 if __name__ == "__main__":
+    # python -m cluster.bench.quality OUT_DIR [DATASET ...] [--presets a,b] [--bricks 128,256]:
+    # one part of a full run (quality_part.json + strips), a dataset at a time
+    import argparse
     import json
 
-    args = sys.argv[1:]
-    print(json.dumps(run(False, datasets=args or None), indent=1))
+    ap = argparse.ArgumentParser(prog="python -m cluster.bench.quality")
+    ap.add_argument("out", type=Path)
+    ap.add_argument("datasets", nargs="*")
+    ap.add_argument("--presets", default=None)
+    ap.add_argument("--bricks", default=None)
+    a = ap.parse_args()
+    a.out.mkdir(parents=True, exist_ok=True)
+    part = run(
+        False,
+        datasets=a.datasets or None,
+        presets=a.presets.split(",") if a.presets else None,
+        bricks=tuple(int(b) for b in a.bricks.split(",")) if a.bricks else None,
+    )
+    (a.out / "quality_part.json").write_text(json.dumps(part, indent=1))
+    plot(part, a.out)
