@@ -192,3 +192,19 @@ def test_octahedral_code_is_within_a_degree_of_every_direction():
     axes = np.vstack([np.eye(3), -np.eye(3)])  # 0 falls between two codes: half a step off
     cos = np.einsum("ij,ij->i", exact.octahedral(axes), axes)
     assert np.all(np.degrees(np.arccos(np.minimum(cos, 1))) < 0.5)
+
+
+def test_cached_units_do_not_leak_between_variants(phantom):
+    vol, prep = phantom
+    meta = prep.meta
+    view = View.from_dict({"size": [32, 32], "eye": [1.2, 1.4, 2.4]})
+    style = presets.get("illustration", meta)
+    shared = input_grid(vol.data, vol.spacing_zyx)
+    variants = [Sources(), Sources.product(), Sources.only("codebook"), Sources.only("scalars")]
+    for src in variants:
+        got, _ = render_exact(shared, style, view, meta, src)
+        fresh, _ = render_exact(input_grid(vol.data, vol.spacing_zyx), style, view, meta, src)
+        np.testing.assert_array_equal(got, fresh)
+    assert shared._units
+    shared.forget()
+    assert not shared._units

@@ -140,6 +140,8 @@ def run_dataset(
                 diff = np.clip(np.abs(_rgb(product, bg) - ref).max(axis=2, keepdims=True) * 4, 0, 1)
                 strip = np.concatenate([ref, _rgb(product, bg), np.repeat(1 - diff, 3, 2)], axis=1)
                 _IMAGES[f"quality_{name}_{preset}"] = strip
+        for grid in (fine, *coarse.values()):
+            grid.forget()
         print(
             f"bench quality: {name} {preset} in {time.perf_counter() - t0:.0f} s",
             file=sys.stderr,

@@ -74,6 +74,11 @@ class Grid:
     lo_xyz: np.ndarray  # the box whose samples are drawn
     hi_xyz: np.ndarray
     _bytes: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
+    _units: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    def forget(self) -> None:
+        """Drop the cached unit outputs (they hold several bytes per voxel and variant)."""
+        self._units.clear()
 
     def prepared_bytes(self, meta: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Scalar index, direction index and magnitude byte of every voxel, as prep makes them.
@@ -162,40 +167,44 @@ def octahedral(normals: np.ndarray, bits: int = 8) -> np.ndarray:
     return out / np.linalg.norm(out, axis=1, keepdims=True)
 
 
-def _classify(
-    grid_v, grid_g, grid_bytes, style, pal, meta, cam, src: Sources, codebook: str = "240"
-) -> dict[str, np.ndarray]:
-    """Unit outputs at voxels, each ``(K, N, c)``; ``codebook`` "oct16": see :func:`octahedral`."""
+def _tf_units(v, s_idx, style, pal, meta, on: bool) -> dict[str, np.ndarray]:
+    if on or not style.enabled_sets:
+        return {"tf": pal.tf[:, s_idx]}
+    return {"tf": np.stack([_exact_tf(rs, v, meta) for rs in style.enabled_sets])}
+
+
+def _g_units(g, mbyte, style, pal, meta, on: bool) -> dict[str, np.ndarray]:
     sets = style.enabled_sets
-    k, n = pal.count, len(grid_v)
-    scale = float(meta.magnitude_scale)
-    s_idx, d_idx, mbyte = grid_bytes
+    if on or not sets:
+        return {"g1": pal.g1[:, mbyte, None], "g2": pal.g2[:, mbyte, None]}
+    m = np.clip(np.sqrt(np.einsum("ij,ij->i", g, g)) / float(meta.magnitude_scale), 0.0, 1.0)
     out = {}
-    if src.scalars or not sets:
-        out["tf"] = pal.tf[:, s_idx].astype(np.float64)
-    else:
-        out["tf"] = np.stack([_exact_tf(rs, grid_v, meta) for rs in sets])
-    if src.magnitude or not sets:
-        out["g1"] = pal.g1[:, mbyte, None].astype(np.float64)
-        out["g2"] = pal.g2[:, mbyte, None].astype(np.float64)
-    else:
-        m = np.clip(np.sqrt(np.einsum("ij,ij->i", grid_g, grid_g)) / scale, 0.0, 1.0)
-        for name, attr in (("g1", "tone"), ("g2", "outline")):
-            out[name] = np.stack(
-                [
-                    curve(getattr(rs.gradient, attr), m) if rs.gradient.enabled else np.ones((n, 1))
-                    for rs in sets
-                ]
-            )
-    if (src.codebook and codebook == "240") or not sets:
-        out["tone"] = pal.tone[:, d_idx].astype(np.float64)
-        out["sil"] = pal.sil[:, d_idx, None].astype(np.float64)
-        out["spec"] = pal.spec[:, d_idx].astype(np.float64)
-        return out
-    mag = np.sqrt(np.einsum("ij,ij->i", grid_g, grid_g))
+    for name, attr in (("g1", "tone"), ("g2", "outline")):
+        out[name] = np.stack(
+            [
+                curve(getattr(rs.gradient, attr), m)
+                if rs.gradient.enabled
+                else np.ones((len(g), 1))
+                for rs in sets
+            ]
+        )
+    return out
+
+
+def _dir_units(g, mbyte, d_idx, style, pal, cam, on: bool, codebook: str) -> dict[str, np.ndarray]:
+    """tone, sil, spec; ``codebook`` "oct16" (with ``on``): see :func:`octahedral`."""
+    sets = style.enabled_sets
+    if (on and codebook == "240") or not sets:
+        return {
+            "tone": pal.tone[:, d_idx],
+            "sil": pal.sil[:, d_idx, None],
+            "spec": pal.spec[:, d_idx],
+        }
+    k, n = pal.count, len(g)
+    mag = np.sqrt(np.einsum("ij,ij->i", g, g))
     live = mag > 0
-    normal = -grid_g / np.where(live, mag, 1.0)[:, None]
-    if src.codebook:  # the 16-bit code; "no gradient" as the 8-bit magnitude byte says
+    normal = -g / np.where(live, mag, 1.0)[:, None]
+    if on:  # the 16-bit code; "no gradient" as the 8-bit magnitude byte says
         live &= mbyte > 0
         normal[live] = octahedral(normal[live])
     ndl, ndv, ndh = (normal @ _lights(style, cam).T).T
@@ -208,10 +217,9 @@ def _classify(
             sil[i, :, 0] = silhouette_curve(np.abs(ndv), s.width, s.fade, s.opacity) * live
         if rs.specular.enabled:
             sp = rs.specular
-            lobe = sp.strength * np.maximum(ndh, 0.0) ** sp.shininess * live
-            spec[i] = lobe[:, None] * np.asarray(sp.color, float)
-    out.update(tone=tone, sil=sil, spec=spec)
-    return out
+            lit = np.where(live & (ndh > 1e-3), ndh, 0.0)  # no denormals: the lobe is < 1e-24
+            spec[i] = (sp.strength * lit**sp.shininess)[:, None] * np.asarray(sp.color, float)
+    return {"tone": tone, "sil": sil, "spec": spec}
 
 
 @dataclass
@@ -235,6 +243,10 @@ def _bounds(mask: np.ndarray) -> tuple[list[int], list[int]]:
     return lo, hi
 
 
+def _style_key(style: Any) -> str:
+    return repr(dataclasses.replace(style, sampling=1.0))  # classification ignores sampling
+
+
 def classify_grid(
     grid: Grid,
     style: Any,
@@ -244,39 +256,68 @@ def classify_grid(
     src: Sources,
     codebook: str = "240",
 ) -> _Classified | None:
-    """Classify every voxel that can touch a sample with non-zero opacity (None: none can)."""
+    """Classify every voxel that can touch a sample with non-zero opacity (None: none can).
+
+    Each unit group (TF; G1, G2; tone, sil, spec) is cached on the grid per style
+    and switch, so the variants of one frame share what they have in common.
+    """
     v = grid.value
     full = grid.prepared_bytes(meta)
-    if src.scalars or not style.enabled_sets:
-        s_idx = full[0]
-        alpha = np.any(pal.tf[:, s_idx, 3] > 0, axis=0)
-    else:
-        alpha = np.zeros(v.shape, bool)
+    skey = _style_key(style)
+    cache = grid._units
+    if ("crop", skey) not in cache:
+        # The union of both TF variants' visible voxels, so every variant shares one crop.
+        alpha = np.any(pal.tf[:, full[0], 3] > 0, axis=0)
         for rs in style.enabled_sets:
             alpha |= (_exact_tf(rs, v.ravel(), meta, slice(4, 5))[:, 0] > 0).reshape(v.shape)
-    if not alpha.any():
+        cache["crop", skey] = _bounds(alpha) if alpha.any() else None
+    bounds = cache["crop", skey]
+    if bounds is None:
         return None
     # Every corner of a sample with non-zero opacity lies within one voxel of an
     # opaque one, and the crop's outer layer is transparent, so clamping to it is safe.
-    lo, hi = _bounds(alpha)
+    lo, hi = bounds
     crop = tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
-    cv = v[crop]
-    shape = cv.shape
-    part = tuple(b[crop].ravel() for b in full)
-    units = _classify(
-        cv.ravel(), grid.gradient[crop].reshape(-1, 3), part, style, pal, meta, cam, src, codebook
-    )
+    shape = v[crop].shape
+
+    def part(i: int) -> np.ndarray:
+        return full[i][crop].ravel()
+
+    def grads() -> np.ndarray:
+        return grid.gradient[crop].reshape(-1, 3)
+
+    view_key = (tuple(cam.forward), tuple(cam.up), tuple(cam.eye), cam.projection)
+    groups = {
+        ("tf", src.scalars): lambda: _tf_units(
+            v[crop].ravel(), part(0), style, pal, meta, src.scalars
+        ),
+        ("g", src.magnitude): lambda: _g_units(grads(), part(2), style, pal, meta, src.magnitude),
+        ("dir", src.codebook, codebook if src.codebook else "", view_key): lambda: _dir_units(
+            grads(), part(2), part(1), style, pal, cam, src.codebook, codebook
+        ),
+    }
+    units: dict[str, Any] = {}
+    for gkey, make in groups.items():
+        key = (skey, *gkey)
+        if key not in cache:
+            cache[key] = {
+                name: (u[:, 0].astype(np.float64) if name != "tf" and np.all(u == u[:, :1])
+                       else np.moveaxis(u, 0, 1).reshape(u.shape[1], -1).astype(np.float32))
+                for name, u in make().items()
+            }  # fmt: skip
+        units.update(cache[key])
     chans, layout, c = [], {}, 0
-    for name, width in _UNITS:
-        u = units[name]  # (K, N, width)
-        if name != "tf" and np.all(u == u[:, :1]):
-            layout[name] = u[:, 0]
+    for name, _ in _UNITS:
+        u = units[name]
+        if u.dtype == np.float64:  # constant over the crop: (K, width)
+            layout[name] = u
             continue
-        layout[name] = slice(c, c + u.shape[0] * width)
-        c += u.shape[0] * width
-        chans.append(np.moveaxis(u, 0, 1).reshape(len(cv.ravel()), -1))
-    stack = np.concatenate(chans, axis=1).astype(np.float32).reshape(*shape, c)
-    a = np.ascontiguousarray(units["tf"][:, :, 3].T.astype(np.float32).reshape(*shape, -1))
+        layout[name] = slice(c, c + u.shape[1])
+        c += u.shape[1]
+        chans.append(u)
+    stack = np.concatenate(chans, axis=1).reshape(*shape, c)
+    k = pal.count
+    a = np.ascontiguousarray(units["tf"].reshape(-1, k, 4)[:, :, 3].reshape(*shape, k))
     return _Classified(a, stack, layout, np.array(lo[::-1]), np.array(shape[::-1]))
 
 
