@@ -68,6 +68,67 @@ def sub_brick(brick: Any, index: int, i0: int, i1: int, lo_x: float, hi_x: float
     )
 
 
+def texel_box(brick: Any, index: int, c0_xyz, c1_xyz) -> Brick:
+    """The part of ``brick`` owning texel intervals ``[c0, c1)`` per axis (x, y, z).
+
+    Interval ``c`` of a brick spans ``lo + c * step .. lo + (c + 1) * step``; the
+    part keeps texels ``[c0, c1 + 2)`` (one ghost each side), so it shares the
+    whole brick's texel grid and a split render composites exactly to the whole.
+    """
+    c0 = np.asarray(c0_xyz, np.int64)
+    c1 = np.asarray(c1_xyz, np.int64)
+    zyx = tuple(slice(int(c0[a]), int(c1[a]) + 2) for a in (2, 1, 0))
+    s = np.ascontiguousarray(brick.scalar[zyx])
+    bmin, bmax = block_range(s, 8)
+    step = np.array(brick.step_xyz, np.float64)
+    lo_b = np.array(brick.lo_xyz, np.float64)
+    hi_b = np.array(brick.hi_xyz, np.float64)
+    full = np.array(brick.scalar.shape[::-1]) - 2
+    lo = np.where(c0 == 0, lo_b, lo_b + c0 * step)
+    hi = np.where(c1 == full, hi_b, lo_b + c1 * step)
+    return Brick(
+        index=index,
+        scalar=s,
+        direction=np.ascontiguousarray(brick.direction[zyx]),
+        magnitude=np.ascontiguousarray(brick.magnitude[zyx]),
+        origin_xyz=np.array(brick.origin_xyz, np.float64) + c0 * step,
+        step_xyz=step,
+        lo_xyz=lo,
+        hi_xyz=hi,
+        block_min=bmin,
+        block_max=bmax,
+    )
+
+
+def kd_split(brick: Any, workers: int) -> tuple[list[Brick], dict]:
+    """``brick`` cut into ``workers`` parts on its own texel grid, and their k-d tree.
+
+    Cuts as the preparation does (longest side, ``floor(P / 2) / P`` of it to
+    the lower side), but on texel interval boundaries, so a split render must
+    equal the unsplit one (to float rounding of the texel coordinates).
+    """
+    bricks: list[Brick] = []
+    step = np.array(brick.step_xyz, np.float64)
+    lo_b = np.array(brick.lo_xyz, np.float64)
+
+    def node(c0: np.ndarray, c1: np.ndarray, p: int) -> dict:
+        if p == 1:
+            bricks.append(texel_box(brick, len(bricks), c0, c1))
+            return {"brick": len(bricks) - 1}
+        axis = int(np.argmax((c1 - c0) * step))
+        cut = int(c0[axis] + round((c1[axis] - c0[axis]) * (p // 2) / p))
+        lo_c1, hi_c0 = c1.copy(), c0.copy()
+        lo_c1[axis] = hi_c0[axis] = cut
+        left = node(c0, lo_c1, p // 2)
+        right = node(hi_c0, c1, p - p // 2)
+        pos = float(lo_b[axis] + cut * step[axis])
+        return {"axis": axis, "pos": pos, "left": left, "right": right}
+
+    full = np.array(brick.scalar.shape[::-1], np.int64) - 2
+    tree = node(np.zeros(3, np.int64), full, workers)
+    return bricks, tree
+
+
 def prepared(volume: Volume, workers: int = 1, brick: int = 16):
     return prepare(volume, workers, brick=brick, progress=False)
 

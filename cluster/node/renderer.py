@@ -281,10 +281,16 @@ class BrickRenderer:
             self._fbo_size = size
         return self._fbo
 
-    def render(self, palettes: Any, camera: Any):
-        """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage."""
+    def render(self, palettes: Any, camera: Any, seed: int = 0):
+        """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage.
+
+        ``seed`` selects the frame's lattice jitter (:mod:`cluster.style.sampling`;
+        0: none); every brick of one frame must get the same seed.
+        """
         if self._released:
             raise RuntimeError("BrickRenderer.render() after release()")
+        if seed < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
         t0 = time.perf_counter()
         W, H = int(camera.width), int(camera.height)
         occ = packing.block_occupancy(
@@ -331,6 +337,7 @@ class BrickRenderer:
             "u_rect_origin": (x0, y0),
             "u_rect_h": h,
             "u_ds": float(palettes.ds),
+            "u_seed": int(seed),
             "u_corr_exp": float(palettes.corr_exponent),
             "u_view_dir": tuple(map(float, palettes.view_dir)),
             "u_radius": float(palettes.radius),

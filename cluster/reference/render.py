@@ -1,8 +1,9 @@
 """Numpy reference renderer of one brick (SPEC section 3), for small sizes.
 
 Every pixel's ray meets the planes of the global lattice ``dot(p, forward) =
-n * ds``; the samples the brick owns (``lo <= p < hi``, ``<=`` on the
-volume's outer upper faces) are classified unit by unit at their 8 texel
+(n + j) * ds`` (``j``: the pixel's jitter, :func:`cluster.style.sampling.jitter`,
+0 unless the frame is jittered); the samples the brick owns (``lo <= p < hi``,
+``<=`` on the volume's outer upper faces) are classified unit by unit at their 8 texel
 neighbours and blended trilinearly (post-classification), combined per set
 and pass, and composited front to back (smallest ``n`` nearest). Written
 independently of the GL shader; it shares only the palettes and the camera.
@@ -18,6 +19,7 @@ import numpy as np
 from cluster.compositing import SparseImage
 from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes
+from cluster.style.sampling import jitter_image
 from cluster.volume.types import OUTER_FACE_EPS
 
 _EPS = 1e-9
@@ -117,13 +119,18 @@ def shade(brick: Any, pal: Palettes, p: np.ndarray) -> np.ndarray:
 
 
 def render_brick(
-    brick: Any, meta: Any, palettes: Palettes, camera: Camera, max_samples: int = 1 << 18
+    brick: Any,
+    meta: Any,
+    palettes: Palettes,
+    camera: Camera,
+    max_samples: int = 1 << 18,
+    seed: int = 0,
 ) -> SparseImage:
     """Full-frame premultiplied RGBA image of one brick (row 0 = top).
 
     Samples behind the eye (ray parameter < 0) are not drawn. ``max_samples``
     bounds the working set: planes are processed in chunks of that many
-    pixel-samples, front to back.
+    pixel-samples, front to back. ``seed`` selects the lattice jitter (0: none).
     """
     h, w = camera.height, camera.width
     origins, dirs = camera.rays()
@@ -139,6 +146,9 @@ def render_brick(
     lo_t = np.where(outer_lo, lo - OUTER_FACE_EPS, lo)
     hi_t = np.where(outer_hi, hi + OUTER_FACE_EPS, hi)
     n_first, n_last = _plane_range(brick, fwd, ds)
+    jit = jitter_image(w, h, seed).reshape(-1)
+    if seed != 0:
+        n_first -= 1  # (n + j) ds with j in [0, 1): one more plane in front
 
     o_f = o @ fwd
     d_f = d @ fwd
@@ -147,7 +157,7 @@ def render_brick(
     chunk = max(1, max_samples // max(1, len(o)))
     for n0 in range(n_first, n_last + 1, chunk):
         planes = np.arange(n0, min(n0 + chunk, n_last + 1))
-        t = (planes[None, :] * ds - o_f[:, None]) / d_f[:, None]  # (P, C)
+        t = ((planes[None, :] + jit[:, None]) * ds - o_f[:, None]) / d_f[:, None]  # (P, C)
         p = o[:, None, :] + t[..., None] * d[:, None, :]  # (P, C, 3)
         inside_hi = np.where(outer_hi, p <= hi_t, p < hi_t)
         owned = (t >= 0) & np.all(p >= lo_t, axis=-1) & np.all(inside_hi, axis=-1)

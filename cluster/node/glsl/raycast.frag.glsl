@@ -1,8 +1,9 @@
 #version 430
 // Slice-consistent ray caster for one brick (SPEC section 3, docs/architecture.md
 // "One sample (both renderers)"). Each pixel's ray visits exactly the samples
-// where it crosses the global planes dot(p, forward) = n * ds; the brick keeps
-// the samples it owns (lo <= p < hi), so split renders composite to the whole.
+// where it crosses the global planes dot(p, forward) = (n + j) * ds (j: the
+// pixel's lattice jitter, 0 unless the frame is jittered); the brick keeps the
+// samples it owns (lo <= p < hi), so split renders composite to the whole.
 
 
 uniform sampler3D u_vox;       // r = scalar index, g = direction index, b = magnitude
@@ -31,6 +32,7 @@ uniform ivec2 u_rect_origin;   // rect x0 and y0 (y0 counted from the top)
 uniform int u_rect_h;
 
 uniform float u_ds;
+uniform int u_seed;            // jitter seed of the frame (0: no jitter)
 uniform float u_corr_exp;
 // NSETS (1..8, the number of enabled sets) is #defined by the renderer.
 uniform vec3 u_view_dir;
@@ -44,6 +46,7 @@ uniform float u_stop_alpha;
 out vec4 frag;
 
 #include "palettes.glsl"
+#include "jitter.glsl"
 
 float corr(float a) {
     a = clamp(a, 0.0, 1.0);
@@ -83,8 +86,10 @@ void main() {
 
     float of = dot(o, u_forward);
     float df = dot(dir, u_forward);
-    int n = int(ceil((of + span.x * df) / u_ds)) - 1;
-    int n_end = int(floor((of + span.y * df) / u_ds)) + 1;
+    // Sample n lies on the plane (n + jit) * ds: the same for every brick.
+    float jit = lattice_jitter(px, py, u_seed);
+    int n = int(ceil((of + span.x * df) / u_ds - jit)) - 1;
+    int n_end = int(floor((of + span.y * df) / u_ds - jit)) + 1;
     ivec3 bmax = u_texdim - 1;
     vec4 acc = vec4(0.0);
 
@@ -98,7 +103,7 @@ void main() {
         ivec3 vi[8];
         while (n <= n_end) {
             // p from n afresh: neighbouring bricks classify shared-face samples alike.
-            float t = (float(n) * u_ds - of) / df;
+            float t = ((float(n) + jit) * u_ds - of) / df;
             p = o + t * dir;
             bvec3 above_lo = greaterThanEqual(p, u_own_lo);
             bvec3 below_hi = bvec3(
@@ -121,7 +126,7 @@ void main() {
                 vec3 blo = u_origin + vec3((blk - r) << u_block_shift) * u_step;
                 vec3 bhi = u_origin + vec3((blk + r + 1) << u_block_shift) * u_step;
                 float t_exit = box_interval(o, inv_dir, blo, bhi).y;
-                n = max(n + 1, int(ceil((of + t_exit * df) / u_ds)));
+                n = max(n + 1, int(ceil((of + t_exit * df) / u_ds - jit)));
                 continue;
             }
             vec3 w = tc - fl;

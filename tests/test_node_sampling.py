@@ -1,0 +1,164 @@
+# ruff: noqa: F811  (the ctx/gl fixtures are imported from node_fixtures)
+"""Jittered frames and drafts (SPEC section 3): GL against the numpy reference,
+and split bricks against the whole one (tiny volumes, small images)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from node_fixtures import blob_volume, ctx, gl, kd_split, prepared, save_diff  # noqa: F401
+
+from cluster.compositing import composite_serial, visibility_order
+from cluster.reference import render_brick
+from cluster.style import Camera, Style, View, build_palettes
+
+pytestmark = [pytest.mark.gl, pytest.mark.timeout(180)]
+
+TOL = 2.0 / 255.0
+SPLIT_TOL = 1e-4  # as test_node_render: the same samples, texel coordinates rounded apart
+
+# Coarse planes and a steep transfer function, so moving the samples shows.
+STYLE = Style.from_dict(
+    {
+        "sampling": 1.5,
+        "depth_cue": {"enabled": True},
+        "sets": [
+            {
+                "transfer": {
+                    "space": "index",
+                    "points": [
+                        [0, 1, 1, 1, 0],
+                        [120, 0.9, 0.6, 0.4, 0],
+                        [140, 0.9, 0.5, 0.3, 0.9],
+                        [255, 1, 0.9, 0.8, 0.9],
+                    ],
+                },
+                "silhouette": {"enabled": True, "width": 0.3, "opacity": 0.8},
+                "specular": {"enabled": True, "strength": 0.5, "shininess": 8},
+            }
+        ],
+    }
+)
+# A soft transfer function for split == unsplit: the bricks' texel coordinates
+# round apart by ~1e-7 (their origins differ), which a steep one amplifies.
+SOFT = Style.from_dict(
+    {
+        "sampling": 1.5,
+        "depth_cue": {"enabled": True},
+        "sets": [
+            {
+                "transfer": {
+                    "space": "index",
+                    "points": [[0, 1, 1, 1, 0], [90, 0.9, 0.6, 0.4, 0.0], [255, 1, 0.9, 0.8, 0.7]],
+                },
+                "silhouette": {"enabled": True, "width": 0.3, "opacity": 0.8},
+                "specular": {"enabled": True, "strength": 0.5, "shininess": 8},
+            }
+        ],
+    }
+)
+VIEWS = {
+    "ortho": {"eye": [0.6, 0.5, 2.7], "size": [36, 32]},
+    "persp": {"eye": [-1.1, 0.8, 2.0], "size": [36, 32], "projection": "perspective"},
+}
+
+
+@pytest.fixture(scope="module")
+def blob():
+    return prepared(blob_volume(), workers=1, brick=16)
+
+
+def gl_frame(ctx, brick, meta, pal, cam, seed=0):
+    from cluster.node import BrickRenderer
+
+    with BrickRenderer(brick, meta, ctx) as r:
+        return r.render(pal, cam, seed=seed).to_full()
+
+
+def inputs(meta, view_doc, style=STYLE):
+    vw = View.from_dict(view_doc)
+    cam = Camera.from_view(vw)
+    return build_palettes(style, vw, meta, cam), cam
+
+
+@pytest.mark.parametrize("name", sorted(VIEWS))
+@pytest.mark.parametrize("seed", [1, 2, 7])
+def test_jittered_frame_matches_reference(gl, blob, name, seed, artifacts):
+    brick = blob.bricks[0]
+    pal, cam = inputs(blob.meta, VIEWS[name])
+    want = render_brick(brick, blob.meta, pal, cam, seed=seed).to_full()
+    got = gl_frame(gl, brick, blob.meta, pal, cam, seed)
+    still = render_brick(brick, blob.meta, pal, cam).to_full()
+    err = float(np.abs(got - want).max())
+    if err > TOL:
+        save_diff(artifacts, f"jitter_{name}_{seed}", got, want)
+    assert want[..., 3].max() > 0.3, "the case must show something"
+    # The jitter moves samples: the frame must differ from the still beyond the tolerance.
+    assert float(np.abs(want - still).max()) > 5 * TOL
+    assert err <= TOL, f"seed {seed} {name}: max abs error {err:.4f}"
+
+
+def test_seed_zero_is_the_unjittered_frame(gl, blob):
+    brick = blob.bricks[0]
+    pal, cam = inputs(blob.meta, VIEWS["persp"])
+    from cluster.node import BrickRenderer
+
+    with BrickRenderer(brick, blob.meta, gl) as r:
+        np.testing.assert_array_equal(
+            r.render(pal, cam, seed=0).to_full(), r.render(pal, cam).to_full()
+        )
+    np.testing.assert_array_equal(
+        render_brick(brick, blob.meta, pal, cam, seed=0).data,
+        render_brick(brick, blob.meta, pal, cam).data,
+    )
+
+
+def test_negative_seed_is_refused(gl, blob):
+    from cluster.node import BrickRenderer
+
+    pal, cam = inputs(blob.meta, VIEWS["ortho"])
+    with BrickRenderer(blob.bricks[0], blob.meta, gl) as r, pytest.raises(ValueError, match="seed"):
+        r.render(pal, cam, seed=-1)
+
+
+@pytest.fixture(scope="module")
+def cube():
+    """One 18-texel brick; split renders cut it on its own texel grid."""
+    return prepared(blob_volume((14, 14, 14)), workers=1, brick=18)
+
+
+def split_frame(ctx, whole, meta, workers, pal, cam, seed):
+    from cluster.node import BrickRenderer
+
+    bricks, tree = kd_split(whole, workers)
+    parts = []
+    for b in bricks:
+        with BrickRenderer(b, meta, ctx) as r:
+            parts.append(r.render(pal, cam, seed=seed))
+    return composite_serial(parts, visibility_order(tree, cam)).to_full()
+
+
+@pytest.mark.parametrize("name", sorted(VIEWS))
+def test_jittered_split_equals_unsplit(gl, cube, name, artifacts):
+    whole = cube.bricks[0]
+    pal, cam = inputs(cube.meta, VIEWS[name], SOFT)
+    seed = 3
+    want = gl_frame(gl, whole, cube.meta, pal, cam, seed)
+    assert want[..., 3].max() > 0.3
+    for workers in (1, 2, 3, 4):
+        got = split_frame(gl, whole, cube.meta, workers, pal, cam, seed)
+        err = float(np.abs(got - want).max())
+        if err > SPLIT_TOL:
+            save_diff(artifacts, f"jitter_split_{name}_{workers}", got, want)
+        assert err <= SPLIT_TOL, f"{workers} bricks, {name}: split differs by {err}"
+
+
+def test_jittered_reference_split_equals_unsplit(cube):
+    whole = cube.bricks[0]
+    pal, cam = inputs(cube.meta, VIEWS["persp"], SOFT)
+    want = render_brick(whole, cube.meta, pal, cam, seed=5).to_full()
+    bricks, tree = kd_split(whole, 3)
+    parts = [render_brick(b, cube.meta, pal, cam, seed=5) for b in bricks]
+    got = composite_serial(parts, visibility_order(tree, cam)).to_full()
+    assert want[..., 3].max() > 0.3
+    assert float(np.abs(got - want).max()) <= SPLIT_TOL
