@@ -1,4 +1,4 @@
-"""Frame quality: jittered sample lattices, draft levels (pure numpy).
+"""Frame quality: jittered sample lattices, draft levels, a frame's inputs (numpy).
 
 SPEC section 3: a **jittered** frame shifts each ray's sample lattice by
 ``j * ds`` (samples on the planes ``dot(p, forward) = (n + j) * ds``), where
@@ -17,10 +17,16 @@ running mean converges faster than independent random offsets would
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from cluster.style.camera import Camera
+from cluster.style.document import Style, View
+from cluster.style.palettes import Palettes, build_palettes
 
 #: Pixel ratios a draft may use (per axis).
 RATIOS = (1.0, 0.5, 0.25, 0.125)
@@ -98,3 +104,23 @@ class Quality:
             raise ValueError("a still has ratio 1 and spacing 1")
         if not 1 <= self.pass_index <= self.passes:
             raise ValueError(f"pass {self.pass_index} of {self.passes} is out of range")
+
+
+def frame_inputs(style: Style, view: View, meta: Any, quality: Quality) -> tuple[Palettes, Camera]:
+    """Palettes and camera of one frame at ``quality`` (render with ``seed=quality.seed``).
+
+    A draft's camera casts rays on the reduced grid (:func:`reduced_size` of
+    the view's size at ``quality.ratio``, same visible extent), and its
+    palettes sample at ``quality.spacing`` times the style's spacing with the
+    opacity correction exponent scaled alike, so a draft's opacity per unit
+    length matches the still's.
+    """
+    w, h = reduced_size(view.width, view.height, quality.ratio)
+    if (w, h) != (view.width, view.height):
+        view = dataclasses.replace(view, size=(w, h))
+    camera = Camera.from_view(view)
+    pal = build_palettes(style, view, meta, camera)
+    if quality.spacing != 1.0:
+        s = float(quality.spacing)
+        pal = dataclasses.replace(pal, ds=pal.ds * s, corr_exponent=pal.corr_exponent * s)
+    return pal, camera
