@@ -54,12 +54,17 @@ float corr(float a) {
     return 1.0 - pow(1.0 - a, u_corr_exp);
 }
 
-// Ray parameter interval of the ray inside box [lo, hi] (slab test).
-vec2 box_interval(vec3 o, vec3 inv_dir, vec3 lo, vec3 hi) {
+// Ray parameter interval of the ray inside box [lo, hi] (slab test). An axis
+// the ray does not move along (fixed_axis: dir = 0 there) is decided by o
+// alone: no bound inside the slab (faces included), empty outside. The plain
+// formula gives (lo - o) / 0 = 0 * inf = NaN for a ray lying in a face (a pixel
+// centre on a split plane), and both bricks beside the plane dropped that ray.
+vec2 box_interval(vec3 o, vec3 inv_dir, bvec3 fixed_axis, vec3 lo, vec3 hi) {
     vec3 t1 = (lo - o) * inv_dir;
     vec3 t2 = (hi - o) * inv_dir;
-    vec3 tmin = min(t1, t2);
-    vec3 tmax = max(t1, t2);
+    vec3 inside = step(lo, o) * step(o, hi);
+    vec3 tmin = mix(min(t1, t2), mix(vec3(1e30), vec3(-1e30), inside), fixed_axis);
+    vec3 tmax = mix(max(t1, t2), mix(vec3(-1e30), vec3(1e30), inside), fixed_axis);
     return vec2(max(max(tmin.x, tmin.y), tmin.z), min(min(tmax.x, tmax.y), tmax.z));
 }
 
@@ -77,9 +82,10 @@ void main() {
         o = u_eye + ndc.x * u_half.x * u_right + ndc.y * u_half.y * u_up;
         dir = u_forward;
     }
-    vec3 inv_dir = 1.0 / dir;   // +-inf on axis-parallel rays is what the slab test wants
+    bvec3 fixed_axis = equal(dir, vec3(0.0));
+    vec3 inv_dir = 1.0 / mix(dir, vec3(1.0), fixed_axis);  // no division by 0: see box_interval
     // Only the part of the owned box holding possibly visible blocks is walked.
-    vec2 span = box_interval(o, inv_dir, u_walk_lo, u_walk_hi);
+    vec2 span = box_interval(o, inv_dir, fixed_axis, u_walk_lo, u_walk_hi);
     if (u_perspective != 0) span.x = max(span.x, 0.0);
     frag = vec4(0.0);
     if (!(span.x <= span.y)) return;
@@ -125,7 +131,7 @@ void main() {
                 ivec3 r = ivec3(int(empty + 0.5) - 1);
                 vec3 blo = u_origin + vec3((blk - r) << u_block_shift) * u_step;
                 vec3 bhi = u_origin + vec3((blk + r + 1) << u_block_shift) * u_step;
-                float t_exit = box_interval(o, inv_dir, blo, bhi).y;
+                float t_exit = box_interval(o, inv_dir, fixed_axis, blo, bhi).y;
                 n = max(n + 1, int(ceil((of + t_exit * df) / u_ds - jit)));
                 continue;
             }
