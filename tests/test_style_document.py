@@ -36,7 +36,7 @@ def test_defaults_match_spec():
     v = View()
     assert (v.eye, v.center, v.up) == ((0, 0, 3), (0, 0, 0), (0, 1, 0))
     assert v.projection == "orthographic" and v.ortho_height == 1.2 and v.fov_y == 30
-    assert v.size == (512, 512)
+    assert v.size == (512, 512) and v.clip == ()
     assert View.from_dict({}) == v
 
 
@@ -118,6 +118,17 @@ VIEW_BAD = [
     ({"eye": [0, 0, math.nan]}, "eye[2] must be a finite number"),
     ({"center": [0, 0, "x"]}, "center[2] must be a number"),
     ({"zoom": 2}, "unknown field zoom"),
+    ({"clip": [[0, 0, 0, 0.1]]}, "clip[0] normal must be non-zero"),
+    ({"clip": [[1, 0, 0, 0], [0, 0, 0, 1]]}, "clip[1] normal must be non-zero"),
+    ({"clip": [[1, 0, 0]]}, "clip[0] must have 4 items, got 3"),
+    ({"clip": [[1, 0, 0, 0, 0]]}, "clip[0] must have 4 items, got 5"),
+    ({"clip": [[1, 0, "x", 0]]}, "clip[0][2] must be a number"),
+    ({"clip": [[1, 0, 0, math.nan]]}, "clip[0][3] must be a finite number"),
+    ({"clip": [[1, True, 0, 0]]}, "clip[0][1] must be a number"),
+    ({"clip": [[1, 0, 0, 1e9]]}, "clip[0][3] must be in"),
+    ({"clip": [[1, 0, 0, 0]] * 7}, "clip must have at most 6 items, got 7"),
+    ({"clip": {"n": [1, 0, 0]}}, "clip must be an array"),
+    ({"clip": [7]}, "clip[0] must be an array"),
 ]
 
 
@@ -187,6 +198,22 @@ def test_style_patch_returns_new_validated_object():
     assert t.sets[0].silhouette.width == 0.5
     with pytest.raises(StyleError, match="patch must be an object"):
         s.patch([1])
+
+
+def test_clip_planes_parse_round_trip_and_patch():
+    planes = [[1, 0, 0, 0.1], [0, -1, 2, -0.25]]
+    v = View.from_dict({"clip": planes})
+    assert v.clip == ((1.0, 0.0, 0.0, 0.1), (0.0, -1.0, 2.0, -0.25))
+    assert v.to_dict()["clip"] == planes
+    assert View.from_dict(json.loads(json.dumps(v.to_dict()))) == v
+    assert len(View.from_dict({"clip": [[0, 0, 1, 0]] * 6}).clip) == 6
+    # A merge patch replaces the list wholesale; [] clips nothing again.
+    w = v.patch({"clip": [[0, 0, 1, 0]]})
+    assert w.clip == ((0.0, 0.0, 1.0, 0.0),) and w.eye == v.eye
+    assert w.patch({"clip": []}).clip == ()
+    assert w.patch({"clip": None}).clip == ()  # null deletes the field: the default
+    with pytest.raises(ViewError, match=r"clip\[0\] normal must be non-zero"):
+        v.patch({"clip": [[0, 0, 0, 1]]})
 
 
 def test_view_patch():

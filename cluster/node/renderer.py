@@ -20,6 +20,9 @@ from cluster.node import packing, shaders
 from cluster.node.context import RendererError, create_context
 from cluster.volume.types import OUTER_FACE_EPS
 
+MAX_CLIP = 6
+"""Clip planes the shader takes (``MAX_CLIP`` in raycast.frag.glsl)."""
+
 STOP_ALPHA = 1.0 - 1.0 / 2048.0
 """Rays stop once this opaque: what lies behind changes a channel by < 1/2048."""
 
@@ -132,7 +135,7 @@ class BrickRenderer:
 
     def _setup(self, brick: Any, meta: Any) -> None:
         ctx = self.ctx
-        self._programs: dict[int, tuple[moderngl.Program, moderngl.VertexArray]] = {}
+        self._programs: dict[tuple[int, bool], tuple[moderngl.Program, moderngl.VertexArray]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
         self._objects.append(self._vbo)
@@ -185,14 +188,18 @@ class BrickRenderer:
             self._static["u_pal"] = 2
         self._use_program(1)  # build the common one-set program now: fail early
 
-    def _use_program(self, nsets: int) -> None:
-        """Select (building on first use) the program compiled for ``nsets`` sets.
+    def _use_program(self, nsets: int, clip: bool = False) -> None:
+        """Select (building on first use) the program for ``nsets`` sets (and clipping).
 
         The set count is a compile-time constant so the compiler unrolls the
-        per-set loop and indexes the palette blocks with constants.
+        per-set loop and indexes the palette blocks with constants; the clip
+        test is compiled in only for frames that clip.
         """
-        if nsets not in self._programs:
+        key = (nsets, clip)
+        if key not in self._programs:
             defines = {"NSETS": str(nsets)}
+            if clip:
+                defines["CLIP"] = "1"
             if self.palette_mode == "ubo":
                 defines["PALETTE_UBO"] = "1"
             elif self.palette_mode == "ssbo":
@@ -206,11 +213,11 @@ class BrickRenderer:
                 raise RendererError(f"ray-cast shader failed to build: {exc}") from exc
             vao = self.ctx.vertex_array(program, [(self._vbo, "2f", "in_pos")])
             self._objects += [vao, program]
-            self._programs[nsets] = (program, vao)
+            self._programs[key] = (program, vao)
             self.program, self._vao = program, vao
             for name, value in self._static.items():
                 self._set(name, value)
-        self.program, self._vao = self._programs[nsets]
+        self.program, self._vao = self._programs[key]
 
     def _set(self, name: str, value: Any) -> int:
         """Set a uniform if the compiler kept it; returns bytes sent."""
@@ -325,7 +332,12 @@ class BrickRenderer:
         else:
             hh = float(camera.ortho_height)
             half = (hh * W / H / 2.0, hh / 2.0)
-        self._use_program(k)
+        clip = np.asarray(getattr(camera, "clip", ()), np.float64).reshape(-1, 4)
+        if len(clip) > MAX_CLIP:
+            raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
+        clip_table = np.zeros((MAX_CLIP, 4))
+        clip_table[: len(clip)] = clip
+        self._use_program(k, clip=len(clip) > 0)
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
@@ -338,6 +350,8 @@ class BrickRenderer:
             "u_rect_h": h,
             "u_ds": float(palettes.ds),
             "u_seed": int(seed),
+            "u_nclip": len(clip),
+            "u_clip": clip_table,
             "u_corr_exp": float(palettes.corr_exponent),
             "u_view_dir": tuple(map(float, palettes.view_dir)),
             "u_radius": float(palettes.radius),

@@ -118,6 +118,25 @@ def shade(brick: Any, pal: Palettes, p: np.ndarray) -> np.ndarray:
     return acc
 
 
+def _clip_interval(o: np.ndarray, d: np.ndarray, planes: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per ray, the ray parameters ``[t0, t1]`` that ``planes`` keep (``t0 > t1``: none)."""
+    t0 = np.full(len(o), -np.inf)
+    t1 = np.full(len(o), np.inf)
+    for nx, ny, nz, dist in planes:
+        n = np.array([nx, ny, nz])
+        dn = d @ n
+        rest = dist - o @ n  # n . (o + t d) <= dist  <=>  t dn <= rest
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = rest / dn
+        t1 = np.where(dn > 0, np.minimum(t1, t), t1)
+        t0 = np.where(dn < 0, np.maximum(t0, t), t0)
+        # Parallel rays: kept or not by the origin alone (a hair of slack; the
+        # per-sample test decides).
+        out = (dn == 0) & (rest < -1e-9)
+        t0 = np.where(out, np.inf, t0)
+    return t0, t1
+
+
 def render_brick(
     brick: Any,
     meta: Any,
@@ -131,6 +150,7 @@ def render_brick(
     Samples behind the eye (ray parameter < 0) are not drawn. ``max_samples``
     bounds the working set: planes are processed in chunks of that many
     pixel-samples, front to back. ``seed`` selects the lattice jitter (0: none).
+    Samples outside any of ``camera.clip``'s half-spaces are not drawn.
     """
     h, w = camera.height, camera.width
     origins, dirs = camera.rays()
@@ -152,6 +172,23 @@ def render_brick(
 
     o_f = o @ fwd
     d_f = d @ fwd
+    clip = np.asarray(getattr(camera, "clip", np.zeros((0, 4))), dtype=np.float64)
+    if len(clip):
+        # Only the planes some ray keeps a part of are walked (one plane of slack
+        # each side); which samples are kept is the per-sample test's call.
+        t0, t1 = _clip_interval(o, d, clip)
+        some = t0 <= t1
+        if not some.any():
+            return SparseImage(
+                full_shape=(h, w), rect=(0, 0, w, h), data=np.zeros((h, w, 4), np.float32)
+            )
+        with np.errstate(invalid="ignore"):
+            n_lo = ((o_f + t0 * d_f) / ds - jit)[some].min()
+            n_hi = ((o_f + t1 * d_f) / ds - jit)[some].max()
+        if np.isfinite(n_lo):
+            n_first = max(n_first, math.floor(n_lo) - 1)
+        if np.isfinite(n_hi):
+            n_last = min(n_last, math.ceil(n_hi) + 1)
     colour = np.zeros((len(o), 4))
     trans = np.ones(len(o))
     chunk = max(1, max_samples // max(1, len(o)))
@@ -161,6 +198,8 @@ def render_brick(
         p = o[:, None, :] + t[..., None] * d[:, None, :]  # (P, C, 3)
         inside_hi = np.where(outer_hi, p <= hi_t, p < hi_t)
         owned = (t >= 0) & np.all(p >= lo_t, axis=-1) & np.all(inside_hi, axis=-1)
+        if len(clip):
+            owned &= np.all(p @ clip[:, :3].T <= clip[:, 3], axis=-1)
         rgba = np.zeros(t.shape + (4,))
         if owned.any():
             rgba[owned] = shade(brick, palettes, p[owned])

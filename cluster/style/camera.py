@@ -8,7 +8,7 @@ its centre at ``ndc = ((px + 0.5) / W * 2 - 1, 1 - (py + 0.5) / H * 2)``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,6 +26,12 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def unit_planes(planes) -> np.ndarray:
+    """``(n, 4)`` float64 planes ``(nx, ny, nz, d)`` scaled to unit normals (same half-spaces)."""
+    a = np.asarray(planes, dtype=np.float64).reshape(-1, 4)
+    return a / np.linalg.norm(a[:, :3], axis=1, keepdims=True)
+
+
 @dataclass(frozen=True)
 class Camera:
     """An orthonormal camera basis plus projection, built from a :class:`View`."""
@@ -40,6 +46,9 @@ class Camera:
     height: int
     ortho_height: float  # visible world height (orthographic)
     fov_y: float  # vertical field of view in degrees (perspective)
+    #: (n, 4) clip planes ``(nx, ny, nz, d)`` with unit normals: a sample ``p`` is
+    #: kept where ``n . p <= d`` for every plane (0 planes: nothing clipped).
+    clip: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     @classmethod
     def from_view(cls, view: View) -> Camera:
@@ -59,6 +68,7 @@ class Camera:
             height=view.size[1],
             ortho_height=float(view.ortho_height),
             fov_y=float(view.fov_y),
+            clip=unit_planes(getattr(view, "clip", ())),
         )
 
     @property

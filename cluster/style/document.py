@@ -25,6 +25,8 @@ from cluster.style import _check as ck
 MAX_SETS = 8
 MAX_IMAGE_SIDE = 4096
 COORD_BOUND = 1000.0  # world-space coordinates of eye/center are within +-this
+MAX_CLIP_PLANES = 6
+CLIP_BOUND = 1e6  # |nx|, |ny|, |nz| and |d| of a clip plane are within this
 
 
 class StyleError(UserError):
@@ -357,6 +359,19 @@ class Style:
 # ---------------------------------------------------------------------- view
 
 
+def _clip_planes(value: Any) -> tuple[tuple[float, float, float, float], ...]:
+    """``clip``: up to 6 planes ``[nx, ny, nz, d]`` with a non-zero normal."""
+    items = ck.array(value, "clip", ViewError, max_len=MAX_CLIP_PLANES)
+    out = []
+    for i, item in enumerate(items):
+        path = f"clip[{i}]"
+        plane = ck.vector(item, path, ViewError, 4, -CLIP_BOUND, CLIP_BOUND)
+        if math.sqrt(sum(c * c for c in plane[:3])) < 1e-9:
+            raise ViewError(f"{path} normal must be non-zero, got {ck.show(list(plane))}")
+        out.append(plane)
+    return tuple(out)  # type: ignore[return-value]
+
+
 @dataclass(frozen=True)
 class View:
     """Camera document (SPEC section 1); world-space eye, center and up."""
@@ -368,11 +383,13 @@ class View:
     ortho_height: float = 1.2
     fov_y: float = 30.0
     size: tuple[int, int] = (512, 512)
+    #: Planes ``(nx, ny, nz, d)``, world space: samples with ``n . p <= d`` are kept.
+    clip: tuple[tuple[float, float, float, float], ...] = ()
 
     @classmethod
     def from_dict(cls, d: Any) -> View:
         V = ViewError
-        names = ["eye", "center", "up", "projection", "ortho_height", "fov_y", "size"]
+        names = ["eye", "center", "up", "projection", "ortho_height", "fov_y", "size", "clip"]
         d = ck.mapping(d, "", V, names)
         base = cls()
         eye = ck.vector(d.get("eye", base.eye), "eye", V, 3, -COORD_BOUND, COORD_BOUND)
@@ -401,7 +418,9 @@ class View:
                 f"up must not be parallel to the view direction (center - eye), "
                 f"got up {ck.show(list(up))}"
             )
-        return cls(eye, center, up, projection, ortho_height, fov_y, size)  # type: ignore[arg-type]
+        clip = _clip_planes(d.get("clip", base.clip))
+        args = (eye, center, up, projection, ortho_height, fov_y, size, clip)
+        return cls(*args)  # type: ignore[arg-type]
 
     @classmethod
     def from_json(cls, path: str | Path) -> View:

@@ -3,9 +3,10 @@
 // "One sample (both renderers)"). Each pixel's ray visits exactly the samples
 // where it crosses the global planes dot(p, forward) = (n + j) * ds (j: the
 // pixel's lattice jitter, 0 unless the frame is jittered); the brick keeps the
-// samples it owns (lo <= p < hi), so split renders composite to the whole.
+// samples it owns (lo <= p < hi) and that every clip plane keeps, so split
+// renders composite to the whole.
 
-
+#define MAX_CLIP 6
 uniform sampler3D u_vox;       // r = scalar index, g = direction index, b = magnitude
 uniform sampler3D u_occ;       // per block: 0 if possibly visible, else distance (in
                                // blocks, /255) to the nearest such block
@@ -33,6 +34,8 @@ uniform int u_rect_h;
 
 uniform float u_ds;
 uniform int u_seed;            // jitter seed of the frame (0: no jitter)
+uniform int u_nclip;           // clip planes in use (0..MAX_CLIP)
+uniform vec4 u_clip[MAX_CLIP]; // (n, d), unit n: a sample p is kept where dot(n, p) <= d
 uniform float u_corr_exp;
 // NSETS (1..8, the number of enabled sets) is #defined by the renderer.
 uniform vec3 u_view_dir;
@@ -87,6 +90,17 @@ void main() {
     // Only the part of the owned box holding possibly visible blocks is walked.
     vec2 span = box_interval(o, inv_dir, fixed_axis, u_walk_lo, u_walk_hi);
     if (u_perspective != 0) span.x = max(span.x, 0.0);
+#ifdef CLIP
+    // Narrow the walk to what the clip planes keep, widened by a hair (and the
+    // one plane of slack below): the per-sample test decides.
+    for (int c = 0; c < u_nclip; c++) {
+        float dn = dot(u_clip[c].xyz, dir);
+        float rest = u_clip[c].w - dot(u_clip[c].xyz, o);
+        if (dn > 0.0) span.y = min(span.y, rest / dn + 1e-5);
+        else if (dn < 0.0) span.x = max(span.x, rest / dn - 1e-5);
+        else if (rest < -1e-5) span.y = -1e30;
+    }
+#endif
     frag = vec4(0.0);
     if (!(span.x <= span.y)) return;
 
@@ -116,7 +130,15 @@ void main() {
                 p.x < u_own_hi.x || (u_hi_incl.x > 0.5 && p.x <= u_own_hi.x),
                 p.y < u_own_hi.y || (u_hi_incl.y > 0.5 && p.y <= u_own_hi.y),
                 p.z < u_own_hi.z || (u_hi_incl.z > 0.5 && p.z <= u_own_hi.z));
-            if (!(all(above_lo) && all(below_hi)) || (u_perspective != 0 && t < 0.0)) {
+            bool kept = all(above_lo) && all(below_hi) && (u_perspective == 0 || t >= 0.0);
+#ifdef CLIP
+            // The judge of clipping (a frame's program has this only when it clips:
+            // the loop costs llvmpipe ~20% even with no planes).
+            for (int c = 0; c < u_nclip; c++) {
+                kept = kept && dot(u_clip[c].xyz, p) <= u_clip[c].w;
+            }
+#endif
+            if (!kept) {
                 n++;
                 continue;
             }
