@@ -7,8 +7,9 @@ PNGs ``<volume>_<preset>.png``, plus ``figure8_<volume>.png``: a labelled
 montage of the sequence on a real CT, for the README.
 
 It also renders the feature strips for docs/style.md, ``feature_<group>.png``:
-per group of style fields, 2-4 labelled panels of the built-in phantom, each
-the same base style with one field changed (``--features``: only these).
+per group of style fields (and the view's ``clip``), 2-4 labelled panels of
+the built-in phantom, each the same base style with one field changed
+(``--features``: only these).
 """
 
 from __future__ import annotations
@@ -74,7 +75,8 @@ FEATURE_SIZE = 160
 FEATURE_VIEW = {"eye": [1.2, 1.4, 2.4], "ortho_height": 1.0}
 LABEL_BAND = 16
 
-Panel = tuple[str, dict]
+Panel = tuple[str, dict] | tuple[str, dict, dict]
+"""``(label, style document)``, or with a view patch for the view-field strips."""
 
 
 def _patched(base: dict, top: dict | None = None, **set0: Any) -> dict:
@@ -95,7 +97,8 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
     """Per field group, the labelled style documents of its strip.
 
     Within a strip every panel is one base document with one field changed,
-    and the label names the value shown. The usual base is the
+    and the label names the value shown (the ``clip`` strip changes a view
+    field instead: its panels carry a view patch). The usual base is the
     ``tone-silhouette`` preset for this volume with the depth cue off and a
     transfer function that shows only the dense parts (so the outer shell
     hides nothing); the opacity and position strips keep the preset's shell,
@@ -225,6 +228,12 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
             (f"background {b}", _patched(base, {"background": b}))
             for b in ([1, 1, 1], [0, 0, 0], [0.2, 0.3, 0.45])
         ],
+        "clip": [
+            ("no clip planes", preset, {}),
+            ("[1,0,0,0]: x <= 0", preset, {"clip": [[1, 0, 0, 0]]}),
+            ("[1.2,1.4,2.4,0]: far half", preset, {"clip": [[1.2, 1.4, 2.4, 0]]}),
+            ("2 planes: |y| <= 0.08", preset, {"clip": [[0, 1, 0, 0.08], [0, -1, 0, 0.08]]}),
+        ],
         "sets": [
             ("1 set: inner", {**illus, "sets": [inner]}),
             ("1 set: shell", {**illus, "sets": [shell]}),
@@ -275,8 +284,9 @@ def render_features(
             if groups is not None and group not in groups:
                 continue
             images = []
-            for label, doc in panels:
-                image, pal = offline.render(Style.from_dict(doc), view)
+            for label, doc, *view_patch in panels:
+                v = view.patch(view_patch[0]) if view_patch else view
+                image, pal = offline.render(Style.from_dict(doc), v)
                 images.append((label, to_rgb8(image, pal.background)))
             row = np.concatenate([_labelled(rgb, text) for text, rgb in images], axis=1)
             Image.fromarray(row).save(out / f"feature_{group}.png", optimize=True)

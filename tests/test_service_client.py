@@ -194,6 +194,32 @@ def test_served_frame_equals_render_command(service, npr_cache, tmp_path):
     assert diff <= 1, f"served frame differs from the render command by {diff}/255"
 
 
+def test_clip_planes_set_through_the_service_are_applied(service, tmp_path):
+    """A clipped view set by the client reaches every worker: the served frame
+    equals the render command's of the same view, and differs from the unclipped."""
+    from PIL import Image
+
+    from cluster.cli import main
+
+    view = {"eye": [1.6, 0.9, 2.1], "size": [40, 32], "clip": [[1, 0.3, 0, 0.05]]}
+    with client(service) as c:
+        style = feature_style(c.hello()["volume"]["value_range"])
+        c.set_style(style)
+        c.set_view(view)
+        clipped, _ = c.frame("raw")
+        c.patch_view({"clip": []})
+        whole, _ = c.frame("raw")
+    (tmp_path / "s.json").write_text(json.dumps(style))
+    (tmp_path / "v.json").write_text(json.dumps(view))
+    out = tmp_path / "offline.png"
+    args = ["render", VOLUME, "--workers", "2", "--brick", "16", "--quiet"]
+    args += ["--style", str(tmp_path / "s.json"), "--view", str(tmp_path / "v.json")]
+    assert main([*args, "-o", str(out)]) == 0
+    offline = np.asarray(Image.open(out).convert("RGB"))
+    assert np.abs(clipped.astype(int) - whole.astype(int)).max() > 40, "the plane must cut"
+    assert np.abs(offline.astype(int) - clipped.astype(int)).max() <= 1
+
+
 def test_stream_yields_a_frame_per_state_change(service):
     with client(service) as c, client(service) as other:
         stream = c.stream(encoding="raw", frames=3)
