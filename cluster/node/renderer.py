@@ -135,7 +135,7 @@ class BrickRenderer:
 
     def _setup(self, brick: Any, meta: Any) -> None:
         ctx = self.ctx
-        self._programs: dict[tuple[int, bool], tuple[moderngl.Program, moderngl.VertexArray]] = {}
+        self._programs: dict[tuple[int, int], tuple[moderngl.Program, moderngl.VertexArray]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
         self._objects.append(self._vbo)
@@ -188,18 +188,19 @@ class BrickRenderer:
             self._static["u_pal"] = 2
         self._use_program(1)  # build the common one-set program now: fail early
 
-    def _use_program(self, nsets: int, clip: bool = False) -> None:
-        """Select (building on first use) the program for ``nsets`` sets (and clipping).
+    def _use_program(self, nsets: int, clip: int = 0) -> None:
+        """Select (building on first use) the program for ``nsets`` sets, ``clip`` planes.
 
-        The set count is a compile-time constant so the compiler unrolls the
-        per-set loop and indexes the palette blocks with constants; the clip
-        test is compiled in only for frames that clip.
+        Both counts are compile-time constants so the compiler unrolls the
+        per-set loop and indexes the palette blocks with constants, and a
+        frame without clip planes runs no clip code (a loop over a uniform
+        count cost ~20% on llvmpipe even at 0 planes; unrolled, ~3% per plane).
         """
         key = (nsets, clip)
         if key not in self._programs:
             defines = {"NSETS": str(nsets)}
             if clip:
-                defines["CLIP"] = "1"
+                defines["CLIP"] = str(clip)
             if self.palette_mode == "ubo":
                 defines["PALETTE_UBO"] = "1"
             elif self.palette_mode == "ssbo":
@@ -335,9 +336,7 @@ class BrickRenderer:
         clip = np.asarray(getattr(camera, "clip", ()), np.float64).reshape(-1, 4)
         if len(clip) > MAX_CLIP:
             raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
-        clip_table = np.zeros((MAX_CLIP, 4))
-        clip_table[: len(clip)] = clip
-        self._use_program(k, clip=len(clip) > 0)
+        self._use_program(k, clip=len(clip))
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
@@ -350,8 +349,7 @@ class BrickRenderer:
             "u_rect_h": h,
             "u_ds": float(palettes.ds),
             "u_seed": int(seed),
-            "u_nclip": len(clip),
-            "u_clip": clip_table,
+            "u_clip": clip,  # CLIP = len(clip) is compiled in: the array has that length
             "u_corr_exp": float(palettes.corr_exponent),
             "u_view_dir": tuple(map(float, palettes.view_dir)),
             "u_radius": float(palettes.radius),

@@ -6,7 +6,6 @@
 // samples it owns (lo <= p < hi) and that every clip plane keeps, so split
 // renders composite to the whole.
 
-#define MAX_CLIP 6
 uniform sampler3D u_vox;       // r = scalar index, g = direction index, b = magnitude
 uniform sampler3D u_occ;       // per block: 0 if possibly visible, else distance (in
                                // blocks, /255) to the nearest such block
@@ -34,8 +33,9 @@ uniform int u_rect_h;
 
 uniform float u_ds;
 uniform int u_seed;            // jitter seed of the frame (0: no jitter)
-uniform int u_nclip;           // clip planes in use (0..MAX_CLIP)
-uniform vec4 u_clip[MAX_CLIP]; // (n, d), unit n: a sample p is kept where dot(n, p) <= d
+#ifdef CLIP                    // CLIP (1..6, the number of clip planes) is #defined
+uniform vec4 u_clip[CLIP];     // by the renderer: (n, d), unit n; p is kept where dot(n, p) <= d
+#endif
 uniform float u_corr_exp;
 // NSETS (1..8, the number of enabled sets) is #defined by the renderer.
 uniform vec3 u_view_dir;
@@ -93,7 +93,7 @@ void main() {
 #ifdef CLIP
     // Narrow the walk to what the clip planes keep, widened by a hair (and the
     // one plane of slack below): the per-sample test decides.
-    for (int c = 0; c < u_nclip; c++) {
+    for (int c = 0; c < CLIP; c++) {
         float dn = dot(u_clip[c].xyz, dir);
         float rest = u_clip[c].w - dot(u_clip[c].xyz, o);
         if (dn > 0.0) span.y = min(span.y, rest / dn + 1e-5);
@@ -132,9 +132,8 @@ void main() {
                 p.z < u_own_hi.z || (u_hi_incl.z > 0.5 && p.z <= u_own_hi.z));
             bool kept = all(above_lo) && all(below_hi) && (u_perspective == 0 || t >= 0.0);
 #ifdef CLIP
-            // The judge of clipping (a frame's program has this only when it clips:
-            // the loop costs llvmpipe ~20% even with no planes).
-            for (int c = 0; c < u_nclip; c++) {
+            // The judge of clipping (compiled in only for frames that clip).
+            for (int c = 0; c < CLIP; c++) {
                 kept = kept && dot(u_clip[c].xyz, p) <= u_clip[c].w;
             }
 #endif
