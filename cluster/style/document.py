@@ -362,14 +362,14 @@ class Style:
 def _clip_planes(value: Any) -> tuple[tuple[float, float, float, float], ...]:
     """``clip``: up to 6 planes ``[nx, ny, nz, d]`` with a non-zero normal."""
     items = ck.array(value, "clip", ViewError, max_len=MAX_CLIP_PLANES)
-    out = []
+    out: list[Any] = []
     for i, item in enumerate(items):
         path = f"clip[{i}]"
         plane = ck.vector(item, path, ViewError, 4, -CLIP_BOUND, CLIP_BOUND)
         if math.sqrt(sum(c * c for c in plane[:3])) < 1e-9:
             raise ViewError(f"{path} normal must be non-zero, got {ck.show(list(plane))}")
         out.append(plane)
-    return tuple(out)  # type: ignore[return-value]
+    return tuple(out)
 
 
 @dataclass(frozen=True)
