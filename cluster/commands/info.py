@@ -19,11 +19,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "file", metavar="FILE", help="input volume, builtin:phantom or prepared file"
     )
-    parser.add_argument("--dataset", default=None, metavar="NAME", help="HDF5 dataset name")
+    parser.add_argument(
+        "--dataset", default=None, metavar="NAME", help="HDF5 dataset or zarr array name"
+    )
+    parser.add_argument(
+        "--level",
+        type=int,
+        default=None,
+        metavar="L",
+        help="OME-Zarr multiscale level (0 = finest; default: the finest that fits in memory)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def describe(target: str, dataset: str | None = None) -> dict[str, Any]:
+def describe(target: str, dataset: str | None = None, level: int | None = None) -> dict[str, Any]:
     """The ``info`` record of a file (see docs/format.md for the keys)."""
     from pathlib import Path
 
@@ -76,7 +85,7 @@ def describe(target: str, dataset: str | None = None) -> dict[str, Any]:
             "source": m.source,
             "dataset": m.dataset,
         }
-    vol = load(target, dataset=dataset)
+    vol = load(target, dataset=dataset, level=level)
     return {
         "kind": "input",
         "path": str(target),
@@ -120,6 +129,6 @@ def _text(rec: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    rec = describe(args.file, args.dataset)
+    rec = describe(args.file, args.dataset, args.level)
     print(json.dumps(rec) if args.json else _text(rec))
     return 0

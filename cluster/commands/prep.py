@@ -6,7 +6,7 @@ import argparse
 import sys
 
 NAME = "prep"
-HELP = "prepare a volume (HDF5, NRRD, raw+JSON, builtin:phantom) into a k-d brick file"
+HELP = "prepare a volume (HDF5, NRRD, raw+JSON, NIfTI, TIFF, zarr, DICOM, builtin) into bricks"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,7 +14,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True, metavar="OUT.h5", help="prepared file")
     parser.add_argument("--workers", type=int, required=True, metavar="P", help="bricks (>= 1)")
     parser.add_argument("--brick", type=int, default=256, metavar="B", help="texels per axis")
-    parser.add_argument("--dataset", default=None, metavar="NAME", help="HDF5 dataset name")
+    parser.add_argument(
+        "--dataset", default=None, metavar="NAME", help="HDF5 dataset or zarr array name"
+    )
+    parser.add_argument(
+        "--level",
+        type=int,
+        default=None,
+        metavar="L",
+        help="OME-Zarr multiscale level (0 = finest; default: the finest that fits in memory)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -27,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     check_params(args.workers, args.brick)
     check_writable(args.output)
     progress = not args.quiet
-    volume = load(args.input, dataset=args.dataset, progress=progress)
+    volume = load(args.input, dataset=args.dataset, progress=progress, level=args.level)
     path = prepare_file(volume, args.output, args.workers, args.brick, progress)
     if progress:
         print(f"wrote {path} ({args.workers} bricks of {args.brick}^3)", file=sys.stderr)

@@ -31,10 +31,15 @@ def _content_hash(path: Path) -> str:
     files = [path]
     from .readers import sidecar_path
 
-    side = sidecar_path(path)
-    if side is not None and path.suffix.lower() == ".raw":
-        files.append(side)
+    if path.is_dir():  # a zarr store or a DICOM series: every file, named
+        files = sorted(f for f in path.rglob("*") if f.is_file())
+    else:
+        side = sidecar_path(path)
+        if side is not None and path.suffix.lower() == ".raw":
+            files.append(side)
     for f in files:
+        if path.is_dir():
+            h.update(str(f.relative_to(path)).encode() + b"\0")
         try:
             with open(f, "rb") as fh:
                 for block in iter(lambda fh=fh: fh.read(1 << 22), b""):
@@ -50,7 +55,7 @@ def cache_key(volume_arg: str | Path, workers: int, brick: int, dataset: str | N
         ident = "builtin:" + canonical_builtin(str(volume_arg))
     else:
         path = Path(volume_arg)
-        if not path.is_file():
+        if not path.exists():
             raise UserError(f"input file '{path}' not found")
         ident = "sha256:" + _content_hash(path)
     text = f"{ident}|dataset={dataset or ''}|workers={workers}|brick={brick}|v{FORMAT_VERSION}"

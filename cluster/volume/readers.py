@@ -1,4 +1,6 @@
-"""Input readers: HDF5, NRRD, raw + JSON sidecar, and the built-in phantom.
+"""Input readers: HDF5, NRRD, raw + JSON sidecar, the built-in phantom, and
+(formats.py, dicom.py, optional extras) NIfTI, TIFF / OME-TIFF, zarr / OME-Zarr
+and DICOM series folders.
 
 Every reader returns a :class:`Volume` with ``(z, y, x)`` data and
 ``(dz, dy, dx)`` spacing, validated by :func:`check_volume`; every problem is a
@@ -15,6 +17,8 @@ import numpy as np
 
 from cluster.errors import UserError
 
+from . import formats
+from .dicom import read_dicom
 from .phantom import DEFAULT_SIZE, phantom
 from .types import FORMAT_NAME, Volume
 
@@ -49,11 +53,17 @@ def is_builtin(arg: str | Path) -> bool:
     return isinstance(arg, str) and arg.startswith(BUILTIN_PREFIX)
 
 
-def load(path_or_builtin: str | Path, dataset: str | None = None, progress: bool = False) -> Volume:
-    """Read a volume file (HDF5, NRRD, raw + JSON sidecar) or make a built-in one.
+def load(
+    path_or_builtin: str | Path,
+    dataset: str | None = None,
+    progress: bool = False,
+    level: int | None = None,
+) -> Volume:
+    """Read a volume file or folder (see :func:`detect_kind`) or make a built-in one.
 
-    ``dataset`` picks the HDF5 dataset by name; without it the file's only 3-D
-    dataset is used.
+    ``dataset`` picks the HDF5 dataset or zarr array by name; without it the
+    file's only 3-D one is used. ``level`` picks an OME-Zarr multiscale level
+    (0 = finest); without it the finest level that fits in memory.
     """
     if is_builtin(path_or_builtin):
         name = canonical_builtin(str(path_or_builtin))
@@ -62,33 +72,59 @@ def load(path_or_builtin: str | Path, dataset: str | None = None, progress: bool
     path = Path(path_or_builtin)
     if not path.exists():
         raise UserError(f"input file '{path}' not found")
-    if path.is_dir():
-        raise UserError(f"input '{path}' is a folder, not a volume file")
     kind = detect_kind(path)
-    if kind == "hdf5":
+    if level is not None and kind != "zarr":
+        raise UserError(f"--level only applies to OME-Zarr input, not '{path}'")
+    if dataset is not None and kind not in ("hdf5", "zarr"):
+        raise UserError(f"--dataset {dataset!r} only applies to HDF5 or zarr input, not '{path}'")
+    if kind == "zarr":
+        vol = formats.read_zarr(path, dataset, level)
+    elif kind == "dicom":
+        vol = read_dicom(path)
+    elif kind == "nifti":
+        vol = formats.read_nifti(path)
+    elif kind == "tiff":
+        vol = formats.read_tiff(path)
+    elif kind == "hdf5":
         vol = _read_hdf5(path, dataset)
     elif kind == "nrrd":
         vol = _read_nrrd(path)
     elif kind == "raw":
         vol = _read_raw(path)
+    elif kind == "dicom-file":
+        raise UserError(f"'{path}' is one DICOM slice; pass the folder that holds the series")
     else:
         raise UserError(
             f"input file '{path}': unknown format (expected .h5/.hdf5, .nrrd/.nhdr, "
-            ".raw with a JSON sidecar, or builtin:phantom)"
+            ".raw with a JSON sidecar, .nii/.nii.gz, .tif/.tiff, a .zarr store, "
+            "a DICOM series folder, or builtin:phantom)"
         )
-    if dataset is not None and kind != "hdf5":
-        raise UserError(f"--dataset {dataset!r} only applies to HDF5 input, not '{path}'")
     check_volume(vol)
     return vol
 
 
+ZARR_MARKERS = (".zarray", ".zgroup", "zarr.json")
+
+
 def detect_kind(path: Path) -> str:
+    """hdf5, nrrd, raw, nifti, tiff, zarr, dicom (a folder), dicom-file or unknown."""
     suffix = path.suffix.lower()
+    if path.is_dir():
+        if suffix == ".zarr" or any((path / m).is_file() for m in ZARR_MARKERS):
+            return "zarr"
+        return "dicom"
+    name = path.name.lower()
+    if name.endswith((".nii", ".nii.gz")):
+        return "nifti"
     try:
         with open(path, "rb") as fh:
             head = fh.read(8)
     except OSError as exc:
         raise UserError(f"cannot read input file '{path}': {exc.strerror}") from None
+    if head[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+") or suffix in (".tif", ".tiff"):
+        return "tiff"
+    if suffix == ".dcm":
+        return "dicom-file"
     if head == b"\x89HDF\r\n\x1a\n" or suffix in (".h5", ".hdf5", ".hdf"):
         return "hdf5"
     if head.startswith(b"NRRD") or suffix in (".nrrd", ".nhdr"):
