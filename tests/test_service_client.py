@@ -197,12 +197,13 @@ def test_served_frame_equals_render_command(service, npr_cache, tmp_path):
 def test_stream_yields_a_frame_per_state_change(service):
     with client(service) as c, client(service) as other:
         stream = c.stream(encoding="raw", frames=3)
-        first, h0 = next(stream)
+        first, h0, _ = next(stream)
         versions = [h0["version"]]
         for k in range(2):
             other.patch_view({"eye": [0.3 * (k + 1), 0.5, 2.5]})
-            _, h = next(stream)
+            _, h, quality = next(stream)
             versions.append(h["version"])
+            assert quality.true_size == (h["width"], h["height"]) or quality.is_draft
         stream.close()
         assert versions == sorted(versions) and len(set(versions)) == 3
         assert first.shape[2] == 3

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import zmq
 
+from cluster.client.quality import StreamFrame, quality_of
 from cluster.host import protocol as P
 from cluster.host.encode import decode
 
@@ -136,6 +137,7 @@ class Client:
 
     @staticmethod
     def _decode(header: dict[str, Any], payload: bytes) -> np.ndarray:
+        # width/height are the pixels sent (a draft's reduced grid), not the view size.
         image = decode(payload, header["encoding"], header.get("shape") or [0, 0])
         if image.shape[:2] != (header["height"], header["width"]):
             raise ClientError(
@@ -178,11 +180,16 @@ class Client:
     def stats(self) -> dict[str, Any]:
         return self.request(P.STATS)  # type: ignore[return-value]
 
-    def subscribe(self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY) -> dict[str, Any]:
+    def subscribe(
+        self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY, **options: Any
+    ) -> dict[str, Any]:
+        """Subscribe to pushed frames; ``options`` are further subscription fields
+        (e.g. a draft JPEG quality, ``docs/protocol.md``)."""
         rid = next(self._ids)
         self._subscription = rid
         self._pushed.clear()
-        self._send(P.make_request(P.SUBSCRIBE, rid, None, encoding=encoding, quality=quality))
+        body = {"encoding": encoding, "quality": quality, **options}
+        self._send(P.make_request(P.SUBSCRIBE, rid, None, **body))
         deadline = time.monotonic() + self.timeout
         while True:
             header, payload = self._receive(deadline)
@@ -191,7 +198,9 @@ class Client:
             elif header.get("id") == rid:
                 if header["type"] == P.ERROR:
                     self._subscription = None
-                    raise ClientError(str(header.get("message")), header.get("code"))
+                    raise ClientError(
+                        str(header.get("message")), header.get("code"), header.get("field")
+                    )
                 return header
 
     def unsubscribe(self) -> dict[str, Any]:
@@ -212,15 +221,43 @@ class Client:
         header, payload = self._pushed.popleft()
         return self._decode(header, payload), header
 
+    def next_stream_frame(self) -> StreamFrame:
+        """:meth:`next_frame` with the frame's quality (draft/still, level, pass)."""
+        image, header = self.next_frame()
+        return StreamFrame(image, header, quality_of(header))
+
+    def wait_still(self, version: int, final: bool = True) -> StreamFrame:
+        """Pushed frames until a still of state ``version`` or later arrives.
+
+        ``final``: the last refinement pass (pass N of N), else the first still
+        (pass 1, the first full-quality image). Needs :meth:`subscribe`.
+        """
+        while True:
+            frame = self.next_stream_frame()
+            q = frame.quality
+            if frame.header["version"] >= version and not q.is_draft:
+                if q.is_final or not final:
+                    return frame
+
     def stream(
-        self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY, frames: int | None = None
-    ) -> Iterator[Frame]:
-        """Subscribe and yield frames as the state changes (``frames`` = stop after N)."""
-        self.subscribe(encoding, quality)
+        self,
+        encoding: str = "jpeg",
+        quality: int = P.DEFAULT_QUALITY,
+        frames: int | None = None,
+        **options: Any,
+    ) -> Iterator[StreamFrame]:
+        """Subscribe and yield frames as they come (``frames`` = stop after N).
+
+        Each is a :class:`StreamFrame` ``(image, header, quality)``: drafts while
+        updates arrive, then the still's refinement passes. ``image`` is the
+        frame as sent (a draft is its reduced grid); ``.full()`` scales it to
+        the true size. ``options`` go to :meth:`subscribe`.
+        """
+        self.subscribe(encoding, quality, **options)
         try:
             count = 0
             while frames is None or count < frames:
-                yield self.next_frame()
+                yield self.next_stream_frame()
                 count += 1
         finally:
             if not self._closed:

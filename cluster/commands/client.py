@@ -21,13 +21,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     common.add_argument("--timeout", type=float, default=30.0, help="seconds per reply")
     common.add_argument("--key", help="CURVE client key folder or .key_secret file")
     common.add_argument("--server-key", help="the server's public .key (with --key FILE)")
-    s = sub.add_parser("snapshot", parents=[common], help="save the current frame")
+    s = sub.add_parser(
+        "snapshot", parents=[common], help="save the current state's final (refined) still"
+    )
     s.add_argument("--view", help="view document V.json to set first")
     s.add_argument("--style", help="style document S.json or preset:NAME to set first")
     s.add_argument("-o", "--output", required=True, help="output image (.png or .jpg)")
     o = sub.add_parser("orbit", parents=[common], help="spin the camera, print fps + stages")
     o.add_argument("--frames", type=int, default=36, help="frames in one turn (default 36)")
     o.add_argument("--encoding", default="jpeg", choices=["jpeg", "png", "raw"])
+    o.add_argument(
+        "--quality",
+        default="still",
+        choices=["draft", "still", "auto"],
+        help="still: each step waits for its first full-quality still; draft: for its first "
+        "frame of any quality; auto: steps at --rate Hz like a drag, fps per quality received",
+    )
+    o.add_argument("--rate", type=float, default=30.0, help="steps per second with --quality auto")
     o.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
@@ -65,14 +75,24 @@ def _snapshot(client: Any, args: argparse.Namespace) -> int:
         client.set_view(_read_json(args.view, "view"))
     out = Path(args.output)
     encoding = "jpeg" if out.suffix.lower() in (".jpg", ".jpeg") else "png"
-    image, header = client.frame("raw")
+    # Subscribed, the host pushes the refinement passes of the still as they
+    # complete (an interactive host may show a draft first); keep the last.
+    version = client.hello()["version"]
+    client.subscribe("raw")
+    try:
+        image, header, quality = client.wait_still(version, final=True)
+    finally:
+        client.unsubscribe()
     from PIL import Image
 
     try:
         Image.fromarray(image, "RGB").save(out, format="JPEG" if encoding == "jpeg" else "PNG")
     except OSError as exc:
         raise UserError(f"cannot write {out}: {exc}") from None
-    print(f"{out}: {header['width']}x{header['height']}, state version {header['version']}")
+    print(
+        f"{out}: {header['width']}x{header['height']}, state version {header['version']}, "
+        f"{quality.label()}"
+    )
     return 0
 
 
@@ -81,6 +101,8 @@ def _orbit(client: Any, args: argparse.Namespace) -> int:
 
     if args.frames < 1:
         raise UserError(f"--frames must be at least 1, got {args.frames}")
-    result = orbit(client, args.frames, args.encoding)
+    if not 0 < args.rate <= 1000:
+        raise UserError(f"--rate must be in (0, 1000] steps per second, got {args.rate:g}")
+    result = orbit(client, args.frames, args.encoding, mode=args.quality, rate=args.rate)
     print(json.dumps(result) if args.json else format_table(result))
     return 0

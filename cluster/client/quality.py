@@ -1,0 +1,110 @@
+"""What a frame is: a draft or a still, its level, its pass, its true size.
+
+A host in interactive mode (``serve --interactive-fps N``) pushes small
+**drafts** while updates keep arriving (rays cast on a reduced grid, coarser
+sample spacing) and, once they stop, the **still** refined in passes. The
+frame header says which (``docs/protocol.md``); :func:`quality_of` reads it,
+and treats a header without those fields (a fixed-quality host) as a still,
+pass 1 of 1, at its own size.
+
+:class:`StreamFrame` is what :meth:`cluster.client.Client.stream` yields: the
+image **as sent** (a draft's is the reduced grid, e.g. 128x128 for a 512x512
+view at ratio 1/4) with its quality; :meth:`StreamFrame.full` scales it to the
+true size for display.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+DRAFT = "draft"
+STILL = "still"
+
+
+def _int(value: Any, default: int) -> int:
+    return value if isinstance(value, int) and not isinstance(value, bool) else default
+
+
+def _num(value: Any, default: float) -> float:
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    return float(value) if ok else default
+
+
+@dataclass(frozen=True)
+class FrameQuality:
+    """The quality fields of one frame header."""
+
+    kind: str  # "draft" or "still"
+    level: int  # draft level (0 = a still)
+    ratio: float  # pixel ratio per axis (1 for a still)
+    spacing: float  # sample-spacing multiplier (1 for a still)
+    pass_index: int  # refinement pass k (1-based; drafts are 1 of 1)
+    passes: int  # N
+    true_size: tuple[int, int]  # (width, height) of the view
+    size: tuple[int, int]  # (width, height) of the image sent
+
+    @property
+    def is_draft(self) -> bool:
+        return self.kind == DRAFT
+
+    @property
+    def is_final(self) -> bool:
+        """The last refinement pass of a still: nothing better will follow."""
+        return self.kind == STILL and self.pass_index >= self.passes
+
+    def label(self) -> str:
+        """Short text for a status line: ``draft 1/4 · s2`` or ``still 3/4``."""
+        if self.is_draft:
+            r = round(1 / self.ratio) if self.ratio > 0 else 1
+            return f"draft 1/{r} · s{self.spacing:g}"
+        return f"still {self.pass_index}/{self.passes}"
+
+
+def quality_of(header: dict[str, Any]) -> FrameQuality:
+    """The quality of a frame from its header (a still 1/1 when it says nothing)."""
+    size = (_int(header.get("width"), 0), _int(header.get("height"), 0))
+    true_w = _int(header.get("true_width"), size[0])
+    true_h = _int(header.get("true_height"), size[1])
+    kind = header.get("kind")
+    kind = kind if kind in (DRAFT, STILL) else STILL
+    passes = max(1, _int(header.get("passes"), 1))
+    pass_index = min(passes, max(1, _int(header.get("pass"), 1)))
+    ratio = _num(header.get("ratio"), size[0] / true_w if kind == DRAFT and true_w else 1.0)
+    return FrameQuality(
+        kind=kind,
+        level=_int(header.get("level"), 0),
+        ratio=ratio,
+        spacing=_num(header.get("spacing"), 1.0),
+        pass_index=pass_index,
+        passes=passes,
+        true_size=(true_w, true_h),
+        size=size,
+    )
+
+
+def scale_to(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``image`` (H, W, 3) uint8 resized to ``size`` = (width, height), bilinear.
+
+    Returns ``image`` itself when it already has that size.
+    """
+    w, h = size
+    if image.shape[1] == w and image.shape[0] == h:
+        return image
+    from PIL import Image
+
+    return np.asarray(Image.fromarray(image).resize((w, h), Image.Resampling.BILINEAR))
+
+
+class StreamFrame(NamedTuple):
+    """One frame of a stream: the image as sent, its header, its quality."""
+
+    image: np.ndarray
+    header: dict[str, Any]
+    quality: FrameQuality
+
+    def full(self) -> np.ndarray:
+        """The image at its true size (a draft scaled up bilinearly; a still as is)."""
+        return scale_to(self.image, self.quality.true_size)
