@@ -172,10 +172,22 @@ class Client:
         return self.set_style(patch, patch=True, t=t)
 
     def frame(
-        self, encoding: str = "raw", quality: int = P.DEFAULT_QUALITY, t: float | None = None
+        self,
+        encoding: str = "raw",
+        quality: int = P.DEFAULT_QUALITY,
+        t: float | None = None,
+        render: dict[str, Any] | None = None,
     ) -> Frame:
-        """The current frame: ``(RGB uint8 (H, W, 3), header)``."""
-        return self.request(P.FRAME, t, encoding=encoding, quality=quality)  # type: ignore[return-value]
+        """The current frame: ``(RGB uint8 (H, W, 3), header)``.
+
+        Without ``render`` an interactive host answers with the final refined
+        still; ``render={"quality": "draft"}`` asks for one draft (optionally
+        with ``ratio`` and ``spacing``), whose image is its reduced grid.
+        """
+        body: dict[str, Any] = {"encoding": encoding, "quality": quality}
+        if render is not None:
+            body["render"] = render
+        return self.request(P.FRAME, t, **body)  # type: ignore[return-value]
 
     def stats(self) -> dict[str, Any]:
         return self.request(P.STATS)  # type: ignore[return-value]
@@ -222,7 +234,7 @@ class Client:
         return self._decode(header, payload), header
 
     def next_stream_frame(self) -> StreamFrame:
-        """:meth:`next_frame` with the frame's quality (draft/still, level, pass)."""
+        """:meth:`next_frame` with the frame's quality (draft/still, ratio, pass)."""
         image, header = self.next_frame()
         return StreamFrame(image, header, quality_of(header))
 

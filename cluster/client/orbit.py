@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from cluster.client.client import Client, ClientTimeout
+from cluster.client.quality import StreamFrame, quality_of
 
 
 def orbit_eye(view: dict[str, Any], angle: float) -> list[float]:
@@ -35,77 +36,88 @@ def orbit(
     mode: str = "still",
     rate: float = 30.0,
 ) -> dict[str, Any]:
-    """Spin the camera once around in ``frames`` steps while subscribed; fps per quality.
+    """Spin the camera once around in ``frames`` steps; fps per quality.
 
     ``mode`` says what one step waits for:
 
-    - ``still``: each step sets the next view, then waits for the first
-      full-quality still of it (pass 1; a fixed-quality host's every frame);
-    - ``draft``: each step waits for the first frame of its view, whatever its
-      quality (an interactive host sends drafts while steps keep coming);
-    - ``auto``: the steps are posted at ``rate`` Hz without waiting, as a
-      dragging mouse does, then the final refined still is awaited.
+    - ``still``: each step sets the next view and asks for its frame: the
+      final refined still (every pass);
+    - ``draft``: the same, asking for one draft at the host's current level;
+    - ``auto``: subscribed, the steps are posted at ``rate`` Hz without
+      waiting, as a dragging mouse does, then the final still is awaited;
+      the frames pushed meanwhile are counted by quality.
 
     Returns the step count, seconds, fps (steps per second; for ``auto``,
     frames received during the drag per second), the frames received per
     quality (``by_quality``: frames and fps of drafts and stills, ``levels``:
-    counts per draft level / pass label) and the mean stage breakdown.
+    counts per label such as ``draft 1/4 · s2``) and the mean stage breakdown.
     """
-    from cluster.host import protocol as P
-
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     start_view = client.hello()["view"]
-    client.subscribe(encoding, quality)
-    client.next_frame()  # the current state, before any step
-    received: list[tuple[float, Any]] = []  # (arrival, StreamFrame)
-
-    def take() -> Any:
-        frame = client.next_stream_frame()
-        received.append((time.perf_counter(), frame))
-        return frame
-
-    t0 = time.perf_counter()
     try:
         if mode == "auto":
-            step = 1.0 / rate
-            saved = client.timeout
-            version = -1
-            try:
-                for i in range(frames):
-                    due = t0 + i * step
-                    while (now := time.perf_counter()) < due:
-                        client.timeout = max(1e-3, due - now)
-                        try:
-                            take()
-                        except ClientTimeout:
-                            pass
-                    eye = orbit_eye(start_view, 2 * math.pi * (i + 1) / frames)
-                    client.post(P.SET_VIEW, view={"eye": eye}, patch=True)
-            finally:
-                client.timeout = saved
-            t_drag = time.perf_counter()
-            version = client.hello()["version"]  # answered after every step (one socket)
-            while not (received and _is_final_of(received[-1][1], version)):
-                take()
-            elapsed = t_drag - t0
-            in_drag = [f for t, f in received if t <= t_drag]
+            elapsed, window, everything = _drag(client, start_view, frames, rate, encoding, quality)
         else:
+            # One request per step: the final still, or one draft at the host's level.
+            render = {"quality": "draft"} if mode == "draft" else None
+            window = []
+            t0 = time.perf_counter()
             for i in range(frames):
                 eye = orbit_eye(start_view, 2 * math.pi * (i + 1) / frames)
                 version = client.patch_view({"eye": eye})["version"]
-                while True:
-                    frame = take()
-                    if frame.header["version"] < version:
-                        continue
-                    if mode == "draft" or not frame.quality.is_draft:
-                        break
+                image, header = client.frame(encoding, quality, render=render)
+                if header["version"] < version:
+                    raise RuntimeError(f"frame shows version {header['version']} < {version}")
+                window.append(StreamFrame(image, header, quality_of(header)))
             elapsed = time.perf_counter() - t0
-            in_drag = [f for _, f in received]
+            everything = window
+    finally:
+        client.set_view(start_view)
+    return _summary(mode, encoding, frames, elapsed, window, everything)
+
+
+def _drag(
+    client: Client, start_view: dict, steps: int, rate: float, encoding: str, quality: int
+) -> tuple[float, list[StreamFrame], list[StreamFrame]]:
+    """Post ``steps`` view patches at ``rate`` Hz while subscribed, then await the final still.
+
+    Returns the drag's duration, the frames received during it, and every
+    frame received (up to the final still).
+    """
+    from cluster.host import protocol as P
+
+    received: list[tuple[float, StreamFrame]] = []
+
+    def take() -> None:
+        received.append((time.perf_counter(), client.next_stream_frame()))
+
+    client.subscribe(encoding, quality)
+    try:
+        client.next_frame()  # the current state, before any step
+        saved = client.timeout
+        t0 = time.perf_counter()
+        try:
+            for i in range(steps):
+                due = t0 + i / rate
+                while (now := time.perf_counter()) < due:
+                    client.timeout = max(1e-3, due - now)
+                    try:
+                        take()
+                    except ClientTimeout:
+                        pass
+                eye = orbit_eye(start_view, 2 * math.pi * (i + 1) / steps)
+                client.post(P.SET_VIEW, view={"eye": eye}, patch=True)
+        finally:
+            client.timeout = saved
+        t_drag = time.perf_counter()
+        version = client.hello()["version"]  # answered after every step (one socket)
+        while not (received and _is_final_of(received[-1][1], version)):
+            take()
     finally:
         client.unsubscribe()
-    client.set_view(start_view)
-    return _summary(mode, encoding, frames, elapsed, in_drag, [f for _, f in received])
+    window = [f for t, f in received if t <= t_drag]
+    return t_drag - t0, window, [f for _, f in received]
 
 
 def _is_final_of(frame: Any, version: int) -> bool:

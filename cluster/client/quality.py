@@ -3,9 +3,9 @@
 A host in interactive mode (``serve --interactive-fps N``) pushes small
 **drafts** while updates keep arriving (rays cast on a reduced grid, coarser
 sample spacing) and, once they stop, the **still** refined in passes. The
-frame header says which (``docs/protocol.md``); :func:`quality_of` reads it,
-and treats a header without those fields (a fixed-quality host) as a still,
-pass 1 of 1, at its own size.
+frame header's ``render`` map says which (``docs/protocol.md``);
+:func:`quality_of` reads it, and treats a header without one (an older host)
+as a final still, pass 1 of 1, at its own size.
 
 :class:`StreamFrame` is what :meth:`cluster.client.Client.stream` yields: the
 image **as sent** (a draft's is the reduced grid, e.g. 128x128 for a 512x512
@@ -35,14 +35,15 @@ def _num(value: Any, default: float) -> float:
 
 @dataclass(frozen=True)
 class FrameQuality:
-    """The quality fields of one frame header."""
+    """The quality of one frame (the header's ``render`` map, ``docs/protocol.md``)."""
 
     kind: str  # "draft" or "still"
-    level: int  # draft level (0 = a still)
     ratio: float  # pixel ratio per axis (1 for a still)
     spacing: float  # sample-spacing multiplier (1 for a still)
+    seed: int  # jitter seed (still pass k: k; 0 = none)
     pass_index: int  # refinement pass k (1-based; drafts are 1 of 1)
     passes: int  # N
+    final: bool  # a still's last pass: the image ``npr-cluster render`` writes
     true_size: tuple[int, int]  # (width, height) of the view
     size: tuple[int, int]  # (width, height) of the image sent
 
@@ -53,7 +54,7 @@ class FrameQuality:
     @property
     def is_final(self) -> bool:
         """The last refinement pass of a still: nothing better will follow."""
-        return self.kind == STILL and self.pass_index >= self.passes
+        return self.final
 
     def label(self) -> str:
         """Short text for a status line: ``draft 1/4 · s2`` or ``still 3/4``."""
@@ -64,23 +65,31 @@ class FrameQuality:
 
 
 def quality_of(header: dict[str, Any]) -> FrameQuality:
-    """The quality of a frame from its header (a still 1/1 when it says nothing)."""
+    """The quality of a frame from its header.
+
+    A header without a ``render`` map (a host from before interactive frames)
+    is a final still, pass 1 of 1, at the size it was sent.
+    """
     size = (_int(header.get("width"), 0), _int(header.get("height"), 0))
-    true_w = _int(header.get("true_width"), size[0])
-    true_h = _int(header.get("true_height"), size[1])
-    kind = header.get("kind")
-    kind = kind if kind in (DRAFT, STILL) else STILL
-    passes = max(1, _int(header.get("passes"), 1))
-    pass_index = min(passes, max(1, _int(header.get("pass"), 1)))
-    ratio = _num(header.get("ratio"), size[0] / true_w if kind == DRAFT and true_w else 1.0)
+    info = header.get("render")
+    if not isinstance(info, dict):
+        return FrameQuality(STILL, 1.0, 1.0, 0, 1, 1, True, size, size)
+    true = info.get("size")
+    ok = isinstance(true, list | tuple) and len(true) == 2
+    true_size = (_int(true[0], size[0]), _int(true[1], size[1])) if ok else size
+    kind = DRAFT if info.get("quality") == DRAFT else STILL
+    passes = max(1, _int(info.get("passes"), 1))
+    pass_index = min(passes, max(1, _int(info.get("pass"), 1)))
+    final = info.get("final")
     return FrameQuality(
         kind=kind,
-        level=_int(header.get("level"), 0),
-        ratio=ratio,
-        spacing=_num(header.get("spacing"), 1.0),
+        ratio=_num(info.get("ratio"), 1.0),
+        spacing=_num(info.get("spacing"), 1.0),
+        seed=_int(info.get("seed"), 0),
         pass_index=pass_index,
         passes=passes,
-        true_size=(true_w, true_h),
+        final=bool(final) if isinstance(final, bool) else kind == STILL and pass_index == passes,
+        true_size=true_size,
         size=size,
     )
 

@@ -68,6 +68,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _snapshot(client: Any, args: argparse.Namespace) -> int:
+    from cluster.client import quality_of
+
     if args.style:
         doc = args.style if args.style.startswith("preset:") else _read_json(args.style, "style")
         client.set_style(doc)
@@ -75,14 +77,11 @@ def _snapshot(client: Any, args: argparse.Namespace) -> int:
         client.set_view(_read_json(args.view, "view"))
     out = Path(args.output)
     encoding = "jpeg" if out.suffix.lower() in (".jpg", ".jpeg") else "png"
-    # Subscribed, the host pushes the refinement passes of the still as they
-    # complete (an interactive host may show a draft first); keep the last.
-    version = client.hello()["version"]
-    client.subscribe("raw")
-    try:
-        image, header, quality = client.wait_still(version, final=True)
-    finally:
-        client.unsubscribe()
+    # A frame request is answered with the final refined still (never a draft).
+    image, header = client.frame("raw")
+    quality = quality_of(header)
+    if not quality.is_final:
+        raise UserError(f"the service sent {quality.label()} for a snapshot, not the final still")
     from PIL import Image
 
     try:

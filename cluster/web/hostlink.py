@@ -1,8 +1,10 @@
 """One ZeroMQ DEALER connection to the host, used by one browser session.
 
 Requests get increasing integer ids; a single reader task matches replies to
-the waiting callers by id. Messages with ``id`` None (service-wide errors such
-as ``worker_failure`` or ``shutdown``) go to ``on_broadcast``. Framing and
+the waiting callers by id. Frames pushed for a subscription (they carry the
+``subscribe`` request's id) go to its ``on_frame`` callback. Messages with
+``id`` None (service-wide errors such as ``worker_failure`` or ``shutdown``)
+go to ``on_broadcast``. Framing and
 validation are ``cluster.host.protocol``'s.
 """
 
@@ -62,8 +64,12 @@ class HostLink:
         self.on_broadcast = on_broadcast
         self._reader: asyncio.Task[None] | None = None
         self._closed = False
+        self._subscription: int | None = None
+        self._on_frame: Callable[[dict[str, Any], bytes | None], None] | None = None
 
-    async def request(self, kind: str, t: float | None = None, **body: Any) -> Reply:
+    async def request(
+        self, kind: str, t: float | None = None, *, _rid: int | None = None, **body: Any
+    ) -> Reply:
         """Send one request and wait for its reply.
 
         Raises :class:`HostError` for an ``error`` reply or a timeout.
@@ -72,7 +78,7 @@ class HostLink:
             raise HostError("closed", "the connection to the host is closed")
         if self._reader is None:
             self._reader = asyncio.create_task(self._read_loop())
-        rid = next(self._ids)
+        rid = next(self._ids) if _rid is None else _rid
         fut: asyncio.Future[Reply] = asyncio.get_running_loop().create_future()
         self._waiting[rid] = fut
         try:
@@ -93,6 +99,22 @@ class HostLink:
             )
         return header, pixels
 
+    async def subscribe(
+        self, on_frame: Callable[[dict[str, Any], bytes | None], None], **body: Any
+    ) -> dict[str, Any]:
+        """Subscribe (``body``: encoding, quality, draft_encoding, ...); the ``ok`` reply.
+
+        Every frame the host pushes afterwards goes to ``on_frame(header, pixels)``.
+        """
+        rid = next(self._ids)
+        self._subscription, self._on_frame = rid, on_frame
+        try:
+            header, _ = await self.request(protocol.SUBSCRIBE, _rid=rid, **body)
+        except HostError:
+            self._subscription = self._on_frame = None
+            raise
+        return header
+
     async def _read_loop(self) -> None:
         while True:
             try:
@@ -105,6 +127,14 @@ class HostLink:
                 log.warning("dropping a malformed reply from the host: %s", exc.message)
                 continue
             rid = header.get("id")
+            if (
+                rid is not None
+                and rid == self._subscription
+                and header.get("type") == protocol.FRAME
+                and self._on_frame is not None
+            ):
+                self._on_frame(header, pixels)
+                continue
             fut = self._waiting.get(rid) if isinstance(rid, int) else None
             if fut is not None and not fut.done():
                 fut.set_result((header, pixels))

@@ -39,6 +39,7 @@ class Metrics:
         self.sessions_total = 0
         self.frames_sent = 0
         self.frames_draft = 0
+        self.frames_superseded = 0  # pushed by the host, replaced by a newer one unsent
         self.inputs = 0
         self.inputs_coalesced = 0
         self.rejected_connections = 0
@@ -67,6 +68,7 @@ class Metrics:
             "sessions_total": self.sessions_total,
             "frames_sent": self.frames_sent,
             "frames_draft": self.frames_draft,
+            "frames_superseded": self.frames_superseded,
             "inputs": self.inputs,
             "inputs_coalesced": self.inputs_coalesced,
             "rejected_connections": self.rejected_connections,

@@ -1,14 +1,25 @@
 """One browser session: page messages in, coalesced host requests, frames out.
 
-Streaming rule (newest frame wins): at most one ``frame`` request is out to
-the host and at most one frame is on its way to the page (the page acks each
-frame once drawn). Inputs that arrive meanwhile only overwrite the pending
-view/style, so a burst of drags becomes one update at the newest state
-instead of a queue of stale frames.
+Streaming rule (newest frame wins): at most one frame is on its way to the
+page (the page acks each frame once drawn). Inputs that arrive meanwhile only
+overwrite the pending view/style, so a burst of drags becomes one update at
+the newest state instead of a queue of stale frames.
+
+Two ways to get frames, chosen by the host's ``hello``:
+
+- **pushed** (a host with interactive frames: its hello has ``render``): the
+  session subscribes once, stills at the full JPEG quality and drafts at the
+  draft quality; the host decides what to render (drafts while updates keep
+  coming, then the still's refinement passes) and pushes each frame; the
+  session forwards the newest one whenever the page has acked the last. A
+  page ``still`` message is answered once the final still is on its way.
+- **pulled** (an older host): at most one ``frame`` request is out at a time,
+  at the draft JPEG quality while the page drags and at full quality for the
+  page's ``still``.
 
 Page -> gateway messages are JSON text (see ``docs/web.md``)::
 
-    {"type": "view",    "view": {...}, "t": ms, "draft": true}
+    {"type": "view",    "view": {...}, "patch": false, "t": ms, "draft": true}
     {"type": "style",   "style": {...}, "patch": false, "t": ms, "draft": false, "sid": n}
     {"type": "preset",  "name": "tone", "t": ms}
     {"type": "still",   "t": ms}            # one full-quality frame of the current state
@@ -48,6 +59,7 @@ from aiohttp import WSMsgType, web
 
 from cluster.host import protocol
 from cluster.style import merge_patch
+from cluster.web.frames import InputLedger, quality_fields
 from cluster.web.hostlink import HostError, HostLink
 from cluster.web.metrics import Metrics
 
@@ -109,11 +121,10 @@ def parse_page_message(text: str) -> dict[str, Any]:
     _timestamp(msg)
     if kind == "view" and not isinstance(msg.get("view"), dict):
         raise PageError("a 'view' message needs an object field 'view'")
-    if kind == "style":
-        if not isinstance(msg.get("style"), dict):
-            raise PageError("a 'style' message needs an object field 'style'")
-        if not isinstance(msg.get("patch", False), bool):
-            raise PageError(f"'patch' must be true or false, got {msg.get('patch')!r}")
+    if kind == "style" and not isinstance(msg.get("style"), dict):
+        raise PageError("a 'style' message needs an object field 'style'")
+    if kind in ("view", "style") and not isinstance(msg.get("patch", False), bool):
+        raise PageError(f"'patch' must be true or false, got {msg.get('patch')!r}")
     if kind == "preset" and not isinstance(msg.get("name"), str):
         raise PageError("a 'preset' message needs a string field 'name'")
     if kind == "latency" and not isinstance(msg.get("samples"), list):
@@ -157,6 +168,7 @@ class Session:
         self._sent_seq = 0
         # Pending inputs (overwritten by newer ones until the loop takes them).
         self._view: dict[str, Any] | None = None
+        self._view_patch = False  # the pending view is a merge patch over the host's
         # Pending style operations, applied in order: a whole document or a
         # preset replaces everything before it, merge patches queue behind.
         self._styles: list[StyleOp] = []
@@ -173,6 +185,13 @@ class Session:
         self._check = asyncio.Event()
         self._poll_failed = False
         self.poll_s = POLL_S
+        # Pushed mode: the newest frame from the host not yet sent to the page.
+        self.pushed = False
+        self._newest: tuple[dict[str, Any], bytes | None] | None = None
+        self._newest_ready = asyncio.Event()
+        self._ledger = InputLedger()
+        self._still_n: Any = None  # a page 'still' waiting for the final still
+        self._final_version: int | None = None  # version of the last final still sent
 
     # ------------------------------------------------------------ sending
     async def send_json(self, msg: dict[str, Any]) -> None:
@@ -227,7 +246,22 @@ class Session:
             }
         )
         self._known_version = _version(hello)
+        if isinstance(hello.get("render"), dict):
+            try:
+                await self.link.subscribe(
+                    self._on_pushed,
+                    encoding="jpeg",
+                    quality=self.quality.full,
+                    draft_encoding="jpeg",
+                    draft_quality=self.quality.draft,
+                )
+                self.pushed = True
+            except HostError as exc:  # fall back to pulling frames
+                self.metrics.host_errors += 1
+                await self.send_error(exc.message, "subscribe", exc.code, exc.field)
         tasks = [asyncio.create_task(self._frame_loop()), asyncio.create_task(self._watch_loop())]
+        if self.pushed:
+            tasks.append(asyncio.create_task(self._push_loop()))
         try:
             await self._read_page()
         finally:
@@ -263,9 +297,7 @@ class Session:
             return
         self.metrics.inputs += 1
         if kind == "view":
-            if self._view is not None:
-                self.metrics.inputs_coalesced += 1
-            self._view = msg["view"]
+            self._queue_view(msg["view"], bool(msg.get("patch", False)))
         elif kind == "style":
             self._queue_style(
                 StyleOp("doc", msg["style"], bool(msg.get("patch", False)), msg.get("sid"))
@@ -290,9 +322,14 @@ class Session:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._acked.wait(), ACK_TIMEOUT_S)
             self._wake.clear()
-            view, styles, still = self._view, self._styles, self._still
+            view, view_patch, styles, still = (
+                self._view,
+                self._view_patch,
+                self._styles,
+                self._still,
+            )
             draft, t, n = self._draft, self._input_t, self._input_n
-            self._view, self._styles, self._still = None, [], False
+            self._view, self._view_patch, self._styles, self._still = None, False, [], False
             self._draft, self._input_t = False, None
             if view is None and not styles and not still:
                 continue
@@ -301,7 +338,10 @@ class Session:
                 for op in styles:
                     changed |= await self._apply_style(op)
                 if view is not None:
-                    changed |= await self._apply_view(view)
+                    changed |= await self._apply_view(view, view_patch)
+                if self.pushed:
+                    await self._after_inputs(changed, still, t, n)
+                    continue
                 sent = False
                 if changed or still:
                     # A still request after drafting wins over the draft flag.
@@ -309,6 +349,51 @@ class Session:
                 if not sent:
                     # Tell the page its inputs up to n are handled (rejected ones too).
                     await self.send_json({"type": "done", "input_n": n})
+
+    # ------------------------------------------------------------ pushed frames
+    async def _after_inputs(self, changed: bool, still: bool, t: float | None, n: Any) -> None:
+        """Pushed mode: the host will push the frames; note what they will show."""
+        if changed and self._known_version is not None:
+            self._ledger.record(self._known_version, n, t)
+            return
+        newest = self._known_version or 0
+        if still and (self._final_version is None or self._final_version < newest):
+            self._still_n = n  # answered when the final still of the newest version goes out
+            return
+        await self.send_json({"type": "done", "input_n": n})
+
+    def _on_pushed(self, header: dict[str, Any], pixels: bytes | None) -> None:
+        if self._newest is not None:
+            self.metrics.frames_superseded += 1  # the page never sees the older one
+        self._newest = (header, pixels)
+        self._newest_ready.set()
+
+    async def _push_loop(self) -> None:
+        while True:
+            await self._newest_ready.wait()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._acked.wait(), ACK_TIMEOUT_S)
+            self._newest_ready.clear()
+            item, self._newest = self._newest, None
+            if item is None:
+                continue
+            header, pixels = item
+            # Under the host lock: the versions of the inputs applied so far are recorded.
+            async with self._host_lock:
+                version = _version(header)
+                self._note_version(version, own=False)
+                n, t = self._ledger.take(version) if version is not None else (None, None)
+                fields = quality_fields(header, False, self.quality.full)
+                if (
+                    fields["final"]
+                    and version is not None
+                    and version >= (self._known_version or 0)
+                ):
+                    self._final_version = version
+                    if self._still_n is not None:
+                        n = self._still_n if n is None else max(n, self._still_n)
+                        self._still_n = None
+            await self._forward(header, pixels, fields, t, n, time.perf_counter())
 
     # ------------------------------------------------------------ other clients
     def _note_version(self, version: int | None, *, own: bool) -> None:
@@ -368,9 +453,22 @@ class Session:
             }
         )
         seen = self._frame_version
+        if self.pushed:
+            return  # the subscription brings that version's frames
         if version is not None and (seen is None or version > seen):
             self._still = True  # the frame loop fetches one full-quality frame
             self._wake.set()
+
+    def _queue_view(self, view: dict[str, Any], patch: bool) -> None:
+        """Coalesce views: a whole document replaces, a patch merges into what is pending."""
+        if self._view is None:
+            self._view, self._view_patch = view, patch
+            return
+        self.metrics.inputs_coalesced += 1
+        if patch:
+            self._view = merge_patch(self._view, view)  # stays a patch iff it was one
+        else:
+            self._view, self._view_patch = view, False
 
     def _queue_style(self, op: StyleOp) -> None:
         """Coalesce: newest wins, without losing the effect of merge patches."""
@@ -409,9 +507,9 @@ class Session:
         )
         return True
 
-    async def _apply_view(self, view: dict[str, Any]) -> bool:
+    async def _apply_view(self, view: dict[str, Any], patch: bool = False) -> bool:
         try:
-            reply, _ = await self.link.request(protocol.SET_VIEW, view=view)
+            reply, _ = await self.link.request(protocol.SET_VIEW, view=view, patch=patch)
         except HostError as exc:
             self.metrics.host_errors += 1
             await self.send_error(exc.message, "view", exc.code, exc.field)
@@ -433,9 +531,24 @@ class Session:
             self.metrics.host_errors += 1
             await self.send_error(exc.message, "frame", exc.code, exc.field)
             return False
+        self._note_version(_version(header), own=False)
+        header.setdefault("quality", quality)  # older hosts do not echo it
+        fields = quality_fields(header, draft, quality)
+        await self._forward(header, pixels, fields, header.get("t", t), n, start)
+        return True
+
+    async def _forward(
+        self,
+        header: dict[str, Any],
+        pixels: bytes | None,
+        fields: dict[str, Any],
+        t: float | None,
+        n: Any,
+        start: float,
+    ) -> None:
+        """Send one host frame to the page (a binary message); the next waits for its ack."""
         self._sent_seq += 1
         version = _version(header)
-        self._note_version(version, own=False)
         if version is not None:
             self._frame_version = max(version, self._frame_version or version)
         out = {
@@ -446,9 +559,9 @@ class Session:
             "height": header.get("height"),
             "encoding": header.get("encoding"),
             "bytes": header.get("bytes", len(pixels or b"")),
-            "quality": quality,
-            "draft": draft,
-            "input_t": header.get("t", t),
+            "quality": header.get("quality"),
+            **fields,
+            "input_t": t,
             "input_n": n,
             "fps": header.get("fps"),
             "stats": header.get("stats", {}),
@@ -456,10 +569,9 @@ class Session:
         }
         self._acked.clear()
         self.metrics.frames_sent += 1
-        self.metrics.frames_draft += int(draft)
+        self.metrics.frames_draft += int(fields["draft"])
         if self.ws.closed:
-            return True
+            return
         async with self._send_lock:
             with contextlib.suppress(ConnectionResetError):
                 await self.ws.send_bytes(pack_frame(out, pixels or b""))
-        return True

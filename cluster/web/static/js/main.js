@@ -7,6 +7,14 @@
 // sent as "draft" (lower JPEG quality); 300 ms after the last input the page
 // asks for one full-quality "still" frame.
 //
+// Quality: each frame's header says what it is (the gateway fills it in from
+// the host's): a "draft" (an interactive host's reduced grid and coarser
+// spacing, or a fixed-quality host's frame at the draft JPEG quality) or a
+// "still" pass k of N (an interactive host refines the still in passes and
+// pushes each one). The status line shows it ("draft 1/4 · s2", "still 3/4");
+// a draft smaller than the view is drawn scaled up to the canvas, which
+// always has the view's true size.
+//
 // Other clients: the state is shared (last writer wins). When the gateway
 // sees a version this page did not produce it sends a "state" message with
 // the host's view and style; the page applies it once input has settled
@@ -22,6 +30,7 @@
 // data-testid attributes on the controls.
 
 import { orbit, pan, zoom } from "./camera.js";
+import { ClipPanel } from "./clip.js";
 import { StylePanels } from "./panels.js";
 import { clone, fnv1a, percentile } from "./util.js";
 
@@ -42,6 +51,7 @@ const hooks = {
   lastFrame: null,
   drafts: 0,
   stills: 0,
+  qualities: [], // {label, kind, busy} of each frame shown (the newest 500)
   style: null,
   view: null,
   errors: [],
@@ -169,7 +179,16 @@ function markHandled(n) {
 
 function sendView(draft) {
   hooks.view = view;
+  clip.setView(view);
   send({ type: "view", view, t: performance.now(), draft });
+  if (draft) scheduleStill();
+}
+
+/** A merge patch over the view (the clip panel's planes). */
+function sendViewPatch(patch, draft) {
+  view = { ...view, ...patch };
+  hooks.view = view;
+  send({ type: "view", view: patch, patch: true, t: performance.now(), draft });
   if (draft) scheduleStill();
 }
 
@@ -180,6 +199,10 @@ function sendStyle(style, draft, patch = false) {
 }
 
 const panels = new StylePanels({ onEdit: (style, final) => sendStyle(style, !final) });
+const clip = new ClipPanel({
+  onEdit: (planes, final) => view && sendViewPatch({ clip: planes }, !final),
+  onError: (message) => showError(message, { request: "clip" }),
+});
 
 let everOpened = false; // a socket of this page has been open: worth retrying
 let retries = 0; // failed or closed connections since the last hello
@@ -329,6 +352,8 @@ function onHello(msg) {
   if (!initialView) initialView = clone(view);
   panels.setVolume(msg.volume);
   panels.setStyle(msg.style);
+  clip.setVolume(msg.volume);
+  clip.setView(view, true);
   const sel = $("preset");
   sel.replaceChildren(new Option("(choose)", ""));
   for (const name of msg.presets || []) sel.append(new Option(name, name));
@@ -380,6 +405,7 @@ function applyStateWhenSettled() {
   if (msg.view && version >= ownViewVersion) {
     view = clone(msg.view);
     hooks.view = view;
+    clip.setView(view, true);
     applied = true;
   }
   if (applied) hooks.external += 1;
@@ -425,12 +451,18 @@ async function showFrame({ header, image }) {
   }
   decoding = true;
   try {
-    const bitmap = await createImageBitmap(new Blob([image], { type: "image/jpeg" }));
-    if (canvas.width !== bitmap.width || canvas.height !== bitmap.height) {
-      canvas.width = bitmap.width;
-      canvas.height = bitmap.height;
+    const type = header.encoding === "png" ? "image/png" : "image/jpeg";
+    const bitmap = await createImageBitmap(new Blob([image], { type }));
+    // The canvas has the view's true size; a small draft is scaled up to it.
+    const w = header.true_width || bitmap.width;
+    const h = header.true_height || bitmap.height;
+    if (canvas.width !== w || canvas.height !== h) {
+      canvas.width = w;
+      canvas.height = h;
     }
-    ctx2d.drawImage(bitmap, 0, 0);
+    ctx2d.imageSmoothingEnabled = true;
+    ctx2d.imageSmoothingQuality = "high";
+    ctx2d.drawImage(bitmap, 0, 0, w, h);
     bitmap.close();
     const now = performance.now();
     hooks.frameCount += 1;
@@ -440,6 +472,7 @@ async function showFrame({ header, image }) {
     hooks.stateVersion = Math.max(hooks.stateVersion ?? 0, header.version ?? 0);
     if (header.draft) hooks.drafts += 1;
     else hooks.stills += 1;
+    showQuality(header);
     if (typeof header.input_t === "number") {
       const ms = now - header.input_t;
       latencies.push(ms);
@@ -453,8 +486,10 @@ async function showFrame({ header, image }) {
     hooks.fps = shownAt.length > 1 ? ((shownAt.length - 1) * 1000) / (now - shownAt[0]) : 0;
     $("fps").textContent = `${hooks.fps.toFixed(1)} fps`;
     $("version").textContent = `v ${header.version}`;
+    const sent = header.width !== w || header.height !== h ? ` (sent ${header.width}x${header.height})` : "";
+    const enc = header.encoding === "png" ? "png" : `q${header.quality}`;
     $("frame-info").textContent =
-      `${header.width}x${header.height} · ${(header.bytes / 1024).toFixed(1)} kB · q${header.quality}${header.draft ? " draft" : ""}`;
+      `${w}x${h}${sent} · ${(header.bytes / 1024).toFixed(1)} kB · ${enc}${header.draft ? " draft" : ""}`;
     renderTimings(header.stats);
   } catch (err) {
     showError(`could not decode frame ${header.seq}: ${err}`);
@@ -468,6 +503,16 @@ async function showFrame({ header, image }) {
     waiting = null;
     showFrame(next);
   }
+}
+
+/** The frame's quality in the status line, and in the test hooks' log. */
+function showQuality(header) {
+  const label = header.label || (header.draft ? "draft" : "still");
+  const el = $("quality");
+  el.textContent = label;
+  el.className = `quality ${header.draft ? "draft" : "still"}`;
+  hooks.qualities.push({ label, kind: header.draft ? "draft" : "still", busy: Boolean(pointersDown.size || drag) });
+  if (hooks.qualities.length > 500) hooks.qualities.shift();
 }
 
 setInterval(() => {
