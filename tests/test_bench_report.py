@@ -193,20 +193,45 @@ def test_composite_headlines_and_plots(tmp_path):
     ]
 
 
+def _drag(fps, p50, p95, first, refined, lat):
+    return {"rate_hz": 30.0, "fps": fps, "drafts": 3, "frames_received": 5, "p50_s": p50,
+            "p95_s": p95, "first_still_s": first, "refined_s": refined, "passes": 3,
+            "latency_s": lat}  # fmt: skip
+
+
 def test_latency_and_prep_headlines(tmp_path):
+    def mode(drag, still):
+        return {"still_frame_s": {"median": still}, "drag": drag}
+
     lat = {
-        "volume": "builtin:phantom@32",
-        "image": 64,
+        "volume": "/data/bunny_ct.h5",
         "workers": 2,
-        "frame_s": {"median": 0.1, "min": 0.1, "max": 0.1, "n": 3},
-        "orbit": {"inputs": 30, "rate_hz": 30.0, "p50_s": 0.15, "p95_s": 0.19,
-                  "latency_s": [0.1, 0.15, 0.19]},
+        "sizes": [512, 1024],
+        "rate_hz": 30.0,
+        "runs": {
+            "512": {"interactive": mode(_drag(14.0, 0.12, 0.2, 0.3, 0.9, [0.1, 0.12, 0.2]), 0.25),
+                    "fixed": mode(_drag(3.0, 0.5, 0.8, 0.3, 0.9, [0.4, 0.5, 0.8]), 0.25)},
+            "1024": {"interactive": mode(_drag(6.0, 0.3, 0.5, 1.9, 4.0, [0.3]), 1.0),
+                     "fixed": mode(_drag(1.0, 1.5, 2.0, 1.2, 3.5, [1.5]), 1.0)},
+        },
         "burst": {"updates": 1000, "send_s": 0.05, "until_last_shown_s": 0.3,
                   "frames_rendered": 2},
     }  # fmt: skip
     heads = latency.headlines(lat)
-    assert heads[0].value == pytest.approx(150) and heads[0].baseline_value == pytest.approx(100)
-    assert heads[2].value == 2 and heads[2].baseline_value == 1000
+    assert len(heads) == 11 and heads[-1].value == 2 and heads[-1].baseline_value == 1000
+    fps, p50, p95, first, refined = heads[:5]
+    assert fps.value == 14.0 and fps.baseline_value == 3.0 and fps.passed is True
+    assert p50.value == pytest.approx(120) and p50.baseline_value == pytest.approx(500)
+    assert p50.passed is True and p95.passed is True
+    # first still 300 ms against 1.5 x one still frame of 250 ms = 375 ms
+    assert first.passed is True and "375 ms" in first.bar
+    assert refined.bar == "" and refined.passed is None
+    # 1024^2: reported beside the fixed mode, without bars (1.9 s would miss the still bar)
+    assert all(h.bar == "" and h.passed is None for h in heads[5:10])
+    assert heads[8].value == pytest.approx(1900) and heads[8].baseline_value == pytest.approx(1200)
+    slow = dict(lat, runs=dict(lat["runs"], **{"512": dict(lat["runs"]["512"])}))
+    slow["runs"]["512"]["interactive"] = mode(_drag(11.0, 0.16, 0.31, 0.4, 1, [0.2]), 0.25)
+    assert [h.passed for h in latency.headlines(slow)[:4]] == [False, False, False, False]
     assert latency.plot(lat, tmp_path)[0].is_file()
     pr = {
         "size": 64, "workers": 2, "brick": 32, "cpu_seconds": 1.5, "rss_ratio": 3.0,

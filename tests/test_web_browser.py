@@ -177,6 +177,26 @@ def test_drag_gives_newer_version_different_image_then_a_still(page):
     assert after["lastFrame"]["quality"] == 90
 
 
+def check_status_draft_while_dragging_still_at_rest(page: PageDriver) -> None:
+    """Shared with test_web_service.py: the status line's quality during and after a drag."""
+    page.settle()
+    page.page.evaluate("__npr.qualities.length = 0")
+    page.drag_canvas(90, 30, steps=16)
+    last = page.settle()["lastFrame"]
+    shown = page.page.evaluate("__npr.qualities")
+    during = [q for q in shown if q["busy"]]
+    assert during and all(q["kind"] == "draft" for q in during), shown
+    assert all(q["label"].startswith("draft") for q in during), shown
+    status = page.page.locator("[data-testid=quality]").inner_text()
+    # At rest: the final still, every refinement pass done.
+    assert not last["draft"] and last["final"] and last["pass"] == last["passes"]
+    assert status == f"still {last['passes']}/{last['passes']}"
+
+
+def test_status_shows_draft_while_dragging_and_still_at_rest(page):
+    check_status_draft_while_dragging_still_at_rest(page)
+
+
 def test_wheel_and_double_click_reset(page, fake_gateway):
     start = page.settle()
     page.page.mouse.move(*_canvas_centre(page))

@@ -59,7 +59,9 @@ class ServiceRun(ServiceJob):
         deadline_s: float = 1800.0,
         mpiexec: str | None = None,
         env: dict[str, str] | None = None,
+        options: tuple[str, ...] = (),
     ) -> None:
+        """``options`` are further ``serve`` arguments (e.g. ``--interactive-fps 0``)."""
         from cluster.commands.launch import concrete_bind
 
         py_path = os.environ.get("PYTHONPATH")
@@ -69,6 +71,7 @@ class ServiceRun(ServiceJob):
             workers,
             "--strategy",
             strategy,
+            *options,
             bind=concrete_bind("tcp://127.0.0.1:0"),
             mpiexec=mpiexec,
             threads=threads,
