@@ -185,8 +185,11 @@ def check_status_draft_while_dragging_still_at_rest(page: PageDriver) -> None:
     last = page.settle()["lastFrame"]
     shown = page.page.evaluate("__npr.qualities")
     during = [q for q in shown if q["busy"]]
-    assert during and all(q["kind"] == "draft" for q in during), shown
-    assert all(q["label"].startswith("draft") for q in during), shown
+    # Drafts while the pointer is down (an interactive host may slip in a still
+    # pass when the pointer pauses longer than its idle gap: most are drafts).
+    drafts = [q for q in during if q["kind"] == "draft" and q["label"].startswith("draft")]
+    assert drafts and len(drafts) * 2 >= len(during), shown
+    assert shown[-1]["kind"] == "still" and not shown[-1]["busy"], shown
     status = page.page.locator("[data-testid=quality]").inner_text()
     # At rest: the final still, every refinement pass done.
     assert not last["draft"] and last["final"] and last["pass"] == last["passes"]
@@ -195,6 +198,57 @@ def check_status_draft_while_dragging_still_at_rest(page: PageDriver) -> None:
 
 def test_status_shows_draft_while_dragging_and_still_at_rest(page):
     check_status_draft_while_dragging_still_at_rest(page)
+
+
+RECORD_SENT = """() => {
+  if (!window.__sent) {
+    window.__sent = [];
+    const send = WebSocket.prototype.send;
+    WebSocket.prototype.send = function (data) {
+      window.__sent.push(data);
+      return send.call(this, data);
+    };
+  }
+  window.__sent.length = 0;
+}"""
+
+
+def last_view_message(page: PageDriver) -> dict:
+    sent = [json.loads(m) for m in page.page.evaluate("window.__sent")]
+    views = [m for m in sent if m["type"] == "view"]
+    assert views, sent
+    return views[-1]
+
+
+def test_clip_handles_and_view_plane_send_view_patches(page, fake_gateway):
+    from cluster.style import View
+
+    if "clip" not in View().to_dict():
+        pytest.skip("this checkout's view document has no 'clip' (the renderer's clip planes)")
+    page.settle()
+    page.page.evaluate(RECORD_SENT)
+    page.set_range("clip-x-max", 0.25)  # the fake volume is the unit cube: faces at +-0.5
+    page.settle()
+    msg = last_view_message(page)
+    assert msg["patch"] is True and msg["view"] == {"clip": [[1, 0, 0, 0.25]]}
+    page.set_range("clip-y-min", -0.2)
+    page.settle()
+    assert last_view_message(page)["view"]["clip"] == [[1, 0, 0, 0.25], [0, -1, 0, 0.2]]
+    assert fake_gateway.host.view.to_dict()["clip"] == [[1, 0, 0, 0.25], [0, -1, 0, 0.2]]
+    page.page.locator("[data-testid=clip-reset]").click()
+    page.page.locator("[data-testid=clip-view]").click()
+    page.settle()
+    view = page.page.evaluate("__npr.view")
+    f = [c - e for c, e in zip(view["center"], view["eye"], strict=True)]
+    norm = sum(v * v for v in f) ** 0.5
+    f = [v / norm for v in f]
+    d = sum(a * b for a, b in zip(f, view["center"], strict=True))
+    (plane,) = last_view_message(page)["view"]["clip"]
+    assert plane == pytest.approx([-f[0], -f[1], -f[2], -d], abs=1e-6)
+    page.page.locator("[data-testid=clip-reset]").click()
+    page.settle()
+    assert last_view_message(page)["view"]["clip"] == []
+    assert fake_gateway.host.view.to_dict()["clip"] == []
 
 
 def test_wheel_and_double_click_reset(page, fake_gateway):

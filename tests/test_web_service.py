@@ -20,6 +20,7 @@ from test_web_browser import (
     CHROMIUM_ARGS,
     SIL_WIDTH,
     PageDriver,
+    check_status_draft_while_dragging_still_at_rest,
     need_browser,
     open_page,
 )
@@ -90,6 +91,66 @@ def test_drag_gives_newer_version_and_different_image(page: PageDriver):
     assert after["lastFrame"]["version"] > before["lastFrame"]["version"]
     assert after["lastFrameHash"] != before["lastFrameHash"]
     assert not after["lastFrame"]["draft"]
+
+
+def test_status_shows_draft_while_dragging_and_the_final_still_at_rest(page: PageDriver):
+    """The service's own drafts (reduced grid, pushed) while dragging, then its passes."""
+    check_status_draft_while_dragging_still_at_rest(page)
+    last = page.hooks()["lastFrame"]
+    assert (last["true_width"], last["true_height"]) == (256, 256)
+    assert last["passes"] >= 1 and last["pass"] == last["passes"]
+
+
+HALVES = """() => {
+  const c = document.querySelector('[data-testid=canvas]');
+  const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+  const half = (x0, x1) => {
+    let s = 0, s2 = 0, n = 0;
+    for (let y = 0; y < c.height; y++) for (let x = x0; x < x1; x++) {
+      const i = 4 * (y * c.width + x), g = (d[i] + d[i + 1] + d[i + 2]) / 3;
+      s += g; s2 += g * g; n += 1;
+    }
+    const m = s / n;
+    return Math.sqrt(Math.max(0, s2 / n - m * m));
+  };
+  const w = c.width;
+  return {left: half(0, Math.floor(w / 2) - 3), right: half(Math.ceil(w / 2) + 3, w)};
+}"""
+
+
+def test_clip_handles_send_planes_and_change_the_frame(page: PageDriver, service):
+    from cluster.client import Client
+    from cluster.style import View
+
+    if "clip" not in View().to_dict():
+        pytest.skip("this checkout's view document has no 'clip' (the renderer's clip planes)")
+    page.page.locator("[data-testid=canvas]").dblclick()  # the first view: +x to the right
+    before = page.settle()
+    assert page.page.evaluate(HALVES)["right"] > 3, "the right half shows the phantom"
+
+    def host_clip():
+        with Client(service, timeout=60) as c:
+            return c.hello()["view"]["clip"]
+
+    page.set_range("clip-x-max", 0.0)  # keep x <= 0: the left half
+    after = page.settle()
+    assert host_clip() == [[1, 0, 0, 0]]
+    assert after["lastFrameHash"] != before["lastFrameHash"]
+    halves = page.page.evaluate(HALVES)
+    assert halves["right"] < 2 and halves["left"] > 3, halves  # background only on the right
+    page.set_range("clip-x-min", -0.1)  # and x >= -0.1
+    page.settle()
+    (lo, hi) = host_clip()
+    assert lo[:3] == [-1, 0, 0] and lo[3] == pytest.approx(0.1) and hi == [1, 0, 0, 0]
+    page.page.locator("[data-testid=clip-reset]").click()
+    page.page.locator("[data-testid=clip-view]").click()  # eye on +z: keep z <= 0
+    page.settle()
+    assert host_clip() == [[0, 0, 1, 0]]
+    assert page.page.locator("[data-testid=clip-view-state]").inner_text() == "on"
+    page.page.locator("[data-testid=clip-reset]").click()
+    final = page.settle()
+    assert host_clip() == []
+    assert final["lastFrameHash"] != after["lastFrameHash"]
 
 
 def test_silhouette_width_changes_image(page: PageDriver):

@@ -561,6 +561,7 @@ canvas.addEventListener(
 canvas.addEventListener("dblclick", () => {
   if (!initialView) return;
   view = clone(initialView);
+  clip.setView(view, true); // the first view's planes on the handles too
   sendView(false);
 });
 
