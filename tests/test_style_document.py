@@ -9,6 +9,7 @@ import pytest
 
 from cluster.errors import UserError
 from cluster.style import Style, StyleError, View, ViewError, merge_patch
+from cluster.style.document import DEFAULT_PASSES, MAX_PASSES
 from cluster.style.presets import load_style, load_view
 
 pytestmark = pytest.mark.timeout(30)
@@ -19,6 +20,7 @@ def test_defaults_match_spec():
     assert s.background == (1.0, 1.0, 1.0)
     assert s.light == (-0.4, 0.5, 1.0)
     assert s.sampling == 1.0
+    assert s.passes == DEFAULT_PASSES
     assert s.depth_cue.enabled and s.depth_cue.near == (1.0, 0.95, 0.85)
     assert s.depth_cue.far == (0.55, 0.65, 1.0)
     assert len(s.sets) == 1
@@ -57,6 +59,11 @@ STYLE_BAD = [
     ({"sampling": math.nan}, "sampling must be a finite number, got nan"),
     ({"sampling": math.inf}, "sampling must be a finite number, got inf"),
     ({"sampling": 0.0}, "sampling must be in [0.1, 8], got 0.0"),
+    ({"passes": 0}, "passes must be in [1, 64], got 0"),
+    ({"passes": 65}, "passes must be in [1, 64], got 65"),
+    ({"passes": 2.5}, "passes must be an integer, got 2.5"),
+    ({"passes": True}, "passes must be an integer, got true"),
+    ({"passes": "4"}, "passes must be an integer, got '4'"),
     ({"background": [1, 1]}, "background must have 3 items, got 2"),
     ({"background": [1, 1, 2]}, "background[2] must be in [0, 1], got 2"),
     ({"light": [0, 0, 0]}, "light must not be the zero vector"),
@@ -187,6 +194,18 @@ def test_style_patch_returns_new_validated_object():
     assert t.sets[0].silhouette.width == 0.5
     with pytest.raises(StyleError, match="patch must be an object"):
         s.patch([1])
+
+
+def test_passes_round_trip_and_patch():
+    s = Style.from_dict({"passes": 1})
+    assert s.passes == 1 and s.to_dict()["passes"] == 1
+    assert Style.from_dict(s.to_dict()) == s
+    assert s.patch({"passes": MAX_PASSES}).passes == MAX_PASSES
+    assert s.patch({"passes": 8.0}).passes == 8  # a JSON integer written as 8.0
+    assert s.patch({"passes": None}).passes == DEFAULT_PASSES  # RFC 7386 delete = default
+    with pytest.raises(StyleError, match=r"passes must be in \[1, 64\], got 100"):
+        s.patch({"passes": 100})
+    assert s.passes == 1  # a rejected patch leaves the original alone
 
 
 def test_view_patch():

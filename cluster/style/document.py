@@ -23,6 +23,10 @@ from cluster.errors import UserError
 from cluster.style import _check as ck
 
 MAX_SETS = 8
+#: Refinement passes of a still (``passes``): the range, and the default
+#: chosen by measurement (docs/performance.md, "Refinement passes").
+MAX_PASSES = 64
+DEFAULT_PASSES = 4
 MAX_IMAGE_SIDE = 4096
 COORD_BOUND = 1000.0  # world-space coordinates of eye/center are within +-this
 
@@ -312,10 +316,12 @@ class Style:
     sampling: float = 1.0
     depth_cue: DepthCue = field(default_factory=DepthCue)
     sets: tuple[RenderSet, ...] = (RenderSet(),)
+    passes: int = DEFAULT_PASSES
 
     @classmethod
     def from_dict(cls, d: Any) -> Style:
-        d = ck.mapping(d, "", E, ["background", "light", "sampling", "depth_cue", "sets"])
+        names = ["background", "light", "sampling", "depth_cue", "sets", "passes"]
+        d = ck.mapping(d, "", E, names)
         base = cls()
         background = ck.colour(d.get("background", base.background), "background", E)
         light = base.light
@@ -327,7 +333,8 @@ class Style:
         if "sets" in d:
             items = ck.array(d["sets"], "sets", E, min_len=1, max_len=MAX_SETS)
             sets = tuple(RenderSet.parse(s, f"sets[{i}]", i) for i, s in enumerate(items))
-        return cls(background, light, sampling, depth, sets)
+        passes = ck.integer(d.get("passes", base.passes), "passes", E, 1, MAX_PASSES)
+        return cls(background, light, sampling, depth, sets, passes)
 
     @classmethod
     def from_json(cls, path: str | Path) -> Style:
