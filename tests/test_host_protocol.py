@@ -32,12 +32,79 @@ def test_empty_delimiter_frame_is_skipped():
 
 def test_frame_defaults_and_ranges():
     r = P.parse_request(P.make_request(P.FRAME, 1))
-    assert r.body == {"encoding": P.DEFAULT_ENCODING, "quality": P.DEFAULT_QUALITY}
+    assert r.body == {
+        "encoding": P.DEFAULT_ENCODING,
+        "quality": P.DEFAULT_QUALITY,
+        "render": {"quality": P.STILL, "ratio": None, "spacing": None},
+    }
     e = error_of(P.make_request(P.FRAME, 1, encoding="webp"))
     assert e.code == P.E_BAD_VALUE and e.field == "encoding" and "webp" in e.message
     for q in (0, 101, 5.5, True, "high"):
         e = error_of(P.make_request(P.SUBSCRIBE, 1, quality=q))
         assert e.code == P.E_BAD_VALUE and e.field == "quality"
+
+
+def test_frame_render_field():
+    r = P.parse_request(P.make_request(P.FRAME, 1, render={"quality": "draft"}))
+    assert r.body["render"] == {"quality": P.DRAFT, "ratio": None, "spacing": None}
+    r = P.parse_request(
+        P.make_request(P.FRAME, 1, render={"quality": "draft", "ratio": 0.25, "spacing": 2})
+    )
+    assert r.body["render"] == {"quality": P.DRAFT, "ratio": 0.25, "spacing": 2.0}
+    bad = [
+        ({"quality": "preview"}, P.E_BAD_VALUE, "render.quality"),
+        ({"quality": 1}, P.E_BAD_VALUE, "render.quality"),
+        ({"quality": "draft", "ratio": 0.3}, P.E_BAD_VALUE, "render.ratio"),
+        ({"quality": "draft", "ratio": 2}, P.E_BAD_VALUE, "render.ratio"),
+        ({"quality": "draft", "ratio": "half"}, P.E_BAD_VALUE, "render.ratio"),
+        ({"quality": "draft", "ratio": True}, P.E_BAD_VALUE, "render.ratio"),
+        ({"quality": "draft", "spacing": 0.5}, P.E_BAD_VALUE, "render.spacing"),
+        ({"quality": "draft", "spacing": 9}, P.E_BAD_VALUE, "render.spacing"),
+        ({"quality": "draft", "spacing": float("nan")}, P.E_BAD_VALUE, "render.spacing"),
+        ({"quality": "still", "ratio": 0.5}, P.E_BAD_VALUE, "render.ratio"),
+        ({"quality": "draft", "pass": 3}, P.E_BAD_VALUE, "render"),
+    ]
+    for render, code, field in bad:
+        e = error_of(P.make_request(P.FRAME, 1, render=render))
+        assert (e.code, e.field) == (code, field), render
+        assert field in e.message
+    e = error_of(P.make_request(P.FRAME, 1, render="draft"))
+    assert (e.code, e.field) == (P.E_BAD_MESSAGE, "render")
+
+
+def test_subscribe_draft_encoding():
+    r = P.parse_request(P.make_request(P.SUBSCRIBE, 1, encoding="png"))
+    assert r.body == {
+        "encoding": "png",
+        "quality": P.DEFAULT_QUALITY,
+        "draft_encoding": "png",
+        "draft_quality": P.DEFAULT_QUALITY,
+    }
+    r = P.parse_request(
+        P.make_request(P.SUBSCRIBE, 1, encoding="png", draft_encoding="jpeg", draft_quality=50)
+    )
+    assert (r.body["draft_encoding"], r.body["draft_quality"]) == ("jpeg", 50)
+    for key, value in (("draft_encoding", "gif"), ("draft_quality", 0), ("draft_quality", 1.5)):
+        e = error_of(P.make_request(P.SUBSCRIBE, 1, **{key: value}))
+        assert (e.code, e.field) == (P.E_BAD_VALUE, key) and key in e.message
+
+
+def test_render_info_describes_the_frame():
+    from cluster.style.sampling import Quality
+
+    info = P.render_info(Quality("draft", ratio=0.5, spacing=2.0, seed=1), (64, 48))
+    assert info == {
+        "quality": "draft",
+        "ratio": 0.5,
+        "spacing": 2.0,
+        "seed": 1,
+        "pass": 1,
+        "passes": 1,
+        "final": False,
+        "size": [64, 48],
+    }
+    info = P.render_info(Quality("still", seed=3, pass_index=3, passes=3), (64, 48))
+    assert info["final"] and (info["pass"], info["passes"]) == (3, 3)
 
 
 @pytest.mark.parametrize(

@@ -25,6 +25,8 @@ from typing import Any
 
 import msgpack
 
+from cluster.style.sampling import MAX_SPACING, RATIOS, Quality
+
 PROTOCOL_VERSION = 1
 DEFAULT_BIND = "tcp://127.0.0.1:5555"
 
@@ -63,6 +65,11 @@ REPLY_TYPES = (HELLO, OK, FRAME, STATS, ERROR)
 ENCODINGS = ("jpeg", "png", "raw")
 DEFAULT_ENCODING = "jpeg"
 DEFAULT_QUALITY = 85
+
+#: Render qualities (``render.quality`` of frame requests and frame headers).
+DRAFT = "draft"
+STILL = "still"
+RENDER_QUALITIES = (DRAFT, STILL)
 
 # Error codes (``code`` of an ``error`` reply).
 E_BAD_MESSAGE = "bad_message"  # undecodable header, not a map, missing/mistyped field
@@ -229,6 +236,74 @@ def _encoding_fields(header: dict[str, Any]) -> dict[str, Any]:
     return {"encoding": encoding, "quality": quality}
 
 
+def _draft_encoding_fields(header: dict[str, Any], still: dict[str, Any]) -> dict[str, Any]:
+    """``draft_encoding`` / ``draft_quality`` of a subscription (default: the still's)."""
+    encoding = header.get("draft_encoding", still["encoding"])
+    if encoding not in ENCODINGS:
+        raise ProtocolError(
+            E_BAD_VALUE,
+            f"draft_encoding must be one of {', '.join(ENCODINGS)}, got {quote(encoding)}",
+            "draft_encoding",
+        )
+    quality = header.get("draft_quality", still["quality"])
+    if isinstance(quality, bool) or not isinstance(quality, int) or not 1 <= quality <= 100:
+        raise ProtocolError(
+            E_BAD_VALUE,
+            f"draft_quality must be an integer in [1, 100], got {quote(quality)}",
+            "draft_quality",
+        )
+    return {"draft_encoding": encoding, "draft_quality": quality}
+
+
+def _render_field(header: dict[str, Any]) -> dict[str, Any]:
+    """``render`` of a frame request: ``{"quality", "ratio", "spacing"}`` (None: host's choice).
+
+    A still takes no level (it is always ratio 1, spacing 1).
+    """
+    render = header.get("render", {"quality": STILL})
+    if not isinstance(render, dict):
+        raise ProtocolError(E_BAD_MESSAGE, f"render must be a map, got {quote(render)}", "render")
+    unknown = sorted(str(k) for k in render if k not in ("quality", "ratio", "spacing"))
+    if unknown:
+        raise ProtocolError(
+            E_BAD_VALUE, f"unknown field render.{unknown[0][:MAX_QUOTE_CHARS]}", "render"
+        )
+    quality = render.get("quality", STILL)
+    if quality not in RENDER_QUALITIES:
+        raise ProtocolError(
+            E_BAD_VALUE,
+            f"render.quality must be one of {', '.join(RENDER_QUALITIES)}, got {quote(quality)}",
+            "render.quality",
+        )
+    ratio = render.get("ratio")
+    if ratio is not None and not (
+        _number(ratio) and any(math.isclose(float(ratio), r) for r in RATIOS)
+    ):
+        allowed = ", ".join(f"{r:g}" for r in RATIOS)
+        raise ProtocolError(
+            E_BAD_VALUE,
+            f"render.ratio must be one of {allowed}, got {quote(ratio)}",
+            "render.ratio",
+        )
+    spacing = render.get("spacing")
+    if spacing is not None and not (_number(spacing) and 1.0 <= float(spacing) <= MAX_SPACING):
+        raise ProtocolError(
+            E_BAD_VALUE,
+            f"render.spacing must be a number in [1, {MAX_SPACING:g}], got {quote(spacing)}",
+            "render.spacing",
+        )
+    if quality == STILL and (ratio is not None or spacing is not None):
+        field = "render.ratio" if ratio is not None else "render.spacing"
+        raise ProtocolError(
+            E_BAD_VALUE, f"{field} is only for drafts (a still is ratio 1, spacing 1)", field
+        )
+    return {
+        "quality": quality,
+        "ratio": None if ratio is None else next(r for r in RATIOS if math.isclose(ratio, r)),
+        "spacing": None if spacing is None else float(spacing),
+    }
+
+
 def _patch_flag(header: dict[str, Any]) -> bool:
     patch = header.get("patch", False)
     if not isinstance(patch, bool):
@@ -298,8 +373,11 @@ def parse_request(frames: list[bytes]) -> Request:
                 E_BAD_MESSAGE, "set_style needs a field 'style' (a map or 'preset:NAME')", "style"
             )
         body = {"style": style, "patch": _patch_flag(header)}
-    elif kind in (FRAME, SUBSCRIBE):
+    elif kind == FRAME:
+        body = {**_encoding_fields(header), "render": _render_field(header)}
+    elif kind == SUBSCRIBE:
         body = _encoding_fields(header)
+        body.update(_draft_encoding_fields(header, body))
     return Request(type=kind, id=rid, t=t, body=body)
 
 
@@ -319,6 +397,20 @@ def make_error(
     """Frames of an ``error`` reply."""
     extra = {"field": field} if field else {}
     return make_reply(ERROR, id, code=code, message=message, **extra)
+
+
+def render_info(quality: Quality, size: tuple[int, int]) -> dict[str, Any]:
+    """The ``render`` map of a frame header: how it was sampled; ``size`` = the view's (W, H)."""
+    return {
+        "quality": quality.kind,
+        "ratio": quality.ratio,
+        "spacing": quality.spacing,
+        "seed": quality.seed,
+        "pass": quality.pass_index,
+        "passes": quality.passes,
+        "final": quality.kind == STILL and quality.pass_index == quality.passes,
+        "size": [int(size[0]), int(size[1])],
+    }
 
 
 def make_frame(header: dict[str, Any], pixels: bytes | memoryview) -> list[Any]:
