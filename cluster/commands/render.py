@@ -4,7 +4,8 @@ One process renders every brick in turn with one GL context, composites them
 in visibility order over the background and writes an 8-bit PNG::
 
     resolve(VOLUME, P) -> prepared file -> P x BrickRenderer (voxels uploaded once)
-    style + view -> palettes, camera -> render each brick -> composite_serial -> PNG
+    style + view -> palettes, camera -> render each brick -> composite_serial
+      -> (style.passes jittered passes) mean -> PNG
 
 ``--orbit N`` turns the eye about the view's up axis through ``center`` and
 writes ``out_000.png`` ... (``--gif``: also ``out.gif``).
@@ -105,16 +106,32 @@ class OfflineRenderer:
             self.release()
             raise
 
-    def render(self, style: Any, view: Any) -> tuple[np.ndarray, Any]:
-        """Composited premultiplied RGBA ``(H, W, 4)`` float32 and the frame's palettes."""
-        from cluster.compositing import composite_serial, visibility_order
-        from cluster.style import Camera, build_palettes
+    def render_pass(self, style: Any, view: Any, quality: Any) -> tuple[np.ndarray, Any]:
+        """One pass at ``quality``: composited premultiplied RGBA and the frame's palettes.
 
-        cam = Camera.from_view(view)
-        pal = build_palettes(style, view, self.meta, cam)
-        images = [r.render(pal, cam) for r in self.renderers]
+        The image is ``(H, W, 4)`` float32 at the frame's grid (reduced for a draft).
+        """
+        from cluster.compositing import composite_serial, visibility_order
+        from cluster.style.sampling import frame_inputs
+
+        pal, cam = frame_inputs(style, view, self.meta, quality)
+        images = [r.render(pal, cam, seed=quality.seed) for r in self.renderers]
         order = visibility_order(self.meta.tree, cam)
         return composite_serial(images, order).to_full(), pal
+
+    def render(self, style: Any, view: Any) -> tuple[np.ndarray, Any]:
+        """The refined still (mean of ``style.passes`` jittered passes) and its palettes.
+
+        The same :class:`~cluster.compositing.Refinement` the service's host uses,
+        so an offline still equals the served final still.
+        """
+        from cluster.compositing import Refinement
+
+        refinement = Refinement(style.passes)
+        while not refinement.done:
+            image, pal = self.render_pass(style, view, refinement.next_quality())
+            mean = refinement.add(image)
+        return mean, pal
 
     def release(self) -> None:
         for r in self.renderers:

@@ -5,6 +5,12 @@ from the validated view and style the host broadcasts, renders with the GL
 :class:`~cluster.node.BrickRenderer`, composites among the workers'
 communicator and gathers the result to the host over the world.
 
+A frame command's ``quality`` entry (the fields of
+:class:`cluster.style.sampling.Quality`: kind, ratio, spacing, seed,
+pass_index, passes; absent = an unjittered still) says how to sample it: a
+draft renders, composites and gathers on its reduced grid, so it sends
+``ratio^2`` of a still's bytes.
+
 A failure while rendering does not stall the others: the worker composites an
 empty image instead (so every collective completes), then reports the error
 to the host, which tells the clients and shuts the job down. A failure
@@ -159,7 +165,8 @@ def _loop(
     signals: _Signals,
 ) -> int:
     from cluster.compositing import SparseImage, compose, gather, visibility_order
-    from cluster.style import Camera, Style, View, build_palettes
+    from cluster.style import Style, View
+    from cluster.style.sampling import Quality, frame_inputs, reduced_size
 
     rank = world.Get_rank()
     fail_after, fail_rank = _fail_after()
@@ -175,7 +182,8 @@ def _loop(
         times: dict[str, Any] = {}
         error = None
         view = View.from_dict(cmd["view"])
-        camera = Camera.from_view(view)
+        quality = Quality(**cmd.get("quality", {}))
+        camera = None
         image = None
         try:
             t0 = time.perf_counter()
@@ -184,11 +192,11 @@ def _loop(
                 style_key = cmd["style_version"]
             if style is None or cmd["style_version"] != style_key:
                 raise RuntimeError(f"no style for style version {cmd['style_version']}")
-            palettes = build_palettes(style, view, meta, camera)
+            palettes, camera = frame_inputs(style, view, meta, quality)
             t1 = time.perf_counter()
             if fail_after is not None and rank == fail_rank and rendered >= fail_after:
                 raise InjectedFailure(f"injected failure after {fail_after} frames")
-            image = renderer.render(palettes, camera)
+            image = renderer.render(palettes, camera, seed=quality.seed)
             t2 = time.perf_counter()
             times["palette"] = t1 - t0
             # The renderer times its readback; report it as its own stage.
@@ -200,7 +208,12 @@ def _loop(
         except Exception as exc:  # noqa: BLE001 - reported; collectives go on
             error = f"worker rank {rank}: {_short(exc)}"
             traceback.print_exc(file=sys.stderr)
-            image = SparseImage.empty((view.size[1], view.size[0]))
+            w, h = reduced_size(view.width, view.height, quality.ratio)
+            image = SparseImage.empty((h, w))
+        if camera is None:  # the same order on every rank, whatever failed here
+            from cluster.style import Camera
+
+            camera = Camera.from_view(view)
         order = visibility_order(meta.tree, camera)
         cstats: dict[str, Any] = {}
         piece = compose(workers, image, order, strategy, cstats)

@@ -26,7 +26,7 @@ MAX_SETS = 8
 #: Refinement passes of a still (``passes``): the range, and the default
 #: chosen by measurement (docs/performance.md, "Refinement passes").
 MAX_PASSES = 64
-DEFAULT_PASSES = 4
+DEFAULT_PASSES = 3
 MAX_IMAGE_SIDE = 4096
 COORD_BOUND = 1000.0  # world-space coordinates of eye/center are within +-this
 
