@@ -1,9 +1,10 @@
-"""The host loop over real ZeroMQ sockets, with a stand-in for the workers.
+"""The host loop over real ZeroMQ sockets, with synthetic in-process workers.
 
-``FakeHost`` replaces the MPI part (broadcast, render, gather) by a
-deterministic picture of the state (so a frame can be checked against the
-view it claims to show), which makes coalescing, versions, several clients,
-slow subscribers and error replies testable in one process in a second.
+``SyntheticWorkers`` replace the MPI job (same frame commands, same reports)
+and draw a deterministic picture of the command (so a frame can be checked
+against the view it claims to show), which makes coalescing, versions,
+several clients, slow subscribers and error replies testable in one process
+in a second.
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ import zmq
 from cluster.client import Client, ClientError
 from cluster.host import protocol as P
 from cluster.host.front import Front
-from cluster.host.service import CachedFrame, HostService
+from cluster.host.service import HostService
 from cluster.host.state import State
-from cluster.host.stats import FrameLog, aggregate
+from cluster.host.stats import FrameLog
+from cluster.service.synthetic import SyntheticWorkers
 from cluster.style import Style, View
 
 pytestmark = pytest.mark.timeout(60)
@@ -28,48 +30,24 @@ pytestmark = pytest.mark.timeout(60)
 RENDER_S = 0.02
 
 
-def picture(snapshot) -> np.ndarray:
-    """RGB8 that encodes the view: size, and the eye's x in the red channel."""
-    w, h = snapshot.view["size"]
-    rgb = np.zeros((h, w, 3), np.uint8)
-    rgb[..., 0] = int(round(snapshot.view["eye"][0] * 10)) % 256
-    rgb[..., 1] = snapshot.version % 256
+def picture(view, style, command) -> np.ndarray:
+    """Opaque RGBA that encodes the command: size, the eye's x in red, the version in green."""
+    w, h = view.size
+    rgb = np.zeros((h, w, 3), np.float32)
+    rgb[..., 0] = int(round(view.eye[0] * 10)) % 256
+    rgb[..., 1] = command["version"] % 256
     rgb[..., 2] = 255 * np.arange(w)[None, :] // max(1, w - 1)
-    return rgb
-
-
-class FakeWorld:
-    def Get_size(self) -> int:  # noqa: N802 (mpi4py's name)
-        return 3
-
-
-class FakeHost(HostService):
-    def render(self, snap):
-        self.seq += 1
-        time.sleep(RENDER_S)
-        breakdown = aggregate([{"render": RENDER_S}, {"render": RENDER_S / 2}], {"total": RENDER_S})
-        self.window.add(breakdown)
-        self.rendered.append(snap.version)
-        return CachedFrame(snap, self.seq, picture(snap), breakdown)
-
-    def _check_worker_errors(self) -> None:
-        if self.fail_with:
-            from cluster.host.service import WorkerFailure
-
-            raise WorkerFailure(self.fail_with)
-
-    def shutdown_workers(self, status: int = 0) -> None:
-        self.workers_shut = True
+    return np.concatenate([rgb / 255, np.ones((h, w, 1), np.float32)], axis=-1)
 
 
 @pytest.fixture
 def host():
     front = Front("tcp://127.0.0.1:0")
     state = State(Style(), View.from_dict({"size": [8, 6]}))
-    svc = FakeHost(FakeWorld(), front, state, {"name": "fake"}, "binary-swap", FrameLog(None))
-    svc.rendered = []
-    svc.fail_with = None
-    svc.workers_shut = False
+    times = [{"render": RENDER_S}, {"render": RENDER_S / 2}]
+    workers = SyntheticWorkers(2, picture, delay_s=RENDER_S, times=times)
+    svc = HostService(workers, front, state, {"name": "fake"}, "binary-swap", FrameLog(None))
+    svc.wait_ready()
     result = {}
     thread = threading.Thread(target=lambda: result.setdefault("rc", svc.run()), daemon=True)
     thread.start()
@@ -79,6 +57,10 @@ def host():
     svc.stop_reason = svc.stop_reason or "test over"
     thread.join(timeout=10)
     front.close()
+
+
+def rendered_versions(host) -> list[int]:
+    return [c["version"] for c in host.workers.commands]
 
 
 def test_hello_frame_and_versions(host):
@@ -96,7 +78,7 @@ def test_hello_frame_and_versions(host):
         assert np.array_equal(png, image) and h2["seq"] == header["seq"]  # cached frame
         jpeg, h3 = c.frame("jpeg", quality=90)
         assert jpeg.shape == image.shape and h3["quality"] == 90
-        assert host.rendered == [1]
+        assert rendered_versions(host) == [1]
         stats = c.stats()
         assert stats["frames"] == 1 and stats["version"] == 1 and "render" in stats["last"]
 
@@ -206,7 +188,7 @@ def test_slow_subscriber_neither_stalls_others_nor_grows(host):
 def test_worker_failure_reaches_clients_and_stops(host):
     with Client(host.address, timeout=5) as c:
         c.hello()
-        host.fail_with = "worker rank 2: RuntimeError: boom"
+        host.workers.error = "worker rank 2: RuntimeError: boom"
         with pytest.raises(ClientError) as info:
             c.stats()
             time.sleep(1)
@@ -216,4 +198,38 @@ def test_worker_failure_reaches_clients_and_stops(host):
         if "rc" in host.result:
             break
         time.sleep(0.05)
-    assert host.result["rc"] == 1 and host.workers_shut
+    assert host.result["rc"] == 1 and host.workers.shutdown_status == 1
+
+
+def test_style_travels_only_when_it_changed_and_the_float_frame_is_kept(host):
+    with Client(host.address, timeout=5) as c:
+        c.frame("raw")
+        c.patch_view({"eye": [1.0, 0, 3]})
+        image, _ = c.frame("raw")
+        c.patch_style({"background": [0.5, 0.5, 0.5]})
+        c.frame("raw")
+    commands = host.workers.commands
+    assert [c["version"] for c in commands] == [0, 1, 2]
+    assert ["style" in c for c in commands] == [True, False, True]
+    assert commands[2]["style"]["background"] == [0.5, 0.5, 0.5]
+    assert [c["seq"] for c in commands] == [1, 2, 3]
+    # The cache keeps the composited float frame the RGB8 was made from.
+    rgba = host.cache.rgba
+    assert rgba is not None and rgba.shape == (6, 8, 4) and rgba.dtype == np.float32
+    assert np.array_equal(np.rint(rgba[..., :3] * 255).astype(np.uint8), host.cache.rgb)
+    assert not np.array_equal(host.cache.rgb, image)  # version 2 is in green
+
+
+def test_error_reported_by_a_rendering_worker_stops_the_service(host):
+    with Client(host.address, timeout=5) as c:
+        c.hello()
+        host.workers.render_error = "RuntimeError: shader exploded"
+        with pytest.raises(ClientError) as info:
+            c.frame("raw")
+        assert info.value.code == P.E_WORKER and "worker rank 1" in str(info.value)
+        assert "shader exploded" in str(info.value)
+    for _ in range(100):
+        if "rc" in host.result:
+            break
+        time.sleep(0.05)
+    assert host.result["rc"] == 1 and host.workers.shutdown_status == 1

@@ -189,6 +189,7 @@ def _run_host(world: Any, args: argparse.Namespace, setup: dict[str, Any], worke
     from cluster.host.liveness import FRAME_TIMEOUT_S, Watchdog
     from cluster.host.service import HostService, WorkerFailure, WorkerStartError
     from cluster.host.state import State
+    from cluster.service.mpi_workers import MPIWorkers
 
     front, log = setup["front"], setup["log"]
     state = State(setup["style"], setup["view"], setup["meta"])
@@ -200,7 +201,9 @@ def _run_host(world: Any, args: argparse.Namespace, setup: dict[str, Any], worke
         def persist_fn(st: State) -> None:
             persist.save(args.state, st.view.to_dict(), st.style.to_dict())
 
-    host = HostService(world, front, state, info, args.strategy, log, persist=persist_fn)
+    host = HostService(
+        MPIWorkers(world), front, state, info, args.strategy, log, persist=persist_fn
+    )
     host.install_signals()
     watchdog = None
     try:

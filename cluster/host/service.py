@@ -19,93 +19,61 @@ from __future__ import annotations
 import signal
 import sys
 import time
-from collections import OrderedDict, deque
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from mpi4py import MPI
 
 from cluster import __version__
 from cluster.host import protocol as P
 from cluster.host.encode import encode, to_rgb8
-from cluster.host.front import FULL, GONE, Front
+from cluster.host.front import Front
+from cluster.host.outbox import Outbox, Peer, Subscription
 from cluster.host.state import Snapshot, State, StateError
-from cluster.host.stats import FrameLog, FrameWindow, aggregate
-from cluster.service import mpi as wire
+from cluster.host.stats import Breakdown, FrameLog, FrameWindow, aggregate
+from cluster.service.workers import (
+    CMD_FRAME,
+    Rendered,
+    WorkerFailure,
+    Workers,
+    WorkerStartError,
+)
+
+__all__ = ["CachedFrame", "HostService", "WorkerFailure", "WorkerStartError"]
 
 #: Host poll timeout when idle, and while output or work is pending (seconds).
 IDLE_POLL_S = 0.1
 BUSY_POLL_S = 0.005
-#: Replies (not pushed frames) queued for a peer that does not read fast
-#: enough: at most this many messages and bytes per peer, and bytes over all
-#: peers; beyond that the oldest go (counted in ``stats.dropped_replies``).
-#: A client may pipeline up to ZeroMQ's receive queue (RCVHWM) of requests
-#: and still get every reply.
-MAX_CONTROL = 1024
-MAX_CONTROL_BYTES = 16 << 20
-MAX_QUEUED_BYTES = 256 << 20
-#: Peers remembered (for error broadcasts); least recently seen are forgotten.
-MAX_PEERS = 1024
-#: Longest wait for the workers' per-frame reports after the gather.
-REPORT_TIMEOUT_S = 30.0
 #: Longest wait for the workers to take the shutdown broadcast.
 SHUTDOWN_TIMEOUT_S = 10.0
 
 
 @dataclass
-class Subscription:
-    id: Any
-    encoding: str
-    quality: int
-    sent_version: int = -1
-
-
-@dataclass
-class Peer:
-    identity: bytes
-    control: deque = field(default_factory=deque)
-    control_bytes: int = 0
-    frame: list[Any] | None = None  # the one undelivered pushed frame
-    subscription: Subscription | None = None
-
-    @property
-    def pending(self) -> bool:
-        return bool(self.control) or self.frame is not None
-
-
-@dataclass
 class CachedFrame:
-    """The last rendered frame: RGB8 plus encodings made so far."""
+    """The last rendered frame: RGB8 plus encodings made so far.
+
+    ``rgba`` is the composited float frame (premultiplied, before the
+    background and the 8-bit conversion) the RGB8 was made from.
+    """
 
     snapshot: Snapshot
     seq: int
     rgb: np.ndarray
-    breakdown: dict[str, dict[str, float]]
+    breakdown: Breakdown
     encoded: dict[tuple[str, int], bytes] = field(default_factory=dict)
     encode_s: float = 0.0
     logged: bool = False
-
-
-class WorkerFailure(Exception):
-    """A worker reported an error; the service must go down."""
-
-
-class WorkerStartError(WorkerFailure):
-    """Workers could not load their bricks because of bad input (exit status 2)."""
-
-
-def _size(frames: list[Any]) -> int:
-    return sum(len(f) for f in frames)
+    rgba: np.ndarray | None = None
 
 
 class HostService:
-    """Rank 0 of ``npr-cluster serve``."""
+    """Rank 0 of ``npr-cluster serve``: requests in, frames out, over any :class:`Workers`."""
 
     def __init__(
         self,
-        world: MPI.Comm,
+        workers: Workers,
         front: Front,
         state: State,
         info: dict[str, Any],
@@ -113,21 +81,18 @@ class HostService:
         log: FrameLog,
         persist: Callable[[State], None] | None = None,
     ) -> None:
-        self.world = world
+        self.workers = workers
         self.persist = persist
         self.saved_version = state.version
         self.watchdog: Any = None
-        self.queued_bytes = 0
-        self.dropped_replies = 0
         self.internal_errors = 0
         self.worker_processes: dict[int, tuple[str, int]] = {}
         self.front = front
+        self.outbox = Outbox(front.send)
         self.state = state
         self.info = info
         self.strategy = strategy
         self.log = log
-        self.worker_ranks = list(range(1, world.Get_size()))
-        self.peers: OrderedDict[bytes, Peer] = OrderedDict()
         self.frame_requests: list[tuple[bytes, P.Request]] = []
         self.window = FrameWindow()
         self.cache: CachedFrame | None = None
@@ -138,6 +103,10 @@ class HostService:
         self.last_update: tuple[int, bytes, Any] | None = None  # (version, identity, t)
         self.stop_reason: str | None = None
         self.started = time.time()
+
+    @property
+    def peers(self) -> OrderedDict[bytes, Peer]:
+        return self.outbox.peers
 
     # ------------------------------------------------------------ lifecycle
 
@@ -150,16 +119,7 @@ class HostService:
 
     def wait_ready(self, timeout: float | None = None) -> None:
         """Wait for every worker to load its brick; WorkerFailure if one could not."""
-        got = wire.collect_objects(self.world, self.worker_ranks, wire.TAG_READY, timeout=timeout)
-        self.worker_processes = {
-            rank: (str(r["host"]), int(r["pid"])) for rank, r in got.items() if "pid" in r
-        }
-        failed = [r for _, r in sorted(got.items()) if r.get("error")]
-        if failed and all(r.get("user") for r in failed):
-            # Bad input (a damaged prepared file): one line, exit status 2.
-            raise WorkerStartError("; ".join(dict.fromkeys(r["error"] for r in failed)))
-        if failed:
-            raise WorkerFailure("; ".join(f"worker failed to start: {r['error']}" for r in failed))
+        self.worker_processes = self.workers.ready(timeout)
 
     def run(self) -> int:
         """Serve until a signal or a worker failure; returns the exit status."""
@@ -178,9 +138,7 @@ class HostService:
     def shutdown_workers(self, status: int = 0) -> None:
         """Tell the workers to exit with ``status``; abort the job if they do not listen."""
         try:
-            wire.bcast_command(
-                self.world, {"cmd": wire.CMD_SHUTDOWN, "status": status}, timeout=SHUTDOWN_TIMEOUT_S
-            )
+            self.workers.shutdown(status, SHUTDOWN_TIMEOUT_S)
         except TimeoutError:
             print(
                 f"npr-cluster serve: workers did not take the shutdown within "
@@ -188,7 +146,7 @@ class HostService:
                 file=sys.stderr,
                 flush=True,
             )
-            self.world.Abort(1)
+            self.workers.abort(1)
 
     def _fail(self, message: str) -> None:
         print(f"npr-cluster serve: {message}", file=sys.stderr, flush=True)
@@ -196,40 +154,28 @@ class HostService:
         self._goodbye(P.E_WORKER, message)
 
     def _goodbye(self, code: str, message: str) -> None:
-        frames = P.make_error(None, code, message)
-        for identity in list(self.peers):
-            self.front.send(identity, frames)
+        self.outbox.broadcast(P.make_error(None, code, message))
 
     # ------------------------------------------------------------ one step
 
     def step(self) -> None:
-        busy = bool(self.frame_requests) or any(p.pending for p in self.peers.values())
+        busy = bool(self.frame_requests) or self.outbox.pending
         if self.front.poll(BUSY_POLL_S if busy else IDLE_POLL_S):
             for identity, frames in self.front.receive_all():
                 self.handle(identity, frames)
             self._save_state()  # accepted changes are on disk before their replies go out
-            self._flush_all()  # replies go out before a (slow) render starts
+            self.outbox.flush_all()  # replies go out before a (slow) render starts
         self._check_worker_errors()
         if self._frame_due():
             self._deliver()
-        self._flush_all()
+        self.outbox.flush_all()
 
     def _check_worker_errors(self) -> None:
-        ok, obj, source = wire.poll_object(self.world, MPI.ANY_SOURCE, wire.TAG_ERROR)
-        if ok:
-            raise WorkerFailure(str(obj.get("error") or f"worker rank {source} failed"))
+        error = self.workers.poll_error()
+        if error is not None:
+            raise WorkerFailure(error)
 
     # ------------------------------------------------------------ requests
-
-    def _peer(self, identity: bytes) -> Peer:
-        peer = self.peers.get(identity)
-        if peer is None:
-            peer = self.peers[identity] = Peer(identity)
-            while len(self.peers) > MAX_PEERS:
-                self._forget(next(iter(self.peers.values())))
-        else:
-            self.peers.move_to_end(identity)
-        return peer
 
     def _save_state(self) -> None:
         if self.persist is None or self.state.version == self.saved_version:
@@ -241,25 +187,11 @@ class HostService:
             print(f"npr-cluster serve: warning: cannot save --state: {exc}", file=sys.stderr)
 
     def _reply(self, peer: Peer, frames: list[Any]) -> None:
-        """Queue a reply for ``peer``; bounded per peer and over all peers."""
-        size = _size(frames)
-        peer.control.append(frames)
-        peer.control_bytes += size
-        self.queued_bytes += size
-        while len(peer.control) > MAX_CONTROL or peer.control_bytes > MAX_CONTROL_BYTES:
-            self._drop_oldest(peer)
-        while self.queued_bytes > MAX_QUEUED_BYTES:
-            self._drop_oldest(max(self.peers.values(), key=lambda p: p.control_bytes))
-
-    def _drop_oldest(self, peer: Peer) -> None:
-        size = _size(peer.control.popleft())
-        peer.control_bytes -= size
-        self.queued_bytes -= size
-        self.dropped_replies += 1
+        self.outbox.reply(peer, frames)
 
     def handle(self, identity: bytes, frames: list[bytes]) -> None:
         """One request; whatever goes wrong, the peer gets an error and the host goes on."""
-        peer = self._peer(identity)
+        peer = self.outbox.peer(identity)
         try:
             self._handle(peer, identity, frames)
         except Exception as exc:  # noqa: BLE001 - a host bug must not stop the service
@@ -304,7 +236,7 @@ class HostService:
             req.id,
             protocol=P.PROTOCOL_VERSION,
             server=f"npr-cluster {__version__}",
-            workers=len(self.worker_ranks),
+            workers=self.workers.count,
             strategy=self.strategy,
             volume=self.info,
             view=self.state.view.to_dict(),
@@ -334,13 +266,13 @@ class HostService:
             "fps": self.window.fps(),
             "frames": self.window.count,
             "dropped": self.dropped,
-            "dropped_replies": self.dropped_replies,
+            "dropped_replies": self.outbox.dropped_replies,
             "internal_errors": self.internal_errors,
-            "queued_bytes": self.queued_bytes,
+            "queued_bytes": self.outbox.queued_bytes,
             "version": self.state.version,
             "subscribers": subs,
             "clients": len(self.peers),
-            "workers": len(self.worker_ranks),
+            "workers": self.workers.count,
             "strategy": self.strategy,
             "last": self.window.last,
             "mean": self.window.mean(),
@@ -364,7 +296,7 @@ class HostService:
         cache = self.cache
         t0 = time.perf_counter()
         for identity, req in self.frame_requests:
-            peer = self._peer(identity)
+            peer = self.outbox.peer(identity)
             frames = self._frame_message(cache, req.id, req.body["encoding"], req.body["quality"])
             if req.t is not None:
                 frames[0] = self._with_t(frames, req.t)
@@ -382,7 +314,7 @@ class HostService:
                 self.dropped += 1  # the older undelivered frame is stale now
             peer.frame = frames
             sub.sent_version = cache.snapshot.version
-        self._flush_all()
+        self.outbox.flush_all()
         self.last_send_s = time.perf_counter() - t0
         if not cache.logged:  # one line per rendered frame, at its first delivery
             cache.logged = True
@@ -422,16 +354,10 @@ class HostService:
             header["quality"] = quality
         return P.make_frame(header, data)
 
-    def render(self, snap: Snapshot) -> CachedFrame:
-        """One frame of ``snap`` from the workers, as RGB8 (not yet encoded)."""
-        from cluster.compositing import gather
-
-        self.seq += 1
-        t0 = time.perf_counter()
-        if self.watchdog is not None:
-            self.watchdog.frame_started()
-        command = {
-            "cmd": wire.CMD_FRAME,
+    def frame_command(self, snap: Snapshot) -> dict[str, Any]:
+        """The command the workers render ``snap`` from (an open dict; see workers.py)."""
+        command: dict[str, Any] = {
+            "cmd": CMD_FRAME,
             "seq": self.seq,
             "version": snap.version,
             "style_version": snap.style_version,
@@ -441,28 +367,40 @@ class HostService:
             # Workers keep the last style; send it only when it changed, so a
             # frame command is one small broadcast.
             command["style"] = snap.style
-        wire.bcast_command(self.world, command)
-        self._sent_style_version = snap.style_version
-        image = gather(self.world, None, 0)
-        reports = wire.collect_objects(
-            self.world, self.worker_ranks, wire.TAG_REPORT, timeout=REPORT_TIMEOUT_S
-        )
+        return command
+
+    def render_command(self, command: dict[str, Any]) -> Rendered:
+        """The workers' composited float frame and reports for ``command``.
+
+        Raises WorkerFailure when a worker reported an error.
+        """
+        if self.watchdog is not None:
+            self.watchdog.frame_started()
+        rendered = self.workers.render(command)
+        if "style" in command:
+            self._sent_style_version = command["style_version"]
         if self.watchdog is not None:
             self.watchdog.frame_done()
-        errors = [r["error"] for _, r in sorted(reports.items()) if r.get("error")]
+        errors = rendered.errors
         if errors:
             raise WorkerFailure("; ".join(errors))
+        return rendered
+
+    def render(self, snap: Snapshot, **extra: Any) -> CachedFrame:
+        """One frame of ``snap`` from the workers, as RGB8 (not yet encoded).
+
+        ``extra`` entries are added to the frame command.
+        """
+        self.seq += 1
+        t0 = time.perf_counter()
+        rendered = self.render_command({**self.frame_command(snap), **extra})
         t1 = time.perf_counter()
-        assert image is not None
-        full = image.data if image.rect[:2] == (0, 0) and not image.is_empty else image.to_full()
-        if full.shape[:2] != image.full_shape:
-            full = image.to_full()
-        rgb = to_rgb8(full, snap.background)
+        rgb = to_rgb8(rendered.image, snap.background)
         host = {"total": time.perf_counter() - t0, "host_gather": t1 - t0}
         host["send"] = self.last_send_s
-        breakdown = aggregate((r["times"] for r in reports.values()), host)
+        breakdown = aggregate((r["times"] for r in rendered.reports.values()), host)
         self.window.add(breakdown)
-        return CachedFrame(snap, self.seq, rgb, breakdown)
+        return CachedFrame(snap, self.seq, rgb, breakdown, rgba=rendered.image)
 
     def _log_frame(self, cache: CachedFrame) -> None:
         breakdown = dict(cache.breakdown)
@@ -476,41 +414,10 @@ class HostService:
                 "time": time.time(),
                 "width": w,
                 "height": h,
-                "workers": len(self.worker_ranks),
+                "workers": self.workers.count,
                 "strategy": self.strategy,
                 "fps": self.window.fps(),
                 "bytes": {f"{k[0]}": len(v) for k, v in cache.encoded.items()},
                 "stats": breakdown,
             }
         )
-
-    # ------------------------------------------------------------ output
-
-    def _flush_all(self) -> None:
-        for peer in list(self.peers.values()):
-            if peer.pending:
-                self._flush(peer)
-
-    def _flush(self, peer: Peer) -> None:
-        while peer.control:
-            outcome = self.front.send(peer.identity, peer.control[0])
-            if outcome == FULL:
-                return
-            if outcome == GONE:
-                self._forget(peer)
-                return
-            size = _size(peer.control.popleft())
-            peer.control_bytes -= size
-            self.queued_bytes -= size
-        if peer.frame is not None:
-            outcome = self.front.send(peer.identity, peer.frame)
-            if outcome == GONE:
-                self._forget(peer)
-            elif outcome != FULL:
-                peer.frame = None
-
-    def _forget(self, peer: Peer) -> None:
-        self.queued_bytes -= peer.control_bytes
-        peer.control.clear()
-        peer.control_bytes = 0
-        self.peers.pop(peer.identity, None)

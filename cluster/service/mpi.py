@@ -15,14 +15,12 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
+from cluster.service.workers import CMD_FRAME, CMD_SHUTDOWN  # noqa: F401 - the worker loop's
+
 # Point-to-point tags (host <-> workers).
 TAG_READY = 11  # worker -> host once its brick is loaded (or failed to load)
 TAG_REPORT = 12  # worker -> host after each frame: stage times, error or None
 TAG_ERROR = 13  # worker -> host: an unexpected failure outside a frame's render
-
-# Commands (the "cmd" field of a broadcast).
-CMD_FRAME = "frame"
-CMD_SHUTDOWN = "shutdown"
 
 #: Idle back-off: first sleep and cap (seconds). After IDLE_RELAX_S of waiting
 #: the cap rises to IDLE_MAX_SLEEP_S: a long-idle service costs almost nothing,

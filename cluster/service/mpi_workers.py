@@ -1,0 +1,62 @@
+"""The host's side of the MPI job: ranks 1..P running ``worker.py``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from mpi4py import MPI
+
+from cluster.service import mpi
+from cluster.service.workers import CMD_SHUTDOWN, Rendered, WorkerFailure, WorkerStartError
+
+#: Longest wait for the workers' per-frame reports after the gather.
+REPORT_TIMEOUT_S = 30.0
+
+
+class MPIWorkers:
+    """:class:`~cluster.service.workers.Workers` over ``world`` (the host is rank 0)."""
+
+    def __init__(self, world: MPI.Comm) -> None:
+        self.world = world
+        self.ranks = list(range(1, world.Get_size()))
+
+    @property
+    def count(self) -> int:
+        return len(self.ranks)
+
+    def ready(self, timeout: float | None = None) -> dict[int, tuple[str, int]]:
+        got = mpi.collect_objects(self.world, self.ranks, mpi.TAG_READY, timeout=timeout)
+        processes = {rank: (str(r["host"]), int(r["pid"])) for rank, r in got.items() if "pid" in r}
+        failed = [r for _, r in sorted(got.items()) if r.get("error")]
+        if failed and all(r.get("user") for r in failed):
+            # Bad input (a damaged prepared file): one line, exit status 2.
+            raise WorkerStartError("; ".join(dict.fromkeys(r["error"] for r in failed)))
+        if failed:
+            raise WorkerFailure("; ".join(f"worker failed to start: {r['error']}" for r in failed))
+        return processes
+
+    def render(self, command: dict[str, Any]) -> Rendered:
+        from cluster.compositing import gather
+
+        mpi.bcast_command(self.world, command)
+        image = gather(self.world, None, 0)
+        reports = mpi.collect_objects(
+            self.world, self.ranks, mpi.TAG_REPORT, timeout=REPORT_TIMEOUT_S
+        )
+        assert image is not None  # the root of the gather always gets the frame
+        full = image.data if image.rect[:2] == (0, 0) and not image.is_empty else image.to_full()
+        if full.shape[:2] != image.full_shape:
+            full = image.to_full()
+        return Rendered(full, reports)
+
+    def poll_error(self) -> str | None:
+        ok, obj, source = mpi.poll_object(self.world, MPI.ANY_SOURCE, mpi.TAG_ERROR)
+        if not ok:
+            return None
+        return str(obj.get("error") or f"worker rank {source} failed")
+
+    def shutdown(self, status: int, timeout: float) -> None:
+        mpi.bcast_command(self.world, {"cmd": CMD_SHUTDOWN, "status": status}, timeout=timeout)
+
+    def abort(self, status: int) -> None:
+        self.world.Abort(status)

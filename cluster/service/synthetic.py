@@ -1,0 +1,164 @@
+"""Workers in the host's own process: the real frame commands, no MPI, no GL.
+
+:class:`SyntheticWorkers` implements :class:`~cluster.service.workers.Workers`
+the way ``worker.py`` reads the commands (the style arrives only when it
+changed, a frame whose style version the workers never got is an error) and
+answers with a picture drawn by a function of the view and style:
+
+- :func:`sketch` (the default): a shaded ball tinted by world octant with a
+  silhouette ring of the first set's width and colour, one small ball per
+  further set. Cheap (a millisecond at 160x160), so a browser test can drive
+  the real host at interactive rates. Not the SPEC model.
+- :func:`reference_draw`: the numpy reference renderer of a prepared volume,
+  brick by brick in visibility order (slow; small images only).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from cluster.service.workers import CMD_FRAME, Rendered
+from cluster.style import Camera, Style, View
+
+#: ``draw(view, style, command)`` -> ``(H, W, 4)`` float32 premultiplied RGBA.
+Draw = Callable[[View, Style, dict[str, Any]], np.ndarray]
+
+
+def sketch(view: View, style: Style, command: dict[str, Any] | None = None) -> np.ndarray:
+    """The stand-in picture of ``view`` and ``style`` (premultiplied, alpha 0 or 1)."""
+    cam = Camera.from_view(view)
+    w, h = view.size
+    half_h = view.ortho_height / 2
+    half_w = half_h * w / h
+    xs = (np.arange(w) + 0.5) / w * 2 - 1
+    ys = 1 - (np.arange(h) + 0.5) / h * 2
+    sx, sy = np.meshgrid(xs * half_w, ys * half_h)
+    img = np.zeros((h, w, 4), np.float32)
+    light = np.asarray(style.light, np.float64)
+    light /= np.linalg.norm(light)
+    balls = [(np.zeros(3), 0.35)]
+    balls += [(np.array([0.3 * i - 0.15, -0.3, 0.2]), 0.12) for i in range(1, len(style.sets))]
+    for k, (centre, r) in enumerate(balls):
+        rs = style.sets[min(k, len(style.sets) - 1)]
+        if not rs.enabled:
+            continue
+        c_view = cam.rotation @ (centre - cam.center)
+        dx, dy = sx - c_view[0], sy - c_view[1]
+        d2 = dx * dx + dy * dy
+        inside = d2 < r * r
+        dz = np.sqrt(np.maximum(r * r - d2, 0))
+        n = np.stack([dx, dy, dz], -1) / r
+        world = centre + n @ cam.rotation  # view -> world for the ball's surface
+        octant = (np.sign(world[..., 0]) * np.sign(world[..., 1]) * np.sign(world[..., 2])) > 0
+        tf = np.asarray(rs.transfer.points[-1][1:4], np.float32)
+        shade = 0.45 + 0.55 * np.clip(n @ light, 0, 1)
+        col = tf * shade[..., None] * np.where(octant, 1.0, 0.7)[..., None]
+        if rs.silhouette.enabled:
+            ring = n[..., 2] < rs.silhouette.width
+            col = np.where(ring[..., None], np.asarray(rs.silhouette.color, np.float32), col)
+        rgba = np.concatenate([np.clip(col, 0, 1), np.ones((h, w, 1))], axis=-1)
+        img = np.where(inside[..., None], rgba, img).astype(np.float32)
+    return img
+
+
+def reference_draw(meta: Any, bricks: list[Any]) -> Draw:
+    """A :data:`Draw` that renders ``bricks`` with the numpy reference renderer."""
+    from cluster.compositing import composite_serial, visibility_order
+    from cluster.reference import render_brick
+    from cluster.style import build_palettes
+
+    def draw(view: View, style: Style, command: dict[str, Any]) -> np.ndarray:
+        cam = Camera.from_view(view)
+        pal = build_palettes(style, view, meta, cam)
+        images = [render_brick(b, meta, pal, cam) for b in bricks]
+        return composite_serial(images, visibility_order(meta.tree, cam)).to_full()
+
+    return draw
+
+
+class SyntheticWorkers:
+    """``count`` pretend workers that share one :data:`Draw` call per frame.
+
+    Tests steer them with ``error`` (returned once by :meth:`poll_error`, as if
+    a worker had failed between frames), ``render_error`` (worker rank 1
+    reports it for every frame until cleared) and ``delay_s`` (added to each frame);
+    ``commands`` records every frame command, ``shutdown_status`` the status
+    of the shutdown (None until then). ``times``, when given, is the fixed
+    per-worker report (stage -> seconds), so a test can check the host's
+    aggregation; otherwise every worker reports the measured ``render`` time.
+    """
+
+    def __init__(
+        self,
+        count: int = 2,
+        draw: Draw = sketch,
+        delay_s: float = 0.0,
+        times: list[dict[str, float]] | None = None,
+    ) -> None:
+        if count < 1:
+            raise ValueError(f"count must be at least 1, got {count}")
+        if times is not None and len(times) != count:
+            raise ValueError(f"times must have one entry per worker ({count}), got {len(times)}")
+        self._count = count
+        self.draw = draw
+        self.delay_s = delay_s
+        self.times = times
+        self.commands: list[dict[str, Any]] = []
+        self.error: str | None = None
+        self.render_error: str | None = None
+        self.shutdown_status: int | None = None
+        self._style: Style | None = None
+        self._style_version: Any = None
+
+    @property
+    def count(self) -> int:
+        return self._count
+
+    def ready(self, timeout: float | None = None) -> dict[int, tuple[str, int]]:
+        me = (socket.gethostname(), os.getpid())
+        return {rank: me for rank in range(1, self._count + 1)}
+
+    def render(self, command: dict[str, Any]) -> Rendered:
+        if command.get("cmd") != CMD_FRAME:
+            raise ValueError(f"not a frame command: {command.get('cmd')!r}")
+        self.commands.append(command)
+        t0 = time.perf_counter()
+        view = View.from_dict(command["view"])
+        error, failing = self.render_error, [1]
+        if "style" in command:  # sent only when it changed, as to the MPI workers
+            self._style = Style.from_dict(command["style"])
+            self._style_version = command["style_version"]
+        if self._style is None or command["style_version"] != self._style_version:
+            error = f"no style for style version {command['style_version']}"
+            failing = list(range(1, self._count + 1))
+        if error is None:
+            assert self._style is not None
+            image = np.asarray(self.draw(view, self._style, command), np.float32)
+        else:
+            w, h = view.size
+            image = np.zeros((h, w, 4), np.float32)
+        if self.delay_s:
+            time.sleep(self.delay_s)
+        elapsed = time.perf_counter() - t0
+        reports = {}
+        for rank in range(1, self._count + 1):
+            times = dict(self.times[rank - 1]) if self.times else {"render": elapsed}
+            message = f"worker rank {rank}: {error}" if error and rank in failing else None
+            reports[rank] = {"rank": rank, "seq": command["seq"], "times": times, "error": message}
+        return Rendered(image, reports)
+
+    def poll_error(self) -> str | None:
+        error, self.error = self.error, None
+        return error
+
+    def shutdown(self, status: int, timeout: float) -> None:
+        self.shutdown_status = status
+
+    def abort(self, status: int) -> None:
+        raise SystemExit(status)

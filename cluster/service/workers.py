@@ -1,0 +1,90 @@
+"""What the host needs from its workers, with no MPI in sight.
+
+The host (``cluster.host.service``) talks to its workers only through a
+:class:`Workers`: wait until they are ready, render one frame command, poll
+for a failure outside a frame, shut them down. Two implementations:
+
+- :class:`cluster.service.mpi_workers.MPIWorkers`: ranks 1..P of the MPI job
+  (``worker.py``), one broadcast per frame, the composited image gathered to
+  rank 0, one report per worker;
+- :class:`cluster.service.synthetic.SyntheticWorkers`: the same commands and
+  reports in-process (no MPI, no GL), for tests and page development.
+
+A frame command is an open dict: ``cmd``, ``seq``, ``version``,
+``style_version``, ``view`` and (only when it changed) ``style``; a host may
+add entries (workers ignore the ones they do not know).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+# Commands (the "cmd" field of a broadcast).
+CMD_FRAME = "frame"
+CMD_SHUTDOWN = "shutdown"
+
+
+class WorkerFailure(Exception):
+    """A worker reported an error; the service must go down."""
+
+
+class WorkerStartError(WorkerFailure):
+    """Workers could not load their bricks because of bad input (exit status 2)."""
+
+
+@dataclass
+class Rendered:
+    """One frame from the workers, before any conversion to 8 bits.
+
+    ``image`` is the composited frame, ``(H, W, 4)`` float32 premultiplied RGBA,
+    row 0 at the top. ``reports`` maps worker rank to its report: ``times``
+    (stage -> seconds or counts) and ``error`` (None or the message), plus
+    whatever a worker adds.
+    """
+
+    image: np.ndarray
+    reports: dict[int, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def errors(self) -> list[str]:
+        return [str(r["error"]) for _, r in sorted(self.reports.items()) if r.get("error")]
+
+
+class Workers(Protocol):
+    """The host's side of the workers."""
+
+    @property
+    def count(self) -> int:
+        """Number of workers (bricks)."""
+        ...
+
+    def ready(self, timeout: float | None = None) -> dict[int, tuple[str, int]]:
+        """Wait until every worker has loaded its brick: rank -> (host name, pid).
+
+        Raises WorkerStartError when every failure was bad input, WorkerFailure
+        for any other failure, TimeoutError after ``timeout`` seconds.
+        """
+        ...
+
+    def render(self, command: dict[str, Any]) -> Rendered:
+        """Send one frame command; the composited image and every worker's report.
+
+        A worker that fails while rendering reports its error (``Rendered.errors``)
+        rather than raising, so the caller decides what a failure means.
+        """
+        ...
+
+    def poll_error(self) -> str | None:
+        """A failure a worker reported outside a frame, if one is waiting (never blocks)."""
+        ...
+
+    def shutdown(self, status: int, timeout: float) -> None:
+        """Tell every worker to exit with ``status``; TimeoutError if they do not listen."""
+        ...
+
+    def abort(self, status: int) -> None:
+        """Tear the whole job down now (the workers are stuck or gone)."""
+        ...
