@@ -140,6 +140,7 @@ let ws = null;
 let initialView = null;
 let view = null;
 let accepted = null; // last style the host accepted
+let acceptedView = null; // ... and view
 let stillTimer = null;
 let lastStyleSent = 0;
 let inputN = 0; // counter of inputs sent; the gateway echoes the newest handled
@@ -309,6 +310,7 @@ function onJson(msg) {
       break;
     case "view":
       hooks.view = msg.view;
+      acceptedView = msg.view;
       ownViewVersion = Math.max(ownViewVersion, msg.version ?? 0);
       break;
     case "done":
@@ -320,6 +322,12 @@ function onJson(msg) {
         // The host keeps its previous style; so do the panels.
         lastStyleSent += 1;
         panels.setStyle(accepted, true);
+      }
+      if (msg.request === "view" && acceptedView) {
+        // The host keeps its previous view (e.g. refused clip planes); so does the page.
+        view = clone(acceptedView);
+        hooks.view = view;
+        clip.setView(view, true);
       }
       if (msg.fatal) setConn("closed");
       break;
@@ -347,6 +355,7 @@ function onHello(msg) {
   hooks.style = clone(msg.style);
   hooks.stateVersion = msg.version;
   view = clone(msg.view);
+  acceptedView = clone(msg.view);
   const resize = sizeParam && (view.size?.[0] !== Number(sizeParam[1]) || view.size?.[1] !== Number(sizeParam[2]));
   if (sizeParam) view.size = [Number(sizeParam[1]), Number(sizeParam[2])];
   if (!initialView) initialView = clone(view);
