@@ -49,6 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--insecure", action="store_true", help="see serve --insecure")
     p.add_argument("--state", metavar="FILE", help="save/resume view + style (see serve --state)")
     p.add_argument("--frame-timeout", type=float, metavar="S", help="see serve --frame-timeout")
+    p.add_argument("--interactive-fps", type=float, metavar="F", help="see serve --interactive-fps")
 
 
 def find_mpiexec(explicit: str | None) -> str:
@@ -105,6 +106,8 @@ def serve_options(args: argparse.Namespace) -> list[str]:
         value = getattr(args, flag, None)
         if value:
             cmd += [f"--{flag.replace('_', '-')}", str(value)]
+    if getattr(args, "interactive_fps", None) is not None:  # 0 is a mode, not "unset"
+        cmd += ["--interactive-fps", f"{args.interactive_fps:g}"]
     if args.insecure:
         cmd.append("--insecure")
     return cmd

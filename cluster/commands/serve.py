@@ -13,6 +13,7 @@ import traceback
 from typing import Any
 
 from cluster.errors import UserError, check_writable
+from cluster.host.policy import DEFAULT_FPS, MAX_FPS
 from cluster.host.protocol import DEFAULT_BIND
 
 NAME = "serve"
@@ -36,6 +37,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--state",
         metavar="FILE",
         help="save view + style to FILE on every change and resume from it on start",
+    )
+    p.add_argument(
+        "--interactive-fps",
+        type=float,
+        default=DEFAULT_FPS,
+        metavar="F",
+        help=f"frame rate to hold with draft frames while the view or style moves "
+        f"(default {DEFAULT_FPS:g}; 0 = every frame a full still)",
     )
     p.add_argument(
         "--frame-timeout",
@@ -122,6 +131,10 @@ def _prepare_host(args: argparse.Namespace, workers: int) -> dict[str, Any]:
     view = _initial_view(args.view)
     if args.frame_timeout is not None and not args.frame_timeout > 0:
         raise UserError(f"--frame-timeout must be a positive number, got {args.frame_timeout}")
+    if not 0 <= args.interactive_fps <= MAX_FPS:  # also refuses nan
+        raise UserError(
+            f"--interactive-fps must be in [0, {MAX_FPS:g}], got {args.interactive_fps}"
+        )
     if args.state:
         from cluster.host import persist
 
@@ -187,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_host(world: Any, args: argparse.Namespace, setup: dict[str, Any], workers: int) -> int:
     from cluster.host.liveness import FRAME_TIMEOUT_S, Watchdog
+    from cluster.host.policy import Policy
     from cluster.host.service import HostService, WorkerFailure, WorkerStartError
     from cluster.host.state import State
     from cluster.service.mpi_workers import MPIWorkers
@@ -202,7 +216,14 @@ def _run_host(world: Any, args: argparse.Namespace, setup: dict[str, Any], worke
             persist.save(args.state, st.view.to_dict(), st.style.to_dict())
 
     host = HostService(
-        MPIWorkers(world), front, state, info, args.strategy, log, persist=persist_fn
+        MPIWorkers(world),
+        front,
+        state,
+        info,
+        args.strategy,
+        log,
+        persist=persist_fn,
+        policy=Policy(args.interactive_fps),
     )
     host.install_signals()
     watchdog = None

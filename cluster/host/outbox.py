@@ -36,10 +36,18 @@ def _size(frames: list[Any]) -> int:
 
 @dataclass
 class Subscription:
+    """A subscriber's encodings (stills; drafts) and the newest frame it was sent.
+
+    ``(sent_version, sent_rank)`` orders frames: rank 0 = a draft, k = still pass k.
+    """
+
     id: Any
     encoding: str
     quality: int
     sent_version: int = -1
+    draft_encoding: str | None = None
+    draft_quality: int | None = None
+    sent_rank: int = -1
 
 
 @dataclass

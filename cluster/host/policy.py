@@ -29,8 +29,9 @@ from typing import Any
 from cluster.compositing.refine import still_pass
 from cluster.style.sampling import Quality
 
-#: Default ``serve --interactive-fps``.
+#: Default and largest ``serve --interactive-fps``.
 DEFAULT_FPS = 15.0
+MAX_FPS = 240.0
 #: An update stream with gaps shorter than this counts as one interaction
 #: (a 30 Hz drag sends one every 33 ms; a still pass is only started once the
 #: stream has paused this long, since a pass cannot be interrupted).

@@ -2,20 +2,28 @@
 
 ::
 
-    loop:  poll front (timeout; short while work is pending) --> drain ALL requests
+    loop:  poll front (timeout; none while a frame is due) --> drain ALL requests
            apply updates to State (validated; each bumps the version)
-           a frame is due (frame request, or a subscriber behind the version)?
-               broadcast view+style -> workers render/compose -> gather -> reports
+           what next (cluster.host.policy)? a draft of the newest version while
+               updates keep coming; its still passes 1..N once they pause;
+               the remaining passes of the state a frame request asked for
+           broadcast view+style+quality -> workers render/compose -> gather
+               (a still pass joins the running mean of its version's passes)
                over background, encode once per (encoding, quality), deliver
            flush per-peer outboxes (never blocks; latest frame wins)
            check workers' error channel
 
 Draining before rendering is the coalescing: a burst of updates costs one
-frame at the newest version. Nothing here blocks on a slow client.
+frame at the newest version. Deciding only at frame boundaries is the
+abandonment: a new version's draft replaces the old version's remaining
+passes. A subscriber gets a frame only if it is newer than the last one it
+got (version, then draft < pass 1 < ... < pass N), so it never sees an older
+state after a newer one. Nothing here blocks on a slow client.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import signal
 import sys
 import time
@@ -27,10 +35,12 @@ from typing import Any
 import numpy as np
 
 from cluster import __version__
+from cluster.compositing.refine import Refinement, still_pass
 from cluster.host import protocol as P
 from cluster.host.encode import encode, to_rgb8
 from cluster.host.front import Front
 from cluster.host.outbox import Outbox, Peer, Subscription
+from cluster.host.policy import Level, Policy
 from cluster.host.state import Snapshot, State, StateError
 from cluster.host.stats import Breakdown, FrameLog, FrameWindow, aggregate
 from cluster.service.workers import (
@@ -40,6 +50,7 @@ from cluster.service.workers import (
     Workers,
     WorkerStartError,
 )
+from cluster.style.sampling import MAX_SPACING, RATIOS, Quality
 
 __all__ = ["CachedFrame", "HostService", "WorkerFailure", "WorkerStartError"]
 
@@ -66,6 +77,69 @@ class CachedFrame:
     encode_s: float = 0.0
     logged: bool = False
     rgba: np.ndarray | None = None
+    quality: Quality = field(default_factory=Quality)
+
+    @property
+    def key(self) -> tuple[int, int]:
+        """Order of frames for a subscriber: version, then draft (0) < pass 1 < pass 2 ..."""
+        rank = self.quality.pass_index if self.quality.kind == P.STILL else 0
+        return self.snapshot.version, rank
+
+    @property
+    def final(self) -> bool:
+        q = self.quality
+        return q.kind == P.STILL and q.pass_index == q.passes
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """The view's (true) size; ``rgb`` is smaller for a draft."""
+        w, h = self.snapshot.view["size"]
+        return int(w), int(h)
+
+
+@dataclass
+class Progress:
+    """What has been rendered of one state version: a draft yet? the still's passes so far."""
+
+    snapshot: Snapshot
+    drafted: bool = False
+    refinement: Refinement | None = None
+
+    @property
+    def passes(self) -> int:
+        return int(self.snapshot.style["passes"])
+
+    @property
+    def passes_done(self) -> int:
+        return 0 if self.refinement is None else self.refinement.count
+
+    @property
+    def pixels(self) -> int:
+        w, h = self.snapshot.view["size"]
+        return int(w) * int(h)
+
+    def next_still_quality(self) -> Quality:
+        return still_pass(self.passes_done + 1, self.passes)
+
+
+@dataclass
+class FrameRequest:
+    """A ``frame`` request waiting for its frame (a still: the final one of ``min_version``+)."""
+
+    identity: bytes
+    request: P.Request
+    min_version: int
+
+    @property
+    def draft(self) -> bool:
+        return self.request.body["render"]["quality"] == P.DRAFT
+
+    def level(self, policy: Policy, pixels: int) -> Level:
+        render = self.request.body["render"]
+        chosen = policy.level(pixels)
+        ratio = render["ratio"] if render["ratio"] is not None else chosen.ratio
+        spacing = render["spacing"] if render["spacing"] is not None else chosen.spacing
+        return Level(ratio, spacing)
 
 
 class HostService:
@@ -80,8 +154,12 @@ class HostService:
         strategy: str,
         log: FrameLog,
         persist: Callable[[State], None] | None = None,
+        policy: Policy | None = None,
     ) -> None:
         self.workers = workers
+        self.policy = policy if policy is not None else Policy()
+        self.progress: Progress | None = None  # of the version being refined
+        self.final: CachedFrame | None = None  # the newest final still
         self.persist = persist
         self.saved_version = state.version
         self.watchdog: Any = None
@@ -93,7 +171,7 @@ class HostService:
         self.info = info
         self.strategy = strategy
         self.log = log
-        self.frame_requests: list[tuple[bytes, P.Request]] = []
+        self.frame_requests: list[FrameRequest] = []
         self.window = FrameWindow()
         self.cache: CachedFrame | None = None
         self.seq = 0
@@ -159,15 +237,21 @@ class HostService:
     # ------------------------------------------------------------ one step
 
     def step(self) -> None:
-        busy = bool(self.frame_requests) or self.outbox.pending
-        if self.front.poll(BUSY_POLL_S if busy else IDLE_POLL_S):
+        plan = self._plan(time.monotonic())
+        timeout = IDLE_POLL_S
+        if isinstance(plan, float):
+            timeout = min(timeout, plan)  # the idle gap ends then
+        elif plan is not None:
+            timeout = 0.0  # a frame is due: only drain what has arrived
+        if self.outbox.pending:
+            timeout = min(timeout, BUSY_POLL_S)
+        if self.front.poll(timeout):
             for identity, frames in self.front.receive_all():
                 self.handle(identity, frames)
             self._save_state()  # accepted changes are on disk before their replies go out
             self.outbox.flush_all()  # replies go out before a (slow) render starts
         self._check_worker_errors()
-        if self._frame_due():
-            self._deliver()
+        self._frames()
         self.outbox.flush_all()
 
     def _check_worker_errors(self) -> None:
@@ -215,9 +299,16 @@ class HostService:
         elif kind in (P.SET_VIEW, P.SET_STYLE):
             self._update(peer, req)
         elif kind == P.FRAME:
-            self.frame_requests.append((identity, req))
+            self.frame_requests.append(FrameRequest(identity, req, self.state.version))
         elif kind == P.SUBSCRIBE:
-            peer.subscription = Subscription(req.id, req.body["encoding"], req.body["quality"])
+            body = req.body
+            peer.subscription = Subscription(
+                req.id,
+                body["encoding"],
+                body["quality"],
+                draft_encoding=body["draft_encoding"],
+                draft_quality=body["draft_quality"],
+            )
             self._reply(
                 peer, P.make_reply(P.OK, req.id, version=self.state.version, subscribed=True)
             )
@@ -243,6 +334,11 @@ class HostService:
             style=self.state.style.to_dict(),
             version=self.state.version,
             encodings=list(P.ENCODINGS),
+            render={
+                "ratios": list(RATIOS),
+                "max_spacing": MAX_SPACING,
+                "interactive_fps": self.policy.fps,
+            },
         )
 
     def _update(self, peer: Peer, req: P.Request) -> None:
@@ -258,6 +354,7 @@ class HostService:
             self._reply(peer, P.make_error(req.id, code, str(exc), exc.what))
             return
         self.last_update = (self.state.version, peer.identity, req.t)
+        self.policy.updated(time.monotonic())
         self._reply(peer, P.make_reply(P.OK, req.id, version=self.state.version, **extra))
 
     def stats(self) -> dict[str, Any]:
@@ -277,48 +374,137 @@ class HostService:
             "last": self.window.last,
             "mean": self.window.mean(),
             "uptime": time.time() - self.started,
+            "render": None
+            if self.cache is None
+            else P.render_info(self.cache.quality, self.cache.size),
+            "policy": self.policy.stats(self.state.view.width * self.state.view.height),
         }
 
     # ------------------------------------------------------------ frames
 
-    def _stale_subscribers(self) -> list[Peer]:
-        v = self.state.version
-        return [
-            p for p in self.peers.values() if p.subscription and p.subscription.sent_version < v
-        ]
+    def _current(self) -> Progress:
+        """The progress of the current state version (a fresh one when it moved on)."""
+        prog = self.progress
+        if prog is None or prog.snapshot.version != self.state.version:
+            prog = Progress(self.state.snapshot())
+        return prog
 
-    def _frame_due(self) -> bool:
-        return bool(self.frame_requests) or bool(self._stale_subscribers())
+    def _plan(self, now: float) -> tuple[Progress, Quality] | float | None:
+        """What to render next: (whose, quality); a float: wait that long; None: nothing.
 
-    def _deliver(self) -> None:
-        if self.cache is None or self.cache.snapshot.version != self.state.version:
-            self.cache = self.render(self.state.snapshot())
-        cache = self.cache
+        Frame requests come first (a draft of the current state; the remaining
+        passes of the state a still request saw), then the policy's choice for
+        subscribers. Only ``self.progress`` changes state, in :meth:`_frames`.
+        """
+        drafts = [r for r in self.frame_requests if r.draft]
+        if drafts:
+            prog = self._current()
+            level = drafts[0].level(self.policy, prog.pixels)
+            return prog, Quality(P.DRAFT, level.ratio, level.spacing, seed=1)
+        if self.frame_requests:
+            need = min(r.min_version for r in self.frame_requests)
+            prog = self.progress
+            if prog is None or prog.snapshot.version < need or prog.passes_done >= prog.passes:
+                prog = self._current()
+            if prog.passes_done < prog.passes:
+                return prog, prog.next_still_quality()
+            return None
+        if not self.outbox.subscribers():
+            return None
+        prog = self._current()
+        step = self.policy.next(prog.drafted, prog.passes_done, prog.passes, prog.pixels, now)
+        if isinstance(step, Quality):
+            return prog, step
+        return step
+
+    def _frames(self) -> None:
+        """Answer what can be answered, render one frame if one is due, deliver it."""
+        self._answer_stills()
+        self._push_latest()
+        plan = self._plan(time.monotonic())
+        if plan is None or isinstance(plan, float):
+            return
+        prog, quality = plan
+        self.progress = prog
         t0 = time.perf_counter()
-        for identity, req in self.frame_requests:
-            peer = self.outbox.peer(identity)
-            frames = self._frame_message(cache, req.id, req.body["encoding"], req.body["quality"])
-            if req.t is not None:
-                frames[0] = self._with_t(frames, req.t)
-            self._reply(peer, frames)
-        self.frame_requests = []
-        for peer in self._stale_subscribers():
+        if quality.kind == P.STILL and prog.refinement is None:
+            prog.refinement = Refinement(prog.passes)
+        self.cache = self.render(prog.snapshot, quality, prog.refinement)
+        t1 = time.perf_counter()
+        if quality.kind == P.DRAFT:
+            prog.drafted = True
+            self._answer_drafts(self.cache)
+        elif self.cache.final:
+            self.final = self.cache
+            self._answer_stills()
+        self._push_latest()
+        self.outbox.flush_all()
+        self.last_send_s = time.perf_counter() - t1
+        self.policy.rendered(quality, prog.pixels, time.perf_counter() - t0)
+        if not self.cache.logged:
+            self.cache.logged = True
+            self._log_frame(self.cache)
+
+    def _reply_frame(self, fr: FrameRequest, cache: CachedFrame) -> None:
+        body = fr.request.body
+        frames = self._frame_message(cache, fr.request.id, body["encoding"], body["quality"])
+        if fr.request.t is not None:
+            frames[0] = self._with_t(frames, fr.request.t)
+        self._reply(self.outbox.peer(fr.identity), frames)
+
+    def _answer_stills(self) -> None:
+        final = self.final
+        if final is None:
+            return
+        keep = []
+        for fr in self.frame_requests:
+            if not fr.draft and final.snapshot.version >= fr.min_version:
+                self._reply_frame(fr, final)
+            else:
+                keep.append(fr)
+        self.frame_requests = keep
+
+    def _answer_drafts(self, cache: CachedFrame) -> None:
+        """Draft requests this draft satisfies (same level, or the host's choice)."""
+        keep = []
+        level = Level(cache.quality.ratio, cache.quality.spacing)
+        for fr in self.frame_requests:
+            render = fr.request.body["render"]
+            if (
+                fr.draft
+                and cache.snapshot.version >= fr.min_version
+                and all(
+                    render[k] is None or render[k] == getattr(level, k)
+                    for k in ("ratio", "spacing")
+                )
+            ):
+                self._reply_frame(fr, cache)
+            else:
+                keep.append(fr)
+        self.frame_requests = keep
+
+    def _push_latest(self) -> None:
+        """The newest frame to every subscriber that has not had it or anything newer."""
+        cache = self.cache
+        if cache is None:
+            return
+        lu = self.last_update
+        for peer in self.outbox.subscribers():
             sub = peer.subscription
             assert sub is not None
-            frames = self._frame_message(cache, sub.id, sub.encoding, sub.quality)
-            lu = self.last_update
+            if (sub.sent_version, sub.sent_rank) >= cache.key:
+                continue
+            if cache.quality.kind == P.DRAFT and sub.draft_encoding is not None:
+                encoding, quality = sub.draft_encoding, int(sub.draft_quality or sub.quality)
+            else:
+                encoding, quality = sub.encoding, sub.quality
+            frames = self._frame_message(cache, sub.id, encoding, quality)
             if lu is not None and lu[0] == cache.snapshot.version and lu[1] == peer.identity:
                 if lu[2] is not None:
                     frames[0] = self._with_t(frames, lu[2])
-            if peer.frame is not None:
+            if self.outbox.push(peer, frames):
                 self.dropped += 1  # the older undelivered frame is stale now
-            peer.frame = frames
-            sub.sent_version = cache.snapshot.version
-        self.outbox.flush_all()
-        self.last_send_s = time.perf_counter() - t0
-        if not cache.logged:  # one line per rendered frame, at its first delivery
-            cache.logged = True
-            self._log_frame(cache)
+            sub.sent_version, sub.sent_rank = cache.key
 
     @staticmethod
     def _with_t(frames: list[Any], t: Any) -> bytes:
@@ -352,6 +538,7 @@ class HostService:
         }
         if encoding == "jpeg":
             header["quality"] = quality
+        header["render"] = P.render_info(cache.quality, cache.size)
         return P.make_frame(header, data)
 
     def frame_command(self, snap: Snapshot) -> dict[str, Any]:
@@ -386,21 +573,29 @@ class HostService:
             raise WorkerFailure("; ".join(errors))
         return rendered
 
-    def render(self, snap: Snapshot, **extra: Any) -> CachedFrame:
-        """One frame of ``snap`` from the workers, as RGB8 (not yet encoded).
+    def render(
+        self, snap: Snapshot, quality: Quality, refinement: Refinement | None = None
+    ) -> CachedFrame:
+        """One frame of ``snap`` at ``quality`` from the workers, as RGB8 (not yet encoded).
 
-        ``extra`` entries are added to the frame command.
+        A still pass is added to ``refinement`` (its version's passes so far) and
+        the frame shows their running mean; a draft is shown as rendered, at its
+        reduced size.
         """
         self.seq += 1
         t0 = time.perf_counter()
-        rendered = self.render_command({**self.frame_command(snap), **extra})
+        command = {**self.frame_command(snap), "quality": dataclasses.asdict(quality)}
+        rendered = self.render_command(command)
         t1 = time.perf_counter()
-        rgb = to_rgb8(rendered.image, snap.background)
+        image = rendered.image
+        if quality.kind == P.STILL and refinement is not None:
+            image = refinement.add(image)
+        rgb = to_rgb8(image, snap.background)
         host = {"total": time.perf_counter() - t0, "host_gather": t1 - t0}
         host["send"] = self.last_send_s
         breakdown = aggregate((r["times"] for r in rendered.reports.values()), host)
         self.window.add(breakdown)
-        return CachedFrame(snap, self.seq, rgb, breakdown, rgba=rendered.image)
+        return CachedFrame(snap, self.seq, rgb, breakdown, rgba=image, quality=quality)
 
     def _log_frame(self, cache: CachedFrame) -> None:
         breakdown = dict(cache.breakdown)
@@ -418,6 +613,7 @@ class HostService:
                 "strategy": self.strategy,
                 "fps": self.window.fps(),
                 "bytes": {f"{k[0]}": len(v) for k, v in cache.encoded.items()},
+                "render": P.render_info(cache.quality, cache.size),
                 "stats": breakdown,
             }
         )

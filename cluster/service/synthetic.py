@@ -15,6 +15,7 @@ answers with a picture drawn by a function of the view and style:
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import socket
 import time
@@ -25,6 +26,7 @@ import numpy as np
 
 from cluster.service.workers import CMD_FRAME, Rendered
 from cluster.style import Camera, Style, View
+from cluster.style.sampling import Quality, reduced_size
 
 #: ``draw(view, style, command)`` -> ``(H, W, 4)`` float32 premultiplied RGBA.
 Draw = Callable[[View, Style, dict[str, Any]], np.ndarray]
@@ -71,12 +73,14 @@ def reference_draw(meta: Any, bricks: list[Any]) -> Draw:
     """A :data:`Draw` that renders ``bricks`` with the numpy reference renderer."""
     from cluster.compositing import composite_serial, visibility_order
     from cluster.reference import render_brick
-    from cluster.style import build_palettes
 
     def draw(view: View, style: Style, command: dict[str, Any]) -> np.ndarray:
-        cam = Camera.from_view(view)
-        pal = build_palettes(style, view, meta, cam)
-        images = [render_brick(b, meta, pal, cam) for b in bricks]
+        from cluster.style.sampling import frame_inputs
+
+        # frame_inputs reduces the command's (true) view for a draft itself.
+        quality = Quality(**command.get("quality", {}))
+        pal, cam = frame_inputs(style, View.from_dict(command["view"]), meta, quality)
+        images = [render_brick(b, meta, pal, cam, seed=quality.seed) for b in bricks]
         return composite_serial(images, visibility_order(meta.tree, cam)).to_full()
 
     return draw
@@ -130,6 +134,9 @@ class SyntheticWorkers:
         self.commands.append(command)
         t0 = time.perf_counter()
         view = View.from_dict(command["view"])
+        if "quality" in command:  # a draft is drawn on its reduced grid, as worker.py does
+            ratio = Quality(**command["quality"]).ratio
+            view = dataclasses.replace(view, size=reduced_size(view.width, view.height, ratio))
         error, failing = self.render_error, [1]
         if "style" in command:  # sent only when it changed, as to the MPI workers
             self._style = Style.from_dict(command["style"])
