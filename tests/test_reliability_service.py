@@ -131,8 +131,8 @@ def test_burst_of_1000_updates_is_coalesced(service):
         while True:
             image, header = c.next_frame()
             received.append(image)
-            if header["version"] == final:
-                break
+            if header["version"] == final and header["render"]["final"]:
+                break  # drafts and earlier passes of the final version came before
         rendered = c.stats()["frames"] - frames_before
         c.unsubscribe()
         last_eye = orbit_eye(base, 0.003 * n)

@@ -106,8 +106,8 @@ def test_burst_is_coalesced_and_final_frame_shows_last_update(service):
         while True:
             image, header = c.next_frame()
             frames.append(image)
-            if header["version"] == final:
-                break
+            if header["version"] == final and header["render"]["final"]:
+                break  # drafts and earlier passes of the final version came before
         assert len(frames) < n / 2, f"{len(frames)} frames for {n} updates"
         c.unsubscribe()
         # The same view asked for fresh, by another client, renders the same.
@@ -238,6 +238,7 @@ def test_worker_failure_exits_nonzero_with_message(npr_cache):
         pids = svc.rank_pids()
         with client(svc, timeout=30) as c:
             c.set_view({"size": [16, 16]})
+            c.patch_style({"passes": 1})  # one render per still
             c.frame("raw")  # frame 1 renders
             c.patch_view({"eye": [0, 3, 0.1]})
             with pytest.raises(ClientError) as info:
