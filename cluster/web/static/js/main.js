@@ -68,10 +68,12 @@ const hooks = {
   statePending() {
     return Boolean(pendingState);
   },
-  /** True when every input sent is handled and no still frame is pending. */
+  /** True when every input sent is handled and the frame on screen is the final still
+   * (an interactive host's last refinement pass, or the full-quality frame). */
   idle() {
+    const final = !hooks.lastFrame || hooks.lastFrame.final !== false;
     return (
-      hooks.connected && !stillTimer && !decoding && !waiting && !reading && hooks.handledN >= hooks.sentN
+      hooks.connected && !stillTimer && !decoding && !waiting && !reading && hooks.handledN >= hooks.sentN && final
     );
   },
   /** Pixel statistics of the canvas (for "is it blank?" checks). */
