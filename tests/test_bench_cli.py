@@ -115,6 +115,34 @@ def test_readme_names_the_suites_that_were_not_run(bench_out):
     assert "- **prep**" not in notes
 
 
+@pytest.mark.slow
+@pytest.mark.mpi
+@pytest.mark.gl
+@pytest.mark.timeout(240)
+def test_latency_quick_runs_both_modes_side_by_side(tmp_path):
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(ROOT)
+        assert cli.main(["bench", "latency", "--quick", "--out", str(tmp_path)]) == 0
+    doc = _document(tmp_path, "latency")
+    r = doc["results"]
+    assert r["sizes"] == [64] and r["workers"] == 2 and r["volume"] == "builtin:phantom@32"
+    modes = r["runs"]["64"]
+    assert {m: modes[m]["interactive_fps"] for m in modes} == {"interactive": 15, "fixed": 0}
+    for run in modes.values():
+        drag = run["drag"]
+        assert drag["inputs"] >= 30 and len(drag["latency_s"]) == drag["inputs"]
+        assert drag["frames_received"] >= 1 and drag["fps"] > 0
+        # After the last input: the first full-quality still, then the last pass.
+        assert 0 < drag["first_still_s"] <= drag["refined_s"] and drag["passes"] >= 1
+        assert run["still_frame_s"]["median"] > 0
+    assert modes["fixed"]["drag"]["drafts"] == 0  # fixed quality: no drafts at all
+    heads = doc["headlines"]
+    assert len(heads) == 6 and all(h["baseline"].startswith("fixed quality") for h in heads[:5])
+    assert [h["bar"] != "" for h in heads[:5]] == [True, True, True, True, False]
+    assert (tmp_path / "latency_orbit.png").stat().st_size > 1000
+    assert len(_readme_rows(tmp_path, "latency")) == len(heads)
+
+
 def test_unknown_suite_exits_2_with_one_line(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "cluster.cli", "bench", "nosuch", "--out", str(tmp_path)],
