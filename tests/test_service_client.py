@@ -161,6 +161,17 @@ def test_client_cli_snapshot_and_orbit(service, tmp_path):
     )
     assert r.returncode == 0 and "fps" in r.stdout and "render" in r.stdout
     r = subprocess.run(
+        [*cli, "orbit", *common, "--frames", "8", "--quality", "auto", "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert r.returncode == 0, r.stderr
+    auto = json.loads(r.stdout)
+    assert auto["mode"] == "auto" and auto["by_quality"] and auto["seconds"] > 0
+    assert sum(e["frames"] for e in auto["by_quality"].values()) == sum(auto["levels"].values())
+    r = subprocess.run(
         [*cli, "snapshot", *common, "--view", str(tmp_path / "missing.json"), "-o", str(out)],
         cwd=ROOT,
         capture_output=True,
