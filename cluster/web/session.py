@@ -187,6 +187,7 @@ class Session:
         self.poll_s = POLL_S
         # Pushed mode: the newest frame from the host not yet sent to the page.
         self.pushed = False
+        self._subscribed = False
         self._newest: tuple[dict[str, Any], bytes | None] | None = None
         self._newest_ready = asyncio.Event()
         self._ledger = InputLedger()
@@ -246,19 +247,9 @@ class Session:
             }
         )
         self._known_version = _version(hello)
-        if isinstance(hello.get("render"), dict):
-            try:
-                await self.link.subscribe(
-                    self._on_pushed,
-                    encoding="jpeg",
-                    quality=self.quality.full,
-                    draft_encoding="jpeg",
-                    draft_quality=self.quality.draft,
-                )
-                self.pushed = True
-            except HostError as exc:  # fall back to pulling frames
-                self.metrics.host_errors += 1
-                await self.send_error(exc.message, "subscribe", exc.code, exc.field)
+        # Subscribed at the page's first inputs (it sends its size and a 'still'
+        # right after the hello), so the first pushed frame already shows them.
+        self.pushed = isinstance(hello.get("render"), dict)
         tasks = [asyncio.create_task(self._frame_loop()), asyncio.create_task(self._watch_loop())]
         if self.pushed:
             tasks.append(asyncio.create_task(self._push_loop()))
@@ -339,7 +330,7 @@ class Session:
                     changed |= await self._apply_style(op)
                 if view is not None:
                     changed |= await self._apply_view(view, view_patch)
-                if self.pushed:
+                if self.pushed and (self._subscribed or await self._subscribe()):
                     await self._after_inputs(changed, still, t, n)
                     continue
                 sent = False
@@ -351,6 +342,24 @@ class Session:
                     await self.send_json({"type": "done", "input_n": n})
 
     # ------------------------------------------------------------ pushed frames
+    async def _subscribe(self) -> bool:
+        """Subscribe to the host's frames; on failure fall back to pulling them."""
+        try:
+            await self.link.subscribe(
+                self._on_pushed,
+                encoding="jpeg",
+                quality=self.quality.full,
+                draft_encoding="jpeg",
+                draft_quality=self.quality.draft,
+            )
+        except HostError as exc:
+            self.metrics.host_errors += 1
+            await self.send_error(exc.message, "subscribe", exc.code, exc.field)
+            self.pushed = False
+            return False
+        self._subscribed = True
+        return True
+
     async def _after_inputs(self, changed: bool, still: bool, t: float | None, n: Any) -> None:
         """Pushed mode: the host will push the frames; note what they will show."""
         if changed and self._known_version is not None:
