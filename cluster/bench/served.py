@@ -48,6 +48,7 @@ class ServiceRun(ServiceJob):
 
     A ``ServiceJob`` on a port chosen up front, with the repository first on
     ``PYTHONPATH``; entering the ``with`` block waits until it listens.
+    ``options`` are further ``serve`` arguments (e.g. ``--interactive-fps 0``).
     """
 
     def __init__(
@@ -61,7 +62,6 @@ class ServiceRun(ServiceJob):
         env: dict[str, str] | None = None,
         options: tuple[str, ...] = (),
     ) -> None:
-        """``options`` are further ``serve`` arguments (e.g. ``--interactive-fps 0``)."""
         from cluster.commands.launch import concrete_bind
 
         py_path = os.environ.get("PYTHONPATH")
