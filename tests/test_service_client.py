@@ -106,8 +106,8 @@ def test_burst_is_coalesced_and_final_frame_shows_last_update(service):
         while True:
             image, header = c.next_frame()
             frames.append(image)
-            if header["version"] == final:
-                break
+            if header["version"] == final and header["render"]["final"]:
+                break  # drafts and earlier passes of the final version came before
         assert len(frames) < n / 2, f"{len(frames)} frames for {n} updates"
         c.unsubscribe()
         # The same view asked for fresh, by another client, renders the same.
@@ -160,6 +160,17 @@ def test_client_cli_snapshot_and_orbit(service, tmp_path):
         [*cli, "orbit", *common, "--frames", "2"], cwd=ROOT, capture_output=True, text=True
     )
     assert r.returncode == 0 and "fps" in r.stdout and "render" in r.stdout
+    r = subprocess.run(
+        [*cli, "orbit", *common, "--frames", "8", "--quality", "auto", "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert r.returncode == 0, r.stderr
+    auto = json.loads(r.stdout)
+    assert auto["mode"] == "auto" and auto["by_quality"] and auto["seconds"] > 0
+    assert sum(e["frames"] for e in auto["by_quality"].values()) == sum(auto["levels"].values())
     r = subprocess.run(
         [*cli, "snapshot", *common, "--view", str(tmp_path / "missing.json"), "-o", str(out)],
         cwd=ROOT,
@@ -223,12 +234,13 @@ def test_clip_planes_set_through_the_service_are_applied(service, tmp_path):
 def test_stream_yields_a_frame_per_state_change(service):
     with client(service) as c, client(service) as other:
         stream = c.stream(encoding="raw", frames=3)
-        first, h0 = next(stream)
+        first, h0, _ = next(stream)
         versions = [h0["version"]]
         for k in range(2):
             other.patch_view({"eye": [0.3 * (k + 1), 0.5, 2.5]})
-            _, h = next(stream)
+            _, h, quality = next(stream)
             versions.append(h["version"])
+            assert quality.true_size == (h["width"], h["height"]) or quality.is_draft
         stream.close()
         assert versions == sorted(versions) and len(set(versions)) == 3
         assert first.shape[2] == 3
@@ -264,6 +276,7 @@ def test_worker_failure_exits_nonzero_with_message(npr_cache):
         pids = svc.rank_pids()
         with client(svc, timeout=30) as c:
             c.set_view({"size": [16, 16]})
+            c.patch_style({"passes": 1})  # one render per still
             c.frame("raw")  # frame 1 renders
             c.patch_view({"eye": [0, 3, 0.1]})
             with pytest.raises(ClientError) as info:
