@@ -7,8 +7,10 @@ in visibility order over the background and writes an 8-bit PNG::
     style + view -> palettes, camera -> render each brick -> composite_serial
       -> (style.passes jittered passes) mean -> PNG
 
-``--orbit N`` turns the eye about the view's up axis through ``center`` and
-writes ``out_000.png`` ... (``--gif``: also ``out.gif``).
+``--orbit N`` turns the eye about the view's up axis through ``center``;
+``--animation A.json`` interpolates keyframes (cluster/movies/keyframes.py) at
+``--fps``. Either writes ``out_000.png`` ... for ``-o out.png`` (``--gif``:
+also ``out.gif``), or one movie for ``-o out.mp4`` / ``.webm`` / ``.gif``.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from cluster.errors import UserError
 from cluster.host.encode import to_rgb8  # the one float -> 8-bit step (served frames too)
 
 NAME = "render"
-HELP = "render one offline frame (or an orbit) of a volume to PNG"
+HELP = "render one offline frame, an orbit or a keyframe animation to PNG or a movie"
 
 DEFAULT_STYLE = "preset:tone-silhouette"
 
@@ -45,7 +47,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--view", default=None, metavar="V.json", help="view JSON (default: the default view)"
     )
-    p.add_argument("-o", "--output", required=True, metavar="out.png", help="PNG to write")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="out.png",
+        help="PNG to write, or a movie (.mp4, .webm, .gif) with --orbit or --animation",
+    )
     p.add_argument(
         "--workers", type=int, default=1, metavar="P", help="bricks to split into (default 1)"
     )
@@ -55,6 +63,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", default=None, metavar="WxH", help="image size, overrides the view's")
     p.add_argument(
         "--orbit", type=int, default=0, metavar="N", help="write an N-frame turntable instead"
+    )
+    p.add_argument(
+        "--animation",
+        default=None,
+        metavar="A.json",
+        help='keyframes [{"t": s, "view": {...}, "style": {...}}, ...] (patches)',
+    )
+    p.add_argument(
+        "--fps", type=float, default=24.0, metavar="F", help="movie frame rate (default 24)"
     )
     p.add_argument("--gif", action="store_true", help="with --orbit: also write an animated GIF")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -158,43 +175,84 @@ def _save_png(rgb: np.ndarray, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cluster.movies.writer import MOVIE_SUFFIXES, check_fps, check_movie_path
     from cluster.style import load_style, load_view
     from cluster.volume import resolve
 
     out = Path(args.output)
-    if out.suffix.lower() != ".png":
-        raise UserError(f"-o must name a .png file, got {str(out)!r}")
+    movie = out.suffix.lower() in MOVIE_SUFFIXES
+    if out.suffix.lower() != ".png" and not movie:
+        raise UserError(f"-o must name a .png, .mp4, .webm or .gif file, got {str(out)!r}")
     if not out.parent.is_dir():
         raise UserError(f"output folder {str(out.parent)!r} does not exist")
     if args.orbit < 0 or args.orbit > 3600:
         raise UserError(f"--orbit must be in 0..3600, got {args.orbit}")
-    if args.gif and not args.orbit:
-        raise UserError("--gif needs --orbit N")
+    if args.orbit and args.animation:
+        raise UserError("--orbit and --animation cannot be combined")
+    many = bool(args.orbit or args.animation)
+    if args.gif and not many:
+        raise UserError("--gif needs --orbit N or --animation")
+    if movie and not many:
+        raise UserError(f"a movie ({out.suffix}) needs --orbit N or --animation A.json")
+    fps = check_fps(args.fps)
     view = load_view(args.view)
     if args.size:
         w, h = parse_size(args.size)
         view = view.patch({"size": [w, h]})
+    if movie:
+        check_movie_path(out, tuple(view.size))
     path = resolve(args.volume, args.workers, args.brick, progress=not args.quiet)
 
     t0 = time.perf_counter()
     with OfflineRenderer(path) as offline:
         style = load_style(args.style, offline.meta)
-        views = list(orbit_views(view, args.orbit)) if args.orbit else [view]
-        frames = []
-        for i, v in enumerate(views):
-            image, pal = offline.render(style, v)
-            rgb = to_rgb8(image, pal.background)
-            target = out if not args.orbit else out.with_name(f"{out.stem}_{i:03d}{out.suffix}")
-            _save_png(rgb, target)
-            frames.append(rgb)
-    if args.gif:
-        from PIL import Image
-
-        gif = out.with_suffix(".gif")
-        first, *rest = (Image.fromarray(f) for f in frames)
-        first.save(gif, save_all=True, append_images=rest, duration=80, loop=0)
+        frames = _frames(args, view, style, fps)
+        if movie:
+            count = _write_movie(offline, frames, out, fps, args.quiet)
+        else:
+            count = _write_pngs(offline, frames, out, many, args.gif, fps)
     if not args.quiet:
         dt = time.perf_counter() - t0
-        what = f"{len(frames)} frames" if args.orbit else str(out)
+        what = f"{count} frames to {out}" if many else str(out)
         print(f"rendered {what} ({args.workers} bricks) in {dt:.2f} s", file=sys.stderr)
     return 0
+
+
+def _frames(args: argparse.Namespace, view: Any, style: Any, fps: float) -> list[tuple[Any, Any]]:
+    """The (view, style) of every frame (validated before any rendering)."""
+    if args.animation:
+        from cluster.movies.keyframes import load_animation
+
+        return list(load_animation(args.animation, view, style).frames(fps))
+    views = list(orbit_views(view, args.orbit)) if args.orbit else [view]
+    return [(v, style) for v in views]
+
+
+def _write_pngs(
+    offline: OfflineRenderer, frames: list, out: Path, many: bool, gif: bool, fps: float
+) -> int:
+    rgbs = []
+    for i, (v, style) in enumerate(frames):
+        image, pal = offline.render(style, v)
+        rgb = to_rgb8(image, pal.background)
+        _save_png(rgb, out if not many else out.with_name(f"{out.stem}_{i:03d}{out.suffix}"))
+        rgbs.append(rgb)
+    if gif:
+        from PIL import Image
+
+        first, *rest = (Image.fromarray(f) for f in rgbs)
+        ms = round(1000 / fps)
+        first.save(out.with_suffix(".gif"), save_all=True, append_images=rest, duration=ms, loop=0)
+    return len(rgbs)
+
+
+def _write_movie(offline: OfflineRenderer, frames: list, out: Path, fps: float, quiet: bool) -> int:
+    from tqdm import tqdm
+
+    from cluster.movies.writer import MovieWriter
+
+    with MovieWriter(out, fps) as writer:
+        for v, style in tqdm(frames, desc=f"render {out.name}", unit="frame", disable=quiet):
+            image, pal = offline.render(style, v)
+            writer.append(to_rgb8(image, pal.background))
+    return writer.frames
