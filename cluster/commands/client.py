@@ -1,4 +1,4 @@
-"""``npr-cluster client snapshot|orbit``: the thin client on the command line."""
+"""``npr-cluster client snapshot|orbit|record``: the thin client on the command line."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from cluster.errors import UserError
 from cluster.host.protocol import DEFAULT_BIND
 
 NAME = "client"
-HELP = "talk to a running service: save a snapshot, or orbit N frames and print fps"
+HELP = "talk to a running service: save a snapshot, orbit N frames and print fps, record a movie"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -39,6 +39,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     o.add_argument("--rate", type=float, default=30.0, help="steps per second with --quality auto")
     o.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    r = sub.add_parser(
+        "record", parents=[common], help="record the final still of each state to a movie"
+    )
+    r.add_argument("-o", "--output", required=True, help="movie to write (.mp4, .webm, .gif)")
+    limit = r.add_mutually_exclusive_group()
+    limit.add_argument("--frames", type=int, default=None, help="stop after N stills")
+    limit.add_argument(
+        "--seconds", type=float, default=None, help="stop after S seconds (default 10)"
+    )
+    r.add_argument("--fps", type=float, default=10.0, help="movie frame rate (default 10)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _read_json(path: str, what: str) -> Any:
@@ -62,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
         with Client(args.connect, timeout=args.timeout, keys=keys) as client:
             if args.client_command == "snapshot":
                 return _snapshot(client, args)
+            if args.client_command == "record":
+                return _record(client, args)
             return _orbit(client, args)
     except ClientError as exc:
         raise UserError(f"client: {exc}") from None
@@ -104,4 +117,27 @@ def _orbit(client: Any, args: argparse.Namespace) -> int:
         raise UserError(f"--rate must be in (0, 1000] steps per second, got {args.rate:g}")
     result = orbit(client, args.frames, args.encoding, mode=args.quality, rate=args.rate)
     print(json.dumps(result) if args.json else format_table(result))
+    return 0
+
+
+def _record(client: Any, args: argparse.Namespace) -> int:
+    import sys
+
+    from cluster.movies.record import record
+    from cluster.movies.writer import MovieWriter, check_fps, check_movie_path
+
+    check_movie_path(args.output)
+    fps = check_fps(args.fps)
+    if args.frames is not None and args.frames < 1:
+        raise UserError(f"--frames must be at least 1, got {args.frames}")
+    seconds = args.seconds
+    if seconds is None and args.frames is None:
+        seconds = 10.0
+    if seconds is not None and not 0 < seconds <= 24 * 3600:
+        raise UserError(f"--seconds must be in (0, 86400], got {seconds:g}")
+    with MovieWriter(args.output, fps) as writer:
+        count = record(client, writer, args.frames, seconds, progress=not args.quiet)
+    if count == 0:
+        raise UserError(f"no final still came from {args.connect} in {seconds:g} s")
+    print(f"{args.output}: {count} stills at {fps:g} fps", file=sys.stderr)
     return 0
