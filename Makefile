@@ -22,7 +22,7 @@ venv: $(STAMP)
 # apt-get when missing and we are root.
 GL_DEBS := libegl1 libegl-mesa0 libgl1-mesa-dri
 debian-deps:
-	@bash tools/debian-deps.sh chromium shellcheck $(GL_DEBS)
+	@bash tools/debian-deps.sh chromium shellcheck nodejs $(GL_DEBS)
 
 gl-deps:
 	@bash tools/debian-deps.sh $(GL_DEBS)

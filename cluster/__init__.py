@@ -14,3 +14,10 @@ Pipeline (one folder owns each step)::
 """
 
 __version__ = "0.1.0"
+
+
+def launch(*args, **kwargs):  # type: ignore[no-untyped-def]
+    """Start a local service from Python (see :func:`cluster.launcher.launch`)."""
+    from cluster.launcher import launch as _launch
+
+    return _launch(*args, **kwargs)

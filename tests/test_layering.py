@@ -15,6 +15,9 @@ OWNERS = {
     "glcontext": ("node/",),
     "zmq": ("host/front.py", "client/", "web/", "security.py"),
     "mpi4py": ("host/", "service/", "commands/serve.py", "bench/"),
+    "imageio": ("movies/",),
+    "jupyter_rfb": ("notebook/",),
+    "ipywidgets": ("notebook/",),
 }
 # packages that must stay pure numpy: no GL, no MPI, no sockets
 PURE = ("volume/", "style/", "compositing/", "reference/")

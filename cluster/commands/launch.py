@@ -113,17 +113,23 @@ def serve_options(args: argparse.Namespace) -> list[str]:
     return cmd
 
 
-def run(args: argparse.Namespace) -> int:
+def service_command(args: argparse.Namespace) -> tuple[list[str], dict[str, str], str]:
+    """The service's command line, environment and client address for launch ``args``
+    (shared with ``cluster.launch`` from Python)."""
     if args.workers < 1:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
     if args.web is not None and not 0 <= args.web <= 65535:
         raise UserError(f"--web must be a port in [0, 65535], got {args.web}")
     mpiexec = find_mpiexec(args.mpiexec)
     bind = concrete_bind(args.bind)
-    address = connect_address(bind)
     env = dict(os.environ)
     env["LP_NUM_THREADS"] = str(fair_threads(args.workers))
     cmd = serve_command(args.volume, args.workers, *serve_options(args), bind=bind, mpiexec=mpiexec)
+    return cmd, env, connect_address(bind)
+
+
+def run(args: argparse.Namespace) -> int:
+    cmd, env, address = service_command(args)
     print(
         f"npr-cluster launch: {args.workers} workers (LP_NUM_THREADS={env['LP_NUM_THREADS']}), "
         f"service at {address}",

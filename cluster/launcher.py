@@ -1,0 +1,126 @@
+"""``cluster.launch(volume, workers=P, ...)``: ``npr-cluster launch`` from Python.
+
+::
+
+    with cluster.launch("builtin:phantom@64", workers=2) as service:
+        viewer = Viewer(service.address)
+    # leaving the block stops every rank (SIGTERM, then the process group is killed)
+
+The arguments go through ``npr-cluster launch``'s own parser and
+``service_command`` (the same checks, thread share and ``serve`` command line);
+the service runs as a :class:`cluster.service.job.Job` (its own process group
+under a deadline, output collected), so it cannot outlive a crashed kernel by
+more than ``deadline_s``. ``style`` and ``view`` may be documents (dicts):
+they are set through a client once the service listens.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from cluster.errors import UserError
+
+#: A safety net: a service started from a notebook is killed after this long.
+DEFAULT_DEADLINE_S = 24 * 3600.0
+
+
+class Service:
+    """A running service; ``address`` is where clients connect."""
+
+    def __init__(self, job: Any, address: str, workers: int) -> None:
+        self.job = job
+        self.address = address
+        self.workers = workers
+
+    @property
+    def running(self) -> bool:
+        return self.job.proc.poll() is None
+
+    @property
+    def output(self) -> str:
+        """What the ranks printed so far (for a failing start or a post-mortem)."""
+        return self.job.output
+
+    def stop(self, grace_s: float | None = None) -> int:
+        """Stop every rank (idempotent); the service's exit status."""
+        from cluster.commands.launch import GRACE_S
+
+        return self.job.stop(GRACE_S if grace_s is None else grace_s)
+
+    close = stop
+
+    def __enter__(self) -> Service:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def __repr__(self) -> str:
+        state = "running" if self.running else f"stopped ({self.job.proc.returncode})"
+        return f"<npr-cluster service {self.address}, {self.workers} workers, {state}>"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UserError(f"cluster.launch: {message}")
+
+
+def _options(**options: Any) -> list[str]:
+    argv: list[str] = []
+    for key, value in options.items():
+        if value is None or value is False:
+            continue
+        flag = "--" + key.replace("_", "-")
+        argv += [flag] if value is True else [flag, str(value)]
+    return argv
+
+
+def launch(
+    volume: str | Path = "builtin:phantom",
+    workers: int = 2,
+    *,
+    style: str | dict[str, Any] | None = None,
+    view: str | dict[str, Any] | None = None,
+    bind: str = "tcp://127.0.0.1:0",
+    ready_timeout_s: float = 300.0,
+    deadline_s: float = DEFAULT_DEADLINE_S,
+    **options: Any,
+) -> Service:
+    """Start ``mpiexec`` with the host and ``workers`` renderers; return once it listens.
+
+    ``options`` are ``npr-cluster launch`` flags by name (``brick=64``,
+    ``strategy="direct-send"``, ``interactive_fps=0``, ``keys="DIR"``...);
+    ``web`` is not offered (use ``npr-cluster web``). Bad values raise
+    :class:`~cluster.errors.UserError`; a service that fails to start raises
+    RuntimeError with its last output lines.
+    """
+    from cluster.commands import launch as cmd_launch
+    from cluster.service.job import LISTEN, Job
+
+    if "web" in options:
+        raise UserError("cluster.launch() starts no web gateway; run `npr-cluster web` beside it")
+    file_style = style if isinstance(style, str) else None
+    file_view = view if isinstance(view, str) else None
+    parser = _Parser(prog="cluster.launch", add_help=False)
+    cmd_launch.add_arguments(parser)
+    argv = [str(volume), "--workers", str(workers), "--bind", bind]
+    args = parser.parse_args(argv + _options(style=file_style, view=file_view, **options))
+    cmd, env, address = cmd_launch.service_command(args)
+    job = Job(cmd, deadline_s, {"LP_NUM_THREADS": env["LP_NUM_THREADS"]}, name="service")
+    try:
+        job.wait_for(LISTEN, ready_timeout_s)
+        service = Service(job, address, workers)
+        if isinstance(style, dict) or isinstance(view, dict):
+            from cluster.client import Client
+
+            with Client(address, timeout=60.0) as client:
+                if isinstance(style, dict):
+                    client.set_style(style)
+                if isinstance(view, dict):
+                    client.set_view(view)
+    except BaseException:
+        job.stop(cmd_launch.GRACE_S)
+        raise
+    return service

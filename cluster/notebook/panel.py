@@ -1,0 +1,59 @@
+"""A small ipywidgets panel for a :class:`~cluster.notebook.Viewer`: a preset, the
+first rendering set's silhouette width and tone keys, and depth cueing."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def _hex(rgb: list[float]) -> str:
+    return "#" + "".join(f"{round(max(0.0, min(1.0, c)) * 255):02x}" for c in rgb[:3])
+
+
+def _rgb(text: str) -> list[float]:
+    text = text.lstrip("#")
+    return [int(text[i : i + 2], 16) / 255 for i in (0, 2, 4)]
+
+
+def make_panel(viewer: Any) -> Any:
+    """``HBox(viewer, controls)``; each control patches the shared style on release."""
+    import ipywidgets as w
+
+    from cluster.style import presets
+
+    style = viewer.style
+    first = style["sets"][0]
+    keys = first["tone"]["keys"]
+    preset = w.Dropdown(options=["(current)", *presets.names()], description="preset")
+    width = w.FloatSlider(
+        value=first["silhouette"]["width"],
+        min=0.0,
+        max=1.0,
+        step=0.01,
+        description="silhouette",
+        continuous_update=False,
+    )
+    cool = w.ColorPicker(value=_hex(keys[0][1:]), description="tone cool")
+    warm = w.ColorPicker(value=_hex(keys[-1][1:]), description="tone warm")
+    depth = w.Checkbox(value=bool(style["depth_cue"]["enabled"]), description="depth cue")
+
+    def on_preset(change: dict) -> None:
+        if change["new"] != "(current)":
+            viewer.style = f"preset:{change['new']}"
+
+    def on_width(change: dict) -> None:
+        viewer.patch_set(0, {"silhouette": {"enabled": True, "width": change["new"]}})
+
+    def on_tone(_: dict) -> None:
+        tone = [[-1.0, *_rgb(cool.value)], [1.0, *_rgb(warm.value)]]
+        viewer.patch_set(0, {"tone": {"enabled": True, "keys": tone}})
+
+    def on_depth(change: dict) -> None:
+        viewer.style = {"depth_cue": {"enabled": bool(change["new"])}}
+
+    preset.observe(on_preset, names="value")
+    width.observe(on_width, names="value")
+    cool.observe(on_tone, names="value")
+    warm.observe(on_tone, names="value")
+    depth.observe(on_depth, names="value")
+    return w.HBox([viewer, w.VBox([preset, width, cool, warm, depth])])
