@@ -339,3 +339,19 @@ def test_zarr_group_arrays_by_name(tmp_path):
     assert vol.dataset == "b"
     with pytest.raises(UserError, match="no array named 'c'"):
         load(path, dataset="c")
+
+
+def test_dicom_folder_prepared_through_the_cache_and_again(tmp_path, monkeypatch):
+    from cluster.volume import open_prepared, resolve
+
+    monkeypatch.setenv("NPR_CLUSTER_CACHE", str(tmp_path / "cache"))
+    raw = np.abs(_data((6, 5, 7), np.int32)).astype(np.uint16)
+    _series(tmp_path / "ct", raw)
+    one = resolve(tmp_path / "ct", 1, 8, progress=False)
+    with open_prepared(one) as pf:
+        assert pf.meta.shape_zyx == (6, 5, 7)
+        assert pf.meta.source == str(tmp_path / "ct")
+    # A prepared file of a folder input is prepared again for another worker count.
+    two = resolve(one, 2, 8, progress=False)
+    with open_prepared(two) as pf:
+        assert pf.meta.workers == 2

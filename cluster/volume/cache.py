@@ -122,7 +122,7 @@ def resolve(
             if meta.workers == workers:
                 return path
             source = meta.source
-            if is_builtin(source) or (source and Path(source).is_file()):
+            if is_builtin(source) or (source and Path(source).exists()):
                 return resolve(source, workers, meta.brick, progress, meta.dataset)
             raise UserError(
                 f"prepared file '{path}' has {meta.workers} bricks but {workers} workers were "
