@@ -9,6 +9,7 @@ Pipeline (one folder owns each step)::
                 -> cluster/host        rank 0: ZeroMQ front, state, broadcast, encode
                 -> cluster/client      Python thin client
                 -> cluster/web         browser gateway and page
+                -> cluster/notebook    Jupyter widget (jupyter_rfb); cluster/movies: movies
 
 ``cluster/reference`` is an independent numpy renderer used to check the GL one.
 """
