@@ -92,9 +92,10 @@ def _drag(
     def take() -> None:
         received.append((time.perf_counter(), client.next_stream_frame()))
 
+    version = client.hello()["version"]
     client.subscribe(encoding, quality)
     try:
-        client.next_frame()  # the current state, before any step
+        client.wait_still(version, final=True)  # at rest before the first step
         saved = client.timeout
         t0 = time.perf_counter()
         try:
