@@ -29,20 +29,18 @@ import sys
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from cluster import __version__
-from cluster.compositing.refine import Refinement, still_pass
+from cluster.compositing.refine import Refinement
 from cluster.host import protocol as P
 from cluster.host.encode import encode, to_rgb8
+from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
 from cluster.host.outbox import Outbox, Peer, Subscription
 from cluster.host.policy import Level, Policy
 from cluster.host.state import Snapshot, State, StateError
-from cluster.host.stats import Breakdown, FrameLog, FrameWindow, aggregate
+from cluster.host.stats import FrameLog, FrameWindow, aggregate
 from cluster.service.workers import (
     CMD_FRAME,
     Rendered,
@@ -59,87 +57,6 @@ IDLE_POLL_S = 0.1
 BUSY_POLL_S = 0.005
 #: Longest wait for the workers to take the shutdown broadcast.
 SHUTDOWN_TIMEOUT_S = 10.0
-
-
-@dataclass
-class CachedFrame:
-    """The last rendered frame: RGB8 plus encodings made so far.
-
-    ``rgba`` is the composited float frame (premultiplied, before the
-    background and the 8-bit conversion) the RGB8 was made from.
-    """
-
-    snapshot: Snapshot
-    seq: int
-    rgb: np.ndarray
-    breakdown: Breakdown
-    encoded: dict[tuple[str, int], bytes] = field(default_factory=dict)
-    encode_s: float = 0.0
-    logged: bool = False
-    rgba: np.ndarray | None = None
-    quality: Quality = field(default_factory=Quality)
-
-    @property
-    def key(self) -> tuple[int, int]:
-        """Order of frames for a subscriber: version, then draft (0) < pass 1 < pass 2 ..."""
-        rank = self.quality.pass_index if self.quality.kind == P.STILL else 0
-        return self.snapshot.version, rank
-
-    @property
-    def final(self) -> bool:
-        q = self.quality
-        return q.kind == P.STILL and q.pass_index == q.passes
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """The view's (true) size; ``rgb`` is smaller for a draft."""
-        w, h = self.snapshot.view["size"]
-        return int(w), int(h)
-
-
-@dataclass
-class Progress:
-    """What has been rendered of one state version: a draft yet? the still's passes so far."""
-
-    snapshot: Snapshot
-    drafted: bool = False
-    refinement: Refinement | None = None
-
-    @property
-    def passes(self) -> int:
-        return int(self.snapshot.style["passes"])
-
-    @property
-    def passes_done(self) -> int:
-        return 0 if self.refinement is None else self.refinement.count
-
-    @property
-    def pixels(self) -> int:
-        w, h = self.snapshot.view["size"]
-        return int(w) * int(h)
-
-    def next_still_quality(self) -> Quality:
-        return still_pass(self.passes_done + 1, self.passes)
-
-
-@dataclass
-class FrameRequest:
-    """A ``frame`` request waiting for its frame (a still: the final one of ``min_version``+)."""
-
-    identity: bytes
-    request: P.Request
-    min_version: int
-
-    @property
-    def draft(self) -> bool:
-        return self.request.body["render"]["quality"] == P.DRAFT
-
-    def level(self, policy: Policy, pixels: int) -> Level:
-        render = self.request.body["render"]
-        chosen = policy.level(pixels)
-        ratio = render["ratio"] if render["ratio"] is not None else chosen.ratio
-        spacing = render["spacing"] if render["spacing"] is not None else chosen.spacing
-        return Level(ratio, spacing)
 
 
 class HostService:
