@@ -45,12 +45,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"npr-cluster {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS if only is None else [only]:
-        try:
-            module = importlib.import_module(f"cluster.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"cluster.commands.{name}":
-                continue  # not built yet
-            raise
+        module = importlib.import_module(f"cluster.commands.{name}")
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)

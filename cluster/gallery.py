@@ -47,8 +47,8 @@ def _label(rgb: np.ndarray, text: str) -> np.ndarray:
 
 
 def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> list:
-    from cluster.commands.render import OfflineRenderer
     from cluster.host.encode import to_rgb8
+    from cluster.node.offline import OfflineRenderer
     from cluster.style import View, presets
     from cluster.volume import resolve
 
@@ -258,8 +258,8 @@ def render_features(
     """
     from PIL import Image
 
-    from cluster.commands.render import OfflineRenderer
     from cluster.host.encode import to_rgb8
+    from cluster.node.offline import OfflineRenderer
     from cluster.style import Style, View
     from cluster.volume import resolve
 

@@ -126,19 +126,23 @@ def start_authenticator(context, keys: ServerKeys):
     return auth
 
 
-def is_loopback_endpoint(endpoint: str) -> bool:
-    """True for inproc/ipc endpoints and tcp endpoints on a loopback address."""
-    if endpoint.startswith(("inproc://", "ipc://")):
-        return True
-    if not endpoint.startswith("tcp://"):
-        return False
-    host = urlparse(endpoint).hostname or ""
+def is_loopback_host(host: str) -> bool:
+    """True for ``localhost`` and loopback addresses (127.0.0.0/8, ::1)."""
     if host == "localhost":
         return True
     try:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False  # '*', interface names and host names may reach the network
+
+
+def is_loopback_endpoint(endpoint: str) -> bool:
+    """True for inproc/ipc endpoints and tcp endpoints on a loopback address."""
+    if endpoint.startswith(("inproc://", "ipc://")):
+        return True
+    if not endpoint.startswith("tcp://"):
+        return False
+    return is_loopback_host(urlparse(endpoint).hostname or "")
 
 
 def check_bind(endpoint: str, keys: ServerKeys | None, insecure: bool) -> None:

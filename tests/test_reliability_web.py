@@ -1,4 +1,5 @@
-"""The browser gateway under hostile input (its public entry points, a fake host).
+"""The browser gateway under hostile input (its public entry points, the real host
+loop with synthetic workers).
 
 Admission: no token, a wrong token and a foreign Origin are refused with 403
 before any WebSocket exists; the right token (with the page's own Origin) is
@@ -15,8 +16,8 @@ import json
 import aiohttp
 import pytest
 
+from cluster.service.local import LocalService
 from cluster.web import BackgroundGateway, GatewayConfig
-from cluster.web.fakehost import FakeHost
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -25,7 +26,7 @@ TOKEN = "reliability-test-token"
 
 @pytest.fixture(scope="module")
 def gateway():
-    with FakeHost() as host:
+    with LocalService() as host:
         with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
             yield gw
 

@@ -1,5 +1,6 @@
-"""The page in headless Chromium (Playwright) against the gateway and a fake
-host (cluster.web.fakehost): fast checks of every interaction. The same
+"""The page in headless Chromium (Playwright) against the gateway and the real
+host loop with synthetic workers (cluster.service.local): fast checks of
+every interaction. The same
 flows against the real MPI service are in test_web_service.py, which imports
 the helpers below."""
 
@@ -12,8 +13,10 @@ from typing import Any
 
 import pytest
 
+from cluster.client import Client
+from cluster.service.local import LocalService, phantom_meta
+from cluster.style import presets
 from cluster.web import BackgroundGateway, GatewayConfig
-from cluster.web.fakehost import FakeHost, preset_style
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -122,6 +125,11 @@ def open_page(browser: Any, url: str) -> PageDriver:
     return driver
 
 
+def preset_style(name: str):
+    """The real preset, as the host resolves ``preset:NAME`` for its volume."""
+    return presets.get(name, phantom_meta())
+
+
 # ---------------------------------------------------------------- fixtures
 
 
@@ -136,7 +144,7 @@ def browser():
 
 @pytest.fixture(scope="module")
 def fake_gateway():
-    with FakeHost(delay_s=0.01) as host:
+    with LocalService(delay_s=0.01) as host:
         cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
         with BackgroundGateway(cfg) as gw:
             gw.host = host
@@ -364,8 +372,6 @@ def test_style_and_view_from_another_client_reach_the_panels(page, fake_gateway)
     """A second client (the Python client, straight to the host) sets the
     silhouette width and the view: the idle page's slider and camera follow
     within a few seconds, and a frame of that version is shown."""
-    from cluster.client import Client
-
     before = page.settle()
     page.page.locator("[data-testid=sil-width]").focus()  # focus alone is not editing
     style = fake_gateway.host.style.to_dict()
@@ -395,8 +401,6 @@ def test_style_and_view_from_another_client_reach_the_panels(page, fake_gateway)
 def test_another_clients_style_waits_while_the_user_drags(page, fake_gateway):
     """While a pointer is held on the page, another client's state is kept
     pending; it is applied once the pointer is released."""
-    from cluster.client import Client
-
     page.settle()
     width = page.page.evaluate(SIL_WIDTH)
     new = 0.15 if width > 0.3 else 0.55
@@ -422,7 +426,7 @@ def test_page_reconnects_after_the_gateway_restarts(browser):
     """The gateway goes away (closing the page's WebSocket with 1001) and comes
     back on the same port: the page counts down, reports each failure, then
     reconnects, reloads the hello and shows frames again."""
-    with FakeHost() as host:
+    with LocalService() as host:
         cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
         gw = BackgroundGateway(cfg)
         driver = open_page(browser, gw.url + "&size=96x96")
@@ -443,14 +447,16 @@ def test_page_reconnects_after_the_gateway_restarts(browser):
             assert driver.page.evaluate("__npr.connected") is False
             errors = [e["message"] for e in driver.hooks()["errors"]]
             assert any("connection closed (code 1001" in m for m in errors), errors
-            host.style = preset_style("illustration")  # changed while the page was away
+            with Client(host.endpoint) as other:  # changed while the page was away
+                other.set_style("preset:illustration")
             gw = BackgroundGateway(GatewayConfig(connect=host.endpoint, port=gw.port, token=TOKEN))
             driver.page.wait_for_function(
                 "__npr.reconnects >= 1 && __npr.state === 'open'", timeout=20_000
             )
             back = driver.wait_frame(after=first["frameCount"])
             assert back["style"] == preset_style("illustration").to_dict()
-            assert page_width(driver) == pytest.approx(0.5)
+            width = preset_style("illustration").sets[0].silhouette.width
+            assert page_width(driver) == pytest.approx(width)
             assert conn.inner_text() == "open"
             assert driver.error_text() == ""  # cleared on reconnect, kept in __npr.errors
             settled = driver.settle()
@@ -471,7 +477,7 @@ def page_width(driver: PageDriver) -> float:
 def test_page_stops_retrying_when_the_restarted_gateway_refuses_its_token(browser):
     """A gateway back with another token answers the retry with 403: the page
     says so and stops (no silent loop)."""
-    with FakeHost() as host:
+    with LocalService() as host:
         gw = BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN))
         driver = open_page(browser, gw.url)
         try:

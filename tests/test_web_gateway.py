@@ -1,4 +1,5 @@
-"""The gateway against a fake host (cluster.web.fakehost), without a browser:
+"""The gateway against the real host loop with synthetic workers
+(cluster.service.local), without a browser:
 admission (token, Origin), the hello, coalescing of inputs with one frame in
 flight, host rejections passed through, metrics."""
 
@@ -11,8 +12,8 @@ import struct
 import aiohttp
 import pytest
 
+from cluster.service.local import LocalService
 from cluster.web import BackgroundGateway, GatewayConfig
-from cluster.web.fakehost import FakeHost
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -21,7 +22,7 @@ TOKEN = "gateway-test-token"
 
 @pytest.fixture(scope="module")
 def gateway():
-    with FakeHost(delay_s=0.05) as host:
+    with LocalService(delay_s=0.05) as host:
         with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
             gw.host = host
             yield gw
@@ -126,7 +127,7 @@ def test_burst_of_inputs_is_coalesced_newest_wins(gateway):
         async with aiohttp.ClientSession() as s:
             async with s.ws_connect(_ws_url(gateway)) as ws:
                 hello = await _recv_json(ws, "hello")
-                before = gateway.host.requests.count("frame")
+                before = len(gateway.host.workers.commands)
                 for i in range(40):
                     view = dict(hello["view"], eye=[0.05 * i, 0.0, 3.0])
                     await ws.send_json({"type": "view", "view": view, "t": float(i), "draft": True})
@@ -143,7 +144,7 @@ def test_burst_of_inputs_is_coalesced_newest_wins(gateway):
                     h = json.loads(msg.data[4 : 4 + n])
                     frames.append((h["seq"], h["version"], h["input_t"]))
                     await ws.send_json({"type": "ack", "seq": h["seq"]})
-                return frames, gateway.host.requests.count("frame") - before
+                return frames, len(gateway.host.workers.commands) - before
 
     frames, host_frames = run(go())
     assert 1 <= len(frames) < 20, frames
@@ -200,7 +201,7 @@ def test_latency_samples_reach_metrics(gateway):
 
 
 def test_notebook_example_in_docs_runs(tmp_path, monkeypatch):
-    """The notebook snippet of docs/web.md, run against the fake host."""
+    """The notebook snippet of docs/web.md, run against the real host loop."""
     import re
     from pathlib import Path
 
@@ -212,7 +213,7 @@ def test_notebook_example_in_docs_runs(tmp_path, monkeypatch):
     text = (Path(__file__).resolve().parent.parent / "docs" / "web.md").read_text()
     section = text.split("## From a notebook", 1)[1]
     code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
-    with FakeHost() as host:
+    with LocalService() as host:
         code = code.replace("tcp://127.0.0.1:5555", host.endpoint)
         monkeypatch.setattr(plt, "show", lambda: None)
         scope: dict = {}
@@ -254,15 +255,20 @@ def test_one_frame_in_flight_until_the_page_acks(gateway):
     assert len(views) == 1
 
 
-def test_service_wide_errors_reach_the_page_as_fatal(gateway):
-    async def go():
+def test_service_wide_errors_reach_the_page_as_fatal():
+    """A worker fails: the host tells every client and stops; the page hears it as fatal."""
+
+    async def go(gw, host):
         async with aiohttp.ClientSession() as s:
-            async with s.ws_connect(_ws_url(gateway)) as ws:
+            async with s.ws_connect(_ws_url(gw)) as ws:
                 await _recv_json(ws, "hello")
-                gateway.host.broadcast_error("worker_failure", "rank 2: GL context lost")
+                host.workers.error = "worker rank 2: RuntimeError: GL context lost"
                 return await _recv_json(ws, "error")
 
-    err = run(go())
+    with LocalService() as host:
+        with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
+            err = run(go(gw, host))
+        assert host.status == 1 and host.workers.shutdown_status == 1
     assert err["fatal"] is True and err["code"] == "worker_failure"
     assert err["request"] is None and "rank 2" in err["message"]
 

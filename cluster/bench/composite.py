@@ -30,9 +30,11 @@ from typing import Any
 
 import numpy as np
 
+from cluster.compositing import STRATEGIES
+
 DEFAULT_SIZES = (512, 1024)
 DEFAULT_WORKERS = (2, 3, 4, 5, 8)
-STRATEGY_NAMES = ("binary-swap", "direct-send", "gather")
+STRATEGY_NAMES = tuple(STRATEGIES)
 DENSITIES = ("dense", "sparse")
 TIMEOUT_S = 600
 

@@ -34,7 +34,7 @@ def run(
 
     from cluster.bench.scaling import STYLES, measure_config
     from cluster.bench.served import gl_renderer
-    from cluster.commands.launch import fair_threads
+    from cluster.service.launch import fair_threads
 
     size = size or (64 if quick else DEFAULTS["size"])
     image = image or (128 if quick else DEFAULTS["image"])

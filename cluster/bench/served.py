@@ -60,7 +60,7 @@ class ServiceRun(ServiceJob):
         mpiexec: str | None = None,
         env: dict[str, str] | None = None,
     ) -> None:
-        from cluster.commands.launch import concrete_bind
+        from cluster.service.launch import concrete_bind
 
         py_path = os.environ.get("PYTHONPATH")
         py_path = str(ROOT) + (os.pathsep + py_path if py_path else "")

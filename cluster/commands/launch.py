@@ -10,22 +10,20 @@ to exit, killing the group only if it does not within a grace period.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import secrets
-import shutil
 import signal
 import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
-from cluster.commands.serve import STRATEGY_NAMES
+from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
 from cluster.host.protocol import DEFAULT_BIND
 from cluster.service.job import serve_command, stop_group
+from cluster.service.launch import concrete_bind, connect_address, fair_threads, find_mpiexec
 
 NAME = "launch"
 HELP = "start mpiexec with the service (rank 0 host + P workers), optionally the web gateway"
@@ -40,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bind", default=DEFAULT_BIND, help=f"endpoint (default {DEFAULT_BIND})")
     p.add_argument("--web", type=int, metavar="PORT", help="also start the browser gateway")
     p.add_argument("--mpiexec", help="mpiexec to use (default: the one next to this Python)")
-    p.add_argument("--strategy", default="binary-swap", choices=STRATEGY_NAMES)
+    p.add_argument("--strategy", default="binary-swap", choices=list(STRATEGIES))
     p.add_argument("--brick", type=int, default=256)
     p.add_argument("--log", metavar="FILE", help="per-frame JSON lines (passed to serve)")
     p.add_argument("--style", help="initial style: S.json or preset:NAME")
@@ -49,53 +47,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--insecure", action="store_true", help="see serve --insecure")
     p.add_argument("--state", metavar="FILE", help="save/resume view + style (see serve --state)")
     p.add_argument("--frame-timeout", type=float, metavar="S", help="see serve --frame-timeout")
-
-
-def find_mpiexec(explicit: str | None) -> str:
-    """``--mpiexec``, else the mpich wheel's mpiexec beside ``sys.executable``, else PATH."""
-    if explicit:
-        path = shutil.which(explicit) or (explicit if Path(explicit).is_file() else None)
-        if path is None:
-            raise UserError(f"--mpiexec {explicit!r} not found or not executable")
-        return path
-    beside = Path(sys.executable).parent / "mpiexec"
-    if beside.is_file():
-        return str(beside)
-    found = shutil.which("mpiexec")
-    if found is None:
-        raise UserError("no mpiexec found beside this Python or on PATH; pass --mpiexec PATH")
-    return found
-
-
-def fair_threads(workers: int, cores: int | None = None) -> int:
-    """llvmpipe threads per rank: the cores shared out among the P renderers."""
-    if cores is None:
-        try:
-            cores = len(os.sched_getaffinity(0))
-        except AttributeError:  # not Linux
-            cores = os.cpu_count() or 1
-    return max(1, cores // max(1, workers))
-
-
-def concrete_bind(bind: str) -> str:
-    """Replace port 0 by a free port, so the address can be printed and shared."""
-    if not (bind.startswith("tcp://") and bind.rsplit(":", 1)[-1] in ("0", "*")):
-        return bind
-    host = bind[len("tcp://") :].rsplit(":", 1)[0]
-    probe_host = "127.0.0.1" if host in ("*", "0.0.0.0") else host.strip("[]")
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((probe_host, 0))
-        port = s.getsockname()[1]
-    return f"tcp://{host}:{port}"
-
-
-def connect_address(bind: str) -> str:
-    """Where a local client connects for a given bind address."""
-    head, port = bind.rsplit(":", 1)
-    host = head[len("tcp://") :] if head.startswith("tcp://") else None
-    if host in ("*", "0.0.0.0"):
-        return f"tcp://127.0.0.1:{port}"
-    return bind
 
 
 def serve_options(args: argparse.Namespace) -> list[str]:
@@ -146,9 +97,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _start_web(args: argparse.Namespace, address: str, procs: dict[str, Any]) -> None:
-    if importlib.util.find_spec("cluster.web") is None:
-        print("npr-cluster launch: cluster.web is not available; no web gateway", flush=True)
-        return
     token = secrets.token_urlsafe(18)
     port = args.web
     if port == 0:  # pick one now so the printed URL is the real one

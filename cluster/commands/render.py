@@ -86,51 +86,6 @@ def orbit_views(view: Any, frames: int) -> Iterator[Any]:
         yield view.patch({"eye": [float(v) for v in center + r]})
 
 
-class OfflineRenderer:
-    """All bricks of one prepared file on one GL context, rendered in turn."""
-
-    def __init__(self, prepared_path: str | Path, ctx: Any = None) -> None:
-        from cluster.node import BrickRenderer, create_context
-        from cluster.volume import open_prepared
-
-        self._own_ctx = ctx is None
-        self.ctx = create_context() if ctx is None else ctx
-        self.renderers: list[Any] = []
-        try:
-            with open_prepared(prepared_path) as pf:
-                self.meta = pf.meta
-                for i in range(self.meta.workers):
-                    self.renderers.append(BrickRenderer(pf.brick(i), self.meta, self.ctx))
-        except Exception:
-            self.release()
-            raise
-
-    def render(self, style: Any, view: Any) -> tuple[np.ndarray, Any]:
-        """Composited premultiplied RGBA ``(H, W, 4)`` float32 and the frame's palettes."""
-        from cluster.compositing import composite_serial, visibility_order
-        from cluster.style import Camera, build_palettes
-
-        cam = Camera.from_view(view)
-        pal = build_palettes(style, view, self.meta, cam)
-        images = [r.render(pal, cam) for r in self.renderers]
-        order = visibility_order(self.meta.tree, cam)
-        return composite_serial(images, order).to_full(), pal
-
-    def release(self) -> None:
-        for r in self.renderers:
-            r.release()
-        self.renderers.clear()
-        if self._own_ctx and self.ctx is not None:
-            self.ctx.release()
-            self.ctx = None
-
-    def __enter__(self) -> OfflineRenderer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()
-
-
 def _save_png(rgb: np.ndarray, path: Path) -> None:
     from PIL import Image
 
@@ -141,6 +96,7 @@ def _save_png(rgb: np.ndarray, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cluster.node.offline import OfflineRenderer
     from cluster.style import load_style, load_view
     from cluster.volume import resolve
 

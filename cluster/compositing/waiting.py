@@ -22,6 +22,27 @@ class Request(Protocol):
     def Test(self) -> bool: ...  # noqa: N802 (mpi4py's name)
 
 
+class Backoff:
+    """The one poll-and-sleep back-off: sleeps grow 1.5x from ``min_sleep`` to ``cap``.
+
+    Call :meth:`sleep` after each poll that found nothing and :meth:`reset`
+    after progress (what follows often comes soon). ``cap`` may be raised
+    while waiting (a long-idle wait can afford coarser wake-ups).
+    """
+
+    def __init__(self, min_sleep: float = MIN_SLEEP_S, cap: float = MAX_SLEEP_S) -> None:
+        self.min_sleep = min_sleep
+        self.cap = cap
+        self.next = min_sleep
+
+    def sleep(self) -> None:
+        time.sleep(self.next)
+        self.next = min(self.next * 1.5, self.cap)
+
+    def reset(self) -> None:
+        self.next = self.min_sleep
+
+
 def wait_all(
     requests: Iterable[Request],
     *,
@@ -37,18 +58,17 @@ def wait_all(
     requests are still pending; by default it waits forever.
     """
     pending = list(requests)
-    sleep = min_sleep
+    backoff = Backoff(min_sleep, max_sleep)
     deadline = None if timeout is None else time.monotonic() + timeout
     while pending:
         still = [r for r in pending if not r.Test()]
         if not still:
             return
         if len(still) < len(pending):
-            sleep = min_sleep
+            backoff.reset()
         pending = still
         if deadline is not None and time.monotonic() > deadline:
             raise TimeoutError(
                 f"wait_all: {len(pending)} request(s) still pending after {timeout} s"
             )
-        time.sleep(sleep)
-        sleep = min(sleep * 1.5, max_sleep)
+        backoff.sleep()

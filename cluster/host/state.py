@@ -76,10 +76,8 @@ class State:
         return self._style_dict
 
     def _preset(self, name: str) -> Style:
-        try:
-            from cluster.style import load_style
-        except ImportError:
-            raise StateError("style", f"style presets are not available ({name!r})") from None
+        from cluster.style import load_style
+
         return load_style(name, self.meta)
 
     def snapshot(self) -> Snapshot:

@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from cluster.volume.resample import block_summary
+
 ROWS_PER_SET = 5
 ROW_TF, ROW_TONE_SIL, ROW_SPEC, ROW_GRAD, ROW_POS = range(ROWS_PER_SET)
 
@@ -40,25 +42,10 @@ def block_range(scalar: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]
 
     Block ``b`` along an axis summarises texels ``[block b, block b + block]``
     (inclusive): every trilinear sample whose lower neighbour lies in the
-    block reads only texels it covers. Same layout as ``Brick.block_min``.
+    block reads only texels it covers. Same layout as ``Brick.block_min``
+    (prep's :func:`cluster.volume.resample.block_summary` does the work).
     """
-    lo = np.asarray(scalar)
-    hi = lo
-    for axis in range(3):
-        n = lo.shape[axis]
-        nb = -(-n // block)
-        pad = [(0, 0)] * 3
-        pad[axis] = (0, nb * block + 1 - n)
-        lo_p = np.pad(lo, pad, mode="edge")
-        hi_p = np.pad(hi, pad, mode="edge")
-        shape = list(lo_p.shape)
-        shape[axis : axis + 1] = [nb, block]
-        body = [slice(None)] * 3
-        body[axis] = slice(0, nb * block)
-        nxt = [slice(None)] * 3
-        nxt[axis] = slice(block, nb * block + 1, block)
-        lo = np.minimum(lo_p[tuple(body)].reshape(shape).min(axis=axis + 1), lo_p[tuple(nxt)])
-        hi = np.maximum(hi_p[tuple(body)].reshape(shape).max(axis=axis + 1), hi_p[tuple(nxt)])
+    lo, hi = block_summary(np.asarray(scalar), block)
     return lo.astype(np.uint8), hi.astype(np.uint8)
 
 

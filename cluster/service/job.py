@@ -119,7 +119,7 @@ def serve_command(
     ``mpiexec`` as in ``npr-cluster launch --mpiexec`` (default: the one
     beside this Python, else PATH; UserError when there is none).
     """
-    from cluster.commands.launch import find_mpiexec
+    from cluster.service.launch import find_mpiexec
 
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")

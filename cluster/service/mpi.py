@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
+from cluster.compositing.waiting import MIN_SLEEP_S, Backoff
 from cluster.service.workers import CMD_FRAME, CMD_SHUTDOWN  # noqa: F401 - the worker loop's
 
 # Point-to-point tags (host <-> workers).
@@ -22,10 +23,10 @@ TAG_READY = 11  # worker -> host once its brick is loaded (or failed to load)
 TAG_REPORT = 12  # worker -> host after each frame: stage times, error or None
 TAG_ERROR = 13  # worker -> host: an unexpected failure outside a frame's render
 
-#: Idle back-off: first sleep and cap (seconds). After IDLE_RELAX_S of waiting
-#: the cap rises to IDLE_MAX_SLEEP_S: a long-idle service costs almost nothing,
-#: and the first frame after a pause is at most that much later.
-MIN_SLEEP_S = 50e-6
+#: Back-off cap of the host <-> worker waits (seconds; the first sleep is
+#: compositing's MIN_SLEEP_S). After IDLE_RELAX_S of waiting for a command the
+#: cap rises to IDLE_MAX_SLEEP_S: a long-idle service costs almost nothing, and
+#: the first frame after a pause is at most that much later.
 MAX_SLEEP_S = 10e-3
 IDLE_RELAX_S = 2.0
 IDLE_MAX_SLEEP_S = 25e-3
@@ -46,19 +47,17 @@ def wait_request(
     ``idle`` may raise to abandon the wait (the request is then left pending;
     only do that on the way to exit). ``timeout`` raises TimeoutError.
     """
-    sleep = MIN_SLEEP_S
+    backoff = Backoff(MIN_SLEEP_S, max_sleep)
     start = time.monotonic()
     deadline = None if timeout is None else start + timeout
-    cap = max_sleep
     while not request.Test():
         if idle is not None:
             idle()
-            if cap < IDLE_MAX_SLEEP_S and time.monotonic() - start > IDLE_RELAX_S:
-                cap = max(cap, IDLE_MAX_SLEEP_S)
+            if backoff.cap < IDLE_MAX_SLEEP_S and time.monotonic() - start > IDLE_RELAX_S:
+                backoff.cap = IDLE_MAX_SLEEP_S
         if deadline is not None and time.monotonic() > deadline:
             raise TimeoutError(f"MPI request still pending after {timeout} s")
-        time.sleep(sleep)
-        sleep = min(sleep * 1.5, cap)
+        backoff.sleep()
 
 
 #: Bytes of the one fixed-size broadcast per command: an 8-byte length, then
@@ -133,7 +132,7 @@ def collect_objects(
 ) -> dict[int, Any]:
     """One object with ``tag`` from each rank in ``sources`` (Test + sleep loop)."""
     got: dict[int, Any] = {}
-    sleep = MIN_SLEEP_S
+    backoff = Backoff(MIN_SLEEP_S, MAX_SLEEP_S)
     deadline = None if timeout is None else time.monotonic() + timeout
     while len(got) < len(sources):
         progressed = False
@@ -152,7 +151,6 @@ def collect_objects(
             missing = [s for s in sources if s not in got]
             raise TimeoutError(f"no message (tag {tag}) from rank(s) {missing} after {timeout} s")
         if progressed:
-            sleep = MIN_SLEEP_S
-        time.sleep(sleep)
-        sleep = min(sleep * 1.5, MAX_SLEEP_S)
+            backoff.reset()
+        backoff.sleep()
     return got

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import threading
 from typing import Any
 
 from mpi4py import MPI
@@ -59,4 +61,14 @@ class MPIWorkers:
         mpi.bcast_command(self.world, {"cmd": CMD_SHUTDOWN, "status": status}, timeout=timeout)
 
     def abort(self, status: int) -> None:
-        self.world.Abort(status)
+        """``MPI_Abort`` from the main thread, or from any thread at MPI_THREAD_MULTIPLE.
+
+        Below that level MPI may not be called from a second thread (the
+        watchdog's): the process exits instead, and mpiexec, seeing a rank end
+        without finalising, takes the job down.
+        """
+        if threading.current_thread() is threading.main_thread() or (
+            MPI.Query_thread() >= MPI.THREAD_MULTIPLE
+        ):
+            self.world.Abort(status)
+        os._exit(status)

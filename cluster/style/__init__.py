@@ -31,7 +31,7 @@ from cluster.style.document import (
     merge_patch,
 )
 from cluster.style.palettes import Palettes, build_palettes, piecewise
-from cluster.style.presets import load_style, load_view
+from cluster.style.presets import check_style_arg, load_style, load_view
 
 __all__ = [
     "Camera",
@@ -49,6 +49,7 @@ __all__ = [
     "View",
     "ViewError",
     "build_palettes",
+    "check_style_arg",
     "load_style",
     "load_view",
     "merge_patch",

@@ -177,6 +177,19 @@ def load_style(arg: str | Path | None, meta: Any) -> Style:
     return Style.from_json(text)
 
 
+def check_style_arg(arg: str | Path | None) -> None:
+    """Reject a bad ``--style`` before any expensive work (a preset needs no volume to name)."""
+    if arg is None:
+        return
+    text = str(arg)
+    if text.startswith("preset:"):
+        name = text[len("preset:") :]
+        if name not in _PRESETS:
+            raise StyleError(f"unknown preset {name!r} (choose from: {', '.join(_PRESETS)})")
+    else:
+        Style.from_json(text)
+
+
 def load_view(arg: str | Path | None) -> View:
     """A view from the command line: ``None`` (defaults) or a JSON path."""
     if arg is None:

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import ipaddress
 import logging
 import signal
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ from typing import Any
 import zmq.asyncio
 from aiohttp import web
 
+from cluster.security import is_loopback_host
 from cluster.web import security
 from cluster.web.hostlink import HostLink
 from cluster.web.metrics import Metrics
@@ -65,11 +65,8 @@ SOCKETS = web.AppKey("sockets", set)
 
 def preset_names() -> list[str]:
     """Names of the built-in presets, from ``cluster.style.presets``."""
-    try:
-        from cluster.style import presets
-    except ImportError:
-        log.warning("cluster.style.presets is not available; the page lists no presets")
-        return []
+    from cluster.style import presets
+
     return list(presets.names())
 
 
@@ -171,15 +168,6 @@ async def start(config: GatewayConfig) -> tuple[web.AppRunner, int]:
     return runner, port
 
 
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
 def run_gateway(config: GatewayConfig, ready: Any = None) -> None:
     """Serve until interrupted; prints the URL (with the token) once listening."""
 
@@ -189,7 +177,7 @@ def run_gateway(config: GatewayConfig, ready: Any = None) -> None:
         print(
             f"npr-cluster web: open {url} (service at {config.connect}; Ctrl-C stops)", flush=True
         )
-        if not _is_loopback(config.host):
+        if not is_loopback_host(config.host):
             print(
                 f"npr-cluster web: warning: listening on {config.host}, reachable from the "
                 "network; only the token guards the service",

@@ -1,0 +1,238 @@
+"""``npr-cluster serve`` put together: every rank's start, the host's set-up and run.
+
+::
+
+    rank 0: validate options -> resolve (prepare) the volume -> bind the front
+            -> broadcast the prepared path -> HostService(MPIWorkers) until stopped
+    ranks 1..P: wait for the path (or the host's failure) -> worker loop
+
+The command module only parses arguments into :class:`ServeOptions`.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import sys
+import time
+import traceback
+from dataclasses import dataclass, fields
+from typing import Any
+
+from cluster.errors import UserError, check_writable
+
+
+@dataclass
+class ServeOptions:
+    volume: str
+    bind: str
+    strategy: str = "binary-swap"
+    log: str | None = None
+    brick: int = 256
+    style: str | None = None
+    view: str | None = None
+    keys: str | None = None
+    insecure: bool = False
+    state: str | None = None
+    frame_timeout: float | None = None
+
+    @classmethod
+    def from_namespace(cls, ns: Any) -> ServeOptions:
+        return cls(**{f.name: getattr(ns, f.name) for f in fields(cls)})
+
+
+def volume_info(meta: Any, name: str) -> dict[str, Any]:
+    """The ``volume`` map of the hello reply (plain lists and numbers)."""
+
+    def plain(value: Any) -> Any:
+        if hasattr(value, "tolist"):
+            return value.tolist()
+        if isinstance(value, tuple | list):
+            return [plain(v) for v in value]
+        return value
+
+    info: dict[str, Any] = {"name": str(getattr(meta, "name", "") or name)}
+    for key in (
+        "shape_zyx",
+        "spacing_zyx",
+        "value_range",
+        "histogram",
+        "histogram_edges",
+        "index_histogram",
+        "levels",
+        "world_size_xyz",
+        "dref",
+        "radius",
+        "workers",
+        "brick",
+    ):
+        if hasattr(meta, key):
+            info[key] = plain(getattr(meta, key))
+    if hasattr(meta, "dtype"):
+        info["dtype"] = str(meta.dtype)
+    return info
+
+
+def check_options(opts: ServeOptions) -> None:
+    """Everything that can be rejected without reading the volume (fail fast)."""
+    from cluster.compositing import STRATEGIES
+    from cluster.style import check_style_arg, load_view
+
+    if opts.brick < 8:
+        raise UserError(f"--brick must be at least 8, got {opts.brick}")
+    if opts.strategy not in STRATEGIES:
+        raise UserError(f"--strategy must be one of {', '.join(STRATEGIES)}, got {opts.strategy!r}")
+    if opts.frame_timeout is not None and not opts.frame_timeout > 0:
+        raise UserError(f"--frame-timeout must be a positive number, got {opts.frame_timeout}")
+    check_style_arg(opts.style)
+    load_view(opts.view)
+    if opts.state:
+        check_writable(opts.state, "--state")
+
+
+def prepare_host(opts: ServeOptions, workers: int) -> dict[str, Any]:
+    """Everything rank 0 does before the workers start; raises UserError."""
+    from cluster import security
+    from cluster.host.front import Front
+    from cluster.host.stats import FrameLog
+    from cluster.style import load_style, load_view
+    from cluster.volume import open_prepared, resolve
+
+    check_options(opts)
+    keys = security.load_server(opts.keys) if opts.keys else None
+    security.check_bind(opts.bind, keys, opts.insecure)
+    path = str(resolve(opts.volume, workers, opts.brick, progress=False))
+    with open_prepared(path) as prepared:
+        meta = prepared.meta
+    if meta.workers != workers:
+        raise UserError(
+            f"prepared file {path} has {meta.workers} bricks but {workers} workers are running"
+        )
+    style = load_style(opts.style, meta)
+    view = load_view(opts.view)
+    if opts.state:
+        from cluster.host import persist
+
+        restored = persist.restore(opts.state, _warn)
+        if restored is not None:
+            view, style = restored
+            print(f"npr-cluster serve: resumed view and style from {opts.state}", flush=True)
+    try:
+        log = FrameLog(opts.log)
+    except OSError as exc:
+        raise UserError(f"cannot open --log {opts.log!r}: {exc.strerror}") from None
+    front = Front(opts.bind, keys=keys)
+    return {"path": path, "meta": meta, "style": style, "view": view, "log": log, "front": front}
+
+
+def _warn(message: str) -> None:
+    print(f"npr-cluster serve: warning: {message}", file=sys.stderr, flush=True)
+
+
+def serve(opts: ServeOptions) -> int:
+    """One rank of the service (run under ``mpiexec -n P+1``); the exit status."""
+    from mpi4py import MPI
+
+    from cluster.service import mpi
+
+    world = MPI.COMM_WORLD
+    rank, size = world.Get_rank(), world.Get_size()
+    if size < 2:
+        raise UserError(
+            "serve needs at least 2 MPI ranks (rank 0 = host, 1..P = workers): "
+            "run it as mpiexec -n P+1 npr-cluster serve ..., or use npr-cluster launch"
+        )
+    workers = size - 1
+
+    setup: dict[str, Any] = {}
+    if rank == 0:
+        try:
+            setup = prepare_host(opts, workers)
+            host = (socket.gethostname(), os.getpid())
+            mpi.bcast_command(world, {"path": setup["path"], "host": host})
+        except UserError as exc:
+            mpi.bcast_command(world, {"error": str(exc)})
+            raise
+        except BaseException:
+            mpi.bcast_command(world, {"error": "host failed to start"})
+            raise
+    else:
+        got = mpi.bcast_command(world, None)
+        if "error" in got:
+            return 2
+        setup = {"path": got["path"], "host": got.get("host")}
+
+    comm = world.Split(0 if rank > 0 else MPI.UNDEFINED, rank)
+    if rank > 0:
+        from cluster.service.worker import run_worker
+
+        return run_worker(world, comm, setup["path"], opts.strategy, setup["host"])
+    return run_host(world, opts, setup, workers)
+
+
+def run_host(world: Any, opts: ServeOptions, setup: dict[str, Any], workers: int) -> int:
+    """Rank 0 after the set-up: wait for the workers, serve, shut down."""
+    from cluster.host.liveness import FRAME_TIMEOUT_S, Watchdog
+    from cluster.host.service import HostService, WorkerFailure, WorkerStartError
+    from cluster.host.state import State
+    from cluster.service.mpi_workers import MPIWorkers
+
+    front, log = setup["front"], setup["log"]
+    state = State(setup["style"], setup["view"], setup["meta"])
+    info = volume_info(setup["meta"], opts.volume)
+    persist_fn = None
+    if opts.state:
+        from cluster.host import persist
+
+        state_path = opts.state
+
+        def persist_fn(st: State) -> None:
+            persist.save(state_path, st.view.to_dict(), st.style.to_dict())
+
+    mpi_workers = MPIWorkers(world)
+    host = HostService(mpi_workers, front, state, info, opts.strategy, log, persist=persist_fn)
+    host.install_signals()
+    watchdog = None
+    try:
+        try:
+            host.wait_ready()
+        except WorkerStartError as exc:
+            print(f"npr-cluster: {exc}", file=sys.stderr, flush=True)
+            log.write({"event": "error", "message": str(exc)})
+            host.shutdown_workers(2)
+            return 2
+        except WorkerFailure as exc:
+            print(f"npr-cluster serve: {exc}", file=sys.stderr, flush=True)
+            log.write({"event": "error", "message": str(exc)})
+            host.shutdown_workers(1)
+            return 1
+
+        def on_failure(message: str) -> None:
+            # Runs on the watchdog thread: no zmq or log calls here (the main
+            # thread owns them); MPIWorkers.abort is safe from any thread.
+            print(f"npr-cluster serve: {message}", file=sys.stderr, flush=True)
+            # mpiexec forwards our output through its proxies; give it a moment
+            # to pass the line on before Abort tears them down.
+            time.sleep(0.5)
+            mpi_workers.abort(1)
+
+        timeout = opts.frame_timeout or FRAME_TIMEOUT_S
+        watchdog = host.watchdog = Watchdog(host.worker_processes, on_failure, timeout)
+        print(
+            f"npr-cluster serve: listening on {front.address} ({workers} workers, {opts.strategy})",
+            flush=True,
+        )
+        status = host.run()
+        print(f"npr-cluster serve: stopped ({host.stop_reason or 'error'})", flush=True)
+        return status
+    except BaseException:
+        # The workers wait on the host; a host bug must not leave them hanging.
+        traceback.print_exc(file=sys.stderr)
+        sys.stderr.flush()
+        world.Abort(1)
+        return 1
+    finally:
+        if watchdog is not None:
+            watchdog.stop()
+        front.close(linger_s=0.5)
+        log.close()

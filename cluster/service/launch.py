@@ -1,0 +1,61 @@
+"""Starting the service from outside: which mpiexec, threads per rank, addresses.
+
+Shared by ``npr-cluster launch``, the jobs of ``job.py`` and the benchmarks.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import sys
+from pathlib import Path
+
+from cluster.errors import UserError
+
+
+def find_mpiexec(explicit: str | None) -> str:
+    """``--mpiexec``, else the mpich wheel's mpiexec beside ``sys.executable``, else PATH."""
+    if explicit:
+        path = shutil.which(explicit) or (explicit if Path(explicit).is_file() else None)
+        if path is None:
+            raise UserError(f"--mpiexec {explicit!r} not found or not executable")
+        return path
+    beside = Path(sys.executable).parent / "mpiexec"
+    if beside.is_file():
+        return str(beside)
+    found = shutil.which("mpiexec")
+    if found is None:
+        raise UserError("no mpiexec found beside this Python or on PATH; pass --mpiexec PATH")
+    return found
+
+
+def fair_threads(workers: int, cores: int | None = None) -> int:
+    """llvmpipe threads per rank: the cores shared out among the P renderers."""
+    if cores is None:
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # not Linux
+            cores = os.cpu_count() or 1
+    return max(1, cores // max(1, workers))
+
+
+def concrete_bind(bind: str) -> str:
+    """Replace port 0 by a free port, so the address can be printed and shared."""
+    if not (bind.startswith("tcp://") and bind.rsplit(":", 1)[-1] in ("0", "*")):
+        return bind
+    host = bind[len("tcp://") :].rsplit(":", 1)[0]
+    probe_host = "127.0.0.1" if host in ("*", "0.0.0.0") else host.strip("[]")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((probe_host, 0))
+        port = s.getsockname()[1]
+    return f"tcp://{host}:{port}"
+
+
+def connect_address(bind: str) -> str:
+    """Where a local client connects for a given bind address."""
+    head, port = bind.rsplit(":", 1)
+    host = head[len("tcp://") :] if head.startswith("tcp://") else None
+    if host in ("*", "0.0.0.0"):
+        return f"tcp://127.0.0.1:{port}"
+    return bind
