@@ -31,7 +31,7 @@ demo: venv gl-deps
 	$(BIN)/npr-cluster launch builtin:phantom --workers $(WORKERS) --web 8080 --style preset:tone-silhouette
 
 test: venv debian-deps
-	$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests
+	$(BIN)/python -m pytest -q -rs $(PYTEST_ARGS) tests
 
 bench: venv gl-deps
 	$(BIN)/npr-cluster bench all
@@ -39,6 +39,7 @@ bench: venv gl-deps
 lint: venv debian-deps
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 	shellcheck deploy/*.sh tools/*.sh bench/*.sh .ci/run
 
 format: venv

@@ -27,7 +27,7 @@ DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 BRICK = 128
 SIZE = 256
 # Eye per volume (world space): CTs are stored with z along the body axis.
-VOLUMES = {
+VOLUMES: dict[str, tuple[str, dict[str, Any]]] = {
     "phantom": ("builtin:phantom@96", {"eye": [1.2, 1.4, 2.4]}),
     "vhf_head_ct": ("vhf_head_ct.h5", {"eye": [0.0, -3.0, 0.4], "up": [0, 0, 1]}),
     "bunny_ct": ("bunny_ct.h5", {"eye": [2.4, -0.8, 1.6], "up": [0, 0, 1]}),

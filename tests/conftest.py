@@ -1,15 +1,48 @@
-"""Shared fixtures: the real-data folder, a headless GL context, artifact dir."""
+"""Shared fixtures: the real-data folder, a headless GL context, artifact dir,
+and :func:`need`, the one way a test skips for a missing tier."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import NoReturn
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"
 ARTIFACTS = ROOT / "test-artifacts"
+
+#: Tiers a test may need from the machine. ``NPR_REQUIRE=gl,mpi,browser,data``
+#: (or ``all``; ``.ci/run`` sets it) turns a skip for a missing tier into a
+#: failure, so a green CI run means every tier really ran.
+TIERS = ("gl", "mpi", "browser", "data", "tools")
+
+
+def _required() -> frozenset[str]:
+    raw = os.environ.get("NPR_REQUIRE", "").strip()
+    names = {n.strip() for n in raw.split(",") if n.strip()}
+    if "all" in names:
+        return frozenset(TIERS)
+    unknown = names - set(TIERS)
+    if unknown:
+        raise pytest.UsageError(
+            f"NPR_REQUIRE names unknown tier(s) {sorted(unknown)}; known: {', '.join(TIERS)}, all"
+        )
+    return frozenset(names)
+
+
+REQUIRED = _required()
+
+
+def need(tier: str, reason: str) -> NoReturn:
+    """Skip the calling test because ``tier`` is missing, or fail if NPR_REQUIRE names it."""
+    if tier not in TIERS:
+        raise ValueError(f"unknown tier {tier!r}")
+    if tier in REQUIRED:
+        pytest.fail(f"{reason} (NPR_REQUIRE requires the {tier!r} tier)", pytrace=False)
+    pytest.skip(reason)
+
 
 # Each test process gets a modest llvmpipe thread count so parallel GL tests
 # and MPI ranks do not oversubscribe the two cores more than needed.
@@ -37,7 +70,7 @@ def npr_cache(tmp_path_factory) -> Path:
 def shared_data() -> Path:
     """The real volumes beside the checkout (../shared/data); skip when absent."""
     if not SHARED_DATA.is_dir():
-        pytest.skip(f"real data folder {SHARED_DATA.name!r} not found beside the checkout")
+        need("data", f"real data folder {SHARED_DATA} not found beside the checkout")
     return SHARED_DATA
 
 
@@ -45,7 +78,7 @@ def shared_file(name: str) -> Path:
     """Path of one real volume; skips the calling test when it is absent."""
     path = SHARED_DATA / name
     if not path.is_file():
-        pytest.skip(f"real data file {name} not found in ../shared/data")
+        need("data", f"real data file {name} not found in ../shared/data")
     return path
 
 

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import need
 
 from cluster.node.packing import block_range
 from cluster.volume import Brick, Volume, prepare
@@ -20,7 +21,7 @@ def ctx():
     try:
         context = create_context()
     except RendererError as exc:
-        pytest.skip(f"no headless GL here: {exc}")
+        need("gl", f"no headless GL here: {exc}")
     yield context
     context.release()
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import need
 
 from cluster.cli import main
 from cluster.volume import open_prepared
@@ -71,7 +72,7 @@ def test_info_input_json(capsys, tmp_path):
 def test_prep_real_ct(capsys, tmp_path, shared_data):
     src = shared_data / "headsq_quarter_ct.h5"
     if not src.is_file():
-        pytest.skip("headsq_quarter_ct.h5 not in ../shared/data")
+        need("data", "headsq_quarter_ct.h5 not in ../shared/data")
     out = tmp_path / "h.h5"
     rc, _, _ = _run(capsys, "prep", str(src), "-o", str(out), "--workers", "5", "--brick", "32",
                     "--quiet")  # fmt: skip

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from conftest import need
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECK = ROOT / "tests" / "mpi" / "compositing_check.py"
@@ -31,7 +32,7 @@ pytestmark = [pytest.mark.mpi, pytest.mark.timeout(TIMEOUT_S + 30)]
 def mpiexec() -> Path:
     path = Path(sys.executable).parent / "mpiexec"
     if not path.exists():
-        pytest.skip(f"no mpiexec beside {sys.executable}")
+        need("mpi", f"no mpiexec beside {sys.executable}")
     return path
 
 

@@ -158,8 +158,9 @@ def test_order_agrees_with_ray_casting(seed: int, projection: str) -> None:
         assert not bad.any(), f"a ray meets the bricks out of the order {order}"
 
 
-def test_real_camera_if_available() -> None:
-    style = pytest.importorskip("cluster.style")
+def test_real_camera() -> None:
+    from cluster import style
+
     view = style.View.from_dict({"eye": [3, 0.5, 0.2], "projection": "perspective"})
     cam = style.Camera.from_view(view)
     assert visibility_order(X_SPLIT, cam) == [1, 0]

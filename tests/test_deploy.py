@@ -6,7 +6,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-import pytest
+from conftest import need
 
 DEPLOY = Path(__file__).resolve().parent.parent / "deploy"
 
@@ -14,7 +14,7 @@ DEPLOY = Path(__file__).resolve().parent.parent / "deploy"
 def test_scripts_pass_shellcheck():
     shellcheck = shutil.which("shellcheck")
     if shellcheck is None:
-        pytest.skip("shellcheck is not installed")
+        need("tools", "shellcheck is not installed")
     scripts = sorted(DEPLOY.glob("*.sh"))
     assert len(scripts) >= 3
     r = subprocess.run([shellcheck, *map(str, scripts)], capture_output=True, text=True, timeout=60)

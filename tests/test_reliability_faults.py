@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import need
 
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
 from service_harness import MPIEXEC, ROOT, Service  # noqa: E402
@@ -37,7 +38,7 @@ EXIT_WITHIN_S = 10.0
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory):
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     return tmp_path_factory.mktemp("npr-cache")
 
 

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import need
 
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
 from service_harness import MPIEXEC, ROOT, Service  # noqa: E402
@@ -25,7 +26,7 @@ VOLUME = "builtin:phantom@24"
 @pytest.fixture(scope="module")
 def keyed(tmp_path_factory):
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     from cluster import security
 
     root = tmp_path_factory.mktemp("keys")

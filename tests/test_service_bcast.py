@@ -8,8 +8,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import need
 
-from cluster.service import mpi as wire
+from cluster.service import mpi
 
 ROOT = Path(__file__).resolve().parent.parent
 MPIEXEC = Path(sys.executable).parent / "mpiexec"
@@ -34,13 +35,13 @@ def test_typical_frame_command_fits_one_message():
             "size": [1024, 1024],
         },
     }
-    assert len(pickle.dumps(cmd, protocol=pickle.HIGHEST_PROTOCOL)) <= wire.INLINE_BYTES - 8
+    assert len(pickle.dumps(cmd, protocol=pickle.HIGHEST_PROTOCOL)) <= mpi.INLINE_BYTES - 8
 
 
 @pytest.mark.parametrize("ranks", [1, 3])
 def test_commands_arrive_intact(ranks):
     if not MPIEXEC.exists():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     proc = subprocess.run(
         [str(MPIEXEC), "-n", str(ranks), sys.executable, "tests/mpi/service_bcast.py"],
         cwd=ROOT,

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import need
 
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
 from service_harness import MPIEXEC, ROOT, Service, feature_style, running  # noqa: E402
@@ -261,7 +262,7 @@ def test_launch_starts_and_stops_everything(npr_cache):
     from cluster.client import Client
 
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     cmd = [sys.executable, "-m", "cluster.cli", "launch", VOLUME, "--workers", "1"]
     job = Job([*cmd, "--brick", "16", "--bind", "tcp://127.0.0.1:0"], deadline_s=120)
     try:
@@ -306,7 +307,7 @@ def test_launch_with_web_serves_the_page_and_stops_every_process(npr_cache):
     import urllib.request
 
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     cmd = [sys.executable, "-m", "cluster.cli", "launch", VOLUME, "--workers", "1"]
     cmd += ["--brick", "16", "--bind", "tcp://127.0.0.1:0", "--web", "0"]
     job = Job(cmd, deadline_s=120)

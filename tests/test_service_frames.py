@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import need
 
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
 from service_harness import (  # noqa: E402
@@ -66,7 +67,7 @@ def config(workers: int, strategy: str = "binary-swap") -> tuple[int, str, int]:
 @pytest.fixture(scope="module")
 def served(request, npr_cache):
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     from cluster.client import Client
     from cluster.volume import resolve
 

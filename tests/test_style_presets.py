@@ -7,6 +7,7 @@ from types import SimpleNamespace
 import h5py
 import numpy as np
 import pytest
+from conftest import need
 
 from cluster.style import Style, StyleError, View, build_palettes, load_style, presets
 from cluster.style.thresholds import otsu2, otsu3
@@ -124,7 +125,7 @@ REAL = ["headsq_quarter_ct.h5", "carotid_mra.h5", "neghip_sim.h5"]
 def test_presets_on_real_data(shared_data, filename):
     path = shared_data / filename
     if not path.is_file():
-        pytest.skip(f"{filename} not in ../shared/data")
+        need("data", f"{filename} not in ../shared/data")
     with h5py.File(path, "r") as f:
         data = f["volume"][...]
     meta = meta_from(data, max(data.shape))

@@ -7,6 +7,7 @@ import itertools
 import h5py
 import numpy as np
 import pytest
+from conftest import need
 
 from cluster.volume import lloyd_max
 from cluster.volume.quantize import fine_histogram, mse, uniform_levels, value_range
@@ -69,7 +70,7 @@ def test_bimodal_beats_uniform_by_far():
 def test_real_volumes_beat_uniform(shared_data, name):
     path = shared_data / name
     if not path.is_file():
-        pytest.skip(f"{name} not in ../shared/data")
+        need("data", f"{name} not in ../shared/data")
     with h5py.File(path, "r") as fh:
         data = fh["volume"][()]
     vr = value_range(data)

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from conftest import need
 
 from cluster.client import Client
 from cluster.service.local import LocalService, phantom_meta
@@ -38,11 +39,14 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
 def need_browser():
     """Playwright's sync API, or skip when Chromium or Playwright is missing."""
     if not CHROMIUM.exists():
-        pytest.skip("Debian chromium (/usr/bin/chromium) is not installed; `make test` installs it")
+        need(
+            "browser",
+            "Debian chromium (/usr/bin/chromium) is not installed; `make test` installs it",
+        )
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
-        pytest.skip("playwright is not installed in this environment")
+        need("browser", "playwright is not installed in this environment")
     return sync_playwright
 
 

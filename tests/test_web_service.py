@@ -15,6 +15,7 @@ from pathlib import Path
 
 import aiohttp
 import pytest
+from conftest import need
 from test_web_browser import (
     CHROMIUM,
     CHROMIUM_ARGS,
@@ -36,7 +37,7 @@ pytestmark = [pytest.mark.browser, pytest.mark.mpi, pytest.mark.slow, pytest.mar
 @pytest.fixture(scope="module")
 def service():
     if not MPIEXEC.exists():
-        pytest.skip("mpiexec (the mpich wheel) is not installed beside this Python")
+        need("mpi", "mpiexec (the mpich wheel) is not installed beside this Python")
     proc = ServiceJob("builtin:phantom@32", 2, "--brick", "16", threads=1)
     try:
         yield proc.wait_ready(180)

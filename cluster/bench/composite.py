@@ -86,7 +86,9 @@ def _worker(sizes: list[int], repeats: int, seed: int) -> None:
         for density in DENSITIES:
             image = _image(rank, order.index(rank), size, workers, density, seed)
             for strategy in STRATEGY_NAMES:
-                compose_s, total_s, sent = [], [], []
+                compose_s: list[float] = []
+                total_s: list[float] = []
+                sent: Any = []
                 for frame in range(repeats + 1):
                     stats: dict[str, Any] = {}
                     comm.Barrier()

@@ -15,10 +15,11 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from cluster.bench.report import Headline
 
-DEFAULTS = {"size": 512, "image": 512, "frames": 8, "workers": (1, 4), "brick": 256}
+DEFAULTS: dict[str, Any] = {"size": 512, "image": 512, "frames": 8, "workers": (1, 4), "brick": 256}
 
 
 def run(

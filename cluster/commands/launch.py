@@ -117,8 +117,8 @@ def _supervise(procs: dict[str, subprocess.Popen[Any]], stop: list[int]) -> int:
         if stop:
             # mpiexec forwards SIGTERM to every rank; the host then shuts the
             # workers down and all ranks finalise.
-            rc = stop_group(service, GRACE_S, kill_wait_s=None)
-            return 0 if rc in (0, -signal.SIGTERM, 143) else rc
+            stopped = stop_group(service, GRACE_S, kill_wait_s=None)
+            return 0 if stopped in (0, -signal.SIGTERM, 143) else stopped
         rc = service.poll()
         if rc is not None:
             if rc != 0:

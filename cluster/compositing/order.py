@@ -8,16 +8,22 @@ visibility order for every pixel at once.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike
 
 
 class CameraLike(Protocol):
     """What the order needs from :class:`cluster.style.camera.Camera`."""
 
-    eye: Sequence[float]
-    forward: Sequence[float]
-    projection: str
+    @property
+    def eye(self) -> ArrayLike: ...
+    @property
+    def forward(self) -> ArrayLike: ...
+    @property
+    def projection(self) -> str: ...
 
 
 def _lower_side_first(node: Mapping[str, Any], camera: CameraLike, projection: str) -> bool:
@@ -26,10 +32,10 @@ def _lower_side_first(node: Mapping[str, Any], camera: CameraLike, projection: s
         raise ValueError(f"k-d node axis must be 0, 1 or 2 (x/y/z), got {axis!r}")
     if projection == "orthographic":
         # Looking toward +axis: the lower-coordinate side is met first.
-        return float(camera.forward[axis]) >= 0.0
+        return float(np.asarray(camera.forward)[axis]) >= 0.0
     # Perspective: the side holding the eye is in front. An eye on the plane
     # sees each side along rays that never cross it, so either order works.
-    return float(camera.eye[axis]) <= float(node["pos"])
+    return float(np.asarray(camera.eye)[axis]) <= float(node["pos"])
 
 
 def visibility_order(tree: Mapping[str, Any], camera: CameraLike) -> list[int]:

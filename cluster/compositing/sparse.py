@@ -64,7 +64,7 @@ def _nonzero_mask(data: np.ndarray) -> np.ndarray:
     if data.strides[2] != data.itemsize:
         data = np.ascontiguousarray(data)
     words = data.view(np.uint64)
-    return (words[..., 0] | words[..., 1]) != 0
+    return np.asarray((words[..., 0] | words[..., 1]) != 0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,9 +96,9 @@ class SparseImage:
         if data.dtype != np.float32:
             data = data.astype(np.float32)
         if rect == EMPTY_RECT:
-            data = np.zeros((0, 0, 4), np.float32) if data.size == 0 else None
-            if data is None:
+            if data.size:
                 raise ValueError(f"an empty rect {self.rect!r} cannot carry pixel data")
+            data = np.zeros((0, 0, 4), np.float32)
         elif data.shape != (h, w, 4):
             raise ValueError(f"data shape must be (h, w, 4) = {(h, w, 4)}, got {data.shape}")
         object.__setattr__(self, "full_shape", full)
@@ -143,7 +143,8 @@ class SparseImage:
 
     def crop(self, rect: Rect) -> SparseImage:
         """The part of this image inside ``rect`` (a view; may be empty)."""
-        inter = rect_intersection(self.rect, tuple(int(v) for v in rect))
+        rx, ry, rw, rh = (int(v) for v in rect)
+        inter = rect_intersection(self.rect, (rx, ry, rw, rh))
         if rect_is_empty(inter):
             return SparseImage.empty(self.full_shape)
         x0, y0, w, h = inter

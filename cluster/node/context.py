@@ -20,7 +20,11 @@ def create_context(require: int = GL_REQUIRED) -> moderngl.Context:
     needed GL version is missing, instead of failing deep inside a draw.
     """
     try:
-        ctx = moderngl.create_standalone_context(backend="egl", require=require)
+        # moderngl's stub types ``backend`` wrongly (a dict); it is the backend name.
+        ctx = moderngl.create_standalone_context(
+            backend="egl",  # type: ignore[arg-type]
+            require=require,
+        )
     except Exception as exc:  # glcontext raises plain Exceptions for EGL failures
         raise RendererError(
             f"cannot create a headless OpenGL {require // 100}.{require % 100 // 10} "

@@ -51,7 +51,7 @@ def block_range(scalar: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]
 
 def visible_indices(pal: Any) -> np.ndarray:
     """``(256,)`` bool: scalar indices where some set's TF alpha is above 0."""
-    return (np.asarray(pal.tf)[:, :, 3] > 0).any(axis=0)
+    return np.asarray((np.asarray(pal.tf)[:, :, 3] > 0).any(axis=0))
 
 
 def block_occupancy(

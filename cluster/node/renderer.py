@@ -107,6 +107,7 @@ class BrickRenderer:
         self._released = False
         self._objects: list[Any] = []
         self._fbo: moderngl.Framebuffer | None = None
+        self._fbo_tex: moderngl.Texture | None = None
         self._fbo_size = (0, 0)
         self._pal_tex: Any = None
         self._pal_rows = 0
@@ -215,7 +216,7 @@ class BrickRenderer:
     def _set(self, name: str, value: Any) -> int:
         """Set a uniform if the compiler kept it; returns bytes sent."""
         try:
-            uniform = self.program[name]
+            uniform: Any = self.program[name]  # a Uniform: the shaders have no blocks here
         except KeyError:
             return 0
         if isinstance(value, np.ndarray):
@@ -274,6 +275,7 @@ class BrickRenderer:
         if self._fbo is None or self._fbo_size[0] < w or self._fbo_size[1] < h:
             if self._fbo is not None:
                 self._fbo.release()
+            if self._fbo_tex is not None:
                 self._fbo_tex.release()
             size = (max(w, self._fbo_size[0]), max(h, self._fbo_size[1]))
             self._fbo_tex = self.ctx.texture(size, 4, dtype="f4")

@@ -42,11 +42,11 @@ def _outer_faces(brick: Any, meta: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _corr(a: np.ndarray, exponent: float) -> np.ndarray:
-    return 1.0 - (1.0 - np.clip(a, 0.0, 1.0)) ** exponent
+    return np.asarray(1.0 - (1.0 - np.clip(a, 0.0, 1.0)) ** exponent)
 
 
 def _over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
-    return front + (1.0 - front[..., 3:4]) * back
+    return np.asarray(front + (1.0 - front[..., 3:4]) * back)
 
 
 def classify(brick: Any, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray]:

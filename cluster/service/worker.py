@@ -23,7 +23,16 @@ from typing import Any
 
 from mpi4py import MPI
 
-from cluster.service import mpi as wire
+from cluster.service.mpi import (
+    CMD_FRAME,
+    CMD_SHUTDOWN,
+    TAG_ERROR,
+    TAG_READY,
+    TAG_REPORT,
+    bcast_command,
+    send_object,
+    wait_request,
+)
 
 #: Failure injection for tests: the worker of world rank NPR_CLUSTER_FAIL_RANK
 #: (default 1) raises while rendering frame number NPR_CLUSTER_FAIL_AFTER + 1.
@@ -117,9 +126,9 @@ def run_worker(
     except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
         user = isinstance(exc, UserError)
         error = str(exc) if user else _short(exc)
-        wire.send_object(world, {**me, "error": error, "user": user}, 0, wire.TAG_READY)
+        send_object(world, {**me, "error": error, "user": user}, 0, TAG_READY)
         return _wait_shutdown(world, signals)
-    wire.send_object(world, {**me, "error": None}, 0, wire.TAG_READY)
+    send_object(world, {**me, "error": None}, 0, TAG_READY)
 
     try:
         with renderer:
@@ -131,8 +140,8 @@ def run_worker(
         traceback.print_exc(file=sys.stderr)
         print(f"npr-cluster serve: {message}", file=sys.stderr, flush=True)
         try:
-            wire.wait_request(
-                world.isend({"rank": rank, "error": message}, dest=0, tag=wire.TAG_ERROR),
+            wait_request(
+                world.isend({"rank": rank, "error": message}, dest=0, tag=TAG_ERROR),
                 timeout=2.0,
             )
         except Exception:  # noqa: BLE001 - aborting anyway
@@ -145,8 +154,8 @@ def run_worker(
 def _wait_shutdown(world: MPI.Comm, signals: _Signals) -> int:
     """Wait for the host's shutdown; the exit status it asks for (default 1)."""
     while True:
-        cmd = wire.bcast_command(world, None, 0, idle=signals.check)
-        if cmd.get("cmd") == wire.CMD_SHUTDOWN:
+        cmd = bcast_command(world, None, 0, idle=signals.check)
+        if cmd.get("cmd") == CMD_SHUTDOWN:
             return int(cmd.get("status", 1)) or 1
 
 
@@ -167,10 +176,10 @@ def _loop(
     style_key: Any = None
     style: Style | None = None
     while True:
-        cmd = wire.bcast_command(world, None, 0, idle=signals.check)
-        if cmd.get("cmd") == wire.CMD_SHUTDOWN:
+        cmd = bcast_command(world, None, 0, idle=signals.check)
+        if cmd.get("cmd") == CMD_SHUTDOWN:
             return int(cmd.get("status", 0))
-        if cmd.get("cmd") != wire.CMD_FRAME:
+        if cmd.get("cmd") != CMD_FRAME:
             continue
         times: dict[str, Any] = {}
         error = None
@@ -214,4 +223,4 @@ def _loop(
             gstats.get("gather_bytes_sent", 0)
         )
         report = {"rank": rank, "seq": cmd["seq"], "times": times, "error": error}
-        wire.send_object(world, report, 0, wire.TAG_REPORT)
+        send_object(world, report, 0, TAG_REPORT)

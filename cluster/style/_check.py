@@ -43,7 +43,9 @@ def child(path: str, key: str | int) -> str:
     return f"{path}.{key}" if path else key
 
 
-def mapping(value: Any, path: str, err: type[UserError], allowed: Sequence[str]) -> Mapping:
+def mapping(
+    value: Any, path: str, err: type[UserError], allowed: Sequence[str]
+) -> Mapping[str, Any]:
     """A JSON object whose keys are all in ``allowed``."""
     if not isinstance(value, Mapping):
         where = path or "document"
@@ -121,7 +123,7 @@ def array(
     length: int | None = None,
     min_len: int = 0,
     max_len: int | None = None,
-) -> list:
+) -> list[Any]:
     """A JSON array, of exactly ``length`` items or between ``min_len`` and ``max_len``."""
     if isinstance(value, str | bytes | Mapping) or not isinstance(value, Sequence):
         fail(err, f"{path} must be an array, got {show(value)}")
@@ -148,7 +150,7 @@ def vector(
     return tuple(number(v, child(path, i), err, lo, hi) for i, v in enumerate(items))
 
 
-def nonzero_vector(value: Any, path: str, err: type[UserError], bound: float) -> tuple:
+def nonzero_vector(value: Any, path: str, err: type[UserError], bound: float) -> tuple[float, ...]:
     vec = vector(value, path, err, 3, -bound, bound)
     if math.sqrt(sum(c * c for c in vec)) < 1e-9:
         fail(err, f"{path} must not be the zero vector, got {show(list(vec))}")

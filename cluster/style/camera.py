@@ -80,7 +80,7 @@ class Camera:
 
     def to_world(self, v_view: np.ndarray) -> np.ndarray:
         """Rotate view-space direction(s) ``(..., 3)`` to world space."""
-        return np.asarray(v_view, dtype=np.float64) @ self.rotation
+        return np.asarray(np.asarray(v_view, dtype=np.float64) @ self.rotation)
 
     def pixel_ndc(self) -> tuple[np.ndarray, np.ndarray]:
         """NDC x and y of every pixel centre, each ``(H, W)``; row 0 is the top."""
@@ -116,4 +116,4 @@ class Camera:
         n = np.linalg.norm(self.eye)
         if n < 1e-9:  # eye inside at the centre: fall back to the view axis
             return -self.forward
-        return self.eye / n
+        return np.asarray(self.eye / n)

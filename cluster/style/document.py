@@ -17,7 +17,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from cluster.errors import UserError
 from cluster.style import _check as ck
@@ -78,7 +78,7 @@ def _read_json(path: str | Path, err: type[UserError], what: str) -> Any:
         ) from None
 
 
-def _write_json(data: dict, path: str | Path) -> None:
+def _write_json(data: dict[str, Any], path: str | Path) -> None:
     Path(path).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
 
 
@@ -261,7 +261,8 @@ class RenderSet:
     gradient: Gradient = field(default_factory=Gradient)
     position: Position = field(default_factory=Position)
 
-    _PARTS = {
+    # Each part class has ``parse(d, path)`` and a no-argument default.
+    _PARTS: ClassVar[dict[str, Any]] = {
         "transfer": Transfer,
         "tone": Tone,
         "silhouette": Silhouette,
@@ -337,8 +338,9 @@ class Style:
         except StyleError as exc:
             raise StyleError(f"style file {str(path)!r}: {exc}") from None
 
-    def to_dict(self) -> dict:
-        return _plain(self)
+    def to_dict(self) -> dict[str, Any]:
+        doc: dict[str, Any] = _plain(self)
+        return doc
 
     def to_json(self, path: str | Path) -> None:
         _write_json(self.to_dict(), path)
@@ -411,8 +413,9 @@ class View:
         except ViewError as exc:
             raise ViewError(f"view file {str(path)!r}: {exc}") from None
 
-    def to_dict(self) -> dict:
-        return _plain(self)
+    def to_dict(self) -> dict[str, Any]:
+        doc: dict[str, Any] = _plain(self)
+        return doc
 
     def to_json(self, path: str | Path) -> None:
         _write_json(self.to_dict(), path)

@@ -76,7 +76,7 @@ def piecewise(points: Any, x: np.ndarray) -> np.ndarray:
     i = np.minimum(t.astype(np.intp), n - 2)
     w = (t - i)[:, None]
     lo = fp[i]
-    return lo + w * (fp[i + 1] - lo)
+    return np.asarray(lo + w * (fp[i + 1] - lo))
 
 
 @functools.lru_cache(maxsize=256)
@@ -93,7 +93,7 @@ def _padded(curves: tuple[tuple[tuple[float, ...], ...], ...]) -> np.ndarray:
     return pts
 
 
-def piecewise_many(curves: Sequence[tuple], x: np.ndarray) -> np.ndarray:
+def piecewise_many(curves: Sequence[tuple[Any, ...]], x: np.ndarray) -> np.ndarray:
     """Evaluate M piecewise-linear curves at once: ``x`` is ``(M, m)`` or ``(m,)``.
 
     Same semantics as :func:`piecewise` (clamped ends, right-hand value at a
@@ -117,7 +117,7 @@ def piecewise_many(curves: Sequence[tuple], x: np.ndarray) -> np.ndarray:
     w = np.where(ok, (x - x0) / np.where(ok, span, 1.0), x >= x1)
     w = np.minimum(np.maximum(w, 0.0), 1.0)[:, :, None]
     lo = pts[rows, i, 1:]
-    return lo + w * (pts[rows, i + 1, 1:] - lo)
+    return np.asarray(lo + w * (pts[rows, i + 1, 1:] - lo))
 
 
 def _unit(v: Any) -> np.ndarray:
@@ -140,12 +140,12 @@ def silhouette_curve(s: np.ndarray, width: Any, fade: Any, opacity: Any) -> np.n
     fade = np.asarray(fade, dtype=np.float64)
     safe = np.where(fade > 0, fade, 1.0)
     ramp = np.where(fade > 0, np.clip(1 - (s - width) / safe, 0.0, 1.0), 0.0)
-    return opacity * np.where(s <= width, 1.0, ramp)
+    return np.asarray(opacity * np.where(s <= width, 1.0, ramp))
 
 
 @functools.lru_cache(maxsize=64)
 def _static_tables(
-    parts: tuple[tuple[Transfer, Any, bool, tuple], ...], levels_bytes: bytes
+    parts: tuple[tuple[Transfer, Any, bool, tuple[Any, ...]], ...], levels_bytes: bytes
 ) -> tuple[np.ndarray, ...]:
     """The view-independent tables ``tf``, ``g1``, ``g2``, ``pos`` (float32, read-only).
 

@@ -95,7 +95,7 @@ _OFF = {"enabled": False}
 _SIL = {"enabled": True, "width": 0.25, "fade": 0.2, "opacity": 1.0, "color": [0, 0, 0]}
 
 
-def _one_set(c: Classes, tone: bool, sil: bool, depth: bool, name: str) -> dict:
+def _one_set(c: Classes, tone: bool, sil: bool, depth: bool, name: str) -> dict[str, Any]:
     return {
         "depth_cue": {"enabled": depth},
         "sets": [
@@ -112,7 +112,7 @@ def _one_set(c: Classes, tone: bool, sil: bool, depth: bool, name: str) -> dict:
     }
 
 
-def _illustration(c: Classes) -> dict:
+def _illustration(c: Classes) -> dict[str, Any]:
     inner = {
         "name": "inner",
         "transfer": {"space": "value", "points": _tf_dense(c)},
@@ -141,7 +141,7 @@ def _illustration(c: Classes) -> dict:
     return {"depth_cue": {"enabled": True}, "sets": [inner, shell]}
 
 
-_PRESETS: dict[str, Callable[[Classes], dict]] = {
+_PRESETS: dict[str, Callable[[Classes], dict[str, Any]]] = {
     "plain": lambda c: _one_set(c, False, False, False, "plain"),
     "tone": lambda c: _one_set(c, True, False, False, "tone"),
     "tone-silhouette": lambda c: _one_set(c, True, True, False, "tone-silhouette"),
@@ -155,7 +155,7 @@ def names() -> list[str]:
     return list(_PRESETS)
 
 
-def document(name: str, meta: Any) -> dict:
+def document(name: str, meta: Any) -> dict[str, Any]:
     """The preset as a plain style dict (before validation)."""
     if name not in _PRESETS:
         raise StyleError(f"unknown preset {name!r} (choose from: {', '.join(_PRESETS)})")

@@ -9,9 +9,11 @@ ranks of one job) serialise on a lock file, so one prepares and the rest reuse.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import os
 import re
+from collections.abc import Iterator
 from pathlib import Path
 
 from cluster.errors import UserError
@@ -37,7 +39,7 @@ def _content_hash(path: Path) -> str:
     for f in files:
         try:
             with open(f, "rb") as fh:
-                for block in iter(lambda fh=fh: fh.read(1 << 22), b""):
+                for block in iter(functools.partial(fh.read, 1 << 22), b""):
                     h.update(block)
         except OSError as exc:
             raise UserError(f"cannot read input file '{f}': {exc.strerror}") from None
@@ -70,7 +72,7 @@ def cache_path(
 
 
 @contextlib.contextmanager
-def _lock(path: Path):
+def _lock(path: Path) -> Iterator[None]:
     import fcntl
 
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -115,13 +115,13 @@ def angular_errors(vectors: np.ndarray, code: np.ndarray | None = None) -> np.nd
         dots = np.concatenate(
             [(vectors[i : i + 65536] @ code.T).max(axis=1) for i in range(0, len(vectors), 65536)]
         )
-    return np.degrees(np.arccos(np.clip(dots, -1.0, 1.0)))
+    return np.asarray(np.degrees(np.arccos(np.clip(dots, -1.0, 1.0))))
 
 
 def random_directions(n: int, seed: int = 0) -> np.ndarray:
     """``n`` uniformly random unit vectors from a fixed seed."""
     v = np.random.default_rng(seed).normal(size=(n, 3))
-    return v / np.linalg.norm(v, axis=1, keepdims=True)
+    return np.asarray(v / np.linalg.norm(v, axis=1, keepdims=True))
 
 
 def codebook_errors(code: np.ndarray | None = None, n: int = 200_000) -> tuple[float, float]:
@@ -155,7 +155,7 @@ def _cell_dirs(face: int, u: np.ndarray, w: np.ndarray) -> np.ndarray:
     out[..., major] = -1.0 if sign else 1.0
     out[..., (major + 1) % 3] = u
     out[..., (major + 2) % 3] = w
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return np.asarray(out / np.linalg.norm(out, axis=-1, keepdims=True))
 
 
 @functools.cache
@@ -241,4 +241,4 @@ def _nearest(v: np.ndarray) -> np.ndarray:
             bd[upd] = d[better]
             bi[upd] = ci[better]
         best[multi] = bi
-    return best.astype(np.uint8)
+    return np.asarray(best.astype(np.uint8))

@@ -8,11 +8,14 @@ import os
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cluster.errors import UserError, check_writable
+
+if TYPE_CHECKING:
+    import h5py
 
 from .types import FORMAT_NAME, FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
 
@@ -44,7 +47,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise
 
 
-def _write_meta(fh, meta: VolumeMeta) -> None:
+def _write_meta(fh: h5py.File, meta: VolumeMeta) -> None:
     fh.attrs["format"] = FORMAT_NAME
     fh.attrs["format_version"] = meta.format_version
     for key in ("shape_zyx", "spacing_zyx", "value_range", "world_size_xyz"):
@@ -63,7 +66,7 @@ def _write_meta(fh, meta: VolumeMeta) -> None:
         group.create_dataset(key, data=np.asarray(getattr(meta, key)))
 
 
-def _write_brick(fh, brick: Brick) -> None:
+def _write_brick(fh: h5py.File, brick: Brick) -> None:
     group = fh.create_group(f"bricks/{brick.index}")
     b = brick.scalar.shape[0]
     chunks = (min(b, 32), b, b)
@@ -119,7 +122,7 @@ def is_prepared(path: str | Path) -> bool:
         if not h5py.is_hdf5(path):
             return False
         with h5py.File(path, "r") as fh:
-            return fh.attrs.get("format") == FORMAT_NAME
+            return bool(fh.attrs.get("format") == FORMAT_NAME)
     except OSError:
         return False
 
@@ -159,7 +162,7 @@ class PreparedFile:
         arrays = {k: self._fh["meta"][k][()] for k in _META_ARRAYS}
         dataset = str(a["dataset"]) or None
 
-        def t(key: str, kind=float) -> tuple:
+        def t(key: str, kind: type = float) -> tuple[Any, ...]:
             return tuple(kind(v) for v in a[key])
 
         return VolumeMeta(

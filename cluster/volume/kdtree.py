@@ -10,6 +10,7 @@ side first, so brick i is worker rank i + 1.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,7 +36,7 @@ class World:
 
     @property
     def physical_xyz(self) -> np.ndarray:
-        return self.shape_xyz * self.spacing_xyz
+        return np.asarray(self.shape_xyz * self.spacing_xyz)
 
     @property
     def scale(self) -> float:
@@ -62,7 +63,9 @@ class World:
     def to_voxel(self, axis_xyz: int, world: np.ndarray) -> np.ndarray:
         """Continuous voxel index (voxel centres are integers) of world coordinates."""
         s = self.spacing_xyz[axis_xyz]
-        return (np.asarray(world) / self.scale + self.physical_xyz[axis_xyz] / 2.0) / s - 0.5
+        return np.asarray(
+            (np.asarray(world) / self.scale + self.physical_xyz[axis_xyz] / 2.0) / s - 0.5
+        )
 
 
 def kd_split(
@@ -104,7 +107,9 @@ def kd_split(
     return tree, boxes
 
 
-def world_box(world: World, lo_zyx, hi_zyx) -> tuple[np.ndarray, np.ndarray]:
+def world_box(
+    world: World, lo_zyx: Sequence[int], hi_zyx: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray]:
     """World box (lo_xyz, hi_xyz) of a half-open voxel range."""
     lo = np.array([world.boundary(a, lo_zyx[2 - a]) for a in range(3)])
     hi = np.array([world.boundary(a, hi_zyx[2 - a]) for a in range(3)])

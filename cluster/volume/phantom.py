@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 DEFAULT_SIZE = 256
 FALLOFF_VOXELS = 2.0
@@ -21,66 +22,68 @@ FALLOFF_VOXELS = 2.0
 SdFn = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
-def _ellipsoid(c, r) -> tuple[np.ndarray, np.ndarray, SdFn]:
+def _ellipsoid(c: ArrayLike, r: ArrayLike) -> tuple[np.ndarray, np.ndarray, SdFn]:
     c, r = np.asarray(c, np.float32), np.asarray(r, np.float32)
 
-    def sd(x, y, z):
+    def sd(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         k = ((x - c[0]) / r[0]) ** 2 + ((y - c[1]) / r[1]) ** 2 + ((z - c[2]) / r[2]) ** 2
-        return (np.sqrt(k) - 1.0) * r.min()
+        return np.asarray((np.sqrt(k) - 1.0) * r.min())
 
     return c - r, c + r, sd
 
 
-def _box(c, half, rounding) -> tuple[np.ndarray, np.ndarray, SdFn]:
+def _box(c: ArrayLike, half: ArrayLike, rounding: float) -> tuple[np.ndarray, np.ndarray, SdFn]:
     c, b = np.asarray(c, np.float32), np.asarray(half, np.float32) - rounding
 
-    def sd(x, y, z):
+    def sd(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         qx = np.abs(x - c[0]) - b[0]
         qy = np.abs(y - c[1]) - b[1]
         qz = np.abs(z - c[2]) - b[2]
         out = np.sqrt(np.maximum(qx, 0) ** 2 + np.maximum(qy, 0) ** 2 + np.maximum(qz, 0) ** 2)
         inside = np.minimum(np.maximum(np.maximum(qx, qy), qz), 0)
-        return out + inside - rounding
+        return np.asarray(out + inside - rounding)
 
     return c - b - rounding, c + b + rounding, sd
 
 
-def _tube(axis: int, c, radius, length) -> tuple[np.ndarray, np.ndarray, SdFn]:
+def _tube(
+    axis: int, c: ArrayLike, radius: float, length: float
+) -> tuple[np.ndarray, np.ndarray, SdFn]:
     """Tube along a coordinate axis through point c, half-length ``length``."""
     c = np.asarray(c, np.float32)
     half = np.full(3, radius, np.float32)
     half[axis] = length
 
-    def sd(x, y, z):
+    def sd(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         p = (x - c[0], y - c[1], z - c[2])
         a, b = (p[i] for i in range(3) if i != axis)
         radial = np.sqrt(a * a + b * b) - radius
-        return np.maximum(radial, np.abs(p[axis]) - length)
+        return np.asarray(np.maximum(radial, np.abs(p[axis]) - length))
 
     return c - half, c + half, sd
 
 
-def _ring(c, big, small) -> tuple[np.ndarray, np.ndarray, SdFn]:
+def _ring(c: ArrayLike, big: float, small: float) -> tuple[np.ndarray, np.ndarray, SdFn]:
     c = np.asarray(c, np.float32)
     half = np.array([big + small, big + small, small], np.float32)
 
-    def sd(x, y, z):
+    def sd(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         q = np.sqrt((x - c[0]) ** 2 + (y - c[1]) ** 2) - big
-        return np.sqrt(q * q + (z - c[2]) ** 2) - small
+        return np.asarray(np.sqrt(q * q + (z - c[2]) ** 2) - small)
 
     return c - half, c + half, sd
 
 
-def _capsule(a, b, radius) -> tuple[np.ndarray, np.ndarray, SdFn]:
+def _capsule(a: ArrayLike, b: ArrayLike, radius: float) -> tuple[np.ndarray, np.ndarray, SdFn]:
     a, b = np.asarray(a, np.float32), np.asarray(b, np.float32)
     ba = b - a
     bb = float(ba @ ba)
 
-    def sd(x, y, z):
+    def sd(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         px, py, pz = x - a[0], y - a[1], z - a[2]
         h = np.clip((px * ba[0] + py * ba[1] + pz * ba[2]) / bb, 0.0, 1.0)
         dx, dy, dz = px - ba[0] * h, py - ba[1] * h, pz - ba[2] * h
-        return np.sqrt(dx * dx + dy * dy + dz * dz) - radius
+        return np.asarray(np.sqrt(dx * dx + dy * dy + dz * dz) - radius)
 
     return np.minimum(a, b) - radius, np.maximum(a, b) + radius, sd
 

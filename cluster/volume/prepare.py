@@ -14,7 +14,7 @@ uint8 texels plus one slab's float32 temporaries.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -41,7 +41,7 @@ def check_params(workers: int, brick: int) -> None:
         raise UserError(f"--brick must be in [{MIN_BRICK}, {MAX_BRICK}], got {brick}")
 
 
-def _bar(progress: bool, total: int, desc: str):
+def _bar(progress: bool, total: int, desc: str) -> Any:
     from tqdm import tqdm
 
     return tqdm(total=total, desc=desc, disable=not progress, leave=False, unit="slab")
@@ -75,7 +75,9 @@ def quantiser(volume: Volume, vrange: tuple[float, float]) -> dict[str, Any]:
     }
 
 
-def magnitude_scale(data: np.ndarray, spacing_zyx, percentile: float = MAGNITUDE_PERCENTILE):
+def magnitude_scale(
+    data: np.ndarray, spacing_zyx: Sequence[float], percentile: float = MAGNITUDE_PERCENTILE
+) -> float:
     """Percentile of |grad| over a regular voxel lattice (every voxel for small volumes)."""
     shape = data.shape
     total = int(np.prod(shape))

@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 FINE_BINS = 65536
 DP_BINS = 512
@@ -28,10 +29,13 @@ def _centres(counts: np.ndarray, edges: np.ndarray | None) -> np.ndarray:
     edges = np.asarray(edges, dtype=np.float64)
     if edges.shape != (len(counts) + 1,):
         raise ValueError(f"edges must have {len(counts) + 1} entries, got {edges.shape}")
-    return (edges[:-1] + edges[1:]) / 2
+    return np.asarray((edges[:-1] + edges[1:]) / 2)
 
 
-def _cluster_sums(w: np.ndarray, x: np.ndarray):
+Sums = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _cluster_sums(w: np.ndarray, x: np.ndarray) -> Sums:
     cw = np.concatenate([[0.0], np.cumsum(w)])
     cwx = np.concatenate([[0.0], np.cumsum(w * x)])
     cwxx = np.concatenate([[0.0], np.cumsum(w * x * x)])
@@ -65,7 +69,9 @@ def _dp_partition(w: np.ndarray, x: np.ndarray, levels: int) -> np.ndarray:
     return starts
 
 
-def _levels_from_thresholds(w: np.ndarray, x: np.ndarray, sums, thresholds: np.ndarray):
+def _levels_from_thresholds(
+    w: np.ndarray, x: np.ndarray, sums: Sums, thresholds: np.ndarray
+) -> np.ndarray:
     """Centroid of each cell; an empty cell gets the middle of its interval."""
     cw, cwx, _ = sums
     bounds = np.concatenate([[0], np.searchsorted(x, thresholds, side="right"), [len(x)]])
@@ -75,7 +81,7 @@ def _levels_from_thresholds(w: np.ndarray, x: np.ndarray, sums, thresholds: np.n
     hi = np.concatenate([thresholds, [x[-1]]])
     with np.errstate(invalid="ignore", divide="ignore"):
         new = np.where(mass > 0, moment / np.where(mass > 0, mass, 1.0), (lo + hi) / 2)
-    return new
+    return np.asarray(new)
 
 
 def lloyd_max(
@@ -136,10 +142,12 @@ def lloyd_max(
 
 
 def _mid(lv: np.ndarray) -> np.ndarray:
-    return (lv[:-1] + lv[1:]) / 2
+    return np.asarray((lv[:-1] + lv[1:]) / 2)
 
 
-def _lloyd(w, x, sums, lv, iterations: int = LLOYD_ITERATIONS) -> np.ndarray:
+def _lloyd(
+    w: np.ndarray, x: np.ndarray, sums: Sums, lv: ArrayLike, iterations: int = LLOYD_ITERATIONS
+) -> np.ndarray:
     lv = np.asarray(lv, dtype=np.float64)
     prev = None
     for _ in range(iterations):
@@ -154,7 +162,7 @@ def _lloyd(w, x, sums, lv, iterations: int = LLOYD_ITERATIONS) -> np.ndarray:
     for i in range(1, len(lv)):
         if lv[i] <= lv[i - 1]:
             lv[i] = np.nextafter(lv[i - 1], np.inf)
-    return lv
+    return np.asarray(lv)
 
 
 def _pad_levels(x: np.ndarray, levels: int, centres: np.ndarray) -> np.ndarray:
@@ -173,7 +181,9 @@ def uniform_levels(lo: float, hi: float, levels: int = 256) -> np.ndarray:
     return lo + (np.arange(levels) + 0.5) * step
 
 
-def mse(counts: np.ndarray, centres: np.ndarray, levels: np.ndarray, thresholds) -> float:
+def mse(
+    counts: np.ndarray, centres: np.ndarray, levels: np.ndarray, thresholds: ArrayLike
+) -> float:
     """Mean squared error of quantising the histogram's mass (at bin centres)."""
     counts = np.asarray(counts, dtype=np.float64)
     idx = np.searchsorted(thresholds, centres, side="right")
@@ -200,7 +210,9 @@ def value_range(data: np.ndarray, slab: int = 16) -> tuple[float, float]:
     return lo, hi
 
 
-def fine_histogram(data: np.ndarray, vrange: tuple[float, float], slab: int = 16):
+def fine_histogram(
+    data: np.ndarray, vrange: tuple[float, float], slab: int = 16
+) -> tuple[np.ndarray, np.ndarray]:
     """Counts and edges of the fine histogram (see module docstring)."""
     lo, hi = vrange
     integer = np.issubdtype(data.dtype, np.integer)

@@ -135,7 +135,7 @@ def _spacing(value: Any, where: str) -> tuple[float, float, float]:
         raise UserError(f"'{where}': spacing must be 3 numbers, got {value!r}") from None
     if len(sp) != 3:
         raise UserError(f"'{where}': spacing must be 3 numbers (dz, dy, dx), got {list(sp)}")
-    return sp  # type: ignore[return-value]
+    return sp
 
 
 def _read_hdf5(path: Path, dataset: str | None) -> Volume:

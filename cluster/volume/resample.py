@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .kdtree import World
 
@@ -49,7 +50,9 @@ class AxisTaps:
         return int(self.index.max()) + 1
 
 
-def texel_geometry(lo_xyz: np.ndarray, hi_xyz: np.ndarray, brick: int):
+def texel_geometry(
+    lo_xyz: ArrayLike, hi_xyz: ArrayLike, brick: int
+) -> tuple[np.ndarray, np.ndarray]:
     step = (np.asarray(hi_xyz, float) - np.asarray(lo_xyz, float)) / (brick - 2)
     origin = np.asarray(lo_xyz, float) - step / 2
     return origin, step
@@ -65,7 +68,7 @@ def axis_taps(world: World, axis_xyz: int, positions: np.ndarray) -> AxisTaps:
     return AxisTaps(idx, w)
 
 
-def brick_taps(world: World, lo_xyz, hi_xyz, brick: int) -> list[AxisTaps]:
+def brick_taps(world: World, lo_xyz: ArrayLike, hi_xyz: ArrayLike, brick: int) -> list[AxisTaps]:
     """Taps for every texel axis of a brick, in zyx order."""
     origin, step = texel_geometry(lo_xyz, hi_xyz, brick)
     texels = np.arange(brick)
@@ -153,7 +156,7 @@ def block_summary(scalar: np.ndarray, block: int = 8) -> tuple[np.ndarray, np.nd
     return mn, mx
 
 
-def _block_reduce(a: np.ndarray, axis: int, block: int, op) -> np.ndarray:
+def _block_reduce(a: np.ndarray, axis: int, block: int, op: np.ufunc) -> np.ndarray:
     n = a.shape[axis]
     nb = -(-n // block)
     pad = nb * block - n

@@ -60,7 +60,7 @@ class GatewayConfig:
 CONFIG = web.AppKey("config", GatewayConfig)
 METRICS = web.AppKey("metrics", Metrics)
 ZMQ = web.AppKey("zmq", zmq.asyncio.Context)
-SOCKETS = web.AppKey("sockets", set)
+SOCKETS: web.AppKey[set[Any]] = web.AppKey("sockets", set)
 
 
 def preset_names() -> list[str]:
@@ -123,7 +123,8 @@ async def _websocket(request: web.Request) -> web.StreamResponse:
 
 
 async def _on_shutdown(app: web.Application) -> None:
-    for ws in list(app[SOCKETS]):
+    sockets: set[Any] = app[SOCKETS]
+    for ws in list(sockets):
         await ws.close(code=1001, message=b"gateway shutting down")
 
 

@@ -9,7 +9,7 @@ import sys
 
 from mpi4py import MPI
 
-from cluster.service import mpi as wire
+from cluster.service import mpi
 
 
 def main() -> int:
@@ -17,13 +17,13 @@ def main() -> int:
     commands = [
         {"cmd": "frame", "seq": 1, "view": {"eye": [0, 0, 3]}},
         {"cmd": "frame", "seq": 2, "style": {"sets": [{"points": list(range(3000))}]}},
-        {"cmd": "frame", "seq": 3, "blob": "x" * (wire.INLINE_BYTES - 60)},  # at the edge
-        {"cmd": "frame", "seq": 4, "blob": "y" * wire.INLINE_BYTES},
+        {"cmd": "frame", "seq": 3, "blob": "x" * (mpi.INLINE_BYTES - 60)},  # at the edge
+        {"cmd": "frame", "seq": 4, "blob": "y" * mpi.INLINE_BYTES},
         {"cmd": "shutdown"},
     ]
     ok = True
     for want in commands:
-        got = wire.bcast_command(comm, want if comm.rank == 0 else None, 0)
+        got = mpi.bcast_command(comm, want if comm.rank == 0 else None, 0)
         ok &= got == want
     ok = comm.allreduce(ok, op=MPI.LAND)
     if comm.rank == 0:

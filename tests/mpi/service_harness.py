@@ -72,10 +72,10 @@ class Service(ServiceJob):
 def running(workers: int, volume: str = "builtin:phantom@24", brick: int = 16, **kw: Any
             ) -> Iterator[Service]:  # fmt: skip
     """A ready service for a test module's fixture; skips without mpiexec; stopped after."""
-    import pytest
+    from conftest import need
 
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     svc = Service(workers, volume, brick, **kw)
     try:
         svc.wait_ready()
