@@ -7,18 +7,18 @@ the maximum TF alpha over all sets, used for the combined early-out.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from scipy import ndimage
 
+from cluster.style.palettes import Palettes
 from cluster.volume.resample import block_summary
+from cluster.volume.types import Brick
 
 ROWS_PER_SET = 5
 ROW_TF, ROW_TONE_SIL, ROW_SPEC, ROW_GRAD, ROW_POS = range(ROWS_PER_SET)
 
 
-def pack_palettes(pal: Any) -> np.ndarray:
+def pack_palettes(pal: Palettes) -> np.ndarray:
     """Rows of the palette table, ``(ROWS_PER_SET * K + 1, 256, 4)`` float32."""
     tf = np.asarray(pal.tf, np.float32)
     k = tf.shape[0]
@@ -49,7 +49,7 @@ def block_range(scalar: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]
     return lo.astype(np.uint8), hi.astype(np.uint8)
 
 
-def visible_indices(pal: Any) -> np.ndarray:
+def visible_indices(pal: Palettes) -> np.ndarray:
     """``(256,)`` bool: scalar indices where some set's TF alpha is above 0."""
     return np.asarray((np.asarray(pal.tf)[:, :, 3] > 0).any(axis=0))
 
@@ -68,7 +68,7 @@ def block_occupancy(
     return (csum[hi + 1] - csum[lo]) > 0
 
 
-def pack_voxels(brick: Any) -> np.ndarray:
+def pack_voxels(brick: Brick) -> np.ndarray:
     """Scalar, direction and magnitude interleaved as RGBA8 texels, ``(B, B, B, 4)``."""
     shape = np.shape(brick.scalar)
     out = np.zeros((*shape, 4), np.uint8)

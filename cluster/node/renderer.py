@@ -16,9 +16,12 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from cluster.compositing.sparse import SparseImage
 from cluster.node import packing, shaders
 from cluster.node.context import RendererError, create_context
-from cluster.volume.types import OUTER_FACE_EPS
+from cluster.style.camera import Camera
+from cluster.style.palettes import Palettes
+from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
 
 STOP_ALPHA = 1.0 - 1.0 / 2048.0
 """Rays stop once this opaque: what lies behind changes a channel by < 1/2048."""
@@ -38,7 +41,7 @@ def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], 
     return SparseImage(full_shape=full_shape, rect=rect, data=data)
 
 
-def screen_rect(camera: Any, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
+def screen_rect(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
     """``(x0, y0, w, h)`` pixels (y0 from the top) whose rays may meet box [lo, hi].
 
     The hull of the projected corners, grown by a pixel and clipped to the
@@ -90,8 +93,8 @@ class BrickRenderer:
 
     def __init__(
         self,
-        brick: Any,
-        meta: Any,
+        brick: Brick,
+        meta: VolumeMeta,
         ctx: moderngl.Context | None = None,
         palette_mode: str = "ubo",
         block: int = SKIP_BLOCK,
@@ -131,7 +134,7 @@ class BrickRenderer:
 
     # -- setup ---------------------------------------------------------------
 
-    def _setup(self, brick: Any, meta: Any) -> None:
+    def _setup(self, brick: Brick, meta: VolumeMeta) -> None:
         ctx = self.ctx
         self._programs: dict[int, tuple[moderngl.Program, moderngl.VertexArray]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
@@ -283,7 +286,7 @@ class BrickRenderer:
             self._fbo_size = size
         return self._fbo
 
-    def render(self, palettes: Any, camera: Any):
+    def render(self, palettes: Palettes, camera: Camera) -> SparseImage:
         """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage."""
         if self._released:
             raise RuntimeError("BrickRenderer.render() after release()")

@@ -11,19 +11,18 @@ independently of the GL shader; it shares only the palettes and the camera.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
 from cluster.compositing import SparseImage
 from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes
-from cluster.volume.types import OUTER_FACE_EPS
+from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
 
 _EPS = 1e-9
 
 
-def _plane_range(brick: Any, forward: np.ndarray, ds: float) -> tuple[int, int]:
+def _plane_range(brick: Brick, forward: np.ndarray, ds: float) -> tuple[int, int]:
     # Over the box widened by the outer-face tolerance (a superset is harmless:
     # ownership is decided per sample).
     lo = np.asarray(brick.lo_xyz, dtype=np.float64) - OUTER_FACE_EPS
@@ -33,7 +32,7 @@ def _plane_range(brick: Any, forward: np.ndarray, ds: float) -> tuple[int, int]:
     return math.ceil(proj.min() / ds - 1e-6), math.floor(proj.max() / ds + 1e-6)
 
 
-def _outer_faces(brick: Any, meta: Any) -> tuple[np.ndarray, np.ndarray]:
+def _outer_faces(brick: Brick, meta: VolumeMeta) -> tuple[np.ndarray, np.ndarray]:
     """Per axis: is the brick's lower / upper face on the volume's outer face?"""
     face = 0.5 * np.asarray(meta.world_size_xyz, dtype=np.float64)
     lower = np.asarray(brick.lo_xyz, dtype=np.float64) <= -face + _EPS
@@ -49,7 +48,7 @@ def _over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
     return np.asarray(front + (1.0 - front[..., 3:4]) * back)
 
 
-def classify(brick: Any, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray]:
+def classify(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray]:
     """Post-classified unit outputs at world points ``p`` ``(S, 3)``, per set.
 
     Returns arrays with a leading set axis ``K``: ``tf`` (K, S, 4), ``tone``
@@ -89,7 +88,7 @@ def classify(brick: Any, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def shade(brick: Any, pal: Palettes, p: np.ndarray) -> np.ndarray:
+def shade(brick: Brick, pal: Palettes, p: np.ndarray) -> np.ndarray:
     """Premultiplied RGBA ``(S, 4)`` of samples at world points ``p`` (all owned)."""
     u = classify(brick, pal, p)
     r = pal.radius
@@ -117,7 +116,7 @@ def shade(brick: Any, pal: Palettes, p: np.ndarray) -> np.ndarray:
 
 
 def render_brick(
-    brick: Any, meta: Any, palettes: Palettes, camera: Camera, max_samples: int = 1 << 18
+    brick: Brick, meta: VolumeMeta, palettes: Palettes, camera: Camera, max_samples: int = 1 << 18
 ) -> SparseImage:
     """Full-frame premultiplied RGBA image of one brick (row 0 = top).
 
