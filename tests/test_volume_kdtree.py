@@ -63,7 +63,8 @@ def test_world_boxes_tile_the_world_box(workers):
 
 
 def _check_node(node, world, boxes, lo, hi, workers):
-    """Split planes match the children's boxes; the lower side has floor(P/2) workers."""
+    """Every node cuts its box's longest physical axis (the first on a tie) at a plane
+    that bounds its children's boxes; the lower side has floor(P/2) workers."""
     if "brick" in node:
         wlo, whi = world_box(world, *boxes[node["brick"]])
         np.testing.assert_allclose(wlo, lo)
@@ -72,7 +73,8 @@ def _check_node(node, world, boxes, lo, hi, workers):
         return
     a, pos = node["axis"], node["pos"]
     ext = (hi - lo) * 1.0
-    assert ext[a] == pytest.approx(ext.max()) or ext[a] > 0
+    longest = np.flatnonzero(np.isclose(ext, ext.max()))
+    assert a == longest[0], f"cut axis {a} but the longest of {ext} is axis {longest[0]}"
     left_hi, right_lo = hi.copy(), lo.copy()
     left_hi[a] = pos
     right_lo[a] = pos

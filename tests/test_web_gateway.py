@@ -80,7 +80,8 @@ def test_page_and_static_files_are_served(gateway):
     async def go():
         async with aiohttp.ClientSession() as s:
             out = {}
-            for path in ("/", "/static/js/main.js", "/static/app.css", "/presets", "/metrics"):
+            metrics = f"/metrics?token={TOKEN}"
+            for path in ("/", "/static/js/main.js", "/static/app.css", "/presets", metrics):
                 async with s.get(gateway.base + path) as r:
                     out[path] = (r.status, r.content_type, await r.text())
             return out
@@ -91,7 +92,19 @@ def test_page_and_static_files_are_served(gateway):
     assert "javascript" in out["/static/js/main.js"][1]
     assert out["/static/app.css"][1] == "text/css"
     assert isinstance(json.loads(out["/presets"][2])["presets"], list)
-    assert "latency_ms" in json.loads(out["/metrics"][2])
+    assert "latency_ms" in json.loads(out[f"/metrics?token={TOKEN}"][2])
+
+
+def test_metrics_need_the_token(gateway):
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            statuses = []
+            for query in ("", "?token=", "?token=not-the-token"):
+                async with s.get(gateway.base + "/metrics" + query) as r:
+                    statuses.append(r.status)
+            return statuses
+
+    assert run(go()) == [403, 403, 403]
 
 
 def test_hello_then_frame_with_echoed_timestamp(gateway):
@@ -183,21 +196,26 @@ def test_rejected_style_reports_host_message_and_keeps_state(gateway):
 def test_latency_samples_reach_metrics(gateway):
     async def go():
         async with aiohttp.ClientSession() as s:
+            async with s.get(gateway.base + f"/metrics?token={TOKEN}") as r:
+                before = await r.json()
+            with pytest.raises(aiohttp.WSServerHandshakeError):
+                await s.ws_connect(_ws_url(gateway, "not-the-token"))
             async with s.ws_connect(_ws_url(gateway)) as ws:
                 await _recv_json(ws, "hello")
                 await ws.send_json({"type": "latency", "samples": [10, 20, 30, 40, "x"]})
                 await ws.send_json({"type": "still"})
                 await _recv_frame(ws)  # the latency message was handled before
-            async with s.get(gateway.base + "/metrics") as r:
-                return await r.json()
+            async with s.get(gateway.base + f"/metrics?token={TOKEN}") as r:
+                return before, await r.json()
 
-    snap = run(go())
+    before, snap = run(go())
     assert snap["latency_ms"]["count"] >= 4
     assert (
         snap["latency_ms"]["p50"] is not None
         and snap["latency_ms"]["p95"] >= snap["latency_ms"]["p50"]
     )
-    assert snap["frames_sent"] >= 1 and snap["rejected_connections"] >= 0
+    assert snap["frames_sent"] > before["frames_sent"]
+    assert snap["rejected_connections"] == before["rejected_connections"] + 1
 
 
 def test_notebook_example_in_docs_runs(tmp_path, monkeypatch):

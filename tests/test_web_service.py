@@ -176,7 +176,7 @@ def test_latency_readout_and_gateway_metrics(page: PageDriver, gateway):
     assert re.search(r"p50 \d", page.page.locator("[data-testid=latency]").inner_text())
     time.sleep(1.3)  # pages report once a second
 
-    with urllib.request.urlopen(base(gateway) + "/metrics", timeout=10) as r:
+    with urllib.request.urlopen(base(gateway) + f"/metrics?token={TOKEN}", timeout=10) as r:
         snap = json.load(r)
     assert snap["latency_ms"]["count"] >= 1
     assert snap["latency_ms"]["p95"] >= snap["latency_ms"]["p50"] > 0

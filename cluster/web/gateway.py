@@ -5,7 +5,7 @@ Routes::
     GET /            the page (index.html)
     GET /static/...  its CSS and JavaScript (no build step)
     GET /ws?token=T  WebSocket; token and Origin checked before the upgrade
-    GET /metrics     JSON: latency p50/p95 reported by pages, counters
+    GET /metrics?token=T  JSON: latency p50/p95 reported by pages, counters
     GET /presets     JSON: names of the built-in style presets
 """
 
@@ -81,6 +81,10 @@ async def _favicon(request: web.Request) -> web.Response:
 
 
 async def _metrics(request: web.Request) -> web.Response:
+    # Behind the token: session counts and latencies say when and how the
+    # service is used, which is nobody else's business.
+    if not security.token_ok(request.query.get("token"), request.app[CONFIG].token):
+        raise web.HTTPForbidden(text="missing or wrong token (GET /metrics?token=T)")
     return web.json_response(request.app[METRICS].snapshot())
 
 
