@@ -101,3 +101,38 @@ def test_hostile_websocket_messages_do_not_take_the_gateway_down(gateway):
                 return await first(ws, "frame")
 
     assert asyncio.run(asyncio.wait_for(go(), 60))
+
+
+def test_a_host_that_never_takes_the_requests_times_them_out():
+    """Nothing listens at the endpoint: the DEALER queues requests up to its
+    send high-water mark (1000), then its send would wait forever. Every
+    request's deadline covers its send too, so all of them time out."""
+    import socket
+
+    import zmq.asyncio
+
+    from cluster.web.hostlink import HostError, HostLink
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+
+    async def go():
+        ctx = zmq.asyncio.Context()
+        link = HostLink(ctx, f"tcp://127.0.0.1:{port}", timeout=0.5)
+        try:
+            requests = asyncio.gather(
+                *(link.request("hello") for _ in range(1100)), return_exceptions=True
+            )
+            # The guard raises TimeoutError (failing the test) if a send hangs.
+            return await asyncio.wait_for(requests, 20)
+        finally:
+            await link.close()
+            ctx.term()
+
+    results = asyncio.run(go())
+    assert len(results) == 1100
+    assert all(isinstance(r, HostError) and r.code == "timeout" for r in results), {
+        type(r).__name__ for r in results
+    }
+    assert "did not answer 'hello' within 0.5 s" in results[-1].message

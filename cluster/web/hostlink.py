@@ -64,9 +64,12 @@ class HostLink:
         self._closed = False
 
     async def request(self, kind: str, t: float | None = None, **body: Any) -> Reply:
-        """Send one request and wait for its reply.
+        """Send one request and wait for its reply, both within ``timeout``.
 
-        Raises :class:`HostError` for an ``error`` reply or a timeout.
+        Raises :class:`HostError` for an ``error`` reply or a timeout. The send
+        is inside the deadline too: a DEALER with no host connected, or with
+        its queue full, blocks on send, and a stalled host must not hang the
+        session that asked.
         """
         if self._closed:
             raise HostError("closed", "the connection to the host is closed")
@@ -75,9 +78,14 @@ class HostLink:
         rid = next(self._ids)
         fut: asyncio.Future[Reply] = asyncio.get_running_loop().create_future()
         self._waiting[rid] = fut
+        message = protocol.make_request(kind, id=rid, t=t, **body)
+
+        async def exchange() -> Reply:
+            await self._socket.send_multipart(message)
+            return await fut
+
         try:
-            await self._socket.send_multipart(protocol.make_request(kind, id=rid, t=t, **body))
-            header, pixels = await asyncio.wait_for(fut, self.timeout)
+            header, pixels = await asyncio.wait_for(exchange(), self.timeout)
         except TimeoutError:
             raise HostError(
                 "timeout",
