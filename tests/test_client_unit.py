@@ -22,6 +22,7 @@ def test_timeout_instead_of_hang_when_no_host():
         with pytest.raises(ClientTimeout, match="no reply") as info:
             c.hello()
         assert isinstance(info.value, TimeoutError) and isinstance(info.value, ClientError)
+        assert "is the service running?" in str(info.value) and "CURVE key" in str(info.value)
         with pytest.raises(ClientTimeout):
             c.frame("raw")
     c.close()  # idempotent

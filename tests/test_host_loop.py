@@ -233,3 +233,21 @@ def test_error_reported_by_a_rendering_worker_stops_the_service(host):
             break
         time.sleep(0.05)
     assert host.result["rc"] == 1 and host.workers.shutdown_status == 1
+
+
+def test_a_subscriber_evicted_for_a_newer_client_is_told(host):
+    host.outbox.max_peers = 2
+    with Client(host.address, timeout=5) as a, Client(host.address, timeout=5) as b:
+        a.subscribe("raw")
+        a.next_frame()
+        b.subscribe("raw")  # b is now more recent than a; both subscribe
+        b.next_frame()
+        with Client(host.address, timeout=5) as c:
+            c.hello()  # a third client: the least recently seen subscriber (a) goes
+            with pytest.raises(ClientError) as info:
+                a.next_frame()
+            assert info.value.code == P.E_EVICTED and "subscribe again" in str(info.value)
+            assert c.stats()["evicted_subscribers"] == 1
+        a.subscribe("raw")  # and may come back
+        _, header = a.next_frame()
+        assert header["version"] == 0

@@ -71,8 +71,11 @@ def test_no_key_or_unlisted_key_gets_nothing(keyed):
         before = listed.stats()
         for keys in (None, unlisted, wrong_server):
             with Client(svc.address, timeout=1.5, keys=keys) as c:
-                with pytest.raises(ClientTimeout):
+                with pytest.raises(ClientTimeout, match="CURVE") as info:
                     c.frame("raw")
+            # The message names the likely cause beside "is the service running".
+            hint = "needs a CURVE key too" if keys is None else "authorized folder"
+            assert "is the service running" in str(info.value) and hint in str(info.value)
         # Nothing reached the host: no new client, no frame rendered for them;
         # and the listed client is still served.
         after = listed.stats()

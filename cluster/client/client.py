@@ -66,15 +66,29 @@ class Client:
         self._ids = itertools.count(1)
         self._pushed: deque[tuple[dict[str, Any], bytes]] = deque()
         self._subscription: Any = None
+        self._ended: ClientError | None = None  # why the host ended the subscription
         self._closed = False
+        self._curve = keys is not None
 
     # ------------------------------------------------------------ plumbing
+
+    def _silence_hint(self) -> str:
+        """Likely causes of no answer at all: a host refusing CURVE says nothing."""
+        if self._curve:
+            return (
+                "is the service running, and is this client's public key in its "
+                "authorized folder? A refused CURVE key gets no reply at all"
+            )
+        return (
+            "is the service running? If it was started with --keys, this client needs "
+            "a CURVE key too (--keys); without one it gets no reply at all"
+        )
 
     def _receive(self, deadline: float) -> tuple[dict[str, Any], bytes | None]:
         remaining = deadline - time.monotonic()
         if remaining <= 0 or not self._sock.poll(int(remaining * 1000) + 1, zmq.POLLIN):
             raise ClientTimeout(
-                f"no reply from {self.address} within {self.timeout:g} s (is the service running?)",
+                f"no reply from {self.address} within {self.timeout:g} s ({self._silence_hint()})",
                 code="timeout",
             )
         frames = self._sock.recv_multipart()
@@ -106,8 +120,7 @@ class Client:
         while True:
             header, payload = self._receive(deadline)
             if header.get("id") != rid:
-                if header.get("type") == P.FRAME and payload is not None:
-                    self._keep_pushed(header, payload)
+                self._keep_pushed(header, payload)
                 continue
             if header["type"] == P.ERROR:
                 raise ClientError(
@@ -127,8 +140,15 @@ class Client:
         self._send(P.make_request(type, rid, t, **body))
         return rid
 
-    def _keep_pushed(self, header: dict[str, Any], payload: bytes) -> None:
+    def _keep_pushed(self, header: dict[str, Any], payload: bytes | None) -> None:
+        """Keep a message of the subscription: a pushed frame, or the error that ended it."""
         if self._subscription is None or header.get("id") != self._subscription:
+            return
+        if header.get("type") == P.ERROR:  # e.g. ``evicted``: next_frame() raises it
+            self._ended = ClientError(str(header.get("message")), header.get("code"))
+            self._subscription = None
+            return
+        if header.get("type") != P.FRAME or payload is None:
             return
         self._pushed.append((header, payload))
         while len(self._pushed) > 4:  # only the newest matter
@@ -181,12 +201,13 @@ class Client:
     def subscribe(self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY) -> dict[str, Any]:
         rid = next(self._ids)
         self._subscription = rid
+        self._ended = None
         self._pushed.clear()
         self._send(P.make_request(P.SUBSCRIBE, rid, None, encoding=encoding, quality=quality))
         deadline = time.monotonic() + self.timeout
         while True:
             header, payload = self._receive(deadline)
-            if header.get("type") == P.FRAME and payload is not None:
+            if header.get("type") == P.FRAME:
                 self._keep_pushed(header, payload)
             elif header.get("id") == rid:
                 if header["type"] == P.ERROR:
@@ -202,13 +223,16 @@ class Client:
 
     def next_frame(self) -> Frame:
         """The next pushed frame of the subscription (waits up to ``timeout``)."""
-        if self._subscription is None:
+        if self._subscription is None and not self._pushed:
+            if self._ended is not None:
+                raise self._ended
             raise ClientError("next_frame() needs subscribe() first")
         deadline = time.monotonic() + self.timeout
         while not self._pushed:
             header, payload = self._receive(deadline)
-            if header.get("type") == P.FRAME and payload is not None:
-                self._keep_pushed(header, payload)
+            self._keep_pushed(header, payload)
+            if self._ended is not None and not self._pushed:
+                raise self._ended
         header, payload = self._pushed.popleft()
         return self._decode(header, payload), header
 

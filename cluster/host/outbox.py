@@ -13,6 +13,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from cluster.host import protocol as P
 from cluster.host.front import FULL, GONE
 
 #: Replies (not pushed frames) queued for a peer that does not read fast
@@ -23,7 +24,10 @@ from cluster.host.front import FULL, GONE
 MAX_CONTROL = 1024
 MAX_CONTROL_BYTES = 16 << 20
 MAX_QUEUED_BYTES = 256 << 20
-#: Peers remembered (for error broadcasts); least recently seen are forgotten.
+#: Peers remembered (for error broadcasts). Over the limit the least recently
+#: seen peer without a subscription is forgotten; only when every peer
+#: subscribes does the least recently seen subscriber go, told so first
+#: (``evicted`` error with its subscription's id).
 MAX_PEERS = 1024
 
 #: ``send(identity, frames)`` -> SENT, FULL or GONE (``cluster.host.front.Front.send``).
@@ -64,6 +68,7 @@ class Outbox:
         self.peers: OrderedDict[bytes, Peer] = OrderedDict()
         self.queued_bytes = 0
         self.dropped_replies = 0
+        self.evicted_subscribers = 0
 
     def __iter__(self) -> Iterator[Peer]:
         return iter(list(self.peers.values()))
@@ -84,10 +89,25 @@ class Outbox:
         if peer is None:
             peer = self.peers[identity] = Peer(identity)
             while len(self.peers) > self.max_peers:
-                self.forget(next(iter(self.peers.values())))
+                self._evict(peer)
         else:
             self.peers.move_to_end(identity)
         return peer
+
+    def _evict(self, keep: Peer) -> None:
+        """Forget one peer other than ``keep``: a passive one if there is one."""
+        others = [p for p in self.peers.values() if p is not keep]
+        victim = next((p for p in others if p.subscription is None), None)
+        if victim is None:
+            victim = others[0]
+            assert victim.subscription is not None
+            message = (
+                f"too many clients ({self.max_peers}): the host dropped this subscription, "
+                "the least recently active; subscribe again to resume"
+            )
+            self.send(victim.identity, P.make_error(victim.subscription.id, P.E_EVICTED, message))
+            self.evicted_subscribers += 1
+        self.forget(victim)
 
     def reply(self, peer: Peer, frames: list[Any]) -> None:
         """Queue a reply for ``peer``; bounded per peer and over all peers."""

@@ -74,6 +74,7 @@ E_BAD_STYLE = "bad_style"  # the style document was rejected (message names the 
 E_WORKER = "worker_failure"  # a worker raised; the service is going down
 E_SHUTDOWN = "shutdown"  # the service is shutting down
 E_INTERNAL = "internal_error"  # the host failed to handle a request; it keeps serving
+E_EVICTED = "evicted"  # too many clients: this subscription ended (id = the subscribe's id)
 ERROR_CODES = (
     E_BAD_MESSAGE,
     E_UNKNOWN_REQUEST,
@@ -84,6 +85,7 @@ ERROR_CODES = (
     E_WORKER,
     E_SHUTDOWN,
     E_INTERNAL,
+    E_EVICTED,
 )
 
 #: Per-frame stage names in the ``stats`` breakdown (seconds, except

@@ -267,6 +267,7 @@ class HostService:
             "frames": self.window.count,
             "dropped": self.dropped,
             "dropped_replies": self.outbox.dropped_replies,
+            "evicted_subscribers": self.outbox.evicted_subscribers,
             "internal_errors": self.internal_errors,
             "queued_bytes": self.outbox.queued_bytes,
             "version": self.state.version,
