@@ -12,7 +12,7 @@ import importlib
 import sys
 
 from cluster import __version__
-from cluster.errors import UserError
+from cluster.errors import InternalError, UserError
 
 # Order here is the order in ``--help``.
 COMMANDS = [
@@ -64,6 +64,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except UserError as exc:
         print(f"npr-cluster: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except InternalError as exc:
+        print(f"npr-cluster: internal failure: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("npr-cluster: interrupted", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""Errors that reach the user as one line and exit status 2."""
+"""Errors that reach the user as one line: bad input (exit 2) or an internal failure (exit 1)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,17 @@ class UserError(Exception):
     """
 
     exit_code = 2
+
+
+class InternalError(Exception):
+    """The program cannot do its work here, through no fault of the input.
+
+    A missing or too old GL, a shader that does not build: the CLI prints
+    ``npr-cluster: internal failure: <message>`` and exits with status 1, so
+    scripts can tell it from bad input (status 2).
+    """
+
+    exit_code = 1
 
 
 def check_writable(path: str | Path, label: str = "output") -> Path:

@@ -111,3 +111,59 @@ def test_damaged_prepared_file_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert code == 2 and "cannot read brick 1" in err and "\n" not in err
     assert not out.exists()
+
+
+def test_a_renderer_failure_is_internal_exit_1_not_bad_input(capsys, monkeypatch, tmp_path):
+    """No GL here (or a shader that does not build) is not the user's fault: exit 1."""
+    from cluster import cli
+    from cluster.errors import InternalError, UserError
+    from cluster.node import RendererError, context
+
+    assert issubclass(RendererError, InternalError) and not issubclass(RendererError, UserError)
+
+    def no_gl(*args, **kwargs):
+        raise RendererError("no EGL display (test)")
+
+    monkeypatch.setattr(context, "create_context", no_gl)
+    monkeypatch.setattr("cluster.node.create_context", no_gl)
+    out = tmp_path / "x.png"
+    rc = cli.main(["render", "builtin:phantom@16", "--brick", "16", "-o", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "internal failure: no EGL display (test)" in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--style", "preset:nope"], "unknown preset 'nope'"),
+        (["--style", "missing-style.json"], "missing-style.json"),
+        (["--view", "missing-view.json"], "missing-view.json"),
+        (["--workers", "0"], "--workers"),
+    ],
+)
+def test_bad_options_fail_before_the_volume_is_prepared(
+    capsys, monkeypatch, tmp_path, extra, message
+):
+    from cluster import cli
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    monkeypatch.setenv("NPR_CLUSTER_CACHE", str(cache))
+    out = tmp_path / "x.png"
+    rc = cli.main(["render", "builtin:phantom@24", "--brick", "16", "-o", str(out), *extra])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err, err
+    assert list(cache.iterdir()) == []  # nothing was prepared
+    assert "bricks" not in err  # and no progress bar started
+
+
+def test_an_unwritable_output_fails_before_any_work(capsys, monkeypatch, tmp_path):
+    from cluster import cli
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    monkeypatch.setenv("NPR_CLUSTER_CACHE", str(cache))
+    rc = cli.main(["render", "builtin:phantom@24", "-o", str(tmp_path / "no" / "x.png")])
+    assert rc == 2 and "does not exist" in capsys.readouterr().err
+    assert list(cache.iterdir()) == []

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from cluster.errors import UserError
+from cluster.errors import UserError, check_writable
 from cluster.host.protocol import DEFAULT_BIND
 
 NAME = "client"
@@ -43,6 +43,12 @@ def _read_json(path: str, what: str) -> Any:
 def run(args: argparse.Namespace) -> int:
     from cluster.client import Client, ClientError
 
+    if args.client_command == "snapshot":  # bad paths fail before connecting
+        check_writable(args.output, "-o")
+        if args.style and not args.style.startswith("preset:"):
+            _read_json(args.style, "style")
+        if args.view:
+            _read_json(args.view, "view")
     keys = None
     if args.key:
         from cluster import security

@@ -22,6 +22,7 @@ from typing import Any
 from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
 from cluster.host.protocol import DEFAULT_BIND
+from cluster.service.assemble import ServeOptions, check_options
 from cluster.service.job import serve_command, stop_group
 from cluster.service.launch import concrete_bind, connect_address, fair_threads, find_mpiexec
 
@@ -66,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
     if args.web is not None and not 0 <= args.web <= 65535:
         raise UserError(f"--web must be a port in [0, 65535], got {args.web}")
+    check_options(ServeOptions.from_namespace(args))  # before mpiexec starts anything
     mpiexec = find_mpiexec(args.mpiexec)
     bind = concrete_bind(args.bind)
     address = connect_address(bind)

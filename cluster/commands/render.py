@@ -96,15 +96,19 @@ def _save_png(rgb: np.ndarray, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cluster.errors import check_writable
     from cluster.node.offline import OfflineRenderer
-    from cluster.style import load_style, load_view
+    from cluster.style import check_style_arg, load_style, load_view
     from cluster.volume import resolve
+    from cluster.volume.prepare import check_params
 
+    # Everything that can be rejected is, before the volume is prepared.
     out = Path(args.output)
     if out.suffix.lower() != ".png":
         raise UserError(f"-o must name a .png file, got {str(out)!r}")
-    if not out.parent.is_dir():
-        raise UserError(f"output folder {str(out.parent)!r} does not exist")
+    check_writable(out, "-o")
+    check_params(args.workers, args.brick)
+    check_style_arg(args.style)
     if args.orbit < 0 or args.orbit > 3600:
         raise UserError(f"--orbit must be in 0..3600, got {args.orbit}")
     if args.gif and not args.orbit:

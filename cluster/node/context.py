@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import moderngl
 
-from cluster.errors import UserError
+from cluster.errors import InternalError
 
 GL_REQUIRED = 430
 
 
-class RendererError(UserError):
+class RendererError(InternalError):
     """The GL renderer cannot run here (no EGL, GL too old, shader failure)."""
 
 

@@ -1,0 +1,53 @@
+"""serve and launch reject bad options before any expensive work (no MPI needed)."""
+
+from __future__ import annotations
+
+import pytest
+
+from cluster.errors import UserError
+from cluster.service.assemble import ServeOptions, check_options, prepare_host
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    path = tmp_path / "cache"
+    path.mkdir()
+    monkeypatch.setenv("NPR_CLUSTER_CACHE", str(path))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"style": "preset:nope"}, "unknown preset 'nope'"),
+        ({"view": "no-such-view.json"}, "no-such-view.json"),
+        ({"brick": 4}, "--brick must be at least 8"),
+        ({"strategy": "telepathy"}, "--strategy must be one of"),
+        ({"frame_timeout": 0.0}, "--frame-timeout"),
+        ({"state": "/no/such/folder/state.json"}, "--state folder"),
+    ],
+)
+def test_serve_validates_before_preparing(cache, change, message):
+    opts = ServeOptions(volume="builtin:phantom@24", bind="tcp://127.0.0.1:0", brick=16)
+    for key, value in change.items():
+        setattr(opts, key, value)
+    with pytest.raises(UserError, match=message):
+        prepare_host(opts, 2)
+    assert list(cache.iterdir()) == []  # the volume was not prepared
+
+
+def test_good_options_pass(cache):
+    check_options(ServeOptions(volume="builtin:phantom@24", bind="tcp://127.0.0.1:0"))
+
+
+def test_launch_rejects_a_bad_style_before_starting_mpiexec(capsys, cache, monkeypatch):
+    import subprocess
+
+    from cluster import cli
+
+    def no_popen(*args, **kwargs):
+        raise AssertionError("launch started a process for a bad --style")
+
+    monkeypatch.setattr(subprocess, "Popen", no_popen)
+    rc = cli.main(["launch", "--workers", "1", "--style", "preset:nope"])
+    assert rc == 2 and "unknown preset 'nope'" in capsys.readouterr().err
