@@ -15,6 +15,7 @@ from pathlib import Path
 
 import aiohttp
 import pytest
+from conftest import need
 from test_web_browser import (
     CHROMIUM,
     CHROMIUM_ARGS,
@@ -36,7 +37,7 @@ pytestmark = [pytest.mark.browser, pytest.mark.mpi, pytest.mark.slow, pytest.mar
 @pytest.fixture(scope="module")
 def service():
     if not MPIEXEC.exists():
-        pytest.skip("mpiexec (the mpich wheel) is not installed beside this Python")
+        need("mpi", "mpiexec (the mpich wheel) is not installed beside this Python")
     proc = ServiceJob("builtin:phantom@32", 2, "--brick", "16", threads=1)
     try:
         yield proc.wait_ready(180)
@@ -175,7 +176,7 @@ def test_latency_readout_and_gateway_metrics(page: PageDriver, gateway):
     assert re.search(r"p50 \d", page.page.locator("[data-testid=latency]").inner_text())
     time.sleep(1.3)  # pages report once a second
 
-    with urllib.request.urlopen(base(gateway) + "/metrics", timeout=10) as r:
+    with urllib.request.urlopen(base(gateway) + f"/metrics?token={TOKEN}", timeout=10) as r:
         snap = json.load(r)
     assert snap["latency_ms"]["count"] >= 1
     assert snap["latency_ms"]["p95"] >= snap["latency_ms"]["p50"] > 0

@@ -30,9 +30,11 @@ from typing import Any
 
 import numpy as np
 
+from cluster.compositing import STRATEGIES
+
 DEFAULT_SIZES = (512, 1024)
 DEFAULT_WORKERS = (2, 3, 4, 5, 8)
-STRATEGY_NAMES = ("binary-swap", "direct-send", "gather")
+STRATEGY_NAMES = tuple(STRATEGIES)
 DENSITIES = ("dense", "sparse")
 TIMEOUT_S = 600
 
@@ -84,7 +86,9 @@ def _worker(sizes: list[int], repeats: int, seed: int) -> None:
         for density in DENSITIES:
             image = _image(rank, order.index(rank), size, workers, density, seed)
             for strategy in STRATEGY_NAMES:
-                compose_s, total_s, sent = [], [], []
+                compose_s: list[float] = []
+                total_s: list[float] = []
+                sent: Any = []
                 for frame in range(repeats + 1):
                     stats: dict[str, Any] = {}
                     comm.Barrier()

@@ -5,7 +5,7 @@ Routes::
     GET /            the page (index.html)
     GET /static/...  its CSS and JavaScript (no build step)
     GET /ws?token=T  WebSocket; token and Origin checked before the upgrade
-    GET /metrics     JSON: latency p50/p95 reported by pages, counters
+    GET /metrics?token=T  JSON: latency p50/p95 reported by pages, counters
     GET /presets     JSON: names of the built-in style presets
 """
 
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import ipaddress
 import logging
 import signal
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ from typing import Any
 import zmq.asyncio
 from aiohttp import web
 
+from cluster.security import is_loopback_host
 from cluster.web import security
 from cluster.web.hostlink import HostLink
 from cluster.web.metrics import Metrics
@@ -60,16 +60,13 @@ class GatewayConfig:
 CONFIG = web.AppKey("config", GatewayConfig)
 METRICS = web.AppKey("metrics", Metrics)
 ZMQ = web.AppKey("zmq", zmq.asyncio.Context)
-SOCKETS = web.AppKey("sockets", set)
+SOCKETS: web.AppKey[set[Any]] = web.AppKey("sockets", set)
 
 
 def preset_names() -> list[str]:
     """Names of the built-in presets, from ``cluster.style.presets``."""
-    try:
-        from cluster.style import presets
-    except ImportError:
-        log.warning("cluster.style.presets is not available; the page lists no presets")
-        return []
+    from cluster.style import presets
+
     return list(presets.names())
 
 
@@ -84,6 +81,10 @@ async def _favicon(request: web.Request) -> web.Response:
 
 
 async def _metrics(request: web.Request) -> web.Response:
+    # Behind the token: session counts and latencies say when and how the
+    # service is used, which is nobody else's business.
+    if not security.token_ok(request.query.get("token"), request.app[CONFIG].token):
+        raise web.HTTPForbidden(text="missing or wrong token (GET /metrics?token=T)")
     return web.json_response(request.app[METRICS].snapshot())
 
 
@@ -126,7 +127,8 @@ async def _websocket(request: web.Request) -> web.StreamResponse:
 
 
 async def _on_shutdown(app: web.Application) -> None:
-    for ws in list(app[SOCKETS]):
+    sockets: set[Any] = app[SOCKETS]
+    for ws in list(sockets):
         await ws.close(code=1001, message=b"gateway shutting down")
 
 
@@ -171,15 +173,6 @@ async def start(config: GatewayConfig) -> tuple[web.AppRunner, int]:
     return runner, port
 
 
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
 def run_gateway(config: GatewayConfig, ready: Any = None) -> None:
     """Serve until interrupted; prints the URL (with the token) once listening."""
 
@@ -189,7 +182,7 @@ def run_gateway(config: GatewayConfig, ready: Any = None) -> None:
         print(
             f"npr-cluster web: open {url} (service at {config.connect}; Ctrl-C stops)", flush=True
         )
-        if not _is_loopback(config.host):
+        if not is_loopback_host(config.host):
             print(
                 f"npr-cluster web: warning: listening on {config.host}, reachable from the "
                 "network; only the token guards the service",
