@@ -13,6 +13,7 @@ import aiohttp
 import pytest
 
 from cluster.service.local import LocalService
+from cluster.style import Style
 from cluster.web import BackgroundGateway, GatewayConfig
 
 pytestmark = pytest.mark.timeout(60)
@@ -22,7 +23,8 @@ TOKEN = "gateway-test-token"
 
 @pytest.fixture(scope="module")
 def gateway():
-    with LocalService(delay_s=0.05) as host:
+    # One render per frame request (passes=1): the tests count host frames.
+    with LocalService(delay_s=0.05, style=Style(passes=1)) as host:
         with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
             gw.host = host
             yield gw

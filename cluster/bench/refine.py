@@ -52,9 +52,9 @@ def _errors(image: np.ndarray, ref8: np.ndarray, background: Any) -> dict[str, f
 
 
 def _case(volume: str, brick: int, preset: str, size: int, time_size: int) -> dict[str, Any]:
-    from cluster.node.offline import OfflineRenderer
     from cluster.compositing import Refinement
     from cluster.host.encode import to_rgb8
+    from cluster.node.offline import OfflineRenderer
     from cluster.style import View
     from cluster.style.sampling import Quality
     from cluster.volume import resolve

@@ -21,6 +21,7 @@ from typing import Any
 
 from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
+from cluster.host.policy import DEFAULT_FPS
 from cluster.host.protocol import DEFAULT_BIND
 from cluster.service.assemble import ServeOptions, check_options
 from cluster.service.job import serve_command, stop_group
@@ -48,7 +49,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--insecure", action="store_true", help="see serve --insecure")
     p.add_argument("--state", metavar="FILE", help="save/resume view + style (see serve --state)")
     p.add_argument("--frame-timeout", type=float, metavar="S", help="see serve --frame-timeout")
-    p.add_argument("--interactive-fps", type=float, metavar="F", help="see serve --interactive-fps")
+    p.add_argument(
+        "--interactive-fps",
+        type=float,
+        default=DEFAULT_FPS,
+        metavar="F",
+        help=f"see serve --interactive-fps (default {DEFAULT_FPS:g})",
+    )
 
 
 def serve_options(args: argparse.Namespace) -> list[str]:
@@ -58,8 +65,7 @@ def serve_options(args: argparse.Namespace) -> list[str]:
         value = getattr(args, flag, None)
         if value:
             cmd += [f"--{flag.replace('_', '-')}", str(value)]
-    if getattr(args, "interactive_fps", None) is not None:  # 0 is a mode, not "unset"
-        cmd += ["--interactive-fps", f"{args.interactive_fps:g}"]
+    cmd += ["--interactive-fps", f"{args.interactive_fps:g}"]  # 0 is a mode, not "unset"
     if args.insecure:
         cmd.append("--insecure")
     return cmd

@@ -321,11 +321,15 @@ class HostService:
             return prog, Quality(P.DRAFT, level.ratio, level.spacing, seed=1)
         if self.frame_requests:
             need = min(r.min_version for r in self.frame_requests)
-            prog = self.progress
-            if prog is None or prog.snapshot.version < need or prog.passes_done >= prog.passes:
-                prog = self._current()
-            if prog.passes_done < prog.passes:
-                return prog, prog.next_still_quality()
+            pinned = self.progress  # its passes go on even if the state has moved on
+            if (
+                pinned is None
+                or pinned.snapshot.version < need
+                or pinned.passes_done >= pinned.passes
+            ):
+                pinned = self._current()
+            if pinned.passes_done < pinned.passes:
+                return pinned, pinned.next_still_quality()
             return None
         if not self.outbox.subscribers():
             return None
