@@ -24,6 +24,9 @@ def cache(tmp_path, monkeypatch):
         ({"brick": 4}, "--brick must be at least 8"),
         ({"strategy": "telepathy"}, "--strategy must be one of"),
         ({"frame_timeout": 0.0}, "--frame-timeout"),
+        ({"interactive_fps": -1.0}, r"--interactive-fps must be in \[0, 240\], got -1"),
+        ({"interactive_fps": float("nan")}, "--interactive-fps must be in"),
+        ({"interactive_fps": 1000.0}, "--interactive-fps must be in"),
         ({"state": "/no/such/folder/state.json"}, "--state folder"),
     ],
 )
@@ -38,6 +41,22 @@ def test_serve_validates_before_preparing(cache, change, message):
 
 def test_good_options_pass(cache):
     check_options(ServeOptions(volume="builtin:phantom@24", bind="tcp://127.0.0.1:0"))
+    for fps in (0.0, 15.0, 240.0):  # 0 = fixed-quality mode
+        check_options(ServeOptions("builtin:phantom@24", "tcp://127.0.0.1:0", interactive_fps=fps))
+
+
+def test_launch_passes_the_interactive_fps_on():
+    from cluster import cli
+    from cluster.commands.launch import serve_options
+
+    parser = cli.build_parser()
+    for argv, want in (
+        (["--workers", "1"], "15"),
+        (["--workers", "1", "--interactive-fps", "0"], "0"),
+    ):
+        args = parser.parse_args(["launch", *argv])
+        opts = serve_options(args)
+        assert opts[opts.index("--interactive-fps") + 1] == want
 
 
 def test_launch_rejects_a_bad_style_before_starting_mpiexec(capsys, cache, monkeypatch):
