@@ -162,7 +162,9 @@ def test_newest_wins_and_an_update_abandons_the_remaining_passes():
             done = [c["quality"]["pass_index"] for c in commands if c["version"] == v]
             assert max(done) < passes, f"version {v}: all passes rendered despite the update"
         last = [c["quality"] for c in commands if c["version"] == versions[-1]]
-        assert [q["pass_index"] for q in last if q["kind"] == "still"] == list(range(1, passes + 1))
+        still = [q["pass_index"] for q in last if q["kind"] == "still"]
+        # Pass 1 is not rendered when a full-size draft of the version stands in for it.
+        assert still in (list(range(1, passes + 1)), list(range(2, passes + 1))), still
         sub.close()
 
 
@@ -283,3 +285,26 @@ def test_raw_header_is_msgpack_with_the_render_map():
         header = msgpack.unpackb(sock.recv_multipart()[0], raw=False)
         assert header["render"]["size"] == list(SIZE) and header["render"]["final"] is True
         sock.close()
+
+
+def test_a_full_size_draft_is_shown_again_as_still_pass_1():
+    """A draft at ratio 1, spacing 1 with seed 1 samples exactly as still pass 1
+    does, so the host shows it as pass 1 and renders only passes 2..N."""
+    with serving(Policy(1.0, idle_gap_s=0.3), passes=3) as host:  # 1 fps: any level fits
+        sub = Subscriber(host.address, encoding="raw")
+        sub.frame()
+        with Client(host.address, timeout=10) as c:
+            v = c.patch_view({"eye": [0.4, 0, 3]})["version"]
+        frames = [(im, h) for im, h in sub.until_final(v) if h["version"] == v]
+        kinds = [(h["render"]["quality"], h["render"]["pass"]) for _, h in frames]
+        assert kinds == [("draft", 1), ("still", 1), ("still", 2), ("still", 3)], kinds
+        assert frames[0][1]["render"]["ratio"] == 1 and frames[0][1]["render"]["spacing"] == 1
+        assert np.array_equal(frames[0][0][..., 0], frames[1][0][..., 0])  # the same pixels (red)
+        rendered = [c["quality"] for c in host.workers.commands if c["version"] == v]
+        assert [(q["kind"], q["pass_index"]) for q in rendered] == [
+            ("draft", 1),
+            ("still", 2),
+            ("still", 3),
+        ]
+        assert frames[-1][0][0, 0, 0] == 32  # mean of seeds 1, 2, 3 (x 16)
+        sub.close()

@@ -64,6 +64,9 @@ class Progress:
     snapshot: Snapshot
     drafted: bool = False
     refinement: Refinement | None = None
+    #: The image of a full-size, full-spacing draft with seed 1: exactly still
+    #: pass 1 (same rays, samples and seed), so that pass need not be rendered.
+    full_draft: np.ndarray | None = None
 
     @property
     def passes(self) -> int:

@@ -80,6 +80,11 @@ def draft(level: Level, seed: int = 1) -> Quality:
     return Quality("draft", ratio=level.ratio, spacing=level.spacing, seed=seed)
 
 
+#: The finest draft: the same rays, samples and seed as still pass 1, so the
+#: host can show it again as pass 1 instead of rendering that pass.
+FULL_DRAFT = draft(LADDER[0])
+
+
 class LevelChooser:
     """Predicts frame times per level from recent frames; picks the finest that fits."""
 

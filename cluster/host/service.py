@@ -32,13 +32,13 @@ from collections.abc import Callable
 from typing import Any
 
 from cluster import __version__
-from cluster.compositing.refine import Refinement
+from cluster.compositing.refine import Refinement, still_pass
 from cluster.host import protocol as P
 from cluster.host.encode import encode, to_rgb8
 from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
 from cluster.host.outbox import Outbox, Peer, Subscription
-from cluster.host.policy import Level, Policy
+from cluster.host.policy import FULL_DRAFT, Level, Policy
 from cluster.host.state import Snapshot, State, StateError
 from cluster.host.stats import FrameLog, FrameWindow, aggregate
 from cluster.service.workers import (
@@ -351,10 +351,16 @@ class HostService:
         t0 = time.perf_counter()
         if quality.kind == P.STILL and prog.refinement is None:
             prog.refinement = Refinement(prog.passes)
-        self.cache = self.render(prog.snapshot, quality, prog.refinement)
+        reused = quality == still_pass(1, prog.passes) and prog.full_draft is not None
+        if reused:
+            self.cache = self._still_from_draft(prog, quality)
+        else:
+            self.cache = self.render(prog.snapshot, quality, prog.refinement)
         t1 = time.perf_counter()
         if quality.kind == P.DRAFT:
             prog.drafted = True
+            if quality == FULL_DRAFT:
+                prog.full_draft = self.cache.rgba
             self._answer_drafts(self.cache)
         elif self.cache.final:
             self.final = self.cache
@@ -362,10 +368,20 @@ class HostService:
         self._push_latest()
         self.outbox.flush_all()
         self.last_send_s = time.perf_counter() - t1
-        self.policy.rendered(quality, prog.pixels, time.perf_counter() - t0)
+        if not reused:  # the chooser learns from rendered frames only
+            self.policy.rendered(quality, prog.pixels, time.perf_counter() - t0)
         if not self.cache.logged:
             self.cache.logged = True
             self._log_frame(self.cache)
+
+    def _still_from_draft(self, prog: Progress, quality: Quality) -> CachedFrame:
+        """Still pass 1 from the full-size draft of the same version (no render)."""
+        assert prog.full_draft is not None and prog.refinement is not None
+        self.seq += 1
+        image = prog.refinement.add(prog.full_draft)
+        rgb = to_rgb8(image, prog.snapshot.background)
+        breakdown = dict(self.cache.breakdown) if self.cache is not None else {}
+        return CachedFrame(prog.snapshot, self.seq, rgb, breakdown, rgba=image, quality=quality)
 
     def _reply_frame(self, fr: FrameRequest, cache: CachedFrame) -> None:
         body = fr.request.body
