@@ -7,7 +7,7 @@
 - After a drag (view patches posted without waiting), the last frame a
   subscriber gets is the final refined still of the last view, and it equals
   ``npr-cluster render`` of that view and style (its OfflineRenderer, the
-  same Refinement) within 1/255.
+  same Refinement) within 1/255, and the PNG the command writes too.
 """
 
 from __future__ import annotations
@@ -84,7 +84,12 @@ def test_draft_frames_equal_the_reference_at_the_reduced_size(served, ratio, spa
     assert diff.max() <= 2, f"draft {ratio}/{spacing}: max diff {diff.max()}"
 
 
-def test_still_after_a_drag_equals_the_offline_render(served):
+def test_still_after_a_drag_equals_the_offline_render(served, tmp_path):
+    import json
+
+    from PIL import Image
+
+    from cluster.cli import main
     from cluster.client import Client
     from cluster.host import protocol as P
 
@@ -111,3 +116,12 @@ def test_still_after_a_drag_equals_the_offline_render(served):
         diff = np.abs(image.astype(int) - expected.astype(int))
         assert expected.std() > 5
         assert diff.max() <= 1, f"refined still vs npr-cluster render: max diff {diff.max()}"
+        # And the command itself, from the documents the service holds.
+        (tmp_path / "v.json").write_text(json.dumps(final_view))
+        (tmp_path / "s.json").write_text(json.dumps(served["style"]))
+        out = tmp_path / "still.png"
+        argv = ["render", str(served["path"]), "--workers", str(WORKERS), "--quiet"]
+        argv += ["--style", str(tmp_path / "s.json"), "--view", str(tmp_path / "v.json")]
+        assert main([*argv, "-o", str(out)]) == 0
+        written = np.asarray(Image.open(out).convert("RGB")).astype(int)
+        assert np.abs(image.astype(int) - written).max() <= 1
