@@ -87,67 +87,6 @@ def orbit_views(view: Any, frames: int) -> Iterator[Any]:
         yield view.patch({"eye": [float(v) for v in center + r]})
 
 
-class OfflineRenderer:
-    """All bricks of one prepared file on one GL context, rendered in turn."""
-
-    def __init__(self, prepared_path: str | Path, ctx: Any = None) -> None:
-        from cluster.node import BrickRenderer, create_context
-        from cluster.volume import open_prepared
-
-        self._own_ctx = ctx is None
-        self.ctx = create_context() if ctx is None else ctx
-        self.renderers: list[Any] = []
-        try:
-            with open_prepared(prepared_path) as pf:
-                self.meta = pf.meta
-                for i in range(self.meta.workers):
-                    self.renderers.append(BrickRenderer(pf.brick(i), self.meta, self.ctx))
-        except Exception:
-            self.release()
-            raise
-
-    def render_pass(self, style: Any, view: Any, quality: Any) -> tuple[np.ndarray, Any]:
-        """One pass at ``quality``: composited premultiplied RGBA and the frame's palettes.
-
-        The image is ``(H, W, 4)`` float32 at the frame's grid (reduced for a draft).
-        """
-        from cluster.compositing import composite_serial, visibility_order
-        from cluster.style.sampling import frame_inputs
-
-        pal, cam = frame_inputs(style, view, self.meta, quality)
-        images = [r.render(pal, cam, seed=quality.seed) for r in self.renderers]
-        order = visibility_order(self.meta.tree, cam)
-        return composite_serial(images, order).to_full(), pal
-
-    def render(self, style: Any, view: Any) -> tuple[np.ndarray, Any]:
-        """The refined still (mean of ``style.passes`` jittered passes) and its palettes.
-
-        The same :class:`~cluster.compositing.Refinement` the service's host uses,
-        so an offline still equals the served final still.
-        """
-        from cluster.compositing import Refinement
-
-        refinement = Refinement(style.passes)
-        while not refinement.done:
-            image, pal = self.render_pass(style, view, refinement.next_quality())
-            mean = refinement.add(image)
-        return mean, pal
-
-    def release(self) -> None:
-        for r in self.renderers:
-            r.release()
-        self.renderers.clear()
-        if self._own_ctx and self.ctx is not None:
-            self.ctx.release()
-            self.ctx = None
-
-    def __enter__(self) -> OfflineRenderer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()
-
-
 def _save_png(rgb: np.ndarray, path: Path) -> None:
     from PIL import Image
 
@@ -158,14 +97,19 @@ def _save_png(rgb: np.ndarray, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.style import load_style, load_view
+    from cluster.errors import check_writable
+    from cluster.node.offline import OfflineRenderer
+    from cluster.style import check_style_arg, load_style, load_view
     from cluster.volume import resolve
+    from cluster.volume.prepare import check_params
 
+    # Everything that can be rejected is, before the volume is prepared.
     out = Path(args.output)
     if out.suffix.lower() != ".png":
         raise UserError(f"-o must name a .png file, got {str(out)!r}")
-    if not out.parent.is_dir():
-        raise UserError(f"output folder {str(out.parent)!r} does not exist")
+    check_writable(out, "-o")
+    check_params(args.workers, args.brick)
+    check_style_arg(args.style)
     if args.orbit < 0 or args.orbit > 3600:
         raise UserError(f"--orbit must be in 0..3600, got {args.orbit}")
     if args.gif and not args.orbit:

@@ -29,20 +29,18 @@ import sys
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
-
-import numpy as np
 
 from cluster import __version__
 from cluster.compositing.refine import Refinement, still_pass
 from cluster.host import protocol as P
 from cluster.host.encode import encode, to_rgb8
+from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
 from cluster.host.outbox import Outbox, Peer, Subscription
-from cluster.host.policy import Level, Policy
+from cluster.host.policy import FULL_DRAFT, Level, Policy
 from cluster.host.state import Snapshot, State, StateError
-from cluster.host.stats import Breakdown, FrameLog, FrameWindow, aggregate
+from cluster.host.stats import FrameLog, FrameWindow, aggregate
 from cluster.service.workers import (
     CMD_FRAME,
     Rendered,
@@ -59,87 +57,6 @@ IDLE_POLL_S = 0.1
 BUSY_POLL_S = 0.005
 #: Longest wait for the workers to take the shutdown broadcast.
 SHUTDOWN_TIMEOUT_S = 10.0
-
-
-@dataclass
-class CachedFrame:
-    """The last rendered frame: RGB8 plus encodings made so far.
-
-    ``rgba`` is the composited float frame (premultiplied, before the
-    background and the 8-bit conversion) the RGB8 was made from.
-    """
-
-    snapshot: Snapshot
-    seq: int
-    rgb: np.ndarray
-    breakdown: Breakdown
-    encoded: dict[tuple[str, int], bytes] = field(default_factory=dict)
-    encode_s: float = 0.0
-    logged: bool = False
-    rgba: np.ndarray | None = None
-    quality: Quality = field(default_factory=Quality)
-
-    @property
-    def key(self) -> tuple[int, int]:
-        """Order of frames for a subscriber: version, then draft (0) < pass 1 < pass 2 ..."""
-        rank = self.quality.pass_index if self.quality.kind == P.STILL else 0
-        return self.snapshot.version, rank
-
-    @property
-    def final(self) -> bool:
-        q = self.quality
-        return q.kind == P.STILL and q.pass_index == q.passes
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """The view's (true) size; ``rgb`` is smaller for a draft."""
-        w, h = self.snapshot.view["size"]
-        return int(w), int(h)
-
-
-@dataclass
-class Progress:
-    """What has been rendered of one state version: a draft yet? the still's passes so far."""
-
-    snapshot: Snapshot
-    drafted: bool = False
-    refinement: Refinement | None = None
-
-    @property
-    def passes(self) -> int:
-        return int(self.snapshot.style["passes"])
-
-    @property
-    def passes_done(self) -> int:
-        return 0 if self.refinement is None else self.refinement.count
-
-    @property
-    def pixels(self) -> int:
-        w, h = self.snapshot.view["size"]
-        return int(w) * int(h)
-
-    def next_still_quality(self) -> Quality:
-        return still_pass(self.passes_done + 1, self.passes)
-
-
-@dataclass
-class FrameRequest:
-    """A ``frame`` request waiting for its frame (a still: the final one of ``min_version``+)."""
-
-    identity: bytes
-    request: P.Request
-    min_version: int
-
-    @property
-    def draft(self) -> bool:
-        return self.request.body["render"]["quality"] == P.DRAFT
-
-    def level(self, policy: Policy, pixels: int) -> Level:
-        render = self.request.body["render"]
-        chosen = policy.level(pixels)
-        ratio = render["ratio"] if render["ratio"] is not None else chosen.ratio
-        spacing = render["spacing"] if render["spacing"] is not None else chosen.spacing
-        return Level(ratio, spacing)
 
 
 class HostService:
@@ -364,6 +281,7 @@ class HostService:
             "frames": self.window.count,
             "dropped": self.dropped,
             "dropped_replies": self.outbox.dropped_replies,
+            "evicted_subscribers": self.outbox.evicted_subscribers,
             "internal_errors": self.internal_errors,
             "queued_bytes": self.outbox.queued_bytes,
             "version": self.state.version,
@@ -403,11 +321,15 @@ class HostService:
             return prog, Quality(P.DRAFT, level.ratio, level.spacing, seed=1)
         if self.frame_requests:
             need = min(r.min_version for r in self.frame_requests)
-            prog = self.progress
-            if prog is None or prog.snapshot.version < need or prog.passes_done >= prog.passes:
-                prog = self._current()
-            if prog.passes_done < prog.passes:
-                return prog, prog.next_still_quality()
+            pinned = self.progress  # its passes go on even if the state has moved on
+            if (
+                pinned is None
+                or pinned.snapshot.version < need
+                or pinned.passes_done >= pinned.passes
+            ):
+                pinned = self._current()
+            if pinned.passes_done < pinned.passes:
+                return pinned, pinned.next_still_quality()
             return None
         if not self.outbox.subscribers():
             return None
@@ -429,10 +351,16 @@ class HostService:
         t0 = time.perf_counter()
         if quality.kind == P.STILL and prog.refinement is None:
             prog.refinement = Refinement(prog.passes)
-        self.cache = self.render(prog.snapshot, quality, prog.refinement)
+        reused = quality == still_pass(1, prog.passes) and prog.full_draft is not None
+        if reused:
+            self.cache = self._still_from_draft(prog, quality)
+        else:
+            self.cache = self.render(prog.snapshot, quality, prog.refinement)
         t1 = time.perf_counter()
         if quality.kind == P.DRAFT:
             prog.drafted = True
+            if quality == FULL_DRAFT:
+                prog.full_draft = self.cache.rgba
             self._answer_drafts(self.cache)
         elif self.cache.final:
             self.final = self.cache
@@ -440,10 +368,20 @@ class HostService:
         self._push_latest()
         self.outbox.flush_all()
         self.last_send_s = time.perf_counter() - t1
-        self.policy.rendered(quality, prog.pixels, time.perf_counter() - t0)
+        if not reused:  # the chooser learns from rendered frames only
+            self.policy.rendered(quality, prog.pixels, time.perf_counter() - t0)
         if not self.cache.logged:
             self.cache.logged = True
             self._log_frame(self.cache)
+
+    def _still_from_draft(self, prog: Progress, quality: Quality) -> CachedFrame:
+        """Still pass 1 from the full-size draft of the same version (no render)."""
+        assert prog.full_draft is not None and prog.refinement is not None
+        self.seq += 1
+        image = prog.refinement.add(prog.full_draft)
+        rgb = to_rgb8(image, prog.snapshot.background)
+        breakdown = dict(self.cache.breakdown) if self.cache is not None else {}
+        return CachedFrame(prog.snapshot, self.seq, rgb, breakdown, rgba=image, quality=quality)
 
     def _reply_frame(self, fr: FrameRequest, cache: CachedFrame) -> None:
         body = fr.request.body

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import moderngl
 
-from cluster.errors import UserError
+from cluster.errors import InternalError
 
 GL_REQUIRED = 430
 
 
-class RendererError(UserError):
+class RendererError(InternalError):
     """The GL renderer cannot run here (no EGL, GL too old, shader failure)."""
 
 
@@ -20,7 +20,11 @@ def create_context(require: int = GL_REQUIRED) -> moderngl.Context:
     needed GL version is missing, instead of failing deep inside a draw.
     """
     try:
-        ctx = moderngl.create_standalone_context(backend="egl", require=require)
+        # moderngl's stub types ``backend`` wrongly (a dict); it is the backend name.
+        ctx = moderngl.create_standalone_context(
+            backend="egl",  # type: ignore[arg-type]
+            require=require,
+        )
     except Exception as exc:  # glcontext raises plain Exceptions for EGL failures
         raise RendererError(
             f"cannot create a headless OpenGL {require // 100}.{require % 100 // 10} "
