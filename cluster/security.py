@@ -15,6 +15,7 @@ Layout of a key folder made by ``npr-cluster keys generate DIR``::
 from __future__ import annotations
 
 import ipaddress
+import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,10 +38,34 @@ class ClientKeys:
     server_public: bytes
 
 
+def _write_certificate(path: Path, public: bytes, secret: bytes | None) -> None:
+    """One ZPL certificate as ``zmq.auth.load_certificate`` reads it.
+
+    A secret file is created with mode 0600 (``O_EXCL``), so the secret is
+    never readable by others, not even between writing and a later chmod.
+    """
+    kind = "Secret" if secret else "Public"
+    lines = [f"#   ZeroMQ CURVE {kind} Certificate (npr-cluster keys generate)", "", "metadata"]
+    lines += ["curve", f'    public-key = "{public.decode()}"']
+    if secret:
+        lines.append(f'    secret-key = "{secret.decode()}"')
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600 if secret else 0o644)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
+
+
+def _create_pair(folder: Path, name: str) -> tuple[Path, Path]:
+    import zmq
+
+    public, secret = zmq.curve_keypair()
+    pub_path, sec_path = folder / f"{name}.key", folder / f"{name}.key_secret"
+    _write_certificate(sec_path, public, secret)
+    _write_certificate(pub_path, public, None)
+    return pub_path, sec_path
+
+
 def generate(folder: Path | str, name: str = "client") -> dict[str, Path]:
     """Create a server key pair (if missing), a named client pair, and allow it."""
-    import zmq.auth
-
     folder = Path(folder)
     try:
         (folder / "authorized").mkdir(parents=True, exist_ok=True)
@@ -48,15 +73,13 @@ def generate(folder: Path | str, name: str = "client") -> dict[str, Path]:
         raise UserError(f"cannot create key folder {folder}: {exc.strerror}") from exc
     made: dict[str, Path] = {}
     if not (folder / "server.key_secret").exists():
-        pub, sec = zmq.auth.create_certificates(folder, "server")
-        made["server"] = Path(sec)
+        _, sec = _create_pair(folder, "server")
+        made["server"] = sec
     if (folder / f"{name}.key_secret").exists():
         raise UserError(f"a key named {name!r} already exists in {folder}")
-    pub, sec = zmq.auth.create_certificates(folder, name)
-    shutil.copy(pub, folder / "authorized" / f"{name}.key")
-    made[name] = Path(sec)
-    for path in folder.glob("*.key_secret"):
-        path.chmod(0o600)
+    pub, sec = _create_pair(folder, name)
+    shutil.copyfile(pub, folder / "authorized" / f"{name}.key")
+    made[name] = sec
     return made
 
 

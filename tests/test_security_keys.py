@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import zmq
+import zmq.auth
 
 from cluster import security
 from cluster.cli import main
@@ -19,6 +20,29 @@ def test_generate_makes_pairs_and_allow_list(tmp_path):
     assert client.server_public == server.public
     assert (tmp_path / "k" / "authorized" / "client.key").is_file()
     assert (tmp_path / "k" / "client.key_secret").stat().st_mode & 0o077 == 0
+
+
+def test_secret_files_are_created_private_not_made_private_later(tmp_path, monkeypatch):
+    """Even under umask 0 and with chmod unavailable, no secret is ever readable by others."""
+    import os
+    from pathlib import Path
+
+    def no_chmod(*args, **kwargs):
+        raise AssertionError("secret made private after the fact")
+
+    monkeypatch.setattr(os, "chmod", no_chmod)
+    monkeypatch.setattr(Path, "chmod", no_chmod)
+    old = os.umask(0)
+    try:
+        security.generate(tmp_path / "k")
+    finally:
+        os.umask(old)
+    for name in ("server", "client"):
+        assert (tmp_path / "k" / f"{name}.key_secret").stat().st_mode & 0o777 == 0o600
+        assert (tmp_path / "k" / f"{name}.key").stat().st_mode & 0o777 == 0o644
+    # The files are the certificates zmq reads.
+    public, secret = zmq.auth.load_certificate(tmp_path / "k" / "client.key_secret")
+    assert public == security.load_client(tmp_path / "k").public and len(secret) == 40
 
 
 def test_second_client_gets_own_pair(tmp_path):
