@@ -23,6 +23,9 @@ from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes
 from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
 
+MAX_CLIP = 6
+"""Clip planes the shader takes (``MAX_CLIP`` in raycast.frag.glsl)."""
+
 STOP_ALPHA = 1.0 - 1.0 / 2048.0
 """Rays stop once this opaque: what lies behind changes a channel by < 1/2048."""
 
@@ -136,7 +139,7 @@ class BrickRenderer:
 
     def _setup(self, brick: Brick, meta: VolumeMeta) -> None:
         ctx = self.ctx
-        self._programs: dict[int, tuple[moderngl.Program, moderngl.VertexArray]] = {}
+        self._programs: dict[tuple[int, int], tuple[moderngl.Program, moderngl.VertexArray]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
         self._objects.append(self._vbo)
@@ -189,14 +192,19 @@ class BrickRenderer:
             self._static["u_pal"] = 2
         self._use_program(1)  # build the common one-set program now: fail early
 
-    def _use_program(self, nsets: int) -> None:
-        """Select (building on first use) the program compiled for ``nsets`` sets.
+    def _use_program(self, nsets: int, clip: int = 0) -> None:
+        """Select (building on first use) the program for ``nsets`` sets, ``clip`` planes.
 
-        The set count is a compile-time constant so the compiler unrolls the
-        per-set loop and indexes the palette blocks with constants.
+        Both counts are compile-time constants so the compiler unrolls the
+        per-set loop and indexes the palette blocks with constants, and a
+        frame without clip planes runs no clip code (a loop over a uniform
+        count cost ~20% on llvmpipe even at 0 planes; unrolled, ~3% per plane).
         """
-        if nsets not in self._programs:
+        key = (nsets, clip)
+        if key not in self._programs:
             defines = {"NSETS": str(nsets)}
+            if clip:
+                defines["CLIP"] = str(clip)
             if self.palette_mode == "ubo":
                 defines["PALETTE_UBO"] = "1"
             elif self.palette_mode == "ssbo":
@@ -210,11 +218,11 @@ class BrickRenderer:
                 raise RendererError(f"ray-cast shader failed to build: {exc}") from exc
             vao = self.ctx.vertex_array(program, [(self._vbo, "2f", "in_pos")])
             self._objects += [vao, program]
-            self._programs[nsets] = (program, vao)
+            self._programs[key] = (program, vao)
             self.program, self._vao = program, vao
             for name, value in self._static.items():
                 self._set(name, value)
-        self.program, self._vao = self._programs[nsets]
+        self.program, self._vao = self._programs[key]
 
     def _set(self, name: str, value: Any) -> int:
         """Set a uniform if the compiler kept it; returns bytes sent."""
@@ -286,10 +294,16 @@ class BrickRenderer:
             self._fbo_size = size
         return self._fbo
 
-    def render(self, palettes: Palettes, camera: Camera) -> SparseImage:
-        """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage."""
+    def render(self, palettes: Palettes, camera: Camera, seed: int = 0) -> SparseImage:
+        """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage.
+
+        ``seed`` selects the frame's lattice jitter (:mod:`cluster.style.sampling`;
+        0: none); every brick of one frame must get the same seed.
+        """
         if self._released:
             raise RuntimeError("BrickRenderer.render() after release()")
+        if seed < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
         t0 = time.perf_counter()
         W, H = int(camera.width), int(camera.height)
         occ = packing.block_occupancy(
@@ -324,7 +338,10 @@ class BrickRenderer:
         else:
             hh = float(camera.ortho_height)
             half = (hh * W / H / 2.0, hh / 2.0)
-        self._use_program(k)
+        clip = np.asarray(getattr(camera, "clip", ()), np.float64).reshape(-1, 4)
+        if len(clip) > MAX_CLIP:
+            raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
+        self._use_program(k, clip=len(clip))
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
@@ -336,6 +353,8 @@ class BrickRenderer:
             "u_rect_origin": (x0, y0),
             "u_rect_h": h,
             "u_ds": float(palettes.ds),
+            "u_seed": int(seed),
+            "u_clip": clip,  # CLIP = len(clip) is compiled in: the array has that length
             "u_corr_exp": float(palettes.corr_exponent),
             "u_view_dir": tuple(map(float, palettes.view_dir)),
             "u_radius": float(palettes.radius),

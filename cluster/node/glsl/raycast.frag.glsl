@@ -1,9 +1,10 @@
 #version 430
 // Slice-consistent ray caster for one brick (SPEC section 3, docs/architecture.md
 // "One sample (both renderers)"). Each pixel's ray visits exactly the samples
-// where it crosses the global planes dot(p, forward) = n * ds; the brick keeps
-// the samples it owns (lo <= p < hi), so split renders composite to the whole.
-
+// where it crosses the global planes dot(p, forward) = (n + j) * ds (j: the
+// pixel's lattice jitter, 0 unless the frame is jittered); the brick keeps the
+// samples it owns (lo <= p < hi) and that every clip plane keeps, so split
+// renders composite to the whole.
 
 uniform sampler3D u_vox;       // r = scalar index, g = direction index, b = magnitude
 uniform sampler3D u_occ;       // per block: 0 if possibly visible, else distance (in
@@ -31,6 +32,10 @@ uniform ivec2 u_rect_origin;   // rect x0 and y0 (y0 counted from the top)
 uniform int u_rect_h;
 
 uniform float u_ds;
+uniform int u_seed;            // jitter seed of the frame (0: no jitter)
+#ifdef CLIP                    // CLIP (1..6, the number of clip planes) is #defined
+uniform vec4 u_clip[CLIP];     // by the renderer: (n, d), unit n; p is kept where dot(n, p) <= d
+#endif
 uniform float u_corr_exp;
 // NSETS (1..8, the number of enabled sets) is #defined by the renderer.
 uniform vec3 u_view_dir;
@@ -44,6 +49,7 @@ uniform float u_stop_alpha;
 out vec4 frag;
 
 #include "palettes.glsl"
+#include "jitter.glsl"
 
 float corr(float a) {
     a = clamp(a, 0.0, 1.0);
@@ -51,12 +57,17 @@ float corr(float a) {
     return 1.0 - pow(1.0 - a, u_corr_exp);
 }
 
-// Ray parameter interval of the ray inside box [lo, hi] (slab test).
-vec2 box_interval(vec3 o, vec3 inv_dir, vec3 lo, vec3 hi) {
+// Ray parameter interval of the ray inside box [lo, hi] (slab test). An axis
+// the ray does not move along (fixed_axis: dir = 0 there) is decided by o
+// alone: no bound inside the slab (faces included), empty outside. The plain
+// formula gives (lo - o) / 0 = 0 * inf = NaN for a ray lying in a face (a pixel
+// centre on a split plane), and both bricks beside the plane dropped that ray.
+vec2 box_interval(vec3 o, vec3 inv_dir, bvec3 fixed_axis, vec3 lo, vec3 hi) {
     vec3 t1 = (lo - o) * inv_dir;
     vec3 t2 = (hi - o) * inv_dir;
-    vec3 tmin = min(t1, t2);
-    vec3 tmax = max(t1, t2);
+    vec3 inside = step(lo, o) * step(o, hi);
+    vec3 tmin = mix(min(t1, t2), mix(vec3(1e30), vec3(-1e30), inside), fixed_axis);
+    vec3 tmax = mix(max(t1, t2), mix(vec3(-1e30), vec3(1e30), inside), fixed_axis);
     return vec2(max(max(tmin.x, tmin.y), tmin.z), min(min(tmax.x, tmax.y), tmax.z));
 }
 
@@ -74,17 +85,31 @@ void main() {
         o = u_eye + ndc.x * u_half.x * u_right + ndc.y * u_half.y * u_up;
         dir = u_forward;
     }
-    vec3 inv_dir = 1.0 / dir;   // +-inf on axis-parallel rays is what the slab test wants
+    bvec3 fixed_axis = equal(dir, vec3(0.0));
+    vec3 inv_dir = 1.0 / mix(dir, vec3(1.0), fixed_axis);  // no division by 0: see box_interval
     // Only the part of the owned box holding possibly visible blocks is walked.
-    vec2 span = box_interval(o, inv_dir, u_walk_lo, u_walk_hi);
+    vec2 span = box_interval(o, inv_dir, fixed_axis, u_walk_lo, u_walk_hi);
     if (u_perspective != 0) span.x = max(span.x, 0.0);
+#ifdef CLIP
+    // Narrow the walk to what the clip planes keep, widened by a hair (and the
+    // one plane of slack below): the per-sample test decides.
+    for (int c = 0; c < CLIP; c++) {
+        float dn = dot(u_clip[c].xyz, dir);
+        float rest = u_clip[c].w - dot(u_clip[c].xyz, o);
+        if (dn > 0.0) span.y = min(span.y, rest / dn + 1e-5);
+        else if (dn < 0.0) span.x = max(span.x, rest / dn - 1e-5);
+        else if (rest < -1e-5) span.y = -1e30;
+    }
+#endif
     frag = vec4(0.0);
     if (!(span.x <= span.y)) return;
 
     float of = dot(o, u_forward);
     float df = dot(dir, u_forward);
-    int n = int(ceil((of + span.x * df) / u_ds)) - 1;
-    int n_end = int(floor((of + span.y * df) / u_ds)) + 1;
+    // Sample n lies on the plane (n + jit) * ds: the same for every brick.
+    float jit = lattice_jitter(px, py, u_seed);
+    int n = int(ceil((of + span.x * df) / u_ds - jit)) - 1;
+    int n_end = int(floor((of + span.y * df) / u_ds - jit)) + 1;
     ivec3 bmax = u_texdim - 1;
     vec4 acc = vec4(0.0);
 
@@ -98,14 +123,21 @@ void main() {
         ivec3 vi[8];
         while (n <= n_end) {
             // p from n afresh: neighbouring bricks classify shared-face samples alike.
-            float t = (float(n) * u_ds - of) / df;
+            float t = ((float(n) + jit) * u_ds - of) / df;
             p = o + t * dir;
             bvec3 above_lo = greaterThanEqual(p, u_own_lo);
             bvec3 below_hi = bvec3(
                 p.x < u_own_hi.x || (u_hi_incl.x > 0.5 && p.x <= u_own_hi.x),
                 p.y < u_own_hi.y || (u_hi_incl.y > 0.5 && p.y <= u_own_hi.y),
                 p.z < u_own_hi.z || (u_hi_incl.z > 0.5 && p.z <= u_own_hi.z));
-            if (!(all(above_lo) && all(below_hi)) || (u_perspective != 0 && t < 0.0)) {
+            bool kept = all(above_lo) && all(below_hi) && (u_perspective == 0 || t >= 0.0);
+#ifdef CLIP
+            // The judge of clipping (compiled in only for frames that clip).
+            for (int c = 0; c < CLIP; c++) {
+                kept = kept && dot(u_clip[c].xyz, p) <= u_clip[c].w;
+            }
+#endif
+            if (!kept) {
                 n++;
                 continue;
             }
@@ -120,8 +152,8 @@ void main() {
                 ivec3 r = ivec3(int(empty + 0.5) - 1);
                 vec3 blo = u_origin + vec3((blk - r) << u_block_shift) * u_step;
                 vec3 bhi = u_origin + vec3((blk + r + 1) << u_block_shift) * u_step;
-                float t_exit = box_interval(o, inv_dir, blo, bhi).y;
-                n = max(n + 1, int(ceil((of + t_exit * df) / u_ds)));
+                float t_exit = box_interval(o, inv_dir, fixed_axis, blo, bhi).y;
+                n = max(n + 1, int(ceil((of + t_exit * df) / u_ds - jit)));
                 continue;
             }
             vec3 w = tc - fl;
