@@ -128,3 +128,19 @@ def test_import_graph_sees_function_level_and_relative_imports():
     assert "cluster.volume.cache" in GRAPH["cluster.volume"]  # from .cache import resolve
     assert "cluster.service.launch" in _reachable("cluster.commands.launch")
     assert _is_cli("cluster.commands.serve") and not _is_cli("cluster.client")
+
+
+def test_the_host_loop_runs_without_mpi():
+    """Importing the host loop and its synthetic workers starts no MPI (and no GL)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, cluster.host.service, cluster.service.local; "
+        "print(sorted(m for m in ('mpi4py', 'moderngl') if m in sys.modules))"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=PKG.parent, timeout=60
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "[]"
