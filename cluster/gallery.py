@@ -28,7 +28,7 @@ DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 BRICK = 128
 SIZE = 256
 # Eye per volume (world space): CTs are stored with z along the body axis.
-VOLUMES = {
+VOLUMES: dict[str, tuple[str, dict[str, Any]]] = {
     "phantom": ("builtin:phantom@96", {"eye": [1.2, 1.4, 2.4]}),
     "vhf_head_ct": ("vhf_head_ct.h5", {"eye": [0.0, -3.0, 0.4], "up": [0, 0, 1]}),
     "bunny_ct": ("bunny_ct.h5", {"eye": [2.4, -0.8, 1.6], "up": [0, 0, 1]}),
@@ -48,8 +48,8 @@ def _label(rgb: np.ndarray, text: str) -> np.ndarray:
 
 
 def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> list:
-    from cluster.commands.render import OfflineRenderer
     from cluster.host.encode import to_rgb8
+    from cluster.node.offline import OfflineRenderer
     from cluster.style import View, presets
     from cluster.volume import resolve
 
@@ -183,10 +183,12 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
                 ),
             ),
         ],
-        "silhouette-width": [("silhouette off", _patched(base, silhouette={"enabled": False}))]
-        + [
-            (f"width {w:g}", _patched(base, silhouette={**sil, "width": w, "fade": 0.1}))
-            for w in (0.1, 0.3, 0.6)
+        "silhouette-width": [
+            ("silhouette off", _patched(base, silhouette={"enabled": False})),
+            *(
+                (f"width {w:g}", _patched(base, silhouette={**sil, "width": w, "fade": 0.1}))
+                for w in (0.1, 0.3, 0.6)
+            ),
         ],
         "silhouette-look": [
             ("opacity 0.3", _patched(base, silhouette={"opacity": 0.3})),
@@ -267,8 +269,8 @@ def render_features(
     """
     from PIL import Image
 
-    from cluster.commands.render import OfflineRenderer
     from cluster.host.encode import to_rgb8
+    from cluster.node.offline import OfflineRenderer
     from cluster.style import Style, View
     from cluster.volume import resolve
 

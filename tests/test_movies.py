@@ -94,7 +94,7 @@ def test_bad_animations_name_the_key(doc, needle):
 
 
 def _offline(views_styles):
-    from cluster.commands.render import OfflineRenderer
+    from cluster.node.offline import OfflineRenderer
     from cluster.host.encode import to_rgb8
     from cluster.volume import resolve
 

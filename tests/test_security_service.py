@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import need
 
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
 from service_harness import MPIEXEC, ROOT, Service  # noqa: E402
@@ -25,7 +26,7 @@ VOLUME = "builtin:phantom@24"
 @pytest.fixture(scope="module")
 def keyed(tmp_path_factory):
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     from cluster import security
 
     root = tmp_path_factory.mktemp("keys")
@@ -70,8 +71,11 @@ def test_no_key_or_unlisted_key_gets_nothing(keyed):
         before = listed.stats()
         for keys in (None, unlisted, wrong_server):
             with Client(svc.address, timeout=1.5, keys=keys) as c:
-                with pytest.raises(ClientTimeout):
+                with pytest.raises(ClientTimeout, match="CURVE") as info:
                     c.frame("raw")
+            # The message names the likely cause beside "is the service running".
+            hint = "needs a CURVE key too" if keys is None else "authorized folder"
+            assert "is the service running" in str(info.value) and hint in str(info.value)
         # Nothing reached the host: no new client, no frame rendered for them;
         # and the listed client is still served.
         after = listed.stats()

@@ -1,4 +1,5 @@
-"""The gateway against a fake host (cluster.web.fakehost), without a browser:
+"""The gateway against the real host loop with synthetic workers
+(cluster.service.local), without a browser:
 admission (token, Origin), the hello, coalescing of inputs with one frame in
 flight, host rejections passed through, metrics."""
 
@@ -11,8 +12,9 @@ import struct
 import aiohttp
 import pytest
 
+from cluster.service.local import LocalService
+from cluster.style import Style
 from cluster.web import BackgroundGateway, GatewayConfig
-from cluster.web.fakehost import FakeHost
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -21,7 +23,8 @@ TOKEN = "gateway-test-token"
 
 @pytest.fixture(scope="module")
 def gateway():
-    with FakeHost(delay_s=0.05) as host:
+    # One render per frame request (passes=1): the tests count host frames.
+    with LocalService(delay_s=0.05, style=Style(passes=1)) as host:
         with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
             gw.host = host
             yield gw
@@ -79,7 +82,8 @@ def test_page_and_static_files_are_served(gateway):
     async def go():
         async with aiohttp.ClientSession() as s:
             out = {}
-            for path in ("/", "/static/js/main.js", "/static/app.css", "/presets", "/metrics"):
+            metrics = f"/metrics?token={TOKEN}"
+            for path in ("/", "/static/js/main.js", "/static/app.css", "/presets", metrics):
                 async with s.get(gateway.base + path) as r:
                     out[path] = (r.status, r.content_type, await r.text())
             return out
@@ -90,7 +94,19 @@ def test_page_and_static_files_are_served(gateway):
     assert "javascript" in out["/static/js/main.js"][1]
     assert out["/static/app.css"][1] == "text/css"
     assert isinstance(json.loads(out["/presets"][2])["presets"], list)
-    assert "latency_ms" in json.loads(out["/metrics"][2])
+    assert "latency_ms" in json.loads(out[f"/metrics?token={TOKEN}"][2])
+
+
+def test_metrics_need_the_token(gateway):
+    async def go():
+        async with aiohttp.ClientSession() as s:
+            statuses = []
+            for query in ("", "?token=", "?token=not-the-token"):
+                async with s.get(gateway.base + "/metrics" + query) as r:
+                    statuses.append(r.status)
+            return statuses
+
+    assert run(go()) == [403, 403, 403]
 
 
 def test_hello_then_frame_with_echoed_timestamp(gateway):
@@ -126,7 +142,7 @@ def test_burst_of_inputs_is_coalesced_newest_wins(gateway):
         async with aiohttp.ClientSession() as s:
             async with s.ws_connect(_ws_url(gateway)) as ws:
                 hello = await _recv_json(ws, "hello")
-                before = gateway.host.requests.count("frame")
+                before = len(gateway.host.workers.commands)
                 for i in range(40):
                     view = dict(hello["view"], eye=[0.05 * i, 0.0, 3.0])
                     await ws.send_json({"type": "view", "view": view, "t": float(i), "draft": True})
@@ -143,7 +159,7 @@ def test_burst_of_inputs_is_coalesced_newest_wins(gateway):
                     h = json.loads(msg.data[4 : 4 + n])
                     frames.append((h["seq"], h["version"], h["input_t"]))
                     await ws.send_json({"type": "ack", "seq": h["seq"]})
-                return frames, gateway.host.requests.count("frame") - before
+                return frames, len(gateway.host.workers.commands) - before
 
     frames, host_frames = run(go())
     assert 1 <= len(frames) < 20, frames
@@ -182,25 +198,30 @@ def test_rejected_style_reports_host_message_and_keeps_state(gateway):
 def test_latency_samples_reach_metrics(gateway):
     async def go():
         async with aiohttp.ClientSession() as s:
+            async with s.get(gateway.base + f"/metrics?token={TOKEN}") as r:
+                before = await r.json()
+            with pytest.raises(aiohttp.WSServerHandshakeError):
+                await s.ws_connect(_ws_url(gateway, "not-the-token"))
             async with s.ws_connect(_ws_url(gateway)) as ws:
                 await _recv_json(ws, "hello")
                 await ws.send_json({"type": "latency", "samples": [10, 20, 30, 40, "x"]})
                 await ws.send_json({"type": "still"})
                 await _recv_frame(ws)  # the latency message was handled before
-            async with s.get(gateway.base + "/metrics") as r:
-                return await r.json()
+            async with s.get(gateway.base + f"/metrics?token={TOKEN}") as r:
+                return before, await r.json()
 
-    snap = run(go())
+    before, snap = run(go())
     assert snap["latency_ms"]["count"] >= 4
     assert (
         snap["latency_ms"]["p50"] is not None
         and snap["latency_ms"]["p95"] >= snap["latency_ms"]["p50"]
     )
-    assert snap["frames_sent"] >= 1 and snap["rejected_connections"] >= 0
+    assert snap["frames_sent"] > before["frames_sent"]
+    assert snap["rejected_connections"] == before["rejected_connections"] + 1
 
 
 def test_notebook_example_in_docs_runs(tmp_path, monkeypatch):
-    """The notebook snippet of docs/web.md, run against the fake host."""
+    """The notebook snippet of docs/web.md, run against the real host loop."""
     import re
     from pathlib import Path
 
@@ -212,7 +233,7 @@ def test_notebook_example_in_docs_runs(tmp_path, monkeypatch):
     text = (Path(__file__).resolve().parent.parent / "docs" / "web.md").read_text()
     section = text.split("## From a notebook", 1)[1]
     code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
-    with FakeHost() as host:
+    with LocalService() as host:
         code = code.replace("tcp://127.0.0.1:5555", host.endpoint)
         monkeypatch.setattr(plt, "show", lambda: None)
         scope: dict = {}
@@ -254,15 +275,20 @@ def test_one_frame_in_flight_until_the_page_acks(gateway):
     assert len(views) == 1
 
 
-def test_service_wide_errors_reach_the_page_as_fatal(gateway):
-    async def go():
+def test_service_wide_errors_reach_the_page_as_fatal():
+    """A worker fails: the host tells every client and stops; the page hears it as fatal."""
+
+    async def go(gw, host):
         async with aiohttp.ClientSession() as s:
-            async with s.ws_connect(_ws_url(gateway)) as ws:
+            async with s.ws_connect(_ws_url(gw)) as ws:
                 await _recv_json(ws, "hello")
-                gateway.host.broadcast_error("worker_failure", "rank 2: GL context lost")
+                host.workers.error = "worker rank 2: RuntimeError: GL context lost"
                 return await _recv_json(ws, "error")
 
-    err = run(go())
+    with LocalService() as host:
+        with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
+            err = run(go(gw, host))
+        assert host.status == 1 and host.workers.shutdown_status == 1
     assert err["fatal"] is True and err["code"] == "worker_failure"
     assert err["request"] is None and "rank 2" in err["message"]
 

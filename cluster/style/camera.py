@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cluster.style.document import View
 
@@ -26,10 +27,10 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def unit_planes(planes) -> np.ndarray:
+def unit_planes(planes: ArrayLike) -> np.ndarray:
     """``(n, 4)`` float64 planes ``(nx, ny, nz, d)`` scaled to unit normals (same half-spaces)."""
     a = np.asarray(planes, dtype=np.float64).reshape(-1, 4)
-    return a / np.linalg.norm(a[:, :3], axis=1, keepdims=True)
+    return np.asarray(a / np.linalg.norm(a[:, :3], axis=1, keepdims=True))
 
 
 @dataclass(frozen=True)
@@ -90,7 +91,7 @@ class Camera:
 
     def to_world(self, v_view: np.ndarray) -> np.ndarray:
         """Rotate view-space direction(s) ``(..., 3)`` to world space."""
-        return np.asarray(v_view, dtype=np.float64) @ self.rotation
+        return np.asarray(np.asarray(v_view, dtype=np.float64) @ self.rotation)
 
     def pixel_ndc(self) -> tuple[np.ndarray, np.ndarray]:
         """NDC x and y of every pixel centre, each ``(H, W)``; row 0 is the top."""
@@ -126,4 +127,4 @@ class Camera:
         n = np.linalg.norm(self.eye)
         if n < 1e-9:  # eye inside at the centre: fall back to the view axis
             return -self.forward
-        return self.eye / n
+        return np.asarray(self.eye / n)

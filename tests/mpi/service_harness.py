@@ -72,10 +72,10 @@ class Service(ServiceJob):
 def running(workers: int, volume: str = "builtin:phantom@24", brick: int = 16, **kw: Any
             ) -> Iterator[Service]:  # fmt: skip
     """A ready service for a test module's fixture; skips without mpiexec; stopped after."""
-    import pytest
+    from conftest import need
 
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     svc = Service(workers, volume, brick, **kw)
     try:
         svc.wait_ready()
@@ -113,8 +113,8 @@ def feature_style(value_range: list[float]) -> dict[str, Any]:
 
 def render_offline(path: str | Path, view: dict[str, Any], style: dict[str, Any]) -> np.ndarray:
     """The frame as ``npr-cluster render`` makes it (its OfflineRenderer), RGB8."""
-    from cluster.commands.render import OfflineRenderer
     from cluster.host.encode import to_rgb8
+    from cluster.node.offline import OfflineRenderer
     from cluster.style import Style, View
 
     st, vw = Style.from_dict(style), View.from_dict(view)
