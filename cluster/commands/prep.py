@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 NAME = "prep"
@@ -27,17 +28,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
+def under_mpiexec() -> bool:
+    """True when started by mpiexec with more than one rank (MPICH / Open MPI variables)."""
+    for name in ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE"):
+        value = os.environ.get(name, "")
+        if value.isdigit() and int(value) > 1:
+            return True
+    return False
+
+
 def run(args: argparse.Namespace) -> int:
     from cluster.errors import check_writable
-    from cluster.volume.fileformat import prepare_file
     from cluster.volume.prepare import check_params
-    from cluster.volume.readers import load
+    from cluster.volume.readers import load, reads_partially
+    from cluster.volume.stream import prepare_stream
 
     check_params(args.workers, args.brick)
+    if under_mpiexec():
+        from cluster.service.mpi_prep import main_prep
+
+        return main_prep(args)
     check_writable(args.output)
     progress = not args.quiet
-    volume = load(args.input, dataset=args.dataset, progress=progress, level=args.level)
-    path = prepare_file(volume, args.output, args.workers, args.brick, progress)
+    volume = load(args.input, dataset=args.dataset, progress=progress, level=args.level, lazy=True)
+    if progress and not reads_partially(volume):
+        print(f"{args.input}: this format is read whole (no partial reads)", file=sys.stderr)
+    path = prepare_stream(volume, args.output, args.workers, args.brick, progress)
     if progress:
         print(f"wrote {path} ({args.workers} bricks of {args.brick}^3)", file=sys.stderr)
     return 0

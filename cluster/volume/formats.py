@@ -214,7 +214,10 @@ def _pick_level(
     return str(chosen["path"]), scale
 
 
-def read_zarr(path: Path, dataset: str | None = None, level: int | None = None) -> Volume:
+def read_zarr(
+    path: Path, dataset: str | None = None, level: int | None = None, lazy: bool = False
+) -> Volume:
+    """A zarr / OME-Zarr array; ``lazy`` leaves a (z, y, x) array on disk, read by slices."""
     zarr = need("zarr")
     where = str(path)
     try:
@@ -248,7 +251,8 @@ def read_zarr(path: Path, dataset: str | None = None, level: int | None = None) 
     if len(axes) != node.ndim:
         axes = "T" * (node.ndim - 3) + "ZYX"
     data, order = _by_axes(node, axes, where)
-    data = np.asarray(data[...])
+    if not (lazy and order == [0, 1, 2] and data is node):
+        data = np.asarray(data[...])
     if order != [0, 1, 2]:
         data = np.ascontiguousarray(np.transpose(data, order))
     spacing = (1.0, 1.0, 1.0)

@@ -49,11 +49,17 @@ def _bar(progress: bool, total: int, desc: str) -> Any:
 
 def quantiser(volume: Volume, vrange: tuple[float, float]) -> dict[str, Any]:
     """Levels, thresholds, histograms and both MSEs from the fine histogram."""
-    data = volume.data
-    counts, edges = fine_histogram(data, vrange)
+    counts, edges = fine_histogram(volume.data, vrange)
+    return quantiser_counts(counts, edges, volume.data.dtype, vrange)
+
+
+def quantiser_counts(
+    counts: np.ndarray, edges: np.ndarray, dtype: np.dtype, vrange: tuple[float, float]
+) -> dict[str, Any]:
+    """:func:`quantiser` from a fine histogram already counted (by slabs, by ranks)."""
     centres = (edges[:-1] + edges[1:]) / 2
-    if data.dtype.itemsize == 1 and data.dtype.kind in "iu":
-        base = float(np.iinfo(data.dtype).min)
+    if dtype.itemsize == 1 and dtype.kind in "iu":
+        base = float(np.iinfo(dtype).min)
         levels = base + np.arange(256, dtype=np.float64)
         thresholds = levels[:-1] + 0.5
     else:
@@ -80,13 +86,7 @@ def magnitude_scale(
 ) -> float:
     """Percentile of |grad| over a regular voxel lattice (every voxel for small volumes)."""
     shape = data.shape
-    total = int(np.prod(shape))
-    stride = max(1, int(np.ceil((total / MAGNITUDE_SAMPLES) ** (1 / 3))))
-    sel = [np.arange(0, n, stride) for n in shape]
-    nbr = [
-        (np.clip(s - 1, 0, n - 1), np.clip(s + 1, 0, n - 1))
-        for s, n in zip(sel, shape, strict=True)
-    ]
+    sel, nbr = magnitude_lattice(shape)
     mags = []
     zs = sel[0]
     chunk = max(1, (1 << 22) // max(1, len(sel[1]) * len(sel[2])))
@@ -108,7 +108,25 @@ def magnitude_scale(
             - rows[:, sel[1][:, None], nbr[2][0][None, :]]
         ) / (2 * spacing_zyx[2])
         mags.append(np.sqrt(gx * gx + gy * gy + gz * gz).ravel())
-    m = np.concatenate(mags)
+    return scale_from_magnitudes(np.concatenate(mags), percentile)
+
+
+def magnitude_lattice(
+    shape: Sequence[int],
+) -> tuple[list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
+    """The sampled voxel indices per axis and their clamped -1 / +1 neighbours."""
+    total = int(np.prod(shape))
+    stride = max(1, int(np.ceil((total / MAGNITUDE_SAMPLES) ** (1 / 3))))
+    sel = [np.arange(0, n, stride) for n in shape]
+    nbr = [
+        (np.clip(s - 1, 0, n - 1), np.clip(s + 1, 0, n - 1))
+        for s, n in zip(sel, shape, strict=True)
+    ]
+    return sel, nbr
+
+
+def scale_from_magnitudes(m: np.ndarray, percentile: float = MAGNITUDE_PERCENTILE) -> float:
+    """The magnitude scale from every sampled |grad| (in lattice order)."""
     scale = float(np.percentile(m, percentile))
     if scale <= 0:
         scale = float(m.max())
@@ -130,6 +148,20 @@ def build_meta(volume: Volume, workers: int, brick: int, progress: bool = False)
     scale = magnitude_scale(volume.data, world.spacing_zyx)
     steps.update()
     steps.close()
+    return meta_from_stats(volume, workers, brick, vrange, q, scale)
+
+
+def meta_from_stats(
+    volume: Volume,
+    workers: int,
+    brick: int,
+    vrange: tuple[float, float],
+    q: dict[str, Any],
+    scale: float,
+) -> VolumeMeta:
+    """The meta from the whole-volume statistics (``volume.data`` is not read)."""
+    shape = volume.shape_zyx
+    world = World(shape, tuple(float(s) for s in volume.spacing_zyx))  # type: ignore[arg-type]
     tree, boxes = kd_split(shape, world.spacing_zyx, workers)
     bricks = []
     for i, (vlo, vhi) in enumerate(boxes):
@@ -191,15 +223,25 @@ def quantise_texels(
     return s_idx, direction, mbyte
 
 
-def iter_bricks(volume: Volume, meta: VolumeMeta, progress: bool = False) -> Iterator[Brick]:
-    """Compute each brick in turn (one brick's texels in memory at a time)."""
+def iter_bricks(
+    volume: Volume,
+    meta: VolumeMeta,
+    progress: bool = False,
+    indices: Sequence[int] | None = None,
+) -> Iterator[Brick]:
+    """Compute each brick in turn (one brick's texels in memory at a time).
+
+    ``indices`` picks some bricks (in that order); each reads only its own
+    ghosted voxel region, one slab of texel rows at a time.
+    """
     world = World(meta.shape_zyx, meta.spacing_zyx)
     b = meta.brick
     rows = max(1, SLAB_TEXELS // (b * b))
     thresholds = np.asarray(meta.thresholds, dtype=np.float32)
     nslabs = -(-b // rows)
-    bar = _bar(progress, nslabs * len(meta.bricks), "bricks")
-    for info in meta.bricks:
+    chosen = meta.bricks if indices is None else [meta.bricks[i] for i in indices]
+    bar = _bar(progress, nslabs * len(chosen), "bricks")
+    for info in chosen:
         lo, hi = np.array(info["lo_xyz"]), np.array(info["hi_xyz"])
         taps = brick_taps(world, lo, hi, b)
         scalar = np.empty((b, b, b), np.uint8)

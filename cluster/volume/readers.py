@@ -9,6 +9,7 @@ Every reader returns a :class:`Volume` with ``(z, y, x)`` data and
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 from typing import Any
@@ -58,8 +59,15 @@ def load(
     dataset: str | None = None,
     progress: bool = False,
     level: int | None = None,
+    lazy: bool = False,
 ) -> Volume:
     """Read a volume file or folder (see :func:`detect_kind`) or make a built-in one.
+
+    ``lazy``: where the format allows partial reads (HDF5, zarr, raw, NRRD with
+    raw encoding) ``data`` is left on disk (an h5py dataset, a zarr array, a
+    memory map) and read by slices; other inputs are read whole (see
+    :func:`reads_partially`). A lazy float volume is not scanned for NaN here:
+    the streaming statistics check its range.
 
     ``dataset`` picks the HDF5 dataset or zarr array by name; without it the
     file's only 3-D one is used. ``level`` picks an OME-Zarr multiscale level
@@ -78,7 +86,7 @@ def load(
     if dataset is not None and kind not in ("hdf5", "zarr"):
         raise UserError(f"--dataset {dataset!r} only applies to HDF5 or zarr input, not '{path}'")
     if kind == "zarr":
-        vol = formats.read_zarr(path, dataset, level)
+        vol = formats.read_zarr(path, dataset, level, lazy=lazy)
     elif kind == "dicom":
         vol = read_dicom(path)
     elif kind == "nifti":
@@ -86,9 +94,9 @@ def load(
     elif kind == "tiff":
         vol = formats.read_tiff(path)
     elif kind == "hdf5":
-        vol = _read_hdf5(path, dataset)
+        vol = _read_hdf5(path, dataset, lazy)
     elif kind == "nrrd":
-        vol = _read_nrrd(path)
+        vol = _read_nrrd(path, lazy)
     elif kind == "raw":
         vol = _read_raw(path)
     elif kind == "dicom-file":
@@ -99,8 +107,13 @@ def load(
             ".raw with a JSON sidecar, .nii/.nii.gz, .tif/.tiff, a .zarr store, "
             "a DICOM series folder, or builtin:phantom)"
         )
-    check_volume(vol)
+    check_volume(vol, scan=not (lazy and reads_partially(vol)))
     return vol
+
+
+def reads_partially(vol: Volume) -> bool:
+    """True when ``vol.data`` is still on disk (read by slices), False when read whole."""
+    return not isinstance(vol.data, np.ndarray) or isinstance(vol.data, np.memmap)
 
 
 ZARR_MARKERS = (".zarray", ".zgroup", "zarr.json")
@@ -142,7 +155,7 @@ def sidecar_path(path: Path) -> Path | None:
     return None
 
 
-def check_volume(vol: Volume) -> None:
+def check_volume(vol: Volume, scan: bool = True) -> None:
     """Reject what the pipeline cannot prepare: not 3-D, tiny axes, odd dtypes, NaN/Inf."""
     data = vol.data
     where = vol.source
@@ -158,7 +171,7 @@ def check_volume(vol: Volume) -> None:
     sp = vol.spacing_zyx
     if len(sp) != 3 or not all(np.isfinite(s) and s > 0 for s in sp):
         raise UserError(f"'{where}': spacing must be 3 positive numbers, got {list(sp)}")
-    if data.dtype.kind == "f":
+    if data.dtype.kind == "f" and scan:
         for z in range(0, data.shape[0], 16):
             if not np.isfinite(np.asarray(data[z : z + 16])).all():
                 raise UserError(f"'{where}': float data contains NaN or Inf")
@@ -174,14 +187,20 @@ def _spacing(value: Any, where: str) -> tuple[float, float, float]:
     return sp
 
 
-def _read_hdf5(path: Path, dataset: str | None) -> Volume:
+#: HDF5 chunk cache of a lazily read input: a brick's slab of chunk rows stays cached.
+HDF5_CACHE_BYTES = 64 << 20
+
+
+def _read_hdf5(path: Path, dataset: str | None, lazy: bool = False) -> Volume:
     import h5py
 
     try:
-        fh = h5py.File(path, "r")
+        fh = h5py.File(path, "r", rdcc_nbytes=HDF5_CACHE_BYTES, rdcc_nslots=10007)
     except OSError as exc:
         raise UserError(f"cannot read HDF5 file '{path}': {exc}") from None
-    with fh:
+    with contextlib.ExitStack() as stack:
+        if not lazy:
+            stack.enter_context(fh)
         if fh.attrs.get("format") == FORMAT_NAME:
             raise UserError(f"'{path}' is already a prepared file, not an input volume")
         if dataset is not None:
@@ -206,19 +225,47 @@ def _read_hdf5(path: Path, dataset: str | None) -> Volume:
             name = found[0]
             node = fh[name]
         try:
-            data = node[()]
+            data = node if lazy else node[()]
         except (OSError, TypeError) as exc:
             raise UserError(f"cannot read dataset {name!r} of '{path}': {exc}") from None
         sp = node.attrs.get("spacing", fh.attrs.get("spacing", (1.0, 1.0, 1.0)))
         spacing = _spacing(sp, str(path))
+    if lazy:
+        return Volume(data, spacing, path.stem, str(path), dataset)
     return Volume(np.asarray(data), spacing, path.stem, str(path), dataset)
 
 
-def _read_nrrd(path: Path) -> Volume:
+def _nrrd_memmap(path: Path) -> tuple[np.ndarray, dict[str, Any]] | None:
+    """A memory map of an NRRD file's raw-encoded voxels (attached or detached), else None."""
+    import nrrd
+
+    with open(path, "rb") as fh:
+        header = nrrd.read_header(fh)
+        offset = fh.tell()
+    if header.get("encoding") != "raw" or int(header.get("dimension", 0)) != 3:
+        return None
+    if header.get("line skip") or header.get("byte skip"):
+        return None
+    target = path
+    if "data file" in header:
+        target = path.parent / str(header["data file"])
+        offset = 0
+    dtype = np.dtype(nrrd.reader._determine_datatype(header))
+    shape = tuple(int(n) for n in header["sizes"])[::-1]
+    if target.stat().st_size < offset + int(np.prod(shape)) * dtype.itemsize:
+        return None
+    return np.memmap(target, dtype=dtype, mode="r", offset=offset, shape=shape), header
+
+
+def _read_nrrd(path: Path, lazy: bool = False) -> Volume:
     import nrrd
 
     try:
-        data, header = nrrd.read(str(path), index_order="C")
+        mapped = _nrrd_memmap(path) if lazy else None
+        if mapped is not None:
+            data, header = mapped
+        else:
+            data, header = nrrd.read(str(path), index_order="C")
     except Exception as exc:  # pynrrd raises several types for bad files
         raise UserError(f"cannot read NRRD file '{path}': {exc}") from None
     if data.ndim != 3:
@@ -230,9 +277,9 @@ def _read_nrrd(path: Path) -> Volume:
     elif "space directions" in header:
         dirs = np.asarray(header["space directions"], dtype=np.float64)
         spacing_xyz = [float(np.linalg.norm(r)) if np.all(np.isfinite(r)) else 1.0 for r in dirs]
-    return Volume(
-        np.ascontiguousarray(data), _spacing(spacing_xyz[::-1], str(path)), path.stem, str(path)
-    )
+    if not isinstance(data, np.memmap):
+        data = np.ascontiguousarray(data)
+    return Volume(data, _spacing(spacing_xyz[::-1], str(path)), path.stem, str(path))
 
 
 def _read_raw(path: Path) -> Volume:
