@@ -1,0 +1,294 @@
+"""MPI-parallel preparation: ``mpiexec -n R npr-cluster prep INPUT -o OUT --workers P``.
+
+Every rank opens the input lazily (cluster/volume/stream.py) and reads only
+its share:
+
+1. **Statistics.** The z slabs are cut into R contiguous runs, one per rank;
+   each rank counts its run (histogram counts, value range, the magnitude
+   lattice's |grad| values) and sends it to rank 0, which merges them in rank
+   (= z) order, so levels, histogram and magnitude scale equal one process's.
+   Rank 0 broadcasts the result (or the first rank's error).
+2. **Bricks.** Brick ``i`` is computed by rank ``i % R`` from its own ghosted
+   region. Rank 0 is the one writer (the PyPI h5py has no parallel HDF5): it
+   writes bricks in index order into a temporary name, asking the owning rank
+   for each brick in turn (a rank holds at most one finished brick), and
+   renames the file into place only when every brick is written. The file is
+   the same as one process writes (docs/format.md, "Parallel preparation").
+3. **Failure.** A rank that fails sends its error instead of a result; rank 0
+   tells every rank to stop, removes the temporary file and prints one line
+   naming the rank and the cause. Every rank exits non-zero.
+
+All waits test and sleep (cluster.service.mpi); the ranks may oversubscribe
+the cores. Rank 0's one progress bar counts every rank's bricks.
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mpi4py import MPI
+
+from cluster.errors import UserError, check_writable
+from cluster.service.mpi import bcast_command, collect_objects, poll_object, send_object
+
+TAG_STATS = 41  # rank -> 0: (SlabStats | None, error | None)
+TAG_ASK = 42  # 0 -> rank: brick index wanted next, or -1: stop
+TAG_BRICK = 43  # rank -> 0: (Brick | None, error | None)
+
+
+class RankFailed(UserError):
+    """This rank stops because another one failed (rank 0 prints the cause)."""
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, UserError):
+        return str(exc)
+    if isinstance(exc, MemoryError):
+        return "out of memory"
+    last = traceback.format_exception_only(type(exc), exc)[-1].strip()
+    return f"internal failure: {last}"
+
+
+def _share(items: list[Any], rank: int, size: int) -> list[Any]:
+    """Contiguous run ``rank`` of ``size`` nearly equal runs of ``items``."""
+    n = len(items)
+    return items[rank * n // size : (rank + 1) * n // size]
+
+
+def _statistics(comm: MPI.Comm, volume: Any, workers: int, brick: int, progress: bool) -> Any:
+    """Every rank's share of the statistics, merged on rank 0; the meta on every rank."""
+    from tqdm import tqdm
+
+    from cluster.volume.kdtree import World
+    from cluster.volume.prepare import meta_from_stats
+    from cluster.volume.stream import (
+        SlabStats,
+        check_range,
+        chunk_depth,
+        count_pass,
+        finish_stats,
+        one_pass,
+        range_pass,
+        slab_ranges,
+    )
+
+    rank, size = comm.Get_rank(), comm.Get_size()
+    world = World(volume.shape_zyx, tuple(float(s) for s in volume.spacing_zyx))
+    slabs = slab_ranges(volume.shape_zyx, chunk_depth(volume.data))
+    mine = _share(slabs, rank, size)
+    single = one_pass(np.dtype(volume.data.dtype))
+    bar = tqdm(
+        total=len(mine) * (1 if single else 2),
+        desc=f"statistics (rank 0's share of {size})",
+        disable=not (progress and rank == 0),
+        leave=False,
+        unit="slab",
+    )
+
+    def gather(compute: Any) -> list[Any]:
+        """Each rank's result on rank 0 (rank order); raises everywhere on any error."""
+        try:
+            local, error = compute(), None
+        except Exception as exc:  # reported by rank 0, then every rank stops
+            local, error = None, f"rank {rank}: {_describe(exc)}"
+        if rank != 0:
+            send_object(comm, (local, error), 0, TAG_STATS)
+            return []
+        got = collect_objects(comm, list(range(1, size)), TAG_STATS)
+        parts = [(local, error)] + [got[r] for r in range(1, size)]
+        return parts
+
+    def agree(parts: list[Any], merge: Any) -> Any:
+        """Rank 0 merges or finds the first error; every rank gets the outcome."""
+        message: dict[str, Any] = {}
+        if rank == 0:
+            errors = [e for _, e in parts if e]
+            if errors:
+                message = {"error": errors[0]}
+            else:
+                try:
+                    message = {"value": merge([p for p, _ in parts])}
+                except Exception as exc:
+                    message = {"error": f"rank 0: {_describe(exc)}"}
+        message = bcast_command(comm, message)
+        if "error" in message:
+            if rank == 0:
+                raise UserError(message["error"])
+            raise RankFailed(message["error"])
+        return message["value"]
+
+    def merged(parts: list[SlabStats]) -> SlabStats:
+        total = SlabStats()
+        for p in parts:
+            total.merge(p)
+        return total
+
+    vrange = None
+    if not single:
+
+        def ranges(parts: list[SlabStats]) -> tuple[float, float]:
+            m = merged(parts)
+            check_range(volume, m.lo, m.hi)
+            return (m.lo, m.hi)
+
+        vrange = agree(gather(lambda: range_pass(volume, mine, bar.update)), ranges)
+
+    def finish(parts: list[SlabStats]) -> Any:
+        vr, q, scale = finish_stats(volume, world, merged(parts), vrange)
+        return meta_from_stats(volume, workers, brick, vr, q, scale)
+
+    meta = agree(gather(lambda: count_pass(volume, mine, world, vrange, bar.update)), finish)
+    bar.close()
+    return meta
+
+
+def _serve_bricks(comm: MPI.Comm, volume: Any, meta: Any) -> None:
+    """A rank other than 0: compute each of its bricks, hand it over when asked."""
+    from cluster.volume.prepare import iter_bricks
+
+    rank, size = comm.Get_rank(), comm.Get_size()
+    mine = list(range(rank, len(meta.bricks), size))
+    bricks = iter_bricks(volume, meta, False, mine)
+    for i in mine:
+        try:
+            result: tuple[Any, str | None] = (next(bricks), None)
+        except Exception as exc:
+            result = (None, f"rank {rank}: brick {i}: {_describe(exc)}")
+        want = _wait_ask(comm)
+        if want < 0:
+            raise RankFailed("stopped by rank 0")
+        send_object(comm, result, 0, TAG_BRICK)
+        if result[1] is not None:
+            raise RankFailed(result[1])
+    if _wait_ask(comm) < 0:  # the final word: -1 failed, else done
+        raise RankFailed("stopped by rank 0")
+
+
+def _wait_ask(comm: MPI.Comm) -> int:
+    from cluster.compositing.waiting import Backoff
+
+    backoff = Backoff(cap=20e-3)
+    while True:
+        ok, obj, _ = poll_object(comm, 0, TAG_ASK)
+        if ok:
+            return int(obj)
+        backoff.sleep()
+
+
+def _write_bricks(comm: MPI.Comm, volume: Any, meta: Any, out: Path, progress: bool) -> Path:
+    """Rank 0: compute its own bricks, fetch the others' in index order, write them all."""
+    from tqdm import tqdm
+
+    from cluster.volume.fileformat import write_bricks
+    from cluster.volume.prepare import iter_bricks
+
+    size = comm.Get_size()
+    n = len(meta.bricks)
+    own = iter_bricks(volume, meta, False, list(range(0, n, size)))
+    # Left on screen: the one record that every rank's bricks arrived.
+    bar = tqdm(total=n, desc=f"bricks ({size} ranks)", disable=not progress, leave=True)
+
+    def every_brick() -> Any:
+        for i in range(n):
+            owner = i % size
+            if owner == 0:
+                brick = next(own)
+            else:
+                send_object(comm, i, owner, TAG_ASK)
+                brick, error = collect_objects(comm, [owner], TAG_BRICK)[owner]
+                if error is not None:
+                    raise UserError(error)
+            bar.update()
+            yield brick
+
+    try:
+        path = write_bricks(out, meta, every_brick())
+    except BaseException:
+        for r in range(1, size):  # eager small sends: nobody waits on them
+            comm.isend(-1, dest=r, tag=TAG_ASK)
+        raise
+    finally:
+        bar.close()
+    for r in range(1, size):
+        send_object(comm, 0, r, TAG_ASK)
+    return path
+
+
+def prepare_parallel(
+    input_arg: str,
+    output: str | Path,
+    workers: int,
+    brick: int,
+    *,
+    dataset: str | None = None,
+    level: int | None = None,
+    progress: bool = True,
+    comm: MPI.Comm | None = None,
+) -> Path | None:
+    """Prepare ``input_arg`` into ``output`` with every rank of ``comm``; rank 0 returns the path.
+
+    Raises :class:`UserError` on rank 0 (the one line to print) and
+    :class:`RankFailed` on the others when any rank fails.
+    """
+    from cluster.volume.prepare import check_params
+    from cluster.volume.readers import load
+
+    comm = comm or MPI.COMM_WORLD
+    rank = comm.Get_rank()
+    check_params(workers, brick)
+    opened: dict[str, Any] = {}
+    try:
+        if rank == 0:
+            check_writable(output)
+        opened["volume"] = load(input_arg, dataset=dataset, level=level, lazy=True)
+        error = None
+    except Exception as exc:
+        error = f"rank {rank}: {_describe(exc)}" if rank else _describe(exc)
+    # Everyone agrees the input opens (and the output is writable) before any work.
+    if rank != 0:
+        send_object(comm, (None, error), 0, TAG_STATS)
+        verdict = bcast_command(comm, {})
+    else:
+        got = collect_objects(comm, list(range(1, comm.Get_size())), TAG_STATS)
+        errors = [e for e in [error] + [got[r][1] for r in sorted(got)] if e]
+        verdict = bcast_command(comm, {"error": errors[0]} if errors else {"ok": True})
+    if "error" in verdict:
+        if rank == 0:
+            raise UserError(verdict["error"])
+        raise RankFailed(verdict["error"])
+    from cluster.volume.stream import guarded
+
+    volume = guarded(opened["volume"])
+    meta = _statistics(comm, volume, workers, brick, progress)
+    if rank == 0:
+        return _write_bricks(comm, volume, meta, Path(output), progress)
+    _serve_bricks(comm, volume, meta)
+    return None
+
+
+def main_prep(args: Any) -> int:
+    """The ``prep`` command under mpiexec (any rank count)."""
+    rank = MPI.COMM_WORLD.Get_rank()
+    progress = not args.quiet and rank == 0
+    try:
+        path = prepare_parallel(
+            args.input,
+            args.output,
+            args.workers,
+            args.brick,
+            dataset=args.dataset,
+            level=args.level,
+            progress=progress,
+        )
+    except RankFailed:
+        return 2  # rank 0 prints the cause
+    if rank == 0 and progress:
+        size = MPI.COMM_WORLD.Get_size()
+        print(
+            f"wrote {path} ({args.workers} bricks of {args.brick}^3, {size} ranks)", file=sys.stderr
+        )
+    return 0
