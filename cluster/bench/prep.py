@@ -70,9 +70,16 @@ def _child(size: int, workers: int, brick: int, out: Path, queue) -> None:
 
 
 def run(
-    quick: bool = False, size: int | None = None, workers: int = 8, brick: int | None = None
+    quick: bool = False,
+    size: int | None = None,
+    workers: int = 8,
+    brick: int | None = None,
+    out_of_core: bool = True,
 ) -> dict:
-    """Prepare builtin:phantom@size for ``workers`` bricks in a child process; stage timings."""
+    """Prepare builtin:phantom@size for ``workers`` bricks in a child process; stage timings.
+
+    ``out_of_core``: also issue 13's out-of-core / MPI bars (cluster/bench/prep_ooc.py).
+    """
     import os
 
     size = size or (128 if quick else 512)
@@ -89,6 +96,10 @@ def run(
         proc.join()
     result["loadavg_before"] = list(load_before)
     result["loadavg_after"] = list(os.getloadavg())
+    if out_of_core:
+        from cluster.bench import prep_ooc
+
+        result["out_of_core"] = prep_ooc.run(quick=quick, workers=workers)
     return result
 
 
@@ -105,6 +116,11 @@ def headlines(results: dict) -> list:
     s = results["seconds"]
     where = f"phantom@{results['size']} into {results['workers']} x {results['brick']}^3"
     scope = "" if results["size"] == BAR_SIZE else f"; the bars are stated for {BAR_SIZE}^3"
+    extra = []
+    if results.get("out_of_core"):
+        from cluster.bench import prep_ooc
+
+        extra = prep_ooc.headlines(results["out_of_core"])
     rss = results.get("peak_rss_bytes")
     peak = f"peak RSS {rss / 1e6:.0f} MB" if rss is not None else "peak RSS not recorded"
     return [
@@ -128,6 +144,7 @@ def headlines(results: dict) -> list:
             passed=results["rss_ratio"] <= BAR_RSS_RATIO,
             note=peak + scope,
         ),
+        *extra,
     ]
 
 

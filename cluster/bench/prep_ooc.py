@@ -1,0 +1,184 @@
+"""Out-of-core and MPI-parallel prep (issue 13's bars), measured side by side in one run.
+
+* ``big``: an N^3 uint16 volume (N = 1024; quick 128) that this bench writes
+  chunked to HDF5 slab by slab (never held whole), prepared for 8 workers by
+  one process and by ``mpiexec -n 2``: peak RSS per process / input size.
+* ``mid``: N = 512 (quick 96) for 8 workers: today's in-memory prep, the
+  streaming prep and ``mpiexec -n 2`` prep; the three files must be identical
+  and the two-rank wall time at most 0.65x the one-process one.
+
+Every measurement runs in a fresh wrapper process whose RUSAGE_CHILDREN peak
+is the largest RSS of the command's processes (each rank, not their sum).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+CHUNK = 64
+RSS_ONE, RSS_RANK, WALL_RATIO = 0.5, 0.35, 0.65
+
+_WRAPPER = (
+    "import json, resource, subprocess, sys, time\n"
+    "t = time.perf_counter()\n"
+    "rc = subprocess.run(sys.argv[1:]).returncode\n"
+    "wall = time.perf_counter() - t\n"
+    "ru = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
+    "print(json.dumps({'rc': rc, 'wall_s': wall, 'peak_rss_bytes': ru.ru_maxrss * 1024,"
+    " 'cpu_s': ru.ru_utime + ru.ru_stime}))\n"
+)
+
+_IN_MEMORY = (
+    "import sys\n"
+    "from cluster.volume.fileformat import write_prepared\n"
+    "from cluster.volume.prepare import prepare\n"
+    "from cluster.volume.readers import load\n"
+    "src, out, workers, brick = sys.argv[1:5]\n"
+    "write_prepared(prepare(load(src), int(workers), int(brick), progress=False), out)\n"
+)
+
+
+def write_volume(path: Path, n: int) -> int:
+    """An n^3 uint16 field (blobs, a shell, noise) written chunk row by chunk row; bytes."""
+    import h5py
+
+    axis = np.linspace(-1.0, 1.0, n, dtype=np.float32)
+    y, x = axis[:, None], axis[None, :]
+    with h5py.File(path, "w") as fh:
+        c = min(CHUNK, n)
+        ds = fh.create_dataset("volume", shape=(n, n, n), dtype=np.uint16, chunks=(c, c, c))
+        for z0 in range(0, n, c):
+            slab = np.empty((min(c, n - z0), n, n), np.uint16)
+            for k in range(slab.shape[0]):
+                z = axis[z0 + k]
+                r = np.sqrt(x * x + y * y + z * z)
+                f = 2400 * np.exp(-6 * ((x - 0.3) ** 2 + y * y + (z + 0.2) ** 2))
+                f += 1500 * np.exp(-40 * (r - 0.7) ** 2) + 300 * (1 + np.sin(9 * x) * np.cos(7 * y))
+                rng = np.random.default_rng(z0 + k)
+                f += rng.normal(0, 40, size=f.shape).astype(np.float32)
+                slab[k] = np.clip(f, 0, 65535).astype(np.uint16)
+            ds[z0 : z0 + slab.shape[0]] = slab
+    return n**3 * 2
+
+
+def measure(cmd: list[str], timeout: float) -> dict:
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run(
+        [sys.executable, "-c", _WRAPPER, *cmd],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+    lines = proc.stdout.strip().splitlines()
+    if proc.returncode or not lines:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.strip()[-500:]}")
+    result = json.loads(lines[-1])
+    if result["rc"]:
+        raise RuntimeError(f"{' '.join(cmd)} exited {result['rc']}: {proc.stderr.strip()[-500:]}")
+    return result
+
+
+def _prep(src: Path, out: Path, workers: int, brick: int, ranks: int = 0) -> list[str]:
+    cmd = [sys.executable, "-m", "cluster.cli", "prep", str(src), "-o", str(out)]
+    cmd += ["--workers", str(workers), "--brick", str(brick), "--quiet"]
+    if ranks:
+        mpiexec = str(Path(sys.executable).parent / "mpiexec")
+        cmd = [mpiexec, "-launcher", "fork", "-n", str(ranks), *cmd]
+    return cmd
+
+
+def run(quick: bool = False, workers: int = 8, timeout: float = 7200.0) -> dict:
+    big_n, mid_n = (128, 96) if quick else (1024, 512)
+    brick = 32 if quick else 256
+    out: dict = {"workers": workers, "brick": brick, "loadavg_before": list(os.getloadavg())}
+    with tempfile.TemporaryDirectory(prefix="npr-bench-prep-") as tmp:
+        d = Path(tmp)
+        t = time.perf_counter()
+        big_bytes = write_volume(d / "big.h5", big_n)
+        big: dict = {"size": big_n, "input_bytes": big_bytes}
+        big["write_s"] = time.perf_counter() - t
+        for key, ranks in (("one_process", 0), ("two_ranks", 2)):
+            m = measure(_prep(d / "big.h5", d / f"big-{key}.h5", workers, brick, ranks), timeout)
+            m["rss_ratio"] = m["peak_rss_bytes"] / big_bytes
+            big[key] = m
+        (d / "big.h5").unlink()
+        mid_bytes = write_volume(d / "mid.h5", mid_n)
+        mid: dict = {"size": mid_n, "input_bytes": mid_bytes}
+        files = {}
+        for key, ranks in (("in_memory", -1), ("streaming", 0), ("two_ranks", 2)):
+            target = d / f"mid-{key}.h5"
+            if ranks < 0:
+                cmd = [sys.executable, "-c", _IN_MEMORY, str(d / "mid.h5"), str(target)]
+                cmd += [str(workers), str(brick)]
+            else:
+                cmd = _prep(d / "mid.h5", target, workers, brick, ranks)
+            m = measure(cmd, timeout)
+            m["rss_ratio"] = m["peak_rss_bytes"] / mid_bytes
+            mid[key] = m
+            files[key] = target.read_bytes()
+        mid["streaming_identical"] = files["streaming"] == files["in_memory"]
+        mid["two_ranks_identical"] = files["two_ranks"] == files["in_memory"]
+        mid["two_rank_wall_ratio"] = mid["two_ranks"]["wall_s"] / mid["streaming"]["wall_s"]
+    out.update(big=big, mid=mid, loadavg_after=list(os.getloadavg()))
+    out["launch_unprepared"] = None  # serve/launch preparing their own bricks: not built yet
+    return out
+
+
+def headlines(r: dict) -> list:
+    from cluster.bench.report import Headline
+
+    big, mid = r["big"], r["mid"]
+    where = f"{big['size']}^3 uint16 chunked HDF5 into {r['workers']} x {r['brick']}^3"
+    scope = "" if big["size"] == 1024 else "; the bars are stated for 1024^3"
+    mscope = "" if mid["size"] == 512 else "; the bars are stated for 512^3"
+    return [
+        Headline(
+            name=f"out-of-core prep peak RSS / input, one process, {where}",
+            value=big["one_process"]["rss_ratio"],
+            unit="x",
+            baseline="input MB",
+            baseline_value=big["input_bytes"] / 1e6,
+            bar=f"<= {RSS_ONE:g} x",
+            passed=big["one_process"]["rss_ratio"] <= RSS_ONE,
+            note=f"wall {big['one_process']['wall_s']:.0f} s" + scope,
+        ),
+        Headline(
+            name=f"out-of-core prep peak RSS per rank / input, mpiexec -n 2, {where}",
+            value=big["two_ranks"]["rss_ratio"],
+            unit="x",
+            baseline="input MB",
+            baseline_value=big["input_bytes"] / 1e6,
+            bar=f"<= {RSS_RANK:g} x",
+            passed=big["two_ranks"]["rss_ratio"] <= RSS_RANK,
+            note=f"wall {big['two_ranks']['wall_s']:.0f} s" + scope,
+        ),
+        Headline(
+            name=f"prep {mid['size']}^3: streaming and 2-rank files identical to in-memory",
+            value=float(mid["streaming_identical"] and mid["two_ranks_identical"]),
+            unit="bool",
+            baseline="in-memory wall s",
+            baseline_value=mid["in_memory"]["wall_s"],
+            bar="== 1",
+            passed=bool(mid["streaming_identical"] and mid["two_ranks_identical"]),
+            note=f"in-memory RSS {mid['in_memory']['rss_ratio']:.2f} x input" + mscope,
+        ),
+        Headline(
+            name=f"prep {mid['size']}^3 wall, mpiexec -n 2 / one process (streaming)",
+            value=mid["two_rank_wall_ratio"],
+            unit="x",
+            baseline="one-process wall s",
+            baseline_value=mid["streaming"]["wall_s"],
+            bar=f"<= {WALL_RATIO:g} x",
+            passed=mid["two_rank_wall_ratio"] <= WALL_RATIO,
+            note="2 cores shared with other work: rerun on a quiet machine" + mscope,
+        ),
+    ]
