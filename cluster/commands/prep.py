@@ -39,9 +39,9 @@ def under_mpiexec() -> bool:
 
 def run(args: argparse.Namespace) -> int:
     from cluster.errors import check_writable
+    from cluster.volume.fileformat import prepare_file
     from cluster.volume.prepare import check_params
     from cluster.volume.readers import load, reads_partially
-    from cluster.volume.stream import prepare_stream
 
     check_params(args.workers, args.brick)
     if under_mpiexec():
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     volume = load(args.input, dataset=args.dataset, progress=progress, level=args.level, lazy=True)
     if progress and not reads_partially(volume):
         print(f"{args.input}: this format is read whole (no partial reads)", file=sys.stderr)
-    path = prepare_stream(volume, args.output, args.workers, args.brick, progress)
+    path = prepare_file(volume, args.output, args.workers, args.brick, progress)
     if progress:
         print(f"wrote {path} ({args.workers} bricks of {args.brick}^3)", file=sys.stderr)
     return 0

@@ -149,6 +149,15 @@ def serve(opts: ServeOptions) -> int:
         )
     workers = size - 1
 
+    # An unprepared input: the workers prepare their own bricks, rank 0 writes
+    # the cache file; no rank holds the volume (cluster/service/mpi_prep.py).
+    from cluster.service.mpi_prep import RankFailed, prepare_for_service
+
+    try:
+        prepare_for_service(world, opts.volume, workers, opts.brick)
+    except RankFailed:
+        return 2
+
     setup: dict[str, Any] = {}
     if rank == 0:
         try:

@@ -146,12 +146,17 @@ def _statistics(comm: MPI.Comm, volume: Any, workers: int, brick: int, progress:
     return meta
 
 
-def _serve_bricks(comm: MPI.Comm, volume: Any, meta: Any) -> None:
+def owner(i: int, size: int, skip_root: bool) -> int:
+    """The rank that computes brick ``i``: ``i % size``, or worker rank ``i + 1``'s share."""
+    return 1 + i % (size - 1) if skip_root and size > 1 else i % size
+
+
+def _serve_bricks(comm: MPI.Comm, volume: Any, meta: Any, skip_root: bool) -> None:
     """A rank other than 0: compute each of its bricks, hand it over when asked."""
     from cluster.volume.prepare import iter_bricks
 
     rank, size = comm.Get_rank(), comm.Get_size()
-    mine = list(range(rank, len(meta.bricks), size))
+    mine = [i for i in range(len(meta.bricks)) if owner(i, size, skip_root) == rank]
     bricks = iter_bricks(volume, meta, False, mine)
     for i in mine:
         try:
@@ -179,7 +184,9 @@ def _wait_ask(comm: MPI.Comm) -> int:
         backoff.sleep()
 
 
-def _write_bricks(comm: MPI.Comm, volume: Any, meta: Any, out: Path, progress: bool) -> Path:
+def _write_bricks(
+    comm: MPI.Comm, volume: Any, meta: Any, out: Path, progress: bool, skip_root: bool
+) -> Path:
     """Rank 0: compute its own bricks, fetch the others' in index order, write them all."""
     from tqdm import tqdm
 
@@ -188,18 +195,18 @@ def _write_bricks(comm: MPI.Comm, volume: Any, meta: Any, out: Path, progress: b
 
     size = comm.Get_size()
     n = len(meta.bricks)
-    own = iter_bricks(volume, meta, False, list(range(0, n, size)))
+    own = iter_bricks(volume, meta, False, [i for i in range(n) if owner(i, size, skip_root) == 0])
     # Left on screen: the one record that every rank's bricks arrived.
     bar = tqdm(total=n, desc=f"bricks ({size} ranks)", disable=not progress, leave=True)
 
     def every_brick() -> Any:
         for i in range(n):
-            owner = i % size
-            if owner == 0:
+            rank = owner(i, size, skip_root)
+            if rank == 0:
                 brick = next(own)
             else:
-                send_object(comm, i, owner, TAG_ASK)
-                brick, error = collect_objects(comm, [owner], TAG_BRICK)[owner]
+                send_object(comm, i, rank, TAG_ASK)
+                brick, error = collect_objects(comm, [rank], TAG_BRICK)[rank]
                 if error is not None:
                     raise UserError(error)
             bar.update()
@@ -228,11 +235,14 @@ def prepare_parallel(
     level: int | None = None,
     progress: bool = True,
     comm: MPI.Comm | None = None,
+    skip_root: bool = False,
 ) -> Path | None:
     """Prepare ``input_arg`` into ``output`` with every rank of ``comm``; rank 0 returns the path.
 
     Raises :class:`UserError` on rank 0 (the one line to print) and
-    :class:`RankFailed` on the others when any rank fails.
+    :class:`RankFailed` on the others when any rank fails. ``skip_root``: rank 0
+    only writes, brick ``i`` is computed by rank ``1 + i % (R - 1)`` (the service:
+    each worker prepares the brick it will render).
     """
     from cluster.volume.prepare import check_params
     from cluster.volume.readers import load
@@ -265,9 +275,69 @@ def prepare_parallel(
     volume = guarded(opened["volume"])
     meta = _statistics(comm, volume, workers, brick, progress)
     if rank == 0:
-        return _write_bricks(comm, volume, meta, Path(output), progress)
-    _serve_bricks(comm, volume, meta)
+        return _write_bricks(comm, volume, meta, Path(output), progress, skip_root)
+    _serve_bricks(comm, volume, meta, skip_root)
     return None
+
+
+def prepare_for_service(
+    comm: MPI.Comm, volume_arg: str, workers: int, brick: int, dataset: str | None = None
+) -> None:
+    """Collective, before the service starts: prepare an unprepared input into the cache.
+
+    Rank 0 looks up the cache file (same key as :func:`cluster.volume.resolve`);
+    when it is missing, every rank prepares (:func:`prepare_parallel`, workers
+    computing their own bricks, rank 0 writing) under the cache's lock. Built-in
+    volumes and prepared files are left to ``resolve`` (one process). Raises
+    like :func:`prepare_parallel`.
+    """
+    from cluster.volume.cache import cache_path, lock, valid
+    from cluster.volume.fileformat import is_prepared
+    from cluster.volume.prepare import check_params
+    from cluster.volume.readers import is_builtin
+
+    rank = comm.Get_rank()
+    if rank != 0:
+        plan = bcast_command(comm, {})
+        if plan.get("target"):
+            prepare_parallel(
+                volume_arg,
+                plan["target"],
+                workers,
+                brick,
+                dataset=dataset,
+                progress=False,
+                comm=comm,
+                skip_root=True,
+            )
+        return
+    target = None
+    try:
+        check_params(workers, brick)
+        if not is_builtin(volume_arg) and Path(volume_arg).exists() and not is_prepared(volume_arg):
+            target = cache_path(volume_arg, workers, brick, dataset)
+    except UserError:
+        target = None  # resolve reports it
+    if target is None:
+        bcast_command(comm, {})
+        return
+    with lock(target):
+        if target.is_file() and valid(target, workers):
+            bcast_command(comm, {})
+            return
+        bcast_command(comm, {"target": str(target)})
+        prepare_parallel(
+            volume_arg,
+            target,
+            workers,
+            brick,
+            dataset=dataset,
+            progress=False,
+            comm=comm,
+            skip_root=True,
+        )
+    size = comm.Get_size()
+    print(f"npr-cluster serve: prepared {target} on {size} ranks", file=sys.stderr, flush=True)
 
 
 def main_prep(args: Any) -> int:

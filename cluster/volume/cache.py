@@ -77,7 +77,7 @@ def cache_path(
 
 
 @contextlib.contextmanager
-def _lock(path: Path) -> Iterator[None]:
+def lock(path: Path) -> Iterator[None]:
     import fcntl
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -89,7 +89,7 @@ def _lock(path: Path) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _valid(path: Path, workers: int) -> bool:
+def valid(path: Path, workers: int) -> bool:
     try:
         with open_prepared(path) as pf:
             return pf.meta.workers == workers
@@ -131,9 +131,9 @@ def resolve(
                 f"asked for, and its input '{source}' is not available to prepare it again"
             )
     target = cache_path(volume_arg, workers, brick, dataset)
-    with _lock(target):
-        if target.is_file() and _valid(target, workers):
+    with lock(target):
+        if target.is_file() and valid(target, workers):
             return target
-        volume = load(volume_arg, dataset=dataset, progress=progress)
+        volume = load(volume_arg, dataset=dataset, progress=progress, lazy=True)
         prepare_file(volume, target, workers, brick, progress)
     return target

@@ -106,12 +106,14 @@ def write_prepared(prepared: Prepared, path: str | Path) -> Path:
 def prepare_file(
     volume: Volume, path: str | Path, workers: int, brick: int = 256, progress: bool = True
 ) -> Path:
-    """Prepare ``volume`` straight into ``path``, holding one brick in memory at a time."""
-    from .prepare import build_meta, iter_bricks
+    """Prepare ``volume`` straight into ``path``, holding one brick in memory at a time.
 
-    check_writable(path)
-    meta = build_meta(volume, workers, brick, progress)
-    return write_bricks(path, meta, iter_bricks(volume, meta, progress))
+    Out of core when ``volume.data`` is on disk (``load(..., lazy=True)``): see
+    :func:`cluster.volume.stream.prepare_stream` (the same bytes either way).
+    """
+    from .stream import prepare_stream
+
+    return prepare_stream(volume, path, workers, brick, progress)
 
 
 def is_prepared(path: str | Path) -> bool:
