@@ -6,8 +6,9 @@
         viewer = Viewer(service.address)
     # leaving the block stops every rank (SIGTERM, then the process group is killed)
 
-The arguments go through ``npr-cluster launch``'s own parser and
-``service_command`` (the same checks, thread share and ``serve`` command line);
+The arguments become the same ``ServeOptions`` as ``npr-cluster launch``'s and go
+through the same ``cluster.service.launch.service_command`` (the same checks,
+thread share and ``serve`` command line);
 the service runs as a :class:`cluster.service.job.Job` (its own process group
 under a deadline, output collected), so it cannot outlive a crashed kernel by
 more than ``deadline_s``. ``style`` and ``view`` may be documents (dicts):
@@ -16,7 +17,7 @@ they are set through a client once the service listens.
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +46,7 @@ class Service:
 
     def stop(self, grace_s: float | None = None) -> int:
         """Stop every rank (idempotent); the service's exit status."""
-        from cluster.commands.launch import GRACE_S
+        from cluster.service.launch import GRACE_S
 
         return self.job.stop(GRACE_S if grace_s is None else grace_s)
 
@@ -62,21 +63,6 @@ class Service:
         return f"<npr-cluster service {self.address}, {self.workers} workers, {state}>"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise UserError(f"cluster.launch: {message}")
-
-
-def _options(**options: Any) -> list[str]:
-    argv: list[str] = []
-    for key, value in options.items():
-        if value is None or value is False:
-            continue
-        flag = "--" + key.replace("_", "-")
-        argv += [flag] if value is True else [flag, str(value)]
-    return argv
-
-
 def launch(
     volume: str | Path = "builtin:phantom",
     workers: int = 2,
@@ -84,30 +70,42 @@ def launch(
     style: str | dict[str, Any] | None = None,
     view: str | dict[str, Any] | None = None,
     bind: str = "tcp://127.0.0.1:0",
+    mpiexec: str | None = None,
     ready_timeout_s: float = 300.0,
     deadline_s: float = DEFAULT_DEADLINE_S,
     **options: Any,
 ) -> Service:
     """Start ``mpiexec`` with the host and ``workers`` renderers; return once it listens.
 
-    ``options`` are ``npr-cluster launch`` flags by name (``brick=64``,
-    ``strategy="direct-send"``, ``interactive_fps=0``, ``keys="DIR"``...);
-    ``web`` is not offered (use ``npr-cluster web``). Bad values raise
-    :class:`~cluster.errors.UserError`; a service that fails to start raises
-    RuntimeError with its last output lines.
+    ``options`` are the other ``npr-cluster launch`` flags by name
+    (``brick=64``, ``strategy="direct-send"``, ``interactive_fps=0``,
+    ``keys="DIR"``, ``state="FILE"``, ``log="FILE"``, ``frame_timeout=S``,
+    ``insecure=True``); the web gateway is not offered (run ``npr-cluster
+    web`` beside it). Bad values raise :class:`~cluster.errors.UserError`; a
+    service that fails to start raises RuntimeError with its last output.
     """
-    from cluster.commands import launch as cmd_launch
+    from cluster.service.assemble import ServeOptions
     from cluster.service.job import LISTEN, Job
+    from cluster.service.launch import GRACE_S, service_command
 
-    if "web" in options:
-        raise UserError("cluster.launch() starts no web gateway; run `npr-cluster web` beside it")
-    file_style = style if isinstance(style, str) else None
-    file_view = view if isinstance(view, str) else None
-    parser = _Parser(prog="cluster.launch", add_help=False)
-    cmd_launch.add_arguments(parser)
-    argv = [str(volume), "--workers", str(workers), "--bind", bind]
-    args = parser.parse_args(argv + _options(style=file_style, view=file_view, **options))
-    cmd, env, address = cmd_launch.service_command(args)
+    known = {f.name for f in fields(ServeOptions)} - {"volume", "bind", "style", "view"}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        hint = (
+            " (it starts no web gateway: run `npr-cluster web` beside it)"
+            if "web" in unknown
+            else ""
+        )
+        names = ", ".join(sorted(known))
+        raise UserError(f"cluster.launch: unknown option {unknown[0]!r}{hint}; known: {names}")
+    opts = ServeOptions(
+        volume=str(volume),
+        bind=bind,
+        style=style if isinstance(style, str) else None,
+        view=view if isinstance(view, str) else None,
+        **options,
+    )
+    cmd, env, address = service_command(opts, workers, mpiexec)
     job = Job(cmd, deadline_s, {"LP_NUM_THREADS": env["LP_NUM_THREADS"]}, name="service")
     try:
         job.wait_for(LISTEN, ready_timeout_s)
@@ -121,6 +119,6 @@ def launch(
                 if isinstance(view, dict):
                     client.set_view(view)
     except BaseException:
-        job.stop(cmd_launch.GRACE_S)
+        job.stop(GRACE_S)
         raise
     return service

@@ -107,7 +107,9 @@ def test_launch_context_manager_stops_every_rank(npr_cache):
     [
         ({"workers": 0}, "--workers must be at least 1"),
         ({"strategy": "nope"}, "strategy"),
+        ({"brick": 4}, "--brick"),
         ({"web": 8080}, "no web gateway"),
+        ({"colour": "red"}, "unknown option 'colour'"),
         ({"mpiexec": "/no/such/mpiexec"}, "not found"),
     ],
 )

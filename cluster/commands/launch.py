@@ -10,7 +10,6 @@ to exit, killing the group only if it does not within a grace period.
 from __future__ import annotations
 
 import argparse
-import os
 import secrets
 import signal
 import socket
@@ -23,15 +22,13 @@ from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
 from cluster.host.policy import DEFAULT_FPS
 from cluster.host.protocol import DEFAULT_BIND
-from cluster.service.assemble import ServeOptions, check_options
-from cluster.service.job import serve_command, stop_group
-from cluster.service.launch import concrete_bind, connect_address, fair_threads, find_mpiexec
+from cluster.service.assemble import ServeOptions
+from cluster.service.job import stop_group
+from cluster.service.launch import GRACE_S, serve_flags, service_command
 
 NAME = "launch"
 HELP = "start mpiexec with the service (rank 0 host + P workers), optionally the web gateway"
 DEFAULT_VOLUME = "builtin:phantom"
-#: Seconds the ranks get to exit after the stop signal before the group is killed.
-GRACE_S = 15.0
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -60,35 +57,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def serve_options(args: argparse.Namespace) -> list[str]:
     """The ``serve`` options after VOLUME and ``--bind`` that launch passes on."""
-    cmd = ["--strategy", args.strategy, "--brick", str(args.brick)]
-    for flag in ("log", "style", "view", "keys", "state", "frame_timeout"):
-        value = getattr(args, flag, None)
-        if value:
-            cmd += [f"--{flag.replace('_', '-')}", str(value)]
-    cmd += ["--interactive-fps", f"{args.interactive_fps:g}"]  # 0 is a mode, not "unset"
-    if args.insecure:
-        cmd.append("--insecure")
-    return cmd
-
-
-def service_command(args: argparse.Namespace) -> tuple[list[str], dict[str, str], str]:
-    """The service's command line, environment and client address for launch ``args``
-    (shared with ``cluster.launch`` from Python)."""
-    if args.workers < 1:
-        raise UserError(f"--workers must be at least 1, got {args.workers}")
-    if args.web is not None and not 0 <= args.web <= 65535:
-        raise UserError(f"--web must be a port in [0, 65535], got {args.web}")
-    check_options(ServeOptions.from_namespace(args))  # before mpiexec starts anything
-    mpiexec = find_mpiexec(args.mpiexec)
-    bind = concrete_bind(args.bind)
-    env = dict(os.environ)
-    env["LP_NUM_THREADS"] = str(fair_threads(args.workers))
-    cmd = serve_command(args.volume, args.workers, *serve_options(args), bind=bind, mpiexec=mpiexec)
-    return cmd, env, connect_address(bind)
+    return serve_flags(ServeOptions.from_namespace(args))
 
 
 def run(args: argparse.Namespace) -> int:
-    cmd, env, address = service_command(args)
+    if args.web is not None and not 0 <= args.web <= 65535:
+        raise UserError(f"--web must be a port in [0, 65535], got {args.web}")
+    opts = ServeOptions.from_namespace(args)
+    cmd, env, address = service_command(opts, args.workers, args.mpiexec)
     print(
         f"npr-cluster launch: {args.workers} workers (LP_NUM_THREADS={env['LP_NUM_THREADS']}), "
         f"service at {address}",

@@ -172,9 +172,7 @@ def _frames(args: argparse.Namespace, view: Any, style: Any, fps: float) -> list
     return [(v, style) for v in views]
 
 
-def _write_pngs(
-    offline: Any, frames: list, out: Path, many: bool, gif: bool, fps: float
-) -> int:
+def _write_pngs(offline: Any, frames: list, out: Path, many: bool, gif: bool, fps: float) -> int:
     rgbs = []
     for i, (v, style) in enumerate(frames):
         image, pal = offline.render(style, v)

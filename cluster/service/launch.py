@@ -10,6 +10,7 @@ import shutil
 import socket
 import sys
 from pathlib import Path
+from typing import Any
 
 from cluster.errors import UserError
 
@@ -59,3 +60,43 @@ def connect_address(bind: str) -> str:
     if host in ("*", "0.0.0.0"):
         return f"tcp://127.0.0.1:{port}"
     return bind
+
+
+#: Seconds the ranks get to exit after the stop signal before the group is killed.
+GRACE_S = 15.0
+
+
+def serve_flags(opts: Any) -> list[str]:
+    """The ``serve`` options after VOLUME and ``--bind`` for a ``ServeOptions``."""
+    cmd = ["--strategy", opts.strategy, "--brick", str(opts.brick)]
+    for flag in ("log", "style", "view", "keys", "state", "frame_timeout"):
+        value = getattr(opts, flag, None)
+        if value:
+            cmd += [f"--{flag.replace('_', '-')}", str(value)]
+    cmd += ["--interactive-fps", f"{opts.interactive_fps:g}"]  # 0 is a mode, not "unset"
+    if opts.insecure:
+        cmd.append("--insecure")
+    return cmd
+
+
+def service_command(
+    opts: Any, workers: int, mpiexec: str | None = None
+) -> tuple[list[str], dict[str, str], str]:
+    """``npr-cluster launch``'s service: its command line, environment and client address.
+
+    ``opts`` is a :class:`cluster.service.assemble.ServeOptions`; everything that
+    can be rejected is, before anything starts. Shared by the command and
+    ``cluster.launch``.
+    """
+    from cluster.service.assemble import check_options
+    from cluster.service.job import serve_command
+
+    if workers < 1:
+        raise UserError(f"--workers must be at least 1, got {workers}")
+    check_options(opts)
+    found = find_mpiexec(mpiexec)
+    bind = concrete_bind(opts.bind)
+    env = dict(os.environ)
+    env["LP_NUM_THREADS"] = str(fair_threads(workers))
+    cmd = serve_command(opts.volume, workers, *serve_flags(opts), bind=bind, mpiexec=found)
+    return cmd, env, connect_address(bind)
