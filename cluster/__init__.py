@@ -14,10 +14,12 @@ Pipeline (one folder owns each step)::
 ``cluster/reference`` is an independent numpy renderer used to check the GL one.
 """
 
+from typing import Any
+
 __version__ = "0.1.0"
 
 
-def launch(*args, **kwargs):  # type: ignore[no-untyped-def]
+def launch(*args: Any, **kwargs: Any) -> Any:
     """Start a local service from Python (see :func:`cluster.launcher.launch`)."""
     from cluster.launcher import launch as _launch
 

@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         w, h = parse_size(args.size)
         view = view.patch({"size": [w, h]})
     if movie:
-        check_movie_path(out, tuple(view.size))
+        check_movie_path(out, (view.size[0], view.size[1]))
     path = resolve(args.volume, args.workers, args.brick, progress=not args.quiet)
 
     t0 = time.perf_counter()

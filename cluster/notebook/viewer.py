@@ -59,7 +59,9 @@ class Viewer(RemoteFrameBuffer):
     ) -> None:
         super().__init__(**kwargs)
         self._own_client = not isinstance(source, Client)
-        self.client = Client(source, timeout=timeout, keys=keys) if self._own_client else source
+        self.client: Client = (
+            source if isinstance(source, Client) else Client(source, timeout=timeout, keys=keys)
+        )
         self.address = self.client.address
         self._lock = threading.Lock()
         self._frame: StreamFrame | None = None
@@ -115,7 +117,7 @@ class Viewer(RemoteFrameBuffer):
         with self._lock:
             return self._image
 
-    def snapshot(self, pixel_ratio: Any = None) -> np.ndarray:  # type: ignore[override]
+    def snapshot(self, pixel_ratio: Any = None) -> np.ndarray:
         """The frame on screen now: ``(H, W, 3)`` uint8 at the view's size (a copy)."""
         with self._lock:
             if self._image is None:

@@ -40,7 +40,7 @@ def _headers(folder: Path) -> list[tuple[Path, Any]]:
     return found
 
 
-def _one(values: set, what: str, folder: Path) -> Any:
+def _one(values: set[Any], what: str, folder: Path) -> Any:
     if len(values) != 1:
         shown = ", ".join(str(v) for v in sorted(values, key=str)[:4])
         raise UserError(f"DICOM folder '{folder}' mixes {len(values)} {what} ({shown})")
@@ -107,9 +107,9 @@ def _rescale(data: np.ndarray, slopes: np.ndarray, intercepts: np.ndarray) -> np
     """Modality values: integers stay integers (int16 when they fit) when every
     slope is 1 and every intercept whole; anything else becomes float32."""
     if np.all(slopes == 1) and np.all(intercepts == np.round(intercepts)):
-        out = data.astype(np.int32) + intercepts.astype(np.int32)[:, None, None]
-        lo, hi = int(out.min()), int(out.max())
+        whole = data.astype(np.int32) + intercepts.astype(np.int32)[:, None, None]
+        lo, hi = int(whole.min()), int(whole.max())
         info = np.iinfo(np.int16)
-        return out.astype(np.int16) if info.min <= lo and hi <= info.max else out
-    out = data.astype(np.float32) * slopes.astype(np.float32)[:, None, None]
-    return out + intercepts.astype(np.float32)[:, None, None]
+        return whole.astype(np.int16) if info.min <= lo and hi <= info.max else whole
+    scaled = data.astype(np.float32) * slopes.astype(np.float32)[:, None, None]
+    return scaled + intercepts.astype(np.float32)[:, None, None]

@@ -49,10 +49,10 @@ def need(module: str) -> Any:
 
 
 def _positive(values: Any, where: str) -> tuple[float, float, float]:
-    sp = tuple(float(v) for v in values)
+    sp = [float(v) for v in values]
     if len(sp) != 3 or not all(np.isfinite(s) and s > 0 for s in sp):
-        raise UserError(f"'{where}': spacing must be 3 positive numbers, got {list(sp)}")
-    return sp  # type: ignore[return-value]
+        raise UserError(f"'{where}': spacing must be 3 positive numbers, got {sp}")
+    return sp[0], sp[1], sp[2]
 
 
 # --------------------------------------------------------------------------- NIfTI
