@@ -355,3 +355,18 @@ def test_dicom_folder_prepared_through_the_cache_and_again(tmp_path, monkeypatch
     two = resolve(one, 2, 8, progress=False)
     with open_prepared(two) as pf:
         assert pf.meta.workers == 2
+
+
+def test_folder_of_tiff_slices(tmp_path):
+    arr = _data((11, 5, 6), np.uint16)
+    folder = tmp_path / "slices"
+    folder.mkdir()
+    for z in range(arr.shape[0]):  # s2 must come before s10: natural order, not text order
+        tifffile.imwrite(folder / f"s{z}.tif", arr[z], resolution=(1 / 0.3, 1 / 0.3))
+    vol = load(folder)
+    assert vol.data.dtype == np.uint16
+    np.testing.assert_array_equal(vol.data, arr)
+    np.testing.assert_allclose(vol.spacing_zyx, (1.0, 0.3, 0.3))
+    tifffile.imwrite(folder / "s99.tif", np.zeros((3, 3), np.uint16))
+    with pytest.raises(UserError, match="cannot read the TIFF slices"):
+        load(folder)

@@ -161,6 +161,48 @@ def read_tiff(path: Path) -> Volume:
     return Volume(data, spacing, name, str(path))
 
 
+TIFF_SUFFIXES = (".tif", ".tiff")
+
+
+def tiff_slices(folder: Path) -> list[Path]:
+    """The folder's TIFF files in natural order (``s2`` before ``s10``); [] if it holds others."""
+    import re
+
+    files = [p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")]
+    if not files or any(p.suffix.lower() not in TIFF_SUFFIXES for p in files):
+        return []
+
+    def natural(p: Path) -> list[Any]:
+        return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", p.name)]
+
+    return sorted(files, key=natural)
+
+
+def read_tiff_folder(folder: Path) -> Volume:
+    """A folder of 2-D TIFF slices, one per z, in natural file-name order."""
+    tifffile = need("tifffile")
+    files = tiff_slices(folder)
+    if len(files) < 2:
+        raise UserError(f"TIFF folder '{folder}' needs at least 2 slices, found {len(files)}")
+    try:
+        data = tifffile.TiffSequence(files, pattern=None).asarray()
+    except Exception as exc:  # tifffile raises several types for mixed or bad slices
+        raise UserError(f"cannot read the TIFF slices in '{folder}': {exc}") from None
+    if data.ndim != 3:
+        raise UserError(
+            f"TIFF folder '{folder}': every slice must be one 2-D grey image, "
+            f"got stack shape {data.shape}"
+        )
+    spacing = (1.0, 1.0, 1.0)
+    with tifffile.TiffFile(str(files[0])) as tf:
+        page = tf.pages[0]
+        dy = _resolution(page, "YResolution") or 1.0
+        dx = _resolution(page, "XResolution") or 1.0
+        dz = float((tf.imagej_metadata or {}).get("spacing", 1.0)) if tf.is_imagej else 1.0
+        spacing = (dz, dy, dx)
+    return Volume(data, _positive(spacing, str(folder)), folder.name, str(folder))
+
+
 # --------------------------------------------------------------------------- zarr
 
 

@@ -85,6 +85,8 @@ def load(
         vol = formats.read_nifti(path)
     elif kind == "tiff":
         vol = formats.read_tiff(path)
+    elif kind == "tiff-folder":
+        vol = formats.read_tiff_folder(path)
     elif kind == "hdf5":
         vol = _read_hdf5(path, dataset)
     elif kind == "nrrd":
@@ -107,11 +109,13 @@ ZARR_MARKERS = (".zarray", ".zgroup", "zarr.json")
 
 
 def detect_kind(path: Path) -> str:
-    """hdf5, nrrd, raw, nifti, tiff, zarr, dicom (a folder), dicom-file or unknown."""
+    """hdf5, nrrd, raw, nifti, tiff, tiff-folder, zarr, dicom (a folder), dicom-file or unknown."""
     suffix = path.suffix.lower()
     if path.is_dir():
         if suffix == ".zarr" or any((path / m).is_file() for m in ZARR_MARKERS):
             return "zarr"
+        if formats.tiff_slices(path):
+            return "tiff-folder"
         return "dicom"
     name = path.name.lower()
     if name.endswith((".nii", ".nii.gz")):
