@@ -124,7 +124,7 @@ def measure_orbit(
     encoding: str = "jpeg",
     cpu: Any = None,
 ) -> dict[str, Any]:
-    """Set ``style``, render ``warmup`` frames, then one frame per view.
+    """Set ``style``, render ``warmup`` frames, then one frame (one pass) per view.
 
     Per frame: the client's wall time of ``set_view`` + ``frame`` (what a
     user waits for) and the host's stage breakdown. Returns the raw frames
@@ -132,10 +132,16 @@ def measure_orbit(
     job's CPU seconds) also the CPU seconds the job used per frame and the
     load average around the orbit.
     """
+    from cluster.host import protocol as P
+
+    # One frame = one full-size, full-spacing pass (a plain frame request
+    # waits for all of the style's refinement passes): the finest draft level
+    # renders exactly what still pass 1 does.
+    one_pass = {"quality": P.DRAFT, "ratio": 1.0, "spacing": 1.0}
     client.set_style(style)
     for view in views[:warmup]:
         client.set_view(view)
-        client.frame(encoding)
+        client.request(P.FRAME, encoding=encoding, render=one_pass)
     frames = []
     load = os.getloadavg()[0]
     cpu0 = cpu() if cpu else None
@@ -143,7 +149,7 @@ def measure_orbit(
     for view in views:
         t0 = time.perf_counter()
         reply = client.set_view(view)
-        _, header = client.frame(encoding)
+        _, header = client.request(P.FRAME, encoding=encoding, render=one_pass)
         dt = time.perf_counter() - t0
         if header["version"] < reply["version"]:
             raise RuntimeError(f"frame shows version {header['version']} < {reply['version']}")
