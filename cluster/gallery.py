@@ -183,10 +183,12 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
                 ),
             ),
         ],
-        "silhouette-width": [("silhouette off", _patched(base, silhouette={"enabled": False}))]
-        + [
-            (f"width {w:g}", _patched(base, silhouette={**sil, "width": w, "fade": 0.1}))
-            for w in (0.1, 0.3, 0.6)
+        "silhouette-width": [
+            ("silhouette off", _patched(base, silhouette={"enabled": False})),
+            *(
+                (f"width {w:g}", _patched(base, silhouette={**sil, "width": w, "fade": 0.1}))
+                for w in (0.1, 0.3, 0.6)
+            ),
         ],
         "silhouette-look": [
             ("opacity 0.3", _patched(base, silhouette={"opacity": 0.3})),
