@@ -381,7 +381,9 @@ class HostService:
         image = prog.refinement.add(prog.full_draft)
         rgb = to_rgb8(image, prog.snapshot.background)
         breakdown = dict(self.cache.breakdown) if self.cache is not None else {}
-        return CachedFrame(prog.snapshot, self.seq, rgb, breakdown, rgba=image, quality=quality)
+        cache = CachedFrame(prog.snapshot, self.seq, rgb, breakdown, rgba=image, quality=quality)
+        cache.logged = True  # the log and stats.frames count rendered frames; this one was not
+        return cache
 
     def _reply_frame(self, fr: FrameRequest, cache: CachedFrame) -> None:
         body = fr.request.body
