@@ -8,8 +8,8 @@ arriving, then the still refined in passes) and today's fixed-quality mode
 each, one Python client subscribed as the web page is (stills at JPEG 90,
 drafts at JPEG 50):
 
-- **One still frame**: ``set_view`` + ``frame`` with the style's pass count
-  set to 1, i.e. one full-size, full-spacing frame (median over an orbit).
+- **One still frame**: ``set_view`` + ``frame`` of one full-size,
+  full-spacing pass (``served.measure_orbit``), median over an orbit.
 - **Drag**: a ``set_view`` patch (the next eye on a circle) every 1/30 s for
   ``seconds``, without waiting for frames, as a dragging mouse does. This
   client is the only writer, so the state version after its i-th update is
@@ -64,12 +64,10 @@ def _view(image: int) -> dict[str, Any]:
 
 
 def _still_frame(client: Any, image: int, frames: int) -> dict[str, Any]:
-    """One still frame's time: request/reply frames with the style's passes = 1."""
+    """One still frame's time: one full-size, full-spacing pass per request (``served``)."""
     from cluster.bench.served import measure_orbit, orbit_views
 
-    doc = client.set_style(STYLE)["style"]
-    one = measure_orbit(client, orbit_views(frames, image), {**doc, "passes": 1})
-    client.set_style(STYLE)  # back to the default pass count for the drag
+    one = measure_orbit(client, orbit_views(frames, image), STYLE)
     return {"frame_s": one["frame_s"], "stages": one["stages"]}
 
 
