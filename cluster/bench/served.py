@@ -48,6 +48,7 @@ class ServiceRun(ServiceJob):
 
     A ``ServiceJob`` on a port chosen up front, with the repository first on
     ``PYTHONPATH``; entering the ``with`` block waits until it listens.
+    ``options`` are further ``serve`` arguments (e.g. ``--interactive-fps 0``).
     """
 
     def __init__(
@@ -59,6 +60,7 @@ class ServiceRun(ServiceJob):
         deadline_s: float = 1800.0,
         mpiexec: str | None = None,
         env: dict[str, str] | None = None,
+        options: tuple[str, ...] = (),
     ) -> None:
         from cluster.service.launch import concrete_bind
 
@@ -69,6 +71,7 @@ class ServiceRun(ServiceJob):
             workers,
             "--strategy",
             strategy,
+            *options,
             bind=concrete_bind("tcp://127.0.0.1:0"),
             mpiexec=mpiexec,
             threads=threads,
