@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         w, h = parse_size(args.size)
         view = view.patch({"size": [w, h]})
     if movie:
-        check_movie_path(out, tuple(view.size))
+        check_movie_path(out, (view.size[0], view.size[1]))
     path = resolve(args.volume, args.workers, args.brick, progress=not args.quiet)
 
     t0 = time.perf_counter()
@@ -172,9 +172,7 @@ def _frames(args: argparse.Namespace, view: Any, style: Any, fps: float) -> list
     return [(v, style) for v in views]
 
 
-def _write_pngs(
-    offline: Any, frames: list, out: Path, many: bool, gif: bool, fps: float
-) -> int:
+def _write_pngs(offline: Any, frames: list, out: Path, many: bool, gif: bool, fps: float) -> int:
     rgbs = []
     for i, (v, style) in enumerate(frames):
         image, pal = offline.render(style, v)
