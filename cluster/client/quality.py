@@ -75,8 +75,9 @@ def quality_of(header: dict[str, Any]) -> FrameQuality:
     if not isinstance(info, dict):
         return FrameQuality(STILL, 1.0, 1.0, 0, 1, 1, True, size, size)
     true = info.get("size")
-    ok = isinstance(true, list | tuple) and len(true) == 2
-    true_size = (_int(true[0], size[0]), _int(true[1], size[1])) if ok else size
+    true_size = size
+    if isinstance(true, list | tuple) and len(true) == 2:
+        true_size = (_int(true[0], size[0]), _int(true[1], size[1]))
     kind = DRAFT if info.get("quality") == DRAFT else STILL
     passes = max(1, _int(info.get("passes"), 1))
     pass_index = min(passes, max(1, _int(info.get("pass"), 1)))
