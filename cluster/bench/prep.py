@@ -74,6 +74,7 @@ def run(
     size: int | None = None,
     workers: int = 8,
     brick: int | None = None,
+    *,
     out_of_core: bool = True,
 ) -> dict:
     """Prepare builtin:phantom@size for ``workers`` bricks in a child process; stage timings.

@@ -77,7 +77,8 @@ def _statistics(comm: MPI.Comm, volume: Any, workers: int, brick: int, progress:
     )
 
     rank, size = comm.Get_rank(), comm.Get_size()
-    world = World(volume.shape_zyx, tuple(float(s) for s in volume.spacing_zyx))
+    sp = volume.spacing_zyx
+    world = World(volume.shape_zyx, (float(sp[0]), float(sp[1]), float(sp[2])))
     slabs = slab_ranges(volume.shape_zyx, chunk_depth(volume.data))
     mine = _share(slabs, rank, size)
     single = one_pass(np.dtype(volume.data.dtype))

@@ -96,13 +96,8 @@ def guarded(volume: Volume) -> Volume:
     """``volume`` whose reads fail as one-line UserErrors (in-memory data is left as is)."""
     if isinstance(volume.data, np.ndarray) and not isinstance(volume.data, np.memmap):
         return volume
-    return Volume(
-        Guarded(volume.data, volume.source),
-        volume.spacing_zyx,
-        volume.name,  # type: ignore[arg-type]
-        volume.source,
-        volume.dataset,
-    )
+    data: Any = Guarded(volume.data, volume.source)  # sliced like an array
+    return Volume(data, volume.spacing_zyx, volume.name, volume.source, volume.dataset)
 
 
 @dataclass
@@ -189,7 +184,7 @@ class Lattice:
         gx = (rows[:, s1[:, None], n2[1][None, :]] - rows[:, s1[:, None], n2[0][None, :]]) / (
             2 * sp[2]
         )
-        return np.sqrt(gx * gx + gy * gy + gz * gz).ravel()
+        return np.asarray(np.sqrt(gx * gx + gy * gy + gz * gz).ravel())
 
 
 def range_pass(
