@@ -5,7 +5,9 @@
   one process and by ``mpiexec -n 2``: peak RSS per process / input size.
 * ``mid``: N = 512 (quick 96) for 8 workers: today's in-memory prep, the
   streaming prep and ``mpiexec -n 2`` prep; the three files must be identical
-  and the two-rank wall time at most 0.65x the one-process one.
+  and the two-rank wall time at most 0.65x the one-process one. Then the
+  service (``serve`` under mpiexec, as ``launch`` starts it) on the same
+  unprepared input, up to its first frame: the largest rank's peak RSS.
 
 Every measurement runs in a fresh wrapper process whose RUSAGE_CHILDREN peak
 is the largest RSS of the command's processes (each rank, not their sum).
@@ -125,18 +127,56 @@ def run(quick: bool = False, workers: int = 8, timeout: float = 7200.0) -> dict:
             m["rss_ratio"] = m["peak_rss_bytes"] / mid_bytes
             mid[key] = m
             files[key] = target.read_bytes()
+        launch = launch_unprepared(d / "mid.h5", d / "cache", workers, brick, timeout)
+        launch["rss_ratio"] = launch["max_rank_peak_rss_bytes"] / mid_bytes
+        cached = list((d / "cache").glob("*.h5"))
+        launch["cache_identical"] = (
+            len(cached) == 1 and cached[0].read_bytes() == files["in_memory"]
+        )
         mid["streaming_identical"] = files["streaming"] == files["in_memory"]
         mid["two_ranks_identical"] = files["two_ranks"] == files["in_memory"]
         mid["two_rank_wall_ratio"] = mid["two_ranks"]["wall_s"] / mid["streaming"]["wall_s"]
-    out.update(big=big, mid=mid, loadavg_after=list(os.getloadavg()))
-    out["launch_unprepared"] = None  # serve/launch preparing their own bricks: not built yet
+    out.update(big=big, mid=mid, launch_unprepared=launch, loadavg_after=list(os.getloadavg()))
     return out
+
+
+def _peak_rss(pid: int) -> int:
+    """VmHWM: the process's peak resident set so far."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    return 0
+
+
+def launch_unprepared(src: Path, cache: Path, workers: int, brick: int, timeout: float) -> dict:
+    """The service (as ``launch`` starts it) on an unprepared input, up to its first frame."""
+    from cluster.bench.soak import ranks_of
+    from cluster.client import Client
+    from cluster.service.job import ServiceJob
+
+    t = time.perf_counter()
+    env = {"NPR_CLUSTER_CACHE": str(cache)}
+    svc = ServiceJob(src, workers, "--brick", str(brick), deadline_s=timeout, env=env)
+    try:
+        address = svc.wait_ready(timeout_s=timeout)
+        with Client(address, timeout=timeout) as client:
+            client.frame()
+        first = time.perf_counter() - t
+        peaks = {rank: _peak_rss(pid) for rank, pid in ranks_of(svc.pid).items()}
+    finally:
+        if svc.proc.poll() is None:
+            svc.stop()
+    return {
+        "first_frame_s": first,
+        "rank_peak_rss_bytes": {str(k): v for k, v in sorted(peaks.items())},
+        "max_rank_peak_rss_bytes": max(peaks.values()),
+    }
 
 
 def headlines(r: dict) -> list:
     from cluster.bench.report import Headline
 
-    big, mid = r["big"], r["mid"]
+    big, mid, launch = r["big"], r["mid"], r["launch_unprepared"]
     where = f"{big['size']}^3 uint16 chunked HDF5 into {r['workers']} x {r['brick']}^3"
     scope = "" if big["size"] == 1024 else "; the bars are stated for 1024^3"
     mscope = "" if mid["size"] == 512 else "; the bars are stated for 512^3"
@@ -180,5 +220,16 @@ def headlines(r: dict) -> list:
             bar=f"<= {WALL_RATIO:g} x",
             passed=mid["two_rank_wall_ratio"] <= WALL_RATIO,
             note="2 cores shared with other work: rerun on a quiet machine" + mscope,
+        ),
+        Headline(
+            name=f"serve (as launch starts it) on unprepared {mid['size']}^3, {r['workers']} "
+            "workers: largest rank peak RSS / input, at the first frame",
+            value=launch["rss_ratio"],
+            unit="x",
+            baseline="first frame s",
+            baseline_value=launch["first_frame_s"],
+            bar=f"<= {RSS_RANK:g} x",
+            passed=launch["rss_ratio"] <= RSS_RANK,
+            note=f"cache file identical to in-memory prep: {launch['cache_identical']}" + mscope,
         ),
     ]
