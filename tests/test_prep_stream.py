@@ -16,7 +16,7 @@ from cluster.errors import UserError
 from cluster.volume import stream
 from cluster.volume.fileformat import open_prepared
 from cluster.volume.prepare import prepare
-from cluster.volume.readers import load, reads_partially
+from cluster.volume.readers import load, partial_kind, reads_partially
 from cluster.volume.stream import prepare_stream, slab_ranges
 
 META_ARRAYS = ("levels", "thresholds", "histogram", "histogram_edges", "index_histogram")
@@ -120,7 +120,7 @@ def test_raw_nrrd_and_zarr_are_read_by_slices(tmp_path):
     reference = prepare(load(raw), 2, 16, progress=False)
     for src in (raw, nhdr, store):
         lazy = load(src, lazy=True)
-        assert reads_partially(lazy), src
+        assert reads_partially(lazy) and partial_kind(src), src
         out = prepare_stream(lazy, tmp_path / f"{src.suffix[1:]}.h5", 2, 16, progress=False)
         assert_same(out, reference)
 
@@ -129,7 +129,12 @@ def test_whole_read_formats_say_so(tmp_path, capsys):
     data = volume((10, 12, 14), np.uint16)
     path = tmp_path / "v.nii"
     nib.save(nib.Nifti1Image(np.transpose(data, (2, 1, 0)), np.eye(4)), path)
-    assert not reads_partially(load(path, lazy=True))
+    assert not reads_partially(load(path, lazy=True)) and not partial_kind(path)
+    gz = tmp_path / "g.nrrd"
+    import nrrd
+
+    nrrd.write(str(gz), data, {"encoding": "gzip"}, index_order="C")
+    assert not partial_kind(gz) and not reads_partially(load(gz, lazy=True))
     assert (
         main(["prep", str(path), "-o", str(tmp_path / "o.h5"), "--workers", "2", "--brick", "16"])
         == 0

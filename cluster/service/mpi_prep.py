@@ -295,7 +295,7 @@ def prepare_for_service(
     from cluster.volume.cache import cache_path, lock, valid
     from cluster.volume.fileformat import is_prepared
     from cluster.volume.prepare import check_params
-    from cluster.volume.readers import is_builtin
+    from cluster.volume.readers import partial_kind
 
     rank = comm.Get_rank()
     if rank != 0:
@@ -315,7 +315,8 @@ def prepare_for_service(
     target = None
     try:
         check_params(workers, brick)
-        if not is_builtin(volume_arg) and Path(volume_arg).exists() and not is_prepared(volume_arg):
+        # Inputs read whole stay with resolve (one process), not one copy per rank.
+        if partial_kind(volume_arg) and not is_prepared(volume_arg):
             target = cache_path(volume_arg, workers, brick, dataset)
     except UserError:
         target = None  # resolve reports it
@@ -343,8 +344,12 @@ def prepare_for_service(
 
 def main_prep(args: Any) -> int:
     """The ``prep`` command under mpiexec (any rank count)."""
+    from cluster.volume.readers import partial_kind
+
     rank = MPI.COMM_WORLD.Get_rank()
     progress = not args.quiet and rank == 0
+    if progress and not partial_kind(args.input):
+        print(f"{args.input}: this format is read whole, by every rank", file=sys.stderr)
     try:
         path = prepare_parallel(
             args.input,

@@ -113,6 +113,22 @@ def load(
     return vol
 
 
+def partial_kind(path: str | Path) -> bool:
+    """True when ``load(path, lazy=True)`` will read by slices (judged without reading the data).
+
+    zarr stores count as partial here even where their axis order makes them read whole.
+    """
+    if is_builtin(path) or not Path(path).exists():
+        return False
+    kind = detect_kind(Path(path))
+    if kind == "nrrd":
+        try:
+            return _nrrd_memmap(Path(path)) is not None
+        except Exception:  # pynrrd raises several types for bad headers; load reports them
+            return False
+    return kind in ("hdf5", "raw", "zarr")
+
+
 def reads_partially(vol: Volume) -> bool:
     """True when ``vol.data`` is still on disk (read by slices), False when read whole."""
     return not isinstance(vol.data, np.ndarray) or isinstance(vol.data, np.memmap)
