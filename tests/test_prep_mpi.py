@@ -84,3 +84,23 @@ def test_an_unwritable_output_ends_the_job_before_any_work(source, tmp_path):
     lines = only_error_lines(proc.stderr)
     assert len(lines) == 1 and "does not exist" in lines[0] and "missing" in lines[0], proc.stderr
     assert not out.parent.exists()
+
+
+@pytest.mark.parametrize("fail", [0, 2])
+def test_a_rank_that_fails_inside_a_brick_ends_the_job(tmp_path, fail):
+    if not MPIEXEC.exists():
+        need("mpi", f"no mpiexec beside {sys.executable}")
+    script = ROOT / "tests" / "mpi" / "prep_bad_brick.py"
+    out = tmp_path / "out.h5"
+    cmd = [str(MPIEXEC), "-launcher", "fork", "-n", "3", sys.executable, str(script), str(out)]
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    proc = subprocess.run(
+        [*cmd, str(fail)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode != 0
+    lines = only_error_lines(proc.stderr)
+    assert len(lines) == 1, proc.stderr
+    assert "simulated bad sector" in lines[0] and "cannot read region" in lines[0]
+    if fail:  # a worker's failure names the rank and brick (rank 0's own names no rank)
+        assert f"rank {fail}: brick" in lines[0]
+    assert list(tmp_path.iterdir()) == []  # no output, no temporary

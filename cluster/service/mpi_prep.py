@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import sys
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -237,6 +238,7 @@ def prepare_parallel(
     progress: bool = True,
     comm: MPI.Comm | None = None,
     skip_root: bool = False,
+    opener: Callable[[], Any] | None = None,
 ) -> Path | None:
     """Prepare ``input_arg`` into ``output`` with every rank of ``comm``; rank 0 returns the path.
 
@@ -255,7 +257,10 @@ def prepare_parallel(
     try:
         if rank == 0:
             check_writable(output)
-        opened["volume"] = load(input_arg, dataset=dataset, level=level, lazy=True)
+        if opener is not None:  # a Volume from elsewhere (tests: storage that fails)
+            opened["volume"] = opener()
+        else:
+            opened["volume"] = load(input_arg, dataset=dataset, level=level, lazy=True)
         error = None
     except Exception as exc:
         error = f"rank {rank}: {_describe(exc)}" if rank else _describe(exc)
