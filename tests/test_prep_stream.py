@@ -182,3 +182,12 @@ def test_lazy_float_with_nan_is_rejected(tmp_path):
     with pytest.raises(UserError, match="NaN or Inf"):
         prepare_stream(load(src, lazy=True), tmp_path / "o.h5", 2, 16, progress=False)
     assert not (tmp_path / "o.h5").exists()
+
+
+def test_wide_integer_range_uses_equal_bins_and_still_matches(tmp_path):
+    data = (volume((15, 12, 13), np.float32, seed=8) * 250_000).astype(np.int32)
+    assert int(data.max()) - int(data.min()) + 1 > 65536  # the fine histogram's equal-bin path
+    src = tmp_path / "in.h5"
+    write_h5(src, data, chunks=(2, 12, 13))
+    out = prepare_stream(load(src, lazy=True), tmp_path / "out.h5", 3, 16, progress=False)
+    assert_same(out, prepare(load(src), 3, 16, progress=False))
