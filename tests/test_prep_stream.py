@@ -191,3 +191,13 @@ def test_wide_integer_range_uses_equal_bins_and_still_matches(tmp_path):
     write_h5(src, data, chunks=(2, 12, 13))
     out = prepare_stream(load(src, lazy=True), tmp_path / "out.h5", 3, 16, progress=False)
     assert_same(out, prepare(load(src), 3, 16, progress=False))
+
+
+@pytest.mark.parametrize("rows", [1, 3, 7])
+def test_brick_slab_size_does_not_change_the_output(tmp_path, monkeypatch, rows):
+    src = tmp_path / "in.h5"
+    write_h5(src, volume((21, 18, 25), np.float32, seed=rows), chunks=(5, 6, 7))
+    reference = prepare(load(src), 4, 16, progress=False)  # one slab per brick
+    monkeypatch.setattr(stream, "STREAM_SLAB_TEXELS", rows * 16 * 16)
+    out = prepare_stream(load(src, lazy=True), tmp_path / "out.h5", 4, 16, progress=False)
+    assert_same(out, reference)

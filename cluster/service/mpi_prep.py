@@ -156,10 +156,11 @@ def owner(i: int, size: int, skip_root: bool) -> int:
 def _serve_bricks(comm: MPI.Comm, volume: Any, meta: Any, skip_root: bool) -> None:
     """A rank other than 0: compute each of its bricks, hand it over when asked."""
     from cluster.volume.prepare import iter_bricks
+    from cluster.volume.stream import STREAM_SLAB_TEXELS
 
     rank, size = comm.Get_rank(), comm.Get_size()
     mine = [i for i in range(len(meta.bricks)) if owner(i, size, skip_root) == rank]
-    bricks = iter_bricks(volume, meta, False, mine)
+    bricks = iter_bricks(volume, meta, False, mine, STREAM_SLAB_TEXELS)
     for i in mine:
         try:
             result: tuple[Any, str | None] = (next(bricks), None)
@@ -194,10 +195,17 @@ def _write_bricks(
 
     from cluster.volume.fileformat import write_bricks
     from cluster.volume.prepare import iter_bricks
+    from cluster.volume.stream import STREAM_SLAB_TEXELS
 
     size = comm.Get_size()
     n = len(meta.bricks)
-    own = iter_bricks(volume, meta, False, [i for i in range(n) if owner(i, size, skip_root) == 0])
+    own = iter_bricks(
+        volume,
+        meta,
+        False,
+        [i for i in range(n) if owner(i, size, skip_root) == 0],
+        STREAM_SLAB_TEXELS,
+    )
     # Left on screen: the one record that every rank's bricks arrived.
     bar = tqdm(total=n, desc=f"bricks ({size} ranks)", disable=not progress, leave=True)
 

@@ -228,15 +228,18 @@ def iter_bricks(
     meta: VolumeMeta,
     progress: bool = False,
     indices: Sequence[int] | None = None,
+    slab_texels: int = SLAB_TEXELS,
 ) -> Iterator[Brick]:
     """Compute each brick in turn (one brick's texels in memory at a time).
 
     ``indices`` picks some bricks (in that order); each reads only its own
-    ghosted voxel region, one slab of texel rows at a time.
+    ghosted voxel region, one slab of about ``slab_texels`` texels at a time
+    (each texel row is resampled on its own, so the slab size changes memory,
+    never the result).
     """
     world = World(meta.shape_zyx, meta.spacing_zyx)
     b = meta.brick
-    rows = max(1, SLAB_TEXELS // (b * b))
+    rows = max(1, slab_texels // (b * b))
     thresholds = np.asarray(meta.thresholds, dtype=np.float32)
     nslabs = -(-b // rows)
     chosen = meta.bricks if indices is None else [meta.bricks[i] for i in indices]

@@ -43,6 +43,9 @@ SLAB_VOXELS = 1 << 24
 MIN_SLABS = 16
 #: Voxels per bincount call (np.bincount copies its input to int64).
 COUNT_VOXELS = 1 << 22
+#: Texels per brick slab out of core: half the in-memory slab, since a slab's
+#: float32 temporaries (its voxel region, the direction lookup) set the peak.
+STREAM_SLAB_TEXELS = 1 << 19
 
 
 def one_pass(dtype: np.dtype) -> bool:
@@ -298,4 +301,5 @@ def prepare_stream(
     check_writable(path)
     volume = guarded(volume)
     meta = stream_meta(volume, workers, brick, progress)
-    return write_bricks(path, meta, iter_bricks(volume, meta, progress))
+    bricks = iter_bricks(volume, meta, progress, slab_texels=STREAM_SLAB_TEXELS)
+    return write_bricks(path, meta, bricks)
