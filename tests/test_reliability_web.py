@@ -1,4 +1,5 @@
-"""The browser gateway under hostile input (its public entry points, a fake host).
+"""The browser gateway under hostile input (its public entry points, the real host
+loop with synthetic workers).
 
 Admission: no token, a wrong token and a foreign Origin are refused with 403
 before any WebSocket exists; the right token (with the page's own Origin) is
@@ -15,8 +16,8 @@ import json
 import aiohttp
 import pytest
 
+from cluster.service.local import LocalService
 from cluster.web import BackgroundGateway, GatewayConfig
-from cluster.web.fakehost import FakeHost
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -25,7 +26,7 @@ TOKEN = "reliability-test-token"
 
 @pytest.fixture(scope="module")
 def gateway():
-    with FakeHost() as host:
+    with LocalService() as host:
         with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
             yield gw
 
@@ -100,3 +101,38 @@ def test_hostile_websocket_messages_do_not_take_the_gateway_down(gateway):
                 return await first(ws, "frame")
 
     assert asyncio.run(asyncio.wait_for(go(), 60))
+
+
+def test_a_host_that_never_takes_the_requests_times_them_out():
+    """Nothing listens at the endpoint: the DEALER queues requests up to its
+    send high-water mark (1000), then its send would wait forever. Every
+    request's deadline covers its send too, so all of them time out."""
+    import socket
+
+    import zmq.asyncio
+
+    from cluster.web.hostlink import HostError, HostLink
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+
+    async def go():
+        ctx = zmq.asyncio.Context()
+        link = HostLink(ctx, f"tcp://127.0.0.1:{port}", timeout=0.5)
+        try:
+            requests = asyncio.gather(
+                *(link.request("hello") for _ in range(1100)), return_exceptions=True
+            )
+            # The guard raises TimeoutError (failing the test) if a send hangs.
+            return await asyncio.wait_for(requests, 20)
+        finally:
+            await link.close()
+            ctx.term()
+
+    results = asyncio.run(go())
+    assert len(results) == 1100
+    assert all(isinstance(r, HostError) and r.code == "timeout" for r in results), {
+        type(r).__name__ for r in results
+    }
+    assert "did not answer 'hello' within 0.5 s" in results[-1].message

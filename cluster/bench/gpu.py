@@ -15,10 +15,11 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from cluster.bench.report import Headline
 
-DEFAULTS = {"size": 512, "image": 512, "frames": 8, "workers": (1, 4), "brick": 256}
+DEFAULTS: dict[str, Any] = {"size": 512, "image": 512, "frames": 8, "workers": (1, 4), "brick": 256}
 
 
 def run(
@@ -34,7 +35,7 @@ def run(
 
     from cluster.bench.scaling import STYLES, measure_config
     from cluster.bench.served import gl_renderer
-    from cluster.commands.launch import fair_threads
+    from cluster.service.launch import fair_threads
 
     size = size or (64 if quick else DEFAULTS["size"])
     image = image or (128 if quick else DEFAULTS["image"])
