@@ -15,8 +15,9 @@ ARTIFACTS = ROOT / "test-artifacts"
 
 #: Tiers a test may need from the machine. ``NPR_REQUIRE=gl,mpi,browser,data``
 #: (or ``all``; ``.ci/run`` sets it) turns a skip for a missing tier into a
-#: failure, so a green CI run means every tier really ran.
-TIERS = ("gl", "mpi", "browser", "data", "tools")
+#: failure, so a green CI run means every tier really ran. ``netns``: root and
+#: iproute2, for the namespace cluster (deploy/netns-cluster.sh).
+TIERS = ("gl", "mpi", "browser", "data", "tools", "netns")
 
 
 def _required() -> frozenset[str]:

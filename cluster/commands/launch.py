@@ -24,7 +24,13 @@ from cluster.errors import UserError
 from cluster.host.protocol import DEFAULT_BIND
 from cluster.service.assemble import ServeOptions, check_options
 from cluster.service.job import serve_command, stop_group
-from cluster.service.launch import concrete_bind, connect_address, fair_threads, find_mpiexec
+from cluster.service.launch import (
+    concrete_bind,
+    connect_address,
+    fair_threads,
+    find_mpiexec,
+    hostfile_options,
+)
 
 NAME = "launch"
 HELP = "start mpiexec with the service (rank 0 host + P workers), optionally the web gateway"
@@ -39,6 +45,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bind", default=DEFAULT_BIND, help=f"endpoint (default {DEFAULT_BIND})")
     p.add_argument("--web", type=int, metavar="PORT", help="also start the browser gateway")
     p.add_argument("--mpiexec", help="mpiexec to use (default: the one next to this Python)")
+    p.add_argument("--hostfile", metavar="FILE", help="hosts to run the ranks on (mpiexec -f)")
+    p.add_argument(
+        "--launcher-exec", metavar="CMD", help="run CMD instead of ssh to start remote ranks"
+    )
     p.add_argument("--strategy", default="binary-swap", choices=list(STRATEGIES))
     p.add_argument("--brick", type=int, default=256)
     p.add_argument("--log", metavar="FILE", help="per-frame JSON lines (passed to serve)")
@@ -69,11 +79,15 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--web must be a port in [0, 65535], got {args.web}")
     check_options(ServeOptions.from_namespace(args))  # before mpiexec starts anything
     mpiexec = find_mpiexec(args.mpiexec)
+    hosts = hostfile_options(args.hostfile, args.launcher_exec)
     bind = concrete_bind(args.bind)
     address = connect_address(bind)
     env = dict(os.environ)
     env["LP_NUM_THREADS"] = str(fair_threads(args.workers))
-    cmd = serve_command(args.volume, args.workers, *serve_options(args), bind=bind, mpiexec=mpiexec)
+    cmd = serve_command(
+        args.volume, args.workers, *serve_options(args), bind=bind, mpiexec=mpiexec,
+        mpi_options=hosts,
+    )  # fmt: skip
     print(
         f"npr-cluster launch: {args.workers} workers (LP_NUM_THREADS={env['LP_NUM_THREADS']}), "
         f"service at {address}",

@@ -113,17 +113,20 @@ def serve_command(
     *options: str,
     bind: str = "tcp://127.0.0.1:0",
     mpiexec: str | None = None,
+    mpi_options: Sequence[str] = (),
 ) -> list[str]:
-    """``mpiexec -n P+1 python -m cluster.cli serve VOLUME --bind BIND OPTIONS...``.
+    """``mpiexec MPI_OPTIONS -n P+1 python -m cluster.cli serve VOLUME --bind BIND OPTIONS...``.
 
     ``mpiexec`` as in ``npr-cluster launch --mpiexec`` (default: the one
-    beside this Python, else PATH; UserError when there is none).
+    beside this Python, else PATH; UserError when there is none);
+    ``mpi_options`` go to mpiexec (a hostfile, a launcher).
     """
     from cluster.service.launch import find_mpiexec
 
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
-    cmd = [find_mpiexec(mpiexec), "-n", str(workers + 1), sys.executable, "-m", "cluster.cli"]
+    cmd = [find_mpiexec(mpiexec), *mpi_options, "-n", str(workers + 1)]
+    cmd += [sys.executable, "-m", "cluster.cli"]
     return [*cmd, "serve", str(volume), "--bind", bind, *options]
 
 

@@ -59,3 +59,39 @@ def connect_address(bind: str) -> str:
     if host in ("*", "0.0.0.0"):
         return f"tcp://127.0.0.1:{port}"
     return bind
+
+
+def hostfile_options(hostfile: str | None, launcher_exec: str | None) -> list[str]:
+    """mpiexec options for ``launch --hostfile FILE [--launcher-exec CMD]``.
+
+    The hostfile must be readable with one ``host[:slots]`` per line (``#``
+    comments allowed). ``CMD`` replaces ssh in Hydra's ssh launcher: Hydra
+    runs ``CMD [-x] HOST COMMAND...`` for every other host (e.g.
+    ``deploy/netns-ssh.sh`` on a namespace cluster).
+    """
+    if hostfile is None:
+        if launcher_exec is not None:
+            raise UserError("--launcher-exec needs --hostfile (the hosts to launch on)")
+        return []
+    path = Path(hostfile)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError as exc:
+        raise UserError(f"--hostfile {hostfile!r}: cannot read it ({exc.strerror})") from None
+    hosts = [line.split("#", 1)[0].strip() for line in lines]
+    hosts = [h for h in hosts if h]
+    if not hosts:
+        raise UserError(f"--hostfile {hostfile!r} lists no hosts")
+    for entry in hosts:
+        host, _, slots = entry.partition(":")
+        if not host or " " in entry or (slots and not (slots.isdigit() and int(slots) >= 1)):
+            raise UserError(f"--hostfile {hostfile!r}: {entry!r} is not host[:slots]")
+    options = ["-f", str(path)]
+    if launcher_exec is not None:
+        exe = shutil.which(launcher_exec) or (
+            launcher_exec if os.access(launcher_exec, os.X_OK) else None
+        )
+        if exe is None:
+            raise UserError(f"--launcher-exec {launcher_exec!r} not found or not executable")
+        options += ["-launcher", "ssh", "-launcher-exec", str(Path(exe).resolve())]
+    return options
