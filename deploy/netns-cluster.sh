@@ -9,7 +9,7 @@
 #   deploy/netns-cluster.sh status        the namespaces, addresses and qdiscs
 #   deploy/netns-cluster.sh ns HOST       the namespace of a node address or name
 #   deploy/netns-cluster.sh exec HOST CMD...   run CMD in that namespace, MPI pinned
-#                                         to the node link (UCX over TCP on nprc0)
+#                                         to the node link (libfabric TCP on nprc0)
 #
 # `up N` makes namespaces NAME-n0 .. NAME-n{N-1} (the nodes, addresses
 # SUBNET.11 ..), NAME-client (SUBNET.250: where clients run) and NAME-sw (the
@@ -231,10 +231,11 @@ case $command in
         [ "$#" -ge 2 ] || usage
         ns=$(namespace_of "$1")
         shift
-        # MPICH's UCX netmod would use shared memory between our "hosts" (one
-        # kernel): TCP over the node's link only. mpiexec passes these on.
-        exec ip netns exec "$ns" env UCX_TLS="${UCX_TLS:-tcp,self}" \
-            UCX_NET_DEVICES="${UCX_NET_DEVICES:-$node_if}" "$@"
+        # MPICH's default netmod (UCX) sees one kernel and would move data
+        # between our "hosts" through shared memory, bypassing the links: use
+        # libfabric's TCP provider on the node's link. mpiexec passes these on.
+        exec ip netns exec "$ns" env MPIR_CVAR_CH4_NETMOD="${MPIR_CVAR_CH4_NETMOD:-ofi}" \
+            FI_PROVIDER="${FI_PROVIDER:-tcp}" FI_TCP_IFACE="${FI_TCP_IFACE:-$node_if}" "$@"
         ;;
     *) usage ;;
 esac

@@ -52,6 +52,11 @@ PAPER = {  # Lum & Ma 2002, 8 render nodes (GeForce3) on 100 Mb/s, 512^3 at 512x
     "four passes": 1.2,
 }
 ALPHA_S = 50e-6
+#: Bytes on the wire per byte of TCP payload: an Ethernet frame of 1514 bytes
+#: carries 1448 (IP, TCP with timestamps, MAC header). The namespace cluster's
+#: veths carry segments of up to 64 KiB (segmentation offload), and its shaper
+#: meters those: there the headers cost < 1% (``framing=1``).
+FRAMING = 1514 / 1448
 #: Bytes per pixel on the wire: the paper's 8-bit RGBA and our float32 RGBA.
 WIRE = {"rgba8": 4, "float32": 16}
 #: Saved suites that may hold ``single_node_render_s``, in order of preference.
@@ -183,6 +188,54 @@ def predict(
         "frame_s": total,
         "fps": 1.0 / total,
     }
+
+
+def busiest_link_bytes(strategy: str, workers: int, image_bytes: float) -> float:
+    """Payload bytes through the busiest link direction per frame, dense images.
+
+    Every rank holds an image and rank 0 is also the gather root (the
+    compositing harness; the service's host has no image and receives the
+    whole frame instead). Binary swap (any P, mixed radix) and direct send
+    move ``(1 - 1/P) S`` in and out of every rank; the root's incoming link
+    then takes the others' pieces, ``(1 - 1/P) S`` again. Gather-to-root
+    sends every other image to the root: ``(P - 1) S`` in over one link.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    share = image_bytes * (workers - 1) / workers
+    if strategy == "gather":
+        return image_bytes * (workers - 1)
+    if strategy in ("binary-swap", "direct-send"):
+        return 2 * share
+    raise ValueError(f"unknown strategy {strategy!r}")
+
+
+def compose_gather(
+    strategy: str,
+    workers: int,
+    bandwidth: float,
+    image_bytes: float,
+    local_s: float = 0.0,
+    wire_bytes: float | None = None,
+    framing: float = FRAMING,
+) -> dict[str, float]:
+    """Compose + gather seconds per frame over links of ``bandwidth`` bit/s.
+
+    ``wire = busiest link's bytes * 8 / bandwidth`` (payload times
+    ``framing`` for dense images, or ``wire_bytes`` as counted on the
+    links, e.g. for sparse images whose footprints the model does not know),
+    plus ``local_s``: what the same frame costs when the links are never the
+    bottleneck (blending, packing, the TCP stack, message latency, ranks
+    sharing cores), measured with the shaping lifted. The two are added: the
+    strategies blend between transfers, and the gather follows the compose.
+    """
+    if bandwidth <= 0:
+        raise ValueError(f"bandwidth must be > 0 bit/s, got {bandwidth}")
+    if wire_bytes is None:
+        wire_bytes = busiest_link_bytes(strategy, workers, image_bytes) * framing
+    wire = wire_bytes * 8 / bandwidth
+    return {"wire_s": wire, "local_s": local_s, "total_s": wire + local_s,
+            "wire_bytes": wire_bytes}  # fmt: skip
 
 
 def check_here(scaling: dict) -> list[dict]:

@@ -24,6 +24,10 @@ MISSING_REASONS = {
         "tool's status said 'not drawn'); run `bench/gpu.sh` on an NVIDIA machine and "
         "commit its gpu.json, and this row gives way to its figures"
     ),
+    "network": (
+        "the namespace-cluster run needs root and iproute2 (`deploy/netns-cluster.sh`); "
+        "run `npr-cluster bench network` as root (about 15 minutes on 2 cores)"
+    ),
 }
 #: Suites the results README expects by default (the command passes every suite).
 EXPECTED_SUITES = ("gpu",)

@@ -14,7 +14,7 @@ from cluster.errors import UserError
 NAME = "bench"
 HELP = "run benchmarks; write bench/results/SUITE.json, PNG plots and README.md"
 
-SUITES = ["prep", "render", "composite", "scaling", "latency", "projection", "soak"]
+SUITES = ["prep", "render", "composite", "scaling", "latency", "projection", "soak", "network"]
 #: Suites run only by name, not by ``all`` (``gpu`` is meant for a GPU machine: bench/gpu.sh).
 EXTRA_SUITES = ["gpu"]
 DEFAULT_OUT = "bench/results"

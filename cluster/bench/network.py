@@ -1,0 +1,416 @@
+"""Network benchmark: compositing and the service over shaped links between namespaces.
+
+On a namespace cluster (:mod:`cluster.bench.netns`, ``deploy/netns-cluster.sh``)
+at 100 Mb/s, 1 Gb/s and 10 Gb/s, with P = 2, 4, 8 ranks, one per node:
+
+- compose + gather time per frame of every strategy (binary swap, direct
+  send, gather-to-root), dense and sparse 512x512 images (the images of
+  :mod:`cluster.bench.composite`), and the bytes each rank's link carried in
+  each phase, read from the veth's counters inside its namespace;
+- the projection model's prediction of compose + gather beside each
+  measurement (:func:`cluster.bench.projection.compose_gather`);
+- the whole service's frame rate (``launch --hostfile`` on the nodes, an
+  orbit from the client namespace);
+- the paper's table: 8 nodes at 100 Mb/s, the measured network time plus
+  one node's render time, beside the paper's 2.0 and 1.2 fps.
+
+Every cluster is taken down again when a configuration ends, also on failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cluster.compositing import STRATEGIES
+
+RATES = {"100 Mb/s": "100mbit", "1 Gb/s": "1gbit", "10 Gb/s": "10gbit"}
+RATE_BPS = {"100mbit": 100e6, "1gbit": 1e9, "10gbit": 10e9}
+WORKERS = (2, 4, 8)
+SIZE = 512
+DENSITIES = ("dense", "sparse")
+LINK = "/sys/class/net/nprc0/statistics"
+TIMEOUT_S = 600
+#: Wire bytes per payload byte on the namespace links (see projection.FRAMING).
+VETH_FRAMING = 1.0
+
+
+# -- the MPI side ----------------------------------------------------------------
+
+
+def _counters() -> tuple[int, int]:
+    """This namespace's link: bytes sent and received so far."""
+    with open(f"{LINK}/tx_bytes") as tx, open(f"{LINK}/rx_bytes") as rx:
+        return int(tx.read()), int(rx.read())
+
+
+def _worker(size: int, repeats: int, seed: int, strategies: list[str]) -> None:
+    from mpi4py import MPI
+
+    from cluster.bench.composite import _image
+    from cluster.compositing import compose, gather
+
+    comm = MPI.COMM_WORLD
+    rank, workers = comm.Get_rank(), comm.Get_size()
+    order = [int(v) for v in np.random.default_rng([seed, workers]).permutation(workers)]
+    records = []
+    for density in DENSITIES:
+        image = _image(rank, order.index(rank), size, workers, density, seed)
+        for strategy in strategies:
+            compose_s, frame_s, links = [], [], []
+            stats: dict[str, Any] = {}
+            for frame in range(repeats + 1):
+                stats = {}
+                comm.Barrier()
+                c0 = _counters()
+                piece = compose(comm, image, order, strategy, stats)
+                c1 = _counters()
+                gather(comm, piece, 0, stats)
+                c2 = _counters()
+                local = np.array([stats["compose_s"], stats["compose_s"] + stats["gather_s"]])
+                times = np.empty(2)
+                comm.Allreduce(local, times, op=MPI.MAX)
+                # tx, rx of this rank's link in compose and in gather
+                mine = [c1[0] - c0[0], c1[1] - c0[1], c2[0] - c1[0], c2[1] - c1[1]]
+                every = comm.gather(mine, 0)
+                if frame:  # the first frame is a warm-up
+                    compose_s.append(float(times[0]))
+                    frame_s.append(float(times[1]))
+                    links.append(every)
+            sent = comm.gather(
+                [stats["bytes_sent"], stats.get("gather_bytes_sent", 0), stats["messages_sent"]],
+                0,
+            )
+            if rank == 0:
+                link = np.mean(np.array(links, float), axis=0)  # (ranks, 4), per frame
+                records.append(
+                    {
+                        "size": size,
+                        "workers": workers,
+                        "strategy": strategy,
+                        "density": density,
+                        "compose_s": statistics.median(compose_s),
+                        "frame_s": statistics.median(frame_s),
+                        "frame_s_raw": frame_s,
+                        "link_bytes": {
+                            "compose_tx": link[:, 0].tolist(),
+                            "compose_rx": link[:, 1].tolist(),
+                            "gather_tx": link[:, 2].tolist(),
+                            "gather_rx": link[:, 3].tolist(),
+                        },
+                        "payload_bytes": [s[0] for s in sent],
+                        "gather_payload_bytes": [s[1] for s in sent],
+                        "messages": [s[2] for s in sent],
+                        "image_bytes": size * size * 16,
+                    }
+                )
+    if rank == 0:
+        print("RESULT " + json.dumps(records), flush=True)
+
+
+# -- the launching side ----------------------------------------------------------
+
+
+def _composite(cluster: Any, ranks: int, size: int, repeats: int, seed: int) -> list[dict]:
+    from cluster.service.job import Job
+
+    program = [sys.executable, "-m", "mpi4py", "-m", "cluster.bench.network", "--worker"]
+    program += ["--size", str(size), "--repeats", str(repeats), "--seed", str(seed)]
+    with Job(
+        cluster.mpiexec(ranks, *program), deadline_s=TIMEOUT_S, env=cluster.vars, name="mpiexec"
+    ) as job:
+        try:
+            rc = job.wait(TIMEOUT_S)
+        except Exception as exc:
+            raise RuntimeError(f"network bench, {ranks} ranks: {exc}\n{job.tail()}") from None
+        lines = [line for line in job.lines if line.startswith("RESULT ")]
+        if rc != 0 or len(lines) != 1:
+            raise RuntimeError(f"network bench with {ranks} ranks failed ({rc}):\n{job.tail()}")
+        return json.loads(lines[0][len("RESULT ") :])
+
+
+#: The shaping lifted (tbf at 100 Gb/s is never the bottleneck here): the
+#: frame's local cost, the model's ``local_s``.
+UNSHAPED = "100gbit"
+
+
+def run(
+    quick: bool = False,
+    rates: tuple[str, ...] | None = None,
+    workers: tuple[int, ...] | None = None,
+    size: int | None = None,
+    repeats: int | None = None,
+    service: bool = True,
+    seed: int = 0,
+) -> dict:
+    """Every rate x P x strategy x density; the service's fps; the paper's table.
+
+    quick: 100 Mb/s and 1 Gb/s, P = 2, 4, 256x256, 2 frames, the service at P = 2.
+    """
+    from cluster.bench import netns
+
+    why = netns.available()
+    if why:
+        raise RuntimeError(f"the network suite needs a namespace cluster: {why}")
+    rates = rates or (("100 Mb/s", "1 Gb/s") if quick else tuple(RATES))
+    workers = workers or ((2, 4) if quick else WORKERS)
+    size = size or (256 if quick else SIZE)
+    repeats = repeats or (2 if quick else 5)
+    out: dict[str, Any] = {
+        "size": size,
+        "workers": list(workers),
+        "rates": list(rates),
+        "repeats": repeats,
+        "cores": os.cpu_count(),
+        "loadavg_before": list(os.getloadavg()),
+        "records": [],
+        "unshaped": [],
+        "service": [],
+    }
+    t0 = time.perf_counter()
+    nodes = max(workers) + (1 if service else 0)  # the service's host has a node of its own
+    for label in ("unshaped", *rates):
+        with netns.NetnsCluster(nodes, UNSHAPED if label == "unshaped" else RATES[label]) as c:
+            for p in workers:
+                # The local cost is measured with more frames: it is the noisier part.
+                n = 2 * repeats if label == "unshaped" else repeats
+                for rec in _composite(c, p, size, n, seed):
+                    rec["rate"] = label
+                    out["unshaped" if label == "unshaped" else "records"].append(rec)
+            if service and label != "unshaped":
+                from cluster.bench.network_service import service_fps
+
+                for p in workers[:1] if quick else workers:
+                    out["service"].append({"rate": label, **service_fps(c, p, size, quick)})
+    out["wall_s"] = time.perf_counter() - t0
+    out["loadavg_after"] = list(os.getloadavg())
+    add_predictions(out)
+    out["paper_table"] = paper_table(out)
+    return out
+
+
+def busiest(record: dict) -> float:
+    """Bytes (on the wire) through the busiest link direction of any rank, per frame."""
+    lb = record["link_bytes"]
+    tx = [a + b for a, b in zip(lb["compose_tx"], lb["gather_tx"], strict=True)]
+    rx = [a + b for a, b in zip(lb["compose_rx"], lb["gather_rx"], strict=True)]
+    return float(max(max(tx), max(rx)))
+
+
+def add_predictions(results: dict) -> None:
+    """The model's compose + gather beside each record (projection.compose_gather).
+
+    Dense images: the model's own byte count; sparse: the bytes the links
+    counted (the model does not know the footprints). ``local_s``: the same
+    configuration measured unshaped.
+    """
+    from cluster.bench.projection import busiest_link_bytes, compose_gather
+
+    local = {(r["workers"], r["strategy"], r["density"]): r["frame_s"] for r in results["unshaped"]}
+    for r in results["records"]:
+        key = (r["workers"], r["strategy"], r["density"])
+        r["busiest_link_bytes"] = busiest(r)
+        dense = busiest_link_bytes(r["strategy"], r["workers"], r["image_bytes"]) * VETH_FRAMING
+        r["model_link_bytes"] = dense if r["density"] == "dense" else None
+        r["predicted"] = compose_gather(
+            r["strategy"], r["workers"], RATE_BPS[RATES[r["rate"]]], r["image_bytes"],
+            local_s=local.get(key, 0.0),
+            wire_bytes=None if r["density"] == "dense" else r["busiest_link_bytes"],
+            framing=VETH_FRAMING,
+        )  # fmt: skip
+        r["predicted_over_measured"] = r["predicted"]["total_s"] / r["frame_s"]
+
+
+def find(results: dict, rate: str, p: int, strategy: str, density: str) -> dict | None:
+    for r in results["records"]:
+        if (r["rate"], r["workers"], r["strategy"], r["density"]) == (rate, p, strategy, density):
+            return r
+    return None
+
+
+def paper_table(results: dict) -> list[dict]:
+    """8 nodes at 100 Mb/s: measured compose + gather plus one node's render time.
+
+    Render time of one node = ``k * R / 8`` from the saved scaling run (``R``:
+    the whole 512^3 phantom at 512^2 on one core, ``k``: its measured load
+    imbalance), as the projection suite has it; the network time is this
+    suite's binary swap, dense (the worst case: every pixel of every brick
+    covered) and sparse. Combined by adding: the paper's pipeline does not
+    overlap rendering and compositing either.
+    """
+    from cluster.bench.projection import PAPER, RESULTS_DIR, measured_costs
+
+    costs = measured_costs(RESULTS_DIR)
+    rows = []
+    for density in DENSITIES:
+        net = find(results, "100 Mb/s", 8, "binary-swap", density)
+        if net is None or results["size"] != SIZE:
+            continue
+        for label, paper_fps in PAPER.items():
+            r = costs.get("render_s", {}).get(label)
+            if r is None:
+                continue
+            k = costs.get("imbalance", {}).get(label, 1.0)
+            render = k * r / 8
+            frame = render + net["frame_s"]
+            rows.append(
+                {
+                    "passes": label,
+                    "density": density,
+                    "render_one_node_s": render,
+                    "render_source": costs.get("source"),
+                    "network_s": net["frame_s"],
+                    "fps": 1 / frame,
+                    "paper_fps": paper_fps,
+                }
+            )
+    return rows
+
+
+def headlines(results: dict) -> list:
+    from cluster.bench.report import Headline
+
+    rows = []
+    for r in results["records"]:
+        pred = r["predicted"]["total_s"]
+        ratio = r["predicted_over_measured"]
+        rows.append(
+            Headline(
+                name=f"compose+gather {r['strategy']}, {r['density']} {r['size']}^2, "
+                f"P={r['workers']}, {r['rate']}",
+                value=r["frame_s"] * 1e3,
+                unit="ms/frame",
+                baseline="model",
+                baseline_value=pred * 1e3,
+                bar="model within +-30%",
+                passed=abs(ratio - 1) <= 0.3,
+                note=f"busiest link {r['busiest_link_bytes'] / 1e6:.2f} MB/frame; model "
+                f"wire {r['predicted']['wire_s'] * 1e3:.0f} + local "
+                f"{r['predicted']['local_s'] * 1e3:.0f} ms",
+            )
+        )
+    p = max(results["workers"])
+    for density in DENSITIES:
+        bs = find(results, "100 Mb/s", p, "binary-swap", density)
+        ds = find(results, "100 Mb/s", p, "direct-send", density)
+        if bs and ds:
+            rows.append(
+                Headline(
+                    name=f"binary swap vs direct send, 100 Mb/s, P={p}, {density}",
+                    value=bs["frame_s"] * 1e3,
+                    unit="ms/frame",
+                    baseline="direct send",
+                    baseline_value=ds["frame_s"] * 1e3,
+                    bar="<= direct send" if p == 8 else "",
+                    passed=bs["frame_s"] <= ds["frame_s"] if p == 8 else None,
+                    note="see docs/compositing.md (namespace cluster)",
+                )
+            )
+    for s in results["service"]:
+        rows.append(
+            Headline(
+                name=f"service fps, P={s['workers']}, {s['size']}^2, {s['rate']}",
+                value=s["fps"],
+                unit="fps",
+                note=f"{s['volume']}, {s['frames']}-frame orbit from the client namespace",
+            )
+        )
+    for t in results.get("paper_table", []):
+        rows.append(
+            Headline(
+                name=f"8 nodes at 100 Mb/s, 512^2, {t['passes']}, {t['density']} network",
+                value=t["fps"],
+                unit="fps",
+                baseline="paper",
+                baseline_value=t["paper_fps"],
+                note=f"render {t['render_one_node_s']:.2f} s (one node, {t['render_source']}) + "
+                f"network {t['network_s']:.2f} s",
+            )
+        )
+    return rows
+
+
+def plot(results: dict, out_dir: Path) -> list[Path]:
+    """Measured against predicted compose + gather, one panel per rate."""
+    from cluster.bench.report import pyplot, save_figure
+
+    plt = pyplot()
+    rates = results["rates"]
+    fig, axes = plt.subplots(1, len(rates), figsize=(4.5 * len(rates), 4), squeeze=False)
+    for ax, rate in zip(axes[0], rates, strict=True):
+        for strategy in STRATEGIES:
+            for density, style in (("dense", "-"), ("sparse", ":")):
+                recs = [find(results, rate, p, strategy, density) for p in results["workers"]]
+                recs = [r for r in recs if r]
+                xs = [r["workers"] for r in recs]
+                line = ax.plot(xs, [r["frame_s"] * 1e3 for r in recs], style, marker="o",
+                               label=f"{strategy} {density}")  # fmt: skip
+                ax.plot(xs, [r["predicted"]["total_s"] * 1e3 for r in recs], style,
+                        marker="x", color=line[0].get_color(), alpha=0.5)  # fmt: skip
+        ax.set_yscale("log")
+        ax.set_title(f"{rate} (o measured, x model)", fontsize=9)
+        ax.set_xlabel("ranks P (one per node)")
+        ax.set_ylabel("compose + gather, ms/frame")
+    axes[0][0].legend(fontsize=6)
+    fig.tight_layout()
+    path = out_dir / "network.png"
+    save_figure(fig, path)
+    return [path]
+
+
+def table(results: dict) -> str:
+    lines = [
+        "| rate | P | strategy | density | measured ms | model ms | model/measured "
+        "| busiest link MB | model MB (dense) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results["records"]:
+        model_mb = r["model_link_bytes"]
+        lines.append(
+            f"| {r['rate']} | {r['workers']} | {r['strategy']} | {r['density']} "
+            f"| {r['frame_s'] * 1e3:.1f} | {r['predicted']['total_s'] * 1e3:.1f} "
+            f"| {r['predicted_over_measured']:.2f} | {r['busiest_link_bytes'] / 1e6:.2f} "
+            f"| {'' if model_mb is None else f'{model_mb / 1e6:.2f}'} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cluster.bench.network")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--size", type=int, default=SIZE)
+    parser.add_argument("--repeats", type=int, default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--strategies", default=",".join(STRATEGIES))
+    parser.add_argument("--rates", default=",".join(RATES), help="of " + ", ".join(RATES))
+    parser.add_argument("--workers", default=",".join(map(str, WORKERS)))
+    parser.add_argument("--no-service", action="store_true")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args(argv)
+    if args.worker:
+        _worker(args.size, args.repeats or 1, args.seed, args.strategies.split(","))
+        return 0
+    results = run(
+        rates=tuple(args.rates.split(",")),
+        workers=tuple(int(p) for p in args.workers.split(",")),
+        size=args.size,
+        repeats=args.repeats,
+        service=not args.no_service,
+        seed=args.seed,
+    )
+    print(table(results))
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
