@@ -5,6 +5,7 @@
 #
 #   deploy/netns-cluster.sh up N [--rate 100mbit] [--delay 0.2ms] [--slots 1]
 #                                [--hostfile FILE]
+#   deploy/netns-cluster.sh rate RATE     reshape every link of the running cluster
 #   deploy/netns-cluster.sh down          remove everything `up` made (idempotent)
 #   deploy/netns-cluster.sh status        the namespaces, addresses and qdiscs
 #   deploy/netns-cluster.sh ns HOST       the namespace of a node address or name
@@ -47,7 +48,7 @@ node_if=nprc0
 bridge=nprc-br
 
 usage() {
-    echo "usage: $0 up N [--rate RATE] [--delay DELAY] [--slots K] [--hostfile FILE] | down | status | ns HOST | exec HOST CMD..." >&2
+    echo "usage: $0 up N [--rate RATE] [--delay DELAY] [--slots K] [--hostfile FILE] | rate RATE | down | status | ns HOST | exec HOST CMD..." >&2
     exit 2
 }
 
@@ -155,6 +156,28 @@ up() {
         "($subnet.250), links $rate, delay ${delay:-0}; hostfile $hostfile"
 }
 
+# rate RATE: change every tbf of the cluster (both directions of every link).
+reshape() {
+    local rate=$1 burst ns i=0
+    burst=$(burst_bytes "$rate")
+    if [ ! -r "$state/hosts" ]; then
+        echo "$0: no cluster '$name' is up (no $state/hosts)" >&2
+        exit 1
+    fi
+    while read -r _ ns; do
+        # With --delay the node's tbf hangs under netem (handle 10:).
+        if tc -n "$ns" qdisc show dev "$node_if" | grep -q netem; then
+            tc -n "$ns" qdisc change dev "$node_if" parent 1:1 handle 10: \
+                tbf rate "$rate" burst "$burst" latency 200ms
+        else
+            tc -n "$ns" qdisc change dev "$node_if" root tbf rate "$rate" burst "$burst" latency 200ms
+        fi
+        tc -n "$name-sw" qdisc change dev "nprc-p$i" root tbf rate "$rate" burst "$burst" latency 200ms
+        i=$((i + 1))
+    done <"$state/hosts"
+    sed -i "s/^rate=.*/rate=$rate/" "$state/info"
+}
+
 status() {
     local ns
     if [ -r "$state/info" ]; then cat "$state/info"; fi
@@ -222,6 +245,10 @@ case $command in
         up "$count" "$rate" "$delay" "$slots" "$hostfile"
         ;;
     down) down ;;
+    rate)
+        [ "$#" -eq 1 ] || usage
+        reshape "$1"
+        ;;
     status) status ;;
     ns)
         [ "$#" -eq 1 ] || usage

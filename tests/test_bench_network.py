@@ -47,7 +47,7 @@ def _record(rate, p, strategy, density, frame_s, tx, rx):
 
 def test_predictions_use_the_unshaped_run_and_counted_sparse_bytes():
     results = {
-        "unshaped": [_record("unshaped", 2, "gather", "sparse", 0.01, [0, 0], [0, 0])],
+        "unshaped": [_record("100 Mb/s", 2, "gather", "sparse", 0.01, [0, 0], [0, 0])],
         "records": [
             _record("100 Mb/s", 2, "gather", "sparse", 0.1, [1e6, 0.0], [0.0, 1.25e6]),
             _record("1 Gb/s", 2, "direct-send", "dense", 0.05, [0.0, 0.0], [0.0, 0.0]),

@@ -66,6 +66,11 @@ class NetnsCluster:
         """Node ``node``'s address (deploy/netns-cluster.sh numbers them from .11)."""
         return f"{self.subnet}.{11 + node}"
 
+    def reshape(self, rate: str) -> None:
+        """Every link of the running cluster to ``rate`` (``netns-cluster.sh rate``)."""
+        self.script("rate", rate)
+        self.rate = rate
+
     def hostfile(self, ranks: int, slots: int = 1) -> Path:
         """A hostfile of the first ``ranks`` nodes (``/run/NAME/hosts-RANKS``)."""
         if not 1 <= ranks <= self.nodes:

@@ -177,19 +177,22 @@ def run(
     }
     t0 = time.perf_counter()
     nodes = max(workers) + (1 if service else 0)  # the service's host has a node of its own
-    for label in ("unshaped", *rates):
-        with netns.NetnsCluster(nodes, UNSHAPED if label == "unshaped" else RATES[label]) as c:
+    with netns.NetnsCluster(nodes, UNSHAPED) as cluster:
+        for label in rates:
             for p in workers:
-                # The local cost is measured with more frames: it is the noisier part.
-                n = 2 * repeats if label == "unshaped" else repeats
-                for rec in _composite(c, p, size, n, seed):
-                    rec["rate"] = label
-                    out["unshaped" if label == "unshaped" else "records"].append(rec)
-            if service and label != "unshaped":
+                # The local cost right before each measurement, so that both see
+                # the same machine load; more frames: it is the noisier part.
+                cluster.reshape(UNSHAPED)
+                for rec in _composite(cluster, p, size, 2 * repeats, seed):
+                    out["unshaped"].append({**rec, "rate": label})
+                cluster.reshape(RATES[label])
+                for rec in _composite(cluster, p, size, repeats, seed):
+                    out["records"].append({**rec, "rate": label})
+            if service:
                 from cluster.bench.network_service import service_fps
 
                 for p in workers[:1] if quick else workers:
-                    out["service"].append({"rate": label, **service_fps(c, p, size, quick)})
+                    out["service"].append({"rate": label, **service_fps(cluster, p, size, quick)})
     out["wall_s"] = time.perf_counter() - t0
     out["loadavg_after"] = list(os.getloadavg())
     add_predictions(out)
@@ -210,7 +213,8 @@ def add_predictions(results: dict) -> None:
 
     Dense images: the model's own byte count; sparse: the bytes the links
     counted (the model does not know the footprints). ``local_s``: the same
-    configuration measured unshaped.
+    configuration measured unshaped just before (``unshaped`` records carry the
+    rate they preceded).
     """
     from cluster.bench.projection import busiest_link_bytes, compose_gather
 
@@ -261,6 +265,9 @@ def paper_table(results: dict) -> list[dict]:
             k = costs.get("imbalance", {}).get(label, 1.0)
             render = k * r / 8
             frame = render + net["frame_s"]
+            # The paper's wire: 8-bit RGBA, a quarter of our float32 bytes (the
+            # model's wire time for it, the measured local cost kept).
+            wire8 = net["predicted"]["wire_s"] / 4 + net["predicted"]["local_s"]
             rows.append(
                 {
                     "passes": label,
@@ -269,6 +276,8 @@ def paper_table(results: dict) -> list[dict]:
                     "render_source": costs.get("source"),
                     "network_s": net["frame_s"],
                     "fps": 1 / frame,
+                    "network_rgba8_model_s": wire8,
+                    "fps_rgba8_model": 1 / (render + wire8),
                     "paper_fps": paper_fps,
                 }
             )
@@ -332,7 +341,8 @@ def headlines(results: dict) -> list:
                 baseline="paper",
                 baseline_value=t["paper_fps"],
                 note=f"render {t['render_one_node_s']:.2f} s (one node, {t['render_source']}) + "
-                f"network {t['network_s']:.2f} s",
+                f"network {t['network_s']:.2f} s (float32 wire); with the paper's 8-bit wire "
+                f"(model) {t['fps_rgba8_model']:.2f} fps",
             )
         )
     return rows
