@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
+from typing import NoReturn
 
 from cluster.errors import UserError
 
@@ -22,6 +25,10 @@ SSH = ROOT / "deploy" / "netns-ssh.sh"
 #: The benchmarks' cluster name and subnet (apart from the tests' clusters).
 NAME = "nprcb"
 SUBNET = "10.213.15"
+
+
+def _raise_exit(signum: int, frame: object) -> NoReturn:
+    raise SystemExit(128 + signum)
 
 
 def available() -> str | None:
@@ -56,11 +63,19 @@ class NetnsCluster:
         return r.stdout
 
     def __enter__(self) -> NetnsCluster:
+        # SIGTERM (a killed benchmark) unwinds through __exit__ like Ctrl-C.
+        self._old_term = None
+        if threading.current_thread() is threading.main_thread():
+            self._old_term = signal.signal(signal.SIGTERM, _raise_exit)
         self.script("up", str(self.nodes), "--rate", self.rate)
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.script("down")
+        try:
+            self.script("down")
+        finally:
+            if self._old_term is not None:
+                signal.signal(signal.SIGTERM, self._old_term)
 
     def address(self, node: int) -> str:
         """Node ``node``'s address (deploy/netns-cluster.sh numbers them from .11)."""

@@ -188,11 +188,13 @@ def run(
                 cluster.reshape(RATES[label])
                 for rec in _composite(cluster, p, size, repeats, seed):
                     out["records"].append({**rec, "rate": label})
-            if service:
-                from cluster.bench.network_service import service_fps
+        # The services last: starting and stopping them disturbs what follows.
+        for label in rates if service else ():
+            from cluster.bench.network_service import service_fps
 
-                for p in workers[:1] if quick else workers:
-                    out["service"].append({"rate": label, **service_fps(cluster, p, size, quick)})
+            cluster.reshape(RATES[label])
+            for p in workers[:1] if quick else workers:
+                out["service"].append({"rate": label, **service_fps(cluster, p, size, quick)})
     out["wall_s"] = time.perf_counter() - t0
     out["loadavg_after"] = list(os.getloadavg())
     add_predictions(out)
