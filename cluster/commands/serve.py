@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 
 from cluster.compositing import STRATEGIES
+from cluster.host.policy import DEFAULT_FPS
 from cluster.host.protocol import DEFAULT_BIND
 
 NAME = "serve"
@@ -32,6 +33,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--state",
         metavar="FILE",
         help="save view + style to FILE on every change and resume from it on start",
+    )
+    p.add_argument(
+        "--interactive-fps",
+        type=float,
+        default=DEFAULT_FPS,
+        metavar="F",
+        help=f"frame rate to hold with draft frames while the view or style moves "
+        f"(default {DEFAULT_FPS:g}; 0 = every frame a full still)",
     )
     p.add_argument(
         "--frame-timeout",

@@ -20,6 +20,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from cluster.errors import UserError, check_writable
+from cluster.host.policy import DEFAULT_FPS, MAX_FPS, Policy
 
 
 @dataclass
@@ -35,6 +36,7 @@ class ServeOptions:
     insecure: bool = False
     state: str | None = None
     frame_timeout: float | None = None
+    interactive_fps: float = DEFAULT_FPS
 
     @classmethod
     def from_namespace(cls, ns: Any) -> ServeOptions:
@@ -84,6 +86,9 @@ def check_options(opts: ServeOptions) -> None:
         raise UserError(f"--strategy must be one of {', '.join(STRATEGIES)}, got {opts.strategy!r}")
     if opts.frame_timeout is not None and not opts.frame_timeout > 0:
         raise UserError(f"--frame-timeout must be a positive number, got {opts.frame_timeout}")
+    if not 0 <= opts.interactive_fps <= MAX_FPS:  # also refuses nan
+        fps = opts.interactive_fps
+        raise UserError(f"--interactive-fps must be in [0, {MAX_FPS:g}], got {fps}")
     check_style_arg(opts.style)
     load_view(opts.view)
     if opts.state:
@@ -190,7 +195,10 @@ def run_host(world: Any, opts: ServeOptions, setup: dict[str, Any], workers: int
             persist.save(state_path, st.view.to_dict(), st.style.to_dict())
 
     mpi_workers = MPIWorkers(world)
-    host = HostService(mpi_workers, front, state, info, opts.strategy, log, persist=persist_fn)
+    policy = Policy(opts.interactive_fps)
+    host = HostService(
+        mpi_workers, front, state, info, opts.strategy, log, persist=persist_fn, policy=policy
+    )
     host.install_signals()
     watchdog = None
     try:

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cluster.style.document import View
 
@@ -26,10 +27,10 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def unit_planes(planes) -> np.ndarray:
+def unit_planes(planes: ArrayLike) -> np.ndarray:
     """``(n, 4)`` float64 planes ``(nx, ny, nz, d)`` scaled to unit normals (same half-spaces)."""
     a = np.asarray(planes, dtype=np.float64).reshape(-1, 4)
-    return a / np.linalg.norm(a[:, :3], axis=1, keepdims=True)
+    return np.asarray(a / np.linalg.norm(a[:, :3], axis=1, keepdims=True))
 
 
 @dataclass(frozen=True)
