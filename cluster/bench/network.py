@@ -85,7 +85,7 @@ def _worker(size: int, repeats: int, seed: int, strategies: list[str]) -> None:
                     compose_s.append(float(times[0]))
                     frame_s.append(float(times[1]))
                     links.append(every)
-            sent = comm.gather(
+            sent: Any = comm.gather(
                 [stats["bytes_sent"], stats.get("gather_bytes_sent", 0), stats["messages_sent"]],
                 0,
             )
@@ -360,8 +360,8 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     for ax, rate in zip(axes[0], rates, strict=True):
         for strategy in STRATEGIES:
             for density, style in (("dense", "-"), ("sparse", ":")):
-                recs = [find(results, rate, p, strategy, density) for p in results["workers"]]
-                recs = [r for r in recs if r]
+                found = [find(results, rate, p, strategy, density) for p in results["workers"]]
+                recs = [r for r in found if r is not None]
                 xs = [r["workers"] for r in recs]
                 line = ax.plot(xs, [r["frame_s"] * 1e3 for r in recs], style, marker="o",
                                label=f"{strategy} {density}")  # fmt: skip
