@@ -24,7 +24,7 @@ from cluster.host.policy import DEFAULT_FPS
 from cluster.host.protocol import DEFAULT_BIND
 from cluster.service.assemble import ServeOptions
 from cluster.service.job import stop_group
-from cluster.service.launch import GRACE_S, serve_flags, service_command
+from cluster.service.launch import GRACE_S, hostfile_options, serve_flags, service_command
 
 NAME = "launch"
 HELP = "start mpiexec with the service (rank 0 host + P workers), optionally the web gateway"
@@ -37,6 +37,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bind", default=DEFAULT_BIND, help=f"endpoint (default {DEFAULT_BIND})")
     p.add_argument("--web", type=int, metavar="PORT", help="also start the browser gateway")
     p.add_argument("--mpiexec", help="mpiexec to use (default: the one next to this Python)")
+    p.add_argument("--hostfile", metavar="FILE", help="hosts to run the ranks on (mpiexec -f)")
+    p.add_argument(
+        "--launcher-exec", metavar="CMD", help="run CMD instead of ssh to start remote ranks"
+    )
     p.add_argument("--strategy", default="binary-swap", choices=list(STRATEGIES))
     p.add_argument("--brick", type=int, default=256)
     p.add_argument("--log", metavar="FILE", help="per-frame JSON lines (passed to serve)")
@@ -64,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
     if args.web is not None and not 0 <= args.web <= 65535:
         raise UserError(f"--web must be a port in [0, 65535], got {args.web}")
     opts = ServeOptions.from_namespace(args)
-    cmd, env, address = service_command(opts, args.workers, args.mpiexec)
+    hosts = hostfile_options(args.hostfile, args.launcher_exec)
+    cmd, env, address = service_command(opts, args.workers, args.mpiexec, mpi_options=hosts)
     print(
         f"npr-cluster launch: {args.workers} workers (LP_NUM_THREADS={env['LP_NUM_THREADS']}), "
         f"service at {address}",
