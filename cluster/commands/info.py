@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from cluster.commands.prep import add_source_arguments
+
 NAME = "info"
 HELP = "describe an input volume or a prepared brick file"
 
@@ -19,16 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "file", metavar="FILE", help="input volume, builtin:phantom or prepared file"
     )
-    parser.add_argument(
-        "--dataset", default=None, metavar="NAME", help="HDF5 dataset or zarr array name"
-    )
-    parser.add_argument(
-        "--level",
-        type=int,
-        default=None,
-        metavar="L",
-        help="OME-Zarr multiscale level (0 = finest; default: the finest that fits in memory)",
-    )
+    add_source_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 

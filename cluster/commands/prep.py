@@ -15,6 +15,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True, metavar="OUT.h5", help="prepared file")
     parser.add_argument("--workers", type=int, required=True, metavar="P", help="bricks (>= 1)")
     parser.add_argument("--brick", type=int, default=256, metavar="B", help="texels per axis")
+    add_source_arguments(parser)
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def add_source_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--dataset`` and ``--level``: which array of an input file to read (prep and info)."""
     parser.add_argument(
         "--dataset", default=None, metavar="NAME", help="HDF5 dataset or zarr array name"
     )
@@ -25,7 +31,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="L",
         help="OME-Zarr multiscale level (0 = finest; default: the finest that fits in memory)",
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
 def under_mpiexec() -> bool:
