@@ -310,20 +310,24 @@ def prepare_for_service(
     from cluster.volume.prepare import check_params
     from cluster.volume.readers import partial_kind
 
+    def prepare(target: str | Path) -> None:
+        # every rank makes the same call; rank 0 writes, the others compute bricks
+        prepare_parallel(
+            volume_arg,
+            target,
+            workers,
+            brick,
+            dataset=dataset,
+            progress=False,
+            comm=comm,
+            skip_root=True,
+        )
+
     rank = comm.Get_rank()
     if rank != 0:
         plan = bcast_command(comm, {})
         if plan.get("target"):
-            prepare_parallel(
-                volume_arg,
-                plan["target"],
-                workers,
-                brick,
-                dataset=dataset,
-                progress=False,
-                comm=comm,
-                skip_root=True,
-            )
+            prepare(plan["target"])
         return
     target = None
     try:
@@ -341,16 +345,7 @@ def prepare_for_service(
             bcast_command(comm, {})
             return
         bcast_command(comm, {"target": str(target)})
-        prepare_parallel(
-            volume_arg,
-            target,
-            workers,
-            brick,
-            dataset=dataset,
-            progress=False,
-            comm=comm,
-            skip_root=True,
-        )
+        prepare(target)
     size = comm.Get_size()
     print(f"npr-cluster serve: prepared {target} on {size} ranks", file=sys.stderr, flush=True)
 
