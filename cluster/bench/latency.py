@@ -258,21 +258,16 @@ def headlines(results: dict) -> list[Headline]:
                 note=f"{d['drafts']} of {d['frames_received']} frames were drafts",
                 **bar(f">= {BAR_FPS:g} fps", d["fps"] >= BAR_FPS),
             ),
-            Headline(
-                name=f"input-to-frame latency p50 during the drag, {where}",
-                value=d["p50_s"] * 1e3,
-                unit="ms",
-                baseline=fixed,
-                baseline_value=b["p50_s"] * 1e3,
-                **bar(f"<= {BAR_P50_S * 1e3:g} ms", d["p50_s"] <= BAR_P50_S),
-            ),
-            Headline(
-                name=f"input-to-frame latency p95 during the drag, {where}",
-                value=d["p95_s"] * 1e3,
-                unit="ms",
-                baseline=fixed,
-                baseline_value=b["p95_s"] * 1e3,
-                **bar(f"<= {BAR_P95_S * 1e3:g} ms", d["p95_s"] <= BAR_P95_S),
+            *(
+                Headline(
+                    name=f"input-to-frame latency {q} during the drag, {where}",
+                    value=d[f"{q}_s"] * 1e3,
+                    unit="ms",
+                    baseline=fixed,
+                    baseline_value=b[f"{q}_s"] * 1e3,
+                    **bar(f"<= {limit * 1e3:g} ms", d[f"{q}_s"] <= limit),
+                )
+                for q, limit in (("p50", BAR_P50_S), ("p95", BAR_P95_S))
             ),
             Headline(
                 name=f"last input to the first full-quality still, {where}",
