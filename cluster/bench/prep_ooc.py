@@ -181,25 +181,21 @@ def headlines(r: dict) -> list:
     scope = "" if big["size"] == 1024 else "; the bars are stated for 1024^3"
     mscope = "" if mid["size"] == 512 else "; the bars are stated for 512^3"
     return [
-        Headline(
-            name=f"out-of-core prep peak RSS / input, one process, {where}",
-            value=big["one_process"]["rss_ratio"],
-            unit="x",
-            baseline="input MB",
-            baseline_value=big["input_bytes"] / 1e6,
-            bar=f"<= {RSS_ONE:g} x",
-            passed=big["one_process"]["rss_ratio"] <= RSS_ONE,
-            note=f"wall {big['one_process']['wall_s']:.0f} s" + scope,
-        ),
-        Headline(
-            name=f"out-of-core prep peak RSS per rank / input, mpiexec -n 2, {where}",
-            value=big["two_ranks"]["rss_ratio"],
-            unit="x",
-            baseline="input MB",
-            baseline_value=big["input_bytes"] / 1e6,
-            bar=f"<= {RSS_RANK:g} x",
-            passed=big["two_ranks"]["rss_ratio"] <= RSS_RANK,
-            note=f"wall {big['two_ranks']['wall_s']:.0f} s" + scope,
+        *(
+            Headline(
+                name=f"out-of-core prep peak RSS {what}, {where}",
+                value=big[run]["rss_ratio"],
+                unit="x",
+                baseline="input MB",
+                baseline_value=big["input_bytes"] / 1e6,
+                bar=f"<= {limit:g} x",
+                passed=big[run]["rss_ratio"] <= limit,
+                note=f"wall {big[run]['wall_s']:.0f} s" + scope,
+            )
+            for run, what, limit in (
+                ("one_process", "/ input, one process", RSS_ONE),
+                ("two_ranks", "per rank / input, mpiexec -n 2", RSS_RANK),
+            )
         ),
         Headline(
             name=f"prep {mid['size']}^3: streaming and 2-rank files identical to in-memory",
