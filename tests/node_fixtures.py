@@ -10,7 +10,14 @@ import pytest
 from conftest import need
 
 from cluster.node.packing import block_range
+from cluster.style import Style
 from cluster.volume import Brick, Volume, prepare
+
+# Two small views of the blob that the clip and sampling tests render.
+ORTHO = {"eye": [0.6, 0.5, 2.7], "size": [36, 32]}
+PERSP = {"eye": [-1.1, 0.8, 2.0], "size": [36, 32], "projection": "perspective"}
+# A soft index transfer function: split renders stay within 1e-4 of the whole one.
+SOFT_POINTS = [[0, 1, 1, 1, 0], [90, 0.9, 0.6, 0.4, 0.0], [255, 1, 0.9, 0.8, 0.7]]
 
 
 @pytest.fixture(scope="session")
@@ -33,6 +40,37 @@ def gl(ctx):
     yield ctx
     err = ctx.error
     assert err == "GL_NO_ERROR", f"the test left a GL error: {err}"
+
+
+@pytest.fixture(scope="module")
+def blob():
+    """The blob prepared as one 16-texel brick."""
+    return prepared(blob_volume(), workers=1, brick=16)
+
+
+def lit_style(sampling: float, points: list | None = None) -> Style:
+    """One set with silhouettes, specular and depth cue on over index ``points``."""
+    return Style.from_dict(
+        {
+            "sampling": sampling,
+            "depth_cue": {"enabled": True},
+            "sets": [
+                {
+                    "transfer": {"space": "index", "points": points or SOFT_POINTS},
+                    "silhouette": {"enabled": True, "width": 0.3, "opacity": 0.8},
+                    "specular": {"enabled": True, "strength": 0.5, "shininess": 8},
+                }
+            ],
+        }
+    )
+
+
+def gl_frame(ctx, brick, meta, pal, cam, seed=0) -> np.ndarray:
+    """One brick rendered by the GL renderer, as a full premultiplied RGBA frame."""
+    from cluster.node import BrickRenderer
+
+    with BrickRenderer(brick, meta, ctx) as r:
+        return r.render(pal, cam, seed=seed).to_full()
 
 
 def blob_volume(shape_zyx=(14, 12, 16), spacing=(1.0, 1.0, 1.0)) -> Volume:

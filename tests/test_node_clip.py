@@ -7,35 +7,30 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from node_fixtures import blob_volume, ctx, gl, kd_split, prepared, save_diff  # noqa: F401
+from node_fixtures import (  # noqa: F401
+    ORTHO,
+    PERSP,
+    blob,
+    blob_volume,
+    ctx,
+    gl,
+    gl_frame,
+    kd_split,
+    lit_style,
+    prepared,
+    save_diff,
+)
 
 from cluster.compositing import composite_serial, visibility_order
 from cluster.reference import render_brick
-from cluster.style import Camera, Style, View, build_palettes
+from cluster.style import Camera, View, build_palettes
 
 pytestmark = [pytest.mark.gl, pytest.mark.timeout(180)]
 
 TOL = 2.0 / 255.0
 SPLIT_TOL = 1e-4  # as test_node_render's split test
 
-STYLE = Style.from_dict(
-    {
-        "sampling": 0.8,
-        "depth_cue": {"enabled": True},
-        "sets": [
-            {
-                "transfer": {
-                    "space": "index",
-                    "points": [[0, 1, 1, 1, 0], [90, 0.9, 0.6, 0.4, 0.0], [255, 1, 0.9, 0.8, 0.7]],
-                },
-                "silhouette": {"enabled": True, "width": 0.3, "opacity": 0.8},
-                "specular": {"enabled": True, "strength": 0.5, "shininess": 8},
-            }
-        ],
-    }
-)
-ORTHO = {"eye": [0.6, 0.5, 2.7], "size": [36, 32]}
-PERSP = {"eye": [-1.1, 0.8, 2.0], "size": [36, 32], "projection": "perspective"}
+STYLE = lit_style(0.8)
 CASES = {
     "axis_ortho": {**ORTHO, "clip": [[1, 0, 0, 0.04]]},
     "axis_persp": {**PERSP, "clip": [[0, 0, 1, -0.03]]},
@@ -54,22 +49,10 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module")
-def blob():
-    return prepared(blob_volume(), workers=1, brick=16)
-
-
 def inputs(meta, view_doc):
     vw = View.from_dict(view_doc)
     cam = Camera.from_view(vw)
     return build_palettes(STYLE, vw, meta, cam), cam
-
-
-def gl_frame(ctx, brick, meta, pal, cam, seed=0):
-    from cluster.node import BrickRenderer
-
-    with BrickRenderer(brick, meta, ctx) as r:
-        return r.render(pal, cam, seed=seed).to_full()
 
 
 @pytest.mark.parametrize("name", sorted(CASES))

@@ -8,7 +8,19 @@ import dataclasses
 
 import numpy as np
 import pytest
-from node_fixtures import blob_volume, ctx, gl, kd_split, prepared, save_diff  # noqa: F401
+from node_fixtures import (  # noqa: F401
+    ORTHO,
+    PERSP,
+    blob,
+    blob_volume,
+    ctx,
+    gl,
+    gl_frame,
+    kd_split,
+    lit_style,
+    prepared,
+    save_diff,
+)
 
 from cluster.compositing import composite_serial, visibility_order
 from cluster.reference import render_brick
@@ -21,61 +33,14 @@ TOL = 2.0 / 255.0
 SPLIT_TOL = 1e-4  # as test_node_render: the same samples, texel coordinates rounded apart
 
 # Coarse planes and a steep transfer function, so moving the samples shows.
-STYLE = Style.from_dict(
-    {
-        "sampling": 1.5,
-        "depth_cue": {"enabled": True},
-        "sets": [
-            {
-                "transfer": {
-                    "space": "index",
-                    "points": [
-                        [0, 1, 1, 1, 0],
-                        [120, 0.9, 0.6, 0.4, 0],
-                        [140, 0.9, 0.5, 0.3, 0.9],
-                        [255, 1, 0.9, 0.8, 0.9],
-                    ],
-                },
-                "silhouette": {"enabled": True, "width": 0.3, "opacity": 0.8},
-                "specular": {"enabled": True, "strength": 0.5, "shininess": 8},
-            }
-        ],
-    }
+STYLE = lit_style(
+    1.5,
+    [[0, 1, 1, 1, 0], [120, 0.9, 0.6, 0.4, 0], [140, 0.9, 0.5, 0.3, 0.9], [255, 1, 0.9, 0.8, 0.9]],
 )
 # A soft transfer function for split == unsplit: the bricks' texel coordinates
 # round apart by ~1e-7 (their origins differ), which a steep one amplifies.
-SOFT = Style.from_dict(
-    {
-        "sampling": 1.5,
-        "depth_cue": {"enabled": True},
-        "sets": [
-            {
-                "transfer": {
-                    "space": "index",
-                    "points": [[0, 1, 1, 1, 0], [90, 0.9, 0.6, 0.4, 0.0], [255, 1, 0.9, 0.8, 0.7]],
-                },
-                "silhouette": {"enabled": True, "width": 0.3, "opacity": 0.8},
-                "specular": {"enabled": True, "strength": 0.5, "shininess": 8},
-            }
-        ],
-    }
-)
-VIEWS = {
-    "ortho": {"eye": [0.6, 0.5, 2.7], "size": [36, 32]},
-    "persp": {"eye": [-1.1, 0.8, 2.0], "size": [36, 32], "projection": "perspective"},
-}
-
-
-@pytest.fixture(scope="module")
-def blob():
-    return prepared(blob_volume(), workers=1, brick=16)
-
-
-def gl_frame(ctx, brick, meta, pal, cam, seed=0):
-    from cluster.node import BrickRenderer
-
-    with BrickRenderer(brick, meta, ctx) as r:
-        return r.render(pal, cam, seed=seed).to_full()
+SOFT = lit_style(1.5)
+VIEWS = {"ortho": ORTHO, "persp": PERSP}
 
 
 def inputs(meta, view_doc, style=STYLE):
