@@ -1,4 +1,4 @@
-# ruff: noqa: F811  (the ctx fixture is imported from node_fixtures)
+# ruff: noqa: F811  (the ctx and blob fixtures are imported from node_fixtures)
 """GL renderer against the numpy reference on random styles and views.
 
 The hand-picked cases in test_node_render.py turn every feature on; these
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from node_fixtures import blob_volume, ctx, prepared, save_diff  # noqa: F401
+from node_fixtures import blob, blob_volume, ctx, prepared, save_diff  # noqa: F401
 
 from cluster.reference import render_brick
 from cluster.style import Camera, Style, View, build_palettes
@@ -75,11 +75,6 @@ def random_case(seed: int) -> tuple[Style, View]:
     if seed % 3 == 0:
         doc.update(projection="perspective", fov_y=float(rng.uniform(20, 45)))
     return st, View.from_dict(doc)
-
-
-@pytest.fixture(scope="module")
-def blob():
-    return prepared(blob_volume(), workers=1, brick=16)
 
 
 @pytest.mark.parametrize("seed", range(24))

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from node_fixtures import blob_volume, ctx, gl, prepared, save_diff, sub_brick  # noqa: F401
+from node_fixtures import blob, blob_volume, ctx, gl, prepared, save_diff, sub_brick  # noqa: F401
 
 from cluster.compositing import composite_serial, visibility_order
 from cluster.reference import render_brick
@@ -71,11 +71,6 @@ def style(sets, depth=False, sampling=0.9) -> Style:
 
 def view(eye=(0.5, 0.6, 2.7), size=(40, 36), **kw) -> View:
     return View.from_dict({"eye": list(eye), "size": list(size), **kw})
-
-
-@pytest.fixture(scope="module")
-def blob():
-    return prepared(blob_volume(), workers=1, brick=16)
 
 
 def render_gl(gl_ctx, brick, meta, st, vw, **kw):
