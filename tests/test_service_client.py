@@ -181,25 +181,30 @@ def test_client_cli_snapshot_and_orbit(service, tmp_path):
     assert r.returncode == 2 and "missing.json" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_served_frame_equals_render_command(service, npr_cache, tmp_path):
-    """The served raw frame equals `npr-cluster render --workers 2` of the same volume."""
+def render_command(tmp_path: Path, style: dict, view: dict) -> np.ndarray:
+    """RGB of `npr-cluster render --workers 2` of VOLUME with this style and view."""
     from PIL import Image
 
     from cluster.cli import main
 
-    view = {"eye": [1.6, 0.9, 2.1], "up": [0, 1, 0], "size": [40, 32]}
-    with client(service) as c:
-        style = feature_style(c.hello()["volume"]["value_range"])
-        c.set_style(style)
-        c.set_view(view)
-        served, _ = c.frame("raw")
     (tmp_path / "s.json").write_text(json.dumps(style))
     (tmp_path / "v.json").write_text(json.dumps(view))
     out = tmp_path / "offline.png"
     args = ["render", VOLUME, "--workers", "2", "--brick", "16", "--quiet"]
     args += ["--style", str(tmp_path / "s.json"), "--view", str(tmp_path / "v.json")]
     assert main([*args, "-o", str(out)]) == 0
-    offline = np.asarray(Image.open(out).convert("RGB"))
+    return np.asarray(Image.open(out).convert("RGB"))
+
+
+def test_served_frame_equals_render_command(service, npr_cache, tmp_path):
+    """The served raw frame equals `npr-cluster render --workers 2` of the same volume."""
+    view = {"eye": [1.6, 0.9, 2.1], "up": [0, 1, 0], "size": [40, 32]}
+    with client(service) as c:
+        style = feature_style(c.hello()["volume"]["value_range"])
+        c.set_style(style)
+        c.set_view(view)
+        served, _ = c.frame("raw")
+    offline = render_command(tmp_path, style, view)
     assert offline.shape == served.shape == (32, 40, 3)
     assert served.std() > 5, "the frame must show something"
     diff = np.abs(offline.astype(int) - served.astype(int)).max()
@@ -209,10 +214,6 @@ def test_served_frame_equals_render_command(service, npr_cache, tmp_path):
 def test_clip_planes_set_through_the_service_are_applied(service, tmp_path):
     """A clipped view set by the client reaches every worker: the served frame
     equals the render command's of the same view, and differs from the unclipped."""
-    from PIL import Image
-
-    from cluster.cli import main
-
     view = {"eye": [1.6, 0.9, 2.1], "size": [40, 32], "clip": [[1, 0.3, 0, 0.05]]}
     with client(service) as c:
         style = feature_style(c.hello()["volume"]["value_range"])
@@ -221,13 +222,7 @@ def test_clip_planes_set_through_the_service_are_applied(service, tmp_path):
         clipped, _ = c.frame("raw")
         c.patch_view({"clip": []})
         whole, _ = c.frame("raw")
-    (tmp_path / "s.json").write_text(json.dumps(style))
-    (tmp_path / "v.json").write_text(json.dumps(view))
-    out = tmp_path / "offline.png"
-    args = ["render", VOLUME, "--workers", "2", "--brick", "16", "--quiet"]
-    args += ["--style", str(tmp_path / "s.json"), "--view", str(tmp_path / "v.json")]
-    assert main([*args, "-o", str(out)]) == 0
-    offline = np.asarray(Image.open(out).convert("RGB"))
+    offline = render_command(tmp_path, style, view)
     assert np.abs(clipped.astype(int) - whole.astype(int)).max() > 40, "the plane must cut"
     assert np.abs(offline.astype(int) - clipped.astype(int)).max() <= 1
 
