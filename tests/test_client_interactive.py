@@ -17,15 +17,13 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from host_fixtures import running_host
 
 from cluster.client import Client
 from cluster.client.orbit import orbit, orbit_eye
 from cluster.host import protocol as P
-from cluster.host.front import Front
 from cluster.host.policy import Policy
-from cluster.host.service import HostService
 from cluster.host.state import State
-from cluster.host.stats import FrameLog
 from cluster.service.synthetic import SyntheticWorkers, sketch
 from cluster.style import Style, View
 
@@ -43,23 +41,10 @@ def costly(view, style, command) -> np.ndarray:
 
 @contextlib.contextmanager
 def serving(passes: int = 3, fps: float = 15.0) -> Iterator[str]:
-    front = Front("tcp://127.0.0.1:0")
     state = State(Style(passes=passes), View.from_dict({"size": list(SIZE)}))
-    workers = SyntheticWorkers(2, costly)
-    svc = HostService(
-        workers, front, state, {"name": "fake"}, "binary-swap", FrameLog(None), policy=Policy(fps)
-    )
-    svc.wait_ready()
-    result: dict = {}
-    thread = threading.Thread(target=lambda: result.setdefault("rc", svc.run()), daemon=True)
-    thread.start()
-    try:
-        yield front.address
-    finally:
-        svc.stop_reason = svc.stop_reason or "test over"
-        thread.join(timeout=10)
-        front.close()
-    assert result.get("rc") == 0
+    with running_host(SyntheticWorkers(2, costly), state, Policy(fps)) as svc:
+        yield svc.address
+    assert svc.result.get("rc") == 0
 
 
 @pytest.fixture(scope="module")

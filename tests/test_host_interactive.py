@@ -17,14 +17,13 @@ import msgpack
 import numpy as np
 import pytest
 import zmq
+from host_fixtures import running_host
 
 from cluster.client import Client, ClientError
 from cluster.host import protocol as P
-from cluster.host.front import Front
 from cluster.host.policy import Policy
 from cluster.host.service import HostService
 from cluster.host.state import State
-from cluster.host.stats import FrameLog
 from cluster.service.synthetic import SyntheticWorkers
 from cluster.style import Style, View
 from cluster.style.sampling import reduced_size
@@ -46,24 +45,10 @@ def coded(view, style, command) -> np.ndarray:
 
 @contextlib.contextmanager
 def serving(policy: Policy, passes: int, delay_s: float = 0.01) -> Iterator[HostService]:
-    front = Front("tcp://127.0.0.1:0")
     state = State(Style(passes=passes), View.from_dict({"size": list(SIZE)}))
-    workers = SyntheticWorkers(2, coded, delay_s=delay_s)
-    svc = HostService(
-        workers, front, state, {"name": "fake"}, "binary-swap", FrameLog(None), policy=policy
-    )
-    svc.wait_ready()
-    result: dict = {}
-    thread = threading.Thread(target=lambda: result.setdefault("rc", svc.run()), daemon=True)
-    thread.start()
-    svc.address = front.address
-    try:
+    with running_host(SyntheticWorkers(2, coded, delay_s=delay_s), state, policy) as svc:
         yield svc
-    finally:
-        svc.stop_reason = svc.stop_reason or "test over"
-        thread.join(timeout=10)
-        front.close()
-    assert result.get("rc") == 0
+    assert svc.result.get("rc") == 0
 
 
 class Subscriber:

@@ -9,20 +9,17 @@ in a second.
 
 from __future__ import annotations
 
-import threading
 import time
 
 import numpy as np
 import pytest
 import zmq
+from host_fixtures import running_host
 
 from cluster.client import Client, ClientError
 from cluster.host import protocol as P
-from cluster.host.front import Front
 from cluster.host.policy import Policy
-from cluster.host.service import HostService
 from cluster.host.state import State
-from cluster.host.stats import FrameLog
 from cluster.service.synthetic import SyntheticWorkers
 from cluster.style import Style, View
 
@@ -45,23 +42,11 @@ def picture(view, style, command) -> np.ndarray:
 def host():
     # Fixed-quality mode with one pass per still: one frame per state version,
     # which is what these tests count (drafts and passes: test_host_interactive.py).
-    front = Front("tcp://127.0.0.1:0")
     state = State(Style(passes=1), View.from_dict({"size": [8, 6]}))
     times = [{"render": RENDER_S}, {"render": RENDER_S / 2}]
     workers = SyntheticWorkers(2, picture, delay_s=RENDER_S, times=times)
-    svc = HostService(
-        workers, front, state, {"name": "fake"}, "binary-swap", FrameLog(None), policy=Policy(0)
-    )
-    svc.wait_ready()
-    result = {}
-    thread = threading.Thread(target=lambda: result.setdefault("rc", svc.run()), daemon=True)
-    thread.start()
-    svc.address = front.address
-    svc.result = result
-    yield svc
-    svc.stop_reason = svc.stop_reason or "test over"
-    thread.join(timeout=10)
-    front.close()
+    with running_host(workers, state, Policy(0)) as svc:
+        yield svc
 
 
 def rendered_versions(host) -> list[int]:

@@ -6,16 +6,14 @@ from __future__ import annotations
 
 import contextlib
 import threading
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from host_fixtures import running_host
 
 from cluster.client import Client
-from cluster.host.front import Front
 from cluster.host.service import HostService
 from cluster.host.state import State
-from cluster.host.stats import FrameLog
 from cluster.notebook import Viewer
 from cluster.service.synthetic import SyntheticWorkers, sketch
 from cluster.style import Style, View, navigation
@@ -25,21 +23,9 @@ pytestmark = pytest.mark.timeout(60)
 SIZE = (40, 30)
 
 
-@contextlib.contextmanager
-def serving(delay_s: float = 0.02) -> Iterator[HostService]:
-    front = Front("tcp://127.0.0.1:0")
+def serving(delay_s: float = 0.02) -> contextlib.AbstractContextManager[HostService]:
     state = State(Style(passes=2), View.from_dict({"size": [16, 12]}))
-    workers = SyntheticWorkers(2, sketch, delay_s=delay_s)
-    svc = HostService(workers, front, state, {"name": "fake"}, "binary-swap", FrameLog(None))
-    svc.wait_ready()
-    thread = threading.Thread(target=svc.run, daemon=True)
-    thread.start()
-    try:
-        yield svc
-    finally:
-        svc.stop_reason = svc.stop_reason or "test over"
-        thread.join(timeout=10)
-        front.close()
+    return running_host(SyntheticWorkers(2, sketch, delay_s=delay_s), state)
 
 
 @pytest.fixture
