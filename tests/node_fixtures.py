@@ -48,6 +48,12 @@ def blob():
     return prepared(blob_volume(), workers=1, brick=16)
 
 
+@pytest.fixture(scope="module")
+def cube():
+    """One 18-texel brick; split renders cut it on its own texel grid."""
+    return prepared(blob_volume((14, 14, 14)), workers=1, brick=18)
+
+
 def lit_style(sampling: float, points: list | None = None) -> Style:
     """One set with silhouettes, specular and depth cue on over index ``points``."""
     return Style.from_dict(

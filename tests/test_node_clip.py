@@ -11,13 +11,12 @@ from node_fixtures import (  # noqa: F401
     ORTHO,
     PERSP,
     blob,
-    blob_volume,
     ctx,
+    cube,
     gl,
     gl_frame,
     kd_split,
     lit_style,
-    prepared,
     save_diff,
 )
 
@@ -108,11 +107,6 @@ def test_a_plane_keeping_everything_changes_nothing(gl, blob):
     got = gl_frame(gl, blob.bricks[0], blob.meta, pal, cam)
     pal0, cam0 = inputs(blob.meta, ORTHO)
     np.testing.assert_array_equal(got, gl_frame(gl, blob.bricks[0], blob.meta, pal0, cam0))
-
-
-@pytest.fixture(scope="module")
-def cube():
-    return prepared(blob_volume((14, 14, 14)), workers=1, brick=18)
 
 
 @pytest.mark.parametrize("name", ["oblique_persp", "corner_cut", "in_plane"])

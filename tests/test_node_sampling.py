@@ -12,13 +12,12 @@ from node_fixtures import (  # noqa: F401
     ORTHO,
     PERSP,
     blob,
-    blob_volume,
     ctx,
+    cube,
     gl,
     gl_frame,
     kd_split,
     lit_style,
-    prepared,
     save_diff,
 )
 
@@ -87,12 +86,6 @@ def test_negative_seed_is_refused(gl, blob):
     pal, cam = inputs(blob.meta, VIEWS["ortho"])
     with BrickRenderer(blob.bricks[0], blob.meta, gl) as r, pytest.raises(ValueError, match="seed"):
         r.render(pal, cam, seed=-1)
-
-
-@pytest.fixture(scope="module")
-def cube():
-    """One 18-texel brick; split renders cut it on its own texel grid."""
-    return prepared(blob_volume((14, 14, 14)), workers=1, brick=18)
 
 
 def split_frame(ctx, whole, meta, workers, pal, cam, seed):
