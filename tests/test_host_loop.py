@@ -49,6 +49,15 @@ def host():
         yield svc
 
 
+def exit_status(host, timeout_s: float = 5.0) -> int:
+    """What the host loop returned, waiting up to ``timeout_s`` for it to stop."""
+    for _ in range(int(timeout_s / 0.05)):
+        if "rc" in host.result:
+            break
+        time.sleep(0.05)
+    return host.result["rc"]
+
+
 def rendered_versions(host) -> list[int]:
     return [c["version"] for c in host.workers.commands]
 
@@ -184,11 +193,7 @@ def test_worker_failure_reaches_clients_and_stops(host):
             time.sleep(1)
             c.stats()
         assert info.value.code == P.E_WORKER and "boom" in str(info.value)
-    for _ in range(100):
-        if "rc" in host.result:
-            break
-        time.sleep(0.05)
-    assert host.result["rc"] == 1 and host.workers.shutdown_status == 1
+    assert exit_status(host) == 1 and host.workers.shutdown_status == 1
 
 
 def test_style_travels_only_when_it_changed_and_the_float_frame_is_kept(host):
@@ -218,11 +223,7 @@ def test_error_reported_by_a_rendering_worker_stops_the_service(host):
             c.frame("raw")
         assert info.value.code == P.E_WORKER and "worker rank 1" in str(info.value)
         assert "shader exploded" in str(info.value)
-    for _ in range(100):
-        if "rc" in host.result:
-            break
-        time.sleep(0.05)
-    assert host.result["rc"] == 1 and host.workers.shutdown_status == 1
+    assert exit_status(host) == 1 and host.workers.shutdown_status == 1
 
 
 def test_a_subscriber_evicted_for_a_newer_client_is_told(host):
