@@ -134,50 +134,34 @@ def test_client_cli_snapshot_and_orbit(service, tmp_path):
     view = tmp_path / "v.json"
     view.write_text(json.dumps({"size": [20, 10]}))
     out = tmp_path / "snap.png"
-    cli = [sys.executable, "-m", "cluster.cli", "client"]
     common = ["--connect", service.address, "--timeout", "60"]
-    r = subprocess.run(
-        [*cli, "snapshot", *common, "--style", str(style), "--view", str(view), "-o", str(out)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+
+    def cli(command: str, *args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "cluster.cli", "client", command, *common, *args],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=90,
+        )
+
+    r = cli("snapshot", "--style", str(style), "--view", str(view), "-o", str(out))
     assert r.returncode == 0, r.stderr
     with Image.open(out) as img:
         assert img.size == (20, 10)
         assert np.asarray(img.convert("RGB"))[0, 0].tolist() == [0, 0, 0]  # background
-    r = subprocess.run(
-        [*cli, "orbit", *common, "--frames", "4", "--json"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+    r = cli("orbit", "--frames", "4", "--json")
     assert r.returncode == 0, r.stderr
     result = json.loads(r.stdout)
     assert result["frames"] == 4 and result["fps"] > 0 and "render" in result["stages"]
-    r = subprocess.run(
-        [*cli, "orbit", *common, "--frames", "2"], cwd=ROOT, capture_output=True, text=True
-    )
+    r = cli("orbit", "--frames", "2")
     assert r.returncode == 0 and "fps" in r.stdout and "render" in r.stdout
-    r = subprocess.run(
-        [*cli, "orbit", *common, "--frames", "8", "--quality", "auto", "--json"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+    r = cli("orbit", "--frames", "8", "--quality", "auto", "--json")
     assert r.returncode == 0, r.stderr
     auto = json.loads(r.stdout)
     assert auto["mode"] == "auto" and auto["by_quality"] and auto["seconds"] > 0
     assert sum(e["frames"] for e in auto["by_quality"].values()) == sum(auto["levels"].values())
-    r = subprocess.run(
-        [*cli, "snapshot", *common, "--view", str(tmp_path / "missing.json"), "-o", str(out)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
+    r = cli("snapshot", "--view", str(tmp_path / "missing.json"), "-o", str(out))
     assert r.returncode == 2 and "missing.json" in r.stderr and "Traceback" not in r.stderr
 
 
