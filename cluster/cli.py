@@ -12,7 +12,7 @@ import importlib
 import sys
 
 from cluster import __version__
-from cluster.errors import UserError
+from cluster.errors import InternalError, UserError
 
 # Order here is the order in ``--help``.
 COMMANDS = [
@@ -45,12 +45,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"npr-cluster {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS if only is None else [only]:
-        try:
-            module = importlib.import_module(f"cluster.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"cluster.commands.{name}":
-                continue  # not built yet
-            raise
+        module = importlib.import_module(f"cluster.commands.{name}")
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
@@ -69,6 +64,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except UserError as exc:
         print(f"npr-cluster: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except InternalError as exc:
+        print(f"npr-cluster: internal failure: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("npr-cluster: interrupted", file=sys.stderr)

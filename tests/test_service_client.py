@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import need
 
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
 from service_harness import MPIEXEC, ROOT, Service, feature_style, running  # noqa: E402
@@ -106,8 +107,8 @@ def test_burst_is_coalesced_and_final_frame_shows_last_update(service):
         while True:
             image, header = c.next_frame()
             frames.append(image)
-            if header["version"] == final:
-                break
+            if header["version"] == final and header["render"]["final"]:
+                break  # drafts and earlier passes of the final version came before
         assert len(frames) < n / 2, f"{len(frames)} frames for {n} updates"
         c.unsubscribe()
         # The same view asked for fresh, by another client, renders the same.
@@ -133,76 +134,93 @@ def test_client_cli_snapshot_and_orbit(service, tmp_path):
     view = tmp_path / "v.json"
     view.write_text(json.dumps({"size": [20, 10]}))
     out = tmp_path / "snap.png"
-    cli = [sys.executable, "-m", "cluster.cli", "client"]
     common = ["--connect", service.address, "--timeout", "60"]
-    r = subprocess.run(
-        [*cli, "snapshot", *common, "--style", str(style), "--view", str(view), "-o", str(out)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+
+    def cli(command: str, *args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "cluster.cli", "client", command, *common, *args],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=90,
+        )
+
+    r = cli("snapshot", "--style", str(style), "--view", str(view), "-o", str(out))
     assert r.returncode == 0, r.stderr
     with Image.open(out) as img:
         assert img.size == (20, 10)
         assert np.asarray(img.convert("RGB"))[0, 0].tolist() == [0, 0, 0]  # background
-    r = subprocess.run(
-        [*cli, "orbit", *common, "--frames", "4", "--json"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+    r = cli("orbit", "--frames", "4", "--json")
     assert r.returncode == 0, r.stderr
     result = json.loads(r.stdout)
     assert result["frames"] == 4 and result["fps"] > 0 and "render" in result["stages"]
-    r = subprocess.run(
-        [*cli, "orbit", *common, "--frames", "2"], cwd=ROOT, capture_output=True, text=True
-    )
+    r = cli("orbit", "--frames", "2")
     assert r.returncode == 0 and "fps" in r.stdout and "render" in r.stdout
-    r = subprocess.run(
-        [*cli, "snapshot", *common, "--view", str(tmp_path / "missing.json"), "-o", str(out)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
+    r = cli("orbit", "--frames", "8", "--quality", "auto", "--json")
+    assert r.returncode == 0, r.stderr
+    auto = json.loads(r.stdout)
+    assert auto["mode"] == "auto" and auto["by_quality"] and auto["seconds"] > 0
+    assert sum(e["frames"] for e in auto["by_quality"].values()) == sum(auto["levels"].values())
+    r = cli("snapshot", "--view", str(tmp_path / "missing.json"), "-o", str(out))
     assert r.returncode == 2 and "missing.json" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_served_frame_equals_render_command(service, npr_cache, tmp_path):
-    """The served raw frame equals `npr-cluster render --workers 2` of the same volume."""
+def render_command(tmp_path: Path, style: dict, view: dict) -> np.ndarray:
+    """RGB of `npr-cluster render --workers 2` of VOLUME with this style and view."""
     from PIL import Image
 
     from cluster.cli import main
 
-    view = {"eye": [1.6, 0.9, 2.1], "up": [0, 1, 0], "size": [40, 32]}
-    with client(service) as c:
-        style = feature_style(c.hello()["volume"]["value_range"])
-        c.set_style(style)
-        c.set_view(view)
-        served, _ = c.frame("raw")
     (tmp_path / "s.json").write_text(json.dumps(style))
     (tmp_path / "v.json").write_text(json.dumps(view))
     out = tmp_path / "offline.png"
     args = ["render", VOLUME, "--workers", "2", "--brick", "16", "--quiet"]
     args += ["--style", str(tmp_path / "s.json"), "--view", str(tmp_path / "v.json")]
     assert main([*args, "-o", str(out)]) == 0
-    offline = np.asarray(Image.open(out).convert("RGB"))
+    return np.asarray(Image.open(out).convert("RGB"))
+
+
+def test_served_frame_equals_render_command(service, npr_cache, tmp_path):
+    """The served raw frame equals `npr-cluster render --workers 2` of the same volume."""
+    view = {"eye": [1.6, 0.9, 2.1], "up": [0, 1, 0], "size": [40, 32]}
+    with client(service) as c:
+        style = feature_style(c.hello()["volume"]["value_range"])
+        c.set_style(style)
+        c.set_view(view)
+        served, _ = c.frame("raw")
+    offline = render_command(tmp_path, style, view)
     assert offline.shape == served.shape == (32, 40, 3)
     assert served.std() > 5, "the frame must show something"
     diff = np.abs(offline.astype(int) - served.astype(int)).max()
     assert diff <= 1, f"served frame differs from the render command by {diff}/255"
 
 
+def test_clip_planes_set_through_the_service_are_applied(service, tmp_path):
+    """A clipped view set by the client reaches every worker: the served frame
+    equals the render command's of the same view, and differs from the unclipped."""
+    view = {"eye": [1.6, 0.9, 2.1], "size": [40, 32], "clip": [[1, 0.3, 0, 0.05]]}
+    with client(service) as c:
+        style = feature_style(c.hello()["volume"]["value_range"])
+        c.set_style(style)
+        c.set_view(view)
+        clipped, _ = c.frame("raw")
+        c.patch_view({"clip": []})
+        whole, _ = c.frame("raw")
+    offline = render_command(tmp_path, style, view)
+    assert np.abs(clipped.astype(int) - whole.astype(int)).max() > 40, "the plane must cut"
+    assert np.abs(offline.astype(int) - clipped.astype(int)).max() <= 1
+
+
 def test_stream_yields_a_frame_per_state_change(service):
     with client(service) as c, client(service) as other:
         stream = c.stream(encoding="raw", frames=3)
-        first, h0 = next(stream)
+        first, h0, _ = next(stream)
         versions = [h0["version"]]
         for k in range(2):
             other.patch_view({"eye": [0.3 * (k + 1), 0.5, 2.5]})
-            _, h = next(stream)
+            _, h, quality = next(stream)
             versions.append(h["version"])
+            assert quality.true_size == (h["width"], h["height"]) or quality.is_draft
         stream.close()
         assert versions == sorted(versions) and len(set(versions)) == 3
         assert first.shape[2] == 3
@@ -238,6 +256,7 @@ def test_worker_failure_exits_nonzero_with_message(npr_cache):
         pids = svc.rank_pids()
         with client(svc, timeout=30) as c:
             c.set_view({"size": [16, 16]})
+            c.patch_style({"passes": 1})  # one render per still
             c.frame("raw")  # frame 1 renders
             c.patch_view({"eye": [0, 3, 0.1]})
             with pytest.raises(ClientError) as info:
@@ -261,7 +280,7 @@ def test_launch_starts_and_stops_everything(npr_cache):
     from cluster.client import Client
 
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     cmd = [sys.executable, "-m", "cluster.cli", "launch", VOLUME, "--workers", "1"]
     job = Job([*cmd, "--brick", "16", "--bind", "tcp://127.0.0.1:0"], deadline_s=120)
     try:
@@ -306,7 +325,7 @@ def test_launch_with_web_serves_the_page_and_stops_every_process(npr_cache):
     import urllib.request
 
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
     cmd = [sys.executable, "-m", "cluster.cli", "launch", VOLUME, "--workers", "1"]
     cmd += ["--brick", "16", "--bind", "tcp://127.0.0.1:0", "--web", "0"]
     job = Job(cmd, deadline_s=120)

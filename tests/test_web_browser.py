@@ -1,5 +1,6 @@
-"""The page in headless Chromium (Playwright) against the gateway and a fake
-host (cluster.web.fakehost): fast checks of every interaction. The same
+"""The page in headless Chromium (Playwright) against the gateway and the real
+host loop with synthetic workers (cluster.service.local): fast checks of
+every interaction. The same
 flows against the real MPI service are in test_web_service.py, which imports
 the helpers below."""
 
@@ -11,9 +12,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from conftest import need
 
+from cluster.client import Client
+from cluster.service.local import LocalService, phantom_meta
+from cluster.style import presets
 from cluster.web import BackgroundGateway, GatewayConfig
-from cluster.web.fakehost import FakeHost, preset_style
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -35,11 +39,14 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
 def need_browser():
     """Playwright's sync API, or skip when Chromium or Playwright is missing."""
     if not CHROMIUM.exists():
-        pytest.skip("Debian chromium (/usr/bin/chromium) is not installed; `make test` installs it")
+        need(
+            "browser",
+            "Debian chromium (/usr/bin/chromium) is not installed; `make test` installs it",
+        )
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
-        pytest.skip("playwright is not installed in this environment")
+        need("browser", "playwright is not installed in this environment")
     return sync_playwright
 
 
@@ -122,6 +129,11 @@ def open_page(browser: Any, url: str) -> PageDriver:
     return driver
 
 
+def preset_style(name: str):
+    """The real preset, as the host resolves ``preset:NAME`` for its volume."""
+    return presets.get(name, phantom_meta())
+
+
 # ---------------------------------------------------------------- fixtures
 
 
@@ -136,7 +148,7 @@ def browser():
 
 @pytest.fixture(scope="module")
 def fake_gateway():
-    with FakeHost(delay_s=0.01) as host:
+    with LocalService(delay_s=0.01) as host:
         cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
         with BackgroundGateway(cfg) as gw:
             gw.host = host
@@ -175,6 +187,80 @@ def test_drag_gives_newer_version_different_image_then_a_still(page):
     assert after["drafts"] > before["drafts"]  # drafts while dragging ...
     assert not after["lastFrame"]["draft"]  # ... then one full-quality still
     assert after["lastFrame"]["quality"] == 90
+
+
+def check_status_draft_while_dragging_still_at_rest(page: PageDriver) -> None:
+    """Shared with test_web_service.py: the status line's quality during and after a drag."""
+    page.settle()
+    page.page.evaluate("__npr.qualities.length = 0")
+    page.drag_canvas(90, 30, steps=16)
+    last = page.settle()["lastFrame"]
+    shown = page.page.evaluate("__npr.qualities")
+    during = [q for q in shown if q["busy"]]
+    # Drafts while the pointer is down (an interactive host may slip in a still
+    # pass when the pointer pauses longer than its idle gap: most are drafts).
+    drafts = [q for q in during if q["kind"] == "draft" and q["label"].startswith("draft")]
+    assert drafts and len(drafts) * 2 >= len(during), shown
+    assert shown[-1]["kind"] == "still" and not shown[-1]["busy"], shown
+    status = page.page.locator("[data-testid=quality]").inner_text()
+    # At rest: the final still, every refinement pass done.
+    assert not last["draft"] and last["final"] and last["pass"] == last["passes"]
+    assert status == f"still {last['passes']}/{last['passes']}"
+
+
+def test_status_shows_draft_while_dragging_and_still_at_rest(page):
+    check_status_draft_while_dragging_still_at_rest(page)
+
+
+RECORD_SENT = """() => {
+  if (!window.__sent) {
+    window.__sent = [];
+    const send = WebSocket.prototype.send;
+    WebSocket.prototype.send = function (data) {
+      window.__sent.push(data);
+      return send.call(this, data);
+    };
+  }
+  window.__sent.length = 0;
+}"""
+
+
+def last_view_message(page: PageDriver) -> dict:
+    sent = [json.loads(m) for m in page.page.evaluate("window.__sent")]
+    views = [m for m in sent if m["type"] == "view"]
+    assert views, sent
+    return views[-1]
+
+
+def test_clip_handles_and_view_plane_send_view_patches(page, fake_gateway):
+    from cluster.style import View
+
+    if "clip" not in View().to_dict():
+        pytest.skip("this checkout's view document has no 'clip' (the renderer's clip planes)")
+    page.settle()
+    page.page.evaluate(RECORD_SENT)
+    page.set_range("clip-x-max", 0.25)  # the fake volume is the unit cube: faces at +-0.5
+    page.settle()
+    msg = last_view_message(page)
+    assert msg["patch"] is True and msg["view"] == {"clip": [[1, 0, 0, 0.25]]}
+    page.set_range("clip-y-min", -0.2)
+    page.settle()
+    assert last_view_message(page)["view"]["clip"] == [[1, 0, 0, 0.25], [0, -1, 0, 0.2]]
+    assert fake_gateway.host.view.to_dict()["clip"] == [[1, 0, 0, 0.25], [0, -1, 0, 0.2]]
+    page.page.locator("[data-testid=clip-reset]").click()
+    page.page.locator("[data-testid=clip-view]").click()
+    page.settle()
+    view = page.page.evaluate("__npr.view")
+    f = [c - e for c, e in zip(view["center"], view["eye"], strict=True)]
+    norm = sum(v * v for v in f) ** 0.5
+    f = [v / norm for v in f]
+    d = sum(a * b for a, b in zip(f, view["center"], strict=True))
+    (plane,) = last_view_message(page)["view"]["clip"]
+    assert plane == pytest.approx([-f[0], -f[1], -f[2], -d], abs=1e-6)
+    page.page.locator("[data-testid=clip-reset]").click()
+    page.settle()
+    assert last_view_message(page)["view"]["clip"] == []
+    assert fake_gateway.host.view.to_dict()["clip"] == []
 
 
 def test_wheel_and_double_click_reset(page, fake_gateway):
@@ -364,8 +450,6 @@ def test_style_and_view_from_another_client_reach_the_panels(page, fake_gateway)
     """A second client (the Python client, straight to the host) sets the
     silhouette width and the view: the idle page's slider and camera follow
     within a few seconds, and a frame of that version is shown."""
-    from cluster.client import Client
-
     before = page.settle()
     page.page.locator("[data-testid=sil-width]").focus()  # focus alone is not editing
     style = fake_gateway.host.style.to_dict()
@@ -395,8 +479,6 @@ def test_style_and_view_from_another_client_reach_the_panels(page, fake_gateway)
 def test_another_clients_style_waits_while_the_user_drags(page, fake_gateway):
     """While a pointer is held on the page, another client's state is kept
     pending; it is applied once the pointer is released."""
-    from cluster.client import Client
-
     page.settle()
     width = page.page.evaluate(SIL_WIDTH)
     new = 0.15 if width > 0.3 else 0.55
@@ -422,7 +504,7 @@ def test_page_reconnects_after_the_gateway_restarts(browser):
     """The gateway goes away (closing the page's WebSocket with 1001) and comes
     back on the same port: the page counts down, reports each failure, then
     reconnects, reloads the hello and shows frames again."""
-    with FakeHost() as host:
+    with LocalService() as host:
         cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
         gw = BackgroundGateway(cfg)
         driver = open_page(browser, gw.url + "&size=96x96")
@@ -443,14 +525,16 @@ def test_page_reconnects_after_the_gateway_restarts(browser):
             assert driver.page.evaluate("__npr.connected") is False
             errors = [e["message"] for e in driver.hooks()["errors"]]
             assert any("connection closed (code 1001" in m for m in errors), errors
-            host.style = preset_style("illustration")  # changed while the page was away
+            with Client(host.endpoint) as other:  # changed while the page was away
+                other.set_style("preset:illustration")
             gw = BackgroundGateway(GatewayConfig(connect=host.endpoint, port=gw.port, token=TOKEN))
             driver.page.wait_for_function(
                 "__npr.reconnects >= 1 && __npr.state === 'open'", timeout=20_000
             )
             back = driver.wait_frame(after=first["frameCount"])
             assert back["style"] == preset_style("illustration").to_dict()
-            assert page_width(driver) == pytest.approx(0.5)
+            width = preset_style("illustration").sets[0].silhouette.width
+            assert page_width(driver) == pytest.approx(width)
             assert conn.inner_text() == "open"
             assert driver.error_text() == ""  # cleared on reconnect, kept in __npr.errors
             settled = driver.settle()
@@ -471,7 +555,7 @@ def page_width(driver: PageDriver) -> float:
 def test_page_stops_retrying_when_the_restarted_gateway_refuses_its_token(browser):
     """A gateway back with another token answers the retry with 403: the page
     says so and stops (no silent loop)."""
-    with FakeHost() as host:
+    with LocalService() as host:
         gw = BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN))
         driver = open_page(browser, gw.url)
         try:

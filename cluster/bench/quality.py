@@ -61,7 +61,7 @@ def _rgb(image: np.ndarray, background: np.ndarray) -> np.ndarray:
 def _gl_frames(path: str, styles: dict, view: Any) -> dict[str, np.ndarray] | None:
     """The GL renderer's premultiplied frame per preset, or None without EGL."""
     try:
-        from cluster.commands.render import OfflineRenderer
+        from cluster.node.offline import OfflineRenderer
 
         with OfflineRenderer(path) as offline:
             return {name: offline.render(style, view)[0] for name, style in styles.items()}

@@ -14,7 +14,18 @@ from cluster.errors import UserError
 NAME = "bench"
 HELP = "run benchmarks; write bench/results/SUITE.json, PNG plots and README.md"
 
-SUITES = ["prep", "render", "composite", "scaling", "latency", "projection", "soak", "quality"]
+SUITES = [
+    "prep",
+    "render",
+    "composite",
+    "scaling",
+    "latency",
+    "refine",
+    "projection",
+    "soak",
+    "network",
+    "quality",
+]
 #: Suites run only by name, not by ``all`` (``gpu`` is meant for a GPU machine: bench/gpu.sh).
 EXTRA_SUITES = ["gpu"]
 DEFAULT_OUT = "bench/results"

@@ -1,4 +1,4 @@
-"""``npr-cluster client snapshot|orbit``: the thin client on the command line."""
+"""``npr-cluster client snapshot|orbit|record``: the thin client on the command line."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-from cluster.errors import UserError
+from cluster.errors import UserError, check_writable
 from cluster.host.protocol import DEFAULT_BIND
 
 NAME = "client"
-HELP = "talk to a running service: save a snapshot, or orbit N frames and print fps"
+HELP = "talk to a running service: save a snapshot, orbit N frames and print fps, record a movie"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -21,14 +21,35 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     common.add_argument("--timeout", type=float, default=30.0, help="seconds per reply")
     common.add_argument("--key", help="CURVE client key folder or .key_secret file")
     common.add_argument("--server-key", help="the server's public .key (with --key FILE)")
-    s = sub.add_parser("snapshot", parents=[common], help="save the current frame")
+    s = sub.add_parser(
+        "snapshot", parents=[common], help="save the current state's final (refined) still"
+    )
     s.add_argument("--view", help="view document V.json to set first")
     s.add_argument("--style", help="style document S.json or preset:NAME to set first")
     s.add_argument("-o", "--output", required=True, help="output image (.png or .jpg)")
     o = sub.add_parser("orbit", parents=[common], help="spin the camera, print fps + stages")
     o.add_argument("--frames", type=int, default=36, help="frames in one turn (default 36)")
     o.add_argument("--encoding", default="jpeg", choices=["jpeg", "png", "raw"])
+    o.add_argument(
+        "--quality",
+        default="still",
+        choices=["draft", "still", "auto"],
+        help="still: each step waits for its first full-quality still; draft: for its first "
+        "frame of any quality; auto: steps at --rate Hz like a drag, fps per quality received",
+    )
+    o.add_argument("--rate", type=float, default=30.0, help="steps per second with --quality auto")
     o.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    r = sub.add_parser(
+        "record", parents=[common], help="record the final still of each state to a movie"
+    )
+    r.add_argument("-o", "--output", required=True, help="movie to write (.mp4, .webm, .gif)")
+    limit = r.add_mutually_exclusive_group()
+    limit.add_argument("--frames", type=int, default=None, help="stop after N stills")
+    limit.add_argument(
+        "--seconds", type=float, default=None, help="stop after S seconds (default 10)"
+    )
+    r.add_argument("--fps", type=float, default=10.0, help="movie frame rate (default 10)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _read_json(path: str, what: str) -> Any:
@@ -43,6 +64,12 @@ def _read_json(path: str, what: str) -> Any:
 def run(args: argparse.Namespace) -> int:
     from cluster.client import Client, ClientError
 
+    if args.client_command == "snapshot":  # bad paths fail before connecting
+        check_writable(args.output, "-o")
+        if args.style and not args.style.startswith("preset:"):
+            _read_json(args.style, "style")
+        if args.view:
+            _read_json(args.view, "view")
     keys = None
     if args.key:
         from cluster import security
@@ -52,12 +79,16 @@ def run(args: argparse.Namespace) -> int:
         with Client(args.connect, timeout=args.timeout, keys=keys) as client:
             if args.client_command == "snapshot":
                 return _snapshot(client, args)
+            if args.client_command == "record":
+                return _record(client, args)
             return _orbit(client, args)
     except ClientError as exc:
         raise UserError(f"client: {exc}") from None
 
 
 def _snapshot(client: Any, args: argparse.Namespace) -> int:
+    from cluster.client import quality_of
+
     if args.style:
         doc = args.style if args.style.startswith("preset:") else _read_json(args.style, "style")
         client.set_style(doc)
@@ -65,14 +96,21 @@ def _snapshot(client: Any, args: argparse.Namespace) -> int:
         client.set_view(_read_json(args.view, "view"))
     out = Path(args.output)
     encoding = "jpeg" if out.suffix.lower() in (".jpg", ".jpeg") else "png"
+    # A frame request is answered with the final refined still (never a draft).
     image, header = client.frame("raw")
+    quality = quality_of(header)
+    if not quality.is_final:
+        raise UserError(f"the service sent {quality.label()} for a snapshot, not the final still")
     from PIL import Image
 
     try:
         Image.fromarray(image, "RGB").save(out, format="JPEG" if encoding == "jpeg" else "PNG")
     except OSError as exc:
         raise UserError(f"cannot write {out}: {exc}") from None
-    print(f"{out}: {header['width']}x{header['height']}, state version {header['version']}")
+    print(
+        f"{out}: {header['width']}x{header['height']}, state version {header['version']}, "
+        f"{quality.label()}"
+    )
     return 0
 
 
@@ -81,6 +119,31 @@ def _orbit(client: Any, args: argparse.Namespace) -> int:
 
     if args.frames < 1:
         raise UserError(f"--frames must be at least 1, got {args.frames}")
-    result = orbit(client, args.frames, args.encoding)
+    if not 0 < args.rate <= 1000:
+        raise UserError(f"--rate must be in (0, 1000] steps per second, got {args.rate:g}")
+    result = orbit(client, args.frames, args.encoding, mode=args.quality, rate=args.rate)
     print(json.dumps(result) if args.json else format_table(result))
+    return 0
+
+
+def _record(client: Any, args: argparse.Namespace) -> int:
+    import sys
+
+    from cluster.movies.record import record
+    from cluster.movies.writer import MovieWriter, check_fps, check_movie_path
+
+    check_movie_path(args.output)
+    fps = check_fps(args.fps)
+    if args.frames is not None and args.frames < 1:
+        raise UserError(f"--frames must be at least 1, got {args.frames}")
+    seconds = args.seconds
+    if seconds is None and args.frames is None:
+        seconds = 10.0
+    if seconds is not None and not 0 < seconds <= 24 * 3600:
+        raise UserError(f"--seconds must be in (0, 86400], got {seconds:g}")
+    with MovieWriter(args.output, fps) as writer:
+        count = record(client, writer, args.frames, seconds, progress=not args.quiet)
+    if count == 0:
+        raise UserError(f"no final still came from {args.connect} in {seconds:g} s")
+    print(f"{args.output}: {count} stills at {fps:g} fps", file=sys.stderr)
     return 0

@@ -10,28 +10,25 @@ to exit, killing the group only if it does not within a grace period.
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import os
 import secrets
-import shutil
 import signal
 import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
-from cluster.commands.serve import STRATEGY_NAMES
+from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
+from cluster.host.policy import DEFAULT_FPS
 from cluster.host.protocol import DEFAULT_BIND
-from cluster.service.job import serve_command, stop_group
+from cluster.service.assemble import ServeOptions
+from cluster.service.job import stop_group
+from cluster.service.launch import GRACE_S, hostfile_options, serve_flags, service_command
 
 NAME = "launch"
 HELP = "start mpiexec with the service (rank 0 host + P workers), optionally the web gateway"
 DEFAULT_VOLUME = "builtin:phantom"
-#: Seconds the ranks get to exit after the stop signal before the group is killed.
-GRACE_S = 15.0
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -40,7 +37,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bind", default=DEFAULT_BIND, help=f"endpoint (default {DEFAULT_BIND})")
     p.add_argument("--web", type=int, metavar="PORT", help="also start the browser gateway")
     p.add_argument("--mpiexec", help="mpiexec to use (default: the one next to this Python)")
-    p.add_argument("--strategy", default="binary-swap", choices=STRATEGY_NAMES)
+    p.add_argument("--hostfile", metavar="FILE", help="hosts to run the ranks on (mpiexec -f)")
+    p.add_argument(
+        "--launcher-exec", metavar="CMD", help="run CMD instead of ssh to start remote ranks"
+    )
+    p.add_argument("--strategy", default="binary-swap", choices=list(STRATEGIES))
     p.add_argument("--brick", type=int, default=256)
     p.add_argument("--log", metavar="FILE", help="per-frame JSON lines (passed to serve)")
     p.add_argument("--style", help="initial style: S.json or preset:NAME")
@@ -49,78 +50,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--insecure", action="store_true", help="see serve --insecure")
     p.add_argument("--state", metavar="FILE", help="save/resume view + style (see serve --state)")
     p.add_argument("--frame-timeout", type=float, metavar="S", help="see serve --frame-timeout")
-
-
-def find_mpiexec(explicit: str | None) -> str:
-    """``--mpiexec``, else the mpich wheel's mpiexec beside ``sys.executable``, else PATH."""
-    if explicit:
-        path = shutil.which(explicit) or (explicit if Path(explicit).is_file() else None)
-        if path is None:
-            raise UserError(f"--mpiexec {explicit!r} not found or not executable")
-        return path
-    beside = Path(sys.executable).parent / "mpiexec"
-    if beside.is_file():
-        return str(beside)
-    found = shutil.which("mpiexec")
-    if found is None:
-        raise UserError("no mpiexec found beside this Python or on PATH; pass --mpiexec PATH")
-    return found
-
-
-def fair_threads(workers: int, cores: int | None = None) -> int:
-    """llvmpipe threads per rank: the cores shared out among the P renderers."""
-    if cores is None:
-        try:
-            cores = len(os.sched_getaffinity(0))
-        except AttributeError:  # not Linux
-            cores = os.cpu_count() or 1
-    return max(1, cores // max(1, workers))
-
-
-def concrete_bind(bind: str) -> str:
-    """Replace port 0 by a free port, so the address can be printed and shared."""
-    if not (bind.startswith("tcp://") and bind.rsplit(":", 1)[-1] in ("0", "*")):
-        return bind
-    host = bind[len("tcp://") :].rsplit(":", 1)[0]
-    probe_host = "127.0.0.1" if host in ("*", "0.0.0.0") else host.strip("[]")
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((probe_host, 0))
-        port = s.getsockname()[1]
-    return f"tcp://{host}:{port}"
-
-
-def connect_address(bind: str) -> str:
-    """Where a local client connects for a given bind address."""
-    head, port = bind.rsplit(":", 1)
-    host = head[len("tcp://") :] if head.startswith("tcp://") else None
-    if host in ("*", "0.0.0.0"):
-        return f"tcp://127.0.0.1:{port}"
-    return bind
+    p.add_argument(
+        "--interactive-fps",
+        type=float,
+        default=DEFAULT_FPS,
+        metavar="F",
+        help=f"see serve --interactive-fps (default {DEFAULT_FPS:g})",
+    )
 
 
 def serve_options(args: argparse.Namespace) -> list[str]:
     """The ``serve`` options after VOLUME and ``--bind`` that launch passes on."""
-    cmd = ["--strategy", args.strategy, "--brick", str(args.brick)]
-    for flag in ("log", "style", "view", "keys", "state", "frame_timeout"):
-        value = getattr(args, flag, None)
-        if value:
-            cmd += [f"--{flag.replace('_', '-')}", str(value)]
-    if args.insecure:
-        cmd.append("--insecure")
-    return cmd
+    return serve_flags(ServeOptions.from_namespace(args))
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.workers < 1:
-        raise UserError(f"--workers must be at least 1, got {args.workers}")
     if args.web is not None and not 0 <= args.web <= 65535:
         raise UserError(f"--web must be a port in [0, 65535], got {args.web}")
-    mpiexec = find_mpiexec(args.mpiexec)
-    bind = concrete_bind(args.bind)
-    address = connect_address(bind)
-    env = dict(os.environ)
-    env["LP_NUM_THREADS"] = str(fair_threads(args.workers))
-    cmd = serve_command(args.volume, args.workers, *serve_options(args), bind=bind, mpiexec=mpiexec)
+    opts = ServeOptions.from_namespace(args)
+    hosts = hostfile_options(args.hostfile, args.launcher_exec)
+    cmd, env, address = service_command(opts, args.workers, args.mpiexec, mpi_options=hosts)
     print(
         f"npr-cluster launch: {args.workers} workers (LP_NUM_THREADS={env['LP_NUM_THREADS']}), "
         f"service at {address}",
@@ -146,9 +95,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _start_web(args: argparse.Namespace, address: str, procs: dict[str, Any]) -> None:
-    if importlib.util.find_spec("cluster.web") is None:
-        print("npr-cluster launch: cluster.web is not available; no web gateway", flush=True)
-        return
     token = secrets.token_urlsafe(18)
     port = args.web
     if port == 0:  # pick one now so the printed URL is the real one
@@ -169,8 +115,8 @@ def _supervise(procs: dict[str, subprocess.Popen[Any]], stop: list[int]) -> int:
         if stop:
             # mpiexec forwards SIGTERM to every rank; the host then shuts the
             # workers down and all ranks finalise.
-            rc = stop_group(service, GRACE_S, kill_wait_s=None)
-            return 0 if rc in (0, -signal.SIGTERM, 143) else rc
+            stopped = stop_group(service, GRACE_S, kill_wait_s=None)
+            return 0 if stopped in (0, -signal.SIGTERM, 143) else stopped
         rc = service.poll()
         if rc is not None:
             if rc != 0:

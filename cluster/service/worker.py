@@ -5,6 +5,12 @@ from the validated view and style the host broadcasts, renders with the GL
 :class:`~cluster.node.BrickRenderer`, composites among the workers'
 communicator and gathers the result to the host over the world.
 
+A frame command's ``quality`` entry (the fields of
+:class:`cluster.style.sampling.Quality`: kind, ratio, spacing, seed,
+pass_index, passes; absent = an unjittered still) says how to sample it: a
+draft renders, composites and gathers on its reduced grid, so it sends
+``ratio^2`` of a still's bytes.
+
 A failure while rendering does not stall the others: the worker composites an
 empty image instead (so every collective completes), then reports the error
 to the host, which tells the clients and shuts the job down. A failure
@@ -23,7 +29,16 @@ from typing import Any
 
 from mpi4py import MPI
 
-from cluster.service import mpi as wire
+from cluster.service.mpi import (
+    CMD_FRAME,
+    CMD_SHUTDOWN,
+    TAG_ERROR,
+    TAG_READY,
+    TAG_REPORT,
+    bcast_command,
+    send_object,
+    wait_request,
+)
 
 #: Failure injection for tests: the worker of world rank NPR_CLUSTER_FAIL_RANK
 #: (default 1) raises while rendering frame number NPR_CLUSTER_FAIL_AFTER + 1.
@@ -117,9 +132,9 @@ def run_worker(
     except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
         user = isinstance(exc, UserError)
         error = str(exc) if user else _short(exc)
-        wire.send_object(world, {**me, "error": error, "user": user}, 0, wire.TAG_READY)
+        send_object(world, {**me, "error": error, "user": user}, 0, TAG_READY)
         return _wait_shutdown(world, signals)
-    wire.send_object(world, {**me, "error": None}, 0, wire.TAG_READY)
+    send_object(world, {**me, "error": None}, 0, TAG_READY)
 
     try:
         with renderer:
@@ -131,8 +146,8 @@ def run_worker(
         traceback.print_exc(file=sys.stderr)
         print(f"npr-cluster serve: {message}", file=sys.stderr, flush=True)
         try:
-            wire.wait_request(
-                world.isend({"rank": rank, "error": message}, dest=0, tag=wire.TAG_ERROR),
+            wait_request(
+                world.isend({"rank": rank, "error": message}, dest=0, tag=TAG_ERROR),
                 timeout=2.0,
             )
         except Exception:  # noqa: BLE001 - aborting anyway
@@ -145,8 +160,8 @@ def run_worker(
 def _wait_shutdown(world: MPI.Comm, signals: _Signals) -> int:
     """Wait for the host's shutdown; the exit status it asks for (default 1)."""
     while True:
-        cmd = wire.bcast_command(world, None, 0, idle=signals.check)
-        if cmd.get("cmd") == wire.CMD_SHUTDOWN:
+        cmd = bcast_command(world, None, 0, idle=signals.check)
+        if cmd.get("cmd") == CMD_SHUTDOWN:
             return int(cmd.get("status", 1)) or 1
 
 
@@ -159,7 +174,8 @@ def _loop(
     signals: _Signals,
 ) -> int:
     from cluster.compositing import SparseImage, compose, gather, visibility_order
-    from cluster.style import Camera, Style, View, build_palettes
+    from cluster.style import Style, View
+    from cluster.style.sampling import Quality, frame_inputs, reduced_size
 
     rank = world.Get_rank()
     fail_after, fail_rank = _fail_after()
@@ -167,15 +183,16 @@ def _loop(
     style_key: Any = None
     style: Style | None = None
     while True:
-        cmd = wire.bcast_command(world, None, 0, idle=signals.check)
-        if cmd.get("cmd") == wire.CMD_SHUTDOWN:
+        cmd = bcast_command(world, None, 0, idle=signals.check)
+        if cmd.get("cmd") == CMD_SHUTDOWN:
             return int(cmd.get("status", 0))
-        if cmd.get("cmd") != wire.CMD_FRAME:
+        if cmd.get("cmd") != CMD_FRAME:
             continue
         times: dict[str, Any] = {}
         error = None
         view = View.from_dict(cmd["view"])
-        camera = Camera.from_view(view)
+        quality = Quality(**cmd.get("quality", {}))
+        camera = None
         image = None
         try:
             t0 = time.perf_counter()
@@ -184,11 +201,11 @@ def _loop(
                 style_key = cmd["style_version"]
             if style is None or cmd["style_version"] != style_key:
                 raise RuntimeError(f"no style for style version {cmd['style_version']}")
-            palettes = build_palettes(style, view, meta, camera)
+            palettes, camera = frame_inputs(style, view, meta, quality)
             t1 = time.perf_counter()
             if fail_after is not None and rank == fail_rank and rendered >= fail_after:
                 raise InjectedFailure(f"injected failure after {fail_after} frames")
-            image = renderer.render(palettes, camera)
+            image = renderer.render(palettes, camera, seed=quality.seed)
             t2 = time.perf_counter()
             times["palette"] = t1 - t0
             # The renderer times its readback; report it as its own stage.
@@ -200,7 +217,12 @@ def _loop(
         except Exception as exc:  # noqa: BLE001 - reported; collectives go on
             error = f"worker rank {rank}: {_short(exc)}"
             traceback.print_exc(file=sys.stderr)
-            image = SparseImage.empty((view.size[1], view.size[0]))
+            w, h = reduced_size(view.width, view.height, quality.ratio)
+            image = SparseImage.empty((h, w))
+        if camera is None:  # the same order on every rank, whatever failed here
+            from cluster.style import Camera
+
+            camera = Camera.from_view(view)
         order = visibility_order(meta.tree, camera)
         cstats: dict[str, Any] = {}
         piece = compose(workers, image, order, strategy, cstats)
@@ -214,4 +236,4 @@ def _loop(
             gstats.get("gather_bytes_sent", 0)
         )
         report = {"rank": rank, "seq": cmd["seq"], "times": times, "error": error}
-        wire.send_object(world, report, 0, wire.TAG_REPORT)
+        send_object(world, report, 0, TAG_REPORT)

@@ -17,14 +17,20 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from cluster.errors import UserError
 from cluster.style import _check as ck
 
 MAX_SETS = 8
+#: Refinement passes of a still (``passes``): the range, and the default
+#: chosen by measurement (docs/performance.md, "Refinement passes").
+MAX_PASSES = 64
+DEFAULT_PASSES = 3
 MAX_IMAGE_SIDE = 4096
 COORD_BOUND = 1000.0  # world-space coordinates of eye/center are within +-this
+MAX_CLIP_PLANES = 6
+CLIP_BOUND = 1e6  # |nx|, |ny|, |nz| and |d| of a clip plane are within this
 
 
 class StyleError(UserError):
@@ -78,7 +84,7 @@ def _read_json(path: str | Path, err: type[UserError], what: str) -> Any:
         ) from None
 
 
-def _write_json(data: dict, path: str | Path) -> None:
+def _write_json(data: dict[str, Any], path: str | Path) -> None:
     Path(path).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
 
 
@@ -261,7 +267,8 @@ class RenderSet:
     gradient: Gradient = field(default_factory=Gradient)
     position: Position = field(default_factory=Position)
 
-    _PARTS = {
+    # Each part class has ``parse(d, path)`` and a no-argument default.
+    _PARTS: ClassVar[dict[str, Any]] = {
         "transfer": Transfer,
         "tone": Tone,
         "silhouette": Silhouette,
@@ -312,10 +319,12 @@ class Style:
     sampling: float = 1.0
     depth_cue: DepthCue = field(default_factory=DepthCue)
     sets: tuple[RenderSet, ...] = (RenderSet(),)
+    passes: int = DEFAULT_PASSES
 
     @classmethod
     def from_dict(cls, d: Any) -> Style:
-        d = ck.mapping(d, "", E, ["background", "light", "sampling", "depth_cue", "sets"])
+        names = ["background", "light", "sampling", "depth_cue", "sets", "passes"]
+        d = ck.mapping(d, "", E, names)
         base = cls()
         background = ck.colour(d.get("background", base.background), "background", E)
         light = base.light
@@ -327,7 +336,8 @@ class Style:
         if "sets" in d:
             items = ck.array(d["sets"], "sets", E, min_len=1, max_len=MAX_SETS)
             sets = tuple(RenderSet.parse(s, f"sets[{i}]", i) for i, s in enumerate(items))
-        return cls(background, light, sampling, depth, sets)
+        passes = ck.integer(d.get("passes", base.passes), "passes", E, 1, MAX_PASSES)
+        return cls(background, light, sampling, depth, sets, passes)
 
     @classmethod
     def from_json(cls, path: str | Path) -> Style:
@@ -337,8 +347,9 @@ class Style:
         except StyleError as exc:
             raise StyleError(f"style file {str(path)!r}: {exc}") from None
 
-    def to_dict(self) -> dict:
-        return _plain(self)
+    def to_dict(self) -> dict[str, Any]:
+        doc: dict[str, Any] = _plain(self)
+        return doc
 
     def to_json(self, path: str | Path) -> None:
         _write_json(self.to_dict(), path)
@@ -357,6 +368,19 @@ class Style:
 # ---------------------------------------------------------------------- view
 
 
+def _clip_planes(value: Any) -> tuple[tuple[float, float, float, float], ...]:
+    """``clip``: up to 6 planes ``[nx, ny, nz, d]`` with a non-zero normal."""
+    items = ck.array(value, "clip", ViewError, max_len=MAX_CLIP_PLANES)
+    out: list[Any] = []
+    for i, item in enumerate(items):
+        path = f"clip[{i}]"
+        plane = ck.vector(item, path, ViewError, 4, -CLIP_BOUND, CLIP_BOUND)
+        if math.sqrt(sum(c * c for c in plane[:3])) < 1e-9:
+            raise ViewError(f"{path} normal must be non-zero, got {ck.show(list(plane))}")
+        out.append(plane)
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class View:
     """Camera document (SPEC section 1); world-space eye, center and up."""
@@ -368,11 +392,13 @@ class View:
     ortho_height: float = 1.2
     fov_y: float = 30.0
     size: tuple[int, int] = (512, 512)
+    #: Planes ``(nx, ny, nz, d)``, world space: samples with ``n . p <= d`` are kept.
+    clip: tuple[tuple[float, float, float, float], ...] = ()
 
     @classmethod
     def from_dict(cls, d: Any) -> View:
         V = ViewError
-        names = ["eye", "center", "up", "projection", "ortho_height", "fov_y", "size"]
+        names = ["eye", "center", "up", "projection", "ortho_height", "fov_y", "size", "clip"]
         d = ck.mapping(d, "", V, names)
         base = cls()
         eye = ck.vector(d.get("eye", base.eye), "eye", V, 3, -COORD_BOUND, COORD_BOUND)
@@ -401,7 +427,9 @@ class View:
                 f"up must not be parallel to the view direction (center - eye), "
                 f"got up {ck.show(list(up))}"
             )
-        return cls(eye, center, up, projection, ortho_height, fov_y, size)  # type: ignore[arg-type]
+        clip = _clip_planes(d.get("clip", base.clip))
+        args = (eye, center, up, projection, ortho_height, fov_y, size, clip)
+        return cls(*args)  # type: ignore[arg-type]
 
     @classmethod
     def from_json(cls, path: str | Path) -> View:
@@ -411,8 +439,9 @@ class View:
         except ViewError as exc:
             raise ViewError(f"view file {str(path)!r}: {exc}") from None
 
-    def to_dict(self) -> dict:
-        return _plain(self)
+    def to_dict(self) -> dict[str, Any]:
+        doc: dict[str, Any] = _plain(self)
+        return doc
 
     def to_json(self, path: str | Path) -> None:
         _write_json(self.to_dict(), path)

@@ -9,9 +9,11 @@ ranks of one job) serialise on a lock file, so one prepares and the rest reuse.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import os
 import re
+from collections.abc import Iterator
 from pathlib import Path
 
 from cluster.errors import UserError
@@ -31,13 +33,18 @@ def _content_hash(path: Path) -> str:
     files = [path]
     from .readers import sidecar_path
 
-    side = sidecar_path(path)
-    if side is not None and path.suffix.lower() == ".raw":
-        files.append(side)
+    if path.is_dir():  # a zarr store or a DICOM series: every file, named
+        files = sorted(f for f in path.rglob("*") if f.is_file())
+    else:
+        side = sidecar_path(path)
+        if side is not None and path.suffix.lower() == ".raw":
+            files.append(side)
     for f in files:
+        if path.is_dir():
+            h.update(str(f.relative_to(path)).encode() + b"\0")
         try:
             with open(f, "rb") as fh:
-                for block in iter(lambda fh=fh: fh.read(1 << 22), b""):
+                for block in iter(functools.partial(fh.read, 1 << 22), b""):
                     h.update(block)
         except OSError as exc:
             raise UserError(f"cannot read input file '{f}': {exc.strerror}") from None
@@ -50,7 +57,7 @@ def cache_key(volume_arg: str | Path, workers: int, brick: int, dataset: str | N
         ident = "builtin:" + canonical_builtin(str(volume_arg))
     else:
         path = Path(volume_arg)
-        if not path.is_file():
+        if not path.exists():
             raise UserError(f"input file '{path}' not found")
         ident = "sha256:" + _content_hash(path)
     text = f"{ident}|dataset={dataset or ''}|workers={workers}|brick={brick}|v{FORMAT_VERSION}"
@@ -70,7 +77,7 @@ def cache_path(
 
 
 @contextlib.contextmanager
-def _lock(path: Path):
+def lock(path: Path) -> Iterator[None]:
     import fcntl
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -82,7 +89,7 @@ def _lock(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _valid(path: Path, workers: int) -> bool:
+def valid(path: Path, workers: int) -> bool:
     try:
         with open_prepared(path) as pf:
             return pf.meta.workers == workers
@@ -117,16 +124,16 @@ def resolve(
             if meta.workers == workers:
                 return path
             source = meta.source
-            if is_builtin(source) or (source and Path(source).is_file()):
+            if is_builtin(source) or (source and Path(source).exists()):
                 return resolve(source, workers, meta.brick, progress, meta.dataset)
             raise UserError(
                 f"prepared file '{path}' has {meta.workers} bricks but {workers} workers were "
                 f"asked for, and its input '{source}' is not available to prepare it again"
             )
     target = cache_path(volume_arg, workers, brick, dataset)
-    with _lock(target):
-        if target.is_file() and _valid(target, workers):
+    with lock(target):
+        if target.is_file() and valid(target, workers):
             return target
-        volume = load(volume_arg, dataset=dataset, progress=progress)
+        volume = load(volume_arg, dataset=dataset, progress=progress, lazy=True)
         prepare_file(volume, target, workers, brick, progress)
     return target
