@@ -267,12 +267,11 @@ def run(
 
 
 def _mean_psnr(records: list, **match: Any) -> float | None:
-    vals = [
-        r["mse"] for r in records if all(r.get(k) == v for k, v in match.items()) and r["mse"] > 0
-    ]
-    if not vals:
+    """PSNR of the mean MSE over the matching records (as the docs' tables)."""
+    vals = [r["mse"] for r in records if all(r.get(k) == v for k, v in match.items())]
+    if not vals or float(np.mean(vals)) == 0:
         return None
-    return float(np.mean([10 * math.log10(1 / m) for m in vals]))
+    return 10 * math.log10(1 / float(np.mean(vals)))
 
 
 def dominant(records: list, dataset: str, brick: int) -> tuple[str, float]:
@@ -294,25 +293,26 @@ def dominant(records: list, dataset: str, brick: int) -> tuple[str, float]:
 
 
 def headlines(results: dict) -> list:
-    """Per dataset: mean PSNR of the product (first brick) and the dominant source."""
+    """Per dataset and brick: PSNR of the product and the source whose removal gains most."""
     from cluster.bench.report import Headline
 
-    recs, b = results["records"], results["bricks"][0]
+    recs = results["records"]
     heads = []
     for name in results["datasets"]:
-        best, frac = dominant(recs, name, b)
-        if best == "-":
-            continue
-        heads.append(
-            Headline(
-                name=f"PSNR of the product frame vs exact, {name}, brick {b}, mean of presets",
-                value=_mean_psnr(recs, dataset=name, variant=f"product@{b}"),
-                unit="dB",
-                baseline=f"without {best}",
-                baseline_value=_mean_psnr(recs, dataset=name, variant=f"without:{best}@{b}"),
-                note=f"largest source: {best} ({100 * frac:.0f} % of the MSE)",
+        for b in results["bricks"]:
+            best, frac = dominant(recs, name, b)
+            if best == "-":  # this dataset was not run at this brick
+                continue
+            heads.append(
+                Headline(
+                    name=f"PSNR of the product vs exact, {name}, brick {b}, mean MSE over presets",
+                    value=_mean_psnr(recs, dataset=name, variant=f"product@{b}"),
+                    unit="dB",
+                    baseline=f"without {best}",
+                    baseline_value=_mean_psnr(recs, dataset=name, variant=f"without:{best}@{b}"),
+                    note=f"largest source: {best} ({100 * frac:.0f} % of the MSE)",
+                )
             )
-        )
     return heads
 
 
