@@ -1,0 +1,309 @@
+"""``CpuBrickRenderer``: the brick ray caster as threaded native code (numba).
+
+Same interface, sample contract and output as the GL
+:class:`~cluster.node.renderer.BrickRenderer`, for nodes without a GPU, where
+GL would be a software rasteriser (docs/performance.md says why)::
+
+    Brick --(once)--> uint32 per voxel (scalar | direction << 8 | magnitude << 16)
+                      + 4^3 block min/max
+    Palettes --(per frame)--> one 64-byte row per (set, index) + occupancy distance field
+    Camera --(per frame)--> cpu_kernels.render_rect over the brick's screen rectangle
+                         --> SparseImage
+
+Threads: ``threads`` if given, else ``NUMBA_NUM_THREADS``, else
+``LP_NUM_THREADS`` (the per-rank thread count the deploy scripts already
+set for llvmpipe), else every core numba sees. MPI ranks on one node share
+its cores, so each rank should get its share.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+import numpy as np
+
+from cluster.node import cpu_kernels as K
+from cluster.node import packing
+from cluster.volume.types import OUTER_FACE_EPS
+
+STOP_ALPHA = 1.0 - 1.0 / 2048.0
+"""Rays stop once this opaque (the GL renderer's value)."""
+
+SKIP_BLOCK = 4
+COUNT_NAMES = ("steps", "jumps", "texel_reads", "shaded", "rays_walked")
+"""Per-frame work counts in ``stats["last_counts"]`` (summed over rays)."""
+ROWS_PER_CHUNK = 2
+"""Rows a thread takes at a time: small, so threads balance dynamically."""
+
+
+def default_threads() -> int:
+    """Threads for one renderer: see the module docstring."""
+    import numba
+
+    for name in ("NUMBA_NUM_THREADS", "LP_NUM_THREADS"):
+        raw = os.environ.get(name, "").strip()
+        if raw.isdigit() and int(raw) > 0:
+            return min(int(raw), numba.config.NUMBA_NUM_THREADS)
+    return numba.config.NUMBA_NUM_THREADS
+
+
+def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], data: np.ndarray):
+    from cluster.compositing import SparseImage
+
+    return SparseImage(full_shape=full_shape, rect=rect, data=data)
+
+
+def pack_tables(pal: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Per-frame tables of the kernel: ``(pal, pos, any_alpha, setv, depth_on)``.
+
+    ``pal`` is ``(K, 256, 16)`` float32, one cache line per (set, index);
+    ``setv`` holds per set the position axis, whether Pos varies (a constant
+    one is read once, not interpolated per sample), that constant and the
+    silhouette colour.
+    """
+    tf = np.asarray(pal.tf, np.float32)
+    k = tf.shape[0]
+    if not 1 <= k <= 8:
+        raise ValueError(f"palettes must hold 1..8 sets, got {k}")
+    table = np.zeros((k, 256, K.COLS), np.float32)
+    table[:, :, K.C_TF : K.C_TF + 4] = tf
+    table[:, :, K.C_TONE : K.C_TONE + 3] = pal.tone
+    table[:, :, K.C_SIL] = pal.sil
+    table[:, :, K.C_SPEC : K.C_SPEC + 3] = pal.spec
+    table[:, :, K.C_G1] = pal.g1
+    table[:, :, K.C_G2] = pal.g2
+    pos = np.ascontiguousarray(pal.pos, np.float32)
+    setv = np.zeros((k, K.N_SETV), np.float64)
+    setv[:, K.S_AXIS : K.S_AXIS + 3] = np.asarray(pal.pos_axis, np.float64).reshape(k, 3)
+    setv[:, K.S_POS_ON] = [float(np.any(pos[i] != pos[i, :1])) for i in range(k)]
+    setv[:, K.S_POS : K.S_POS + 4] = pos[:, 0]
+    setv[:, K.S_SIL : K.S_SIL + 3] = np.asarray(pal.sil_color, np.float64).reshape(k, 3)
+    any_alpha = np.ascontiguousarray(tf[:, :, 3].max(axis=0))
+    depth_on = bool(np.any(np.asarray(pal.depth_near) != np.asarray(pal.depth_far)))
+    return table, pos, any_alpha, setv, depth_on
+
+
+class CpuBrickRenderer:
+    """Renders one brick with the NPR model on the CPU; same interface as ``BrickRenderer``.
+
+    Parameters
+    ----------
+    brick, meta
+        A :class:`cluster.volume.Brick` and the volume's ``VolumeMeta``.
+    threads
+        Threads per frame (see the module docstring for the default).
+    block
+        Edge of the empty-space-skipping blocks, in texels (as the GL one).
+    """
+
+    backend = "cpu"
+
+    def __init__(
+        self, brick: Any, meta: Any, threads: int | None = None, block: int = SKIP_BLOCK
+    ) -> None:
+        if block not in (1, 2, 4, 8, 16, 32):
+            raise ValueError(f"block must be a power of two in 1..32, got {block!r}")
+        if threads is not None and (not isinstance(threads, int) or threads < 1):
+            raise ValueError(f"threads must be a positive integer, got {threads!r}")
+        import numba
+
+        self.threads = min(threads or default_threads(), numba.config.NUMBA_NUM_THREADS)
+        self.block = block
+        self._released = False
+        if block == 8:
+            self.block_min = np.ascontiguousarray(brick.block_min, np.uint8)
+            self.block_max = np.ascontiguousarray(brick.block_max, np.uint8)
+        else:
+            self.block_min, self.block_max = packing.block_range(brick.scalar, block)
+        self._vox = K.pack_voxels(
+            np.ascontiguousarray(brick.scalar, np.uint8),
+            np.ascontiguousarray(brick.direction, np.uint8),
+            np.ascontiguousarray(brick.magnitude, np.uint8),
+        )
+        self._last_occ: np.ndarray | None = None
+        self._dist = np.zeros(self.block_min.shape, np.uint8)
+        nz, ny, nx = self._vox.shape
+        bz, by, bx = self.block_min.shape
+
+        lo = np.asarray(brick.lo_xyz, np.float64)
+        hi = np.asarray(brick.hi_xyz, np.float64)
+        half = np.asarray(meta.world_size_xyz, np.float64) / 2.0
+        tol = 1e-6 * max(1.0, float(np.max(np.abs(half))))
+        outer_lo = np.abs(lo + half) <= tol
+        outer_hi = np.abs(hi - half) <= tol
+        self.lo, self.hi = lo, hi
+        self._origin = np.asarray(brick.origin_xyz, np.float64)
+        self._step = np.asarray(brick.step_xyz, np.float64)
+        self._own_lo = np.where(outer_lo, lo - OUTER_FACE_EPS, lo)
+        self._own_hi = np.where(outer_hi, hi + OUTER_FACE_EPS, hi)
+        self._geo = np.zeros(K.N_GEO, np.float64)
+        g = self._geo
+        g[K.G_ORIGIN : K.G_ORIGIN + 3] = self._origin
+        g[K.G_INV_STEP : K.G_INV_STEP + 3] = 1.0 / self._step
+        g[K.G_STEP : K.G_STEP + 3] = self._step
+        g[K.G_OWN_LO : K.G_OWN_LO + 3] = self._own_lo
+        g[K.G_OWN_HI : K.G_OWN_HI + 3] = self._own_hi
+        g[K.G_STOP] = STOP_ALPHA
+        self._ipar = np.zeros(K.N_IPAR, np.int64)
+        ip = self._ipar
+        ip[K.I_DIM : K.I_DIM + 3] = (nx, ny, nz)
+        ip[K.I_NB : K.I_NB + 3] = (bx, by, bz)
+        ip[K.I_SHIFT] = int(block).bit_length() - 1
+        ip[K.I_HI_INCL : K.I_HI_INCL + 3] = outer_hi.astype(np.int64)
+        nbytes = self._vox.nbytes + self.block_min.nbytes + self.block_max.nbytes
+        self.stats: dict[str, Any] = {
+            "voxel_bytes_uploaded": self._vox.nbytes,
+            "bytes_uploaded_total": nbytes,
+            "last_frame_bytes": 0,
+            "last_frame_palette_bytes": 0,
+            "last_frame_occupancy_bytes": 0,
+            "last_frame_uniform_bytes": 0,
+            "last_readback_s": 0.0,
+            "frames": 0,
+            "last_render_s": 0.0,
+            "last_kernel_s": 0.0,
+            "last_rect": (0, 0, 0, 0),
+            "threads": self.threads,
+        }
+
+    def _walk_box(self, occ: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """World box of the blocks that may be visible, within the owned box."""
+        box = packing.occupied_texel_box(occ, self.block)
+        if box is None:
+            return None
+        t_lo, t_hi = box
+        lo = np.maximum(self._origin + t_lo * self._step, self._own_lo)
+        hi = np.minimum(self._origin + t_hi * self._step, self._own_hi)
+        if np.any(hi < lo):
+            return None
+        return lo, hi
+
+    def render(self, palettes: Any, camera: Any, seed: int = 0):
+        """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage.
+
+        ``seed`` selects the sample-lattice jitter (:mod:`cluster.style.sampling`;
+        0: none). Clip planes are read from ``camera.clip`` when the camera has
+        them: rows ``[nx, ny, nz, d]``, keeping samples with ``n . p <= d``.
+        """
+        from cluster.node.renderer import screen_rect
+
+        if self._released:
+            raise RuntimeError("CpuBrickRenderer.render() after release()")
+        if not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        t0 = time.perf_counter()
+        W, H = int(camera.width), int(camera.height)
+        occ = packing.block_occupancy(
+            packing.visible_indices(palettes), self.block_min, self.block_max
+        )
+        walk = self._walk_box(occ)
+        rect = (0, 0, 0, 0) if walk is None else screen_rect(camera, *walk)
+        x0, y0, w, h = rect
+        self.stats["last_rect"] = rect
+        if walk is None or w == 0 or h == 0:
+            self._count(0, 0, t0, 0.0)
+            return _sparse_image((H, W), (0, 0, 0, 0), np.zeros((0, 0, 4), np.float32))
+
+        table, pos, any_alpha, setv, depth_on = pack_tables(palettes)
+        occ_bytes = 0
+        if self._last_occ is None or not np.array_equal(occ, self._last_occ):
+            # Occupancy changes only with the transfer functions, not the view.
+            self._dist = packing.empty_distance(occ)
+            self._last_occ = occ
+            occ_bytes = self._dist.nbytes
+        clip = _clip_planes(camera)
+
+        g, ip = self._geo, self._ipar
+        g[K.G_WALK_LO : K.G_WALK_LO + 3] = walk[0]
+        g[K.G_WALK_HI : K.G_WALK_HI + 3] = walk[1]
+        g[K.G_EYE : K.G_EYE + 3] = camera.eye
+        g[K.G_FWD : K.G_FWD + 3] = camera.forward
+        g[K.G_RIGHT : K.G_RIGHT + 3] = camera.right
+        g[K.G_UP : K.G_UP + 3] = camera.up
+        g[K.G_VIEW : K.G_VIEW + 3] = palettes.view_dir
+        g[K.G_NEAR : K.G_NEAR + 3] = palettes.depth_near
+        g[K.G_FAR : K.G_FAR + 3] = palettes.depth_far
+        persp = camera.projection == "perspective"
+        if persp:
+            ty = float(np.tan(np.radians(camera.fov_y) / 2.0))
+            g[K.G_HALF_X], g[K.G_HALF_Y] = ty * (W / H), ty
+        else:
+            hh = float(camera.ortho_height) / 2.0
+            g[K.G_HALF_X], g[K.G_HALF_Y] = hh * (W / H), hh
+        g[K.G_W], g[K.G_H] = W, H
+        g[K.G_DS] = float(palettes.ds)
+        g[K.G_CORR] = float(palettes.corr_exponent)
+        g[K.G_RADIUS] = float(palettes.radius)
+        ip[K.I_PERSP] = int(persp)
+        ip[K.I_RECT : K.I_RECT + 4] = rect
+        ip[K.I_SEED] = int(seed)
+        ip[K.I_DEPTH] = int(depth_on)
+
+        import numba
+
+        data = np.zeros((h, w, 4), np.float32)
+        counts = np.zeros((h, len(COUNT_NAMES)), np.int64)
+        t_k = time.perf_counter()
+        previous = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            with numba.parallel_chunksize(ROWS_PER_CHUNK):
+                K.render_rect(
+                    data,
+                    counts,
+                    self._vox.reshape(-1),
+                    self._dist,
+                    table,
+                    pos,
+                    any_alpha,
+                    setv,
+                    g,
+                    ip,
+                    clip,
+                )
+        finally:
+            numba.set_num_threads(previous)
+        kernel_s = time.perf_counter() - t_k
+        self.stats["last_counts"] = dict(zip(COUNT_NAMES, counts.sum(axis=0).tolist(), strict=True))
+        pal_bytes = table.nbytes + pos.nbytes + any_alpha.nbytes + setv.nbytes
+        self._count(pal_bytes, occ_bytes, t0, kernel_s)
+        return _sparse_image((H, W), rect, data)
+
+    def _count(self, pal: int, occ: int, t0: float, kernel_s: float) -> None:
+        s = self.stats
+        s["last_frame_palette_bytes"] = pal
+        s["last_frame_occupancy_bytes"] = occ
+        s["last_frame_uniform_bytes"] = 0
+        s["last_frame_bytes"] = pal + occ
+        s["bytes_uploaded_total"] += pal + occ
+        s["last_readback_s"] = 0.0  # the image is written in place: nothing to read back
+        s["last_kernel_s"] = kernel_s
+        s["frames"] += 1
+        s["last_render_s"] = time.perf_counter() - t0
+
+    def release(self) -> None:
+        """Drop the voxels; idempotent."""
+        if self._released:
+            return
+        self._released = True
+        self._vox = np.zeros((0, 0, 0), np.uint32)
+        self._dist = np.zeros((0, 0, 0), np.uint8)
+
+    def __enter__(self) -> CpuBrickRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def _clip_planes(camera: Any) -> np.ndarray:
+    """The camera's clip planes as ``(n, 4)`` float64 (none: ``(0, 4)``)."""
+    clip = getattr(camera, "clip", None)
+    if clip is None:
+        return np.zeros((0, 4), np.float64)
+    arr = np.ascontiguousarray(clip, np.float64).reshape(-1, 4)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("camera.clip holds a non-finite value")
+    return arr

@@ -1,0 +1,419 @@
+"""Numba kernels of the CPU ray caster (:mod:`cluster.node.cpu`).
+
+One call casts every ray of a brick's screen rectangle. The sample contract
+is the GL shader's and the reference's (docs/architecture.md "One sample
+(both renderers)"): samples where the ray crosses the global planes
+``dot(p, forward) = (n + j) * ds``, kept where the brick owns them
+(``lo <= p < hi``, ``<=`` on the volume's outer upper faces) and inside every
+clip plane, post-classified (palette at the 8 texel neighbours, then a
+trilinear blend, unit by unit), opacity corrected, composited front to back
+until the ray is opaque. Empty space is jumped with the per-block distance
+field, as the shader does.
+
+Geometry (ray, sample position, ownership, texel coordinates) is float64 so
+the kept samples are those of the numpy reference; palettes are float32.
+``fastmath`` is limited to flags that cannot change which samples are kept
+(no reassociation or contraction of the position arithmetic).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+#: No NaN/Inf/signed-zero care, reciprocals and fast library calls allowed;
+#: no ``reassoc``/``contract``: the sample positions stay bit-exact so
+#: neighbouring bricks decide ownership of shared-face samples alike.
+FASTMATH = {"nnan", "ninf", "nsz", "arcp", "afn"}
+
+# Float parameters (``geo``), by offset.
+G_ORIGIN, G_INV_STEP, G_STEP, G_OWN_LO, G_OWN_HI, G_WALK_LO, G_WALK_HI = 0, 3, 6, 9, 12, 15, 18
+G_EYE, G_FWD, G_RIGHT, G_UP, G_VIEW = 21, 24, 27, 30, 33
+G_NEAR, G_FAR = 36, 39
+G_HALF_X, G_HALF_Y, G_W, G_H, G_DS, G_CORR, G_RADIUS, G_STOP = 42, 43, 44, 45, 46, 47, 48, 49
+N_GEO = 50
+# Integer parameters (``ipar``), by offset.
+I_DIM, I_NB, I_SHIFT, I_HI_INCL, I_PERSP, I_RECT, I_SEED, I_DEPTH = 0, 3, 6, 7, 10, 11, 15, 16
+N_IPAR = 17
+#: Palette columns per set and index (``pal``): TF rgba | tone rgb, sil | spec rgb | G1, G2 | pad.
+#: One 64-byte line per (set, index): the 8 corners of a sample touch at most 24 lines per set.
+COLS = 16
+C_TF, C_TONE, C_SIL, C_SPEC, C_G1, C_G2 = 0, 4, 7, 8, 11, 12
+#: Per-set values (``setv``): position axis, Pos on?, constant Pos rgba, silhouette colour.
+S_AXIS, S_POS_ON, S_POS, S_SIL = 0, 4, 5, 9
+N_SETV = 12
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _corner(pal, k, v, w, acc):
+    """``acc`` plus ``w`` times set ``k``'s palette entry of every unit at packed voxel ``v``."""
+    si = v & 255
+    di = (v >> 8) & 255
+    mi = (v >> 16) & 255
+    return (
+        acc[0] + w * pal[k, si, 0],
+        acc[1] + w * pal[k, si, 1],
+        acc[2] + w * pal[k, si, 2],
+        acc[3] + w * pal[k, di, C_TONE],
+        acc[4] + w * pal[k, di, C_TONE + 1],
+        acc[5] + w * pal[k, di, C_TONE + 2],
+        acc[6] + w * pal[k, di, C_SIL],
+        acc[7] + w * pal[k, di, C_SPEC],
+        acc[8] + w * pal[k, di, C_SPEC + 1],
+        acc[9] + w * pal[k, di, C_SPEC + 2],
+        acc[10] + w * pal[k, mi, C_G1],
+        acc[11] + w * pal[k, mi, C_G2],
+    )
+
+
+@njit(cache=True, inline="always")
+def _jitter(px: int, py: int, seed: int) -> float:
+    """:func:`cluster.style.sampling.jitter` of one pixel, in 32-bit steps held in int64."""
+    if seed == 0:
+        return 0.0
+    m32 = 0xFFFFFFFF
+    x = (px & 0xFFFF) | ((py & 0xFFFF) << 16)
+    x ^= x >> 16
+    x = (x * 0x7FEB352D) & m32
+    x ^= x >> 15
+    x = (x * 0x846CA68B) & m32
+    x ^= x >> 16
+    j = ((x >> 8) + seed * 10368890) & 0xFFFFFF
+    return j / 16777216.0
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _corr(a: float, e: float) -> float:
+    if a <= 0.0:
+        return 0.0
+    if a >= 1.0:
+        return 1.0
+    if e == 1.0:
+        return a
+    return 1.0 - math.exp(e * math.log1p(-a))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _slab(o0, o1, o2, i0, i1, i2, lo0, lo1, lo2, hi0, hi1, hi2):
+    """Ray parameter interval inside box [lo, hi] (``i*`` = 1 / direction)."""
+    a = (lo0 - o0) * i0
+    b = (hi0 - o0) * i0
+    tmin, tmax = min(a, b), max(a, b)
+    a = (lo1 - o1) * i1
+    b = (hi1 - o1) * i1
+    tmin, tmax = max(tmin, min(a, b)), min(tmax, max(a, b))
+    a = (lo2 - o2) * i2
+    b = (hi2 - o2) * i2
+    return max(tmin, min(a, b)), min(tmax, max(a, b))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _inv(d: float) -> float:
+    # 1/0 as a huge number of the right sign: the slab test then treats an
+    # axis-parallel ray as inside or outside that slab for every t.
+    if d == 0.0:
+        return 1e300
+    return 1.0 / d
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _shade_ray(
+    out, row, col, ox, oy, oz, dx, dy, dz, jit, vox, dist, pal, pos, anya, setv, geo, ipar, clip
+):
+    """Composite one ray's owned samples into ``out[row, col]``.
+
+    Returns the ray's work counts: (lattice steps, empty-cube jumps, samples
+    whose 8 texels were read, samples shaded).
+    """
+    ds = geo[G_DS]
+    e = geo[G_CORR]
+    r = geo[G_RADIUS]
+    stop = geo[G_STOP]
+    persp = ipar[I_PERSP] != 0
+    ix, iy, iz = _inv(dx), _inv(dy), _inv(dz)
+    t0, t1 = _slab(
+        ox, oy, oz, ix, iy, iz,
+        geo[G_WALK_LO], geo[G_WALK_LO + 1], geo[G_WALK_LO + 2],
+        geo[G_WALK_HI], geo[G_WALK_HI + 1], geo[G_WALK_HI + 2],
+    )  # fmt: skip
+    if persp:
+        t0 = max(t0, 0.0)
+    for c in range(clip.shape[0]):
+        # Keep n . p <= d; narrow the walk, the exact test is per sample below.
+        nd = clip[c, 0] * dx + clip[c, 1] * dy + clip[c, 2] * dz
+        no = clip[c, 0] * ox + clip[c, 1] * oy + clip[c, 2] * oz
+        if nd > 0.0:
+            t1 = min(t1, (clip[c, 3] - no) / nd)
+        elif nd < 0.0:
+            t0 = max(t0, (clip[c, 3] - no) / nd)
+        elif no > clip[c, 3]:
+            return 0, 0, 0, 0
+    if not t0 <= t1:
+        return 0, 0, 0, 0
+    fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
+    of = ox * fx + oy * fy + oz * fz
+    df = dx * fx + dy * fy + dz * fz
+    inv_df = 1.0 / df
+    inv_ds = 1.0 / ds
+    n = int(math.ceil((of + t0 * df) * inv_ds - jit)) - 1
+    n_end = int(math.floor((of + t1 * df) * inv_ds - jit)) + 1
+    nx, ny, nz = ipar[I_DIM], ipar[I_DIM + 1], ipar[I_DIM + 2]
+    nxy = nx * ny
+    nbx, nby, nbz = ipar[I_NB], ipar[I_NB + 1], ipar[I_NB + 2]
+    shift = ipar[I_SHIFT]
+    bsize = 1 << shift
+    hx, hy, hz = ipar[I_HI_INCL] != 0, ipar[I_HI_INCL + 1] != 0, ipar[I_HI_INCL + 2] != 0
+    lox, loy, loz = geo[G_OWN_LO], geo[G_OWN_LO + 1], geo[G_OWN_LO + 2]
+    hix, hiy, hiz = geo[G_OWN_HI], geo[G_OWN_HI + 1], geo[G_OWN_HI + 2]
+    orx, ory, orz = geo[G_ORIGIN], geo[G_ORIGIN + 1], geo[G_ORIGIN + 2]
+    isx, isy, isz = geo[G_INV_STEP], geo[G_INV_STEP + 1], geo[G_INV_STEP + 2]
+    stx, sty, stz = geo[G_STEP], geo[G_STEP + 1], geo[G_STEP + 2]
+    vdx, vdy, vdz = geo[G_VIEW], geo[G_VIEW + 1], geo[G_VIEW + 2]
+    depth_on = ipar[I_DEPTH] != 0
+    nsets = pal.shape[0]
+    ar = ag = ab = aa = 0.0
+    steps = jumps = reads = shaded = 0
+    while n <= n_end:
+        steps += 1
+        # p from n afresh: neighbouring bricks classify shared-face samples alike.
+        t = ((n + jit) * ds - of) * inv_df
+        px = ox + t * dx
+        py = oy + t * dy
+        pz = oz + t * dz
+        if (
+            px < lox
+            or py < loy
+            or pz < loz
+            or px > hix
+            or py > hiy
+            or pz > hiz
+            or (px == hix and not hx)
+            or (py == hiy and not hy)
+            or (pz == hiz and not hz)
+            or (persp and t < 0.0)
+        ):
+            n += 1
+            continue
+        clipped = False
+        for c in range(clip.shape[0]):
+            if clip[c, 0] * px + clip[c, 1] * py + clip[c, 2] * pz > clip[c, 3]:
+                clipped = True
+        if clipped:
+            n += 1
+            continue
+        tx = (px - orx) * isx
+        ty = (py - ory) * isy
+        tz = (pz - orz) * isz
+        flx = math.floor(tx)
+        fly = math.floor(ty)
+        flz = math.floor(tz)
+        x0 = min(max(int(flx), 0), nx - 1)
+        y0 = min(max(int(fly), 0), ny - 1)
+        z0 = min(max(int(flz), 0), nz - 1)
+        bx = min(x0 >> shift, nbx - 1)
+        by = min(y0 >> shift, nby - 1)
+        bz = min(z0 >> shift, nbz - 1)
+        empty = dist[bz, by, bx]
+        if empty > 0:
+            # Inside an empty cube of blocks: jump to the first lattice plane
+            # at or past its exit (staying on the lattice).
+            rr = empty - 1
+            _, t_exit = _slab(
+                ox, oy, oz, ix, iy, iz,
+                orx + ((bx - rr) * bsize) * stx,
+                ory + ((by - rr) * bsize) * sty,
+                orz + ((bz - rr) * bsize) * stz,
+                orx + ((bx + rr + 1) * bsize) * stx,
+                ory + ((by + rr + 1) * bsize) * sty,
+                orz + ((bz + rr + 1) * bsize) * stz,
+            )  # fmt: skip
+            # (a hair early: rounding must never land past a visible sample)
+            n = max(n + 1, int(math.ceil((of + t_exit * df) * inv_ds - jit - 1e-9)))
+            jumps += 1
+            continue
+        reads += 1
+        wx = tx - flx
+        wy = ty - fly
+        wz = tz - flz
+        x1 = min(max(int(flx) + 1, 0), nx - 1)
+        y1 = min(max(int(fly) + 1, 0), ny - 1)
+        z1 = min(max(int(flz) + 1, 0), nz - 1)
+        i = (z0 * ny + y0) * nx + x0
+        ox1 = x1 - x0
+        oy1 = (y1 - y0) * nx
+        oz1 = (z1 - z0) * nxy
+        v0 = vox[i]
+        v1 = vox[i + ox1]
+        v2 = vox[i + oy1]
+        v3 = vox[i + oy1 + ox1]
+        v4 = vox[i + oz1]
+        v5 = vox[i + oz1 + ox1]
+        v6 = vox[i + oz1 + oy1]
+        v7 = vox[i + oz1 + oy1 + ox1]
+        # Cheap early-out: no set has alpha at any of the 8 scalar indices.
+        if (
+            anya[v0 & 255] == 0.0
+            and anya[v1 & 255] == 0.0
+            and anya[v2 & 255] == 0.0
+            and anya[v3 & 255] == 0.0
+            and anya[v4 & 255] == 0.0
+            and anya[v5 & 255] == 0.0
+            and anya[v6 & 255] == 0.0
+            and anya[v7 & 255] == 0.0
+        ):
+            n += 1
+            continue
+        shaded += 1
+        ux, uy, uz = 1.0 - wx, 1.0 - wy, 1.0 - wz
+        w0 = np.float32(ux * uy * uz)
+        w1 = np.float32(wx * uy * uz)
+        w2 = np.float32(ux * wy * uz)
+        w3 = np.float32(wx * wy * uz)
+        w4 = np.float32(ux * uy * wz)
+        w5 = np.float32(wx * uy * wz)
+        w6 = np.float32(ux * wy * wz)
+        w7 = np.float32(wx * wy * wz)
+        if depth_on:
+            z = min(max((px * vdx + py * vdy + pz * vdz + r) / (2.0 * r), 0.0), 1.0)
+            dr = geo[G_NEAR] + (geo[G_FAR] - geo[G_NEAR]) * z
+            dg = geo[G_NEAR + 1] + (geo[G_FAR + 1] - geo[G_NEAR + 1]) * z
+            db = geo[G_NEAR + 2] + (geo[G_FAR + 2] - geo[G_NEAR + 2]) * z
+        else:
+            dr, dg, db = geo[G_NEAR], geo[G_NEAR + 1], geo[G_NEAR + 2]
+        # Layers of one sample, front first: P2_K, P1_K, ..., P2_1, P1_1.
+        for k in range(nsets - 1, -1, -1):
+            s0, s1, s2, s3 = v0 & 255, v1 & 255, v2 & 255, v3 & 255
+            s4, s5, s6, s7 = v4 & 255, v5 & 255, v6 & 255, v7 & 255
+            ca = (
+                w0 * pal[k, s0, 3] + w1 * pal[k, s1, 3] + w2 * pal[k, s2, 3] + w3 * pal[k, s3, 3]
+                + w4 * pal[k, s4, 3] + w5 * pal[k, s5, 3] + w6 * pal[k, s6, 3] + w7 * pal[k, s7, 3]
+            )  # fmt: skip
+            if ca <= np.float32(0.0):
+                continue  # every layer of this set is transparent here
+            z32 = np.float32(0.0)
+            acc = (z32, z32, z32, z32, z32, z32, z32, z32, z32, z32, z32, z32)
+            acc = _corner(pal, k, v0, w0, acc)
+            acc = _corner(pal, k, v1, w1, acc)
+            acc = _corner(pal, k, v2, w2, acc)
+            acc = _corner(pal, k, v3, w3, acc)
+            acc = _corner(pal, k, v4, w4, acc)
+            acc = _corner(pal, k, v5, w5, acc)
+            acc = _corner(pal, k, v6, w6, acc)
+            acc = _corner(pal, k, v7, w7, acc)
+            cr, cg, cb, tr, tg, tb, sil, sr, sg, sb, g1, g2 = acc
+            if setv[k, S_POS_ON] != 0.0:
+                # Pos(u): linear between the 256 entries at u = i / 255, clamped.
+                u = (px * setv[k, 0] + py * setv[k, 1] + pz * setv[k, 2] + r) / (2.0 * r)
+                xq = min(max(u, 0.0), 1.0) * 255.0
+                q = min(int(math.floor(xq)), 254)
+                f = xq - q
+                pr = pos[k, q, 0] + (pos[k, q + 1, 0] - pos[k, q, 0]) * f
+                pg = pos[k, q, 1] + (pos[k, q + 1, 1] - pos[k, q, 1]) * f
+                pb = pos[k, q, 2] + (pos[k, q + 1, 2] - pos[k, q, 2]) * f
+                pa = pos[k, q, 3] + (pos[k, q + 1, 3] - pos[k, q, 3]) * f
+            else:
+                pr, pg, pb, pa = (
+                    setv[k, S_POS],
+                    setv[k, S_POS + 1],
+                    setv[k, S_POS + 2],
+                    setv[k, S_POS + 3],
+                )
+            base = ca * pa
+            a1 = _corr(base * g1, e)
+            am = _corr(base * g2, e)
+            a_s = _corr(base * sil * g2, e)
+            m = 1.0 - aa
+            ar += m * (a_s * setv[k, S_SIL] + am * sr)
+            ag += m * (a_s * setv[k, S_SIL + 1] + am * sg)
+            ab += m * (a_s * setv[k, S_SIL + 2] + am * sb)
+            aa += m * a_s
+            m = 1.0 - aa
+            ar += m * a1 * cr * tr * dr * pr
+            ag += m * a1 * cg * tg * dg * pg
+            ab += m * a1 * cb * tb * db * pb
+            aa += m * a1
+        n += 1
+        if aa > stop:
+            break
+    out[row, col, 0] = ar
+    out[row, col, 1] = ag
+    out[row, col, 2] = ab
+    out[row, col, 3] = aa
+    return steps, jumps, reads, shaded
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=True)
+def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip):
+    """Cast every ray of the rectangle ``ipar[I_RECT:I_RECT+4]`` into ``out`` (h, w, 4).
+
+    ``counts[row]`` gets the row's work counts (see ``_shade_ray``).
+
+    Rows are the parallel work items; the caller sets a small chunk size so
+    threads take rows dynamically (a row through the object costs far more
+    than one past it).
+    """
+    x0, y0, w, h = ipar[I_RECT], ipar[I_RECT + 1], ipar[I_RECT + 2], ipar[I_RECT + 3]
+    seed = ipar[I_SEED]
+    width, height = geo[G_W], geo[G_H]
+    hxw, hyw = geo[G_HALF_X], geo[G_HALF_Y]
+    persp = ipar[I_PERSP] != 0
+    ex, ey, ez = geo[G_EYE], geo[G_EYE + 1], geo[G_EYE + 2]
+    fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
+    rx, ry, rz = geo[G_RIGHT], geo[G_RIGHT + 1], geo[G_RIGHT + 2]
+    ux, uy, uz = geo[G_UP], geo[G_UP + 1], geo[G_UP + 2]
+    for row in prange(h):
+        py = y0 + row
+        ndy = 1.0 - (py + 0.5) / height * 2.0
+        c0 = c1 = c2 = c3 = 0
+        for col in range(w):
+            px = x0 + col
+            ndx = (px + 0.5) / width * 2.0 - 1.0
+            jit = _jitter(px, py, seed)
+            # The reference's (cluster.style.camera.Camera.rays) arithmetic, step for step.
+            if persp:
+                a = ndx * hxw
+                b = ndy * hyw
+                dx = fx + a * rx + b * ux
+                dy = fy + a * ry + b * uy
+                dz = fz + a * rz + b * uz
+                norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+                dx, dy, dz = dx / norm, dy / norm, dz / norm
+                ox, oy, oz = ex, ey, ez
+            else:
+                a = ndx * hxw
+                b = ndy * hyw
+                ox = ex + a * rx + b * ux
+                oy = ey + a * ry + b * uy
+                oz = ez + a * rz + b * uz
+                dx, dy, dz = fx, fy, fz
+            k0, k1, k2, k3 = _shade_ray(
+                out, row, col, ox, oy, oz, dx, dy, dz, jit, vox, dist, pal, pos, anya, setv,
+                geo, ipar, clip,
+            )  # fmt: skip
+            c0 += k0
+            c1 += k1
+            c2 += k2
+            c3 += k3
+            if k0 > 0:
+                counts[row, 4] += 1
+        counts[row, 0] = c0
+        counts[row, 1] = c1
+        counts[row, 2] = c2
+        counts[row, 3] = c3
+
+
+@njit(cache=True)
+def pack_voxels(scalar, direction, magnitude):
+    """``scalar | direction << 8 | magnitude << 16`` per voxel, uint32 ``(z, y, x)``."""
+    out = np.empty(scalar.shape, np.uint32)
+    for z in range(scalar.shape[0]):
+        for y in range(scalar.shape[1]):
+            for x in range(scalar.shape[2]):
+                out[z, y, x] = (
+                    np.uint32(scalar[z, y, x])
+                    | (np.uint32(direction[z, y, x]) << np.uint32(8))
+                    | (np.uint32(magnitude[z, y, x]) << np.uint32(16))
+                )
+    return out
