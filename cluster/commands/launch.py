@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from cluster.commands.serve import STRATEGY_NAMES
+from cluster.commands.serve import BACKENDS, STRATEGY_NAMES
 from cluster.errors import UserError
 from cluster.host.protocol import DEFAULT_BIND
 from cluster.service.job import serve_command, stop_group
@@ -49,6 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--insecure", action="store_true", help="see serve --insecure")
     p.add_argument("--state", metavar="FILE", help="save/resume view + style (see serve --state)")
     p.add_argument("--frame-timeout", type=float, metavar="S", help="see serve --frame-timeout")
+    p.add_argument("--backend", choices=BACKENDS, help="see serve --backend (default auto)")
 
 
 def find_mpiexec(explicit: str | None) -> str:
@@ -101,7 +102,7 @@ def connect_address(bind: str) -> str:
 def serve_options(args: argparse.Namespace) -> list[str]:
     """The ``serve`` options after VOLUME and ``--bind`` that launch passes on."""
     cmd = ["--strategy", args.strategy, "--brick", str(args.brick)]
-    for flag in ("log", "style", "view", "keys", "state", "frame_timeout"):
+    for flag in ("log", "style", "view", "keys", "state", "frame_timeout", "backend"):
         value = getattr(args, flag, None)
         if value:
             cmd += [f"--{flag.replace('_', '-')}", str(value)]

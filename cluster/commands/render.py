@@ -1,9 +1,10 @@
 """``npr-cluster render VOLUME --style S.json --view V.json -o out.png [--workers P]``.
 
-One process renders every brick in turn with one GL context, composites them
+One process renders every brick in turn (one GL context, or the numba CPU
+backend: ``--backend``), composites them
 in visibility order over the background and writes an 8-bit PNG::
 
-    resolve(VOLUME, P) -> prepared file -> P x BrickRenderer (voxels uploaded once)
+    resolve(VOLUME, P) -> prepared file -> P x brick renderer (--backend; voxels loaded once)
     style + view -> palettes, camera -> render each brick -> composite_serial -> PNG
 
 ``--orbit N`` turns the eye about the view's up axis through ``center`` and
@@ -56,6 +57,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--orbit", type=int, default=0, metavar="N", help="write an N-frame turntable instead"
     )
     p.add_argument("--gif", action="store_true", help="with --orbit: also write an animated GIF")
+    p.add_argument(
+        "--backend",
+        default="auto",
+        choices=["auto", "gl", "cpu"],
+        help="brick renderer: gl, cpu (numba) or auto (cpu where GL is software; default)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
@@ -87,20 +94,27 @@ def orbit_views(view: Any, frames: int) -> Iterator[Any]:
 
 
 class OfflineRenderer:
-    """All bricks of one prepared file on one GL context, rendered in turn."""
+    """All bricks of one prepared file, rendered in turn (one shared GL context)."""
 
-    def __init__(self, prepared_path: str | Path, ctx: Any = None) -> None:
-        from cluster.node import BrickRenderer, create_context
+    def __init__(self, prepared_path: str | Path, ctx: Any = None, backend: str = "auto") -> None:
+        from cluster.node import RendererError, create_context, create_renderer
         from cluster.volume import open_prepared
 
         self._own_ctx = ctx is None
-        self.ctx = create_context() if ctx is None else ctx
+        self.ctx = ctx
+        if ctx is None and backend != "cpu":
+            try:
+                self.ctx = create_context()
+            except RendererError:
+                if backend == "gl":
+                    raise
         self.renderers: list[Any] = []
         try:
             with open_prepared(prepared_path) as pf:
                 self.meta = pf.meta
                 for i in range(self.meta.workers):
-                    self.renderers.append(BrickRenderer(pf.brick(i), self.meta, self.ctx))
+                    r = create_renderer(pf.brick(i), self.meta, backend, self.ctx)
+                    self.renderers.append(r)
         except Exception:
             self.release()
             raise
@@ -160,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
     path = resolve(args.volume, args.workers, args.brick, progress=not args.quiet)
 
     t0 = time.perf_counter()
-    with OfflineRenderer(path) as offline:
+    with OfflineRenderer(path, backend=getattr(args, "backend", "auto")) as offline:
         style = load_style(args.style, offline.meta)
         views = list(orbit_views(view, args.orbit)) if args.orbit else [view]
         frames = []

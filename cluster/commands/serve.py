@@ -18,6 +18,7 @@ from cluster.host.protocol import DEFAULT_BIND
 NAME = "serve"
 HELP = "run the rendering service (start under mpiexec -n P+1; rank 0 is the host)"
 STRATEGY_NAMES = ["binary-swap", "direct-send", "gather"]
+BACKENDS = ["auto", "gl", "cpu"]  # cluster.node.backend.BACKENDS (not imported: no GL here)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -36,6 +37,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--state",
         metavar="FILE",
         help="save view + style to FILE on every change and resume from it on start",
+    )
+    p.add_argument(
+        "--backend",
+        default="auto",
+        choices=BACKENDS,
+        help="brick renderer: gl, cpu (numba) or auto (cpu where GL is software; default)",
     )
     p.add_argument(
         "--frame-timeout",
@@ -181,7 +188,14 @@ def run(args: argparse.Namespace) -> int:
     if rank > 0:
         from cluster.service.worker import run_worker
 
-        return run_worker(world, comm, setup["path"], args.strategy, setup["host"])
+        return run_worker(
+            world,
+            comm,
+            setup["path"],
+            args.strategy,
+            setup["host"],
+            getattr(args, "backend", "auto"),
+        )
     return _run_host(world, args, setup, workers)
 
 

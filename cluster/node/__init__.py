@@ -10,9 +10,22 @@
                                                   global sample-plane lattice)
 
 GLSL sources live in ``glsl/`` and are composed by :mod:`cluster.node.shaders`.
+
+    create_renderer(brick, meta, backend="auto"|"gl"|"cpu", ctx=None)
+        the GL renderer, or CpuBrickRenderer (cluster.node.cpu: the same caster
+        as numba-compiled threaded code) where GL is a software rasteriser
 """
 
+from cluster.node.backend import BACKENDS, choose_backend, create_renderer
 from cluster.node.context import RendererError, create_context
 from cluster.node.renderer import BrickRenderer, screen_rect
 
-__all__ = ["BrickRenderer", "RendererError", "create_context", "screen_rect"]
+__all__ = [
+    "BACKENDS",
+    "BrickRenderer",
+    "RendererError",
+    "choose_backend",
+    "create_context",
+    "create_renderer",
+    "screen_rect",
+]

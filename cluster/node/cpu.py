@@ -49,6 +49,34 @@ def default_threads() -> int:
     return numba.config.NUMBA_NUM_THREADS
 
 
+_warm = False
+
+
+def warm_up() -> None:
+    """Load (the first time on a machine: compile, ~15 s) the kernel with an empty frame.
+
+    Renderers call this when built, so the compile never lands inside a
+    timed or watched frame.
+    """
+    global _warm
+    if _warm:
+        return
+    K.render_rect(
+        np.zeros((0, 0, 4), np.float32),
+        np.zeros((0, len(COUNT_NAMES)), np.int64),
+        np.zeros(1, np.uint32),
+        np.zeros((1, 1, 1), np.uint8),
+        np.zeros((1, 256, K.COLS), np.float32),
+        np.zeros((1, 256, 4), np.float32),
+        np.zeros(256, np.float32),
+        np.zeros((1, K.N_SETV), np.float64),
+        np.ones(K.N_GEO, np.float64),
+        np.zeros(K.N_IPAR, np.int64),
+        np.zeros((0, 4), np.float64),
+    )
+    _warm = True
+
+
 def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], data: np.ndarray):
     from cluster.compositing import SparseImage
 
@@ -152,6 +180,7 @@ class CpuBrickRenderer:
         ip[K.I_NB : K.I_NB + 3] = (bx, by, bz)
         ip[K.I_SHIFT] = int(block).bit_length() - 1
         ip[K.I_HI_INCL : K.I_HI_INCL + 3] = outer_hi.astype(np.int64)
+        warm_up()
         nbytes = self._vox.nbytes + self.block_min.nbytes + self.block_max.nbytes
         self.stats: dict[str, Any] = {
             "voxel_bytes_uploaded": self._vox.nbytes,

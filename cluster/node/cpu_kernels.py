@@ -96,26 +96,25 @@ def _corr(a: float, e: float) -> float:
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _slab(o0, o1, o2, i0, i1, i2, lo0, lo1, lo2, hi0, hi1, hi2):
-    """Ray parameter interval inside box [lo, hi] (``i*`` = 1 / direction)."""
-    a = (lo0 - o0) * i0
-    b = (hi0 - o0) * i0
-    tmin, tmax = min(a, b), max(a, b)
-    a = (lo1 - o1) * i1
-    b = (hi1 - o1) * i1
-    tmin, tmax = max(tmin, min(a, b)), min(tmax, max(a, b))
-    a = (lo2 - o2) * i2
-    b = (hi2 - o2) * i2
+def _axis(o, inv, moves, lo, hi, tmin, tmax):
+    """``[tmin, tmax]`` narrowed to one slab ``lo <= o + t d <= hi`` (``inv`` = 1 / d)."""
+    if not moves:
+        # A ray not moving along this axis is inside the slab for every t or
+        # for none: decided by its origin (never 0 * inf).
+        if o < lo or o > hi:
+            return 1.0, 0.0
+        return tmin, tmax
+    a = (lo - o) * inv
+    b = (hi - o) * inv
     return max(tmin, min(a, b)), min(tmax, max(a, b))
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _inv(d: float) -> float:
-    # 1/0 as a huge number of the right sign: the slab test then treats an
-    # axis-parallel ray as inside or outside that slab for every t.
-    if d == 0.0:
-        return 1e300
-    return 1.0 / d
+def _slab(o0, o1, o2, i0, i1, i2, m0, m1, m2, lo0, lo1, lo2, hi0, hi1, hi2):
+    """Ray parameter interval inside box [lo, hi] (``i*`` = 1 / direction, ``m*``: moves)."""
+    t0, t1 = _axis(o0, i0, m0, lo0, hi0, -1e300, 1e300)
+    t0, t1 = _axis(o1, i1, m1, lo1, hi1, t0, t1)
+    return _axis(o2, i2, m2, lo2, hi2, t0, t1)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -132,9 +131,12 @@ def _shade_ray(
     r = geo[G_RADIUS]
     stop = geo[G_STOP]
     persp = ipar[I_PERSP] != 0
-    ix, iy, iz = _inv(dx), _inv(dy), _inv(dz)
+    mx, my, mz = dx != 0.0, dy != 0.0, dz != 0.0
+    ix = 1.0 / dx if mx else 0.0
+    iy = 1.0 / dy if my else 0.0
+    iz = 1.0 / dz if mz else 0.0
     t0, t1 = _slab(
-        ox, oy, oz, ix, iy, iz,
+        ox, oy, oz, ix, iy, iz, mx, my, mz,
         geo[G_WALK_LO], geo[G_WALK_LO + 1], geo[G_WALK_LO + 2],
         geo[G_WALK_HI], geo[G_WALK_HI + 1], geo[G_WALK_HI + 2],
     )  # fmt: skip
@@ -221,7 +223,7 @@ def _shade_ray(
             # at or past its exit (staying on the lattice).
             rr = empty - 1
             _, t_exit = _slab(
-                ox, oy, oz, ix, iy, iz,
+                ox, oy, oz, ix, iy, iz, mx, my, mz,
                 orx + ((bx - rr) * bsize) * stx,
                 ory + ((by - rr) * bsize) * sty,
                 orz + ((bz - rr) * bsize) * stz,

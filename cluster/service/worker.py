@@ -1,8 +1,9 @@
 """The worker loop (ranks 1..P): one brick, render, compose, gather, report.
 
 Each worker opens only its own brick of the prepared file, builds palettes
-from the validated view and style the host broadcasts, renders with the GL
-:class:`~cluster.node.BrickRenderer`, composites among the workers'
+from the validated view and style the host broadcasts, renders with the brick
+renderer :func:`cluster.node.create_renderer` picks for ``backend`` (GL, or
+the numba caster where GL is a software rasteriser), composites among the workers'
 communicator and gathers the result to the host over the world.
 
 A failure while rendering does not stall the others: the worker composites an
@@ -98,10 +99,12 @@ def run_worker(
     path: str,
     strategy: str,
     host: tuple[str, int] | None = None,
+    backend: str = "auto",
 ) -> int:
     """Serve frames until the host broadcasts shutdown; returns the exit status.
 
-    ``host`` is the host's ``(host name, pid)``, for the liveness check.
+    ``host`` is the host's ``(host name, pid)``, for the liveness check;
+    ``backend`` the brick renderer (``cluster.node.BACKENDS``).
     """
     from cluster.errors import UserError
 
@@ -110,10 +113,10 @@ def run_worker(
     renderer = None
     me = {"rank": rank, "host": socket.gethostname(), "pid": os.getpid()}
     try:
-        from cluster.node import BrickRenderer, create_context
+        from cluster.node import create_renderer
 
         meta, brick = _load_brick(path, rank - 1)
-        renderer = BrickRenderer(brick, meta, create_context())
+        renderer = create_renderer(brick, meta, backend)
     except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
         user = isinstance(exc, UserError)
         error = str(exc) if user else _short(exc)
