@@ -34,6 +34,7 @@ test: venv debian-deps
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests
 
 bench: venv gl-deps
+	$(BIN)/python -m pip install -q -e '.[bench,peer]'
 	$(BIN)/npr-cluster bench all
 
 lint: venv debian-deps

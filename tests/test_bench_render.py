@@ -11,16 +11,22 @@ from cluster.bench import render
 pytestmark = pytest.mark.timeout(120)
 
 
-def synthetic(vtk: bool = True) -> dict:
+def synthetic(vtk: bool = True, cpu: bool = False) -> dict:
     results = {
         "volume": "bunny_ct.h5",
         "brick": 256,
         "size": 512,
+        "backend": "cpu" if cpu else "gl",
         "npr_1set": render._summary([0.6, 0.5, 0.7, 0.55], [1.2, 1.0, 1.4, 1.1]),
         "npr_2sets": render._summary([0.9, 0.8, 1.0]),
         "palettes_8sets_ms": 0.7,
         "vtk": {"available": False, "reason": "No module named 'vtk'"},
     }
+    if cpu:
+        results["cpu_1set"] = render._summary([0.3, 0.32, 0.28])
+        results["cpu_2sets"] = render._summary([0.42, 0.4, 0.41])  # 1.37x: over the 1.3x bar
+        results["cpu_8sets"] = render._summary([0.9, 1.0, 0.95])
+        results["cpu_threads"] = 2
     if vtk:
         results["vtk"] = {
             "available": True,
@@ -41,15 +47,32 @@ def test_summary_keeps_every_frame_beside_median_and_min_max():
 
 def test_headlines_compare_with_vtk_and_carry_the_spread():
     heads = {h.name: h for h in render.headlines(synthetic())}
-    one = heads["NPR frame, 1 set, all features"]
-    assert one.value == 0.575 and one.baseline_value == 4.5 and one.passed is True
+    one = heads["NPR frame, 1 set, all features (GL)"]
+    assert one.value == 0.575 and one.baseline_value == 0.65 and one.passed is True
     assert "ours min-max 0.500-0.700 s over 4 frames" in one.note
-    assert "VTK GPU min-max 4.000-5.000 s" in one.note
+    assert "VTK fixed min-max 0.600-0.700 s" in one.note
+    two = heads["NPR frame, 2 sets / 1 set (GL)"]
+    assert two.value == round(0.9 / 0.575, 2) and two.passed is False  # 1.57x > 1.3x
+    gl = heads["GL frame, 1 set, all features"]
+    assert gl.baseline_value == 4.5 and gl.passed is True
+    assert "VTK GPU min-max 4.000-5.000 s" in gl.note
     fixed = heads["VTK fixed-point ray cast"]
     assert fixed.value == 0.65 and fixed.baseline_value == 0.575
     no_vtk = {h.name: h for h in render.headlines(synthetic(vtk=False))}
-    assert no_vtk["NPR frame, 1 set, all features"].passed is None
+    assert no_vtk["NPR frame, 1 set, all features (GL)"].passed is None
     assert "VTK fixed-point ray cast" not in no_vtk
+
+
+def test_the_bars_are_judged_on_the_backend_auto_picks():
+    heads = {h.name: h for h in render.headlines(synthetic(cpu=True))}
+    one = heads["NPR frame, 1 set, all features (CPU backend)"]
+    assert one.value == 0.3 and one.baseline_value == 0.65 and one.passed is True
+    two = heads["NPR frame, 2 sets / 1 set (CPU backend)"]
+    assert two.value == round(0.41 / 0.3, 2) and two.passed is False
+    eight = heads["NPR frame, 8 sets / 1 set (CPU backend)"]
+    assert eight.value == round(0.95 / 0.3, 2) and eight.passed is True
+    assert heads["CPU backend frame, 1 set"].baseline_value == 0.575
+    assert heads["GL frame, 1 set, all features"].value == 0.575
 
 
 def _bars(path) -> int:
@@ -84,7 +107,9 @@ def test_plot_draws_one_bar_per_configuration(tmp_path):
 def test_quick_run_records_frames_of_every_configuration(tmp_path):
     results = render.run(quick=True, frames=3)
     labels = [label for label, _, _ in render.configurations(results)]
-    expected = ["ours, 1 set", "ours, 2 sets"]
+    expected = ["ours, 1 set", "ours, 2 sets", "ours, 8 sets"]
+    if "cpu_1set" in results:
+        expected += ["CPU, 1 set", "CPU, 2 sets", "CPU, 8 sets"]
     if results["vtk"].get("available"):
         expected += ["VTK GPU ray cast", "VTK fixed-point"]
     assert labels == expected

@@ -6,8 +6,15 @@ process CPU): every configuration keeps each frame's wall time
 ``max_s``); ``plot()`` draws the medians with min-max bars, ours beside VTK's.
 
 - ``npr_1set``: one set with every feature on (tone, silhouette, specular,
-  gradient factors, position fade, depth cue), both passes;
-- ``npr_2sets``: the same plus a second, translucent set;
+  gradient factors, position fade, depth cue), both passes, GL;
+- ``npr_2sets``: the same plus a second, translucent set; ``npr_8sets``: eight
+  copies of the first set;
+- ``cpu_1set``, ``cpu_2sets``, ``cpu_8sets``: the same frames through the numba
+  CPU backend (``cluster.node.cpu``, ``cpu_threads`` threads: the llvmpipe
+  thread count), timed view by view beside GL; ``backend`` is what
+  ``create_renderer(backend="auto")`` picks here, and the three bars
+  (1 set <= VTK fixed-point, 2 sets <= 1.3x 1 set, 8 sets <= 4x 1 set) are
+  judged on it;
 - ``palette_modes``: the one-set frame with palettes in uniform buffers,
   a float texture and a storage buffer;
 - ``palettes_8sets_ms``: building the palettes of an 8-set style;
@@ -23,6 +30,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +40,10 @@ from cluster.bench.report import Headline, pyplot, save_figure
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 BAR_VS_VTK_GPU = 1.0
+BAR_VS_VTK_FIXED = 1.0
+BAR_TWO_SETS = 1.3
+BAR_EIGHT_SETS = 4.0
+SET_COUNTS = (("1set", "one"), ("2sets", "two"), ("8sets", "eight"))
 
 
 def _orbit(frames: int, size: int, radius: float = 3.0) -> list[Any]:
@@ -95,6 +107,25 @@ def _time_npr(renderer: Any, style: Any, views: list[Any], meta: Any) -> dict[st
     return _summary(walls, cpus)
 
 
+def _time_side_by_side(
+    renderers: dict[str, Any], style: Any, views: list[Any], meta: Any
+) -> dict[str, dict[str, Any]]:
+    """Per renderer, every view's frame time; the renderers take turns view by
+    view, so load from elsewhere falls on all of them alike."""
+    from cluster.style import Camera, build_palettes
+
+    walls: dict[str, list[float]] = {k: [] for k in renderers}
+    cpus: dict[str, list[float]] = {k: [] for k in renderers}
+    for v in views:
+        cam = Camera.from_view(v)
+        for name, r in renderers.items():
+            t, c = time.perf_counter(), time.process_time()
+            r.render(build_palettes(style, v, meta, cam), cam)
+            walls[name].append(time.perf_counter() - t)
+            cpus[name].append(time.process_time() - c)
+    return {k: _summary(walls[k], cpus[k]) for k in renderers}
+
+
 def _summary(walls: list[float], cpus: list[float] | None = None) -> dict[str, Any]:
     """Every frame's wall time (and CPU time) with their median and min-max."""
     out: dict[str, Any] = {
@@ -110,13 +141,19 @@ def _summary(walls: list[float], cpus: list[float] | None = None) -> dict[str, A
     return out
 
 
-def _vtk_times(brick: Any, meta: Any, style: Any, views: list[Any], size: int) -> dict[str, Any]:
+def _vtk_times(
+    brick: Any, meta: Any, style: Any, views: list[Any], size: int, threads: int | None = None
+) -> dict[str, Any]:
+    """VTK's two mappers on the same texels; the fixed-point one gets ``threads`` threads
+    (those of our CPU backend) when given."""
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     try:
         import vtk
         from vtk.util import numpy_support
     except ImportError as exc:
         return {"available": False, "reason": str(exc)}
+    if threads:
+        vtk.vtkMultiThreader.SetGlobalMaximumNumberOfThreads(int(threads))
     from cluster.style import Camera, build_palettes
 
     pal = build_palettes(style, views[0], meta, Camera.from_view(views[0]))
@@ -129,7 +166,11 @@ def _vtk_times(brick: Any, meta: Any, style: Any, views: list[Any], size: int) -
         np.ascontiguousarray(brick.scalar).ravel(), deep=True, array_type=vtk.VTK_UNSIGNED_CHAR
     )
     img.GetPointData().SetScalars(arr)
-    out: dict[str, Any] = {"available": True, "version": vtk.vtkVersion.GetVTKVersion()}
+    out: dict[str, Any] = {
+        "available": True,
+        "version": vtk.vtkVersion.GetVTKVersion(),
+        "threads": vtk.vtkMultiThreader.GetGlobalMaximumNumberOfThreads() or "(all cores)",
+    }
     for name, cls in (
         ("gpu", vtk.vtkGPUVolumeRayCastMapper),
         ("fixed", vtk.vtkFixedPointVolumeRayCastMapper),
@@ -182,7 +223,8 @@ def _vtk_times(brick: Any, meta: Any, style: Any, views: list[Any], size: int) -
 
 def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
     """Time the NPR renderer (and VTK's mappers when present) on one brick."""
-    from cluster.node import BrickRenderer, create_context
+    from cluster.node import BrickRenderer, choose_backend, create_context
+    from cluster.node.backend import numba_available
     from cluster.node.context import describe
     from cluster.style import build_palettes
     from cluster.volume import open_prepared, resolve
@@ -207,13 +249,24 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
     ctx = create_context()
     try:
         results["gl"] = describe(ctx)
-        with BrickRenderer(brick, meta, ctx) as r:
-            _time_npr(r, styles["one"], views[:1], meta)  # warm-up: compile, first upload
-            results["npr_1set"] = _time_npr(r, styles["one"], views, meta)
-            _time_npr(r, styles["two"], views[:1], meta)
-            results["npr_2sets"] = _time_npr(r, styles["two"], views, meta)
-            results["voxel_bytes_uploaded"] = r.stats["voxel_bytes_uploaded"]
-            results["last_frame_bytes"] = r.stats["last_frame_bytes"]
+        have_numba = numba_available()
+        results["backend"] = choose_backend("auto", ctx.info.get("GL_RENDERER"), have_numba)
+        with ExitStack() as stack:
+            rs = {"npr": stack.enter_context(BrickRenderer(brick, meta, ctx))}
+            if have_numba:
+                from cluster.node.cpu import CpuBrickRenderer
+
+                t0 = time.perf_counter()
+                rs["cpu"] = stack.enter_context(CpuBrickRenderer(brick, meta))
+                results["cpu_setup_s"] = time.perf_counter() - t0
+                results["cpu_threads"] = rs["cpu"].threads
+            for suffix, key in SET_COUNTS:
+                for r in rs.values():  # warm-up: compile, first upload, occupancy
+                    _time_npr(r, styles[key], views[:1], meta)
+                for name, rec in _time_side_by_side(rs, styles[key], views, meta).items():
+                    results[f"{name}_{suffix}"] = rec
+            results["voxel_bytes_uploaded"] = rs["npr"].stats["voxel_bytes_uploaded"]
+            results["last_frame_bytes"] = rs["npr"].stats["last_frame_bytes"]
         modes = {}
         for mode in ("ubo", "texture", "ssbo"):
             with BrickRenderer(brick, meta, ctx, palette_mode=mode) as r:
@@ -228,13 +281,14 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
         build_palettes(styles["eight"], v, meta)
         t.append(time.perf_counter() - t0)
     results["palettes_8sets_ms"] = float(np.median(t) * 1e3)
-    results["vtk"] = _vtk_times(brick, meta, styles["one"], views, size)
+    results["vtk"] = _vtk_times(brick, meta, styles["one"], views, size, results.get("cpu_threads"))
     gpu = results["vtk"].get("gpu")
     if gpu:
+        fixed = results["vtk"]["fixed"]["median_s"]
         results["ratio_vs_vtk_gpu"] = results["npr_1set"]["median_s"] / gpu["median_s"]
-        results["ratio_vs_vtk_fixed"] = (
-            results["npr_1set"]["median_s"] / results["vtk"]["fixed"]["median_s"]
-        )
+        results["ratio_vs_vtk_fixed"] = results["npr_1set"]["median_s"] / fixed
+        if "cpu_1set" in results:
+            results["ratio_cpu_vs_vtk_fixed"] = results["cpu_1set"]["median_s"] / fixed
     return results
 
 
@@ -245,43 +299,96 @@ def _range(rec: dict) -> str:
     return f"min-max {rec['min_s']:.3f}-{rec['max_s']:.3f} s over {rec['frames']} frames"
 
 
+def _chosen(results: dict) -> tuple[str, str]:
+    """(results prefix, label) of the backend "auto" picks, falling back to GL."""
+    if results.get("backend") == "cpu" and "cpu_1set" in results:
+        return "cpu", "CPU backend"
+    return "npr", "GL"
+
+
 def headlines(results: dict) -> list[Headline]:
-    one = results["npr_1set"]["median_s"]
-    gpu = results.get("vtk", {}).get("gpu")
+    prefix, label = _chosen(results)
+    one = results[f"{prefix}_1set"]["median_s"]
+    vtk = results.get("vtk", {})
+    gpu, fixed = vtk.get("gpu"), vtk.get("fixed")
     heads = [
         Headline(
-            "NPR frame, 1 set, all features",
+            f"NPR frame, 1 set, all features ({label})",
             round(one, 3),
+            "s",
+            "VTK fixed-point ray cast" if fixed else "",
+            round(fixed["median_s"], 3) if fixed else None,
+            f"<= {BAR_VS_VTK_FIXED}x VTK fixed-point",
+            passed=(one <= BAR_VS_VTK_FIXED * fixed["median_s"]) if fixed else None,
+            note=f"{results['volume']} {results['brick']}^3, {results['size']}^2; "
+            f"ours {_range(results[f'{prefix}_1set'])}"
+            + (f", VTK fixed {_range(fixed)}" if fixed else ""),
+        )
+    ]
+    for suffix, n, bar in (("2sets", 2, BAR_TWO_SETS), ("8sets", 8, BAR_EIGHT_SETS)):
+        rec = results.get(f"{prefix}_{suffix}")
+        if rec is None:
+            continue
+        heads.append(
+            Headline(
+                f"NPR frame, {n} sets / 1 set ({label})",
+                round(rec["median_s"] / one, 2),
+                "x",
+                "1 set",
+                round(one, 3),
+                f"<= {bar}x",
+                passed=rec["median_s"] <= bar * one,
+                note=f"{n} sets {rec['median_s']:.3f} s, {_range(rec)}",
+            )
+        )
+    gl_one = results["npr_1set"]["median_s"]
+    heads.append(
+        Headline(
+            "GL frame, 1 set, all features",
+            round(gl_one, 3),
             "s",
             "VTK GPU ray cast" if gpu else "",
             round(gpu["median_s"], 3) if gpu else None,
             f"<= {BAR_VS_VTK_GPU}x VTK GPU mapper",
-            passed=(one <= BAR_VS_VTK_GPU * gpu["median_s"]) if gpu else None,
-            note=f"{results['volume']} {results['brick']}^3, {results['size']}^2; "
-            f"ours {_range(results['npr_1set'])}" + (f", VTK GPU {_range(gpu)}" if gpu else ""),
-        ),
-        Headline(
-            "NPR frame, 2 sets",
-            round(results["npr_2sets"]["median_s"], 3),
-            "s",
-            note=_range(results["npr_2sets"]),
-        ),
+            passed=(gl_one <= BAR_VS_VTK_GPU * gpu["median_s"]) if gpu else None,
+            note=f"{results.get('gl', 'GL')}; ours {_range(results['npr_1set'])}"
+            + (f", VTK GPU {_range(gpu)}" if gpu else ""),
+        )
+    )
+    for suffix, n in (("2sets", 2), ("8sets", 8)):
+        rec = results.get(f"npr_{suffix}")
+        if rec is not None:
+            heads.append(
+                Headline(f"GL frame, {n} sets", round(rec["median_s"], 3), "s", note=_range(rec))
+            )
+    if "cpu_1set" in results:
+        cpu_one = results["cpu_1set"]["median_s"]
+        heads.append(
+            Headline(
+                "CPU backend frame, 1 set",
+                round(cpu_one, 3),
+                "s",
+                "GL, same views",
+                round(gl_one, 3),
+                note=f"{results.get('cpu_threads', '?')} threads; {_range(results['cpu_1set'])}",
+            )
+        )
+    heads.append(
         Headline(
             "palettes for 8 sets",
             round(results["palettes_8sets_ms"], 3),
             "ms",
             bar="< 1 ms",
             passed=results["palettes_8sets_ms"] < 1.0,
-        ),
-    ]
-    fixed = results.get("vtk", {}).get("fixed")
+        )
+    )
     if fixed:
         heads.append(
             Headline(
                 "VTK fixed-point ray cast",
                 round(fixed["median_s"], 3),
                 "s",
-                "NPR, 1 set",
+                f"NPR, 1 set ({label})",
                 round(one, 3),
                 note=_range(fixed),
             )
@@ -293,6 +400,10 @@ def headlines(results: dict) -> list[Headline]:
 CONFIGS = (
     ("ours, 1 set", ("npr_1set",), True),
     ("ours, 2 sets", ("npr_2sets",), True),
+    ("ours, 8 sets", ("npr_8sets",), True),
+    ("CPU, 1 set", ("cpu_1set",), True),
+    ("CPU, 2 sets", ("cpu_2sets",), True),
+    ("CPU, 8 sets", ("cpu_8sets",), True),
     ("VTK GPU ray cast", ("vtk", "gpu"), False),
     ("VTK fixed-point", ("vtk", "fixed"), False),
 )
