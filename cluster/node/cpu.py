@@ -102,7 +102,7 @@ def pack_tables(pal: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     table[:, :, K.C_SPEC : K.C_SPEC + 3] = pal.spec
     table[:, :, K.C_G1] = pal.g1
     table[:, :, K.C_G2] = pal.g2
-    pos = np.ascontiguousarray(pal.pos, np.float32)
+    pos = np.array(pal.pos, np.float32)  # a writable copy: one compiled signature
     setv = np.zeros((k, K.N_SETV), np.float64)
     setv[:, K.S_AXIS : K.S_AXIS + 3] = np.asarray(pal.pos_axis, np.float64).reshape(k, 3)
     setv[:, K.S_POS_ON] = [float(np.any(pos[i] != pos[i, :1])) for i in range(k)]
