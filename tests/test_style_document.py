@@ -9,6 +9,7 @@ import pytest
 
 from cluster.errors import UserError
 from cluster.style import Style, StyleError, View, ViewError, merge_patch
+from cluster.style.document import DEFAULT_PASSES, MAX_PASSES
 from cluster.style.presets import load_style, load_view
 
 pytestmark = pytest.mark.timeout(30)
@@ -19,6 +20,7 @@ def test_defaults_match_spec():
     assert s.background == (1.0, 1.0, 1.0)
     assert s.light == (-0.4, 0.5, 1.0)
     assert s.sampling == 1.0
+    assert s.passes == DEFAULT_PASSES
     assert s.depth_cue.enabled and s.depth_cue.near == (1.0, 0.95, 0.85)
     assert s.depth_cue.far == (0.55, 0.65, 1.0)
     assert len(s.sets) == 1
@@ -36,7 +38,7 @@ def test_defaults_match_spec():
     v = View()
     assert (v.eye, v.center, v.up) == ((0, 0, 3), (0, 0, 0), (0, 1, 0))
     assert v.projection == "orthographic" and v.ortho_height == 1.2 and v.fov_y == 30
-    assert v.size == (512, 512)
+    assert v.size == (512, 512) and v.clip == ()
     assert View.from_dict({}) == v
 
 
@@ -57,6 +59,11 @@ STYLE_BAD = [
     ({"sampling": math.nan}, "sampling must be a finite number, got nan"),
     ({"sampling": math.inf}, "sampling must be a finite number, got inf"),
     ({"sampling": 0.0}, "sampling must be in [0.1, 8], got 0.0"),
+    ({"passes": 0}, "passes must be in [1, 64], got 0"),
+    ({"passes": 65}, "passes must be in [1, 64], got 65"),
+    ({"passes": 2.5}, "passes must be an integer, got 2.5"),
+    ({"passes": True}, "passes must be an integer, got true"),
+    ({"passes": "4"}, "passes must be an integer, got '4'"),
     ({"background": [1, 1]}, "background must have 3 items, got 2"),
     ({"background": [1, 1, 2]}, "background[2] must be in [0, 1], got 2"),
     ({"light": [0, 0, 0]}, "light must not be the zero vector"),
@@ -118,6 +125,17 @@ VIEW_BAD = [
     ({"eye": [0, 0, math.nan]}, "eye[2] must be a finite number"),
     ({"center": [0, 0, "x"]}, "center[2] must be a number"),
     ({"zoom": 2}, "unknown field zoom"),
+    ({"clip": [[0, 0, 0, 0.1]]}, "clip[0] normal must be non-zero"),
+    ({"clip": [[1, 0, 0, 0], [0, 0, 0, 1]]}, "clip[1] normal must be non-zero"),
+    ({"clip": [[1, 0, 0]]}, "clip[0] must have 4 items, got 3"),
+    ({"clip": [[1, 0, 0, 0, 0]]}, "clip[0] must have 4 items, got 5"),
+    ({"clip": [[1, 0, "x", 0]]}, "clip[0][2] must be a number"),
+    ({"clip": [[1, 0, 0, math.nan]]}, "clip[0][3] must be a finite number"),
+    ({"clip": [[1, True, 0, 0]]}, "clip[0][1] must be a number"),
+    ({"clip": [[1, 0, 0, 1e9]]}, "clip[0][3] must be in"),
+    ({"clip": [[1, 0, 0, 0]] * 7}, "clip must have at most 6 items, got 7"),
+    ({"clip": {"n": [1, 0, 0]}}, "clip must be an array"),
+    ({"clip": [7]}, "clip[0] must be an array"),
 ]
 
 
@@ -187,6 +205,34 @@ def test_style_patch_returns_new_validated_object():
     assert t.sets[0].silhouette.width == 0.5
     with pytest.raises(StyleError, match="patch must be an object"):
         s.patch([1])
+
+
+def test_passes_round_trip_and_patch():
+    s = Style.from_dict({"passes": 1})
+    assert s.passes == 1 and s.to_dict()["passes"] == 1
+    assert Style.from_dict(s.to_dict()) == s
+    assert s.patch({"passes": MAX_PASSES}).passes == MAX_PASSES
+    assert s.patch({"passes": 8.0}).passes == 8  # a JSON integer written as 8.0
+    assert s.patch({"passes": None}).passes == DEFAULT_PASSES  # RFC 7386 delete = default
+    with pytest.raises(StyleError, match=r"passes must be in \[1, 64\], got 100"):
+        s.patch({"passes": 100})
+    assert s.passes == 1  # a rejected patch leaves the original alone
+
+
+def test_clip_planes_parse_round_trip_and_patch():
+    planes = [[1, 0, 0, 0.1], [0, -1, 2, -0.25]]
+    v = View.from_dict({"clip": planes})
+    assert v.clip == ((1.0, 0.0, 0.0, 0.1), (0.0, -1.0, 2.0, -0.25))
+    assert v.to_dict()["clip"] == planes
+    assert View.from_dict(json.loads(json.dumps(v.to_dict()))) == v
+    assert len(View.from_dict({"clip": [[0, 0, 1, 0]] * 6}).clip) == 6
+    # A merge patch replaces the list wholesale; [] clips nothing again.
+    w = v.patch({"clip": [[0, 0, 1, 0]]})
+    assert w.clip == ((0.0, 0.0, 1.0, 0.0),) and w.eye == v.eye
+    assert w.patch({"clip": []}).clip == ()
+    assert w.patch({"clip": None}).clip == ()  # null deletes the field: the default
+    with pytest.raises(ViewError, match=r"clip\[0\] normal must be non-zero"):
+        v.patch({"clip": [[0, 0, 0, 1]]})
 
 
 def test_view_patch():

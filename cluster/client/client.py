@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import zmq
 
+from cluster.client.quality import StreamFrame, quality_of
 from cluster.host import protocol as P
 from cluster.host.encode import decode
 
@@ -66,15 +67,29 @@ class Client:
         self._ids = itertools.count(1)
         self._pushed: deque[tuple[dict[str, Any], bytes]] = deque()
         self._subscription: Any = None
+        self._ended: ClientError | None = None  # why the host ended the subscription
         self._closed = False
+        self._curve = keys is not None
 
     # ------------------------------------------------------------ plumbing
+
+    def _silence_hint(self) -> str:
+        """Likely causes of no answer at all: a host refusing CURVE says nothing."""
+        if self._curve:
+            return (
+                "is the service running, and is this client's public key in its "
+                "authorized folder? A refused CURVE key gets no reply at all"
+            )
+        return (
+            "is the service running? If it was started with --keys, this client needs "
+            "a CURVE key too (--keys); without one it gets no reply at all"
+        )
 
     def _receive(self, deadline: float) -> tuple[dict[str, Any], bytes | None]:
         remaining = deadline - time.monotonic()
         if remaining <= 0 or not self._sock.poll(int(remaining * 1000) + 1, zmq.POLLIN):
             raise ClientTimeout(
-                f"no reply from {self.address} within {self.timeout:g} s (is the service running?)",
+                f"no reply from {self.address} within {self.timeout:g} s ({self._silence_hint()})",
                 code="timeout",
             )
         frames = self._sock.recv_multipart()
@@ -106,8 +121,7 @@ class Client:
         while True:
             header, payload = self._receive(deadline)
             if header.get("id") != rid:
-                if header.get("type") == P.FRAME and payload is not None:
-                    self._keep_pushed(header, payload)
+                self._keep_pushed(header, payload)
                 continue
             if header["type"] == P.ERROR:
                 raise ClientError(
@@ -127,8 +141,15 @@ class Client:
         self._send(P.make_request(type, rid, t, **body))
         return rid
 
-    def _keep_pushed(self, header: dict[str, Any], payload: bytes) -> None:
+    def _keep_pushed(self, header: dict[str, Any], payload: bytes | None) -> None:
+        """Keep a message of the subscription: a pushed frame, or the error that ended it."""
         if self._subscription is None or header.get("id") != self._subscription:
+            return
+        if header.get("type") == P.ERROR:  # e.g. ``evicted``: next_frame() raises it
+            self._ended = ClientError(str(header.get("message")), header.get("code"))
+            self._subscription = None
+            return
+        if header.get("type") != P.FRAME or payload is None:
             return
         self._pushed.append((header, payload))
         while len(self._pushed) > 4:  # only the newest matter
@@ -136,6 +157,7 @@ class Client:
 
     @staticmethod
     def _decode(header: dict[str, Any], payload: bytes) -> np.ndarray:
+        # width/height are the pixels sent (a draft's reduced grid), not the view size.
         image = decode(payload, header["encoding"], header.get("shape") or [0, 0])
         if image.shape[:2] != (header["height"], header["width"]):
             raise ClientError(
@@ -170,28 +192,48 @@ class Client:
         return self.set_style(patch, patch=True, t=t)
 
     def frame(
-        self, encoding: str = "raw", quality: int = P.DEFAULT_QUALITY, t: float | None = None
+        self,
+        encoding: str = "raw",
+        quality: int = P.DEFAULT_QUALITY,
+        t: float | None = None,
+        render: dict[str, Any] | None = None,
     ) -> Frame:
-        """The current frame: ``(RGB uint8 (H, W, 3), header)``."""
-        return self.request(P.FRAME, t, encoding=encoding, quality=quality)  # type: ignore[return-value]
+        """The current frame: ``(RGB uint8 (H, W, 3), header)``.
+
+        Without ``render`` an interactive host answers with the final refined
+        still; ``render={"quality": "draft"}`` asks for one draft (optionally
+        with ``ratio`` and ``spacing``), whose image is its reduced grid.
+        """
+        body: dict[str, Any] = {"encoding": encoding, "quality": quality}
+        if render is not None:
+            body["render"] = render
+        return self.request(P.FRAME, t, **body)  # type: ignore[return-value]
 
     def stats(self) -> dict[str, Any]:
         return self.request(P.STATS)  # type: ignore[return-value]
 
-    def subscribe(self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY) -> dict[str, Any]:
+    def subscribe(
+        self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY, **options: Any
+    ) -> dict[str, Any]:
+        """Subscribe to pushed frames; ``options`` are further subscription fields
+        (e.g. a draft JPEG quality, ``docs/protocol.md``)."""
         rid = next(self._ids)
         self._subscription = rid
+        self._ended = None
         self._pushed.clear()
-        self._send(P.make_request(P.SUBSCRIBE, rid, None, encoding=encoding, quality=quality))
+        body = {"encoding": encoding, "quality": quality, **options}
+        self._send(P.make_request(P.SUBSCRIBE, rid, None, **body))
         deadline = time.monotonic() + self.timeout
         while True:
             header, payload = self._receive(deadline)
-            if header.get("type") == P.FRAME and payload is not None:
+            if header.get("type") == P.FRAME:
                 self._keep_pushed(header, payload)
             elif header.get("id") == rid:
                 if header["type"] == P.ERROR:
                     self._subscription = None
-                    raise ClientError(str(header.get("message")), header.get("code"))
+                    raise ClientError(
+                        str(header.get("message")), header.get("code"), header.get("field")
+                    )
                 return header
 
     def unsubscribe(self) -> dict[str, Any]:
@@ -202,25 +244,56 @@ class Client:
 
     def next_frame(self) -> Frame:
         """The next pushed frame of the subscription (waits up to ``timeout``)."""
-        if self._subscription is None:
+        if self._subscription is None and not self._pushed:
+            if self._ended is not None:
+                raise self._ended
             raise ClientError("next_frame() needs subscribe() first")
         deadline = time.monotonic() + self.timeout
         while not self._pushed:
             header, payload = self._receive(deadline)
-            if header.get("type") == P.FRAME and payload is not None:
-                self._keep_pushed(header, payload)
+            self._keep_pushed(header, payload)
+            if self._ended is not None and not self._pushed:
+                raise self._ended
         header, payload = self._pushed.popleft()
         return self._decode(header, payload), header
 
+    def next_stream_frame(self) -> StreamFrame:
+        """:meth:`next_frame` with the frame's quality (draft/still, ratio, pass)."""
+        image, header = self.next_frame()
+        return StreamFrame(image, header, quality_of(header))
+
+    def wait_still(self, version: int, final: bool = True) -> StreamFrame:
+        """Pushed frames until a still of state ``version`` or later arrives.
+
+        ``final``: the last refinement pass (pass N of N), else the first still
+        (pass 1, the first full-quality image). Needs :meth:`subscribe`.
+        """
+        while True:
+            frame = self.next_stream_frame()
+            q = frame.quality
+            if frame.header["version"] >= version and not q.is_draft:
+                if q.is_final or not final:
+                    return frame
+
     def stream(
-        self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY, frames: int | None = None
-    ) -> Iterator[Frame]:
-        """Subscribe and yield frames as the state changes (``frames`` = stop after N)."""
-        self.subscribe(encoding, quality)
+        self,
+        encoding: str = "jpeg",
+        quality: int = P.DEFAULT_QUALITY,
+        frames: int | None = None,
+        **options: Any,
+    ) -> Iterator[StreamFrame]:
+        """Subscribe and yield frames as they come (``frames`` = stop after N).
+
+        Each is a :class:`StreamFrame` ``(image, header, quality)``: drafts while
+        updates arrive, then the still's refinement passes. ``image`` is the
+        frame as sent (a draft is its reduced grid); ``.full()`` scales it to
+        the true size. ``options`` go to :meth:`subscribe`.
+        """
+        self.subscribe(encoding, quality, **options)
         try:
             count = 0
             while frames is None or count < frames:
-                yield self.next_frame()
+                yield self.next_stream_frame()
                 count += 1
         finally:
             if not self._closed:

@@ -1,11 +1,12 @@
 """``npr-cluster render VOLUME --style S.json --view V.json -o out.png [--workers P]``.
 
-One process renders every brick in turn (one GL context, or the numba CPU
-backend: ``--backend``), composites them
+One process renders every brick in turn (GL, or the numba CPU backend:
+``--backend``), composites them
 in visibility order over the background and writes an 8-bit PNG::
 
     resolve(VOLUME, P) -> prepared file -> P x brick renderer (--backend; voxels loaded once)
-    style + view -> palettes, camera -> render each brick -> composite_serial -> PNG
+    style + view -> palettes, camera -> render each brick -> composite_serial
+      -> (style.passes jittered passes) mean -> PNG
 
 ``--orbit N`` turns the eye about the view's up axis through ``center`` and
 writes ``out_000.png`` ... (``--gif``: also ``out.gif``).
@@ -93,58 +94,6 @@ def orbit_views(view: Any, frames: int) -> Iterator[Any]:
         yield view.patch({"eye": [float(v) for v in center + r]})
 
 
-class OfflineRenderer:
-    """All bricks of one prepared file, rendered in turn (one shared GL context)."""
-
-    def __init__(self, prepared_path: str | Path, ctx: Any = None, backend: str = "auto") -> None:
-        from cluster.node import RendererError, create_context, create_renderer
-        from cluster.volume import open_prepared
-
-        self._own_ctx = ctx is None
-        self.ctx = ctx
-        if ctx is None and backend != "cpu":
-            try:
-                self.ctx = create_context()
-            except RendererError:
-                if backend == "gl":
-                    raise
-        self.renderers: list[Any] = []
-        try:
-            with open_prepared(prepared_path) as pf:
-                self.meta = pf.meta
-                for i in range(self.meta.workers):
-                    r = create_renderer(pf.brick(i), self.meta, backend, self.ctx)
-                    self.renderers.append(r)
-        except Exception:
-            self.release()
-            raise
-
-    def render(self, style: Any, view: Any) -> tuple[np.ndarray, Any]:
-        """Composited premultiplied RGBA ``(H, W, 4)`` float32 and the frame's palettes."""
-        from cluster.compositing import composite_serial, visibility_order
-        from cluster.style import Camera, build_palettes
-
-        cam = Camera.from_view(view)
-        pal = build_palettes(style, view, self.meta, cam)
-        images = [r.render(pal, cam) for r in self.renderers]
-        order = visibility_order(self.meta.tree, cam)
-        return composite_serial(images, order).to_full(), pal
-
-    def release(self) -> None:
-        for r in self.renderers:
-            r.release()
-        self.renderers.clear()
-        if self._own_ctx and self.ctx is not None:
-            self.ctx.release()
-            self.ctx = None
-
-    def __enter__(self) -> OfflineRenderer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()
-
-
 def _save_png(rgb: np.ndarray, path: Path) -> None:
     from PIL import Image
 
@@ -155,14 +104,19 @@ def _save_png(rgb: np.ndarray, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.style import load_style, load_view
+    from cluster.errors import check_writable
+    from cluster.node.offline import OfflineRenderer
+    from cluster.style import check_style_arg, load_style, load_view
     from cluster.volume import resolve
+    from cluster.volume.prepare import check_params
 
+    # Everything that can be rejected is, before the volume is prepared.
     out = Path(args.output)
     if out.suffix.lower() != ".png":
         raise UserError(f"-o must name a .png file, got {str(out)!r}")
-    if not out.parent.is_dir():
-        raise UserError(f"output folder {str(out.parent)!r} does not exist")
+    check_writable(out, "-o")
+    check_params(args.workers, args.brick)
+    check_style_arg(args.style)
     if args.orbit < 0 or args.orbit > 3600:
         raise UserError(f"--orbit must be in 0..3600, got {args.orbit}")
     if args.gif and not args.orbit:

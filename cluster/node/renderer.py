@@ -16,9 +16,15 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from cluster.compositing.sparse import SparseImage
 from cluster.node import packing, shaders
 from cluster.node.context import RendererError, create_context
-from cluster.volume.types import OUTER_FACE_EPS
+from cluster.style.camera import Camera
+from cluster.style.palettes import Palettes
+from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
+
+MAX_CLIP = 6
+"""Clip planes the shader takes (``MAX_CLIP`` in raycast.frag.glsl)."""
 
 STOP_ALPHA = 1.0 - 1.0 / 2048.0
 """Rays stop once this opaque: what lies behind changes a channel by < 1/2048."""
@@ -38,7 +44,7 @@ def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], 
     return SparseImage(full_shape=full_shape, rect=rect, data=data)
 
 
-def screen_rect(camera: Any, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
+def screen_rect(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
     """``(x0, y0, w, h)`` pixels (y0 from the top) whose rays may meet box [lo, hi].
 
     The hull of the projected corners, grown by a pixel and clipped to the
@@ -90,8 +96,8 @@ class BrickRenderer:
 
     def __init__(
         self,
-        brick: Any,
-        meta: Any,
+        brick: Brick,
+        meta: VolumeMeta,
         ctx: moderngl.Context | None = None,
         palette_mode: str = "ubo",
         block: int = SKIP_BLOCK,
@@ -107,6 +113,7 @@ class BrickRenderer:
         self._released = False
         self._objects: list[Any] = []
         self._fbo: moderngl.Framebuffer | None = None
+        self._fbo_tex: moderngl.Texture | None = None
         self._fbo_size = (0, 0)
         self._pal_tex: Any = None
         self._pal_rows = 0
@@ -130,9 +137,9 @@ class BrickRenderer:
 
     # -- setup ---------------------------------------------------------------
 
-    def _setup(self, brick: Any, meta: Any) -> None:
+    def _setup(self, brick: Brick, meta: VolumeMeta) -> None:
         ctx = self.ctx
-        self._programs: dict[int, tuple[moderngl.Program, moderngl.VertexArray]] = {}
+        self._programs: dict[tuple[int, int], tuple[moderngl.Program, moderngl.VertexArray]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
         self._objects.append(self._vbo)
@@ -185,14 +192,19 @@ class BrickRenderer:
             self._static["u_pal"] = 2
         self._use_program(1)  # build the common one-set program now: fail early
 
-    def _use_program(self, nsets: int) -> None:
-        """Select (building on first use) the program compiled for ``nsets`` sets.
+    def _use_program(self, nsets: int, clip: int = 0) -> None:
+        """Select (building on first use) the program for ``nsets`` sets, ``clip`` planes.
 
-        The set count is a compile-time constant so the compiler unrolls the
-        per-set loop and indexes the palette blocks with constants.
+        Both counts are compile-time constants so the compiler unrolls the
+        per-set loop and indexes the palette blocks with constants, and a
+        frame without clip planes runs no clip code (a loop over a uniform
+        count cost ~20% on llvmpipe even at 0 planes; unrolled, ~3% per plane).
         """
-        if nsets not in self._programs:
+        key = (nsets, clip)
+        if key not in self._programs:
             defines = {"NSETS": str(nsets)}
+            if clip:
+                defines["CLIP"] = str(clip)
             if self.palette_mode == "ubo":
                 defines["PALETTE_UBO"] = "1"
             elif self.palette_mode == "ssbo":
@@ -206,16 +218,16 @@ class BrickRenderer:
                 raise RendererError(f"ray-cast shader failed to build: {exc}") from exc
             vao = self.ctx.vertex_array(program, [(self._vbo, "2f", "in_pos")])
             self._objects += [vao, program]
-            self._programs[nsets] = (program, vao)
+            self._programs[key] = (program, vao)
             self.program, self._vao = program, vao
             for name, value in self._static.items():
                 self._set(name, value)
-        self.program, self._vao = self._programs[nsets]
+        self.program, self._vao = self._programs[key]
 
     def _set(self, name: str, value: Any) -> int:
         """Set a uniform if the compiler kept it; returns bytes sent."""
         try:
-            uniform = self.program[name]
+            uniform: Any = self.program[name]  # a Uniform: the shaders have no blocks here
         except KeyError:
             return 0
         if isinstance(value, np.ndarray):
@@ -274,6 +286,7 @@ class BrickRenderer:
         if self._fbo is None or self._fbo_size[0] < w or self._fbo_size[1] < h:
             if self._fbo is not None:
                 self._fbo.release()
+            if self._fbo_tex is not None:
                 self._fbo_tex.release()
             size = (max(w, self._fbo_size[0]), max(h, self._fbo_size[1]))
             self._fbo_tex = self.ctx.texture(size, 4, dtype="f4")
@@ -281,10 +294,16 @@ class BrickRenderer:
             self._fbo_size = size
         return self._fbo
 
-    def render(self, palettes: Any, camera: Any):
-        """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage."""
+    def render(self, palettes: Palettes, camera: Camera, seed: int = 0) -> SparseImage:
+        """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage.
+
+        ``seed`` selects the frame's lattice jitter (:mod:`cluster.style.sampling`;
+        0: none); every brick of one frame must get the same seed.
+        """
         if self._released:
             raise RuntimeError("BrickRenderer.render() after release()")
+        if seed < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
         t0 = time.perf_counter()
         W, H = int(camera.width), int(camera.height)
         occ = packing.block_occupancy(
@@ -319,7 +338,10 @@ class BrickRenderer:
         else:
             hh = float(camera.ortho_height)
             half = (hh * W / H / 2.0, hh / 2.0)
-        self._use_program(k)
+        clip = np.asarray(getattr(camera, "clip", ()), np.float64).reshape(-1, 4)
+        if len(clip) > MAX_CLIP:
+            raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
+        self._use_program(k, clip=len(clip))
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
@@ -331,6 +353,8 @@ class BrickRenderer:
             "u_rect_origin": (x0, y0),
             "u_rect_h": h,
             "u_ds": float(palettes.ds),
+            "u_seed": int(seed),
+            "u_clip": clip,  # CLIP = len(clip) is compiled in: the array has that length
             "u_corr_exp": float(palettes.corr_exponent),
             "u_view_dir": tuple(map(float, palettes.view_dir)),
             "u_radius": float(palettes.radius),
