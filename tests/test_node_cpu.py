@@ -1,13 +1,14 @@
 # ruff: noqa: F811  (the ctx fixture is imported from node_fixtures)
-"""The numba CPU brick renderer against the numpy reference, analytic cases and itself.
+"""The numba CPU brick renderer against the numpy reference, closed forms and itself.
 
 Every case of the GL-vs-reference tests (test_node_render.py's CASES and
 SIDES, the 3-way split, test_node_random.py's 24 random styles and views) is
 run through :class:`cluster.node.cpu.CpuBrickRenderer` with the same
-tolerance, plus what only this backend has today: jittered lattices
-(``seed``) and clip planes (``camera.clip``), checked against closed forms,
-and split == unsplit with both. The kernel compiles once per machine
-(numba's cache) in about 15 s; every later test run loads it.
+tolerance, plus jittered lattices (``seed``) and clip planes
+(``camera.clip``) against closed forms and the reference, split == unsplit
+with both, and the backend choice. (The clip, jitter and seam modules run
+again with this backend through cpu_stand_in.py.) The kernel compiles once
+per machine (numba's cache, ~12 s of CPU); later runs load it.
 """
 
 from __future__ import annotations
