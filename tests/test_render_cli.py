@@ -127,10 +127,16 @@ def test_a_renderer_failure_is_internal_exit_1_not_bad_input(capsys, monkeypatch
     monkeypatch.setattr(context, "create_context", no_gl)
     monkeypatch.setattr("cluster.node.create_context", no_gl)
     out = tmp_path / "x.png"
-    rc = cli.main(["render", "builtin:phantom@16", "--brick", "16", "-o", str(out), "--quiet"])
+    args = ["render", "builtin:phantom@16", "--brick", "16", "-o", str(out), "--quiet"]
+    rc = cli.main([*args, "--backend", "gl"])
     err = capsys.readouterr().err
     assert rc == 1 and "internal failure: no EGL display (test)" in err
     assert not out.exists()
+    # The default backend renders without GL where the CPU one can run.
+    from cluster.node.backend import numba_available
+
+    if numba_available():
+        assert cli.main(args) == 0 and out.is_file()
 
 
 @pytest.mark.parametrize(

@@ -28,6 +28,7 @@ def cache(tmp_path, monkeypatch):
         ({"interactive_fps": float("nan")}, "--interactive-fps must be in"),
         ({"interactive_fps": 1000.0}, "--interactive-fps must be in"),
         ({"state": "/no/such/folder/state.json"}, "--state folder"),
+        ({"backend": "vulkan"}, "--backend must be one of auto, gl, cpu"),
     ],
 )
 def test_serve_validates_before_preparing(cache, change, message):
@@ -57,6 +58,17 @@ def test_launch_passes_the_interactive_fps_on():
         args = parser.parse_args(["launch", *argv])
         opts = serve_options(args)
         assert opts[opts.index("--interactive-fps") + 1] == want
+
+
+def test_launch_passes_the_backend_on():
+    from cluster import cli
+    from cluster.commands.launch import serve_options
+
+    parser = cli.build_parser()
+    for argv, want in ((["--workers", "1"], "auto"), (["--workers", "1", "--backend", "gl"], "gl")):
+        opts = serve_options(parser.parse_args(["launch", *argv]))
+        assert opts[opts.index("--backend") + 1] == want
+        assert parser.parse_args(["serve", "v", "--backend", want]).backend == want
 
 
 def test_launch_rejects_a_bad_style_before_starting_mpiexec(capsys, cache, monkeypatch):
