@@ -252,7 +252,7 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
         have_numba = numba_available()
         results["backend"] = choose_backend("auto", ctx.info.get("GL_RENDERER"), have_numba)
         with ExitStack() as stack:
-            rs = {"npr": stack.enter_context(BrickRenderer(brick, meta, ctx))}
+            rs: dict[str, Any] = {"npr": stack.enter_context(BrickRenderer(brick, meta, ctx))}
             if have_numba:
                 from cluster.node.cpu import CpuBrickRenderer
 

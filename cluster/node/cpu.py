@@ -38,15 +38,20 @@ ROWS_PER_CHUNK = 2
 """Rows a thread takes at a time: small, so threads balance dynamically."""
 
 
-def default_threads() -> int:
-    """Threads for one renderer: see the module docstring."""
+def max_threads() -> int:
+    """The most threads numba will run (its pool size, NUMBA_NUM_THREADS or the cores)."""
     import numba
 
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+
+
+def default_threads() -> int:
+    """Threads for one renderer: see the module docstring."""
     for name in ("NUMBA_NUM_THREADS", "LP_NUM_THREADS"):
         raw = os.environ.get(name, "").strip()
         if raw.isdigit() and int(raw) > 0:
-            return min(int(raw), numba.config.NUMBA_NUM_THREADS)
-    return numba.config.NUMBA_NUM_THREADS
+            return min(int(raw), max_threads())
+    return max_threads()
 
 
 _warm = False
@@ -135,9 +140,7 @@ class CpuBrickRenderer:
             raise ValueError(f"block must be a power of two in 1..32, got {block!r}")
         if threads is not None and (not isinstance(threads, int) or threads < 1):
             raise ValueError(f"threads must be a positive integer, got {threads!r}")
-        import numba
-
-        self.threads = min(threads or default_threads(), numba.config.NUMBA_NUM_THREADS)
+        self.threads = min(threads or default_threads(), max_threads())
         self.block = block
         self._released = False
         if block == 8:
