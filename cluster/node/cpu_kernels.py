@@ -10,10 +10,9 @@ trilinear blend, unit by unit), opacity corrected, composited front to back
 until the ray is opaque. Empty space is jumped with the per-block distance
 field, as the shader does.
 
-Geometry (ray, sample position, ownership, texel coordinates) is float64 so
-the kept samples are those of the numpy reference; palettes are float32.
-``fastmath`` is limited to flags that cannot change which samples are kept
-(no reassociation or contraction of the position arithmetic).
+Geometry (ray, sample position, ownership, texel coordinates) is float64, so
+the kept samples are the numpy reference's up to the last bit of a fused
+multiply-add; palettes and shading are float32.
 """
 
 from __future__ import annotations
@@ -23,10 +22,12 @@ import math
 import numpy as np
 from numba import njit, prange
 
-#: No NaN/Inf/signed-zero care, reciprocals and fast library calls allowed;
-#: no ``reassoc``/``contract``: the sample positions stay bit-exact so
-#: neighbouring bricks decide ownership of shared-face samples alike.
-FASTMATH = {"nnan", "ninf", "nsz", "arcp", "afn"}
+#: No NaN/Inf/signed-zero care; reciprocals, fast library calls and fused
+#: multiply-adds (``contract``: 10-30 % of the shading) allowed. No
+#: ``reassoc``: every brick runs the same instructions on the same ray and
+#: plane number, so neighbouring bricks compute bit-identical sample
+#: positions and decide ownership of shared-face samples alike.
+FASTMATH = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
 
 # Float parameters (``geo``), by offset.
 G_ORIGIN, G_INV_STEP, G_STEP, G_OWN_LO, G_OWN_HI, G_WALK_LO, G_WALK_HI = 0, 3, 6, 9, 12, 15, 18
