@@ -9,6 +9,7 @@ import os
 import shutil
 import socket
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -80,13 +81,13 @@ def serve_flags(opts: Any) -> list[str]:
 
 
 def service_command(
-    opts: Any, workers: int, mpiexec: str | None = None
+    opts: Any, workers: int, mpiexec: str | None = None, mpi_options: Sequence[str] = ()
 ) -> tuple[list[str], dict[str, str], str]:
     """``npr-cluster launch``'s service: its command line, environment and client address.
 
     ``opts`` is a :class:`cluster.service.assemble.ServeOptions`; everything that
     can be rejected is, before anything starts. Shared by the command and
-    ``cluster.launch``.
+    ``cluster.launch``. ``mpi_options`` go to mpiexec (:func:`hostfile_options`).
     """
     from cluster.service.assemble import check_options
     from cluster.service.job import serve_command
@@ -98,5 +99,43 @@ def service_command(
     bind = concrete_bind(opts.bind)
     env = dict(os.environ)
     env["LP_NUM_THREADS"] = str(fair_threads(workers))
-    cmd = serve_command(opts.volume, workers, *serve_flags(opts), bind=bind, mpiexec=found)
+    cmd = serve_command(
+        opts.volume, workers, *serve_flags(opts), bind=bind, mpiexec=found, mpi_options=mpi_options
+    )
     return cmd, env, connect_address(bind)
+
+
+def hostfile_options(hostfile: str | None, launcher_exec: str | None) -> list[str]:
+    """mpiexec options for ``launch --hostfile FILE [--launcher-exec CMD]``.
+
+    The hostfile must be readable with one ``host[:slots]`` per line (``#``
+    comments allowed). ``CMD`` replaces ssh in Hydra's ssh launcher: Hydra
+    runs ``CMD [-x] HOST COMMAND...`` for every other host (e.g.
+    ``deploy/netns-ssh.sh`` on a namespace cluster).
+    """
+    if hostfile is None:
+        if launcher_exec is not None:
+            raise UserError("--launcher-exec needs --hostfile (the hosts to launch on)")
+        return []
+    path = Path(hostfile)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError as exc:
+        raise UserError(f"--hostfile {hostfile!r}: cannot read it ({exc.strerror})") from None
+    hosts = [line.split("#", 1)[0].strip() for line in lines]
+    hosts = [h for h in hosts if h]
+    if not hosts:
+        raise UserError(f"--hostfile {hostfile!r} lists no hosts")
+    for entry in hosts:
+        host, _, slots = entry.partition(":")
+        if not host or " " in entry or (slots and not (slots.isdigit() and int(slots) >= 1)):
+            raise UserError(f"--hostfile {hostfile!r}: {entry!r} is not host[:slots]")
+    options = ["-f", str(path)]
+    if launcher_exec is not None:
+        exe = shutil.which(launcher_exec) or (
+            launcher_exec if os.access(launcher_exec, os.X_OK) else None
+        )
+        if exe is None:
+            raise UserError(f"--launcher-exec {launcher_exec!r} not found or not executable")
+        options += ["-launcher", "ssh", "-launcher-exec", str(Path(exe).resolve())]
+    return options
