@@ -80,7 +80,7 @@ def launch(
     ``options`` are the other ``npr-cluster launch`` flags by name
     (``brick=64``, ``strategy="direct-send"``, ``interactive_fps=0``,
     ``keys="DIR"``, ``state="FILE"``, ``log="FILE"``, ``frame_timeout=S``,
-    ``insecure=True``); the web gateway is not offered (run ``npr-cluster
+    ``insecure=True``, ``backend="cpu"``); the web gateway is not offered (run ``npr-cluster
     web`` beside it). Bad values raise :class:`~cluster.errors.UserError`; a
     service that fails to start raises RuntimeError with its last output.
     """

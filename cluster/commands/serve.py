@@ -12,6 +12,7 @@ import argparse
 from cluster.compositing import STRATEGIES
 from cluster.host.policy import DEFAULT_FPS
 from cluster.host.protocol import DEFAULT_BIND
+from cluster.service.assemble import BACKENDS
 
 NAME = "serve"
 HELP = "run the rendering service (start under mpiexec -n P+1; rank 0 is the host)"
@@ -41,6 +42,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="F",
         help=f"frame rate to hold with draft frames while the view or style moves "
         f"(default {DEFAULT_FPS:g}; 0 = every frame a full still)",
+    )
+    p.add_argument(
+        "--backend",
+        default="auto",
+        choices=BACKENDS,
+        help="brick renderer: gl, cpu (numba) or auto (cpu where GL is software; default)",
     )
     p.add_argument(
         "--frame-timeout",

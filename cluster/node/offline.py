@@ -1,4 +1,4 @@
-"""Every brick of a prepared file on one GL context, rendered in turn and composited.
+"""Every brick of a prepared file, rendered in turn (one shared GL context) and composited.
 
 The offline path of ``npr-cluster render``, the gallery and the tests that
 compare a served frame with an offline one.
@@ -13,20 +13,31 @@ import numpy as np
 
 
 class OfflineRenderer:
-    """All bricks of one prepared file on one GL context, rendered in turn."""
+    """All bricks of one prepared file, rendered in turn.
 
-    def __init__(self, prepared_path: str | Path, ctx: Any = None) -> None:
-        from cluster.node import BrickRenderer, create_context
+    ``backend`` picks the brick renderer (:func:`cluster.node.create_renderer`);
+    GL renderers share one context (``ctx``, or one made here).
+    """
+
+    def __init__(self, prepared_path: str | Path, ctx: Any = None, backend: str = "auto") -> None:
+        from cluster.node import RendererError, create_context, create_renderer
         from cluster.volume import open_prepared
 
         self._own_ctx = ctx is None
-        self.ctx = create_context() if ctx is None else ctx
+        self.ctx = ctx
+        if ctx is None and backend != "cpu":
+            try:
+                self.ctx = create_context()
+            except RendererError:
+                if backend == "gl":
+                    raise
         self.renderers: list[Any] = []
         try:
             with open_prepared(prepared_path) as pf:
                 self.meta = pf.meta
                 for i in range(self.meta.workers):
-                    self.renderers.append(BrickRenderer(pf.brick(i), self.meta, self.ctx))
+                    r = create_renderer(pf.brick(i), self.meta, backend, self.ctx)
+                    self.renderers.append(r)
         except Exception:
             self.release()
             raise

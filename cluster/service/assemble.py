@@ -22,6 +22,10 @@ from typing import Any
 from cluster.errors import UserError, check_writable
 from cluster.host.policy import DEFAULT_FPS, MAX_FPS, Policy
 
+#: Brick renderers a worker can use (``cluster.node.BACKENDS``; not imported
+#: here: rank 0 never loads GL).
+BACKENDS = ("auto", "gl", "cpu")
+
 
 @dataclass
 class ServeOptions:
@@ -37,6 +41,7 @@ class ServeOptions:
     state: str | None = None
     frame_timeout: float | None = None
     interactive_fps: float = DEFAULT_FPS
+    backend: str = "auto"
 
     @classmethod
     def from_namespace(cls, ns: Any) -> ServeOptions:
@@ -84,6 +89,8 @@ def check_options(opts: ServeOptions) -> None:
         raise UserError(f"--brick must be at least 8, got {opts.brick}")
     if opts.strategy not in STRATEGIES:
         raise UserError(f"--strategy must be one of {', '.join(STRATEGIES)}, got {opts.strategy!r}")
+    if opts.backend not in BACKENDS:
+        raise UserError(f"--backend must be one of {', '.join(BACKENDS)}, got {opts.backend!r}")
     if opts.frame_timeout is not None and not opts.frame_timeout > 0:
         raise UserError(f"--frame-timeout must be a positive number, got {opts.frame_timeout}")
     if not 0 <= opts.interactive_fps <= MAX_FPS:  # also refuses nan
@@ -180,7 +187,7 @@ def serve(opts: ServeOptions) -> int:
     if rank > 0:
         from cluster.service.worker import run_worker
 
-        return run_worker(world, comm, setup["path"], opts.strategy, setup["host"])
+        return run_worker(world, comm, setup["path"], opts.strategy, setup["host"], opts.backend)
     return run_host(world, opts, setup, workers)
 
 

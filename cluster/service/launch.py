@@ -70,7 +70,7 @@ GRACE_S = 15.0
 def serve_flags(opts: Any) -> list[str]:
     """The ``serve`` options after VOLUME and ``--bind`` for a ``ServeOptions``."""
     cmd = ["--strategy", opts.strategy, "--brick", str(opts.brick)]
-    for flag in ("log", "style", "view", "keys", "state", "frame_timeout"):
+    for flag in ("log", "style", "view", "keys", "state", "frame_timeout", "backend"):
         value = getattr(opts, flag, None)
         if value:
             cmd += [f"--{flag.replace('_', '-')}", str(value)]
