@@ -50,6 +50,18 @@ def need(tier: str, reason: str) -> NoReturn:
 os.environ.setdefault("LP_NUM_THREADS", "2")
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the CPU backend's kernel once, before any test starts a service.
+
+    numba caches the compiled kernel beside its module; on a fresh checkout
+    every MPI worker would otherwise compile it at the same time (about 12 s
+    of CPU each), all inside their ready timeout.
+    """
+    from cluster.node.cpu import warm_up
+
+    warm_up()
+
+
 @pytest.fixture(scope="session", autouse=True)
 def npr_cache(tmp_path_factory) -> Path:
     """One prepared-volume cache for the whole run, apart from the user's own.
