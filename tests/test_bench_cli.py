@@ -64,7 +64,11 @@ def test_prep_quick_writes_json_with_bars_plot_and_readme_row(bench_out):
     assert r["size"] == 128 and r["brick"] == 64  # quick really is small
     assert r["seconds"]["total"] > 0 and r["peak_rss_bytes"] > r["input_bytes"] > 0
     bars = {h["bar"]: h for h in doc["headlines"]}
-    assert set(bars) == {"<= 60 s", "<= 4 x"}
+    # in-memory prep's two bars, then issue 13's out-of-core and MPI bars
+    assert set(bars) == {"<= 60 s", "<= 4 x", "<= 0.5 x", "<= 0.35 x", "== 1", "<= 0.65 x"}
+    mid = r["out_of_core"]["mid"]
+    # bit-identical output is a correctness bar: it holds at any size and load
+    assert bars["== 1"]["passed"] and mid["streaming_identical"] and mid["two_ranks_identical"]
     assert bars["<= 60 s"]["passed"] == (r["seconds"]["total"] <= 60)
     assert bars["<= 4 x"]["passed"] == (r["rss_ratio"] <= 4)
     assert (bench_out / "prep_stages.png").stat().st_size > 1000
