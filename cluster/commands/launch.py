@@ -22,7 +22,7 @@ from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
 from cluster.host.policy import DEFAULT_FPS
 from cluster.host.protocol import DEFAULT_BIND
-from cluster.service.assemble import ServeOptions
+from cluster.service.assemble import BACKENDS, ServeOptions
 from cluster.service.job import stop_group
 from cluster.service.launch import GRACE_S, hostfile_options, serve_flags, service_command
 
@@ -50,6 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--insecure", action="store_true", help="see serve --insecure")
     p.add_argument("--state", metavar="FILE", help="save/resume view + style (see serve --state)")
     p.add_argument("--frame-timeout", type=float, metavar="S", help="see serve --frame-timeout")
+    p.add_argument(
+        "--backend", default="auto", choices=BACKENDS, help="see serve --backend (default auto)"
+    )
     p.add_argument(
         "--interactive-fps",
         type=float,

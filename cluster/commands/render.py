@@ -1,9 +1,10 @@
 """``npr-cluster render VOLUME --style S.json --view V.json -o out.png [--workers P]``.
 
-One process renders every brick in turn with one GL context, composites them
+One process renders every brick in turn (GL, or the numba CPU backend:
+``--backend``), composites them
 in visibility order over the background and writes an 8-bit PNG::
 
-    resolve(VOLUME, P) -> prepared file -> P x BrickRenderer (voxels uploaded once)
+    resolve(VOLUME, P) -> prepared file -> P x brick renderer (--backend; voxels loaded once)
     style + view -> palettes, camera -> render each brick -> composite_serial
       -> (style.passes jittered passes) mean -> PNG
 
@@ -74,6 +75,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--fps", type=float, default=24.0, metavar="F", help="movie frame rate (default 24)"
     )
     p.add_argument("--gif", action="store_true", help="with --orbit: also write an animated GIF")
+    p.add_argument(
+        "--backend",
+        default="auto",
+        choices=["auto", "gl", "cpu"],
+        help="brick renderer: gl, cpu (numba) or auto (cpu where GL is software; default)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
 
@@ -148,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     path = resolve(args.volume, args.workers, args.brick, progress=not args.quiet)
 
     t0 = time.perf_counter()
-    with OfflineRenderer(path) as offline:
+    with OfflineRenderer(path, backend=getattr(args, "backend", "auto")) as offline:
         style = load_style(args.style, offline.meta)
         frames = _frames(args, view, style, fps)
         if movie:
