@@ -128,8 +128,9 @@ def run_dataset(
             score(f"product@{b}", product, source=None, brick=b)
             img, _ = render_exact(grid, style, view, m, Sources.product(), codebook="oct16")
             score(f"product16@{b}", img, source="codebook16", brick=b)
-            if gl[b] is not None:
-                score(f"gl@{b}", gl[b][preset], source=None, brick=b)
+            frames = gl[b]
+            if frames is not None:
+                score(f"gl@{b}", frames[preset], source=None, brick=b)
             img, _ = render_exact(grid, style, view, m, Sources.only("resampling"))
             score(f"alone:resampling@{b}", img, source="resampling", brick=b)
             for s in SOURCES:

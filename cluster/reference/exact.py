@@ -22,6 +22,7 @@ product's per-frame eye direction (exact for the orthographic views used here).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,8 +74,8 @@ class Grid:
     step_xyz: np.ndarray
     lo_xyz: np.ndarray  # the box whose samples are drawn
     hi_xyz: np.ndarray
-    _bytes: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
-    _units: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
+    _bytes: dict[Any, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+    _units: dict[Any, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     def forget(self) -> None:
         """Drop the cached unit outputs (they hold several bytes per voxel and variant)."""
@@ -94,7 +95,8 @@ class Grid:
                 thresholds,
                 float(meta.magnitude_scale),
             )
-        return self._bytes[key]
+        out: tuple[np.ndarray, np.ndarray, np.ndarray] = self._bytes[key]
+        return out
 
 
 def input_grid(data: np.ndarray, spacing_zyx: tuple[float, float, float]) -> Grid:
@@ -140,7 +142,9 @@ def curve(points: Any, x: np.ndarray, channels: slice = slice(1, None)) -> np.nd
     return np.stack([np.interp(x, pts[:, 0], col) for col in pts[:, channels].T], axis=-1)
 
 
-def _exact_tf(rs: Any, value: np.ndarray, meta: Any, channels: slice = slice(1, None)):
+def _exact_tf(
+    rs: Any, value: np.ndarray, meta: Any, channels: slice = slice(1, None)
+) -> np.ndarray:
     x = value
     if rs.transfer.space == "index":  # a fractional index between the levels
         x = np.interp(value, np.asarray(meta.levels, float), np.arange(256.0))
@@ -164,16 +168,21 @@ def octahedral(normals: np.ndarray, bits: int = 8) -> np.ndarray:
     out = np.concatenate([f, (1 - np.abs(f).sum(axis=1))[:, None]], axis=1)
     t = np.maximum(-out[:, 2], 0.0)[:, None]
     out[:, :2] -= np.where(out[:, :2] >= 0, t, -t)
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
+    unit: np.ndarray = out / np.linalg.norm(out, axis=1, keepdims=True)
+    return unit
 
 
-def _tf_units(v, s_idx, style, pal, meta, on: bool) -> dict[str, np.ndarray]:
+def _tf_units(
+    v: np.ndarray, s_idx: np.ndarray, style: Any, pal: Palettes, meta: Any, on: bool
+) -> dict[str, np.ndarray]:
     if on or not style.enabled_sets:
         return {"tf": pal.tf[:, s_idx]}
     return {"tf": np.stack([_exact_tf(rs, v, meta) for rs in style.enabled_sets])}
 
 
-def _g_units(g, mbyte, style, pal, meta, on: bool) -> dict[str, np.ndarray]:
+def _g_units(
+    g: np.ndarray, mbyte: np.ndarray, style: Any, pal: Palettes, meta: Any, on: bool
+) -> dict[str, np.ndarray]:
     sets = style.enabled_sets
     if on or not sets:
         return {"g1": pal.g1[:, mbyte, None], "g2": pal.g2[:, mbyte, None]}
@@ -191,7 +200,16 @@ def _g_units(g, mbyte, style, pal, meta, on: bool) -> dict[str, np.ndarray]:
     return out
 
 
-def _dir_units(g, mbyte, d_idx, style, pal, cam, on: bool, codebook: str) -> dict[str, np.ndarray]:
+def _dir_units(  # noqa: PLR0913
+    g: np.ndarray,
+    mbyte: np.ndarray,
+    d_idx: np.ndarray,
+    style: Any,
+    pal: Palettes,
+    cam: Camera,
+    on: bool,
+    codebook: str,
+) -> dict[str, np.ndarray]:
     """tone, sil, spec; ``codebook`` "oct16" (with ``on``): see :func:`octahedral`."""
     sets = style.enabled_sets
     if (on and codebook == "240") or not sets:
@@ -287,7 +305,7 @@ def classify_grid(
         return grid.gradient[crop].reshape(-1, 3)
 
     view_key = (tuple(cam.forward), tuple(cam.up), tuple(cam.eye), cam.projection)
-    groups = {
+    groups: dict[tuple[Any, ...], Callable[[], dict[str, np.ndarray]]] = {
         ("tf", src.scalars): lambda: _tf_units(
             v[crop].ravel(), part(0), style, pal, meta, src.scalars
         ),
@@ -338,7 +356,8 @@ def _gather(arr: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def _corr(a: np.ndarray, e: float) -> np.ndarray:
-    return 1.0 - (1.0 - np.clip(a, 0.0, 1.0)) ** e
+    out: np.ndarray = 1.0 - (1.0 - np.clip(a, 0.0, 1.0)) ** e
+    return out
 
 
 def _shade(cls: _Classified, grid: Grid, pal: Palettes, p: np.ndarray) -> np.ndarray:
@@ -386,7 +405,7 @@ def _shade(cls: _Classified, grid: Grid, pal: Palettes, p: np.ndarray) -> np.nda
 
 
 def _compiled(
-    grid: Grid, cls: _Classified, pal: Palettes, o: np.ndarray, d: np.ndarray, span: tuple
+    grid: Grid, cls: _Classified, pal: Palettes, o: np.ndarray, d: np.ndarray, span: tuple[Any, ...]
 ) -> np.ndarray:
     from cluster.reference.exact_kernel import N_SLOTS, SLOTS, march_rays
 
@@ -405,12 +424,13 @@ def _compiled(
         slot += width
     f64 = np.float64
     args = [grid.origin_xyz, grid.step_xyz, cls.offset_xyz.astype(f64)]
-    return march_rays(
+    out: np.ndarray = march_rays(  # type: ignore[call-arg]
         o, d, span[0], pal.ds, span[1], span[2], span[3], span[4], *args,
         cls.alpha, cls.stack, chan, const, pal.pos.astype(f64), pal.pos_axis.astype(f64),
         pal.sil_color.astype(f64), pal.depth_near.astype(f64), pal.depth_far.astype(f64),
         pal.view_dir.astype(f64), float(pal.radius), float(pal.corr_exponent), TRANSMITTANCE_EPS,
     )  # fmt: skip
+    return out
 
 
 def compiled_available() -> bool:

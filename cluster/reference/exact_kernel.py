@@ -6,6 +6,9 @@ sampling-1/8 frame of a 256^3 volume takes seconds instead of minutes.
 ``tests/test_reference_exact.py`` checks it against the numpy loop.
 """
 
+# mypy: disable-error-code="no-any-return,no-untyped-def"
+# (numba kernels: the types are numba's, inferred at compile time)
+
 from __future__ import annotations
 
 import numba
