@@ -22,11 +22,9 @@ from cluster.volume.prepare import build_meta
 
 pytestmark = pytest.mark.timeout(120)
 
-NO_NUMBA = "numba (the bench extra) is not installed"
-COMPILED = [
-    False,
-    pytest.param(True, marks=pytest.mark.skipif(not exact.compiled_available(), reason=NO_NUMBA)),
-]
+# numba is a main dependency (the CPU backend): the compiled loop is always
+# tested beside the numpy fallback.
+COMPILED = [False, True]
 
 
 @pytest.fixture(scope="module")
