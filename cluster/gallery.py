@@ -25,8 +25,7 @@ import numpy as np
 from cluster.errors import UserError
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-BRICK = 128
-SIZE = 256
+SIZE = 512
 # Eye per volume (world space): CTs are stored with z along the body axis.
 VOLUMES: dict[str, tuple[str, dict[str, Any]]] = {
     "phantom": ("builtin:phantom@96", {"eye": [1.2, 1.4, 2.4]}),
@@ -47,13 +46,28 @@ def _label(rgb: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(im)
 
 
+def aligned_brick(source: str) -> int:
+    """The one-worker brick size whose texels sit on the input's voxel centres.
+
+    A brick of B texels spans its voxels with one ghost texel each side, so
+    B = voxels + 2 along the longest axis makes resampling the identity there
+    (the ``quality`` bench suite found resampling the largest error source of
+    a 128^3 or 256^3 brick: docs/performance.md, "Image quality").
+    """
+    from cluster.volume import load
+    from cluster.volume.prepare import MAX_BRICK, MIN_BRICK
+
+    shape = load(source, lazy=True).data.shape
+    return int(min(MAX_BRICK, max(MIN_BRICK, max(shape) + 2)))
+
+
 def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> list:
     from cluster.host.encode import to_rgb8
     from cluster.node.offline import OfflineRenderer
     from cluster.style import View, presets
     from cluster.volume import resolve
 
-    path = resolve(source, 1, BRICK, progress=False)
+    path = resolve(source, 1, aligned_brick(source), progress=False)
     view = View.from_dict({"size": [SIZE, SIZE], **view_patch})
     images = []
     with OfflineRenderer(path, ctx) as offline:
