@@ -14,8 +14,8 @@ per machine (numba's cache, ~12 s of CPU); later runs load it.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 
+import numba
 import numpy as np
 import pytest
 from node_fixtures import blob_volume, ctx, prepared, save_diff, sub_brick  # noqa: F401
@@ -26,8 +26,6 @@ from cluster.compositing import composite_serial, visibility_order
 from cluster.reference import render_brick
 from cluster.style import Camera, build_palettes
 from cluster.style.sampling import jitter, jitter_image
-
-numba = pytest.importorskip("numba", reason="the CPU backend needs numba")
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -203,11 +201,8 @@ def test_split_bricks_composite_to_the_unsplit_render(seed, clip, artifacts):
             assert err <= 1e-4, f"eye {eye} {projection} seed {seed}: split differs by {err}"
 
 
-def test_jitter_and_clip_match_the_reference_once_it_has_them(blob, artifacts):
-    """Against the reference's own jitter and clip planes, when it has them."""
-    params = inspect.signature(render_brick).parameters
-    if "seed" not in params:
-        pytest.skip("cluster.reference.render_brick has no seed yet")
+def test_jitter_and_clip_match_the_reference(blob, artifacts):
+    """Against the reference's own jitter and clip planes."""
     st = style([one_set(**ALL)], depth=True)
     vw = view(eye=(0.7, -0.4, 2.5))
     cam = with_clip(Camera.from_view(vw), [[0.2, 1.0, 0.1, 0.05]])

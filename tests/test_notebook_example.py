@@ -15,6 +15,7 @@ from pathlib import Path
 import nbformat
 import numpy as np
 import pytest
+from conftest import need
 from nbclient import NotebookClient
 
 sys.path.insert(0, str(Path(__file__).parent / "mpi"))
@@ -43,7 +44,7 @@ with open({out!r} + "/state.json", "w") as _f:
 
 def _need_mpi():
     if not MPIEXEC.is_file():
-        pytest.skip("no mpiexec beside this Python")
+        need("mpi", "no mpiexec beside this Python")
 
 
 @pytest.mark.mpi

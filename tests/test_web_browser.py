@@ -233,10 +233,7 @@ def last_view_message(page: PageDriver) -> dict:
 
 
 def test_clip_handles_and_view_plane_send_view_patches(page, fake_gateway):
-    from cluster.style import View
 
-    if "clip" not in View().to_dict():
-        pytest.skip("this checkout's view document has no 'clip' (the renderer's clip planes)")
     page.settle()
     page.page.evaluate(RECORD_SENT)
     page.set_range("clip-x-max", 0.25)  # the fake volume is the unit cube: faces at +-0.5

@@ -121,10 +121,7 @@ HALVES = """() => {
 
 def test_clip_handles_send_planes_and_change_the_frame(page: PageDriver, service):
     from cluster.client import Client
-    from cluster.style import View
 
-    if "clip" not in View().to_dict():
-        pytest.skip("this checkout's view document has no 'clip' (the renderer's clip planes)")
     page.page.locator("[data-testid=canvas]").dblclick()  # the first view: +x to the right
     before = page.settle()
     assert page.page.evaluate(HALVES)["right"] > 3, "the right half shows the phantom"

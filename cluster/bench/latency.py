@@ -222,7 +222,8 @@ def run(
             if mode == "interactive":
                 burst = _burst(client, sizes[0], updates)
     return {
-        "volume": volume,
+        # The file's name, not this machine's path to it.
+        "volume": Path(volume).name if not volume.startswith("builtin:") else volume,
         "workers": workers,
         "sizes": list(sizes),
         "rate_hz": rate,
