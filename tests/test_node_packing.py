@@ -88,7 +88,7 @@ def test_pack_palettes_layout():
 
 @pytest.mark.parametrize("projection", ["orthographic", "perspective"])
 def test_screen_rect_holds_every_pixel_whose_ray_meets_the_box(projection):
-    from cluster.node.renderer import screen_rect
+    from cluster.node.bounds import screen_rect
     from cluster.style import Camera, View
 
     lo, hi = np.array([-0.3, -0.1, -0.4]), np.array([0.2, 0.35, 0.1])

@@ -17,11 +17,13 @@ GLSL sources live in ``glsl/`` and are composed by :mod:`cluster.node.shaders`.
 """
 
 from cluster.node.backend import BACKENDS, choose_backend, create_renderer
+from cluster.node.bounds import BrickBounds, screen_rect
 from cluster.node.context import RendererError, create_context
-from cluster.node.renderer import BrickRenderer, screen_rect
+from cluster.node.renderer import BrickRenderer
 
 __all__ = [
     "BACKENDS",
+    "BrickBounds",
     "BrickRenderer",
     "RendererError",
     "choose_backend",

@@ -26,7 +26,7 @@ import numpy as np
 
 from cluster.node import cpu_kernels as K
 from cluster.node import packing
-from cluster.volume.types import OUTER_FACE_EPS
+from cluster.node.bounds import BrickBounds
 
 STOP_ALPHA = 1.0 - 1.0 / 2048.0
 """Rays stop once this opaque (the GL renderer's value)."""
@@ -158,31 +158,22 @@ class CpuBrickRenderer:
         nz, ny, nx = self._vox.shape
         bz, by, bx = self.block_min.shape
 
-        lo = np.asarray(brick.lo_xyz, np.float64)
-        hi = np.asarray(brick.hi_xyz, np.float64)
-        half = np.asarray(meta.world_size_xyz, np.float64) / 2.0
-        tol = 1e-6 * max(1.0, float(np.max(np.abs(half))))
-        outer_lo = np.abs(lo + half) <= tol
-        outer_hi = np.abs(hi - half) <= tol
-        self.lo, self.hi = lo, hi
-        self._origin = np.asarray(brick.origin_xyz, np.float64)
-        self._step = np.asarray(brick.step_xyz, np.float64)
-        self._own_lo = np.where(outer_lo, lo - OUTER_FACE_EPS, lo)
-        self._own_hi = np.where(outer_hi, hi + OUTER_FACE_EPS, hi)
+        self.bounds = bounds = BrickBounds.of(brick, meta)
+        self.lo, self.hi = bounds.lo, bounds.hi
         self._geo = np.zeros(K.N_GEO, np.float64)
         g = self._geo
-        g[K.G_ORIGIN : K.G_ORIGIN + 3] = self._origin
-        g[K.G_INV_STEP : K.G_INV_STEP + 3] = 1.0 / self._step
-        g[K.G_STEP : K.G_STEP + 3] = self._step
-        g[K.G_OWN_LO : K.G_OWN_LO + 3] = self._own_lo
-        g[K.G_OWN_HI : K.G_OWN_HI + 3] = self._own_hi
+        g[K.G_ORIGIN : K.G_ORIGIN + 3] = bounds.origin
+        g[K.G_INV_STEP : K.G_INV_STEP + 3] = 1.0 / bounds.step
+        g[K.G_STEP : K.G_STEP + 3] = bounds.step
+        g[K.G_OWN_LO : K.G_OWN_LO + 3] = bounds.own_lo
+        g[K.G_OWN_HI : K.G_OWN_HI + 3] = bounds.own_hi
         g[K.G_STOP] = STOP_ALPHA
         self._ipar = np.zeros(K.N_IPAR, np.int64)
         ip = self._ipar
         ip[K.I_DIM : K.I_DIM + 3] = (nx, ny, nz)
         ip[K.I_NB : K.I_NB + 3] = (bx, by, bz)
         ip[K.I_SHIFT] = int(block).bit_length() - 1
-        ip[K.I_HI_INCL : K.I_HI_INCL + 3] = outer_hi.astype(np.int64)
+        ip[K.I_HI_INCL : K.I_HI_INCL + 3] = bounds.outer_hi.astype(np.int64)
         warm_up()
         nbytes = self._vox.nbytes + self.block_min.nbytes + self.block_max.nbytes
         self.stats: dict[str, Any] = {
@@ -200,18 +191,6 @@ class CpuBrickRenderer:
             "threads": self.threads,
         }
 
-    def _walk_box(self, occ: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """World box of the blocks that may be visible, within the owned box."""
-        box = packing.occupied_texel_box(occ, self.block)
-        if box is None:
-            return None
-        t_lo, t_hi = box
-        lo = np.maximum(self._origin + t_lo * self._step, self._own_lo)
-        hi = np.minimum(self._origin + t_hi * self._step, self._own_hi)
-        if np.any(hi < lo):
-            return None
-        return lo, hi
-
     def render(self, palettes: Any, camera: Any, seed: int = 0):
         """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage.
 
@@ -219,19 +198,15 @@ class CpuBrickRenderer:
         0: none). Clip planes are read from ``camera.clip`` when the camera has
         them: rows ``[nx, ny, nz, d]``, keeping samples with ``n . p <= d``.
         """
-        from cluster.node.renderer import screen_rect
-
         if self._released:
             raise RuntimeError("CpuBrickRenderer.render() after release()")
         if not isinstance(seed, int | np.integer) or seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
         t0 = time.perf_counter()
         W, H = int(camera.width), int(camera.height)
-        occ = packing.block_occupancy(
-            packing.visible_indices(palettes), self.block_min, self.block_max
+        occ, walk, rect = self.bounds.frame_walk(
+            palettes, camera, self.block_min, self.block_max, self.block
         )
-        walk = self._walk_box(occ)
-        rect = (0, 0, 0, 0) if walk is None else screen_rect(camera, *walk)
         x0, y0, w, h = rect
         self.stats["last_rect"] = rect
         if walk is None or w == 0 or h == 0:

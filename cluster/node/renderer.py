@@ -18,10 +18,11 @@ import numpy as np
 
 from cluster.compositing.sparse import SparseImage
 from cluster.node import packing, shaders
+from cluster.node.bounds import BrickBounds
 from cluster.node.context import RendererError, create_context
 from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes
-from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
+from cluster.volume.types import Brick, VolumeMeta
 
 MAX_CLIP = 6
 """Clip planes the shader takes (``MAX_CLIP`` in raycast.frag.glsl)."""
@@ -42,41 +43,6 @@ def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], 
     from cluster.compositing import SparseImage
 
     return SparseImage(full_shape=full_shape, rect=rect, data=data)
-
-
-def screen_rect(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
-    """``(x0, y0, w, h)`` pixels (y0 from the top) whose rays may meet box [lo, hi].
-
-    The hull of the projected corners, grown by a pixel and clipped to the
-    frame; the whole frame when a corner lies behind a perspective eye.
-    """
-    W, H = int(camera.width), int(camera.height)
-    corners = np.array(
-        [[(lo, hi)[(c >> a) & 1][a] for a in range(3)] for c in range(8)], dtype=np.float64
-    )
-    rel = corners - np.asarray(camera.eye, np.float64)
-    x = rel @ np.asarray(camera.right, np.float64)
-    y = rel @ np.asarray(camera.up, np.float64)
-    if camera.projection == "perspective":
-        depth = rel @ np.asarray(camera.forward, np.float64)
-        if np.any(depth <= 1e-6):
-            return (0, 0, W, H)
-        ty = np.tan(np.radians(camera.fov_y) / 2.0)
-        nx = x / (depth * ty * W / H)
-        ny = y / (depth * ty)
-    else:
-        h = float(camera.ortho_height)
-        nx = x / (h * W / H / 2.0)
-        ny = y / (h / 2.0)
-    px = (nx + 1.0) / 2.0 * W - 0.5
-    py = (1.0 - ny) / 2.0 * H - 0.5
-    x0 = max(0, int(np.floor(px.min())) - 1)
-    x1 = min(W, int(np.ceil(px.max())) + 2)
-    y0 = max(0, int(np.floor(py.min())) - 1)
-    y1 = min(H, int(np.ceil(py.max())) + 2)
-    if x1 <= x0 or y1 <= y0:
-        return (0, 0, 0, 0)
-    return (x0, y0, x1 - x0, y1 - y0)
 
 
 class BrickRenderer:
@@ -163,28 +129,19 @@ class BrickRenderer:
         self.stats["voxel_bytes_uploaded"] += voxels.nbytes
         self.stats["bytes_uploaded_total"] += nbytes
 
-        lo = np.asarray(brick.lo_xyz, np.float64)
-        hi = np.asarray(brick.hi_xyz, np.float64)
-        half = np.asarray(meta.world_size_xyz, np.float64) / 2.0
-        tol = 1e-6 * max(1.0, float(np.max(np.abs(half))))
-        outer_lo = np.abs(lo + half) <= tol
-        outer_hi = np.abs(hi - half) <= tol
-        self.lo, self.hi = lo, hi
-        self._origin = np.asarray(brick.origin_xyz, np.float64)
-        self._step = np.asarray(brick.step_xyz, np.float64)
-        self._own_lo = np.where(outer_lo, lo - OUTER_FACE_EPS, lo)
-        self._own_hi = np.where(outer_hi, hi + OUTER_FACE_EPS, hi)
+        self.bounds = bounds = BrickBounds.of(brick, meta)
+        self.lo, self.hi = bounds.lo, bounds.hi
         self._static = {
             "u_vox": 0,
             "u_occ": 1,
             "u_texdim": (nx, ny, nz),
             "u_nblocks": (bx, by, bz),
-            "u_origin": tuple(np.asarray(brick.origin_xyz, np.float64)),
-            "u_step": tuple(np.asarray(brick.step_xyz, np.float64)),
-            "u_inv_step": tuple(1.0 / np.asarray(brick.step_xyz, np.float64)),
-            "u_own_lo": tuple(self._own_lo),
-            "u_own_hi": tuple(self._own_hi),
-            "u_hi_incl": tuple(outer_hi.astype(np.float64)),
+            "u_origin": tuple(bounds.origin),
+            "u_step": tuple(bounds.step),
+            "u_inv_step": tuple(1.0 / bounds.step),
+            "u_own_lo": tuple(bounds.own_lo),
+            "u_own_hi": tuple(bounds.own_hi),
+            "u_hi_incl": tuple(bounds.outer_hi.astype(np.float64)),
             "u_stop_alpha": STOP_ALPHA,
             "u_block_shift": int(self.block).bit_length() - 1,
         }
@@ -270,18 +227,6 @@ class BrickRenderer:
             self._pal_tex.write(data)
         return len(data)
 
-    def _walk_box(self, occ: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """World box of the blocks that may be visible, within the owned box."""
-        box = packing.occupied_texel_box(occ, self.block)
-        if box is None:
-            return None
-        t_lo, t_hi = box
-        lo = np.maximum(self._origin + t_lo * self._step, self._own_lo)
-        hi = np.minimum(self._origin + t_hi * self._step, self._own_hi)
-        if np.any(hi < lo):
-            return None
-        return lo, hi
-
     def _fbo_for(self, w: int, h: int) -> moderngl.Framebuffer:
         if self._fbo is None or self._fbo_size[0] < w or self._fbo_size[1] < h:
             if self._fbo is not None:
@@ -306,11 +251,9 @@ class BrickRenderer:
             raise ValueError(f"seed must be >= 0, got {seed}")
         t0 = time.perf_counter()
         W, H = int(camera.width), int(camera.height)
-        occ = packing.block_occupancy(
-            packing.visible_indices(palettes), self.block_min, self.block_max
+        occ, walk, rect = self.bounds.frame_walk(
+            palettes, camera, self.block_min, self.block_max, self.block
         )
-        walk = self._walk_box(occ)
-        rect = (0, 0, 0, 0) if walk is None else screen_rect(camera, *walk)
         x0, y0, w, h = rect
         self.stats["last_rect"] = rect
         if walk is None or w == 0 or h == 0:

@@ -1,0 +1,123 @@
+"""What both brick renderers (GL and CPU) decide before they cast a ray (pure numpy).
+
+::
+
+    Brick + VolumeMeta --BrickBounds.of--> owned box (outer faces widened)
+    Palettes + block min/max --frame_walk--> occupied blocks -> walk box
+                                             -> screen rectangle of the frame
+
+One implementation, so the two backends keep exactly the same samples: the
+owned box decides which brick a sample on a shared face belongs to, and the
+walk box and screen rectangle bound the work of one frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cluster.node import packing
+from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
+
+Box = tuple[np.ndarray, np.ndarray]
+Rect = tuple[int, int, int, int]
+
+
+def screen_rect(camera: Any, lo: np.ndarray, hi: np.ndarray) -> Rect:
+    """``(x0, y0, w, h)`` pixels (y0 from the top) whose rays may meet box [lo, hi].
+
+    The hull of the projected corners, grown by a pixel and clipped to the
+    frame; the whole frame when a corner lies behind a perspective eye.
+    """
+    W, H = int(camera.width), int(camera.height)
+    corners = np.array(
+        [[(lo, hi)[(c >> a) & 1][a] for a in range(3)] for c in range(8)], dtype=np.float64
+    )
+    rel = corners - np.asarray(camera.eye, np.float64)
+    x = rel @ np.asarray(camera.right, np.float64)
+    y = rel @ np.asarray(camera.up, np.float64)
+    if camera.projection == "perspective":
+        depth = rel @ np.asarray(camera.forward, np.float64)
+        if np.any(depth <= 1e-6):
+            return (0, 0, W, H)
+        ty = np.tan(np.radians(camera.fov_y) / 2.0)
+        nx = x / (depth * ty * W / H)
+        ny = y / (depth * ty)
+    else:
+        h = float(camera.ortho_height)
+        nx = x / (h * W / H / 2.0)
+        ny = y / (h / 2.0)
+    px = (nx + 1.0) / 2.0 * W - 0.5
+    py = (1.0 - ny) / 2.0 * H - 0.5
+    x0 = max(0, int(np.floor(px.min())) - 1)
+    x1 = min(W, int(np.ceil(px.max())) + 2)
+    y0 = max(0, int(np.floor(py.min())) - 1)
+    y1 = min(H, int(np.ceil(py.max())) + 2)
+    if x1 <= x0 or y1 <= y0:
+        return (0, 0, 0, 0)
+    return (x0, y0, x1 - x0, y1 - y0)
+
+
+@dataclass(frozen=True)
+class BrickBounds:
+    """A brick's world box, texel grid and owned box (float64, x, y, z order).
+
+    ``own_lo`` / ``own_hi`` are the brick's box with the faces on the
+    volume's outer boundary widened by ``OUTER_FACE_EPS``; ``outer_hi`` says
+    per axis whether the upper face is the volume's (samples there are kept
+    with ``<=``, elsewhere ``<``).
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    origin: np.ndarray
+    step: np.ndarray
+    own_lo: np.ndarray
+    own_hi: np.ndarray
+    outer_hi: np.ndarray
+
+    @classmethod
+    def of(cls, brick: Brick, meta: VolumeMeta) -> BrickBounds:
+        lo = np.asarray(brick.lo_xyz, np.float64)
+        hi = np.asarray(brick.hi_xyz, np.float64)
+        half = np.asarray(meta.world_size_xyz, np.float64) / 2.0
+        tol = 1e-6 * max(1.0, float(np.max(np.abs(half))))
+        outer_lo = np.abs(lo + half) <= tol
+        outer_hi = np.abs(hi - half) <= tol
+        return cls(
+            lo=lo,
+            hi=hi,
+            origin=np.asarray(brick.origin_xyz, np.float64),
+            step=np.asarray(brick.step_xyz, np.float64),
+            own_lo=np.where(outer_lo, lo - OUTER_FACE_EPS, lo),
+            own_hi=np.where(outer_hi, hi + OUTER_FACE_EPS, hi),
+            outer_hi=outer_hi,
+        )
+
+    def walk_box(self, occupied: np.ndarray, block: int) -> Box | None:
+        """World box of the blocks that may be visible, within the owned box."""
+        box = packing.occupied_texel_box(occupied, block)
+        if box is None:
+            return None
+        t_lo, t_hi = box
+        lo = np.maximum(self.origin + t_lo * self.step, self.own_lo)
+        hi = np.minimum(self.origin + t_hi * self.step, self.own_hi)
+        if np.any(hi < lo):
+            return None
+        return lo, hi
+
+    def frame_walk(
+        self,
+        palettes: Any,
+        camera: Any,
+        block_min: np.ndarray,
+        block_max: np.ndarray,
+        block: int,
+    ) -> tuple[np.ndarray, Box | None, Rect]:
+        """One frame's block occupancy, walk box (None: nothing visible) and screen rect."""
+        occ = packing.block_occupancy(packing.visible_indices(palettes), block_min, block_max)
+        walk = self.walk_box(occ, block)
+        rect = (0, 0, 0, 0) if walk is None else screen_rect(camera, *walk)
+        return occ, walk, rect
