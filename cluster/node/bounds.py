@@ -60,6 +60,23 @@ def screen_rect(camera: Any, lo: np.ndarray, hi: np.ndarray) -> Rect:
     return (x0, y0, x1 - x0, y1 - y0)
 
 
+class EmptyDistance:
+    """The empty-block distance field of the last occupancy, rebuilt when it changes.
+
+    Occupancy follows the transfer functions, not the view, so an orbit
+    reuses one field; ``update`` returns the new field only when it changed.
+    """
+
+    def __init__(self) -> None:
+        self.occupied: np.ndarray | None = None
+
+    def update(self, occupied: np.ndarray) -> np.ndarray | None:
+        if self.occupied is not None and np.array_equal(occupied, self.occupied):
+            return None
+        self.occupied = occupied
+        return packing.empty_distance(occupied)
+
+
 @dataclass(frozen=True)
 class BrickBounds:
     """A brick's world box, texel grid and owned box (float64, x, y, z order).

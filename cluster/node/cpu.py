@@ -26,7 +26,7 @@ import numpy as np
 
 from cluster.node import cpu_kernels as K
 from cluster.node import packing
-from cluster.node.bounds import BrickBounds
+from cluster.node.bounds import BrickBounds, EmptyDistance
 
 STOP_ALPHA = 1.0 - 1.0 / 2048.0
 """Rays stop once this opaque (the GL renderer's value)."""
@@ -153,7 +153,7 @@ class CpuBrickRenderer:
             np.ascontiguousarray(brick.direction, np.uint8),
             np.ascontiguousarray(brick.magnitude, np.uint8),
         )
-        self._last_occ: np.ndarray | None = None
+        self._empty = EmptyDistance()
         self._dist = np.zeros(self.block_min.shape, np.uint8)
         nz, ny, nx = self._vox.shape
         bz, by, bx = self.block_min.shape
@@ -215,11 +215,10 @@ class CpuBrickRenderer:
 
         table, pos, any_alpha, setv, depth_on = pack_tables(palettes)
         occ_bytes = 0
-        if self._last_occ is None or not np.array_equal(occ, self._last_occ):
-            # Occupancy changes only with the transfer functions, not the view.
-            self._dist = packing.empty_distance(occ)
-            self._last_occ = occ
-            occ_bytes = self._dist.nbytes
+        dist = self._empty.update(occ)
+        if dist is not None:
+            self._dist = dist
+            occ_bytes = dist.nbytes
         clip = _clip_planes(camera)
 
         g, ip = self._geo, self._ipar

@@ -18,7 +18,7 @@ import numpy as np
 
 from cluster.compositing.sparse import SparseImage
 from cluster.node import packing, shaders
-from cluster.node.bounds import BrickBounds
+from cluster.node.bounds import BrickBounds, EmptyDistance
 from cluster.node.context import RendererError, create_context
 from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes
@@ -116,7 +116,7 @@ class BrickRenderer:
             self.block_max = np.ascontiguousarray(brick.block_max, np.uint8)
         else:
             self.block_min, self.block_max = packing.block_range(brick.scalar, self.block)
-        self._last_occ: np.ndarray | None = None
+        self._empty = EmptyDistance()
         voxels = packing.pack_voxels(brick)
         nz, ny, nx = voxels.shape[:3]
         self._vox = ctx.texture3d((nx, ny, nz), 4, voxels.tobytes(), alignment=1, dtype="f1")
@@ -264,11 +264,9 @@ class BrickRenderer:
         table = packing.pack_palettes(palettes)
         pal_bytes = self._upload_palettes(table)
         occ_bytes = 0
-        if self._last_occ is None or not np.array_equal(occ, self._last_occ):
-            # Occupancy changes only with the transfer functions, not the view.
-            dist = packing.empty_distance(occ)
+        dist = self._empty.update(occ)
+        if dist is not None:
             self._occ.write(dist.tobytes())
-            self._last_occ = occ
             occ_bytes = dist.nbytes
 
         k = int(np.shape(palettes.tf)[0])
