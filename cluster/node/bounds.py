@@ -138,3 +138,30 @@ class BrickBounds:
         walk = self.walk_box(occ, block)
         rect = (0, 0, 0, 0) if walk is None else screen_rect(camera, *walk)
         return occ, walk, rect
+
+
+class BrickFrames:
+    """The start of a frame, shared by the GL and CPU brick renderers.
+
+    A renderer sets ``bounds``, ``block``, ``block_min``, ``block_max``,
+    ``stats`` and ``_released``; :meth:`_begin` checks the call and finds the
+    frame's occupancy, walk box and screen rectangle.
+    """
+
+    bounds: BrickBounds
+    block: int
+    block_min: np.ndarray
+    block_max: np.ndarray
+    stats: dict[str, Any]
+    _released: bool
+
+    def _begin(self, palettes: Any, camera: Any, seed: int) -> tuple[np.ndarray, Box | None, Rect]:
+        if self._released:
+            raise RuntimeError(f"{type(self).__name__}.render() after release()")
+        if not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        occ, walk, rect = self.bounds.frame_walk(
+            palettes, camera, self.block_min, self.block_max, self.block
+        )
+        self.stats["last_rect"] = rect
+        return occ, walk, rect

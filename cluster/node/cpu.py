@@ -26,7 +26,7 @@ import numpy as np
 
 from cluster.node import cpu_kernels as K
 from cluster.node import packing
-from cluster.node.bounds import BrickBounds, EmptyDistance
+from cluster.node.bounds import BrickBounds, BrickFrames, EmptyDistance
 
 STOP_ALPHA = 1.0 - 1.0 / 2048.0
 """Rays stop once this opaque (the GL renderer's value)."""
@@ -118,7 +118,7 @@ def pack_tables(pal: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     return table, pos, any_alpha, setv, depth_on
 
 
-class CpuBrickRenderer:
+class CpuBrickRenderer(BrickFrames):
     """Renders one brick with the NPR model on the CPU; same interface as ``BrickRenderer``.
 
     Parameters
@@ -198,17 +198,10 @@ class CpuBrickRenderer:
         0: none). Clip planes are read from ``camera.clip`` when the camera has
         them: rows ``[nx, ny, nz, d]``, keeping samples with ``n . p <= d``.
         """
-        if self._released:
-            raise RuntimeError("CpuBrickRenderer.render() after release()")
-        if not isinstance(seed, int | np.integer) or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
         t0 = time.perf_counter()
+        occ, walk, rect = self._begin(palettes, camera, seed)
         W, H = int(camera.width), int(camera.height)
-        occ, walk, rect = self.bounds.frame_walk(
-            palettes, camera, self.block_min, self.block_max, self.block
-        )
         x0, y0, w, h = rect
-        self.stats["last_rect"] = rect
         if walk is None or w == 0 or h == 0:
             self._count(0, 0, t0, 0.0)
             return _sparse_image((H, W), (0, 0, 0, 0), np.zeros((0, 0, 4), np.float32))

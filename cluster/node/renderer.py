@@ -18,7 +18,7 @@ import numpy as np
 
 from cluster.compositing.sparse import SparseImage
 from cluster.node import packing, shaders
-from cluster.node.bounds import BrickBounds, EmptyDistance
+from cluster.node.bounds import BrickBounds, BrickFrames, EmptyDistance
 from cluster.node.context import RendererError, create_context
 from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes
@@ -45,7 +45,7 @@ def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], 
     return SparseImage(full_shape=full_shape, rect=rect, data=data)
 
 
-class BrickRenderer:
+class BrickRenderer(BrickFrames):
     """Renders one brick with the NPR model; voxels are uploaded once.
 
     Parameters
@@ -245,17 +245,10 @@ class BrickRenderer:
         ``seed`` selects the frame's lattice jitter (:mod:`cluster.style.sampling`;
         0: none); every brick of one frame must get the same seed.
         """
-        if self._released:
-            raise RuntimeError("BrickRenderer.render() after release()")
-        if seed < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
         t0 = time.perf_counter()
+        occ, walk, rect = self._begin(palettes, camera, seed)
         W, H = int(camera.width), int(camera.height)
-        occ, walk, rect = self.bounds.frame_walk(
-            palettes, camera, self.block_min, self.block_max, self.block
-        )
         x0, y0, w, h = rect
-        self.stats["last_rect"] = rect
         if walk is None or w == 0 or h == 0:
             self._count(0, 0, 0, t0)
             self.stats["last_readback_s"] = 0.0
