@@ -190,3 +190,39 @@ def save_diff(folder: Path, name: str, got: np.ndarray, want: np.ndarray) -> Pat
     path = folder / f"{name}.png"
     Image.fromarray((np.clip(row, 0, 1) * 255 + 0.5).astype(np.uint8)).save(path)
     return path
+
+
+#: Eyes of the split-vs-unsplit checks (oblique, from behind, along +z).
+SPLIT_EYES = [(2.5, 0.4, 1.0), (-1.5, 0.7, 2.0), (0.0, 0.0, 3.0)]
+
+
+def split_halves(whole: Brick) -> tuple[Brick, Brick, dict]:
+    """An 18-texel brick cut into two at texel 8 of its 16 owned intervals, and its tree."""
+    step = whole.step_xyz[0]
+    mid = float(whole.lo_xyz[0] + 8 * step)
+    left = sub_brick(whole, 0, 0, 10, float(whole.lo_xyz[0]), mid)
+    right = sub_brick(whole, 1, 8, 18, mid, float(whole.hi_xyz[0]))
+    tree = {"axis": 0, "pos": mid, "left": {"brick": 0}, "right": {"brick": 1}}
+    return left, right, tree
+
+
+def assert_split_matches(make, whole, pal, cam, artifacts: Path, name: str, seed: int = 0):
+    """The two halves of ``whole``, composited, equal ``whole``'s frame within 1e-4.
+
+    ``make(brick)`` opens a renderer (a context manager) for one brick.
+    """
+    from cluster.compositing import composite_serial, visibility_order
+
+    left, right, tree = split_halves(whole)
+    with make(whole) as r:
+        want = r.render(pal, cam, seed=seed).to_full()
+    parts = []
+    for b in (left, right):
+        with make(b) as r:
+            parts.append(r.render(pal, cam, seed=seed))
+    got = composite_serial(parts, visibility_order(tree, cam)).to_full()
+    err = float(np.abs(got - want).max())
+    if err > 1e-4:
+        save_diff(artifacts, name, got, want)
+    assert want[..., 3].max() > 0.3
+    assert err <= 1e-4, f"{name}: split differs by {err}"

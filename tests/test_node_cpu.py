@@ -18,11 +18,18 @@ import dataclasses
 import numba
 import numpy as np
 import pytest
-from node_fixtures import blob_volume, ctx, prepared, save_diff, sub_brick  # noqa: F401
+from node_fixtures import (  # noqa: F401
+    SPLIT_EYES,
+    assert_split_matches,
+    blob_volume,
+    ctx,
+    prepared,
+    save_diff,
+    sub_brick,
+)
 from test_node_random import random_case
 from test_node_render import ALL, CASES, SIDES, TOL, one_set, style, uniform_prep, view
 
-from cluster.compositing import composite_serial, visibility_order
 from cluster.reference import render_brick
 from cluster.style import Camera, build_palettes
 from cluster.style.sampling import jitter, jitter_image
@@ -174,31 +181,23 @@ def test_split_bricks_composite_to_the_unsplit_render(seed, clip, artifacts):
     """Two bricks cut from one brick's texels composite exactly, jitter and clips included."""
     prep = prepared(blob_volume((14, 14, 14)), workers=1, brick=18)
     whole = prep.bricks[0]
-    step = whole.step_xyz[0]
-    mid = float(whole.lo_xyz[0] + 8 * step)
-    left = sub_brick(whole, 0, 0, 10, float(whole.lo_xyz[0]), mid)
-    right = sub_brick(whole, 1, 8, 18, mid, float(whole.hi_xyz[0]))
-    tree = {"axis": 0, "pos": mid, "left": {"brick": 0}, "right": {"brick": 1}}
     st = style([one_set(**ALL)], depth=True, sampling=0.75)
-    for i, eye in enumerate([(2.5, 0.4, 1.0), (-1.5, 0.7, 2.0), (0.0, 0.0, 3.0)]):
+    for i, eye in enumerate(SPLIT_EYES):
         for projection in ("orthographic", "perspective"):
             vw = view(eye=eye, size=(40, 40), projection=projection)
             cam = Camera.from_view(vw)
             if clip is not None:
                 cam = with_clip(cam, clip)
             pal = build_palettes(st, vw, prep.meta, cam)
-            with cpu(whole, prep.meta) as r:
-                want = r.render(pal, cam, seed=seed).to_full()
-            parts = []
-            for b in (left, right):
-                with cpu(b, prep.meta) as r:
-                    parts.append(r.render(pal, cam, seed=seed))
-            got = composite_serial(parts, visibility_order(tree, cam)).to_full()
-            err = float(np.abs(got - want).max())
-            if err > 1e-4:
-                save_diff(artifacts, f"cpu_split_{i}_{projection}_{seed}", got, want)
-            assert want[..., 3].max() > 0.3
-            assert err <= 1e-4, f"eye {eye} {projection} seed {seed}: split differs by {err}"
+            assert_split_matches(
+                lambda b: cpu(b, prep.meta),
+                whole,
+                pal,
+                cam,
+                artifacts,
+                f"cpu_split_{i}_{projection}_{seed}",
+                seed=seed,
+            )
 
 
 def test_jitter_and_clip_match_the_reference(blob, artifacts):

@@ -9,9 +9,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from node_fixtures import blob, blob_volume, ctx, gl, prepared, save_diff, sub_brick  # noqa: F401
+from node_fixtures import (  # noqa: F401
+    SPLIT_EYES,
+    assert_split_matches,
+    blob,
+    blob_volume,
+    ctx,
+    gl,
+    prepared,
+    save_diff,
+    split_halves,
+    sub_brick,
+)
 
-from cluster.compositing import composite_serial, visibility_order
 from cluster.reference import render_brick
 from cluster.style import Camera, Style, View, build_palettes
 from cluster.volume import Volume, direction_index, directions
@@ -277,36 +287,26 @@ def test_ramp_silhouette_across_and_along_the_gradient(gl):
 
 def test_split_bricks_composite_to_the_unsplit_render(gl, artifacts):
     """Two bricks cut from one brick's texels (shared texel grid) composite exactly."""
+    from cluster.node import BrickRenderer
     from cluster.volume import Brick
 
     prep = prepared(blob_volume((14, 14, 14)), workers=1, brick=18)
     whole = prep.bricks[0]
-    step = whole.step_xyz[0]
-    mid = float(whole.lo_xyz[0] + 8 * step)  # 8 of the 16 owned texel intervals
-    left = sub_brick(whole, 0, 0, 10, float(whole.lo_xyz[0]), mid)
-    right = sub_brick(whole, 1, 8, 18, mid, float(whole.hi_xyz[0]))
-    assert isinstance(left, Brick)
-    tree = {"axis": 0, "pos": mid, "left": {"brick": 0}, "right": {"brick": 1}}
+    assert isinstance(split_halves(whole)[0], Brick)
     st = style([one_set(**ALL)], depth=True, sampling=0.75)
-    for i, eye in enumerate([(2.5, 0.4, 1.0), (-1.5, 0.7, 2.0), (0.0, 0.0, 3.0)]):
+    for i, eye in enumerate(SPLIT_EYES):
         for projection in ("orthographic", "perspective"):
             vw = view(eye=eye, size=(40, 40), projection=projection)
             cam = Camera.from_view(vw)
             pal = build_palettes(st, vw, prep.meta, cam)
-            from cluster.node import BrickRenderer
-
-            with BrickRenderer(whole, prep.meta, gl) as r:
-                want = r.render(pal, cam).to_full()
-            parts = []
-            for b in (left, right):
-                with BrickRenderer(b, prep.meta, gl) as r:
-                    parts.append(r.render(pal, cam))
-            got = composite_serial(parts, visibility_order(tree, cam)).to_full()
-            err = float(np.abs(got - want).max())
-            if err > 1e-4:
-                save_diff(artifacts, f"node_split_{i}_{projection}", got, want)
-            assert want[..., 3].max() > 0.3
-            assert err <= 1e-4, f"eye {eye} {projection}: split differs by {err}"
+            assert_split_matches(
+                lambda b: BrickRenderer(b, prep.meta, gl),
+                whole,
+                pal,
+                cam,
+                artifacts,
+                f"node_split_{i}_{projection}",
+            )
 
 
 def test_skip_block_size_does_not_change_the_image(gl, blob):
