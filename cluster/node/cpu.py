@@ -22,6 +22,7 @@ import os
 import time
 from typing import Any
 
+import numba
 import numpy as np
 
 from cluster.node import cpu_kernels as K
@@ -40,8 +41,6 @@ ROWS_PER_CHUNK = 2
 
 def max_threads() -> int:
     """The most threads numba will run (its pool size, NUMBA_NUM_THREADS or the cores)."""
-    import numba
-
     return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
 
 
@@ -239,8 +238,6 @@ class CpuBrickRenderer(BrickFrames):
         ip[K.I_RECT : K.I_RECT + 4] = rect
         ip[K.I_SEED] = int(seed)
         ip[K.I_DEPTH] = int(depth_on)
-
-        import numba
 
         data = np.zeros((h, w, 4), np.float32)
         counts = np.zeros((h, len(COUNT_NAMES)), np.int64)
