@@ -224,6 +224,37 @@ def test_skip_block_size_and_thread_count_do_not_change_the_image(blob):
         np.testing.assert_allclose(img, images[0], atol=1e-5)
 
 
+def _no_depth_bounds(depth, boxes, geo, ipar):
+    depth[..., 0] = -1e300
+    depth[..., 1] = 1e300
+
+
+INSIDE_EYES = [(0.1, 0.05, 0.2), (-0.3, 0.2, -0.1)]
+
+
+@pytest.mark.parametrize("seed", range(0, 24, 3))
+def test_occupied_depth_range_changes_no_sample(blob, seed, monkeypatch):
+    """Starting and ending each ray at its pixel's occupied depth range (and the
+    super-block boxes behind it) keeps exactly the samples of a walk of the
+    whole box: the same image to the bit, orthographic, perspective, an eye
+    inside the volume, whole and split bricks."""
+    from cluster.node import cpu_kernels
+
+    st, vw = random_case(seed)
+    cases = [(blob, 0, vw)]
+    if seed % 2 == 0:
+        eye = INSIDE_EYES[seed % 4 // 2]
+        cases.append((blob, 0, view(eye=eye, projection="perspective", fov_y=70.0)))
+    split = prepared(blob_volume(), workers=3, brick=16)
+    cases += [(split, i, vw) for i in range(3)]
+    bounded = [render_cpu(p.bricks[i], p.meta, st, v) for p, i, v in cases]
+    monkeypatch.setattr(cpu_kernels, "depth_bounds", _no_depth_bounds)
+    for (p, i, v), want in zip(cases, bounded, strict=True):
+        got = render_cpu(p.bricks[i], p.meta, st, v)
+        assert np.array_equal(got, want), f"brick {i} of {len(p.bricks)}, view {v.eye}"
+    assert any(img[..., 3].max() > 0.2 for img in bounded), "the cases must show something"
+
+
 def test_stats_release_and_empty_frames(blob):
     brick = blob.bricks[0]
     vw = view()

@@ -35,8 +35,6 @@ STOP_ALPHA = 1.0 - 1.0 / 2048.0
 SKIP_BLOCK = 4
 COUNT_NAMES = ("steps", "jumps", "texel_reads", "shaded", "rays_walked")
 """Per-frame work counts in ``stats["last_counts"]`` (summed over rays)."""
-ROWS_PER_CHUNK = 2
-"""Rows a thread takes at a time: small, so threads balance dynamically."""
 
 
 def max_threads() -> int:
@@ -69,14 +67,21 @@ def warm_up() -> None:
         np.zeros((0, 0, 4), np.float32),
         np.zeros((0, len(COUNT_NAMES)), np.int64),
         np.zeros(1, np.uint32),
-        np.zeros((1, 1, 1), np.uint8),
+        np.zeros(1, np.uint8),
         np.zeros((1, 256, K.COLS), np.float32),
-        np.zeros((1, 256, 4), np.float32),
+        np.zeros((1, 256, K.POS_COLS), np.float32),
         np.zeros(256, np.float32),
         np.zeros((1, K.N_SETV), np.float64),
         np.ones(K.N_GEO, np.float64),
         np.zeros(K.N_IPAR, np.int64),
         np.zeros((0, 4), np.float64),
+        np.zeros((0, 0, 2), np.float64),
+    )
+    K.depth_bounds(
+        np.zeros((0, 0, 2), np.float64),
+        np.zeros((0, 6), np.float64),
+        np.ones(K.N_GEO, np.float64),
+        np.zeros(K.N_IPAR, np.int64),
     )
     _warm = True
 
@@ -90,10 +95,12 @@ def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], 
 def pack_tables(pal: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     """Per-frame tables of the kernel: ``(pal, pos, any_alpha, setv, depth_on)``.
 
-    ``pal`` is ``(K, 256, 16)`` float32, one cache line per (set, index);
-    ``setv`` holds per set the position axis, whether Pos varies (a constant
-    one is read once, not interpolated per sample), that constant and the
-    silhouette colour.
+    ``pal`` is ``(K, 256, 16)`` float32, one cache line per (set, index) in
+    the column groups of :data:`cpu_kernels.COLS`; ``pos`` is ``(K, 256, 8)``:
+    each entry's rgba and the step to the next one (a linear blend is one
+    multiply-add); ``setv`` holds per set the position axis scaled to the
+    table's coordinate, whether Pos varies (a constant one is read once, not
+    interpolated per sample), that constant and the silhouette colour.
     """
     tf = np.asarray(pal.tf, np.float32)
     k = tf.shape[0]
@@ -106,15 +113,51 @@ def pack_tables(pal: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     table[:, :, K.C_SPEC : K.C_SPEC + 3] = pal.spec
     table[:, :, K.C_G1] = pal.g1
     table[:, :, K.C_G2] = pal.g2
-    pos = np.array(pal.pos, np.float32)  # a writable copy: one compiled signature
+    entries = np.asarray(pal.pos, np.float32)
+    pos = np.zeros((k, 256, K.POS_COLS), np.float32)
+    pos[:, :, :4] = entries
+    pos[:, :255, 4:] = entries[:, 1:] - entries[:, :-1]
     setv = np.zeros((k, K.N_SETV), np.float64)
-    setv[:, K.S_AXIS : K.S_AXIS + 3] = np.asarray(pal.pos_axis, np.float64).reshape(k, 3)
-    setv[:, K.S_POS_ON] = [float(np.any(pos[i] != pos[i, :1])) for i in range(k)]
-    setv[:, K.S_POS : K.S_POS + 4] = pos[:, 0]
+    axis = np.asarray(pal.pos_axis, np.float64).reshape(k, 3)
+    setv[:, K.S_AXIS : K.S_AXIS + 3] = axis * (255.0 / (2.0 * float(pal.radius)))
+    setv[:, K.S_POS_ON] = [float(np.any(entries[i] != entries[i, :1])) for i in range(k)]
+    setv[:, K.S_POS : K.S_POS + 4] = entries[:, 0]
     setv[:, K.S_SIL : K.S_SIL + 3] = np.asarray(pal.sil_color, np.float64).reshape(k, 3)
     any_alpha = np.ascontiguousarray(tf[:, :, 3].max(axis=0))
     depth_on = bool(np.any(np.asarray(pal.depth_near) != np.asarray(pal.depth_far)))
     return table, pos, any_alpha, setv, depth_on
+
+
+def super_boxes(occupied: np.ndarray, bounds: BrickBounds, block: int) -> np.ndarray:
+    """World boxes ``(n, 6)`` of the occupied super-blocks (``SUPER`` blocks a side).
+
+    Each is a texel wider than its blocks on every side, so it holds every
+    sample the kernel reads in those blocks (a sample's block is its cell's
+    lower corner, clamped to the grid).
+    """
+    s = K.SUPER
+    nz, ny, nx = occupied.shape
+    pad = np.zeros((-(-nz // s) * s, -(-ny // s) * s, -(-nx // s) * s), bool)
+    pad[:nz, :ny, :nx] = occupied
+    sz, sy, sx = (d // s for d in pad.shape)
+    pooled = pad.reshape(sz, s, sy, s, sx, s).any(axis=(1, 3, 5))
+    zyx = np.argwhere(pooled)
+    if zyx.size == 0:
+        return np.zeros((0, 6), np.float64)
+    xyz = zyx[:, ::-1].astype(np.float64)
+    lo_t = xyz * (s * block) - 1.0
+    hi_t = np.minimum((xyz + 1.0) * (s * block), np.array([nx, ny, nz], np.float64) * block) + 1.0
+    step = np.abs(bounds.step)
+    a = bounds.origin + lo_t * bounds.step
+    b = bounds.origin + hi_t * bounds.step
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    # The owned box may reach past the grid's first or last texel: widen the
+    # boxes on the grid's faces to it (those samples clamp to the edge blocks).
+    first = zyx[:, ::-1] == 0
+    last = zyx[:, ::-1] == np.array([sx, sy, sz]) - 1
+    lo = np.where(first, np.minimum(lo, bounds.own_lo - step), lo)
+    hi = np.where(last, np.maximum(hi, bounds.own_hi + step), hi)
+    return np.ascontiguousarray(np.hstack([lo, hi]), np.float64)
 
 
 class CpuBrickRenderer(BrickFrames):
@@ -154,6 +197,7 @@ class CpuBrickRenderer(BrickFrames):
         )
         self._empty = EmptyDistance()
         self._dist = np.zeros(self.block_min.shape, np.uint8)
+        self._boxes = np.zeros((0, 6), np.float64)
         nz, ny, nx = self._vox.shape
         bz, by, bx = self.block_min.shape
 
@@ -210,6 +254,7 @@ class CpuBrickRenderer(BrickFrames):
         dist = self._empty.update(occ)
         if dist is not None:
             self._dist = dist
+            self._boxes = super_boxes(occ, self.bounds, self.block)
             occ_bytes = dist.nbytes
         clip = _clip_planes(camera)
 
@@ -238,27 +283,30 @@ class CpuBrickRenderer(BrickFrames):
         ip[K.I_RECT : K.I_RECT + 4] = rect
         ip[K.I_SEED] = int(seed)
         ip[K.I_DEPTH] = int(depth_on)
+        ip[K.I_THREADS] = self.threads
 
         data = np.zeros((h, w, 4), np.float32)
         counts = np.zeros((h, len(COUNT_NAMES)), np.int64)
+        depth = np.empty((h, w, 2), np.float64)
         t_k = time.perf_counter()
         previous = numba.get_num_threads()
         numba.set_num_threads(self.threads)
         try:
-            with numba.parallel_chunksize(ROWS_PER_CHUNK):
-                K.render_rect(
-                    data,
-                    counts,
-                    self._vox.reshape(-1),
-                    self._dist,
-                    table,
-                    pos,
-                    any_alpha,
-                    setv,
-                    g,
-                    ip,
-                    clip,
-                )
+            K.depth_bounds(depth, self._boxes, g, ip)
+            K.render_rect(
+                data,
+                counts,
+                self._vox.reshape(-1),
+                self._dist.reshape(-1),
+                table,
+                pos,
+                any_alpha,
+                setv,
+                g,
+                ip,
+                clip,
+                depth,
+            )
         finally:
             numba.set_num_threads(previous)
         kernel_s = time.perf_counter() - t_k

@@ -22,6 +22,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from cluster.node.simd import fma4, fma8, ld
+
 #: No NaN/Inf/signed-zero care; reciprocals, fast library calls and fused
 #: multiply-adds (``contract``: 10-30 % of the shading) allowed. No
 #: ``reassoc``: every brick runs the same instructions on the same ray and
@@ -37,36 +39,32 @@ G_HALF_X, G_HALF_Y, G_W, G_H, G_DS, G_CORR, G_RADIUS, G_STOP = 42, 43, 44, 45, 4
 N_GEO = 50
 # Integer parameters (``ipar``), by offset.
 I_DIM, I_NB, I_SHIFT, I_HI_INCL, I_PERSP, I_RECT, I_SEED, I_DEPTH = 0, 3, 6, 7, 10, 11, 15, 16
-N_IPAR = 17
-#: Palette columns per set and index (``pal``): TF rgba | tone rgb, sil | spec rgb | G1, G2 | pad.
-#: One 64-byte line per (set, index): the 8 corners of a sample touch at most 24 lines per set.
+#: Threads of the call (numba.get_num_threads() inside a kernel would stop numba caching it).
+I_THREADS = 17
+N_IPAR = 18
+#: Palette columns per set and index (``pal``), one 64-byte line per (set, index), in
+#: three vector-aligned groups by the index that selects them: TF rgba (scalar) |
+#: tone rgb, sil, spec rgb, pad (direction) | G1, G2, pad, pad (magnitude). A
+#: corner adds each group with one vector multiply-add (:mod:`cluster.node.simd`).
 COLS = 16
-C_TF, C_TONE, C_SIL, C_SPEC, C_G1, C_G2 = 0, 4, 7, 8, 11, 12
-#: Per-set values (``setv``): position axis, Pos on?, constant Pos rgba, silhouette colour.
+C_TF, C_TONE, C_SIL, C_SPEC, C_G1, C_G2 = 0, 4, 7, 8, 12, 13
+C_DIR, C_MAG = 4, 12
+#: Per-set values (``setv``): position axis times 255 / (2 radius) (so Pos's table
+#: coordinate is ``p . axis' + 127.5``), Pos on?, constant Pos rgba, silhouette colour.
 S_AXIS, S_POS_ON, S_POS, S_SIL = 0, 4, 5, 9
 N_SETV = 12
+#: Pos table (``pos``) per set and entry: rgba, then the step to the next entry's rgba.
+POS_COLS = 8
+#: Edge of the super-blocks (in skip blocks) whose projections bound each ray's walk.
+SUPER = 2
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _corner(pal, k, v, w, acc):
-    """``acc`` plus ``w`` times set ``k``'s palette entry of every unit at packed voxel ``v``."""
-    si = v & 255
-    di = (v >> 8) & 255
-    mi = (v >> 16) & 255
-    return (
-        acc[0] + w * pal[k, si, 0],
-        acc[1] + w * pal[k, si, 1],
-        acc[2] + w * pal[k, si, 2],
-        acc[3] + w * pal[k, di, C_TONE],
-        acc[4] + w * pal[k, di, C_TONE + 1],
-        acc[5] + w * pal[k, di, C_TONE + 2],
-        acc[6] + w * pal[k, di, C_SIL],
-        acc[7] + w * pal[k, di, C_SPEC],
-        acc[8] + w * pal[k, di, C_SPEC + 1],
-        acc[9] + w * pal[k, di, C_SPEC + 2],
-        acc[10] + w * pal[k, mi, C_G1],
-        acc[11] + w * pal[k, mi, C_G2],
-    )
+def _corner(pal, base, v, w, accd, accm):
+    """``accd``, ``accm`` plus ``w`` times the direction and magnitude groups of voxel ``v``."""
+    accd = fma8(accd, w, pal, base + ((v >> 8) & 255) * COLS + C_DIR)
+    accm = fma4(accm, w, pal, base + ((v >> 16) & 255) * COLS + C_MAG)
+    return accd, accm
 
 
 @njit(cache=True, inline="always")
@@ -118,14 +116,22 @@ def _slab(o0, o1, o2, i0, i1, i2, m0, m1, m2, lo0, lo1, lo2, hi0, hi1, hi2):
     return _axis(o2, i2, m2, lo2, hi2, t0, t1)
 
 
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _lattice(of, t, df, inv_ds, jit):
+    """The lattice coordinate ``dot(p, forward) / ds - jitter`` at ray parameter ``t``, clamped."""
+    return min(max((of + t * df) * inv_ds - jit, -1e15), 1e15)
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _shade_ray(
-    out, row, col, ox, oy, oz, dx, dy, dz, jit, vox, dist, pal, pos, anya, setv, geo, ipar, clip
-):
+    out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+    vox, dist, pal, pos, anya, setv, geo, ipar, clip,
+):  # fmt: skip
     """Composite one ray's owned samples into ``out[row, col]``.
 
-    Returns the ray's work counts: (lattice steps, empty-cube jumps, samples
-    whose 8 texels were read, samples shaded).
+    ``[d_lo, d_hi]`` bounds ``dot(p, forward)`` of the occupied space on this
+    ray (:func:`depth_bounds`). Returns the ray's work counts: (lattice
+    steps, empty-cube jumps, samples whose 8 texels were read, samples shaded).
     """
     ds = geo[G_DS]
     e = geo[G_CORR]
@@ -141,8 +147,13 @@ def _shade_ray(
         geo[G_WALK_LO], geo[G_WALK_LO + 1], geo[G_WALK_LO + 2],
         geo[G_WALK_HI], geo[G_WALK_HI + 1], geo[G_WALK_HI + 2],
     )  # fmt: skip
+    lox, loy, loz = geo[G_OWN_LO], geo[G_OWN_LO + 1], geo[G_OWN_LO + 2]
+    hix, hiy, hiz = geo[G_OWN_HI], geo[G_OWN_HI + 1], geo[G_OWN_HI + 2]
+    # Where every sample is owned and inside every clip plane for sure.
+    s0, s1 = _slab(ox, oy, oz, ix, iy, iz, mx, my, mz, lox, loy, loz, hix, hiy, hiz)
     if persp:
         t0 = max(t0, 0.0)
+        s0 = max(s0, 0.0)
     for c in range(clip.shape[0]):
         # Keep n . p <= d; narrow the walk, the exact test is per sample below.
         nd = clip[c, 0] * dx + clip[c, 1] * dy + clip[c, 2] * dz
@@ -160,24 +171,43 @@ def _shade_ray(
     df = dx * fx + dy * fy + dz * fz
     inv_df = 1.0 / df
     inv_ds = 1.0 / ds
-    n = int(math.ceil((of + t0 * df) * inv_ds - jit)) - 1
-    n_end = int(math.floor((of + t1 * df) * inv_ds - jit)) + 1
+    n = int(math.ceil(_lattice(of, t0, df, inv_ds, jit))) - 1
+    n_end = int(math.floor(_lattice(of, t1, df, inv_ds, jit))) + 1
+    # Only where something is occupied (the lattice number is dot(p, forward) / ds).
+    n = max(n, int(math.floor(min(max(d_lo * inv_ds - jit, -1e15), 1e15))) - 1)
+    n_end = min(n_end, int(math.ceil(min(max(d_hi * inv_ds - jit, -1e15), 1e15))) + 1)
+    # Samples strictly between the owned box's (and clip planes') entry and exit
+    # planes, a lattice step clear of each, need no per-sample test. A ray that
+    # does not move along an axis and lies in a face of the owned box is tested
+    # at every sample (the face's open/closed rule decides it).
+    safe_lo = int(math.ceil(_lattice(of, max(s0, t0), df, inv_ds, jit))) + 1
+    safe_hi = int(math.floor(_lattice(of, min(s1, t1), df, inv_ds, jit))) - 1
+    if (
+        (not mx and (ox == lox or ox == hix))
+        or (not my and (oy == loy or oy == hiy))
+        or (not mz and (oz == loz or oz == hiz))
+    ):
+        safe_hi = safe_lo - 1
     nx, ny, nz = ipar[I_DIM], ipar[I_DIM + 1], ipar[I_DIM + 2]
     nxy = nx * ny
     nbx, nby, nbz = ipar[I_NB], ipar[I_NB + 1], ipar[I_NB + 2]
     shift = ipar[I_SHIFT]
     bsize = 1 << shift
     hx, hy, hz = ipar[I_HI_INCL] != 0, ipar[I_HI_INCL + 1] != 0, ipar[I_HI_INCL + 2] != 0
-    lox, loy, loz = geo[G_OWN_LO], geo[G_OWN_LO + 1], geo[G_OWN_LO + 2]
-    hix, hiy, hiz = geo[G_OWN_HI], geo[G_OWN_HI + 1], geo[G_OWN_HI + 2]
     orx, ory, orz = geo[G_ORIGIN], geo[G_ORIGIN + 1], geo[G_ORIGIN + 2]
     isx, isy, isz = geo[G_INV_STEP], geo[G_INV_STEP + 1], geo[G_INV_STEP + 2]
     stx, sty, stz = geo[G_STEP], geo[G_STEP + 1], geo[G_STEP + 2]
-    vdx, vdy, vdz = geo[G_VIEW], geo[G_VIEW + 1], geo[G_VIEW + 2]
+    # Depth cue: colour near + (far - near) * z, z = clamp(p . view / (2 r) + 1/2).
+    i2r = 0.5 / r
+    vdx, vdy, vdz = geo[G_VIEW] * i2r, geo[G_VIEW + 1] * i2r, geo[G_VIEW + 2] * i2r
+    near_r, near_g, near_b = geo[G_NEAR], geo[G_NEAR + 1], geo[G_NEAR + 2]
+    span_r, span_g, span_b = geo[G_FAR] - near_r, geo[G_FAR + 1] - near_g, geo[G_FAR + 2] - near_b
     depth_on = ipar[I_DEPTH] != 0
     nsets = pal.shape[0]
-    ar = ag = ab = aa = 0.0
+    z32 = np.float32(0.0)
+    ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0
+    last_block = -1
     while n <= n_end:
         steps += 1
         # p from n afresh: neighbouring bricks classify shared-face samples alike.
@@ -185,27 +215,28 @@ def _shade_ray(
         px = ox + t * dx
         py = oy + t * dy
         pz = oz + t * dz
-        if (
-            px < lox
-            or py < loy
-            or pz < loz
-            or px > hix
-            or py > hiy
-            or pz > hiz
-            or (px == hix and not hx)
-            or (py == hiy and not hy)
-            or (pz == hiz and not hz)
-            or (persp and t < 0.0)
-        ):
-            n += 1
-            continue
-        clipped = False
-        for c in range(clip.shape[0]):
-            if clip[c, 0] * px + clip[c, 1] * py + clip[c, 2] * pz > clip[c, 3]:
-                clipped = True
-        if clipped:
-            n += 1
-            continue
+        if n < safe_lo or n > safe_hi:
+            if (
+                px < lox
+                or py < loy
+                or pz < loz
+                or px > hix
+                or py > hiy
+                or pz > hiz
+                or (px == hix and not hx)
+                or (py == hiy and not hy)
+                or (pz == hiz and not hz)
+                or (persp and t < 0.0)
+            ):
+                n += 1
+                continue
+            clipped = False
+            for c in range(clip.shape[0]):
+                if clip[c, 0] * px + clip[c, 1] * py + clip[c, 2] * pz > clip[c, 3]:
+                    clipped = True
+            if clipped:
+                n += 1
+                continue
         tx = (px - orx) * isx
         ty = (py - ory) * isy
         tz = (pz - orz) * isz
@@ -218,24 +249,27 @@ def _shade_ray(
         bx = min(x0 >> shift, nbx - 1)
         by = min(y0 >> shift, nby - 1)
         bz = min(z0 >> shift, nbz - 1)
-        empty = dist[bz, by, bx]
-        if empty > 0:
-            # Inside an empty cube of blocks: jump to the first lattice plane
-            # at or past its exit (staying on the lattice).
-            rr = empty - 1
-            _, t_exit = _slab(
-                ox, oy, oz, ix, iy, iz, mx, my, mz,
-                orx + ((bx - rr) * bsize) * stx,
-                ory + ((by - rr) * bsize) * sty,
-                orz + ((bz - rr) * bsize) * stz,
-                orx + ((bx + rr + 1) * bsize) * stx,
-                ory + ((by + rr + 1) * bsize) * sty,
-                orz + ((bz + rr + 1) * bsize) * stz,
-            )  # fmt: skip
-            # (a hair early: rounding must never land past a visible sample)
-            n = max(n + 1, int(math.ceil((of + t_exit * df) * inv_ds - jit - 1e-9)))
-            jumps += 1
-            continue
+        block = (bz * nby + by) * nbx + bx
+        if block != last_block:
+            empty = ld(dist, block)
+            if empty > 0:
+                # Inside an empty cube of blocks: jump to the first lattice plane
+                # at or past its exit (staying on the lattice).
+                rr = empty - 1
+                _, t_exit = _slab(
+                    ox, oy, oz, ix, iy, iz, mx, my, mz,
+                    orx + ((bx - rr) * bsize) * stx,
+                    ory + ((by - rr) * bsize) * sty,
+                    orz + ((bz - rr) * bsize) * stz,
+                    orx + ((bx + rr + 1) * bsize) * stx,
+                    ory + ((by + rr + 1) * bsize) * sty,
+                    orz + ((bz + rr + 1) * bsize) * stz,
+                )  # fmt: skip
+                # (a hair early: rounding must never land past a visible sample)
+                n = max(n + 1, int(math.ceil(_lattice(of, t_exit, df, inv_ds, jit) - 1e-9)))
+                jumps += 1
+                continue
+            last_block = block
         reads += 1
         wx = tx - flx
         wy = ty - fly
@@ -247,24 +281,24 @@ def _shade_ray(
         ox1 = x1 - x0
         oy1 = (y1 - y0) * nx
         oz1 = (z1 - z0) * nxy
-        v0 = vox[i]
-        v1 = vox[i + ox1]
-        v2 = vox[i + oy1]
-        v3 = vox[i + oy1 + ox1]
-        v4 = vox[i + oz1]
-        v5 = vox[i + oz1 + ox1]
-        v6 = vox[i + oz1 + oy1]
-        v7 = vox[i + oz1 + oy1 + ox1]
+        v0 = ld(vox, i)
+        v1 = ld(vox, i + ox1)
+        v2 = ld(vox, i + oy1)
+        v3 = ld(vox, i + oy1 + ox1)
+        v4 = ld(vox, i + oz1)
+        v5 = ld(vox, i + oz1 + ox1)
+        v6 = ld(vox, i + oz1 + oy1)
+        v7 = ld(vox, i + oz1 + oy1 + ox1)
         # Cheap early-out: no set has alpha at any of the 8 scalar indices.
         if (
-            anya[v0 & 255] == 0.0
-            and anya[v1 & 255] == 0.0
-            and anya[v2 & 255] == 0.0
-            and anya[v3 & 255] == 0.0
-            and anya[v4 & 255] == 0.0
-            and anya[v5 & 255] == 0.0
-            and anya[v6 & 255] == 0.0
-            and anya[v7 & 255] == 0.0
+            ld(anya, v0 & 255) == 0.0
+            and ld(anya, v1 & 255) == 0.0
+            and ld(anya, v2 & 255) == 0.0
+            and ld(anya, v3 & 255) == 0.0
+            and ld(anya, v4 & 255) == 0.0
+            and ld(anya, v5 & 255) == 0.0
+            and ld(anya, v6 & 255) == 0.0
+            and ld(anya, v7 & 255) == 0.0
         ):
             n += 1
             continue
@@ -279,60 +313,62 @@ def _shade_ray(
         w6 = np.float32(ux * wy * wz)
         w7 = np.float32(wx * wy * wz)
         if depth_on:
-            z = min(max((px * vdx + py * vdy + pz * vdz + r) / (2.0 * r), 0.0), 1.0)
-            dr = geo[G_NEAR] + (geo[G_FAR] - geo[G_NEAR]) * z
-            dg = geo[G_NEAR + 1] + (geo[G_FAR + 1] - geo[G_NEAR + 1]) * z
-            db = geo[G_NEAR + 2] + (geo[G_FAR + 2] - geo[G_NEAR + 2]) * z
+            z = min(max(px * vdx + py * vdy + pz * vdz + 0.5, 0.0), 1.0)
+            dr = np.float32(near_r + span_r * z)
+            dg = np.float32(near_g + span_g * z)
+            db = np.float32(near_b + span_b * z)
         else:
-            dr, dg, db = geo[G_NEAR], geo[G_NEAR + 1], geo[G_NEAR + 2]
+            dr, dg, db = np.float32(near_r), np.float32(near_g), np.float32(near_b)
         # Layers of one sample, front first: P2_K, P1_K, ..., P2_1, P1_1.
         for k in range(nsets - 1, -1, -1):
-            s0, s1, s2, s3 = v0 & 255, v1 & 255, v2 & 255, v3 & 255
-            s4, s5, s6, s7 = v4 & 255, v5 & 255, v6 & 255, v7 & 255
-            ca = (
-                w0 * pal[k, s0, 3] + w1 * pal[k, s1, 3] + w2 * pal[k, s2, 3] + w3 * pal[k, s3, 3]
-                + w4 * pal[k, s4, 3] + w5 * pal[k, s5, 3] + w6 * pal[k, s6, 3] + w7 * pal[k, s7, 3]
-            )  # fmt: skip
-            if ca <= np.float32(0.0):
+            base = k * 256 * COLS
+            acct = (z32, z32, z32, z32)
+            acct = fma4(acct, w0, pal, base + (v0 & 255) * COLS)
+            acct = fma4(acct, w1, pal, base + (v1 & 255) * COLS)
+            acct = fma4(acct, w2, pal, base + (v2 & 255) * COLS)
+            acct = fma4(acct, w3, pal, base + (v3 & 255) * COLS)
+            acct = fma4(acct, w4, pal, base + (v4 & 255) * COLS)
+            acct = fma4(acct, w5, pal, base + (v5 & 255) * COLS)
+            acct = fma4(acct, w6, pal, base + (v6 & 255) * COLS)
+            acct = fma4(acct, w7, pal, base + (v7 & 255) * COLS)
+            cr, cg, cb, ca = acct
+            if ca <= z32:
                 continue  # every layer of this set is transparent here
-            z32 = np.float32(0.0)
-            acc = (z32, z32, z32, z32, z32, z32, z32, z32, z32, z32, z32, z32)
-            acc = _corner(pal, k, v0, w0, acc)
-            acc = _corner(pal, k, v1, w1, acc)
-            acc = _corner(pal, k, v2, w2, acc)
-            acc = _corner(pal, k, v3, w3, acc)
-            acc = _corner(pal, k, v4, w4, acc)
-            acc = _corner(pal, k, v5, w5, acc)
-            acc = _corner(pal, k, v6, w6, acc)
-            acc = _corner(pal, k, v7, w7, acc)
-            cr, cg, cb, tr, tg, tb, sil, sr, sg, sb, g1, g2 = acc
+            accd = (z32, z32, z32, z32, z32, z32, z32, z32)
+            accm = (z32, z32, z32, z32)
+            accd, accm = _corner(pal, base, v0, w0, accd, accm)
+            accd, accm = _corner(pal, base, v1, w1, accd, accm)
+            accd, accm = _corner(pal, base, v2, w2, accd, accm)
+            accd, accm = _corner(pal, base, v3, w3, accd, accm)
+            accd, accm = _corner(pal, base, v4, w4, accd, accm)
+            accd, accm = _corner(pal, base, v5, w5, accd, accm)
+            accd, accm = _corner(pal, base, v6, w6, accd, accm)
+            accd, accm = _corner(pal, base, v7, w7, accd, accm)
+            tr, tg, tb, sil, sr, sg, sb, _pad = accd
+            g1, g2, _pad1, _pad2 = accm
             if setv[k, S_POS_ON] != 0.0:
                 # Pos(u): linear between the 256 entries at u = i / 255, clamped.
-                u = (px * setv[k, 0] + py * setv[k, 1] + pz * setv[k, 2] + r) / (2.0 * r)
-                xq = min(max(u, 0.0), 1.0) * 255.0
-                q = min(int(math.floor(xq)), 254)
-                f = xq - q
-                pr = pos[k, q, 0] + (pos[k, q + 1, 0] - pos[k, q, 0]) * f
-                pg = pos[k, q, 1] + (pos[k, q + 1, 1] - pos[k, q, 1]) * f
-                pb = pos[k, q, 2] + (pos[k, q + 1, 2] - pos[k, q, 2]) * f
-                pa = pos[k, q, 3] + (pos[k, q + 1, 3] - pos[k, q, 3]) * f
+                xq = px * setv[k, S_AXIS] + py * setv[k, S_AXIS + 1] + pz * setv[k, S_AXIS + 2]
+                xq = min(max(xq + 127.5, 0.0), 255.0)
+                q = min(int(xq), 254)
+                po = (k * 256 + q) * POS_COLS
+                pv = fma4((z32, z32, z32, z32), np.float32(1.0), pos, po)
+                pr, pg, pb, pa = fma4(pv, np.float32(xq - q), pos, po + 4)
             else:
-                pr, pg, pb, pa = (
-                    setv[k, S_POS],
-                    setv[k, S_POS + 1],
-                    setv[k, S_POS + 2],
-                    setv[k, S_POS + 3],
-                )
-            base = ca * pa
-            a1 = _corr(base * g1, e)
-            am = _corr(base * g2, e)
-            a_s = _corr(base * sil * g2, e)
-            m = 1.0 - aa
-            ar += m * (a_s * setv[k, S_SIL] + am * sr)
-            ag += m * (a_s * setv[k, S_SIL + 1] + am * sg)
-            ab += m * (a_s * setv[k, S_SIL + 2] + am * sb)
+                pr = np.float32(setv[k, S_POS])
+                pg = np.float32(setv[k, S_POS + 1])
+                pb = np.float32(setv[k, S_POS + 2])
+                pa = np.float32(setv[k, S_POS + 3])
+            base_a = ca * pa
+            a1 = np.float32(_corr(base_a * g1, e))
+            am = np.float32(_corr(base_a * g2, e))
+            a_s = np.float32(_corr(base_a * sil * g2, e))
+            m = np.float32(1.0) - aa
+            ar += m * (a_s * np.float32(setv[k, S_SIL]) + am * sr)
+            ag += m * (a_s * np.float32(setv[k, S_SIL + 1]) + am * sg)
+            ab += m * (a_s * np.float32(setv[k, S_SIL + 2]) + am * sb)
             aa += m * a_s
-            m = 1.0 - aa
+            m = np.float32(1.0) - aa
             ar += m * a1 * cr * tr * dr * pr
             ag += m * a1 * cg * tg * dg * pg
             ab += m * a1 * cb * tb * db * pb
@@ -348,14 +384,17 @@ def _shade_ray(
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True)
-def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip):
+def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds):
     """Cast every ray of the rectangle ``ipar[I_RECT:I_RECT+4]`` into ``out`` (h, w, 4).
 
-    ``counts[row]`` gets the row's work counts (see ``_shade_ray``).
+    ``counts[row]`` gets the row's work counts (see ``_shade_ray``);
+    ``bounds[row, col]`` is the pixel's occupied depth range (:func:`depth_bounds`;
+    empty when lo > hi: the ray is not cast).
 
-    Rows are the parallel work items; the caller sets a small chunk size so
-    threads take rows dynamically (a row through the object costs far more
-    than one past it).
+    Thread ``l`` of ``L`` takes rows ``l, l + L, l + 2 L, ...``: neighbouring
+    rows cost about the same, so the threads finish together (numba's own
+    split of a ``prange`` hands each thread a contiguous block of rows, and a
+    block through the object costs far more than one past it).
     """
     x0, y0, w, h = ipar[I_RECT], ipar[I_RECT + 1], ipar[I_RECT + 2], ipar[I_RECT + 3]
     seed = ipar[I_SEED]
@@ -366,45 +405,136 @@ def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip):
     fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
     rx, ry, rz = geo[G_RIGHT], geo[G_RIGHT + 1], geo[G_RIGHT + 2]
     ux, uy, uz = geo[G_UP], geo[G_UP + 1], geo[G_UP + 2]
-    for row in prange(h):
-        py = y0 + row
-        ndy = 1.0 - (py + 0.5) / height * 2.0
-        c0 = c1 = c2 = c3 = 0
-        for col in range(w):
-            px = x0 + col
-            ndx = (px + 0.5) / width * 2.0 - 1.0
-            jit = _jitter(px, py, seed)
-            # The reference's (cluster.style.camera.Camera.rays) arithmetic, step for step.
-            if persp:
-                a = ndx * hxw
-                b = ndy * hyw
-                dx = fx + a * rx + b * ux
-                dy = fy + a * ry + b * uy
-                dz = fz + a * rz + b * uz
-                norm = math.sqrt(dx * dx + dy * dy + dz * dz)
-                dx, dy, dz = dx / norm, dy / norm, dz / norm
-                ox, oy, oz = ex, ey, ez
-            else:
-                a = ndx * hxw
-                b = ndy * hyw
-                ox = ex + a * rx + b * ux
-                oy = ey + a * ry + b * uy
-                oz = ez + a * rz + b * uz
-                dx, dy, dz = fx, fy, fz
-            k0, k1, k2, k3 = _shade_ray(
-                out, row, col, ox, oy, oz, dx, dy, dz, jit, vox, dist, pal, pos, anya, setv,
-                geo, ipar, clip,
+    lanes = max(min(ipar[I_THREADS], h), 1)
+    for lane in prange(lanes):
+        for row in range(lane, h, lanes):
+            _cast_row(
+                out, counts, row, x0, y0, w, seed, width, height, hxw, hyw, persp,
+                ex, ey, ez, fx, fy, fz, rx, ry, rz, ux, uy, uz,
+                vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds,
             )  # fmt: skip
-            c0 += k0
-            c1 += k1
-            c2 += k2
-            c3 += k3
-            if k0 > 0:
-                counts[row, 4] += 1
-        counts[row, 0] = c0
-        counts[row, 1] = c1
-        counts[row, 2] = c2
-        counts[row, 3] = c3
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _cast_row(
+    out, counts, row, x0, y0, w, seed, width, height, hxw, hyw, persp,
+    ex, ey, ez, fx, fy, fz, rx, ry, rz, ux, uy, uz,
+    vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds,
+):  # fmt: skip
+    """One row of :func:`render_rect`."""
+    py = y0 + row
+    ndy = 1.0 - (py + 0.5) / height * 2.0
+    c0 = c1 = c2 = c3 = c4 = 0
+    for col in range(w):
+        d_lo, d_hi = bounds[row, col, 0], bounds[row, col, 1]
+        if not d_lo <= d_hi:
+            continue
+        px = x0 + col
+        ndx = (px + 0.5) / width * 2.0 - 1.0
+        jit = _jitter(px, py, seed)
+        # The reference's (cluster.style.camera.Camera.rays) arithmetic, step for step.
+        if persp:
+            a = ndx * hxw
+            b = ndy * hyw
+            dx = fx + a * rx + b * ux
+            dy = fy + a * ry + b * uy
+            dz = fz + a * rz + b * uz
+            norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+            dx, dy, dz = dx / norm, dy / norm, dz / norm
+            ox, oy, oz = ex, ey, ez
+        else:
+            a = ndx * hxw
+            b = ndy * hyw
+            ox = ex + a * rx + b * ux
+            oy = ey + a * ry + b * uy
+            oz = ez + a * rz + b * uz
+            dx, dy, dz = fx, fy, fz
+        k0, k1, k2, k3 = _shade_ray(
+            out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+            vox, dist, pal, pos, anya, setv, geo, ipar, clip,
+        )  # fmt: skip
+        c0 += k0
+        c1 += k1
+        c2 += k2
+        c3 += k3
+        if k0 > 0:
+            c4 += 1
+    counts[row, 0] = c0
+    counts[row, 1] = c1
+    counts[row, 2] = c2
+    counts[row, 3] = c3
+    counts[row, 4] = c4
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=True)
+def depth_bounds(bounds, boxes, geo, ipar):
+    """Per pixel of the rectangle, ``[min, max]`` of ``dot(p, forward)`` over the boxes it sees.
+
+    ``boxes`` is ``(n, 6)`` world ``lo_xyz, hi_xyz`` (the occupied
+    super-blocks, a texel wider on every side). A box widens the range of
+    every pixel in the hull of its projected corners grown by a pixel (the
+    whole rectangle when a corner is behind a perspective eye). Every sample
+    in occupied space lies in some box and its ray's pixel sees that box, so
+    a ray may start and end at its pixel's range; a pixel no box covers gets
+    ``lo > hi``.
+    """
+    x0r, y0r, w, h = ipar[I_RECT], ipar[I_RECT + 1], ipar[I_RECT + 2], ipar[I_RECT + 3]
+    persp = ipar[I_PERSP] != 0
+    W, H = geo[G_W], geo[G_H]
+    hx, hy = geo[G_HALF_X], geo[G_HALF_Y]
+    ex, ey, ez = geo[G_EYE], geo[G_EYE + 1], geo[G_EYE + 2]
+    fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
+    rx, ry, rz = geo[G_RIGHT], geo[G_RIGHT + 1], geo[G_RIGHT + 2]
+    ux, uy, uz = geo[G_UP], geo[G_UP + 1], geo[G_UP + 2]
+    nbox = boxes.shape[0]
+    bands = max(min(ipar[I_THREADS] * 4, h), 1)
+    for band in prange(bands):
+        r_lo = band * h // bands
+        r_hi = (band + 1) * h // bands  # rows [r_lo, r_hi) are this band's alone
+        for rr in range(r_lo, r_hi):
+            for cc in range(w):
+                bounds[rr, cc, 0] = 1e300
+                bounds[rr, cc, 1] = -1e300
+        for j in range(nbox):
+            dmin, dmax = 1e300, -1e300
+            sx0, sx1, sy0, sy1 = 1e300, -1e300, 1e300, -1e300
+            behind = False
+            for c in range(8):
+                cx = boxes[j, 3] if c & 1 else boxes[j, 0]
+                cy = boxes[j, 4] if c & 2 else boxes[j, 1]
+                cz = boxes[j, 5] if c & 4 else boxes[j, 2]
+                d = cx * fx + cy * fy + cz * fz
+                dmin = min(dmin, d)
+                dmax = max(dmax, d)
+                qx, qy, qz = cx - ex, cy - ey, cz - ez
+                a = qx * rx + qy * ry + qz * rz
+                b = qx * ux + qy * uy + qz * uz
+                if persp:
+                    depth = qx * fx + qy * fy + qz * fz
+                    if depth <= 1e-9:
+                        behind = True
+                        continue
+                    a /= depth
+                    b /= depth
+                sxp = (a / hx + 1.0) * 0.5 * W - 0.5
+                syp = (1.0 - b / hy) * 0.5 * H - 0.5
+                sx0 = min(sx0, sxp)
+                sx1 = max(sx1, sxp)
+                sy0 = min(sy0, syp)
+                sy1 = max(sy1, syp)
+            if behind:
+                c_lo, c_hi, q_lo, q_hi = 0, w - 1, r_lo, r_hi - 1
+            else:
+                c_lo = max(int(math.floor(max(sx0, -1e9))) - 1 - x0r, 0)
+                c_hi = min(int(math.ceil(min(sx1, 1e9))) + 1 - x0r, w - 1)
+                q_lo = max(int(math.floor(max(sy0, -1e9))) - 1 - y0r, r_lo)
+                q_hi = min(int(math.ceil(min(sy1, 1e9))) + 1 - y0r, r_hi - 1)
+            for rr in range(q_lo, q_hi + 1):
+                for cc in range(c_lo, c_hi + 1):
+                    if dmin < bounds[rr, cc, 0]:
+                        bounds[rr, cc, 0] = dmin
+                    if dmax > bounds[rr, cc, 1]:
+                        bounds[rr, cc, 1] = dmax
 
 
 @njit(cache=True)
