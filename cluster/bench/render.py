@@ -11,10 +11,11 @@ process CPU): every configuration keeps each frame's wall time
   copies of the first set;
 - ``cpu_1set``, ``cpu_2sets``, ``cpu_8sets``: the same frames through the numba
   CPU backend (``cluster.node.cpu``, ``cpu_threads`` threads: the llvmpipe
-  thread count), timed view by view beside GL; ``backend`` is what
-  ``create_renderer(backend="auto")`` picks here, and the three bars
-  (1 set <= VTK fixed-point, 2 sets <= 1.3x 1 set, 8 sets <= 4x 1 set) are
-  judged on it;
+  thread count), the three and VTK's fixed-point mapper taking turns view by
+  view once GL is gone; ``cpu_beside_gl``: the same, timed view by view
+  beside GL. ``backend`` is what ``create_renderer(backend="auto")`` picks
+  here, and the three bars (1 set <= VTK fixed-point, 2 sets <= 1.3x 1 set,
+  8 sets <= 4x 1 set) are judged on it;
 - ``palette_modes``: the one-set frame with palettes in uniform buffers,
   a float texture and a storage buffer;
 - ``palettes_8sets_ms``: building the palettes of an 8-set style;
@@ -108,13 +109,18 @@ def _time_npr(renderer: Any, style: Any, views: list[Any], meta: Any) -> dict[st
 
 
 def _time_side_by_side(
-    renderers: dict[str, Any], style: Any, views: list[Any], meta: Any
+    renderers: dict[str, Any],
+    style: Any,
+    views: list[Any],
+    meta: Any,
+    peers: dict[str, Any] | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Per renderer, every view's frame time; the renderers take turns view by
-    view, so load from elsewhere falls on all of them alike."""
+    """Per renderer (and per peer: a callable timing one view), every view's frame
+    time; all take turns view by view, so load from elsewhere falls on them alike."""
     from cluster.style import Camera, build_palettes
 
-    walls: dict[str, list[float]] = {k: [] for k in renderers}
+    peers = peers or {}
+    walls: dict[str, list[float]] = {k: [] for k in [*renderers, *peers]}
     cpus: dict[str, list[float]] = {k: [] for k in renderers}
     for v in views:
         cam = Camera.from_view(v)
@@ -123,7 +129,40 @@ def _time_side_by_side(
             r.render(build_palettes(style, v, meta, cam), cam)
             walls[name].append(time.perf_counter() - t)
             cpus[name].append(time.process_time() - c)
-    return {k: _summary(walls[k], cpus[k]) for k in renderers}
+        for name, peer in peers.items():
+            walls[name].append(peer(v))
+    out = {k: _summary(walls[k], cpus[k]) for k in renderers}
+    out.update({k: _summary(walls[k]) for k in peers})
+    return out
+
+
+def _time_cpu_beside_vtk(
+    cpus: dict[str, Any], styles: dict[str, Any], views: list[Any], meta: Any, vtk_fixed: Any
+) -> dict[str, Any]:
+    """``cpu_1set``, ``cpu_2sets``, ``cpu_8sets`` (and ``vtk_fixed`` when
+    ``vtk_fixed`` times a view): every view rendered by each in turn. ``cpus``
+    holds a CPU renderer per style key, so each keeps its style's occupancy
+    (as a served style does) instead of rebuilding it every frame."""
+    from cluster.style import Camera, build_palettes
+
+    for _, key in SET_COUNTS:  # warm-up: occupancy of each style
+        _time_npr(cpus[key], styles[key], views[:1], meta)
+    walls: dict[str, list[float]] = {s: [] for s, _ in SET_COUNTS}
+    cpu_s: dict[str, list[float]] = {s: [] for s, _ in SET_COUNTS}
+    fixed: list[float] = []
+    for v in views:
+        cam = Camera.from_view(v)
+        if vtk_fixed is not None:
+            fixed.append(vtk_fixed(v))
+        for suffix, key in SET_COUNTS:
+            t, c = time.perf_counter(), time.process_time()
+            cpus[key].render(build_palettes(styles[key], v, meta, cam), cam)
+            walls[suffix].append(time.perf_counter() - t)
+            cpu_s[suffix].append(time.process_time() - c)
+    out: dict[str, Any] = {f"cpu_{s}": _summary(walls[s], cpu_s[s]) for s, _ in SET_COUNTS}
+    if fixed:
+        out["vtk_fixed"] = _summary(fixed)
+    return out
 
 
 def _summary(walls: list[float], cpus: list[float] | None = None) -> dict[str, Any]:
@@ -141,41 +180,11 @@ def _summary(walls: list[float], cpus: list[float] | None = None) -> dict[str, A
     return out
 
 
-def _vtk_times(
-    brick: Any, meta: Any, style: Any, views: list[Any], size: int, threads: int | None = None
-) -> dict[str, Any]:
-    """VTK's two mappers on the same texels; the fixed-point one gets ``threads`` threads
-    (those of our CPU backend) when given."""
-    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    try:
-        import vtk
-        from vtk.util import numpy_support
-    except ImportError as exc:
-        return {"available": False, "reason": str(exc)}
-    if threads:
-        vtk.vtkMultiThreader.SetGlobalMaximumNumberOfThreads(int(threads))
-    from cluster.style import Camera, build_palettes
+class _VtkMapper:
+    """One VTK volume mapper on the brick's texels, rendering our views one at a time."""
 
-    pal = build_palettes(style, views[0], meta, Camera.from_view(views[0]))
-    img = vtk.vtkImageData()
-    nz, ny, nx = brick.scalar.shape
-    img.SetDimensions(nx, ny, nz)
-    img.SetSpacing(*map(float, brick.step_xyz))
-    img.SetOrigin(*map(float, brick.origin_xyz))
-    arr = numpy_support.numpy_to_vtk(
-        np.ascontiguousarray(brick.scalar).ravel(), deep=True, array_type=vtk.VTK_UNSIGNED_CHAR
-    )
-    img.GetPointData().SetScalars(arr)
-    out: dict[str, Any] = {
-        "available": True,
-        "version": vtk.vtkVersion.GetVTKVersion(),
-        "threads": vtk.vtkMultiThreader.GetGlobalMaximumNumberOfThreads() or "(all cores)",
-    }
-    for name, cls in (
-        ("gpu", vtk.vtkGPUVolumeRayCastMapper),
-        ("fixed", vtk.vtkFixedPointVolumeRayCastMapper),
-    ):
-        mapper = cls()
+    def __init__(self, vtk: Any, img: Any, cls: Any, pal: Any, meta: Any, size: int) -> None:
+        self.mapper = mapper = cls()
         mapper.SetInputData(img)
         mapper.SetAutoAdjustSampleDistances(0)
         mapper.SetSampleDistance(float(pal.ds))
@@ -195,30 +204,71 @@ def _vtk_times(
         volume = vtk.vtkVolume()
         volume.SetMapper(mapper)
         volume.SetProperty(prop)
-        ren = vtk.vtkRenderer()
+        self.ren = ren = vtk.vtkRenderer()
         ren.AddVolume(volume)
         ren.SetBackground(1, 1, 1)
-        win = vtk.vtkRenderWindow()
+        self.win = win = vtk.vtkRenderWindow()
         win.SetOffScreenRendering(1)
         win.AddRenderer(ren)
         win.SetSize(size, size)
-        cam = ren.GetActiveCamera()
-        cam.ParallelProjectionOn()
-        times = []
-        for k, v in enumerate([views[0], *views]):
-            cam.SetPosition(*v.eye)
-            cam.SetFocalPoint(*v.center)
-            cam.SetViewUp(*v.up)
-            cam.SetParallelScale(v.ortho_height / 2)
-            ren.ResetCameraClippingRange()
-            t = time.perf_counter()
-            win.Render()
-            if k:  # the first render uploads the volume
-                times.append(time.perf_counter() - t)
-        out[name] = _summary(times)
-        out["window"] = type(win).__name__
-        win.Finalize()
-    return out
+        ren.GetActiveCamera().ParallelProjectionOn()
+
+    def render(self, v: Any) -> float:
+        """Wall seconds of one frame of view ``v``."""
+        cam = self.ren.GetActiveCamera()
+        cam.SetPosition(*v.eye)
+        cam.SetFocalPoint(*v.center)
+        cam.SetViewUp(*v.up)
+        cam.SetParallelScale(v.ortho_height / 2)
+        self.ren.ResetCameraClippingRange()
+        t = time.perf_counter()
+        self.win.Render()
+        return time.perf_counter() - t
+
+    def close(self) -> str:
+        name = type(self.win).__name__
+        self.win.Finalize()
+        return name
+
+
+def _vtk_session(
+    brick: Any, meta: Any, style: Any, views: list[Any], size: int, threads: int | None = None
+) -> tuple[dict[str, Any], dict[str, _VtkMapper]]:
+    """VTK's two mappers on the same texels (``{}`` and the reason when VTK is missing);
+    the fixed-point one gets ``threads`` threads (those of our CPU backend) when given.
+    Each has rendered one frame (the first uploads the volume)."""
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    try:
+        import vtk
+        from vtk.util import numpy_support
+    except ImportError as exc:
+        return {"available": False, "reason": str(exc)}, {}
+    if threads:
+        vtk.vtkMultiThreader.SetGlobalMaximumNumberOfThreads(int(threads))
+    from cluster.style import Camera, build_palettes
+
+    pal = build_palettes(style, views[0], meta, Camera.from_view(views[0]))
+    img = vtk.vtkImageData()
+    nz, ny, nx = brick.scalar.shape
+    img.SetDimensions(nx, ny, nz)
+    img.SetSpacing(*map(float, brick.step_xyz))
+    img.SetOrigin(*map(float, brick.origin_xyz))
+    arr = numpy_support.numpy_to_vtk(
+        np.ascontiguousarray(brick.scalar).ravel(), deep=True, array_type=vtk.VTK_UNSIGNED_CHAR
+    )
+    img.GetPointData().SetScalars(arr)
+    info: dict[str, Any] = {
+        "available": True,
+        "version": vtk.vtkVersion.GetVTKVersion(),
+        "threads": vtk.vtkMultiThreader.GetGlobalMaximumNumberOfThreads() or "(all cores)",
+    }
+    mappers = {
+        "gpu": _VtkMapper(vtk, img, vtk.vtkGPUVolumeRayCastMapper, pal, meta, size),
+        "fixed": _VtkMapper(vtk, img, vtk.vtkFixedPointVolumeRayCastMapper, pal, meta, size),
+    }
+    for m in mappers.values():
+        m.render(views[0])
+    return info, mappers
 
 
 def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
@@ -281,7 +331,31 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
         build_palettes(styles["eight"], v, meta)
         t.append(time.perf_counter() - t0)
     results["palettes_8sets_ms"] = float(np.median(t) * 1e3)
-    results["vtk"] = _vtk_times(brick, meta, styles["one"], views, size, results.get("cpu_threads"))
+    # Then without GL (VTK's EGL windows and moderngl's context do not share a
+    # process well, and llvmpipe's frames slow the CPU backend's next ones): the
+    # CPU backend's 1, 2 and 8 sets and VTK's fixed-point mapper take turns view
+    # by view, so the bars compare frames made under the same load.
+    results["vtk"], vtk_mappers = _vtk_session(
+        brick, meta, styles["one"], views, size, results.get("cpu_threads")
+    )
+    if "cpu_threads" in results:
+        from cluster.node.cpu import CpuBrickRenderer
+
+        results["cpu_beside_gl"] = {s: results.pop(f"cpu_{s}") for s, _ in SET_COUNTS}
+        with ExitStack() as stack:
+            cpus = {k: stack.enter_context(CpuBrickRenderer(brick, meta)) for _, k in SET_COUNTS}
+            fixed = vtk_mappers["fixed"].render if vtk_mappers else None
+            timed = _time_cpu_beside_vtk(cpus, styles, views, meta, fixed)
+        if "vtk_fixed" in timed:
+            results["vtk"]["fixed"] = timed.pop("vtk_fixed")
+        results.update(timed)
+    elif vtk_mappers:
+        results["vtk"]["fixed"] = _summary([vtk_mappers["fixed"].render(v) for v in views])
+    if vtk_mappers:
+        gpu = vtk_mappers["gpu"]
+        results["vtk"]["gpu"] = _summary([gpu.render(v) for v in views])
+        results["vtk"]["window"] = gpu.close()
+        vtk_mappers["fixed"].close()
     gpu = results["vtk"].get("gpu")
     if gpu:
         fixed = results["vtk"]["fixed"]["median_s"]
@@ -311,18 +385,19 @@ def headlines(results: dict) -> list[Headline]:
     one = results[f"{prefix}_1set"]["median_s"]
     vtk = results.get("vtk", {})
     gpu, fixed = vtk.get("gpu"), vtk.get("fixed")
+    beside = results[f"{prefix}_1set"]
     heads = [
         Headline(
             f"NPR frame, 1 set, all features ({label})",
-            round(one, 3),
+            round(beside["median_s"], 3),
             "s",
             "VTK fixed-point ray cast" if fixed else "",
             round(fixed["median_s"], 3) if fixed else None,
             f"<= {BAR_VS_VTK_FIXED}x VTK fixed-point",
-            passed=(one <= BAR_VS_VTK_FIXED * fixed["median_s"]) if fixed else None,
+            passed=(beside["median_s"] <= BAR_VS_VTK_FIXED * fixed["median_s"]) if fixed else None,
             note=f"{results['volume']} {results['brick']}^3, {results['size']}^2; "
-            f"ours {_range(results[f'{prefix}_1set'])}"
-            + (f", VTK fixed {_range(fixed)}" if fixed else ""),
+            f"ours {_range(beside)}"
+            + (f", VTK fixed {_range(fixed)}, view by view in turn" if fixed else ""),
         )
     ]
     for suffix, n, bar in (("2sets", 2, BAR_TWO_SETS), ("8sets", 8, BAR_EIGHT_SETS)):
@@ -362,15 +437,16 @@ def headlines(results: dict) -> list[Headline]:
                 Headline(f"GL frame, {n} sets", round(rec["median_s"], 3), "s", note=_range(rec))
             )
     if "cpu_1set" in results:
-        cpu_one = results["cpu_1set"]["median_s"]
+        # Beside GL: the frames timed in turn with GL's (older results have none).
+        cpu_rec = results.get("cpu_beside_gl", {}).get("1set", results["cpu_1set"])
         heads.append(
             Headline(
                 "CPU backend frame, 1 set",
-                round(cpu_one, 3),
+                round(cpu_rec["median_s"], 3),
                 "s",
                 "GL, same views",
                 round(gl_one, 3),
-                note=f"{results.get('cpu_threads', '?')} threads; {_range(results['cpu_1set'])}",
+                note=f"{results.get('cpu_threads', '?')} threads; {_range(cpu_rec)}",
             )
         )
     heads.append(
@@ -389,7 +465,7 @@ def headlines(results: dict) -> list[Headline]:
                 round(fixed["median_s"], 3),
                 "s",
                 f"NPR, 1 set ({label})",
-                round(one, 3),
+                round(beside["median_s"], 3),
                 note=_range(fixed),
             )
         )

@@ -61,8 +61,7 @@ fma4 = _fma_row(4)
 fma8 = _fma_row(8)
 
 
-@intrinsic
-def ld(typingctx: Any, arr: Any, off: Any) -> Any:
+def _ld(typingctx: Any, arr: Any, off: Any) -> Any:
     """``arr.flat[off]`` of a C-contiguous array, ``off`` known to be in range."""
     if not (isinstance(arr, types.Array) and arr.layout == "C"):
         return None
@@ -73,3 +72,6 @@ def ld(typingctx: Any, arr: Any, off: Any) -> Any:
         return builder.load(builder.gep(ary.data, [args[1]], inbounds=True))
 
     return sig, codegen
+
+
+ld: Any = intrinsic(_ld)
