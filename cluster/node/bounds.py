@@ -160,8 +160,16 @@ class BrickFrames:
             raise RuntimeError(f"{type(self).__name__}.render() after release()")
         if not isinstance(seed, int | np.integer) or seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-        occ, walk, rect = self.bounds.frame_walk(
-            palettes, camera, self.block_min, self.block_max, self.block
-        )
+        # Occupancy and walk box follow the transfer functions' visible indices
+        # alone: an orbit or a drag reuses them (a few ms per frame otherwise).
+        visible = packing.visible_indices(palettes)
+        key = visible.tobytes()
+        cached = getattr(self, "_occupancy", None)
+        if cached is None or cached[0] != key:
+            occ = packing.block_occupancy(visible, self.block_min, self.block_max)
+            cached = (key, occ, self.bounds.walk_box(occ, self.block))
+            self._occupancy = cached
+        _, occ, walk = cached
+        rect = (0, 0, 0, 0) if walk is None else screen_rect(camera, *walk)
         self.stats["last_rect"] = rect
         return occ, walk, rect

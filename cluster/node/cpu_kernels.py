@@ -208,13 +208,32 @@ def _shade_ray(
     ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0
     last_block = -1
+    n_prev = n - 2
+    plane = ds * inv_df  # ray parameter from one plane to the next
+    step_x, step_y, step_z = plane * dx, plane * dy, plane * dz
+    step_tx, step_ty, step_tz = step_x * isx, step_y * isy, step_z * isz
+    px = py = pz = tx = ty = tz = t = 0.0
     while n <= n_end:
         steps += 1
-        # p from n afresh: neighbouring bricks classify shared-face samples alike.
-        t = ((n + jit) * ds - of) * inv_df
-        px = ox + t * dx
-        py = oy + t * dy
-        pz = oz + t * dz
+        if n == n_prev + 1 and safe_lo < n <= safe_hi:
+            # The next plane, well inside the owned box: a step along the ray
+            # (its rounding, ~1e-16 of a texel per step, moves no ownership).
+            px += step_x
+            py += step_y
+            pz += step_z
+            tx += step_tx
+            ty += step_ty
+            tz += step_tz
+        else:
+            # p from n afresh: neighbouring bricks classify shared-face samples alike.
+            t = ((n + jit) * ds - of) * inv_df
+            px = ox + t * dx
+            py = oy + t * dy
+            pz = oz + t * dz
+            tx = (px - orx) * isx
+            ty = (py - ory) * isy
+            tz = (pz - orz) * isz
+        n_prev = n
         if n < safe_lo or n > safe_hi:
             if (
                 px < lox
@@ -237,9 +256,6 @@ def _shade_ray(
             if clipped:
                 n += 1
                 continue
-        tx = (px - orx) * isx
-        ty = (py - ory) * isy
-        tz = (pz - orz) * isz
         flx = math.floor(tx)
         fly = math.floor(ty)
         flz = math.floor(tz)
