@@ -116,14 +116,52 @@ def _worker(size: int, repeats: int, seed: int, strategies: list[str]) -> None:
         print("RESULT " + json.dumps(records), flush=True)
 
 
+def _link_rate_worker(size: int, repeats: int) -> None:
+    """Ranks in pairs (0-1, 2-3, ...) swap half an image each way, ``repeats`` times,
+    all pairs at once: the rate each link carries when only the links' own speed
+    and the CPUs behind them limit it (a binary-swap round's traffic)."""
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    rank = comm.Get_rank()
+    partner = rank ^ 1
+    out = np.ones(size * size * 2, np.float32)  # half an RGBA float32 image
+    back = np.empty_like(out)
+    rates: list[float] = []
+    for frame in range(repeats + 1):
+        comm.Barrier()
+        c0, t0 = _counters(), time.perf_counter()
+        if partner < comm.Get_size():
+            comm.Sendrecv(out, partner, 7, back, partner, 7)
+        seconds = time.perf_counter() - t0
+        c1 = _counters()
+        every: Any = comm.gather((c1[0] - c0[0], seconds), 0)
+        if frame and rank == 0:  # the first exchange is a warm-up
+            rates.extend(tx * 8 / max(t, 1e-9) for tx, t in every if tx > 0)
+    if rank == 0:
+        bps = statistics.median(rates)
+        print("RESULT " + json.dumps({"bps": bps, "samples": len(rates)}), flush=True)
+
+
 # -- the launching side ----------------------------------------------------------
 
 
 def _composite(cluster: Any, ranks: int, size: int, repeats: int, seed: int) -> list[dict]:
+    args = ["--worker", "--size", str(size), "--repeats", str(repeats), "--seed", str(seed)]
+    return _mpi(cluster, ranks, args)
+
+
+def _link_rate(cluster: Any, ranks: int, size: int, repeats: int) -> float:
+    """Bits per second one link carried while every pair of ``ranks`` swapped images."""
+    args = ["--link-rate", "--size", str(size), "--repeats", str(repeats)]
+    return float(_mpi(cluster, ranks, args)["bps"])
+
+
+def _mpi(cluster: Any, ranks: int, args: list[str]) -> Any:
+    """The RESULT line of this module's MPI side run on ``ranks`` nodes."""
     from cluster.service.job import Job
 
-    program = [sys.executable, "-m", "mpi4py", "-m", "cluster.bench.network", "--worker"]
-    program += ["--size", str(size), "--repeats", str(repeats), "--seed", str(seed)]
+    program = [sys.executable, "-m", "mpi4py", "-m", "cluster.bench.network", *args]
     with Job(
         cluster.mpiexec(ranks, *program), deadline_s=TIMEOUT_S, env=cluster.vars, name="mpiexec"
     ) as job:
@@ -173,6 +211,7 @@ def run(
         "loadavg_before": list(os.getloadavg()),
         "records": [],
         "unshaped": [],
+        "unshaped_link": [],
         "service": [],
     }
     t0 = time.perf_counter()
@@ -183,6 +222,8 @@ def run(
                 # The local cost right before each measurement, so that both see
                 # the same machine load; more frames: it is the noisier part.
                 cluster.reshape(UNSHAPED)
+                bps = _link_rate(cluster, p, size, 2 * repeats)
+                out["unshaped_link"].append({"rate": label, "workers": p, "bps": bps})
                 for rec in _composite(cluster, p, size, 2 * repeats, seed):
                     out["unshaped"].append({**rec, "rate": label})
                 cluster.reshape(RATES[label])
@@ -220,9 +261,13 @@ def add_predictions(results: dict) -> None:
     """
     from cluster.bench.projection import busiest_link_bytes, compose_gather
 
-    local = {(r["workers"], r["strategy"], r["density"]): r["frame_s"] for r in results["unshaped"]}
+    local = {
+        (r["rate"], r["workers"], r["strategy"], r["density"]): r["frame_s"]
+        for r in results["unshaped"]
+    }
+    own = {(r["rate"], r["workers"]): r["bps"] for r in results.get("unshaped_link", [])}
     for r in results["records"]:
-        key = (r["workers"], r["strategy"], r["density"])
+        key = (r["rate"], r["workers"], r["strategy"], r["density"])
         r["busiest_link_bytes"] = busiest(r)
         dense = busiest_link_bytes(r["strategy"], r["workers"], r["image_bytes"]) * VETH_FRAMING
         r["model_link_bytes"] = dense if r["density"] == "dense" else None
@@ -231,6 +276,7 @@ def add_predictions(results: dict) -> None:
             local_s=local.get(key, 0.0),
             wire_bytes=None if r["density"] == "dense" else r["busiest_link_bytes"],
             framing=VETH_FRAMING,
+            base_bps=own.get((r["rate"], r["workers"])),
         )  # fmt: skip
         r["predicted_over_measured"] = r["predicted"]["total_s"] / r["frame_s"]
 
@@ -398,6 +444,7 @@ def table(results: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cluster.bench.network")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--link-rate", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--size", type=int, default=SIZE)
     parser.add_argument("--repeats", type=int, default=None)
     parser.add_argument("--seed", type=int, default=0)
@@ -409,6 +456,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.worker:
         _worker(args.size, args.repeats or 1, args.seed, args.strategies.split(","))
+        return 0
+    if args.link_rate:
+        _link_rate_worker(args.size, args.repeats or 1)
         return 0
     results = run(
         rates=tuple(args.rates.split(",")),

@@ -218,6 +218,7 @@ def compose_gather(
     local_s: float = 0.0,
     wire_bytes: float | None = None,
     framing: float = FRAMING,
+    base_bps: float | None = None,
 ) -> dict[str, float]:
     """Compose + gather seconds per frame over links of ``bandwidth`` bit/s.
 
@@ -228,13 +229,25 @@ def compose_gather(
     bottleneck (blending, packing, the TCP stack, message latency, ranks
     sharing cores), measured with the shaping lifted. The two are added: the
     strategies blend between transfers, and the gather follows the compose.
+
+    ``base_bps``: the rate the links carried in that unshaped measurement.
+    Then ``local_s`` already holds the bytes' transfer at that rate, and a
+    shaped link does not add its time to it: the bytes flow at the slower of
+    the two rates, so ``local_s - bytes / base_bps`` is the frame's cost
+    besides the transfer and ``bytes / min(bandwidth, base_bps)`` the
+    transfer. (Without it the wire is counted twice where ``bandwidth``
+    nears the links' own speed: +30-60 % at 10 Gb/s here.)
     """
     if bandwidth <= 0:
         raise ValueError(f"bandwidth must be > 0 bit/s, got {bandwidth}")
+    if base_bps is not None and base_bps <= 0:
+        raise ValueError(f"base_bps must be > 0 bit/s, got {base_bps}")
     if wire_bytes is None:
         wire_bytes = busiest_link_bytes(strategy, workers, image_bytes) * framing
-    wire = wire_bytes * 8 / bandwidth
-    return {"wire_s": wire, "local_s": local_s, "total_s": wire + local_s,
+    rate = bandwidth if base_bps is None else min(bandwidth, base_bps)
+    wire = wire_bytes * 8 / rate
+    other = local_s if base_bps is None else max(local_s - wire_bytes * 8 / base_bps, 0.0)
+    return {"wire_s": wire, "local_s": local_s, "other_s": other, "total_s": wire + other,
             "wire_bytes": wire_bytes}  # fmt: skip
 
 
