@@ -70,7 +70,7 @@ def warm_up() -> None:
         np.zeros(1, np.uint8),
         np.zeros((1, 256, K.COLS), np.float32),
         np.zeros((1, 256, K.POS_COLS), np.float32),
-        np.zeros(256, np.float32),
+        np.zeros(256, np.uint8),
         np.zeros((1, K.N_SETV), np.float64),
         np.ones(K.N_GEO, np.float64),
         np.zeros(K.N_IPAR, np.int64),
@@ -100,7 +100,9 @@ def pack_tables(pal: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     each entry's rgba and the step to the next one (a linear blend is one
     multiply-add); ``setv`` holds per set the position axis scaled to the
     table's coordinate, whether Pos varies (a constant one is read once, not
-    interpolated per sample), that constant and the silhouette colour.
+    interpolated per sample), that constant and the silhouette colour;
+    ``any_alpha`` is ``(256,)`` uint8, bit ``k`` set where set ``k``'s TF alpha
+    is above 0 (a sample skips the sets none of its 8 corners can show).
     """
     tf = np.asarray(pal.tf, np.float32)
     k = tf.shape[0]
@@ -123,7 +125,10 @@ def pack_tables(pal: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     setv[:, K.S_POS_ON] = [float(np.any(entries[i] != entries[i, :1])) for i in range(k)]
     setv[:, K.S_POS : K.S_POS + 4] = entries[:, 0]
     setv[:, K.S_SIL : K.S_SIL + 3] = np.asarray(pal.sil_color, np.float64).reshape(k, 3)
-    any_alpha = np.ascontiguousarray(tf[:, :, 3].max(axis=0))
+    # bit k of any_alpha[i]: set k's TF alpha at index i is above 0
+    any_alpha = np.zeros(256, np.uint8)
+    for i in range(k):
+        any_alpha |= (tf[i, :, 3] > 0).astype(np.uint8) << np.uint8(i)
     depth_on = bool(np.any(np.asarray(pal.depth_near) != np.asarray(pal.depth_far)))
     return table, pos, any_alpha, setv, depth_on
 

@@ -305,17 +305,13 @@ def _shade_ray(
         v5 = ld(vox, i + oz1 + ox1)
         v6 = ld(vox, i + oz1 + oy1)
         v7 = ld(vox, i + oz1 + oy1 + ox1)
-        # Cheap early-out: no set has alpha at any of the 8 scalar indices.
-        if (
-            ld(anya, v0 & 255) == 0.0
-            and ld(anya, v1 & 255) == 0.0
-            and ld(anya, v2 & 255) == 0.0
-            and ld(anya, v3 & 255) == 0.0
-            and ld(anya, v4 & 255) == 0.0
-            and ld(anya, v5 & 255) == 0.0
-            and ld(anya, v6 & 255) == 0.0
-            and ld(anya, v7 & 255) == 0.0
-        ):
+        # Which sets have alpha at any of the 8 scalar indices (bit k: set k);
+        # none: nothing to shade.
+        sets = (
+            ld(anya, v0 & 255) | ld(anya, v1 & 255) | ld(anya, v2 & 255) | ld(anya, v3 & 255)
+            | ld(anya, v4 & 255) | ld(anya, v5 & 255) | ld(anya, v6 & 255) | ld(anya, v7 & 255)
+        )  # fmt: skip
+        if sets == 0:
             n += 1
             continue
         shaded += 1
@@ -337,6 +333,8 @@ def _shade_ray(
             dr, dg, db = np.float32(near_r), np.float32(near_g), np.float32(near_b)
         # Layers of one sample, front first: P2_K, P1_K, ..., P2_1, P1_1.
         for k in range(nsets - 1, -1, -1):
+            if (sets >> k) & 1 == 0:
+                continue  # no alpha at any corner: every layer of this set is clear
             base = k * 256 * COLS
             acct = (z32, z32, z32, z32)
             acct = fma4(acct, w0, pal, base + (v0 & 255) * COLS)
