@@ -255,6 +255,53 @@ def test_occupied_depth_range_changes_no_sample(blob, seed, monkeypatch):
     assert any(img[..., 3].max() > 0.2 for img in bounded), "the cases must show something"
 
 
+def _owned_samples(lo, hi, o, d, ds=0.01):
+    """(samples the kernel reads, samples the exact per-sample test owns) of one
+    ray through an empty-free 9^3 grid over the owned box [lo, hi)."""
+    from cluster.node import cpu_kernels as K
+
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    step = (hi - lo) / 8
+    geo = np.zeros(K.N_GEO)
+    ip = np.zeros(K.N_IPAR, np.int64)
+    for off, value in (
+        (K.G_ORIGIN, lo), (K.G_STEP, step), (K.G_INV_STEP, 1 / step),
+        (K.G_OWN_LO, lo), (K.G_OWN_HI, hi), (K.G_WALK_LO, lo), (K.G_WALK_HI, hi), (K.G_FWD, d),
+    ):  # fmt: skip
+        geo[off : off + 3] = value
+    geo[K.G_DS], geo[K.G_CORR], geo[K.G_RADIUS], geo[K.G_STOP] = ds, 1.0, 1.0, 0.999
+    ip[K.I_DIM : K.I_DIM + 3], ip[K.I_NB : K.I_NB + 3] = 9, 3
+    ip[K.I_SHIFT], ip[K.I_THREADS] = 2, 1
+    counts = K._shade_ray(
+        np.zeros((1, 1, 4), np.float32), 0, 0, *o, *d, 0.0, -1e300, 1e300,
+        np.zeros(9**3, np.uint32), np.zeros(27, np.uint8), np.zeros((1, 256, K.COLS), np.float32),
+        np.zeros((1, 256, K.POS_COLS), np.float32), np.zeros(256, np.uint8),
+        np.zeros((1, K.N_SETV)), geo, ip, np.zeros((0, 4)),
+    )  # fmt: skip
+    of, df = float(np.dot(o, d)), float(np.dot(d, d))
+    exact = 0
+    for n in range(-1000, 1000):
+        t = ((n + 0.0) * ds - of) / df
+        p = [o[i] + t * d[i] for i in range(3)]
+        exact += all(lo[i] <= p[i] < hi[i] for i in range(3))
+    return counts[2], exact
+
+
+def test_a_ray_nearly_in_a_shared_face_is_drawn_by_exactly_one_brick():
+    """A ray 4 float steps from the face x = 0.25 between two bricks, moving 6e-17
+    along x per unit (a view along z with trigonometry's rounding in it): its
+    computed positions cross the face far from where the exact ray does. Each
+    brick keeps exactly the samples its per-sample test owns, so the two
+    together keep every sample once (the walk box and the owned-interval fast
+    path both allow for that rounding)."""
+    o = (0.25 - 4 * 2.0**-55, 0.1, -2.0)
+    d = (6e-17, 0.0, 1.0)
+    left = _owned_samples((-0.25, -1, -1), (0.25, 1, 1), o, d)
+    right = _owned_samples((0.25, -1, -1), (0.75, 1, 1), o, d)
+    assert left[0] == left[1] and right[0] == right[1], (left, right)
+    assert left[1] + right[1] == 200  # z from -1 to 1 at ds = 0.01
+
+
 def test_stats_release_and_empty_frames(blob):
     brick = blob.bricks[0]
     vw = view()

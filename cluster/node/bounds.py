@@ -3,7 +3,7 @@
 ::
 
     Brick + VolumeMeta --BrickBounds.of--> owned box (outer faces widened)
-    Palettes + block min/max --frame_walk--> occupied blocks -> walk box
+    Palettes + block min/max --BrickFrames._begin--> occupied blocks -> walk box
                                              -> screen rectangle of the frame
 
 One implementation, so the two backends keep exactly the same samples: the
@@ -124,20 +124,6 @@ class BrickBounds:
         if np.any(hi < lo):
             return None
         return lo, hi
-
-    def frame_walk(
-        self,
-        palettes: Any,
-        camera: Any,
-        block_min: np.ndarray,
-        block_max: np.ndarray,
-        block: int,
-    ) -> tuple[np.ndarray, Box | None, Rect]:
-        """One frame's block occupancy, walk box (None: nothing visible) and screen rect."""
-        occ = packing.block_occupancy(packing.visible_indices(palettes), block_min, block_max)
-        walk = self.walk_box(occ, block)
-        rect = (0, 0, 0, 0) if walk is None else screen_rect(camera, *walk)
-        return occ, walk, rect
 
 
 class BrickFrames:

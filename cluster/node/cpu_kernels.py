@@ -142,15 +142,28 @@ def _shade_ray(
     ix = 1.0 / dx if mx else 0.0
     iy = 1.0 / dy if my else 0.0
     iz = 1.0 / dz if mz else 0.0
-    t0, t1 = _slab(
-        ox, oy, oz, ix, iy, iz, mx, my, mz,
-        geo[G_WALK_LO], geo[G_WALK_LO + 1], geo[G_WALK_LO + 2],
-        geo[G_WALK_HI], geo[G_WALK_HI + 1], geo[G_WALK_HI + 2],
-    )  # fmt: skip
     lox, loy, loz = geo[G_OWN_LO], geo[G_OWN_LO + 1], geo[G_OWN_LO + 2]
     hix, hiy, hiz = geo[G_OWN_HI], geo[G_OWN_HI + 1], geo[G_OWN_HI + 2]
-    # Where every sample is owned and inside every clip plane for sure.
-    s0, s1 = _slab(ox, oy, oz, ix, iy, iz, mx, my, mz, lox, loy, loz, hix, hiy, hiz)
+    # Far more than a sample position's rounding, per axis: a ray nearly
+    # parallel to a face moves so little per plane that its computed positions
+    # cross the face long before (or after) the exact crossing.
+    eps_x = 1e-9 * (1.0 + max(abs(lox), abs(hix)))
+    eps_y = 1e-9 * (1.0 + max(abs(loy), abs(hiy)))
+    eps_z = 1e-9 * (1.0 + max(abs(loz), abs(hiz)))
+    # The walk: the walk box grown by that much, so the per-sample test (on
+    # the computed positions, as the reference's) decides at its faces.
+    t0, t1 = _slab(
+        ox, oy, oz, ix, iy, iz, mx, my, mz,
+        geo[G_WALK_LO] - eps_x, geo[G_WALK_LO + 1] - eps_y, geo[G_WALK_LO + 2] - eps_z,
+        geo[G_WALK_HI] + eps_x, geo[G_WALK_HI + 1] + eps_y, geo[G_WALK_HI + 2] + eps_z,
+    )  # fmt: skip
+    # [s0, s1]: where every sample is owned and inside every clip plane for
+    # sure: the owned box and the clip planes pulled in by that much (a ray
+    # lying in a face is never inside).
+    s0, s1 = _slab(
+        ox, oy, oz, ix, iy, iz, mx, my, mz,
+        lox + eps_x, loy + eps_y, loz + eps_z, hix - eps_x, hiy - eps_y, hiz - eps_z,
+    )  # fmt: skip
     if persp:
         t0 = max(t0, 0.0)
         s0 = max(s0, 0.0)
@@ -158,12 +171,17 @@ def _shade_ray(
         # Keep n . p <= d; narrow the walk, the exact test is per sample below.
         nd = clip[c, 0] * dx + clip[c, 1] * dy + clip[c, 2] * dz
         no = clip[c, 0] * ox + clip[c, 1] * oy + clip[c, 2] * oz
+        inner = clip[c, 3] - 1e-9 * (1.0 + abs(clip[c, 3]) + abs(no))
         if nd > 0.0:
             t1 = min(t1, (clip[c, 3] - no) / nd)
+            s1 = min(s1, (inner - no) / nd)
         elif nd < 0.0:
             t0 = max(t0, (clip[c, 3] - no) / nd)
+            s0 = max(s0, (inner - no) / nd)
         elif no > clip[c, 3]:
             return 0, 0, 0, 0
+        elif no > inner:
+            s0, s1 = 1.0, 0.0
     if not t0 <= t1:
         return 0, 0, 0, 0
     fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
@@ -176,18 +194,10 @@ def _shade_ray(
     # Only where something is occupied (the lattice number is dot(p, forward) / ds).
     n = max(n, int(math.floor(min(max(d_lo * inv_ds - jit, -1e15), 1e15))) - 1)
     n_end = min(n_end, int(math.ceil(min(max(d_hi * inv_ds - jit, -1e15), 1e15))) + 1)
-    # Samples strictly between the owned box's (and clip planes') entry and exit
-    # planes, a lattice step clear of each, need no per-sample test. A ray that
-    # does not move along an axis and lies in a face of the owned box is tested
-    # at every sample (the face's open/closed rule decides it).
+    # Samples n with safe_lo <= n <= safe_hi lie inside [s0, s1] with a
+    # lattice plane to spare on either side: no per-sample test.
     safe_lo = int(math.ceil(_lattice(of, max(s0, t0), df, inv_ds, jit))) + 1
     safe_hi = int(math.floor(_lattice(of, min(s1, t1), df, inv_ds, jit))) - 1
-    if (
-        (not mx and (ox == lox or ox == hix))
-        or (not my and (oy == loy or oy == hiy))
-        or (not mz and (oz == loz or oz == hiz))
-    ):
-        safe_hi = safe_lo - 1
     nx, ny, nz = ipar[I_DIM], ipar[I_DIM + 1], ipar[I_DIM + 2]
     nxy = nx * ny
     nbx, nby, nbz = ipar[I_NB], ipar[I_NB + 1], ipar[I_NB + 2]
@@ -216,7 +226,7 @@ def _shade_ray(
     while n <= n_end:
         steps += 1
         if n == n_prev + 1 and safe_lo < n <= safe_hi:
-            # The next plane, well inside the owned box: a step along the ray
+            # The next plane after one inside the safe range: a step along the ray
             # (its rounding, ~1e-16 of a texel per step, moves no ownership).
             px += step_x
             py += step_y
@@ -271,15 +281,17 @@ def _shade_ray(
             if empty > 0:
                 # Inside an empty cube of blocks: jump to the first lattice plane
                 # at or past its exit (staying on the lattice).
+                # (The cube pulled in by eps: a ray nearly parallel to its face
+                # leaves it no later than its computed positions do.)
                 rr = empty - 1
                 _, t_exit = _slab(
                     ox, oy, oz, ix, iy, iz, mx, my, mz,
-                    orx + ((bx - rr) * bsize) * stx,
-                    ory + ((by - rr) * bsize) * sty,
-                    orz + ((bz - rr) * bsize) * stz,
-                    orx + ((bx + rr + 1) * bsize) * stx,
-                    ory + ((by + rr + 1) * bsize) * sty,
-                    orz + ((bz + rr + 1) * bsize) * stz,
+                    orx + ((bx - rr) * bsize) * stx + eps_x,
+                    ory + ((by - rr) * bsize) * sty + eps_y,
+                    orz + ((bz - rr) * bsize) * stz + eps_z,
+                    orx + ((bx + rr + 1) * bsize) * stx - eps_x,
+                    ory + ((by + rr + 1) * bsize) * sty - eps_y,
+                    orz + ((bz + rr + 1) * bsize) * stz - eps_z,
                 )  # fmt: skip
                 # (a hair early: rounding must never land past a visible sample)
                 n = max(n + 1, int(math.ceil(_lattice(of, t_exit, df, inv_ds, jit) - 1e-9)))

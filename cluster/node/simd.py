@@ -9,6 +9,10 @@ calls. ``ld`` reads an element by flat index without numba's negative-index
 wrap (two instructions per read in the hottest loop).
 
 The caller guarantees the flat offsets are in range; nothing is checked.
+
+numba's on-disk cache of the kernels is keyed on ``cpu_kernels.py``, not on
+this module: after editing this file, touch ``cpu_kernels.py`` (or clear its
+``__pycache__``) so the kernels are compiled again.
 """
 
 from __future__ import annotations
