@@ -117,9 +117,15 @@ def _slab(o0, o1, o2, i0, i1, i2, m0, m1, m2, lo0, lo1, lo2, hi0, hi1, hi2):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
+def _plane(depth, inv_ds, jit):
+    """The lattice coordinate ``depth / ds - jitter`` of ``depth = dot(p, forward)``, clamped."""
+    return min(max(depth * inv_ds - jit, -1e15), 1e15)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def _lattice(of, t, df, inv_ds, jit):
-    """The lattice coordinate ``dot(p, forward) / ds - jitter`` at ray parameter ``t``, clamped."""
-    return min(max((of + t * df) * inv_ds - jit, -1e15), 1e15)
+    """:func:`_plane` at ray parameter ``t`` (``of``, ``df``: origin, direction along forward)."""
+    return _plane(of + t * df, inv_ds, jit)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -192,8 +198,8 @@ def _shade_ray(
     n = int(math.ceil(_lattice(of, t0, df, inv_ds, jit))) - 1
     n_end = int(math.floor(_lattice(of, t1, df, inv_ds, jit))) + 1
     # Only where something is occupied (the lattice number is dot(p, forward) / ds).
-    n = max(n, int(math.floor(min(max(d_lo * inv_ds - jit, -1e15), 1e15))) - 1)
-    n_end = min(n_end, int(math.ceil(min(max(d_hi * inv_ds - jit, -1e15), 1e15))) + 1)
+    n = max(n, int(math.floor(_plane(d_lo, inv_ds, jit))) - 1)
+    n_end = min(n_end, int(math.ceil(_plane(d_hi, inv_ds, jit))) + 1)
     # Samples n with safe_lo <= n <= safe_hi lie inside [s0, s1] with a
     # lattice plane to spare on either side: no per-sample test.
     safe_lo = int(math.ceil(_lattice(of, max(s0, t0), df, inv_ds, jit))) + 1
@@ -422,7 +428,17 @@ def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, b
     split of a ``prange`` hands each thread a contiguous block of rows, and a
     block through the object costs far more than one past it).
     """
-    x0, y0, w, h = ipar[I_RECT], ipar[I_RECT + 1], ipar[I_RECT + 2], ipar[I_RECT + 3]
+    h = ipar[I_RECT + 3]
+    lanes = max(min(ipar[I_THREADS], h), 1)
+    for lane in prange(lanes):
+        for row in range(lane, h, lanes):
+            _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds):
+    """One row of :func:`render_rect`."""
+    x0, y0, w = ipar[I_RECT], ipar[I_RECT + 1], ipar[I_RECT + 2]
     seed = ipar[I_SEED]
     width, height = geo[G_W], geo[G_H]
     hxw, hyw = geo[G_HALF_X], geo[G_HALF_Y]
@@ -431,23 +447,6 @@ def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, b
     fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
     rx, ry, rz = geo[G_RIGHT], geo[G_RIGHT + 1], geo[G_RIGHT + 2]
     ux, uy, uz = geo[G_UP], geo[G_UP + 1], geo[G_UP + 2]
-    lanes = max(min(ipar[I_THREADS], h), 1)
-    for lane in prange(lanes):
-        for row in range(lane, h, lanes):
-            _cast_row(
-                out, counts, row, x0, y0, w, seed, width, height, hxw, hyw, persp,
-                ex, ey, ez, fx, fy, fz, rx, ry, rz, ux, uy, uz,
-                vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds,
-            )  # fmt: skip
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _cast_row(
-    out, counts, row, x0, y0, w, seed, width, height, hxw, hyw, persp,
-    ex, ey, ez, fx, fy, fz, rx, ry, rz, ux, uy, uz,
-    vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds,
-):  # fmt: skip
-    """One row of :func:`render_rect`."""
     py = y0 + row
     ndy = 1.0 - (py + 0.5) / height * 2.0
     c0 = c1 = c2 = c3 = c4 = 0
@@ -504,15 +503,10 @@ def depth_bounds(bounds, boxes, geo, ipar):
     a ray may start and end at its pixel's range; a pixel no box covers gets
     ``lo > hi``.
     """
-    x0r, y0r, w, h = ipar[I_RECT], ipar[I_RECT + 1], ipar[I_RECT + 2], ipar[I_RECT + 3]
-    persp = ipar[I_PERSP] != 0
-    W, H = geo[G_W], geo[G_H]
-    hx, hy = geo[G_HALF_X], geo[G_HALF_Y]
-    ex, ey, ez = geo[G_EYE], geo[G_EYE + 1], geo[G_EYE + 2]
-    fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
-    rx, ry, rz = geo[G_RIGHT], geo[G_RIGHT + 1], geo[G_RIGHT + 2]
-    ux, uy, uz = geo[G_UP], geo[G_UP + 1], geo[G_UP + 2]
-    nbox = boxes.shape[0]
+    w, h = ipar[I_RECT + 2], ipar[I_RECT + 3]
+    hulls = np.empty((boxes.shape[0], 6), np.float64)
+    for j in prange(boxes.shape[0]):
+        _project_box(hulls, j, boxes, geo, ipar)
     bands = max(min(ipar[I_THREADS] * 4, h), 1)
     for band in prange(bands):
         r_lo = band * h // bands
@@ -521,46 +515,64 @@ def depth_bounds(bounds, boxes, geo, ipar):
             for cc in range(w):
                 bounds[rr, cc, 0] = 1e300
                 bounds[rr, cc, 1] = -1e300
-        for j in range(nbox):
-            dmin, dmax = 1e300, -1e300
-            sx0, sx1, sy0, sy1 = 1e300, -1e300, 1e300, -1e300
-            behind = False
-            for c in range(8):
-                cx = boxes[j, 3] if c & 1 else boxes[j, 0]
-                cy = boxes[j, 4] if c & 2 else boxes[j, 1]
-                cz = boxes[j, 5] if c & 4 else boxes[j, 2]
-                d = cx * fx + cy * fy + cz * fz
-                dmin = min(dmin, d)
-                dmax = max(dmax, d)
-                qx, qy, qz = cx - ex, cy - ey, cz - ez
-                a = qx * rx + qy * ry + qz * rz
-                b = qx * ux + qy * uy + qz * uz
-                if persp:
-                    depth = qx * fx + qy * fy + qz * fz
-                    if depth <= 1e-9:
-                        behind = True
-                        continue
-                    a /= depth
-                    b /= depth
-                sxp = (a / hx + 1.0) * 0.5 * W - 0.5
-                syp = (1.0 - b / hy) * 0.5 * H - 0.5
-                sx0 = min(sx0, sxp)
-                sx1 = max(sx1, sxp)
-                sy0 = min(sy0, syp)
-                sy1 = max(sy1, syp)
-            if behind:
-                c_lo, c_hi, q_lo, q_hi = 0, w - 1, r_lo, r_hi - 1
-            else:
-                c_lo = max(int(math.floor(max(sx0, -1e9))) - 1 - x0r, 0)
-                c_hi = min(int(math.ceil(min(sx1, 1e9))) + 1 - x0r, w - 1)
-                q_lo = max(int(math.floor(max(sy0, -1e9))) - 1 - y0r, r_lo)
-                q_hi = min(int(math.ceil(min(sy1, 1e9))) + 1 - y0r, r_hi - 1)
+        for j in range(hulls.shape[0]):
+            dmin, dmax = hulls[j, 0], hulls[j, 1]
+            c_lo, c_hi = int(hulls[j, 2]), int(hulls[j, 3])
+            q_lo, q_hi = max(int(hulls[j, 4]), r_lo), min(int(hulls[j, 5]), r_hi - 1)
             for rr in range(q_lo, q_hi + 1):
                 for cc in range(c_lo, c_hi + 1):
                     if dmin < bounds[rr, cc, 0]:
                         bounds[rr, cc, 0] = dmin
                     if dmax > bounds[rr, cc, 1]:
                         bounds[rr, cc, 1] = dmax
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _project_box(hulls, j, boxes, geo, ipar):
+    """``hulls[j]``: box ``j``'s depth range and pixel hull in the rectangle
+    (dmin, dmax, first and last column, first and last row)."""
+    x0r, y0r, w, h = ipar[I_RECT], ipar[I_RECT + 1], ipar[I_RECT + 2], ipar[I_RECT + 3]
+    persp = ipar[I_PERSP] != 0
+    W, H = geo[G_W], geo[G_H]
+    hx, hy = geo[G_HALF_X], geo[G_HALF_Y]
+    ex, ey, ez = geo[G_EYE], geo[G_EYE + 1], geo[G_EYE + 2]
+    fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
+    rx, ry, rz = geo[G_RIGHT], geo[G_RIGHT + 1], geo[G_RIGHT + 2]
+    ux, uy, uz = geo[G_UP], geo[G_UP + 1], geo[G_UP + 2]
+    dmin, dmax = 1e300, -1e300
+    sx0, sx1, sy0, sy1 = 1e300, -1e300, 1e300, -1e300
+    behind = False
+    for c in range(8):
+        cx = boxes[j, 3] if c & 1 else boxes[j, 0]
+        cy = boxes[j, 4] if c & 2 else boxes[j, 1]
+        cz = boxes[j, 5] if c & 4 else boxes[j, 2]
+        d = cx * fx + cy * fy + cz * fz
+        dmin = min(dmin, d)
+        dmax = max(dmax, d)
+        qx, qy, qz = cx - ex, cy - ey, cz - ez
+        a = qx * rx + qy * ry + qz * rz
+        b = qx * ux + qy * uy + qz * uz
+        if persp:
+            depth = qx * fx + qy * fy + qz * fz
+            if depth <= 1e-9:
+                behind = True
+                continue
+            a /= depth
+            b /= depth
+        sxp = (a / hx + 1.0) * 0.5 * W - 0.5
+        syp = (1.0 - b / hy) * 0.5 * H - 0.5
+        sx0 = min(sx0, sxp)
+        sx1 = max(sx1, sxp)
+        sy0 = min(sy0, syp)
+        sy1 = max(sy1, syp)
+    hulls[j, 0], hulls[j, 1] = dmin, dmax
+    if behind:
+        hulls[j, 2], hulls[j, 3], hulls[j, 4], hulls[j, 5] = 0, w - 1, 0, h - 1
+    else:
+        hulls[j, 2] = max(int(math.floor(max(sx0, -1e9))) - 1 - x0r, 0)
+        hulls[j, 3] = min(int(math.ceil(min(sx1, 1e9))) + 1 - x0r, w - 1)
+        hulls[j, 4] = max(int(math.floor(max(sy0, -1e9))) - 1 - y0r, 0)
+        hulls[j, 5] = min(int(math.ceil(min(sy1, 1e9))) + 1 - y0r, h - 1)
 
 
 @njit(cache=True)
