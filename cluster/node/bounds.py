@@ -71,6 +71,8 @@ class EmptyDistance:
         self.occupied: np.ndarray | None = None
 
     def update(self, occupied: np.ndarray) -> np.ndarray | None:
+        if occupied is self.occupied:  # BrickFrames hands back its cached array
+            return None
         if self.occupied is not None and np.array_equal(occupied, self.occupied):
             return None
         self.occupied = occupied
@@ -140,6 +142,8 @@ class BrickFrames:
     block_max: np.ndarray
     stats: dict[str, Any]
     _released: bool
+    #: (the TFs' visible indices as bytes, occupancy, walk box) of the last frame.
+    _occupancy: tuple[bytes, np.ndarray, Box | None] | None = None
 
     def _begin(self, palettes: Any, camera: Any, seed: int) -> tuple[np.ndarray, Box | None, Rect]:
         if self._released:
@@ -150,7 +154,7 @@ class BrickFrames:
         # alone: an orbit or a drag reuses them (a few ms per frame otherwise).
         visible = packing.visible_indices(palettes)
         key = visible.tobytes()
-        cached = getattr(self, "_occupancy", None)
+        cached = self._occupancy
         if cached is None or cached[0] != key:
             occ = packing.block_occupancy(visible, self.block_min, self.block_max)
             cached = (key, occ, self.bounds.walk_box(occ, self.block))
