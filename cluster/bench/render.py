@@ -108,60 +108,31 @@ def _time_npr(renderer: Any, style: Any, views: list[Any], meta: Any) -> dict[st
     return _summary(walls, cpus)
 
 
-def _time_side_by_side(
-    renderers: dict[str, Any],
-    style: Any,
+def _time_in_turn(
+    jobs: dict[str, tuple[Any, Any]],
     views: list[Any],
     meta: Any,
     peers: dict[str, Any] | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Per renderer (and per peer: a callable timing one view), every view's frame
-    time; all take turns view by view, so load from elsewhere falls on them alike."""
+    """Every view's frame time of each job (a renderer and the style it renders)
+    and each peer (a callable timing one view); all take turns view by view, so
+    load from elsewhere falls on them alike."""
     from cluster.style import Camera, build_palettes
 
     peers = peers or {}
-    walls: dict[str, list[float]] = {k: [] for k in [*renderers, *peers]}
-    cpus: dict[str, list[float]] = {k: [] for k in renderers}
+    walls: dict[str, list[float]] = {k: [] for k in [*jobs, *peers]}
+    cpus: dict[str, list[float]] = {k: [] for k in jobs}
     for v in views:
         cam = Camera.from_view(v)
-        for name, r in renderers.items():
+        for name, peer in peers.items():
+            walls[name].append(peer(v))
+        for name, (r, style) in jobs.items():
             t, c = time.perf_counter(), time.process_time()
             r.render(build_palettes(style, v, meta, cam), cam)
             walls[name].append(time.perf_counter() - t)
             cpus[name].append(time.process_time() - c)
-        for name, peer in peers.items():
-            walls[name].append(peer(v))
-    out = {k: _summary(walls[k], cpus[k]) for k in renderers}
+    out = {k: _summary(walls[k], cpus[k]) for k in jobs}
     out.update({k: _summary(walls[k]) for k in peers})
-    return out
-
-
-def _time_cpu_beside_vtk(
-    cpus: dict[str, Any], styles: dict[str, Any], views: list[Any], meta: Any, vtk_fixed: Any
-) -> dict[str, Any]:
-    """``cpu_1set``, ``cpu_2sets``, ``cpu_8sets`` (and ``vtk_fixed`` when
-    ``vtk_fixed`` times a view): every view rendered by each in turn. ``cpus``
-    holds a CPU renderer per style key, so each keeps its style's occupancy
-    (as a served style does) instead of rebuilding it every frame."""
-    from cluster.style import Camera, build_palettes
-
-    for _, key in SET_COUNTS:  # warm-up: occupancy of each style
-        _time_npr(cpus[key], styles[key], views[:1], meta)
-    walls: dict[str, list[float]] = {s: [] for s, _ in SET_COUNTS}
-    cpu_s: dict[str, list[float]] = {s: [] for s, _ in SET_COUNTS}
-    fixed: list[float] = []
-    for v in views:
-        cam = Camera.from_view(v)
-        if vtk_fixed is not None:
-            fixed.append(vtk_fixed(v))
-        for suffix, key in SET_COUNTS:
-            t, c = time.perf_counter(), time.process_time()
-            cpus[key].render(build_palettes(styles[key], v, meta, cam), cam)
-            walls[suffix].append(time.perf_counter() - t)
-            cpu_s[suffix].append(time.process_time() - c)
-    out: dict[str, Any] = {f"cpu_{s}": _summary(walls[s], cpu_s[s]) for s, _ in SET_COUNTS}
-    if fixed:
-        out["vtk_fixed"] = _summary(fixed)
     return out
 
 
@@ -313,7 +284,8 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
             for suffix, key in SET_COUNTS:
                 for r in rs.values():  # warm-up: compile, first upload, occupancy
                     _time_npr(r, styles[key], views[:1], meta)
-                for name, rec in _time_side_by_side(rs, styles[key], views, meta).items():
+                jobs: dict[str, tuple[Any, Any]] = {n: (r, styles[key]) for n, r in rs.items()}
+                for name, rec in _time_in_turn(jobs, views, meta).items():
                     results[f"{name}_{suffix}"] = rec
             results["voxel_bytes_uploaded"] = rs["npr"].stats["voxel_bytes_uploaded"]
             results["last_frame_bytes"] = rs["npr"].stats["last_frame_bytes"]
@@ -338,19 +310,23 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
     results["vtk"], vtk_mappers = _vtk_session(
         brick, meta, styles["one"], views, size, results.get("cpu_threads")
     )
-    if "cpu_threads" in results:
-        from cluster.node.cpu import CpuBrickRenderer
+    with ExitStack() as stack:
+        jobs = {}
+        if "cpu_threads" in results:
+            from cluster.node.cpu import CpuBrickRenderer
 
-        results["cpu_beside_gl"] = {s: results.pop(f"cpu_{s}") for s, _ in SET_COUNTS}
-        with ExitStack() as stack:
-            cpus = {k: stack.enter_context(CpuBrickRenderer(brick, meta)) for _, k in SET_COUNTS}
-            fixed = vtk_mappers["fixed"].render if vtk_mappers else None
-            timed = _time_cpu_beside_vtk(cpus, styles, views, meta, fixed)
-        if "vtk_fixed" in timed:
-            results["vtk"]["fixed"] = timed.pop("vtk_fixed")
-        results.update(timed)
-    elif vtk_mappers:
-        results["vtk"]["fixed"] = _summary([vtk_mappers["fixed"].render(v) for v in views])
+            results["cpu_beside_gl"] = {s: results.pop(f"cpu_{s}") for s, _ in SET_COUNTS}
+            # A renderer per style, so each keeps its style's occupancy (as a
+            # served style does) instead of rebuilding it every frame.
+            for suffix, key in SET_COUNTS:
+                cpu = stack.enter_context(CpuBrickRenderer(brick, meta))
+                _time_npr(cpu, styles[key], views[:1], meta)  # warm-up: occupancy
+                jobs[f"cpu_{suffix}"] = (cpu, styles[key])
+        peers = {"vtk_fixed": vtk_mappers["fixed"].render} if vtk_mappers else {}
+        timed = _time_in_turn(jobs, views, meta, peers)
+    if "vtk_fixed" in timed:
+        results["vtk"]["fixed"] = timed.pop("vtk_fixed")
+    results.update(timed)
     if vtk_mappers:
         gpu = vtk_mappers["gpu"]
         results["vtk"]["gpu"] = _summary([gpu.render(v) for v in views])
@@ -385,18 +361,17 @@ def headlines(results: dict) -> list[Headline]:
     one = results[f"{prefix}_1set"]["median_s"]
     vtk = results.get("vtk", {})
     gpu, fixed = vtk.get("gpu"), vtk.get("fixed")
-    beside = results[f"{prefix}_1set"]
     heads = [
         Headline(
             f"NPR frame, 1 set, all features ({label})",
-            round(beside["median_s"], 3),
+            round(one, 3),
             "s",
             "VTK fixed-point ray cast" if fixed else "",
             round(fixed["median_s"], 3) if fixed else None,
             f"<= {BAR_VS_VTK_FIXED}x VTK fixed-point",
-            passed=(beside["median_s"] <= BAR_VS_VTK_FIXED * fixed["median_s"]) if fixed else None,
+            passed=(one <= BAR_VS_VTK_FIXED * fixed["median_s"]) if fixed else None,
             note=f"{results['volume']} {results['brick']}^3, {results['size']}^2; "
-            f"ours {_range(beside)}"
+            f"ours {_range(results[f'{prefix}_1set'])}"
             + (f", VTK fixed {_range(fixed)}, view by view in turn" if fixed else ""),
         )
     ]
@@ -465,7 +440,7 @@ def headlines(results: dict) -> list[Headline]:
                 round(fixed["median_s"], 3),
                 "s",
                 f"NPR, 1 set ({label})",
-                round(beside["median_s"], 3),
+                round(one, 3),
                 note=_range(fixed),
             )
         )
