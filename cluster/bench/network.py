@@ -314,9 +314,8 @@ def paper_table(results: dict) -> list[dict]:
             render = k * r / 8
             frame = render + net["frame_s"]
             # The paper's wire: 8-bit RGBA, a quarter of our float32 bytes (the
-            # model's wire time for it, the measured local cost kept).
-            pred = net["predicted"]
-            wire8 = pred["wire_s"] / 4 + pred.get("other_s", pred["local_s"])
+            # model's wire time for it, its cost besides the transfer kept).
+            wire8 = net["predicted"]["wire_s"] / 4 + net["predicted"]["other_s"]
             rows.append(
                 {
                     "passes": label,
