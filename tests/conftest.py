@@ -5,45 +5,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import NoReturn
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-SHARED_DATA = ROOT.parent / "shared" / "data"
-ARTIFACTS = ROOT / "test-artifacts"
-
-#: Tiers a test may need from the machine. ``NPR_REQUIRE=gl,mpi,browser,data``
-#: (or ``all``; ``.ci/run`` sets it) turns a skip for a missing tier into a
-#: failure, so a green CI run means every tier really ran. ``netns``: root and
-#: iproute2, for the namespace cluster (deploy/netns-cluster.sh).
-TIERS = ("gl", "mpi", "browser", "data", "tools", "netns")
-
-
-def _required() -> frozenset[str]:
-    raw = os.environ.get("NPR_REQUIRE", "").strip()
-    names = {n.strip() for n in raw.split(",") if n.strip()}
-    if "all" in names:
-        return frozenset(TIERS)
-    unknown = names - set(TIERS)
-    if unknown:
-        raise pytest.UsageError(
-            f"NPR_REQUIRE names unknown tier(s) {sorted(unknown)}; known: {', '.join(TIERS)}, all"
-        )
-    return frozenset(names)
-
-
-REQUIRED = _required()
-
-
-def need(tier: str, reason: str) -> NoReturn:
-    """Skip the calling test because ``tier`` is missing, or fail if NPR_REQUIRE names it."""
-    if tier not in TIERS:
-        raise ValueError(f"unknown tier {tier!r}")
-    if tier in REQUIRED:
-        pytest.fail(f"{reason} (NPR_REQUIRE requires the {tier!r} tier)", pytrace=False)
-    pytest.skip(reason)
-
+from testkit import ARTIFACTS, SHARED_DATA, need
 
 # Each test process gets a modest llvmpipe thread count so parallel GL tests
 # and MPI ranks do not oversubscribe the two cores more than needed.
@@ -87,30 +52,30 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
-def shared_file(name: str) -> Path:
-    """Path of one real volume; skips the calling test when it is absent."""
-    path = SHARED_DATA / name
-    if not path.is_file():
-        need("data", f"real data file {name} not found in ../shared/data")
-    return path
-
-
-def corrupt_brick(path: Path, out: Path, brick: int = 1) -> Path:
-    """Copy a prepared file to ``out`` with brick ``brick``'s scalar chunk scrambled
-    (the metadata and the other bricks stay readable)."""
-    import h5py
-
-    with h5py.File(path, "r") as fh:
-        chunk = fh[f"bricks/{brick}/scalar"].id.get_chunk_info(0)
-    data = bytearray(Path(path).read_bytes())
-    for i in range(chunk.byte_offset, chunk.byte_offset + chunk.size):
-        data[i] ^= 0x5A
-    out.write_bytes(bytes(data))
-    return out
-
-
 @pytest.fixture(scope="session")
 def artifacts() -> Path:
     """Folder for diff images and screenshots written by tests."""
     ARTIFACTS.mkdir(exist_ok=True)
     return ARTIFACTS
+
+
+@pytest.fixture(scope="session")
+def ctx():
+    """One headless context for the session; each test must leave no GL error."""
+    from cluster.node import RendererError, create_context
+
+    try:
+        context = create_context()
+    except RendererError as exc:
+        need("gl", f"no headless GL here: {exc}")
+    yield context
+    context.release()
+
+
+@pytest.fixture
+def gl(ctx):
+    """The session context, checked for GL errors after the test."""
+    assert ctx.error == "GL_NO_ERROR"
+    yield ctx
+    err = ctx.error
+    assert err == "GL_NO_ERROR", f"the test left a GL error: {err}"

@@ -7,18 +7,19 @@ import subprocess
 import sys
 from pathlib import Path
 
-import conftest
 import pytest
-from conftest import need
+
+import testkit
+from testkit import need
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_need_skips_unless_the_tier_is_required(monkeypatch):
-    monkeypatch.setattr(conftest, "REQUIRED", frozenset())
+    monkeypatch.setattr(testkit, "REQUIRED", frozenset())
     with pytest.raises(pytest.skip.Exception, match="no GL here"):
         need("gl", "no GL here")
-    monkeypatch.setattr(conftest, "REQUIRED", frozenset({"gl", "data"}))
+    monkeypatch.setattr(testkit, "REQUIRED", frozenset({"gl", "data"}))
     with pytest.raises(pytest.fail.Exception, match="requires the 'gl' tier"):
         need("gl", "no GL here")
     with pytest.raises(pytest.skip.Exception):
@@ -31,7 +32,7 @@ def test_a_required_missing_tier_fails_the_run(tmp_path):
     """End to end: a test that finds no data folder fails under NPR_REQUIRE=data."""
     test = tmp_path / "test_probe.py"
     test.write_text(
-        "from conftest import need\n\ndef test_probe():\n    need('data', 'probe: no data here')\n"
+        "from testkit import need\n\ndef test_probe():\n    need('data', 'probe: no data here')\n"
     )
     env = dict(os.environ, NPR_REQUIRE="data")
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rs"]
@@ -50,6 +51,6 @@ def test_a_required_missing_tier_fails_the_run(tmp_path):
 def test_unknown_tier_names_are_refused(monkeypatch):
     monkeypatch.setenv("NPR_REQUIRE", "gl,gpu")
     with pytest.raises(pytest.UsageError, match="gpu"):
-        conftest._required()
+        testkit._required()
     monkeypatch.setenv("NPR_REQUIRE", "all")
-    assert conftest._required() == frozenset(conftest.TIERS)
+    assert testkit._required() == frozenset(testkit.TIERS)

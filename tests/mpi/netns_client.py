@@ -14,10 +14,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-from service_harness import feature_style
 
 from cluster import security
 from cluster.client import Client, ClientTimeout
+from testkit.services import feature_style
 
 
 def main() -> None:
