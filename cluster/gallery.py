@@ -62,8 +62,8 @@ def aligned_brick(source: str) -> int:
 
 
 def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> list:
-    from cluster.host.encode import to_rgb8
     from cluster.node.offline import OfflineRenderer
+    from cluster.protocol.pixels import to_rgb8
     from cluster.style import View, presets
     from cluster.volume import resolve
 
@@ -283,8 +283,8 @@ def render_features(
     """
     from PIL import Image
 
-    from cluster.host.encode import to_rgb8
     from cluster.node.offline import OfflineRenderer
+    from cluster.protocol.pixels import to_rgb8
     from cluster.style import Style, View
     from cluster.volume import resolve
 

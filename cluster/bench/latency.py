@@ -75,7 +75,7 @@ def _drag(client: Any, image: int, seconds: float, rate: float) -> dict[str, Any
     """The 30 Hz drag while subscribed; latencies, fps, times to the still after it."""
     from cluster.client import ClientTimeout
     from cluster.client.orbit import orbit_eye
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     base = client.set_view(_view(image))
     v0, start_view = base["version"], base["view"]
@@ -150,7 +150,7 @@ def _drag_figures(
 
 
 def _burst(client: Any, image: int, updates: int) -> dict[str, Any]:
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     client.set_view({"eye": [1.2, 0.8, 2.6], "size": [image, image]})
     client.set_style(STYLE)

@@ -45,7 +45,7 @@ def _style(preset: str, meta: Any) -> Any:
 
 
 def _errors(image: np.ndarray, ref8: np.ndarray, background: Any) -> dict[str, float]:
-    from cluster.host.encode import to_rgb8
+    from cluster.protocol.pixels import to_rgb8
 
     d = np.abs(to_rgb8(image, background).astype(np.float64) - ref8)
     return {"rmse": float(np.sqrt((d**2).mean())), "p99": float(np.percentile(d, 99))}
@@ -53,10 +53,10 @@ def _errors(image: np.ndarray, ref8: np.ndarray, background: Any) -> dict[str, f
 
 def _case(volume: str, brick: int, preset: str, size: int, time_size: int) -> dict[str, Any]:
     from cluster.compositing import Refinement
-    from cluster.host.encode import to_rgb8
     from cluster.node.offline import OfflineRenderer
+    from cluster.protocol.pixels import to_rgb8
+    from cluster.protocol.quality import Quality
     from cluster.style import View
-    from cluster.style.sampling import Quality
     from cluster.volume import resolve
 
     path = resolve(volume, WORKERS, brick, progress=False)

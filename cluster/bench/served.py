@@ -135,7 +135,7 @@ def measure_orbit(
     job's CPU seconds) also the CPU seconds the job used per frame and the
     load average around the orbit.
     """
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     # One frame = one full-size, full-spacing pass (a plain frame request
     # waits for all of the style's refinement passes): the finest draft level

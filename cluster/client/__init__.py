@@ -10,6 +10,6 @@ a timeout, so a vanished host raises :class:`ClientTimeout`, never hangs.
 """
 
 from cluster.client.client import Client, ClientError, ClientTimeout
-from cluster.client.quality import FrameQuality, StreamFrame, quality_of
+from cluster.protocol.quality import FrameQuality, StreamFrame, quality_of
 
 __all__ = ["Client", "ClientError", "ClientTimeout", "FrameQuality", "StreamFrame", "quality_of"]

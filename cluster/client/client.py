@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 import zmq
 
-from cluster.client.quality import StreamFrame, quality_of
-from cluster.host import protocol as P
-from cluster.host.encode import decode
+from cluster.protocol import messages as P
+from cluster.protocol.pixels import decode
+from cluster.protocol.quality import StreamFrame, quality_of
 
 Frame = tuple[np.ndarray, dict[str, Any]]
 

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from cluster.client.client import Client, ClientTimeout
-from cluster.client.quality import StreamFrame, quality_of
+from cluster.protocol.quality import StreamFrame, quality_of
 
 
 def orbit_eye(view: dict[str, Any], angle: float) -> list[float]:
@@ -85,7 +85,7 @@ def _drag(
     Returns the drag's duration, the frames received during it, and every
     frame received (up to the final still).
     """
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     received: list[tuple[float, StreamFrame]] = []
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from cluster.errors import UserError, check_writable
-from cluster.host.protocol import DEFAULT_BIND
+from cluster.protocol.messages import DEFAULT_BIND
 
 NAME = "client"
 HELP = "talk to a running service: save a snapshot, orbit N frames and print fps, record a movie"
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _snapshot(client: Any, args: argparse.Namespace) -> int:
-    from cluster.client import quality_of
+    from cluster.protocol.quality import quality_of
 
     if args.style:
         doc = args.style if args.style.startswith("preset:") else _read_json(args.style, "style")

@@ -21,7 +21,7 @@ from typing import Any
 from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
 from cluster.host.policy import DEFAULT_FPS
-from cluster.host.protocol import DEFAULT_BIND
+from cluster.protocol.messages import DEFAULT_BIND
 from cluster.service.assemble import BACKENDS, ServeOptions
 from cluster.service.job import stop_group
 from cluster.service.launch import GRACE_S, hostfile_options, serve_flags, service_command

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from cluster.errors import UserError
-from cluster.host.encode import to_rgb8  # the one float -> 8-bit step (served frames too)
+from cluster.protocol.pixels import to_rgb8  # the one float -> 8-bit step (served frames too)
 
 NAME = "render"
 HELP = "render one offline frame, an orbit or a keyframe animation to PNG or a movie"

@@ -11,7 +11,7 @@ import argparse
 
 from cluster.compositing import STRATEGIES
 from cluster.host.policy import DEFAULT_FPS
-from cluster.host.protocol import DEFAULT_BIND
+from cluster.protocol.messages import DEFAULT_BIND
 from cluster.service.assemble import BACKENDS
 
 NAME = "serve"

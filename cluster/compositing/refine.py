@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cluster.style.sampling import Quality
+from cluster.protocol.quality import Quality
 
 
 def still_pass(index: int, passes: int) -> Quality:

@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cluster.compositing.refine import Refinement, still_pass
-from cluster.host import protocol as P
 from cluster.host.policy import Level, Policy
 from cluster.host.state import Snapshot
 from cluster.host.stats import Breakdown
-from cluster.style.sampling import Quality
+from cluster.protocol import messages as P
+from cluster.protocol.quality import Quality
 
 
 @dataclass

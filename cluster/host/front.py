@@ -13,7 +13,7 @@ from typing import Any
 import zmq
 
 from cluster.errors import UserError
-from cluster.host.protocol import MAX_HEADER_BYTES
+from cluster.protocol.messages import MAX_HEADER_BYTES
 
 #: Per-peer send queue (messages). Small on purpose: a subscriber that does
 #: not read holds at most this many frames in ZeroMQ, plus one in the host.

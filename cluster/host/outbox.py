@@ -13,8 +13,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-from cluster.host import protocol as P
 from cluster.host.front import FULL, GONE
+from cluster.protocol import messages as P
 
 #: Replies (not pushed frames) queued for a peer that does not read fast
 #: enough: at most this many messages and bytes per peer, and bytes over all

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cluster.compositing.refine import still_pass
-from cluster.style.sampling import Quality
+from cluster.protocol.quality import Quality
 
 #: Default and largest ``serve --interactive-fps``.
 DEFAULT_FPS = 15.0

@@ -33,22 +33,22 @@ from typing import Any
 
 from cluster import __version__
 from cluster.compositing.refine import Refinement, still_pass
-from cluster.host import protocol as P
-from cluster.host.encode import encode, to_rgb8
 from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
 from cluster.host.outbox import Outbox, Peer, Subscription
 from cluster.host.policy import FULL_DRAFT, Level, Policy
 from cluster.host.state import Snapshot, State, StateError
 from cluster.host.stats import FrameLog, FrameWindow, aggregate
-from cluster.service.workers import (
+from cluster.host.workers import (
     CMD_FRAME,
     Rendered,
     WorkerFailure,
     Workers,
     WorkerStartError,
 )
-from cluster.style.sampling import MAX_SPACING, RATIOS, Quality
+from cluster.protocol import messages as P
+from cluster.protocol.pixels import encode, to_rgb8
+from cluster.protocol.quality import MAX_SPACING, RATIOS, Quality
 
 __all__ = ["CachedFrame", "HostService", "WorkerFailure", "WorkerStartError"]
 

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from cluster.client import ClientError, ClientTimeout, StreamFrame
-from cluster.client.quality import scale_to
+from cluster.protocol.quality import scale_to
 
 from .writer import MovieWriter
 

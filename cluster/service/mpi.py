@@ -16,7 +16,7 @@ import numpy as np
 from mpi4py import MPI
 
 from cluster.compositing.waiting import MIN_SLEEP_S, Backoff
-from cluster.service.workers import CMD_FRAME, CMD_SHUTDOWN  # noqa: F401 - the worker loop's
+from cluster.host.workers import CMD_FRAME, CMD_SHUTDOWN  # noqa: F401 - the worker loop's
 
 # Point-to-point tags (host <-> workers).
 TAG_READY = 11  # worker -> host once its brick is loaded (or failed to load)

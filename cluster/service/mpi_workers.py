@@ -8,15 +8,15 @@ from typing import Any
 
 from mpi4py import MPI
 
+from cluster.host.workers import CMD_SHUTDOWN, Rendered, WorkerFailure, WorkerStartError
 from cluster.service import mpi
-from cluster.service.workers import CMD_SHUTDOWN, Rendered, WorkerFailure, WorkerStartError
 
 #: Longest wait for the workers' per-frame reports after the gather.
 REPORT_TIMEOUT_S = 30.0
 
 
 class MPIWorkers:
-    """:class:`~cluster.service.workers.Workers` over ``world`` (the host is rank 0)."""
+    """:class:`~cluster.host.workers.Workers` over ``world`` (the host is rank 0)."""
 
     def __init__(self, world: MPI.Comm) -> None:
         self.world = world

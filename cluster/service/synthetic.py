@@ -1,6 +1,6 @@
 """Workers in the host's own process: the real frame commands, no MPI, no GL.
 
-:class:`SyntheticWorkers` implements :class:`~cluster.service.workers.Workers`
+:class:`SyntheticWorkers` implements :class:`~cluster.host.workers.Workers`
 the way ``worker.py`` reads the commands (the style arrives only when it
 changed, a frame whose style version the workers never got is an error) and
 answers with a picture drawn by a function of the view and style:
@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from cluster.service.workers import CMD_FRAME, Rendered
+from cluster.host.workers import CMD_FRAME, Rendered
+from cluster.protocol.quality import Quality
 from cluster.style import Camera, Style, View
-from cluster.style.sampling import Quality, reduced_size
+from cluster.style.sampling import reduced_size
 
 #: ``draw(view, style, command)`` -> ``(H, W, 4)`` float32 premultiplied RGBA.
 Draw = Callable[[View, Style, dict[str, Any]], np.ndarray]

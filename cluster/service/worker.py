@@ -177,8 +177,9 @@ def _loop(
     signals: _Signals,
 ) -> int:
     from cluster.compositing import SparseImage, compose, gather, visibility_order
+    from cluster.protocol.quality import Quality
     from cluster.style import Style, View
-    from cluster.style.sampling import Quality, frame_inputs, reduced_size
+    from cluster.style.sampling import frame_inputs, reduced_size
 
     rank = world.Get_rank()
     fail_after, fail_rank = _fail_after()

@@ -18,20 +18,15 @@ running mean converges faster than independent random offsets would
 from __future__ import annotations
 
 import dataclasses
-import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from cluster.protocol.quality import Quality
 from cluster.style.camera import Camera
 from cluster.style.document import Style, View
 from cluster.style.palettes import Palettes, build_palettes
 
-#: Pixel ratios a draft may use (per axis).
-RATIOS = (1.0, 0.5, 0.25, 0.125)
-#: Largest sample-spacing multiplier a draft may use.
-MAX_SPACING = 8.0
 #: round(2^24 * (sqrt(5) - 1) / 2): the golden-ratio step between seeds.
 GOLDEN_24 = 10368890
 _MASK24 = (1 << 24) - 1
@@ -76,34 +71,6 @@ def jitter_image(width: int, height: int, seed: int) -> np.ndarray:
 def reduced_size(width: int, height: int, ratio: float) -> tuple[int, int]:
     """Size of the reduced ray grid of a draft at ``ratio`` (at least 1 x 1)."""
     return max(1, round(width * ratio)), max(1, round(height * ratio))
-
-
-@dataclass(frozen=True)
-class Quality:
-    """How one frame is sampled: a still (ratio 1, spacing 1) or a draft.
-
-    ``seed`` selects the jitter (0: none). ``pass_index`` / ``passes`` say
-    which refinement pass of a still this is (1-based); drafts are pass 1 of 1.
-    """
-
-    kind: str = "still"
-    ratio: float = 1.0
-    spacing: float = 1.0
-    seed: int = 0
-    pass_index: int = 1
-    passes: int = 1
-
-    def __post_init__(self) -> None:
-        if self.kind not in ("still", "draft"):
-            raise ValueError(f"quality must be 'still' or 'draft', got {self.kind!r}")
-        if not any(math.isclose(self.ratio, r) for r in RATIOS):
-            raise ValueError(f"ratio must be one of {RATIOS}, got {self.ratio!r}")
-        if not 1.0 <= self.spacing <= MAX_SPACING:
-            raise ValueError(f"spacing must be in [1, {MAX_SPACING:g}], got {self.spacing!r}")
-        if self.kind == "still" and (self.ratio != 1.0 or self.spacing != 1.0):
-            raise ValueError("a still has ratio 1 and spacing 1")
-        if not 1 <= self.pass_index <= self.passes:
-            raise ValueError(f"pass {self.pass_index} of {self.passes} is out of range")
 
 
 def frame_inputs(style: Style, view: View, meta: Any, quality: Quality) -> tuple[Palettes, Camera]:

@@ -1,7 +1,7 @@
 """The browser client: an aiohttp gateway and a plain HTML/CSS/JS page.
 
 The gateway serves the page and bridges each browser WebSocket to its own
-ZeroMQ DEALER connection to the host (``cluster.host.protocol`` defines the
+ZeroMQ DEALER connection to the host (``cluster.protocol.messages`` defines the
 wire format; this package only uses its helpers)::
 
     browser page  --WebSocket (JSON inputs, binary frames)-->  gateway.py

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from cluster.client.quality import quality_of
+from cluster.protocol.quality import quality_of
 
 
 def quality_fields(header: dict[str, Any], jpeg_draft: bool, jpeg_quality: int) -> dict[str, Any]:

@@ -5,7 +5,7 @@ the waiting callers by id. Frames pushed for a subscription (they carry the
 ``subscribe`` request's id) go to its ``on_frame`` callback. Messages with
 ``id`` None (service-wide errors such as ``worker_failure`` or ``shutdown``)
 go to ``on_broadcast``. Framing and
-validation are ``cluster.host.protocol``'s.
+validation are ``cluster.protocol.messages``'s.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from typing import Any
 import zmq
 import zmq.asyncio
 
-from cluster.host import protocol
+from cluster.protocol import messages as protocol
 
 log = logging.getLogger(__name__)
 

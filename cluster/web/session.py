@@ -57,7 +57,7 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from cluster.host import protocol
+from cluster.protocol import messages as protocol
 from cluster.style import merge_patch
 from cluster.web.frames import InputLedger, quality_fields
 from cluster.web.hostlink import HostError, HostLink

@@ -20,9 +20,9 @@ import pytest
 
 from cluster.client import Client
 from cluster.client.orbit import orbit, orbit_eye
-from cluster.host import protocol as P
 from cluster.host.policy import Policy
 from cluster.host.state import State
+from cluster.protocol import messages as P
 from cluster.service.synthetic import SyntheticWorkers, sketch
 from cluster.style import Style, View
 from testkit.hosting import running_host

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cluster.client.quality import StreamFrame, quality_of, scale_to
+from cluster.protocol.quality import StreamFrame, quality_of, scale_to
 from cluster.web.frames import InputLedger, quality_fields
 
 

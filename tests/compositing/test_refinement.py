@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cluster.compositing import Refinement, still_pass
-from cluster.style.sampling import Quality
+from cluster.protocol.quality import Quality
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -49,8 +49,8 @@ def test_refinement_is_the_running_mean_of_the_passes():
 
 @pytest.mark.gl
 def test_refinement_error_falls_as_passes_accumulate(ctx, npr_cache):
-    from cluster.host.encode import to_rgb8
     from cluster.node.offline import OfflineRenderer
+    from cluster.protocol.pixels import to_rgb8
     from cluster.style import View, presets
     from cluster.volume import resolve
 

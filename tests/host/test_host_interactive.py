@@ -19,10 +19,10 @@ import pytest
 import zmq
 
 from cluster.client import Client, ClientError
-from cluster.host import protocol as P
 from cluster.host.policy import Policy
 from cluster.host.service import HostService
 from cluster.host.state import State
+from cluster.protocol import messages as P
 from cluster.service.synthetic import SyntheticWorkers
 from cluster.style import Style, View
 from cluster.style.sampling import reduced_size

@@ -16,9 +16,9 @@ import pytest
 import zmq
 
 from cluster.client import Client, ClientError
-from cluster.host import protocol as P
 from cluster.host.policy import Policy
 from cluster.host.state import State
+from cluster.protocol import messages as P
 from cluster.service.synthetic import SyntheticWorkers
 from cluster.style import Style, View
 from testkit.hosting import running_host

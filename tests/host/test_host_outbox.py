@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from cluster.host import protocol as P
 from cluster.host.front import FULL, GONE, SENT
 from cluster.host.outbox import MAX_CONTROL, Outbox, Subscription
+from cluster.protocol import messages as P
 
 
 class Wire:

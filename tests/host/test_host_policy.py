@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from cluster.host.policy import IDLE_GAP_S, LADDER, LevelChooser, Policy
-from cluster.style.sampling import Quality
+from cluster.protocol.quality import Quality
 
 pytestmark = pytest.mark.timeout(30)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import msgpack
 import pytest
 
-from cluster.host import protocol as P
+from cluster.protocol import messages as P
 
 
 def req(**header):
@@ -90,7 +90,7 @@ def test_subscribe_draft_encoding():
 
 
 def test_render_info_describes_the_frame():
-    from cluster.style.sampling import Quality
+    from cluster.protocol.quality import Quality
 
     info = P.render_info(Quality("draft", ratio=0.5, spacing=2.0, seed=1), (64, 48))
     assert info == {

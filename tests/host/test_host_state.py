@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from cluster.host.encode import decode, encode, over_background, to_rgb8
 from cluster.host.state import State, StateError
 from cluster.host.stats import FrameLog, FrameWindow, aggregate, mean_breakdown
+from cluster.protocol.pixels import decode, encode, over_background, to_rgb8
 from cluster.style import Style, View
 
 

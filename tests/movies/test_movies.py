@@ -94,8 +94,8 @@ def test_bad_animations_name_the_key(doc, needle):
 
 
 def _offline(views_styles):
-    from cluster.host.encode import to_rgb8
     from cluster.node.offline import OfflineRenderer
+    from cluster.protocol.pixels import to_rgb8
     from cluster.volume import resolve
 
     path = resolve(VOLUME[0], 1, 26, progress=False)

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from cluster.compositing import composite_serial, visibility_order
+from cluster.protocol.quality import RATIOS, Quality
 from cluster.reference import render_brick
 from cluster.style import Camera, Style, View, build_palettes
-from cluster.style.sampling import RATIOS, Quality, frame_inputs, reduced_size
+from cluster.style.sampling import frame_inputs, reduced_size
 from testkit.scenes import ORTHO, PERSP, gl_frame, kd_split, lit_style, save_diff
 
 pytestmark = [pytest.mark.gl, pytest.mark.timeout(180)]

@@ -45,7 +45,7 @@ def service():
 
 def predict(frames: list[bytes]):
     """``("frame", None)`` for a valid frame request, else ``(id, kind-or-code)``."""
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     try:
         req = P.parse_request(frames)
@@ -65,7 +65,7 @@ def test_fuzz_keeps_serving_and_frames_unchanged(service):
     import zmq
 
     from cluster.client import Client
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     with Client(service.address, timeout=60) as c:
         hello = c.hello()
@@ -170,7 +170,7 @@ def test_oversized_frame_drops_only_that_connection(service):
     import zmq
 
     from cluster.client import Client
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     ctx = zmq.Context()
     s = ctx.socket(zmq.DEALER)

@@ -56,7 +56,7 @@ def test_subscriber_that_never_reads_cannot_stall_others(service):
 
     from cluster.client import Client
     from cluster.client.orbit import orbit_eye
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     ctx = zmq.Context()
     stalled = ctx.socket(zmq.DEALER)
@@ -113,7 +113,7 @@ def test_disconnected_subscriber_is_forgotten(service):
 def test_burst_of_1000_updates_is_coalesced(service):
     from cluster.client import Client
     from cluster.client.orbit import orbit_eye
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     n = 1000
     with Client(service.address, timeout=60) as c, Client(service.address, timeout=60) as probe:

@@ -91,7 +91,7 @@ def test_errors_and_versions(service):
 
 def test_burst_is_coalesced_and_final_frame_shows_last_update(service):
     from cluster.client.orbit import orbit_eye
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     with client(service) as c, client(service) as probe:
         base = c.set_view({"size": [48, 40]})["view"]

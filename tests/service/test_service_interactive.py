@@ -44,7 +44,7 @@ def served(npr_cache):
 def reference_draft(path, view_doc, style_doc, quality):
     """The draft as the numpy reference renders it: every brick, serial composite, RGB8."""
     from cluster.compositing import composite_serial, visibility_order
-    from cluster.host.encode import to_rgb8
+    from cluster.protocol.pixels import to_rgb8
     from cluster.reference import render_brick
     from cluster.style import Style, View
     from cluster.style.sampling import frame_inputs
@@ -61,8 +61,9 @@ def reference_draft(path, view_doc, style_doc, quality):
 
 @pytest.mark.parametrize("ratio, spacing", [(0.5, 1.0), (0.5, 2.0), (0.25, 4.0)])
 def test_draft_frames_equal_the_reference_at_the_reduced_size(served, ratio, spacing):
-    from cluster.host import protocol as P
-    from cluster.style.sampling import Quality, reduced_size
+    from cluster.protocol import messages as P
+    from cluster.protocol.quality import Quality
+    from cluster.style.sampling import reduced_size
 
     client = served["client"]
     reply = client.set_view(VIEW)
@@ -87,7 +88,7 @@ def test_still_after_a_drag_equals_the_offline_render(served, tmp_path):
 
     from cluster.cli import main
     from cluster.client import Client
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     with Client(served["svc"].address, timeout=60) as sub:
         sub.subscribe("raw")

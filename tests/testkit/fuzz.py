@@ -15,7 +15,7 @@ import math
 import msgpack
 from hypothesis import strategies as st
 
-from cluster.host import protocol as P
+from cluster.protocol import messages as P
 
 FIELDS = [
     "type",

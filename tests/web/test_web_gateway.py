@@ -369,7 +369,7 @@ def test_a_host_without_render_frames_is_pulled_draft_then_still():
     """A host whose hello has no ``render`` (before interactive frames): the
     gateway asks for frames itself, at the draft JPEG quality while the page
     drags and at full quality for its 'still'; the page's quality fields say so."""
-    from cluster.host import protocol as P
+    from cluster.protocol import messages as P
 
     with LocalService(delay_s=0.01, style=Style(passes=1)) as host:
         hello = host.service._hello

@@ -25,7 +25,7 @@ from typing import Any
 
 import msgpack
 
-from cluster.style.sampling import MAX_SPACING, RATIOS, Quality
+from cluster.protocol.quality import MAX_SPACING, RATIOS, Quality
 
 PROTOCOL_VERSION = 1
 DEFAULT_BIND = "tcp://127.0.0.1:5555"

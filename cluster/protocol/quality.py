@@ -1,11 +1,15 @@
 """What a frame is: a draft or a still, its level, its pass, its true size.
 
+:class:`Quality` is how a frame is sampled (the host's choice, broadcast to
+the workers and described in every frame header's ``render`` map);
+:class:`FrameQuality` is the same read back from a header by a client.
+
 A host in interactive mode (``serve --interactive-fps N``) pushes small
 **drafts** while updates keep arriving (rays cast on a reduced grid, coarser
 sample spacing) and, once they stop, the **still** refined in passes. The
 frame header's ``render`` map says which (``docs/protocol.md``);
-:func:`quality_of` reads it, and treats a header without one (an older host)
-as a final still, pass 1 of 1, at its own size.
+:func:`quality_of` reads it, and treats a header without one as a final
+still, pass 1 of 1, at its own size.
 
 :class:`StreamFrame` is what :meth:`cluster.client.Client.stream` yields: the
 image **as sent** (a draft's is the reduced grid, e.g. 128x128 for a 512x512
@@ -15,6 +19,7 @@ true size for display.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -22,6 +27,39 @@ import numpy as np
 
 DRAFT = "draft"
 STILL = "still"
+
+#: Pixel ratios a draft may use (per axis).
+RATIOS = (1.0, 0.5, 0.25, 0.125)
+#: Largest sample-spacing multiplier a draft may use.
+MAX_SPACING = 8.0
+
+
+@dataclass(frozen=True)
+class Quality:
+    """How one frame is sampled: a still (ratio 1, spacing 1) or a draft.
+
+    ``seed`` selects the jitter (0: none). ``pass_index`` / ``passes`` say
+    which refinement pass of a still this is (1-based); drafts are pass 1 of 1.
+    """
+
+    kind: str = STILL
+    ratio: float = 1.0
+    spacing: float = 1.0
+    seed: int = 0
+    pass_index: int = 1
+    passes: int = 1
+
+    def __post_init__(self) -> None:
+        if self.kind not in (STILL, DRAFT):
+            raise ValueError(f"quality must be 'still' or 'draft', got {self.kind!r}")
+        if not any(math.isclose(self.ratio, r) for r in RATIOS):
+            raise ValueError(f"ratio must be one of {RATIOS}, got {self.ratio!r}")
+        if not 1.0 <= self.spacing <= MAX_SPACING:
+            raise ValueError(f"spacing must be in [1, {MAX_SPACING:g}], got {self.spacing!r}")
+        if self.kind == STILL and (self.ratio != 1.0 or self.spacing != 1.0):
+            raise ValueError("a still has ratio 1 and spacing 1")
+        if not 1 <= self.pass_index <= self.passes:
+            raise ValueError(f"pass {self.pass_index} of {self.passes} is out of range")
 
 
 def _int(value: Any, default: int) -> int:
@@ -67,8 +105,8 @@ class FrameQuality:
 def quality_of(header: dict[str, Any]) -> FrameQuality:
     """The quality of a frame from its header.
 
-    A header without a ``render`` map (a host from before interactive frames)
-    is a final still, pass 1 of 1, at the size it was sent.
+    A header without a ``render`` map is a final still, pass 1 of 1, at the
+    size it was sent.
     """
     size = (_int(header.get("width"), 0), _int(header.get("height"), 0))
     info = header.get("render")

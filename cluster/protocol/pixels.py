@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from cluster.host.protocol import ENCODINGS
+from cluster.protocol.messages import ENCODINGS
 
 
 def over_background(rgba: np.ndarray, background: Sequence[float]) -> np.ndarray:
