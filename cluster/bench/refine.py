@@ -52,7 +52,7 @@ def _errors(image: np.ndarray, ref8: np.ndarray, background: Any) -> dict[str, f
 
 
 def _case(volume: str, brick: int, preset: str, size: int, time_size: int) -> dict[str, Any]:
-    from cluster.compositing import Refinement
+    from cluster.style.refinement import Refinement
     from cluster.node.offline import OfflineRenderer
     from cluster.protocol.pixels import to_rgb8
     from cluster.protocol.quality import Quality

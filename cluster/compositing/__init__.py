@@ -24,7 +24,6 @@ from cluster.compositing.collect import gather
 from cluster.compositing.compose import STRATEGIES, compose
 from cluster.compositing.order import visibility_order
 from cluster.compositing.piece import Piece
-from cluster.compositing.refine import Refinement, still_pass
 from cluster.compositing.regions import split_rect
 from cluster.compositing.serial import composite_serial
 from cluster.compositing.sparse import EMPTY_RECT, Rect, SparseImage, over
@@ -35,14 +34,12 @@ __all__ = [
     "STRATEGIES",
     "Piece",
     "Rect",
-    "Refinement",
     "SparseImage",
     "compose",
     "composite_serial",
     "gather",
     "over",
     "split_rect",
-    "still_pass",
     "visibility_order",
     "wait_all",
 ]

@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cluster.compositing.refine import Refinement, still_pass
 from cluster.host.policy import Level, Policy
 from cluster.host.state import Snapshot
 from cluster.host.stats import Breakdown
 from cluster.protocol import messages as P
 from cluster.protocol.quality import Quality
+from cluster.style.refinement import Refinement, still_pass
 
 
 @dataclass

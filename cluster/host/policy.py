@@ -26,8 +26,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
-from cluster.compositing.refine import still_pass
 from cluster.protocol.quality import Quality
+from cluster.style.refinement import still_pass
 
 #: Default and largest ``serve --interactive-fps``.
 DEFAULT_FPS = 15.0

@@ -32,7 +32,6 @@ from collections.abc import Callable
 from typing import Any
 
 from cluster import __version__
-from cluster.compositing.refine import Refinement, still_pass
 from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
 from cluster.host.outbox import Outbox, Peer, Subscription
@@ -49,6 +48,7 @@ from cluster.host.workers import (
 from cluster.protocol import messages as P
 from cluster.protocol.pixels import encode, to_rgb8
 from cluster.protocol.quality import MAX_SPACING, RATIOS, Quality
+from cluster.style.refinement import Refinement, still_pass
 
 __all__ = ["CachedFrame", "HostService", "WorkerFailure", "WorkerStartError"]
 

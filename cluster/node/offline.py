@@ -61,7 +61,7 @@ class OfflineRenderer:
         The same :class:`~cluster.compositing.Refinement` the service's host uses,
         so an offline still equals the served final still.
         """
-        from cluster.compositing import Refinement
+        from cluster.style.refinement import Refinement
 
         refinement = Refinement(style.passes)
         while not refinement.done:

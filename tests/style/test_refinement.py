@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cluster.compositing import Refinement, still_pass
 from cluster.protocol.quality import Quality
+from cluster.style.refinement import Refinement, still_pass
 
 pytestmark = pytest.mark.timeout(240)
 
