@@ -9,16 +9,15 @@
                the remaining passes of the state a frame request asked for
            broadcast view+style+quality -> workers render/compose -> gather
                (a still pass joins the running mean of its version's passes)
-               over background, encode once per (encoding, quality), deliver
+               over background; cluster.host.delivery encodes once per
+               (encoding, quality) and answers requests and subscribers
            flush per-peer outboxes (never blocks; latest frame wins)
            check workers' error channel
 
 Draining before rendering is the coalescing: a burst of updates costs one
 frame at the newest version. Deciding only at frame boundaries is the
 abandonment: a new version's draft replaces the old version's remaining
-passes. A subscriber gets a frame only if it is newer than the last one it
-got (version, then draft < pass 1 < ... < pass N), so it never sees an older
-state after a newer one. Nothing here blocks on a slow client.
+passes. Nothing here blocks on a slow client.
 """
 
 from __future__ import annotations
@@ -32,10 +31,11 @@ from collections.abc import Callable
 from typing import Any
 
 from cluster import __version__
+from cluster.host.delivery import Delivery
 from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
 from cluster.host.outbox import Outbox, Peer, Subscription
-from cluster.host.policy import FULL_DRAFT, Level, Policy
+from cluster.host.policy import FULL_DRAFT, Policy
 from cluster.host.state import Snapshot, State, StateError
 from cluster.host.stats import FrameLog, FrameWindow, aggregate
 from cluster.host.workers import (
@@ -46,7 +46,7 @@ from cluster.host.workers import (
     WorkerStartError,
 )
 from cluster.protocol import messages as P
-from cluster.protocol.pixels import encode, to_rgb8
+from cluster.protocol.pixels import to_rgb8
 from cluster.protocol.quality import MAX_SPACING, RATIOS, Quality
 from cluster.style.refinement import Refinement, still_pass
 
@@ -90,10 +90,10 @@ class HostService:
         self.log = log
         self.frame_requests: list[FrameRequest] = []
         self.window = FrameWindow()
-        self.cache: CachedFrame | None = None
+        self.delivery = Delivery(self.outbox, self.window)
+        self.latest: CachedFrame | None = None  # the newest frame rendered
         self.seq = 0
         self._sent_style_version: Any = None  # workers hold the style of this version
-        self.dropped = 0
         self.last_send_s = 0.0
         self.last_update: tuple[int, bytes, Any] | None = None  # (version, identity, t)
         self.stop_reason: str | None = None
@@ -279,7 +279,7 @@ class HostService:
         return {
             "fps": self.window.fps(),
             "frames": self.window.count,
-            "dropped": self.dropped,
+            "dropped": self.delivery.dropped,
             "dropped_replies": self.outbox.dropped_replies,
             "evicted_subscribers": self.outbox.evicted_subscribers,
             "internal_errors": self.internal_errors,
@@ -293,8 +293,8 @@ class HostService:
             "mean": self.window.mean(),
             "uptime": time.time() - self.started,
             "render": None
-            if self.cache is None
-            else P.render_info(self.cache.quality, self.cache.size),
+            if self.latest is None
+            else P.render_info(self.latest.quality, self.latest.size),
             "policy": self.policy.stats(self.state.view.width * self.state.view.height),
         }
 
@@ -342,7 +342,7 @@ class HostService:
     def _frames(self) -> None:
         """Answer what can be answered, render one frame if one is due, deliver it."""
         self._answer_stills()
-        self._push_latest()
+        self.delivery.push_latest(self.latest, self.last_update)
         plan = self._plan(time.monotonic())
         if plan is None or isinstance(plan, float):
             return
@@ -353,26 +353,27 @@ class HostService:
             prog.refinement = Refinement(prog.passes)
         reused = quality == still_pass(1, prog.passes) and prog.full_draft is not None
         if reused:
-            self.cache = self._still_from_draft(prog, quality)
+            self.latest = self._still_from_draft(prog, quality)
         else:
-            self.cache = self.render(prog.snapshot, quality, prog.refinement)
+            self.latest = self.render(prog.snapshot, quality, prog.refinement)
         t1 = time.perf_counter()
         if quality.kind == P.DRAFT:
             prog.drafted = True
             if quality == FULL_DRAFT:
-                prog.full_draft = self.cache.rgba
-            self._answer_drafts(self.cache)
-        elif self.cache.final:
-            self.final = self.cache
+                prog.full_draft = self.latest.rgba
+            self.frame_requests = self.delivery.answer_drafts(self.frame_requests, self.latest)
+        elif self.latest.final:
+            self.final = self.latest
             self._answer_stills()
-        self._push_latest()
+        self.delivery.push_latest(self.latest, self.last_update)
         self.outbox.flush_all()
         self.last_send_s = time.perf_counter() - t1
         if not reused:  # the chooser learns from rendered frames only
             self.policy.rendered(quality, prog.pixels, time.perf_counter() - t0)
-        if not self.cache.logged:
-            self.cache.logged = True
-            self._log_frame(self.cache)
+        if not self.latest.logged:
+            self.latest.logged = True
+            record = self.delivery.record(self.latest, self.last_send_s)
+            self.log.write({**record, "workers": self.workers.count, "strategy": self.strategy})
 
     def _still_from_draft(self, prog: Progress, quality: Quality) -> CachedFrame:
         """Still pass 1 from the full-size draft of the same version (no render)."""
@@ -380,106 +381,13 @@ class HostService:
         self.seq += 1
         image = prog.refinement.add(prog.full_draft)
         rgb = to_rgb8(image, prog.snapshot.background)
-        breakdown = dict(self.cache.breakdown) if self.cache is not None else {}
+        breakdown = dict(self.latest.breakdown) if self.latest is not None else {}
         cache = CachedFrame(prog.snapshot, self.seq, rgb, breakdown, rgba=image, quality=quality)
         cache.logged = True  # the log and stats.frames count rendered frames; this one was not
         return cache
 
-    def _reply_frame(self, fr: FrameRequest, cache: CachedFrame) -> None:
-        body = fr.request.body
-        frames = self._frame_message(cache, fr.request.id, body["encoding"], body["quality"])
-        if fr.request.t is not None:
-            frames[0] = self._with_t(frames, fr.request.t)
-        self._reply(self.outbox.peer(fr.identity), frames)
-
     def _answer_stills(self) -> None:
-        final = self.final
-        if final is None:
-            return
-        keep = []
-        for fr in self.frame_requests:
-            if not fr.draft and final.snapshot.version >= fr.min_version:
-                self._reply_frame(fr, final)
-            else:
-                keep.append(fr)
-        self.frame_requests = keep
-
-    def _answer_drafts(self, cache: CachedFrame) -> None:
-        """Draft requests this draft satisfies (same level, or the host's choice)."""
-        keep = []
-        level = Level(cache.quality.ratio, cache.quality.spacing)
-        for fr in self.frame_requests:
-            render = fr.request.body["render"]
-            if (
-                fr.draft
-                and cache.snapshot.version >= fr.min_version
-                and all(
-                    render[k] is None or render[k] == getattr(level, k)
-                    for k in ("ratio", "spacing")
-                )
-            ):
-                self._reply_frame(fr, cache)
-            else:
-                keep.append(fr)
-        self.frame_requests = keep
-
-    def _push_latest(self) -> None:
-        """The newest frame to every subscriber that has not had it or anything newer."""
-        cache = self.cache
-        if cache is None:
-            return
-        lu = self.last_update
-        for peer in self.outbox.subscribers():
-            sub = peer.subscription
-            assert sub is not None
-            if (sub.sent_version, sub.sent_rank) >= cache.key:
-                continue
-            if cache.quality.kind == P.DRAFT and sub.draft_encoding is not None:
-                encoding, quality = sub.draft_encoding, int(sub.draft_quality or sub.quality)
-            else:
-                encoding, quality = sub.encoding, sub.quality
-            frames = self._frame_message(cache, sub.id, encoding, quality)
-            if lu is not None and lu[0] == cache.snapshot.version and lu[1] == peer.identity:
-                if lu[2] is not None:
-                    frames[0] = self._with_t(frames, lu[2])
-            if self.outbox.push(peer, frames):
-                self.dropped += 1  # the older undelivered frame is stale now
-            sub.sent_version, sub.sent_rank = cache.key
-
-    @staticmethod
-    def _with_t(frames: list[Any], t: Any) -> bytes:
-        header = P.unpack(frames[0])
-        header["t"] = t
-        return P.pack(header)
-
-    def _frame_message(self, cache: CachedFrame, rid: Any, encoding: str, quality: int) -> list:
-        key = (encoding, quality if encoding == "jpeg" else 0)
-        data = cache.encoded.get(key)
-        if data is None:
-            t0 = time.perf_counter()
-            data = encode(cache.rgb, encoding, quality)
-            cache.encode_s += time.perf_counter() - t0
-            cache.encoded[key] = data
-        h, w = cache.rgb.shape[:2]
-        breakdown = dict(cache.breakdown)
-        breakdown["encode"] = {"max": cache.encode_s, "mean": cache.encode_s}
-        header = {
-            "id": rid,
-            "version": cache.snapshot.version,
-            "seq": cache.seq,
-            "encoding": encoding,
-            "width": w,
-            "height": h,
-            "shape": [h, w, 3],
-            "dtype": "uint8",
-            "host_time": time.time(),
-            "fps": self.window.fps(),
-            "stats": breakdown,
-        }
-        if encoding == "jpeg":
-            header["quality"] = quality
-        header["render"] = P.render_info(cache.quality, cache.size)
-        return P.make_frame(header, data)
+        self.frame_requests = self.delivery.answer_stills(self.frame_requests, self.final)
 
     def frame_command(self, snap: Snapshot) -> dict[str, Any]:
         """The command the workers render ``snap`` from (an open dict; see workers.py)."""
@@ -536,24 +444,3 @@ class HostService:
         breakdown = aggregate((r["times"] for r in rendered.reports.values()), host)
         self.window.add(breakdown)
         return CachedFrame(snap, self.seq, rgb, breakdown, rgba=image, quality=quality)
-
-    def _log_frame(self, cache: CachedFrame) -> None:
-        breakdown = dict(cache.breakdown)
-        breakdown["encode"] = {"max": cache.encode_s, "mean": cache.encode_s}
-        breakdown["send"] = {"max": self.last_send_s, "mean": self.last_send_s}
-        h, w = cache.rgb.shape[:2]
-        self.log.write(
-            {
-                "seq": cache.seq,
-                "version": cache.snapshot.version,
-                "time": time.time(),
-                "width": w,
-                "height": h,
-                "workers": self.workers.count,
-                "strategy": self.strategy,
-                "fps": self.window.fps(),
-                "bytes": {f"{k[0]}": len(v) for k, v in cache.encoded.items()},
-                "render": P.render_info(cache.quality, cache.size),
-                "stats": breakdown,
-            }
-        )

@@ -209,10 +209,10 @@ def test_style_travels_only_when_it_changed_and_the_float_frame_is_kept(host):
     assert commands[2]["style"]["background"] == [0.5, 0.5, 0.5]
     assert [c["seq"] for c in commands] == [1, 2, 3]
     # The cache keeps the composited float frame the RGB8 was made from.
-    rgba = host.cache.rgba
+    rgba = host.latest.rgba
     assert rgba is not None and rgba.shape == (6, 8, 4) and rgba.dtype == np.float32
-    assert np.array_equal(np.rint(rgba[..., :3] * 255).astype(np.uint8), host.cache.rgb)
-    assert not np.array_equal(host.cache.rgb, image)  # version 2 is in green
+    assert np.array_equal(np.rint(rgba[..., :3] * 255).astype(np.uint8), host.latest.rgb)
+    assert not np.array_equal(host.latest.rgb, image)  # version 2 is in green
 
 
 def test_error_reported_by_a_rendering_worker_stops_the_service(host):
