@@ -40,7 +40,7 @@ from cluster.compositing.regions import split_rect
 from cluster.compositing.serial import composite_serial
 from cluster.compositing.sparse import SparseImage
 from cluster.compositing.waiting import wait_all
-from cluster.compositing.wire import TAG_SWAP, Inbox, Outbox
+from cluster.compositing.wire import TAG_SWAP, MpiReceives, MpiSends
 
 
 def radices(size: int) -> list[int]:
@@ -67,7 +67,7 @@ def compose_binary_swap(
     full = image.full_shape
     height, width = full
     mine = image.bounding()
-    outbox = Outbox(comm)
+    outbox = MpiSends(comm)
 
     region = (0, 0, width, height)
     stride = 1  # k_1 * ... * k_{i-1}: the distance between group members
@@ -80,7 +80,7 @@ def compose_binary_swap(
         keep = parts[digit]
         tag = TAG_SWAP + 2 * round_no
         inboxes = {
-            j: Inbox(comm, members[j], tag, keep[2] * keep[3]) for j in range(radix) if j != digit
+            j: MpiReceives(comm, members[j], tag, keep[2] * keep[3]) for j in range(radix) if j != digit
         }
         for j in range(radix):
             if j != digit:

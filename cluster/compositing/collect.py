@@ -15,7 +15,7 @@ import numpy as np
 from cluster.compositing.piece import Piece
 from cluster.compositing.sparse import SparseImage
 from cluster.compositing.waiting import wait_all
-from cluster.compositing.wire import TAG_COLLECT, Inbox, Outbox
+from cluster.compositing.wire import TAG_COLLECT, MpiReceives, MpiSends
 
 
 def gather(
@@ -36,7 +36,7 @@ def gather(
     image = piece.image if isinstance(piece, Piece) else piece
     rank = comm.Get_rank()
     if rank != root:
-        outbox = Outbox(comm)
+        outbox = MpiSends(comm)
         outbox.send(image, root, TAG_COLLECT)
         wait_all(outbox.requests)
         if stats is not None:
@@ -46,7 +46,7 @@ def gather(
 
     # Two phases: the host does not know the frame size, nor the rects, until
     # the headers arrive; then it posts receives of exactly the right sizes.
-    inboxes = [Inbox(comm, q, TAG_COLLECT, None) for q in range(comm.Get_size()) if q != root]
+    inboxes = [MpiReceives(comm, q, TAG_COLLECT, None) for q in range(comm.Get_size()) if q != root]
     wait_all([box.requests[0] for box in inboxes])
     wait_all([box.post_pixels() for box in inboxes])
 

@@ -18,7 +18,7 @@ from cluster.compositing.regions import split_rect
 from cluster.compositing.serial import composite_serial
 from cluster.compositing.sparse import SparseImage
 from cluster.compositing.waiting import wait_all
-from cluster.compositing.wire import TAG_DIRECT, Inbox, Outbox
+from cluster.compositing.wire import TAG_DIRECT, MpiReceives, MpiSends
 
 
 def compose_direct_send(
@@ -34,8 +34,8 @@ def compose_direct_send(
     mine = image.bounding()
 
     others = [q for q in range(size) if q != rank]
-    inboxes = {q: Inbox(comm, q, TAG_DIRECT, own[2] * own[3]) for q in others}
-    outbox = Outbox(comm)
+    inboxes = {q: MpiReceives(comm, q, TAG_DIRECT, own[2] * own[3]) for q in others}
+    outbox = MpiSends(comm)
     for q in others:
         outbox.send(mine.crop(tiles[q]).bounding(), q, TAG_DIRECT)
     wait_all([r for box in inboxes.values() for r in box.requests] + outbox.requests)

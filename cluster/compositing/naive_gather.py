@@ -15,7 +15,7 @@ from cluster.compositing.piece import Piece
 from cluster.compositing.serial import composite_serial
 from cluster.compositing.sparse import SparseImage
 from cluster.compositing.waiting import wait_all
-from cluster.compositing.wire import TAG_GATHER, Inbox, Outbox
+from cluster.compositing.wire import TAG_GATHER, MpiReceives, MpiSends
 
 ROOT = 0
 
@@ -30,14 +30,14 @@ def compose_gather(
     height, width = full
     mine = image.bounding()
     if rank != ROOT:
-        outbox = Outbox(comm)
+        outbox = MpiSends(comm)
         outbox.send(mine, ROOT, TAG_GATHER)
         wait_all(outbox.requests)
         stats["bytes_sent"] += outbox.bytes_sent
         stats["messages_sent"] += outbox.messages_sent
         stats["rounds"].append(time.perf_counter() - t0)
         return Piece.nothing(full)
-    inboxes = {q: Inbox(comm, q, TAG_GATHER, width * height) for q in range(size) if q != ROOT}
+    inboxes = {q: MpiReceives(comm, q, TAG_GATHER, width * height) for q in range(size) if q != ROOT}
     wait_all([r for box in inboxes.values() for r in box.requests])
     images: dict[int, SparseImage] = {ROOT: mine}
     for q, box in inboxes.items():

@@ -18,7 +18,7 @@ MIN_SLEEP_S = 50e-6
 MAX_SLEEP_S = 2e-3
 
 
-class Request(Protocol):
+class MpiRequest(Protocol):
     def Test(self) -> bool: ...  # noqa: N802 (mpi4py's name)
 
 
@@ -44,7 +44,7 @@ class Backoff:
 
 
 def wait_all(
-    requests: Iterable[Request],
+    requests: Iterable[MpiRequest],
     *,
     min_sleep: float = MIN_SLEEP_S,
     max_sleep: float = MAX_SLEEP_S,

@@ -38,7 +38,7 @@ def header_of(image: SparseImage | None) -> np.ndarray:
     return np.array([*image.full_shape, *image.rect], np.int64)
 
 
-class Outbox:
+class MpiSends:
     """Keeps send buffers alive until their requests complete; counts bytes."""
 
     def __init__(self, comm: Any) -> None:
@@ -61,7 +61,7 @@ class Outbox:
         self.messages_sent += 2
 
 
-class Inbox:
+class MpiReceives:
     """One posted receive of a sparse image from ``source``.
 
     With ``max_pixels`` both receives are posted at once, the pixel buffer

@@ -90,7 +90,7 @@ class FrameRequest:
     """A ``frame`` request waiting for its frame (a still: the final one of ``min_version``+)."""
 
     identity: bytes
-    request: P.Request
+    request: P.ClientRequest
     min_version: int
 
     @property

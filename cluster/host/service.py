@@ -238,7 +238,7 @@ class HostService:
         elif kind == P.STATS:
             self._reply(peer, P.make_reply(P.STATS, req.id, **self.stats()))
 
-    def _hello(self, req: P.Request) -> list[bytes]:
+    def _hello(self, req: P.ClientRequest) -> list[bytes]:
         return P.make_reply(
             P.HELLO,
             req.id,
@@ -258,7 +258,7 @@ class HostService:
             },
         )
 
-    def _update(self, peer: Peer, req: P.Request) -> None:
+    def _update(self, peer: Peer, req: P.ClientRequest) -> None:
         try:
             if req.type == P.SET_VIEW:
                 doc = self.state.set_view(req.body["view"], req.body["patch"])

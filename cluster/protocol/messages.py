@@ -112,7 +112,7 @@ class ProtocolError(Exception):
 
 
 @dataclass
-class Request:
+class ClientRequest:
     """A validated request. ``body`` holds the type-specific fields."""
 
     type: str
@@ -315,7 +315,7 @@ def _patch_flag(header: dict[str, Any]) -> bool:
     return patch
 
 
-def parse_request(frames: list[bytes]) -> Request:
+def parse_request(frames: list[bytes]) -> ClientRequest:
     """Validate the frames of one request (identity already removed).
 
     Raises :class:`ProtocolError` naming the problem. Documents (view, style)
@@ -380,7 +380,7 @@ def parse_request(frames: list[bytes]) -> Request:
     elif kind == SUBSCRIBE:
         body = _encoding_fields(header)
         body.update(_draft_encoding_fields(header, body))
-    return Request(type=kind, id=rid, t=t, body=body)
+    return ClientRequest(type=kind, id=rid, t=t, body=body)
 
 
 # ---------------------------------------------------------------- replies
