@@ -80,7 +80,9 @@ def compose_binary_swap(
         keep = parts[digit]
         tag = TAG_SWAP + 2 * round_no
         inboxes = {
-            j: MpiReceives(comm, members[j], tag, keep[2] * keep[3]) for j in range(radix) if j != digit
+            j: MpiReceives(comm, members[j], tag, keep[2] * keep[3])
+            for j in range(radix)
+            if j != digit
         }
         for j in range(radix):
             if j != digit:

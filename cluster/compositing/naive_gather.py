@@ -37,7 +37,9 @@ def compose_gather(
         stats["messages_sent"] += outbox.messages_sent
         stats["rounds"].append(time.perf_counter() - t0)
         return Piece.nothing(full)
-    inboxes = {q: MpiReceives(comm, q, TAG_GATHER, width * height) for q in range(size) if q != ROOT}
+    inboxes = {
+        q: MpiReceives(comm, q, TAG_GATHER, width * height) for q in range(size) if q != ROOT
+    }
     wait_all([r for box in inboxes.values() for r in box.requests])
     images: dict[int, SparseImage] = {ROOT: mine}
     for q, box in inboxes.items():

@@ -5,7 +5,7 @@ The host (``cluster.host.service``) talks to its workers only through a
 for a failure outside a frame, shut them down. Two implementations:
 
 - :class:`cluster.service.mpi_workers.MPIWorkers`: ranks 1..P of the MPI job
-  (``worker.py``), one broadcast per frame, the composited image gathered to
+  (``cluster.service.worker_rank``), one broadcast per frame, the composited image gathered to
   rank 0, one report per worker;
 - :class:`cluster.service.synthetic.SyntheticWorkers`: the same commands and
   reports in-process (no MPI, no GL), for tests and page development.

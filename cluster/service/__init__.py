@@ -2,7 +2,7 @@
 
 ::
 
-    rank 0 (cluster/host)             ranks 1..P (worker.py)
+    rank 0 (cluster/host)             ranks 1..P (worker_rank.py)
       command --Ibcast (2 steps)-->     wait with Test + sleep (no spinning)
                                         palettes, render brick, compose (workers' comm)
       gather  <----- final pieces ---   gather over COMM_WORLD

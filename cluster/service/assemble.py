@@ -185,7 +185,7 @@ def serve(opts: ServeOptions) -> int:
 
     comm = world.Split(0 if rank > 0 else MPI.UNDEFINED, rank)
     if rank > 0:
-        from cluster.service.worker import run_worker
+        from cluster.service.worker_rank import run_worker
 
         return run_worker(world, comm, setup["path"], opts.strategy, setup["host"], opts.backend)
     return run_host(world, opts, setup, workers)

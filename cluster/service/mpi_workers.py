@@ -1,4 +1,4 @@
-"""The host's side of the MPI job: ranks 1..P running ``worker.py``."""
+"""The host's side of the MPI job: ranks 1..P running ``worker_rank.py``."""
 
 from __future__ import annotations
 

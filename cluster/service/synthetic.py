@@ -1,7 +1,7 @@
 """Workers in the host's own process: the real frame commands, no MPI, no GL.
 
 :class:`SyntheticWorkers` implements :class:`~cluster.host.workers.Workers`
-the way ``worker.py`` reads the commands (the style arrives only when it
+the way ``worker_rank.py`` reads the commands (the style arrives only when it
 changed, a frame whose style version the workers never got is an error) and
 answers with a picture drawn by a function of the view and style:
 
@@ -135,7 +135,7 @@ class SyntheticWorkers:
         self.commands.append(command)
         t0 = time.perf_counter()
         view = View.from_dict(command["view"])
-        if "quality" in command:  # a draft is drawn on its reduced grid, as worker.py does
+        if "quality" in command:  # a draft is drawn on its reduced grid, as worker_rank.py does
             ratio = Quality(**command["quality"]).ratio
             view = dataclasses.replace(view, size=reduced_size(view.width, view.height, ratio))
         error, failing = self.render_error, [1]
