@@ -1,6 +1,6 @@
 """Final image: premultiplied RGBA over the background, 8-bit, encoded.
 
-Only the host converts to 8 bits (SPEC section 1). ``to_rgb8`` is also what an
+Only the host converts to 8 bits (docs/contract.md#conventions). ``to_rgb8`` is also what an
 offline render must use to be byte-comparable with a served frame.
 """
 

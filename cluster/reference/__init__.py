@@ -1,10 +1,10 @@
-"""Independent numpy renderer of the rendering model (SPEC section 3).
+"""Independent numpy renderer of the rendering model (docs/contract.md#rendering-model).
 
 Owns :func:`render_brick`, used by tests to check the GL renderer on small
 volumes and images::
 
     Brick texels --post-classify (palettes at 8 neighbours, trilinear)--> units
-        --SPEC 3 pass formulas per set, P2_K over P1_K ... over P1_1--> sample
+        --the two passes per set, P2_K over P1_K ... over P1_1--> sample
         --front to back over the global plane lattice--> SparseImage
 
 It shares only :mod:`cluster.style` (palettes, camera) with the GL renderer.

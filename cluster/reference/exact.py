@@ -1,9 +1,10 @@
 """A float64 reference frame in which each of prep's error sources can be switched on alone.
 
-The SPEC section 3 model and the sample lattice of :mod:`cluster.reference.render`
-(planes ``n * ds`` along the view axis, post-classification at the 8 grid
-corners blended trilinearly, the same passes and ``over``), but each unit may be
-evaluated from the unquantised data instead of the prepared bytes::
+The rendering model (docs/contract.md#rendering-model) and the sample lattice of
+:mod:`cluster.reference.render` (planes ``n * ds`` along the view axis,
+post-classification at the 8 grid corners blended trilinearly, the same passes
+and ``over``), but each unit may be evaluated from the unquantised data instead
+of the prepared bytes::
 
     source      on: as the product does it                off: exact
     scalars     Lloyd-Max index -> TF at its level         TF at the float value

@@ -1,4 +1,4 @@
-"""Numpy reference renderer of one brick (SPEC section 3), for small sizes.
+"""Numpy reference renderer of one brick (docs/contract.md#rendering-model), for small sizes.
 
 Every pixel's ray meets the planes of the global lattice ``dot(p, forward) =
 (n + j) * ds`` (``j``: the pixel's jitter, :func:`cluster.style.sampling.jitter`,

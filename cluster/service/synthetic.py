@@ -8,7 +8,7 @@ answers with a picture drawn by a function of the view and style:
 - :func:`sketch` (the default): a shaded ball tinted by world octant with a
   silhouette ring of the first set's width and colour, one small ball per
   further set. Cheap (a millisecond at 160x160), so a browser test can drive
-  the real host at interactive rates. Not the SPEC model.
+  the real host at interactive rates. Not the rendering model of docs/contract.md.
 - :func:`reference_draw`: the numpy reference renderer of a prepared volume,
   brick by brick in visibility order (slow; small images only).
 """

@@ -1,4 +1,4 @@
-"""Typed, validated style (SPEC section 5) and view (SPEC section 1) documents.
+"""Typed, validated style and view documents (docs/contract.md#style-document, #view-document).
 
 Documents are immutable dataclasses. ``from_dict`` fills missing fields with
 their defaults and rejects anything else that is wrong with a
@@ -312,7 +312,7 @@ class DepthCue:
 
 @dataclass(frozen=True)
 class Style:
-    """The whole style document (SPEC section 5)."""
+    """The whole style document (docs/contract.md#style-document)."""
 
     background: tuple[float, float, float] = (1.0, 1.0, 1.0)
     light: tuple[float, float, float] = (-0.4, 0.5, 1.0)
@@ -383,7 +383,7 @@ def _clip_planes(value: Any) -> tuple[tuple[float, float, float, float], ...]:
 
 @dataclass(frozen=True)
 class View:
-    """Camera document (SPEC section 1); world-space eye, center and up."""
+    """Camera document (docs/contract.md#view-document); world-space eye, center and up."""
 
     eye: tuple[float, float, float] = (0.0, 0.0, 3.0)
     center: tuple[float, float, float] = (0.0, 0.0, 0.0)

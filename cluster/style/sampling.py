@@ -1,6 +1,6 @@
 """Frame quality: jittered sample lattices, draft levels, a frame's inputs (numpy).
 
-SPEC section 3: a **jittered** frame shifts each ray's sample lattice by
+docs/contract.md#sampling: a **jittered** frame shifts each ray's sample lattice by
 ``j * ds`` (samples on the planes ``dot(p, forward) = (n + j) * ds``), where
 ``j`` in [0, 1) comes from a hash of the pixel's integer coordinates and the
 frame's seed, identical in every brick and in both renderers. A **draft**
@@ -8,7 +8,7 @@ casts rays at the pixel centres of a reduced grid (ratio ``r`` per axis) and
 samples at ``s * ds`` (opacity corrected for that spacing).
 
 The offset is exact in float32 and float64 alike: a 24-bit integer over
-2^24. Seed 0 means no jitter (``j = 0``, today's still). Seed ``k >= 1``
+2^24. Seed 0 means no jitter (``j = 0``: the lattice itself). Seed ``k >= 1``
 rotates the pixel's hash by ``k`` times the golden ratio (mod 1), so the
 offsets of passes 1..N are spread evenly over [0, 1) in every pixel and their
 running mean converges faster than independent random offsets would

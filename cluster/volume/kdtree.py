@@ -21,7 +21,7 @@ from cluster.errors import UserError
 
 @dataclass(frozen=True)
 class World:
-    """Maps voxel coordinates of one volume to world space (SPEC section 1)."""
+    """Maps voxel coordinates of one volume to world space (docs/contract.md#conventions)."""
 
     shape_zyx: tuple[int, int, int]
     spacing_zyx: tuple[float, float, float]

@@ -1,6 +1,6 @@
 #version 430
-// Slice-consistent ray caster for one brick (SPEC section 3, docs/architecture.md
-// "One sample (both renderers)"). Each pixel's ray visits exactly the samples
+// Slice-consistent ray caster for one brick (docs/contract.md#rendering-model
+// and #sampling). Each pixel's ray visits exactly the samples
 // where it crosses the global planes dot(p, forward) = (n + j) * ds (j: the
 // pixel's lattice jitter, 0 unless the frame is jittered); the brick keeps the
 // samples it owns (lo <= p < hi) and that every clip plane keeps, so split

@@ -1,4 +1,5 @@
-// Mouse navigation over a SPEC view document (world space, OpenGL eye space):
+// Mouse navigation over a view document (docs/contract.md#view-document; world
+// space, OpenGL eye space):
 // drag = trackball rotation about `center`, shift-drag = pan, wheel = zoom,
 // double-click = back to the first view. All functions return new documents.
 

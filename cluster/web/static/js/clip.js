@@ -1,11 +1,12 @@
 // The clip panel: three axis-aligned slabs (x, y, z), each with a min and a
 // max handle, and a plane through the view centre facing the eye.
 //
-// SPEC section 1: the view's `clip` is a list of up to 6 world-space planes
-// [nx, ny, nz, d] keeping samples with nx*x + ny*y + nz*z <= d. A slab's min
-// handle is the plane [-1, 0, 0, -min] (keeps x >= min), its max handle
-// [1, 0, 0, max] (keeps x <= max); a handle at the volume's face clips
-// nothing and sends no plane, so the untouched panel sends []. The view plane
+// docs/contract.md#view-document: the view's `clip` is a list of up to 6
+// world-space planes [nx, ny, nz, d] keeping samples with
+// nx*x + ny*y + nz*z <= d. A slab's min handle is the plane [-1, 0, 0, -min]
+// (keeps x >= min), its max handle [1, 0, 0, max] (keeps x <= max); a handle
+// at the volume's face clips nothing and sends no plane, so the untouched
+// panel sends []. The view plane
 // keeps what lies behind the view centre c as seen from the eye: with f the
 // unit direction eye -> centre, f.(p - c) >= 0, i.e. the plane [-f, -f.c].
 

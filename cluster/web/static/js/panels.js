@@ -1,4 +1,5 @@
-// The style panels: every field of the SPEC section 5 document, per set.
+// The style panels: every field of the style document
+// (docs/contract.md#style-document), per set.
 //
 // The panels edit a working copy of the style and call onEdit(style, final)
 // after each change (final = false while a slider or point is being dragged).
@@ -35,7 +36,7 @@ function setValue(el, value) {
   if (document.activeElement !== el || (settled && !TYPED.has(el.type))) el.value = value;
 }
 
-/** SPEC defaults for the parts of a new set (the transfer is made per volume). */
+/** Style-document defaults for the parts of a new set (the transfer is made per volume). */
 function defaultSet(name, transfer) {
   return {
     name,
