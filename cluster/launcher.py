@@ -21,7 +21,11 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from cluster.client import Client
 from cluster.errors import UserError
+from cluster.service.job import LISTEN, Job
+from cluster.service.launch import GRACE_S, service_command
+from cluster.service.options import ServeOptions
 
 #: A safety net: a service started from a notebook is killed after this long.
 DEFAULT_DEADLINE_S = 24 * 3600.0
@@ -46,8 +50,6 @@ class Service:
 
     def stop(self, grace_s: float | None = None) -> int:
         """Stop every rank (idempotent); the service's exit status."""
-        from cluster.service.launch import GRACE_S
-
         return self.job.stop(GRACE_S if grace_s is None else grace_s)
 
     close = stop
@@ -84,10 +86,6 @@ def launch(
     web`` beside it). Bad values raise :class:`~cluster.errors.UserError`; a
     service that fails to start raises RuntimeError with its last output.
     """
-    from cluster.service.assemble import ServeOptions
-    from cluster.service.job import LISTEN, Job
-    from cluster.service.launch import GRACE_S, service_command
-
     known = {f.name for f in fields(ServeOptions)} - {"volume", "bind", "style", "view"}
     unknown = sorted(set(options) - known)
     if unknown:
@@ -111,8 +109,6 @@ def launch(
         job.wait_for(LISTEN, ready_timeout_s)
         service = Service(job, address, workers)
         if isinstance(style, dict) or isinstance(view, dict):
-            from cluster.client import Client
-
             with Client(address, timeout=60.0) as client:
                 if isinstance(style, dict):
                     client.set_style(style)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import zmq
 
+from cluster import security
 from cluster.protocol import messages as P
 from cluster.protocol.pixels import decode
 from cluster.protocol.quality import StreamFrame, quality_of
@@ -54,8 +55,6 @@ class Client:
         # blocks on send; bound that wait like every other.
         sock.setsockopt(zmq.SNDTIMEO, max(1, int(self.timeout * 1000)))
         if keys is not None:
-            from cluster import security
-
             security.apply_client(sock, keys)
         try:
             sock.connect(address)

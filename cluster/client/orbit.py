@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from cluster.client.client import Client, ClientTimeout
+from cluster.protocol import messages as P
 from cluster.protocol.quality import StreamFrame, quality_of
 
 
@@ -85,7 +86,6 @@ def _drag(
     Returns the drag's duration, the frames received during it, and every
     frame received (up to the final still).
     """
-    from cluster.protocol import messages as P
 
     received: list[tuple[float, StreamFrame]] = []
 

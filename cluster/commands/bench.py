@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+from cluster.bench.report import Headline, write_readme, write_suite
 from cluster.errors import UserError
 
 NAME = "bench"
@@ -50,8 +51,6 @@ def command_line(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.bench.report import Headline, write_readme, write_suite
-
     out = Path(args.out)
     suites = SUITES if args.suite == "all" else [args.suite]
     failed = []

@@ -7,8 +7,14 @@ import json
 from pathlib import Path
 from typing import Any
 
+from cluster import security
+from cluster.client import Client, ClientError
+from cluster.client.orbit import format_table, orbit
 from cluster.errors import UserError, check_writable
+from cluster.movies.record import record
+from cluster.movies.writer import MovieWriter, check_fps, check_movie_path
 from cluster.protocol.messages import DEFAULT_BIND
+from cluster.protocol.quality import quality_of
 
 NAME = "client"
 HELP = "talk to a running service: save a snapshot, orbit N frames and print fps, record a movie"
@@ -62,8 +68,6 @@ def _read_json(path: str, what: str) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.client import Client, ClientError
-
     if args.client_command == "snapshot":  # bad paths fail before connecting
         check_writable(args.output, "-o")
         if args.style and not args.style.startswith("preset:"):
@@ -72,8 +76,6 @@ def run(args: argparse.Namespace) -> int:
             _read_json(args.view, "view")
     keys = None
     if args.key:
-        from cluster import security
-
         keys = security.load_client(args.key, args.server_key)
     try:
         with Client(args.connect, timeout=args.timeout, keys=keys) as client:
@@ -87,8 +89,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _snapshot(client: Any, args: argparse.Namespace) -> int:
-    from cluster.protocol.quality import quality_of
-
     if args.style:
         doc = args.style if args.style.startswith("preset:") else _read_json(args.style, "style")
         client.set_style(doc)
@@ -115,8 +115,6 @@ def _snapshot(client: Any, args: argparse.Namespace) -> int:
 
 
 def _orbit(client: Any, args: argparse.Namespace) -> int:
-    from cluster.client.orbit import format_table, orbit
-
     if args.frames < 1:
         raise UserError(f"--frames must be at least 1, got {args.frames}")
     if not 0 < args.rate <= 1000:
@@ -128,9 +126,6 @@ def _orbit(client: Any, args: argparse.Namespace) -> int:
 
 def _record(client: Any, args: argparse.Namespace) -> int:
     import sys
-
-    from cluster.movies.record import record
-    from cluster.movies.writer import MovieWriter, check_fps, check_movie_path
 
     check_movie_path(args.output)
     fps = check_fps(args.fps)

@@ -12,6 +12,10 @@ from typing import Any
 import numpy as np
 
 from cluster.commands.prep import add_source_arguments
+from cluster.volume.codebook import codebook_errors
+from cluster.volume.fileformat import is_prepared, open_prepared
+from cluster.volume.quantize import value_range
+from cluster.volume.readers import is_builtin, load
 
 NAME = "info"
 HELP = "describe an input volume or a prepared brick file"
@@ -28,11 +32,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def describe(target: str, dataset: str | None = None, level: int | None = None) -> dict[str, Any]:
     """The ``info`` record of a file (see docs/format.md for the keys)."""
     from pathlib import Path
-
-    from cluster.volume.codebook import codebook_errors
-    from cluster.volume.fileformat import is_prepared, open_prepared
-    from cluster.volume.quantize import value_range
-    from cluster.volume.readers import is_builtin, load
 
     if not is_builtin(target) and is_prepared(Path(target)):
         with open_prepared(target) as pf:

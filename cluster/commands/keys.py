@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from cluster.security import generate
+
 NAME = "keys"
 HELP = "make ZeroMQ CURVE key pairs: a server pair and allow-listed client pairs"
 
@@ -16,8 +18,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.security import generate
-
     made = generate(args.folder, name=args.name)
     for who, path in made.items():
         print(f"{who}: {path}")

@@ -22,9 +22,9 @@ from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
 from cluster.host.policy import DEFAULT_FPS
 from cluster.protocol.messages import DEFAULT_BIND
-from cluster.service.assemble import BACKENDS, ServeOptions
 from cluster.service.job import stop_group
 from cluster.service.launch import GRACE_S, hostfile_options, serve_flags, service_command
+from cluster.service.options import BACKENDS, ServeOptions
 
 NAME = "launch"
 HELP = "start mpiexec with the service (rank 0 host + P workers), optionally the web gateway"

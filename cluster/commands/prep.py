@@ -6,6 +6,11 @@ import argparse
 import os
 import sys
 
+from cluster.errors import check_writable
+from cluster.volume.prepare import check_params
+from cluster.volume.readers import load, reads_partially
+from cluster.volume.stream import prepare_file
+
 NAME = "prep"
 HELP = "prepare a volume (HDF5, NRRD, raw+JSON, NIfTI, TIFF, zarr, DICOM, builtin) into bricks"
 
@@ -43,13 +48,10 @@ def under_mpiexec() -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.errors import check_writable
-    from cluster.volume.fileformat import prepare_file
-    from cluster.volume.prepare import check_params
-    from cluster.volume.readers import load, reads_partially
-
     check_params(args.workers, args.brick)
     if under_mpiexec():
+        # deferred: cluster.service.mpi_prep imports mpi4py, which initialises
+        # MPI; only a prep started under mpiexec may do that.
         from cluster.service.mpi_prep import main_prep
 
         return main_prep(args)

@@ -26,8 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from cluster.errors import UserError
+from cluster.errors import UserError, check_writable
+from cluster.movies.keyframes import load_animation
+from cluster.movies.writer import MOVIE_SUFFIXES, MovieWriter, check_fps, check_movie_path
+from cluster.node.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8  # the one float -> 8-bit step (served frames too)
+from cluster.style import check_style_arg, load_style, load_view
+from cluster.volume import resolve
+from cluster.volume.prepare import check_params
 
 NAME = "render"
 HELP = "render one offline frame, an orbit or a keyframe animation to PNG or a movie"
@@ -121,13 +127,6 @@ def _save_png(rgb: np.ndarray, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.errors import check_writable
-    from cluster.movies.writer import MOVIE_SUFFIXES, check_fps, check_movie_path
-    from cluster.node.offline import OfflineRenderer
-    from cluster.style import check_style_arg, load_style, load_view
-    from cluster.volume import resolve
-    from cluster.volume.prepare import check_params
-
     # Everything that can be rejected is, before the volume is prepared.
     out = Path(args.output)
     movie = out.suffix.lower() in MOVIE_SUFFIXES
@@ -172,8 +171,6 @@ def run(args: argparse.Namespace) -> int:
 def _frames(args: argparse.Namespace, view: Any, style: Any, fps: float) -> list[tuple[Any, Any]]:
     """The (view, style) of every frame (validated before any rendering)."""
     if args.animation:
-        from cluster.movies.keyframes import load_animation
-
         return list(load_animation(args.animation, view, style).frames(fps))
     views = list(orbit_views(view, args.orbit)) if args.orbit else [view]
     return [(v, style) for v in views]
@@ -197,8 +194,6 @@ def _write_pngs(offline: Any, frames: list, out: Path, many: bool, gif: bool, fp
 
 def _write_movie(offline: Any, frames: list, out: Path, fps: float, quiet: bool) -> int:
     from tqdm import tqdm
-
-    from cluster.movies.writer import MovieWriter
 
     with MovieWriter(out, fps) as writer:
         for v, style in tqdm(frames, desc=f"render {out.name}", unit="frame", disable=quiet):

@@ -12,7 +12,7 @@ import argparse
 from cluster.compositing import STRATEGIES
 from cluster.host.policy import DEFAULT_FPS
 from cluster.protocol.messages import DEFAULT_BIND
-from cluster.service.assemble import BACKENDS
+from cluster.service.options import BACKENDS, ServeOptions
 
 NAME = "serve"
 HELP = "run the rendering service (start under mpiexec -n P+1; rank 0 is the host)"
@@ -59,6 +59,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.service.assemble import ServeOptions, serve
+    # deferred: cluster.service.assemble imports mpi4py, which initialises MPI;
+    # `npr-cluster --help` imports every command module and must not.
+    from cluster.service.assemble import serve
 
     return serve(ServeOptions.from_namespace(args))

@@ -7,6 +7,9 @@ import re
 from typing import TYPE_CHECKING
 
 from cluster.errors import UserError
+from cluster.security import load_client
+from cluster.web import GatewayConfig, run_gateway
+from cluster.web.security import new_token
 
 if TYPE_CHECKING:
     from cluster.web import GatewayConfig
@@ -47,8 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> GatewayConfig:
     """Validate the arguments and build a :class:`cluster.web.GatewayConfig`."""
-    from cluster.web import GatewayConfig
-    from cluster.web.security import new_token
 
     if not args.connect.startswith(("tcp://", "ipc://", "inproc://")):
         raise UserError(
@@ -67,8 +68,6 @@ def config_from_args(args: argparse.Namespace) -> GatewayConfig:
         raise UserError("--token must be 8..128 characters of A-Z a-z 0-9 _ -")
     curve = None
     if args.key:
-        from cluster.security import load_client
-
         curve = load_client(args.key, args.server_key)
     return GatewayConfig(
         connect=args.connect,
@@ -83,7 +82,5 @@ def config_from_args(args: argparse.Namespace) -> GatewayConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cluster.web import run_gateway
-
     run_gateway(config_from_args(args))
     return 0

@@ -12,6 +12,7 @@ from typing import Any
 
 import zmq
 
+from cluster import security
 from cluster.errors import UserError
 from cluster.protocol.messages import MAX_HEADER_BYTES
 
@@ -46,8 +47,6 @@ class Front:
         sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
         sock.setsockopt(zmq.MAXMSGSIZE, MAX_HEADER_BYTES + 4096)
         if keys is not None:
-            from cluster import security
-
             security.apply_server(sock, keys)
             self._auth = security.start_authenticator(self._ctx, keys)
         try:

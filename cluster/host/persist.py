@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from cluster.errors import UserError
+from cluster.style import Style, View
 
 FORMAT = "npr-cluster-state"
 VERSION = 1
@@ -47,7 +48,6 @@ def load(path: str | Path) -> tuple[Any, Any] | None:
 
     Raises :class:`ValueError` with a one-line reason when the file is damaged.
     """
-    from cluster.style import Style, View
 
     path = Path(path)
     try:

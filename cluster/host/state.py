@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cluster.errors import UserError
-from cluster.style import Style, View
+from cluster.style import Style, View, load_style
 
 
 class StateError(UserError):
@@ -76,8 +76,6 @@ class State:
         return self._style_dict
 
     def _preset(self, name: str) -> Style:
-        from cluster.style import load_style
-
         return load_style(name, self.meta)
 
     def snapshot(self) -> Snapshot:

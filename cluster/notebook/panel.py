@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from cluster.style import presets
+
 
 def _hex(rgb: list[float]) -> str:
     return "#" + "".join(f"{round(max(0.0, min(1.0, c)) * 255):02x}" for c in rgb[:3])
@@ -18,8 +20,6 @@ def _rgb(text: str) -> list[float]:
 def make_panel(viewer: Any) -> Any:
     """``HBox(viewer, controls)``; each control patches the shared style on release."""
     import ipywidgets as w
-
-    from cluster.style import presets
 
     style = viewer.style
     first = style["sets"][0]

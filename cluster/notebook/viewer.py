@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from cluster.errors import UserError
+from cluster.notebook.panel import make_panel
 
 try:
     from jupyter_rfb import RemoteFrameBuffer
@@ -224,7 +225,6 @@ class Viewer(RemoteFrameBuffer):
 
     def panel(self) -> Any:
         """A small ipywidgets panel beside the frame (presets and the main NPR fields)."""
-        from cluster.notebook.panel import make_panel
 
         return make_panel(self)
 

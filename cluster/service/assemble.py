@@ -6,7 +6,9 @@
             -> broadcast the prepared path -> HostService(MPIWorkers) until stopped
     ranks 1..P: wait for the path (or the host's failure) -> worker loop
 
-The command module only parses arguments into :class:`ServeOptions`.
+The command module only parses arguments into
+:class:`~cluster.service.options.ServeOptions`. Importing this module imports
+mpi4py, which initialises MPI: only ``serve`` itself does.
 """
 
 from __future__ import annotations
@@ -16,100 +18,30 @@ import socket
 import sys
 import time
 import traceback
-from dataclasses import dataclass, fields
 from typing import Any
 
-from cluster.errors import UserError, check_writable
-from cluster.host.policy import DEFAULT_FPS, MAX_FPS, Policy
+from mpi4py import MPI
 
-#: Brick renderers a worker can use (``cluster.node.BACKENDS``; not imported
-#: here: rank 0 never loads GL).
-BACKENDS = ("auto", "gl", "cpu")
-
-
-@dataclass
-class ServeOptions:
-    volume: str
-    bind: str
-    strategy: str = "binary-swap"
-    log: str | None = None
-    brick: int = 256
-    style: str | None = None
-    view: str | None = None
-    keys: str | None = None
-    insecure: bool = False
-    state: str | None = None
-    frame_timeout: float | None = None
-    interactive_fps: float = DEFAULT_FPS
-    backend: str = "auto"
-
-    @classmethod
-    def from_namespace(cls, ns: Any) -> ServeOptions:
-        return cls(**{f.name: getattr(ns, f.name) for f in fields(cls)})
-
-
-def volume_info(meta: Any, name: str) -> dict[str, Any]:
-    """The ``volume`` map of the hello reply (plain lists and numbers)."""
-
-    def plain(value: Any) -> Any:
-        if hasattr(value, "tolist"):
-            return value.tolist()
-        if isinstance(value, tuple | list):
-            return [plain(v) for v in value]
-        return value
-
-    info: dict[str, Any] = {"name": str(getattr(meta, "name", "") or name)}
-    for key in (
-        "shape_zyx",
-        "spacing_zyx",
-        "value_range",
-        "histogram",
-        "histogram_edges",
-        "index_histogram",
-        "levels",
-        "world_size_xyz",
-        "dref",
-        "radius",
-        "workers",
-        "brick",
-    ):
-        if hasattr(meta, key):
-            info[key] = plain(getattr(meta, key))
-    if hasattr(meta, "dtype"):
-        info["dtype"] = str(meta.dtype)
-    return info
-
-
-def check_options(opts: ServeOptions) -> None:
-    """Everything that can be rejected without reading the volume (fail fast)."""
-    from cluster.compositing import STRATEGIES
-    from cluster.style import check_style_arg, load_view
-
-    if opts.brick < 8:
-        raise UserError(f"--brick must be at least 8, got {opts.brick}")
-    if opts.strategy not in STRATEGIES:
-        raise UserError(f"--strategy must be one of {', '.join(STRATEGIES)}, got {opts.strategy!r}")
-    if opts.backend not in BACKENDS:
-        raise UserError(f"--backend must be one of {', '.join(BACKENDS)}, got {opts.backend!r}")
-    if opts.frame_timeout is not None and not opts.frame_timeout > 0:
-        raise UserError(f"--frame-timeout must be a positive number, got {opts.frame_timeout}")
-    if not 0 <= opts.interactive_fps <= MAX_FPS:  # also refuses nan
-        fps = opts.interactive_fps
-        raise UserError(f"--interactive-fps must be in [0, {MAX_FPS:g}], got {fps}")
-    check_style_arg(opts.style)
-    load_view(opts.view)
-    if opts.state:
-        check_writable(opts.state, "--state")
+from cluster import security
+from cluster.errors import UserError
+from cluster.host import persist
+from cluster.host.front import Front
+from cluster.host.liveness import FRAME_TIMEOUT_S, Watchdog
+from cluster.host.policy import Policy
+from cluster.host.service import HostService, WorkerFailure, WorkerStartError
+from cluster.host.state import State
+from cluster.host.stats import FrameLog
+from cluster.service import mpi
+from cluster.service.mpi_prep import RankFailed, prepare_for_service
+from cluster.service.mpi_workers import MPIWorkers
+from cluster.service.options import ServeOptions, check_options, volume_info
+from cluster.service.worker_rank import run_worker
+from cluster.style import load_style, load_view
+from cluster.volume import open_prepared, resolve
 
 
 def prepare_host(opts: ServeOptions, workers: int) -> dict[str, Any]:
     """Everything rank 0 does before the workers start; raises UserError."""
-    from cluster import security
-    from cluster.host.front import Front
-    from cluster.host.stats import FrameLog
-    from cluster.style import load_style, load_view
-    from cluster.volume import open_prepared, resolve
-
     check_options(opts)
     keys = security.load_server(opts.keys) if opts.keys else None
     security.check_bind(opts.bind, keys, opts.insecure)
@@ -123,8 +55,6 @@ def prepare_host(opts: ServeOptions, workers: int) -> dict[str, Any]:
     style = load_style(opts.style, meta)
     view = load_view(opts.view)
     if opts.state:
-        from cluster.host import persist
-
         restored = persist.restore(opts.state, _warn)
         if restored is not None:
             view, style = restored
@@ -143,10 +73,6 @@ def _warn(message: str) -> None:
 
 def serve(opts: ServeOptions) -> int:
     """One rank of the service (run under ``mpiexec -n P+1``); the exit status."""
-    from mpi4py import MPI
-
-    from cluster.service import mpi
-
     world = MPI.COMM_WORLD
     rank, size = world.Get_rank(), world.Get_size()
     if size < 2:
@@ -158,8 +84,6 @@ def serve(opts: ServeOptions) -> int:
 
     # An unprepared input: the workers prepare their own bricks, rank 0 writes
     # the cache file; no rank holds the volume (cluster/service/mpi_prep.py).
-    from cluster.service.mpi_prep import RankFailed, prepare_for_service
-
     try:
         prepare_for_service(world, opts.volume, workers, opts.brick)
     except RankFailed:
@@ -185,26 +109,17 @@ def serve(opts: ServeOptions) -> int:
 
     comm = world.Split(0 if rank > 0 else MPI.UNDEFINED, rank)
     if rank > 0:
-        from cluster.service.worker_rank import run_worker
-
         return run_worker(world, comm, setup["path"], opts.strategy, setup["host"], opts.backend)
     return run_host(world, opts, setup, workers)
 
 
 def run_host(world: Any, opts: ServeOptions, setup: dict[str, Any], workers: int) -> int:
     """Rank 0 after the set-up: wait for the workers, serve, shut down."""
-    from cluster.host.liveness import FRAME_TIMEOUT_S, Watchdog
-    from cluster.host.service import HostService, WorkerFailure, WorkerStartError
-    from cluster.host.state import State
-    from cluster.service.mpi_workers import MPIWorkers
-
     front, log = setup["front"], setup["log"]
     state = State(setup["style"], setup["view"], setup["meta"])
     info = volume_info(setup["meta"], opts.volume)
     persist_fn = None
     if opts.state:
-        from cluster.host import persist
-
         state_path = opts.state
 
         def persist_fn(st: State) -> None:

@@ -18,7 +18,7 @@ group if it has not exited after the grace period. ``stop()`` is idempotent;
 
 Used by the service benchmarks (``cluster.bench``), the launcher's stop
 path (``stop_group``) and the tests' service harnesses. Standard library
-only; reads ``/proc`` for the process tree (Linux).
+and :mod:`cluster.errors` only; reads ``/proc`` for the process tree (Linux).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -34,6 +35,25 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from cluster.errors import UserError
+
+
+def find_mpiexec(explicit: str | None) -> str:
+    """``--mpiexec``, else the mpich wheel's mpiexec beside ``sys.executable``, else PATH."""
+    if explicit:
+        path = shutil.which(explicit) or (explicit if Path(explicit).is_file() else None)
+        if path is None:
+            raise UserError(f"--mpiexec {explicit!r} not found or not executable")
+        return path
+    beside = Path(sys.executable).parent / "mpiexec"
+    if beside.is_file():
+        return str(beside)
+    found = shutil.which("mpiexec")
+    if found is None:
+        raise UserError("no mpiexec found beside this Python or on PATH; pass --mpiexec PATH")
+    return found
+
 
 #: The repository root: the default working directory (``python -m cluster.cli`` works there).
 ROOT = Path(__file__).resolve().parents[2]
@@ -121,8 +141,6 @@ def serve_command(
     beside this Python, else PATH; UserError when there is none);
     ``mpi_options`` go to mpiexec (a hostfile, a launcher).
     """
-    from cluster.service.launch import find_mpiexec
-
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
     cmd = [find_mpiexec(mpiexec), *mpi_options, "-n", str(workers + 1)]

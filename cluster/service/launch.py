@@ -1,6 +1,7 @@
 """Starting the service from outside: which mpiexec, threads per rank, addresses.
 
-Shared by ``npr-cluster launch``, the jobs of ``job.py`` and the benchmarks.
+Shared by ``npr-cluster launch``, :func:`cluster.launch` and the benchmarks;
+:mod:`cluster.service.job` runs what it builds.
 """
 
 from __future__ import annotations
@@ -8,28 +9,13 @@ from __future__ import annotations
 import os
 import shutil
 import socket
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from cluster.errors import UserError
-
-
-def find_mpiexec(explicit: str | None) -> str:
-    """``--mpiexec``, else the mpich wheel's mpiexec beside ``sys.executable``, else PATH."""
-    if explicit:
-        path = shutil.which(explicit) or (explicit if Path(explicit).is_file() else None)
-        if path is None:
-            raise UserError(f"--mpiexec {explicit!r} not found or not executable")
-        return path
-    beside = Path(sys.executable).parent / "mpiexec"
-    if beside.is_file():
-        return str(beside)
-    found = shutil.which("mpiexec")
-    if found is None:
-        raise UserError("no mpiexec found beside this Python or on PATH; pass --mpiexec PATH")
-    return found
+from cluster.service.job import find_mpiexec, serve_command
+from cluster.service.options import check_options
 
 
 def fair_threads(workers: int, cores: int | None = None) -> int:
@@ -85,13 +71,10 @@ def service_command(
 ) -> tuple[list[str], dict[str, str], str]:
     """``npr-cluster launch``'s service: its command line, environment and client address.
 
-    ``opts`` is a :class:`cluster.service.assemble.ServeOptions`; everything that
+    ``opts`` is a :class:`cluster.service.options.ServeOptions`; everything that
     can be rejected is, before anything starts. Shared by the command and
     ``cluster.launch``. ``mpi_options`` go to mpiexec (:func:`hostfile_options`).
     """
-    from cluster.service.assemble import check_options
-    from cluster.service.job import serve_command
-
     if workers < 1:
         raise UserError(f"--workers must be at least 1, got {workers}")
     check_options(opts)

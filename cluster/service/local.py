@@ -22,9 +22,11 @@ from cluster.host.front import Front
 from cluster.host.service import HostService
 from cluster.host.state import State
 from cluster.host.stats import FrameLog
-from cluster.service.assemble import volume_info
+from cluster.service.options import volume_info
 from cluster.service.synthetic import Draw, SyntheticWorkers, sketch
 from cluster.style import Style, View
+from cluster.volume import load
+from cluster.volume.prepare import build_meta
 
 #: The stand-in volume: small enough to prepare in well under a second.
 VOLUME = "builtin:phantom@24"
@@ -35,8 +37,6 @@ BRICK = 16
 @functools.cache
 def phantom_meta() -> Any:
     """:class:`~cluster.volume.VolumeMeta` of :data:`VOLUME` (prepared once per process)."""
-    from cluster.volume import load
-    from cluster.volume.prepare import build_meta
 
     return build_meta(load(VOLUME), WORKERS, BRICK)
 

@@ -33,8 +33,26 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
+from cluster.compositing.waiting import Backoff
 from cluster.errors import UserError, check_writable
 from cluster.service.mpi import bcast_command, collect_objects, poll_object, send_object
+from cluster.volume.cache import cache_path, lock, valid
+from cluster.volume.fileformat import is_prepared, write_bricks
+from cluster.volume.kdtree import World
+from cluster.volume.prepare import check_params, iter_bricks, meta_from_stats
+from cluster.volume.readers import load, partial_kind
+from cluster.volume.stream import (
+    STREAM_SLAB_TEXELS,
+    SlabStats,
+    check_range,
+    chunk_depth,
+    count_pass,
+    finish_stats,
+    guarded,
+    one_pass,
+    range_pass,
+    slab_ranges,
+)
 
 TAG_STATS = 41  # rank -> 0: (SlabStats | None, error | None)
 TAG_ASK = 42  # 0 -> rank: brick index wanted next, or -1: stop
@@ -63,19 +81,6 @@ def _share(items: list[Any], rank: int, size: int) -> list[Any]:
 def _statistics(comm: MPI.Comm, volume: Any, workers: int, brick: int, progress: bool) -> Any:
     """Every rank's share of the statistics, merged on rank 0; the meta on every rank."""
     from tqdm import tqdm
-
-    from cluster.volume.kdtree import World
-    from cluster.volume.prepare import meta_from_stats
-    from cluster.volume.stream import (
-        SlabStats,
-        check_range,
-        chunk_depth,
-        count_pass,
-        finish_stats,
-        one_pass,
-        range_pass,
-        slab_ranges,
-    )
 
     rank, size = comm.Get_rank(), comm.Get_size()
     sp = volume.spacing_zyx
@@ -155,8 +160,6 @@ def owner(i: int, size: int, skip_root: bool) -> int:
 
 def _serve_bricks(comm: MPI.Comm, volume: Any, meta: Any, skip_root: bool) -> None:
     """A rank other than 0: compute each of its bricks, hand it over when asked."""
-    from cluster.volume.prepare import iter_bricks
-    from cluster.volume.stream import STREAM_SLAB_TEXELS
 
     rank, size = comm.Get_rank(), comm.Get_size()
     mine = [i for i in range(len(meta.bricks)) if owner(i, size, skip_root) == rank]
@@ -177,8 +180,6 @@ def _serve_bricks(comm: MPI.Comm, volume: Any, meta: Any, skip_root: bool) -> No
 
 
 def _wait_ask(comm: MPI.Comm) -> int:
-    from cluster.compositing.waiting import Backoff
-
     backoff = Backoff(cap=20e-3)
     while True:
         ok, obj, _ = poll_object(comm, 0, TAG_ASK)
@@ -192,10 +193,6 @@ def _write_bricks(
 ) -> Path:
     """Rank 0: compute its own bricks, fetch the others' in index order, write them all."""
     from tqdm import tqdm
-
-    from cluster.volume.fileformat import write_bricks
-    from cluster.volume.prepare import iter_bricks
-    from cluster.volume.stream import STREAM_SLAB_TEXELS
 
     size = comm.Get_size()
     n = len(meta.bricks)
@@ -255,8 +252,6 @@ def prepare_parallel(
     only writes, brick ``i`` is computed by rank ``1 + i % (R - 1)`` (the service:
     each worker prepares the brick it will render).
     """
-    from cluster.volume.prepare import check_params
-    from cluster.volume.readers import load
 
     comm = comm or MPI.COMM_WORLD
     rank = comm.Get_rank()
@@ -284,7 +279,6 @@ def prepare_parallel(
         if rank == 0:
             raise UserError(verdict["error"])
         raise RankFailed(verdict["error"])
-    from cluster.volume.stream import guarded
 
     volume = guarded(opened["volume"])
     meta = _statistics(comm, volume, workers, brick, progress)
@@ -305,10 +299,6 @@ def prepare_for_service(
     volumes and prepared files are left to ``resolve`` (one process). Raises
     like :func:`prepare_parallel`.
     """
-    from cluster.volume.cache import cache_path, lock, valid
-    from cluster.volume.fileformat import is_prepared
-    from cluster.volume.prepare import check_params
-    from cluster.volume.readers import partial_kind
 
     def prepare(target: str | Path) -> None:
         # every rank makes the same call; rank 0 writes, the others compute bricks
@@ -352,7 +342,6 @@ def prepare_for_service(
 
 def main_prep(args: Any) -> int:
     """The ``prep`` command under mpiexec (any rank count)."""
-    from cluster.volume.readers import partial_kind
 
     rank = MPI.COMM_WORLD.Get_rank()
     progress = not args.quiet and rank == 0

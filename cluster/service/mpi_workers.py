@@ -8,6 +8,7 @@ from typing import Any
 
 from mpi4py import MPI
 
+from cluster.compositing import gather
 from cluster.host.workers import CMD_SHUTDOWN, Rendered, WorkerFailure, WorkerStartError
 from cluster.service import mpi
 
@@ -38,8 +39,6 @@ class MPIWorkers:
         return processes
 
     def render(self, command: dict[str, Any]) -> Rendered:
-        from cluster.compositing import gather
-
         mpi.bcast_command(self.world, command)
         image = gather(self.world, None, 0)
         reports = mpi.collect_objects(

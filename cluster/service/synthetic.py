@@ -24,10 +24,12 @@ from typing import Any
 
 import numpy as np
 
+from cluster.compositing import composite_serial, visibility_order
 from cluster.host.workers import CMD_FRAME, Rendered
 from cluster.protocol.quality import Quality
+from cluster.reference import render_brick
 from cluster.style import Camera, Style, View
-from cluster.style.sampling import reduced_size
+from cluster.style.sampling import frame_inputs, reduced_size
 
 #: ``draw(view, style, command)`` -> ``(H, W, 4)`` float32 premultiplied RGBA.
 Draw = Callable[[View, Style, dict[str, Any]], np.ndarray]
@@ -72,12 +74,8 @@ def sketch(view: View, style: Style, command: dict[str, Any] | None = None) -> n
 
 def reference_draw(meta: Any, bricks: list[Any]) -> Draw:
     """A :data:`Draw` that renders ``bricks`` with the numpy reference renderer."""
-    from cluster.compositing import composite_serial, visibility_order
-    from cluster.reference import render_brick
 
     def draw(view: View, style: Style, command: dict[str, Any]) -> np.ndarray:
-        from cluster.style.sampling import frame_inputs
-
         # frame_inputs reduces the command's (true) view for a draft itself.
         quality = Quality(**command.get("quality", {}))
         pal, cam = frame_inputs(style, View.from_dict(command["view"]), meta, quality)

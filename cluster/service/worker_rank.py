@@ -30,6 +30,11 @@ from typing import Any
 
 from mpi4py import MPI
 
+from cluster.compositing import SparseImage, compose, gather, visibility_order
+from cluster.errors import UserError
+from cluster.host.liveness import process_alive
+from cluster.node import create_renderer
+from cluster.protocol.quality import Quality
 from cluster.service.mpi import (
     CMD_FRAME,
     CMD_SHUTDOWN,
@@ -40,6 +45,9 @@ from cluster.service.mpi import (
     send_object,
     wait_request,
 )
+from cluster.style import Camera, Style, View
+from cluster.style.sampling import frame_inputs, reduced_size
+from cluster.volume import open_prepared
 
 #: Failure injection for tests: the worker of world rank NPR_CLUSTER_FAIL_RANK
 #: (default 1) raises while rendering frame number NPR_CLUSTER_FAIL_AFTER + 1.
@@ -87,7 +95,6 @@ class _Signals:
             raise SystemExit("worker: no shutdown from the host after a signal")
         if self.host_pid is not None and now >= self._next_host_check:
             self._next_host_check = now + HOST_CHECK_S
-            from cluster.host.liveness import process_alive
 
             if not process_alive(self.host_pid):
                 print("npr-cluster serve: worker: the host is gone; exiting", file=sys.stderr)
@@ -102,7 +109,6 @@ def _fail_after() -> tuple[int | None, int]:
 
 def _load_brick(path: str, index: int) -> tuple[Any, Any]:
     """``(meta, brick)``; a damaged file raises a UserError naming file and brick."""
-    from cluster.volume import open_prepared
 
     with open_prepared(path) as prepared:
         return prepared.meta, prepared.brick(index)
@@ -121,15 +127,12 @@ def run_worker(
     ``host`` is the host's ``(host name, pid)``, for the liveness check;
     ``backend`` the brick renderer (``cluster.node.BACKENDS``).
     """
-    from cluster.errors import UserError
 
     rank = world.Get_rank()
     signals = _Signals(host)
     renderer = None
     me = {"rank": rank, "host": socket.gethostname(), "pid": os.getpid()}
     try:
-        from cluster.node import create_renderer
-
         meta, brick = _load_brick(path, rank - 1)
         renderer = create_renderer(brick, meta, backend)
     except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
@@ -176,10 +179,6 @@ def _loop(
     strategy: str,
     signals: _Signals,
 ) -> int:
-    from cluster.compositing import SparseImage, compose, gather, visibility_order
-    from cluster.protocol.quality import Quality
-    from cluster.style import Style, View
-    from cluster.style.sampling import frame_inputs, reduced_size
 
     rank = world.Get_rank()
     fail_after, fail_rank = _fail_after()
@@ -224,8 +223,6 @@ def _loop(
             w, h = reduced_size(view.width, view.height, quality.ratio)
             image = SparseImage.empty((h, w))
         if camera is None:  # the same order on every rank, whatever failed here
-            from cluster.style import Camera
-
             camera = Camera.from_view(view)
         order = visibility_order(meta.tree, camera)
         cstats: dict[str, Any] = {}

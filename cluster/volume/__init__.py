@@ -18,11 +18,12 @@ The file layout and the ``info --json`` keys are documented in docs/format.md.
 
 from .cache import resolve
 from .codebook import NO_GRADIENT, codebook_errors, direction_index, directions
-from .fileformat import PreparedFile, is_prepared, open_prepared, prepare_file, write_prepared
+from .fileformat import PreparedFile, is_prepared, open_prepared, write_prepared
 from .kdtree import World, kd_split
 from .prepare import prepare
 from .quantize import lloyd_max
 from .readers import load
+from .stream import prepare_file
 from .types import FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
 
 __all__ = [

@@ -18,8 +18,10 @@ from pathlib import Path
 
 from cluster.errors import UserError
 
-from .fileformat import is_prepared, open_prepared, prepare_file
-from .readers import canonical_builtin, is_builtin, load
+from .fileformat import is_prepared, open_prepared
+from .prepare import check_params
+from .readers import canonical_builtin, is_builtin, load, sidecar_path
+from .stream import prepare_file
 from .types import FORMAT_VERSION
 
 
@@ -31,8 +33,6 @@ def cache_dir() -> Path:
 def _content_hash(path: Path) -> str:
     h = hashlib.sha256()
     files = [path]
-    from .readers import sidecar_path
-
     if path.is_dir():  # a zarr store or a DICOM series: every file, named
         files = sorted(f for f in path.rglob("*") if f.is_file())
     else:
@@ -111,8 +111,6 @@ def resolve(
     existing file), else UserError. Any other input is prepared into the cache
     (once; later calls return the cached file).
     """
-    from .prepare import check_params
-
     check_params(workers, brick)
     if not is_builtin(volume_arg):
         path = Path(volume_arg)

@@ -17,7 +17,7 @@ from cluster.errors import UserError, check_writable
 if TYPE_CHECKING:
     import h5py
 
-from .types import FORMAT_NAME, FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
+from .types import FORMAT_NAME, FORMAT_VERSION, Brick, Prepared, VolumeMeta
 
 COMPRESSION = "lzf"
 _META_ARRAYS = (
@@ -101,19 +101,6 @@ def write_bricks(path: str | Path, meta: VolumeMeta, bricks: Iterable[Brick]) ->
 def write_prepared(prepared: Prepared, path: str | Path) -> Path:
     """Write an in-memory :class:`Prepared` to ``path`` (temporary name + rename)."""
     return write_bricks(path, prepared.meta, prepared.bricks)
-
-
-def prepare_file(
-    volume: Volume, path: str | Path, workers: int, brick: int = 256, progress: bool = True
-) -> Path:
-    """Prepare ``volume`` straight into ``path``, holding one brick in memory at a time.
-
-    Out of core when ``volume.data`` is on disk (``load(..., lazy=True)``): see
-    :func:`cluster.volume.stream.prepare_stream` (the same bytes either way).
-    """
-    from .stream import prepare_stream
-
-    return prepare_stream(volume, path, workers, brick, progress)
 
 
 def is_prepared(path: str | Path) -> bool:

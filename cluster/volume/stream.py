@@ -24,6 +24,7 @@ import numpy as np
 
 from cluster.errors import UserError, check_writable
 
+from .fileformat import write_bricks
 from .kdtree import World
 from .prepare import (
     check_params,
@@ -296,10 +297,19 @@ def prepare_stream(
     volume: Volume, path: str | Path, workers: int, brick: int = 256, progress: bool = True
 ) -> Path:
     """Prepare ``volume`` into ``path`` out of core (same bytes as the in-memory prep)."""
-    from .fileformat import write_bricks
-
     check_writable(path)
     volume = guarded(volume)
     meta = stream_meta(volume, workers, brick, progress)
     bricks = iter_bricks(volume, meta, progress, slab_texels=STREAM_SLAB_TEXELS)
     return write_bricks(path, meta, bricks)
+
+
+def prepare_file(
+    volume: Volume, path: str | Path, workers: int, brick: int = 256, progress: bool = True
+) -> Path:
+    """Prepare ``volume`` straight into ``path``, holding one brick in memory at a time.
+
+    Out of core when ``volume.data`` is on disk (``load(..., lazy=True)``): see
+    :func:`prepare_stream` (the same bytes either way).
+    """
+    return prepare_stream(volume, path, workers, brick, progress)

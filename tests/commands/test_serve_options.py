@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from cluster.errors import UserError
-from cluster.service.assemble import ServeOptions, check_options, prepare_host
+from cluster.service.assemble import prepare_host
+from cluster.service.options import ServeOptions, check_options
 
 
 @pytest.fixture

@@ -1,0 +1,92 @@
+"""``npr-cluster serve``'s options and the checks that need no volume and no MPI.
+
+Shared by ``serve`` (every rank), ``launch`` and :func:`cluster.launch`, which
+reject bad options before anything starts; importing this module starts no MPI
+and loads no renderer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+from cluster.compositing import STRATEGIES
+from cluster.errors import UserError, check_writable
+from cluster.host.policy import DEFAULT_FPS, MAX_FPS
+from cluster.style import check_style_arg, load_view
+
+#: Brick renderers a worker can use (``cluster.node.BACKENDS``; not imported
+#: here: rank 0 never loads GL).
+BACKENDS = ("auto", "gl", "cpu")
+
+
+@dataclass
+class ServeOptions:
+    volume: str
+    bind: str
+    strategy: str = "binary-swap"
+    log: str | None = None
+    brick: int = 256
+    style: str | None = None
+    view: str | None = None
+    keys: str | None = None
+    insecure: bool = False
+    state: str | None = None
+    frame_timeout: float | None = None
+    interactive_fps: float = DEFAULT_FPS
+    backend: str = "auto"
+
+    @classmethod
+    def from_namespace(cls, ns: Any) -> ServeOptions:
+        return cls(**{f.name: getattr(ns, f.name) for f in fields(cls)})
+
+
+def volume_info(meta: Any, name: str) -> dict[str, Any]:
+    """The ``volume`` map of the hello reply (plain lists and numbers)."""
+
+    def plain(value: Any) -> Any:
+        if hasattr(value, "tolist"):
+            return value.tolist()
+        if isinstance(value, tuple | list):
+            return [plain(v) for v in value]
+        return value
+
+    info: dict[str, Any] = {"name": str(getattr(meta, "name", "") or name)}
+    for key in (
+        "shape_zyx",
+        "spacing_zyx",
+        "value_range",
+        "histogram",
+        "histogram_edges",
+        "index_histogram",
+        "levels",
+        "world_size_xyz",
+        "dref",
+        "radius",
+        "workers",
+        "brick",
+    ):
+        if hasattr(meta, key):
+            info[key] = plain(getattr(meta, key))
+    if hasattr(meta, "dtype"):
+        info["dtype"] = str(meta.dtype)
+    return info
+
+
+def check_options(opts: ServeOptions) -> None:
+    """Everything that can be rejected without reading the volume (fail fast)."""
+    if opts.brick < 8:
+        raise UserError(f"--brick must be at least 8, got {opts.brick}")
+    if opts.strategy not in STRATEGIES:
+        raise UserError(f"--strategy must be one of {', '.join(STRATEGIES)}, got {opts.strategy!r}")
+    if opts.backend not in BACKENDS:
+        raise UserError(f"--backend must be one of {', '.join(BACKENDS)}, got {opts.backend!r}")
+    if opts.frame_timeout is not None and not opts.frame_timeout > 0:
+        raise UserError(f"--frame-timeout must be a positive number, got {opts.frame_timeout}")
+    if not 0 <= opts.interactive_fps <= MAX_FPS:  # also refuses nan
+        fps = opts.interactive_fps
+        raise UserError(f"--interactive-fps must be in [0, {MAX_FPS:g}], got {fps}")
+    check_style_arg(opts.style)
+    load_view(opts.view)
+    if opts.state:
+        check_writable(opts.state, "--state")
