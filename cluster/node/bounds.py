@@ -38,17 +38,16 @@ def screen_rect(camera: Any, lo: np.ndarray, hi: np.ndarray) -> Rect:
     rel = corners - np.asarray(camera.eye, np.float64)
     x = rel @ np.asarray(camera.right, np.float64)
     y = rel @ np.asarray(camera.up, np.float64)
+    half_w, half_h = camera.half_extent()
     if camera.projection == "perspective":
         depth = rel @ np.asarray(camera.forward, np.float64)
         if np.any(depth <= 1e-6):
             return (0, 0, W, H)
-        ty = np.tan(np.radians(camera.fov_y) / 2.0)
-        nx = x / (depth * ty * W / H)
-        ny = y / (depth * ty)
+        nx = x / (depth * half_w)
+        ny = y / (depth * half_h)
     else:
-        h = float(camera.ortho_height)
-        nx = x / (h * W / H / 2.0)
-        ny = y / (h / 2.0)
+        nx = x / half_w
+        ny = y / half_h
     px = (nx + 1.0) / 2.0 * W - 0.5
     py = (1.0 - ny) / 2.0 * H - 0.5
     x0 = max(0, int(np.floor(px.min())) - 1)

@@ -274,12 +274,7 @@ class CpuBrickRenderer(BrickFrames):
         g[K.G_NEAR : K.G_NEAR + 3] = palettes.depth_near
         g[K.G_FAR : K.G_FAR + 3] = palettes.depth_far
         persp = camera.projection == "perspective"
-        if persp:
-            ty = float(np.tan(np.radians(camera.fov_y) / 2.0))
-            g[K.G_HALF_X], g[K.G_HALF_Y] = ty * (W / H), ty
-        else:
-            hh = float(camera.ortho_height) / 2.0
-            g[K.G_HALF_X], g[K.G_HALF_Y] = hh * (W / H), hh
+        g[K.G_HALF_X], g[K.G_HALF_Y] = camera.half_extent()
         g[K.G_W], g[K.G_H] = W, H
         g[K.G_DS] = float(palettes.ds)
         g[K.G_CORR] = float(palettes.corr_exponent)

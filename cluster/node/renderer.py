@@ -266,12 +266,6 @@ class BrickRenderer(BrickFrames):
         sil = np.ascontiguousarray(palettes.sil_color, np.float32).reshape(k, 3)
         axis = np.ascontiguousarray(palettes.pos_axis, np.float32).reshape(k, 3)
         persp = camera.projection == "perspective"
-        if persp:
-            ty = float(np.tan(np.radians(camera.fov_y) / 2.0))
-            half = (ty * W / H, ty)
-        else:
-            hh = float(camera.ortho_height)
-            half = (hh * W / H / 2.0, hh / 2.0)
         clip = np.asarray(getattr(camera, "clip", ()), np.float64).reshape(-1, 4)
         if len(clip) > MAX_CLIP:
             raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
@@ -282,7 +276,7 @@ class BrickRenderer(BrickFrames):
             "u_right": tuple(map(float, camera.right)),
             "u_up": tuple(map(float, camera.up)),
             "u_perspective": int(persp),
-            "u_half": half,
+            "u_half": camera.half_extent(),
             "u_size": (float(W), float(H)),
             "u_rect_origin": (x0, y0),
             "u_rect_h": h,

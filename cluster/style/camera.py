@@ -100,19 +100,31 @@ class Camera:
         nx, ny = np.meshgrid(px, py)
         return nx, ny
 
+    def half_extent(self) -> tuple[float, float]:
+        """``(half_w, half_h)``: the frame's half width and height on the image plane.
+
+        World units for an orthographic camera; for a perspective one, at unit
+        distance along ``forward`` (the tangents of the half angles). The pixel
+        at ndc ``(nx, ny)`` looks through ``nx * half_w`` right and ``ny * half_h``
+        up; every renderer and the screen rectangle take the extent from here.
+        """
+        if self.projection == "orthographic":
+            half_h = self.ortho_height / 2
+        else:
+            half_h = math.tan(math.radians(self.fov_y) / 2)
+        return half_h * self.aspect, half_h
+
     def rays(self) -> tuple[np.ndarray, np.ndarray]:
         """Ray origins and unit directions per pixel, each ``(H, W, 3)`` world."""
         nx, ny = self.pixel_ndc()
         nx = nx[..., None]
         ny = ny[..., None]
+        half_w, half_h = self.half_extent()
         if self.projection == "orthographic":
-            half_h = self.ortho_height / 2
-            half_w = half_h * self.aspect
             origins = self.eye + nx * half_w * self.right + ny * half_h * self.up
             dirs = np.broadcast_to(self.forward, origins.shape).copy()
         else:
-            t = math.tan(math.radians(self.fov_y) / 2)
-            d = self.forward + nx * (t * self.aspect) * self.right + ny * t * self.up
+            d = self.forward + nx * half_w * self.right + ny * half_h * self.up
             dirs = d / np.linalg.norm(d, axis=-1, keepdims=True)
             origins = np.broadcast_to(self.eye, dirs.shape).copy()
         return origins, dirs
