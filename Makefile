@@ -41,6 +41,7 @@ lint: venv debian-deps
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+	$(BIN)/lint-imports --no-cache
 	shellcheck deploy/*.sh tools/*.sh bench/*.sh .ci/run
 
 format: venv

@@ -21,7 +21,9 @@ exact float64 caster compiled with numba) to check the renderers;
 
 from typing import Any
 
-__version__ = "0.1.0"
+from cluster.version import __version__
+
+__all__ = ["__version__", "launch"]
 
 
 def launch(*args: Any, **kwargs: Any) -> Any:

@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-from cluster import __version__
+from cluster.version import __version__
 from cluster.errors import InternalError, UserError
 
 # Order here is the order in ``--help``.

@@ -30,7 +30,7 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
-from cluster import __version__
+from cluster.version import __version__
 from cluster.host.delivery import Delivery
 from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
