@@ -9,4 +9,11 @@ Each suite is a module here with::
 :mod:`cluster.bench.report` writes ``bench/results/SUITE.json`` (figures,
 machine, git revision, command line) and regenerates
 ``bench/results/README.md`` from every suite's JSON.
+
+:data:`DATA` is the folder of real volumes beside the checkout
+(``../shared/data``); a suite without them falls back to a built-in phantom.
 """
+
+from pathlib import Path
+
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"

@@ -23,7 +23,10 @@ process CPU): every configuration keeps each frame's wall time
   opacity transfer function, shading on, through VTK's
   vtkGPUVolumeRayCastMapper (EGL, offscreen, on the same llvmpipe) and
   vtkFixedPointVolumeRayCastMapper, when ``vtk`` is importable (the optional
-  ``peer`` extra).
+  ``peer`` extra; :mod:`cluster.bench.vtk_peer`).
+
+:mod:`cluster.bench.render_report` turns the figures into headline rows
+and the bar chart.
 """
 
 from __future__ import annotations
@@ -37,19 +40,23 @@ from typing import Any
 
 import numpy as np
 
-from cluster.bench.report import Headline, pyplot, save_figure
+from cluster.bench import DATA
+from cluster.bench.render_report import headlines, plot
+from cluster.bench.vtk_peer import vtk_session
+from cluster.node import BrickRenderer, choose_backend, create_context
+from cluster.node.backend import numba_available
+from cluster.node.context import describe
+from cluster.node.cpu import CpuBrickRenderer
+from cluster.style import Camera, Style, View, build_palettes, presets
+from cluster.volume import open_prepared, resolve
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-BAR_VS_VTK_GPU = 1.0
-BAR_VS_VTK_FIXED = 1.0
-BAR_TWO_SETS = 1.3
-BAR_EIGHT_SETS = 4.0
+#: The suite's entry points (``npr-cluster bench render``).
+__all__ = ["headlines", "plot", "run"]
+
 SET_COUNTS = (("1set", "one"), ("2sets", "two"), ("8sets", "eight"))
 
 
 def _orbit(frames: int, size: int, radius: float = 3.0) -> list[Any]:
-    from cluster.style import View
-
     views = []
     for i in range(frames):
         a = 2.0 * math.pi * i / frames
@@ -59,8 +66,6 @@ def _orbit(frames: int, size: int, radius: float = 3.0) -> list[Any]:
 
 
 def _styles(meta: Any) -> dict[str, Any]:
-    from cluster.style import Style, presets
-
     doc = presets.document("tone-silhouette", meta)
     full = dict(doc["sets"][0])
     full["specular"] = {"enabled": True, "strength": 0.4, "shininess": 24}
@@ -96,8 +101,6 @@ def _styles(meta: Any) -> dict[str, Any]:
 
 
 def _time_npr(renderer: Any, style: Any, views: list[Any], meta: Any) -> dict[str, float]:
-    from cluster.style import Camera, build_palettes
-
     walls, cpus = [], []
     for v in views:
         cam = Camera.from_view(v)
@@ -117,8 +120,6 @@ def _time_in_turn(
     """Every view's frame time of each job (a renderer and the style it renders)
     and each peer (a callable timing one view); all take turns view by view, so
     load from elsewhere falls on them alike."""
-    from cluster.style import Camera, build_palettes
-
     peers = peers or {}
     walls: dict[str, list[float]] = {k: [] for k in [*jobs, *peers]}
     cpus: dict[str, list[float]] = {k: [] for k in jobs}
@@ -151,105 +152,8 @@ def _summary(walls: list[float], cpus: list[float] | None = None) -> dict[str, A
     return out
 
 
-class _VtkMapper:
-    """One VTK volume mapper on the brick's texels, rendering our views one at a time."""
-
-    def __init__(self, vtk: Any, img: Any, cls: Any, pal: Any, meta: Any, size: int) -> None:
-        self.mapper = mapper = cls()
-        mapper.SetInputData(img)
-        mapper.SetAutoAdjustSampleDistances(0)
-        mapper.SetSampleDistance(float(pal.ds))
-        prop = vtk.vtkVolumeProperty()
-        ctf, otf = vtk.vtkColorTransferFunction(), vtk.vtkPiecewiseFunction()
-        for i in range(256):  # the same TF, per index
-            r, g, b, a = (float(v) for v in pal.tf[0, i])
-            ctf.AddRGBPoint(i, r, g, b)
-            otf.AddPoint(i, a)
-        prop.SetColor(ctf)
-        prop.SetScalarOpacity(otf)
-        prop.SetScalarOpacityUnitDistance(float(meta.dref))
-        prop.SetInterpolationTypeToLinear()
-        prop.ShadeOn()
-        prop.SetSpecular(0.4)
-        prop.SetSpecularPower(24)
-        volume = vtk.vtkVolume()
-        volume.SetMapper(mapper)
-        volume.SetProperty(prop)
-        self.ren = ren = vtk.vtkRenderer()
-        ren.AddVolume(volume)
-        ren.SetBackground(1, 1, 1)
-        self.win = win = vtk.vtkRenderWindow()
-        win.SetOffScreenRendering(1)
-        win.AddRenderer(ren)
-        win.SetSize(size, size)
-        ren.GetActiveCamera().ParallelProjectionOn()
-
-    def render(self, v: Any) -> float:
-        """Wall seconds of one frame of view ``v``."""
-        cam = self.ren.GetActiveCamera()
-        cam.SetPosition(*v.eye)
-        cam.SetFocalPoint(*v.center)
-        cam.SetViewUp(*v.up)
-        cam.SetParallelScale(v.ortho_height / 2)
-        self.ren.ResetCameraClippingRange()
-        t = time.perf_counter()
-        self.win.Render()
-        return time.perf_counter() - t
-
-    def close(self) -> str:
-        name = type(self.win).__name__
-        self.win.Finalize()
-        return name
-
-
-def _vtk_session(
-    brick: Any, meta: Any, style: Any, views: list[Any], size: int, threads: int | None = None
-) -> tuple[dict[str, Any], dict[str, _VtkMapper]]:
-    """VTK's two mappers on the same texels (``{}`` and the reason when VTK is missing);
-    the fixed-point one gets ``threads`` threads (those of our CPU backend) when given.
-    Each has rendered one frame (the first uploads the volume)."""
-    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    try:
-        import vtk
-        from vtk.util import numpy_support
-    except ImportError as exc:
-        return {"available": False, "reason": str(exc)}, {}
-    if threads:
-        vtk.vtkMultiThreader.SetGlobalMaximumNumberOfThreads(int(threads))
-    from cluster.style import Camera, build_palettes
-
-    pal = build_palettes(style, views[0], meta, Camera.from_view(views[0]))
-    img = vtk.vtkImageData()
-    nz, ny, nx = brick.scalar.shape
-    img.SetDimensions(nx, ny, nz)
-    img.SetSpacing(*map(float, brick.step_xyz))
-    img.SetOrigin(*map(float, brick.origin_xyz))
-    arr = numpy_support.numpy_to_vtk(
-        np.ascontiguousarray(brick.scalar).ravel(), deep=True, array_type=vtk.VTK_UNSIGNED_CHAR
-    )
-    img.GetPointData().SetScalars(arr)
-    info: dict[str, Any] = {
-        "available": True,
-        "version": vtk.vtkVersion.GetVTKVersion(),
-        "threads": vtk.vtkMultiThreader.GetGlobalMaximumNumberOfThreads() or "(all cores)",
-    }
-    mappers = {
-        "gpu": _VtkMapper(vtk, img, vtk.vtkGPUVolumeRayCastMapper, pal, meta, size),
-        "fixed": _VtkMapper(vtk, img, vtk.vtkFixedPointVolumeRayCastMapper, pal, meta, size),
-    }
-    for m in mappers.values():
-        m.render(views[0])
-    return info, mappers
-
-
 def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
     """Time the NPR renderer (and VTK's mappers when present) on one brick."""
-    from cluster.node import BrickRenderer, choose_backend, create_context
-    from cluster.node.backend import numba_available
-    from cluster.node.context import describe
-    from cluster.style import build_palettes
-    from cluster.volume import open_prepared, resolve
-
     source = DATA / "bunny_ct.h5"
     if quick or not source.is_file():
         volume, brick_n = "builtin:phantom@96", 96
@@ -275,8 +179,6 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
         with ExitStack() as stack:
             rs: dict[str, Any] = {"npr": stack.enter_context(BrickRenderer(brick, meta, ctx))}
             if have_numba:
-                from cluster.node.cpu import CpuBrickRenderer
-
                 t0 = time.perf_counter()
                 rs["cpu"] = stack.enter_context(CpuBrickRenderer(brick, meta))
                 results["cpu_setup_s"] = time.perf_counter() - t0
@@ -307,14 +209,12 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
     # empty): the CPU backend's 1, 2 and 8 sets and VTK's fixed-point mapper
     # take turns view by view, so the bars compare frames made under the same
     # load (this machine's speed drifts by up to 20 % over minutes).
-    results["vtk"], vtk_mappers = _vtk_session(
+    results["vtk"], vtk_mappers = vtk_session(
         brick, meta, styles["one"], views, size, results.get("cpu_threads")
     )
     with ExitStack() as stack:
         jobs = {}
         if "cpu_threads" in results:
-            from cluster.node.cpu import CpuBrickRenderer
-
             results["cpu_beside_gl"] = {s: results.pop(f"cpu_{s}") for s, _ in SET_COUNTS}
             # A renderer per style, so each keeps its style's occupancy (as a
             # served style does) instead of rebuilding it every frame.
@@ -340,164 +240,3 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
         if "cpu_1set" in results:
             results["ratio_cpu_vs_vtk_fixed"] = results["cpu_1set"]["median_s"] / fixed
     return results
-
-
-def _range(rec: dict) -> str:
-    """``min-max s over N frames`` of one timing record."""
-    if "max_s" not in rec:  # saved before max was kept
-        return f"min {rec.get('min_s', float('nan')):.3f} s"
-    return f"min-max {rec['min_s']:.3f}-{rec['max_s']:.3f} s over {rec['frames']} frames"
-
-
-def _chosen(results: dict) -> tuple[str, str]:
-    """(results prefix, label) of the backend "auto" picks, falling back to GL."""
-    if results.get("backend") == "cpu" and "cpu_1set" in results:
-        return "cpu", "CPU backend"
-    return "npr", "GL"
-
-
-def headlines(results: dict) -> list[Headline]:
-    prefix, label = _chosen(results)
-    one = results[f"{prefix}_1set"]["median_s"]
-    vtk = results.get("vtk", {})
-    gpu, fixed = vtk.get("gpu"), vtk.get("fixed")
-    heads = [
-        Headline(
-            f"NPR frame, 1 set, all features ({label})",
-            round(one, 3),
-            "s",
-            "VTK fixed-point ray cast" if fixed else "",
-            round(fixed["median_s"], 3) if fixed else None,
-            f"<= {BAR_VS_VTK_FIXED}x VTK fixed-point",
-            passed=(one <= BAR_VS_VTK_FIXED * fixed["median_s"]) if fixed else None,
-            note=f"{results['volume']} {results['brick']}^3, {results['size']}^2; "
-            f"ours {_range(results[f'{prefix}_1set'])}"
-            + (f", VTK fixed {_range(fixed)}, view by view in turn" if fixed else ""),
-        )
-    ]
-    for suffix, n, bar in (("2sets", 2, BAR_TWO_SETS), ("8sets", 8, BAR_EIGHT_SETS)):
-        rec = results.get(f"{prefix}_{suffix}")
-        if rec is None:
-            continue
-        heads.append(
-            Headline(
-                f"NPR frame, {n} sets / 1 set ({label})",
-                round(rec["median_s"] / one, 2),
-                "x",
-                "1 set",
-                round(one, 3),
-                f"<= {bar}x",
-                passed=rec["median_s"] <= bar * one,
-                note=f"{n} sets {rec['median_s']:.3f} s, {_range(rec)}",
-            )
-        )
-    gl_one = results["npr_1set"]["median_s"]
-    heads.append(
-        Headline(
-            "GL frame, 1 set, all features",
-            round(gl_one, 3),
-            "s",
-            "VTK GPU ray cast" if gpu else "",
-            round(gpu["median_s"], 3) if gpu else None,
-            f"<= {BAR_VS_VTK_GPU}x VTK GPU mapper",
-            passed=(gl_one <= BAR_VS_VTK_GPU * gpu["median_s"]) if gpu else None,
-            note=f"{results.get('gl', 'GL')}; ours {_range(results['npr_1set'])}"
-            + (f", VTK GPU {_range(gpu)}" if gpu else ""),
-        )
-    )
-    for suffix, n in (("2sets", 2), ("8sets", 8)):
-        rec = results.get(f"npr_{suffix}")
-        if rec is not None:
-            heads.append(
-                Headline(f"GL frame, {n} sets", round(rec["median_s"], 3), "s", note=_range(rec))
-            )
-    if "cpu_1set" in results:
-        # Beside GL: the frames timed in turn with GL's (older results have none).
-        cpu_rec = results.get("cpu_beside_gl", {}).get("1set", results["cpu_1set"])
-        heads.append(
-            Headline(
-                "CPU backend frame, 1 set",
-                round(cpu_rec["median_s"], 3),
-                "s",
-                "GL, same views",
-                round(gl_one, 3),
-                note=f"{results.get('cpu_threads', '?')} threads; {_range(cpu_rec)}",
-            )
-        )
-    heads.append(
-        Headline(
-            "palettes for 8 sets",
-            round(results["palettes_8sets_ms"], 3),
-            "ms",
-            bar="< 1 ms",
-            passed=results["palettes_8sets_ms"] < 1.0,
-        )
-    )
-    if fixed:
-        heads.append(
-            Headline(
-                "VTK fixed-point ray cast",
-                round(fixed["median_s"], 3),
-                "s",
-                f"NPR, 1 set ({label})",
-                round(one, 3),
-                note=_range(fixed),
-            )
-        )
-    return heads
-
-
-#: The configurations of the plot: (label, path in the results, ours?).
-CONFIGS = (
-    ("ours, 1 set", ("npr_1set",), True),
-    ("ours, 2 sets", ("npr_2sets",), True),
-    ("ours, 8 sets", ("npr_8sets",), True),
-    ("CPU, 1 set", ("cpu_1set",), True),
-    ("CPU, 2 sets", ("cpu_2sets",), True),
-    ("CPU, 8 sets", ("cpu_8sets",), True),
-    ("VTK GPU ray cast", ("vtk", "gpu"), False),
-    ("VTK fixed-point", ("vtk", "fixed"), False),
-)
-
-
-def configurations(results: dict) -> list[tuple[str, dict, bool]]:
-    """(label, timing record, ours?) of each configuration that was measured."""
-    out = []
-    for label, keys, ours in CONFIGS:
-        rec: Any = results
-        for k in keys:
-            rec = rec.get(k) if isinstance(rec, dict) else None
-        if isinstance(rec, dict) and "median_s" in rec:
-            out.append((label, rec, ours))
-    return out
-
-
-def plot(results: dict, out_dir: Path) -> list[Path]:
-    """Bar chart of the median frame time with min-max bars (and each frame as a dot)."""
-    plt = pyplot()
-
-    configs = configurations(results)
-    fig, ax = plt.subplots(figsize=(6.5, 4))
-    xs = np.arange(len(configs))
-    med = [rec["median_s"] for _, rec, _ in configs]
-    lo = [rec["median_s"] - rec.get("min_s", rec["median_s"]) for _, rec, _ in configs]
-    hi = [rec.get("max_s", rec["median_s"]) - rec["median_s"] for _, rec, _ in configs]
-    colours = ["tab:blue" if ours else "tab:gray" for _, _, ours in configs]
-    ax.bar(xs, med, yerr=[lo, hi], capsize=5, color=colours)
-    for x, (_, rec, _) in zip(xs, configs, strict=True):
-        frames = rec.get("frame_s", [])
-        ax.plot(np.full(len(frames), x + 0.25), frames, "k.", markersize=3)
-    ax.set_xticks(xs, [label for label, _, _ in configs], fontsize=8)
-    ax.set_ylabel("seconds per frame (median, min-max; dots: frames)", fontsize=8)
-    vtk = results.get("vtk", {})
-    tail = f", VTK {vtk['version']}" if vtk.get("available") else ", VTK not available"
-    ax.set_title(
-        f"one brick: {results['volume']} {results['brick']}^3 at {results['size']}^2, "
-        f"llvmpipe{tail}",
-        fontsize=9,
-    )
-    fig.tight_layout()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / "render.png"
-    save_figure(fig, path)
-    return [path]

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 from PIL import Image
 
-from cluster.bench import render
+from cluster.bench import render, render_report
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -46,7 +48,7 @@ def test_summary_keeps_every_frame_beside_median_and_min_max():
 
 
 def test_headlines_compare_with_vtk_and_carry_the_spread():
-    heads = {h.name: h for h in render.headlines(synthetic())}
+    heads = {h.name: h for h in render_report.headlines(synthetic())}
     one = heads["NPR frame, 1 set, all features (GL)"]
     assert one.value == 0.575 and one.baseline_value == 0.65 and one.passed is True
     assert "ours min-max 0.500-0.700 s over 4 frames" in one.note
@@ -58,13 +60,13 @@ def test_headlines_compare_with_vtk_and_carry_the_spread():
     assert "VTK GPU min-max 4.000-5.000 s" in gl.note
     fixed = heads["VTK fixed-point ray cast"]
     assert fixed.value == 0.65 and fixed.baseline_value == 0.575
-    no_vtk = {h.name: h for h in render.headlines(synthetic(vtk=False))}
+    no_vtk = {h.name: h for h in render_report.headlines(synthetic(vtk=False))}
     assert no_vtk["NPR frame, 1 set, all features (GL)"].passed is None
     assert "VTK fixed-point ray cast" not in no_vtk
 
 
 def test_the_bars_are_judged_on_the_backend_auto_picks():
-    heads = {h.name: h for h in render.headlines(synthetic(cpu=True))}
+    heads = {h.name: h for h in render_report.headlines(synthetic(cpu=True))}
     one = heads["NPR frame, 1 set, all features (CPU backend)"]
     assert one.value == 0.3 and one.baseline_value == 0.65 and one.passed is True
     two = heads["NPR frame, 2 sets / 1 set (CPU backend)"]
@@ -86,19 +88,29 @@ def _bars(path) -> int:
     return int(np.sum(stops - starts > 10))
 
 
+def test_the_suite_module_serves_the_report():
+    """``npr-cluster bench render`` finds run, headlines and plot on the suite module."""
+    assert render.headlines is render_report.headlines and render.plot is render_report.plot
+
+
 def test_plot_draws_one_bar_per_configuration(tmp_path):
-    assert [label for label, _, _ in render.configurations(synthetic())] == [
+    assert [label for label, _, _ in render_report.configurations(synthetic())] == [
         "ours, 1 set",
         "ours, 2 sets",
         "VTK GPU ray cast",
         "VTK fixed-point",
     ]
-    assert [ours for _, _, ours in render.configurations(synthetic())] == [True, True, False, False]
-    (path,) = render.plot(synthetic(), tmp_path)
+    assert [ours for _, _, ours in render_report.configurations(synthetic())] == [
+        True,
+        True,
+        False,
+        False,
+    ]
+    (path,) = render_report.plot(synthetic(), tmp_path)
     assert path.name == "render.png"
     assert _bars(path) == 4
-    (path2,) = render.plot(synthetic(vtk=False), tmp_path / "novtk")
-    assert len(render.configurations(synthetic(vtk=False))) == 2
+    (path2,) = render_report.plot(synthetic(vtk=False), tmp_path / "novtk")
+    assert len(render_report.configurations(synthetic(vtk=False))) == 2
     assert _bars(path2) == 2
 
 
@@ -106,15 +118,16 @@ def test_plot_draws_one_bar_per_configuration(tmp_path):
 @pytest.mark.slow
 def test_quick_run_records_frames_of_every_configuration(tmp_path):
     results = render.run(quick=True, frames=3)
-    labels = [label for label, _, _ in render.configurations(results)]
+    labels = [label for label, _, _ in render_report.configurations(results)]
+    # GL and the CPU backend (numba is a dependency) always; VTK's two mappers
+    # where the optional ``peer`` extra is installed.
     expected = ["ours, 1 set", "ours, 2 sets", "ours, 8 sets"]
-    if "cpu_1set" in results:
-        expected += ["CPU, 1 set", "CPU, 2 sets", "CPU, 8 sets"]
-    if results["vtk"].get("available"):
+    expected += ["CPU, 1 set", "CPU, 2 sets", "CPU, 8 sets"]
+    if importlib.util.find_spec("vtk") is not None:
         expected += ["VTK GPU ray cast", "VTK fixed-point"]
     assert labels == expected
-    for _, rec, _ in render.configurations(results):
+    for _, rec, _ in render_report.configurations(results):
         assert len(rec["frame_s"]) == rec["frames"] == 3
         assert rec["min_s"] == min(rec["frame_s"]) and rec["max_s"] == max(rec["frame_s"])
         assert rec["min_s"] <= rec["median_s"] <= rec["max_s"]
-    assert render.plot(results, tmp_path)[0].stat().st_size > 1000
+    assert render_report.plot(results, tmp_path)[0].stat().st_size > 1000
