@@ -30,7 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from cluster.compositing import STRATEGIES
+from cluster.bench.report import Headline, pyplot, save_figure
+from cluster.compositing import STRATEGIES, SparseImage, compose, gather, split_rect
+from cluster.compositing.binary_swap import radices
 
 DEFAULT_SIZES = (512, 1024)
 DEFAULT_WORKERS = (2, 3, 4, 5, 8)
@@ -42,9 +44,9 @@ TIMEOUT_S = 600
 # -- the MPI side ----------------------------------------------------------------
 
 
-def _image(rank: int, position: int, size: int, workers: int, density: str, seed: int) -> Any:
-    from cluster.compositing import SparseImage, split_rect
-
+def rank_image(rank: int, position: int, size: int, workers: int, density: str, seed: int) -> Any:
+    """Rank ``rank``'s premultiplied image, dense or on its tile (``position``: its place
+    in the visibility order), the same for a given seed."""
     rng = np.random.default_rng([seed, rank, size])
     frame = np.zeros((size, size, 4), np.float32)
     if density == "dense":
@@ -76,15 +78,13 @@ def _spread(key: str, values: list[float]) -> dict[str, Any]:
 def _worker(sizes: list[int], repeats: int, seed: int) -> None:
     from mpi4py import MPI
 
-    from cluster.compositing import compose, gather
-
     comm = MPI.COMM_WORLD
     rank, workers = comm.Get_rank(), comm.Get_size()
     order = [int(v) for v in np.random.default_rng([seed, workers]).permutation(workers)]
     records = []
     for size in sizes:
         for density in DENSITIES:
-            image = _image(rank, order.index(rank), size, workers, density, seed)
+            image = rank_image(rank, order.index(rank), size, workers, density, seed)
             for strategy in STRATEGY_NAMES:
                 compose_s: list[float] = []
                 total_s: list[float] = []
@@ -197,7 +197,7 @@ def run(
     }
 
 
-#: The issue's bars are stated at this frame size (the smallest measured one if absent).
+#: The bars are stated at this frame size (the smallest measured one if absent).
 BAR_SIZE = 512
 BAR_WORKERS = 8
 
@@ -212,16 +212,13 @@ def find(results: dict, strategy: str, density: str, size: int, p: int) -> dict 
 
 def _range_ms(record: dict) -> str:
     lo, hi = record.get("frame_s_min"), record.get("frame_s_max")
-    if lo is None or hi is None:  # a record saved before min-max were kept
+    if lo is None or hi is None:  # a record without min-max
         return "?"
     return f"{lo * 1e3:.1f}-{hi * 1e3:.1f} ms"
 
 
 def headlines(results: dict) -> list:
     """Binary swap's bytes against the (1-1/P) bound, sparse against dense, and speed."""
-    from cluster.bench.report import Headline
-    from cluster.compositing.binary_swap import radices
-
     rows = []
     size = BAR_SIZE if BAR_SIZE in results["sizes"] else min(results["sizes"])
     for p in results["workers"]:
@@ -281,10 +278,7 @@ def headlines(results: dict) -> list:
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
     """Time per frame and bytes per rank against P, per strategy, size and density."""
-    from cluster.bench.report import pyplot, save_figure
-
     plt = pyplot()
-
     paths = []
     sizes, ps = results["sizes"], results["workers"]
     for what, key, ylabel in (

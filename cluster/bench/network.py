@@ -1,7 +1,8 @@
 """Network benchmark: compositing and the service over shaped links between namespaces.
 
 On a namespace cluster (:mod:`cluster.bench.netns`, ``deploy/netns-cluster.sh``)
-at 100 Mb/s, 1 Gb/s and 10 Gb/s, with P = 2, 4, 8 ranks, one per node:
+at 100 Mb/s, 1 Gb/s and 10 Gb/s, with P = 2, 4, 8 ranks, one per node (the
+ranks run :mod:`cluster.bench.network_ranks`):
 
 - compose + gather time per frame of every strategy (binary swap, direct
   send, gather-to-root), dense and sparse 512x512 images (the images of
@@ -22,132 +23,35 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from cluster.bench import netns
+from cluster.bench.network_ranks import DENSITIES, SIZE
+from cluster.bench.network_service import service_fps
+from cluster.bench.projection import (
+    PAPER,
+    RESULTS_DIR,
+    busiest_link_bytes,
+    compose_gather,
+    measured_costs,
+)
+from cluster.bench.report import Headline, pyplot, save_figure
 from cluster.compositing import STRATEGIES
+from cluster.service.job import Job
 
 RATES = {"100 Mb/s": "100mbit", "1 Gb/s": "1gbit", "10 Gb/s": "10gbit"}
 RATE_BPS = {"100mbit": 100e6, "1gbit": 1e9, "10gbit": 10e9}
 WORKERS = (2, 4, 8)
-SIZE = 512
-DENSITIES = ("dense", "sparse")
-LINK = "/sys/class/net/nprc0/statistics"
 TIMEOUT_S = 600
 #: Wire bytes per payload byte on the namespace links (see projection.FRAMING).
 VETH_FRAMING = 1.0
 
 
-# -- the MPI side ----------------------------------------------------------------
-
-
-def _counters() -> tuple[int, int]:
-    """This namespace's link: bytes sent and received so far."""
-    with open(f"{LINK}/tx_bytes") as tx, open(f"{LINK}/rx_bytes") as rx:
-        return int(tx.read()), int(rx.read())
-
-
-def _worker(size: int, repeats: int, seed: int, strategies: list[str]) -> None:
-    from mpi4py import MPI
-
-    from cluster.bench.composite import _image
-    from cluster.compositing import compose, gather
-
-    comm = MPI.COMM_WORLD
-    rank, workers = comm.Get_rank(), comm.Get_size()
-    order = [int(v) for v in np.random.default_rng([seed, workers]).permutation(workers)]
-    records = []
-    for density in DENSITIES:
-        image = _image(rank, order.index(rank), size, workers, density, seed)
-        for strategy in strategies:
-            compose_s, frame_s, links = [], [], []
-            stats: dict[str, Any] = {}
-            for frame in range(repeats + 1):
-                stats = {}
-                comm.Barrier()
-                c0 = _counters()
-                piece = compose(comm, image, order, strategy, stats)
-                c1 = _counters()
-                gather(comm, piece, 0, stats)
-                c2 = _counters()
-                local = np.array([stats["compose_s"], stats["compose_s"] + stats["gather_s"]])
-                times = np.empty(2)
-                comm.Allreduce(local, times, op=MPI.MAX)
-                # tx, rx of this rank's link in compose and in gather
-                mine = [c1[0] - c0[0], c1[1] - c0[1], c2[0] - c1[0], c2[1] - c1[1]]
-                every = comm.gather(mine, 0)
-                if frame:  # the first frame is a warm-up
-                    compose_s.append(float(times[0]))
-                    frame_s.append(float(times[1]))
-                    links.append(every)
-            sent: Any = comm.gather(
-                [stats["bytes_sent"], stats.get("gather_bytes_sent", 0), stats["messages_sent"]],
-                0,
-            )
-            if rank == 0:
-                link = np.mean(np.array(links, float), axis=0)  # (ranks, 4), per frame
-                records.append(
-                    {
-                        "size": size,
-                        "workers": workers,
-                        "strategy": strategy,
-                        "density": density,
-                        "compose_s": statistics.median(compose_s),
-                        "frame_s": statistics.median(frame_s),
-                        "frame_s_raw": frame_s,
-                        "link_bytes": {
-                            "compose_tx": link[:, 0].tolist(),
-                            "compose_rx": link[:, 1].tolist(),
-                            "gather_tx": link[:, 2].tolist(),
-                            "gather_rx": link[:, 3].tolist(),
-                        },
-                        "payload_bytes": [s[0] for s in sent],
-                        "gather_payload_bytes": [s[1] for s in sent],
-                        "messages": [s[2] for s in sent],
-                        "image_bytes": size * size * 16,
-                    }
-                )
-    if rank == 0:
-        print("RESULT " + json.dumps(records), flush=True)
-
-
-def _link_rate_worker(size: int, repeats: int) -> None:
-    """Ranks in pairs (0-1, 2-3, ...) swap half an image each way, ``repeats`` times,
-    all pairs at once: the rate each link carries when only the links' own speed
-    and the CPUs behind them limit it (a binary-swap round's traffic)."""
-    from mpi4py import MPI
-
-    comm = MPI.COMM_WORLD
-    rank = comm.Get_rank()
-    partner = rank ^ 1
-    out = np.ones(size * size * 2, np.float32)  # half an RGBA float32 image
-    back = np.empty_like(out)
-    rates: list[float] = []
-    for frame in range(repeats + 1):
-        comm.Barrier()
-        c0, t0 = _counters(), time.perf_counter()
-        if partner < comm.Get_size():
-            comm.Sendrecv(out, partner, 7, back, partner, 7)
-        seconds = time.perf_counter() - t0
-        c1 = _counters()
-        every: Any = comm.gather((c1[0] - c0[0], seconds), 0)
-        if frame and rank == 0:  # the first exchange is a warm-up
-            rates.extend(tx * 8 / max(t, 1e-9) for tx, t in every if tx > 0)
-    if rank == 0:
-        bps = statistics.median(rates)
-        print("RESULT " + json.dumps({"bps": bps, "samples": len(rates)}), flush=True)
-
-
-# -- the launching side ----------------------------------------------------------
-
-
 def _composite(cluster: Any, ranks: int, size: int, repeats: int, seed: int) -> list[dict]:
-    args = ["--worker", "--size", str(size), "--repeats", str(repeats), "--seed", str(seed)]
+    args = ["--composite", "--size", str(size), "--repeats", str(repeats), "--seed", str(seed)]
     return _mpi(cluster, ranks, args)
 
 
@@ -158,10 +62,8 @@ def _link_rate(cluster: Any, ranks: int, size: int, repeats: int) -> float:
 
 
 def _mpi(cluster: Any, ranks: int, args: list[str]) -> Any:
-    """The RESULT line of this module's MPI side run on ``ranks`` nodes."""
-    from cluster.service.job import Job
-
-    program = [sys.executable, "-m", "mpi4py", "-m", "cluster.bench.network", *args]
+    """The RESULT line of the MPI side (:mod:`cluster.bench.network_ranks`) on ``ranks`` nodes."""
+    program = [sys.executable, "-m", "mpi4py", "-m", "cluster.bench.network_ranks", *args]
     with Job(
         cluster.mpiexec(ranks, *program), deadline_s=TIMEOUT_S, env=cluster.vars, name="mpiexec"
     ) as job:
@@ -193,8 +95,6 @@ def run(
 
     quick: 100 Mb/s and 1 Gb/s, P = 2, 4, 256x256, 2 frames, the service at P = 2.
     """
-    from cluster.bench import netns
-
     why = netns.available()
     if why:
         raise RuntimeError(f"the network suite needs a namespace cluster: {why}")
@@ -231,8 +131,6 @@ def run(
                     out["records"].append({**rec, "rate": label})
         # The services last: starting and stopping them disturbs what follows.
         for label in rates if service else ():
-            from cluster.bench.network_service import service_fps
-
             cluster.reshape(RATES[label])
             for p in workers[:1] if quick else workers:
                 out["service"].append({"rate": label, **service_fps(cluster, p, size, quick)})
@@ -259,8 +157,6 @@ def add_predictions(results: dict) -> None:
     configuration measured unshaped just before (``unshaped`` records carry the
     rate they preceded).
     """
-    from cluster.bench.projection import busiest_link_bytes, compose_gather
-
     local = {
         (r["rate"], r["workers"], r["strategy"], r["density"]): r["frame_s"]
         for r in results["unshaped"]
@@ -298,8 +194,6 @@ def paper_table(results: dict) -> list[dict]:
     covered) and sparse. Combined by adding: the paper's pipeline does not
     overlap rendering and compositing either.
     """
-    from cluster.bench.projection import PAPER, RESULTS_DIR, measured_costs
-
     costs = measured_costs(RESULTS_DIR)
     rows = []
     for density in DENSITIES:
@@ -333,8 +227,6 @@ def paper_table(results: dict) -> list[dict]:
 
 
 def headlines(results: dict) -> list:
-    from cluster.bench.report import Headline
-
     rows = []
     for r in results["records"]:
         pred = r["predicted"]["total_s"]
@@ -398,8 +290,6 @@ def headlines(results: dict) -> list:
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
     """Measured against predicted compose + gather, one panel per rate."""
-    from cluster.bench.report import pyplot, save_figure
-
     plt = pyplot()
     rates = results["rates"]
     fig, axes = plt.subplots(1, len(rates), figsize=(4.5 * len(rates), 4), squeeze=False)
@@ -443,23 +333,14 @@ def table(results: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cluster.bench.network")
-    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
-    parser.add_argument("--link-rate", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--size", type=int, default=SIZE)
     parser.add_argument("--repeats", type=int, default=None)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--strategies", default=",".join(STRATEGIES))
     parser.add_argument("--rates", default=",".join(RATES), help="of " + ", ".join(RATES))
     parser.add_argument("--workers", default=",".join(map(str, WORKERS)))
     parser.add_argument("--no-service", action="store_true")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
-    if args.worker:
-        _worker(args.size, args.repeats or 1, args.seed, args.strategies.split(","))
-        return 0
-    if args.link_rate:
-        _link_rate_worker(args.size, args.repeats or 1)
-        return 0
     results = run(
         rates=tuple(args.rates.split(",")),
         workers=tuple(int(p) for p in args.workers.split(",")),
