@@ -1,8 +1,8 @@
 """Numba kernels of the CPU ray caster (:mod:`cluster.node.cpu`).
 
 One call casts every ray of a brick's screen rectangle. The sample contract
-is the GL shader's and the reference's (docs/architecture.md "One sample
-(both renderers)"): samples where the ray crosses the global planes
+is the GL shader's and the reference's (docs/contract.md#rendering-model
+and #sampling): samples where the ray crosses the global planes
 ``dot(p, forward) = (n + j) * ds``, kept where the brick owns them
 (``lo <= p < hi``, ``<=`` on the volume's outer upper faces) and inside every
 clip plane, post-classified (palette at the 8 texel neighbours, then a

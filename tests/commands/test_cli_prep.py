@@ -10,7 +10,6 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-import pytest
 
 from cluster.cli import main
 from cluster.volume import open_prepared
@@ -140,7 +139,7 @@ def test_unwritable_output_folder(capsys, tmp_path):
         # Root may write any ordinary folder; /proc/sys refuses new files even to root.
         ro = Path("/proc/sys")
         if not ro.is_dir() or os.access(ro, os.W_OK):
-            pytest.skip("no folder here that root cannot write")
+            need("tools", "no folder here that root cannot write (/proc/sys is missing)")
         rc, _, err = _run(capsys, "prep", str(_small(tmp_path)), "-o", str(ro / "o.h5"),
                           "--workers", "2", "--quiet")  # fmt: skip
         assert rc == 2 and "not writable" in err

@@ -27,7 +27,7 @@ from cluster.errors import UserError
 from cluster.service.job import Job
 from cluster.service.launch import hostfile_options
 from testkit import need
-from testkit.services import MPIEXEC, ROOT, render_offline  # noqa: E402
+from testkit.services import MPIEXEC, ROOT, render_offline
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(300)]
 

@@ -14,10 +14,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cluster.host.state import State, StateError  # noqa: E402
-from cluster.protocol import messages as P  # noqa: E402
-from cluster.style import Style, View  # noqa: E402
-from testkit.fuzz import KINDS, messages, nested, rand_message  # noqa: E402
+from cluster.host.state import State, StateError
+from cluster.protocol import messages as P
+from cluster.style import Style, View
+from testkit.fuzz import KINDS, messages, nested, rand_message
 
 pytestmark = pytest.mark.timeout(180)
 

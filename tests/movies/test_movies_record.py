@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cluster.cli import main  # noqa: E402
-from cluster.movies import MovieWriter, read_movie  # noqa: E402
-from testkit.services import feature_style, render_offline, running  # noqa: E402
+from cluster.cli import main
+from cluster.movies import MovieWriter, read_movie
+from testkit.services import feature_style, render_offline, running
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(300)]
 

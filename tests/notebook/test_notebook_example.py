@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from nbclient import NotebookClient
 
-import cluster  # noqa: E402
-from cluster.errors import UserError  # noqa: E402
+import cluster
+from cluster.errors import UserError
 from testkit import need
-from testkit.services import MPIEXEC, render_offline  # noqa: E402
+from testkit.services import MPIEXEC, render_offline
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "notebook.ipynb"
 

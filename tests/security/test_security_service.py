@@ -14,7 +14,7 @@ import sys
 import pytest
 
 from testkit import need
-from testkit.services import MPIEXEC, ROOT, Service  # noqa: E402
+from testkit.services import MPIEXEC, ROOT, Service
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(180)]
 

@@ -25,8 +25,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from testkit.fuzz import KINDS, rand_message  # noqa: E402
-from testkit.services import feature_style, running  # noqa: E402
+from testkit.fuzz import KINDS, rand_message
+from testkit.services import feature_style, running
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(240)]
 

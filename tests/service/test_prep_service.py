@@ -5,11 +5,11 @@ from __future__ import annotations
 import h5py
 import numpy as np
 
-from cluster.volume.cache import cache_path  # noqa: E402
-from cluster.volume.prepare import prepare  # noqa: E402
-from cluster.volume.readers import load  # noqa: E402
-from testkit.services import running  # noqa: E402
-from testkit.volumes import assert_same, volume  # noqa: E402
+from cluster.volume.cache import cache_path
+from cluster.volume.prepare import prepare
+from cluster.volume.readers import load
+from testkit.services import running
+from testkit.volumes import assert_same, volume
 
 
 def test_serve_prepares_an_unprepared_input_in_parallel_and_renders(tmp_path, monkeypatch):

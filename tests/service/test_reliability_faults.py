@@ -23,9 +23,9 @@ from pathlib import Path
 
 import pytest
 
-from cluster.service.job import Job  # noqa: E402
+from cluster.service.job import LISTEN, Job
 from testkit import need
-from testkit.services import MPIEXEC, ROOT, Service  # noqa: E402
+from testkit.services import MPIEXEC, ROOT, Service
 
 pytestmark = [pytest.mark.mpi, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -90,13 +90,9 @@ def test_launch_reports_a_killed_worker(cache):
     cmd = [sys.executable, "-m", "cluster.cli", "launch", VOLUME, "--workers", "2"]
     job = Job([*cmd, "--brick", "16", "--bind", "tcp://127.0.0.1:0"], deadline_s=120, env=env)
     try:
-        deadline = time.monotonic() + 90
-        ranks = {}
-        while len(ranks) < 3 and time.monotonic() < deadline:
-            time.sleep(0.3)
-            ranks = ranks_of(job.pid)
+        job.wait_for(LISTEN, 90)  # the host listens once every rank has loaded its brick
+        ranks = ranks_of(job.pid)
         assert len(ranks) == 3
-        time.sleep(2.0)  # let the ranks load their bricks
         everything = job.pids()
         t0 = time.monotonic()
         os.kill(ranks[1], signal.SIGKILL)

@@ -15,7 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from testkit.services import feature_style, running  # noqa: E402
+from testkit import wait_until
+from testkit.services import feature_style, running
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -69,8 +70,7 @@ def test_subscriber_that_never_reads_cannot_stall_others(service):
         with Client(service.address, timeout=60) as c:
             base = c.set_view({"eye": [0.5, 0.8, 3.0], "size": [256, 256]})["view"]
             stalled.send_multipart(P.make_request(P.SUBSCRIBE, 1, encoding="raw"))
-            time.sleep(0.5)
-            assert c.stats()["subscribers"] == 1
+            assert wait_until(lambda: c.stats()["subscribers"] == 1, 10)
             for i in range(30):  # warm-up: the stalled peer's buffers fill
                 c.patch_view({"eye": orbit_eye(base, 0.02 * i)})
                 c.frame("raw")

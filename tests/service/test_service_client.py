@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cluster.service.job import Job  # noqa: E402
-from testkit import need
-from testkit.services import MPIEXEC, ROOT, Service, feature_style, running  # noqa: E402
+from cluster.service.job import Job
+from testkit import gone, need
+from testkit.services import MPIEXEC, ROOT, Service, feature_style, running
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -241,8 +241,7 @@ def test_clean_shutdown_leaves_no_rank(service):
         assert info.value.code == "shutdown"
     assert service.wait(20) == 0
     assert "stopped (SIGTERM)" in service.output
-    time.sleep(0.2)
-    assert not [p for p in pids if Path(f"/proc/{p}").exists()]
+    assert gone(pids, 5)
 
 
 def test_worker_failure_exits_nonzero_with_message(npr_cache):
@@ -267,8 +266,7 @@ def test_worker_failure_exits_nonzero_with_message(npr_cache):
         assert rc != 0
         assert "injected failure" in svc.output
         print(f"worker failure: job exited {rc} {waited:.2f} s after the error reply")
-        time.sleep(0.2)
-        assert not [p for p in pids if Path(f"/proc/{p}").exists()]
+        assert gone(pids, 5)
     finally:
         if svc.proc.poll() is None:
             svc.kill()

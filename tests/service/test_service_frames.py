@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from testkit import need
-from testkit.services import (  # noqa: E402
+from testkit.services import (
     MPIEXEC,
     Service,
     feature_style,

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from testkit.services import feature_style, render_offline, running  # noqa: E402
+from testkit.services import feature_style, render_offline, running
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(300)]
 

@@ -8,6 +8,8 @@ and constants, imported by name (``from testkit import need``).
 from __future__ import annotations
 
 import os
+import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import NoReturn
 
@@ -69,3 +71,21 @@ def corrupt_brick(path: Path, out: Path, brick: int = 1) -> Path:
         data[i] ^= 0x5A
     out.write_bytes(bytes(data))
     return out
+
+
+def wait_until(
+    condition: Callable[[], object], timeout_s: float = 10.0, every_s: float = 0.05
+) -> bool:
+    """Poll ``condition`` until it is true or ``timeout_s`` passes; its last truth value."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return bool(condition())
+        time.sleep(every_s)
+    return True
+
+
+def gone(pids: Iterable[int], timeout_s: float = 10.0) -> bool:
+    """True once no process of ``pids`` exists (polled for up to ``timeout_s``)."""
+    pids = list(pids)
+    return wait_until(lambda: not [p for p in pids if Path(f"/proc/{p}").exists()], timeout_s)
