@@ -1,8 +1,9 @@
 """The camera both renderers use: basis, pixel centres, rays, matrices.
 
-Conventions (docs/architecture.md): view space is OpenGL eye space (x right,
-y up, z toward the viewer); pixel ``(px, py)`` has ``py = 0`` at the top and
-its centre at ``ndc = ((px + 0.5) / W * 2 - 1, 1 - (py + 0.5) / H * 2)``.
+Conventions (docs/contract.md#conventions, #view-document): view space is
+OpenGL eye space (x right, y up, z toward the viewer); pixel ``(px, py)`` has
+``py = 0`` at the top and its centre at
+``ndc = ((px + 0.5) / W * 2 - 1, 1 - (py + 0.5) / H * 2)``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cluster.style.document import View
+from cluster.style.view import View
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -1,11 +1,12 @@
 """Central-difference gradients and separable Catmull-Rom resampling.
 
-Conventions (docs/architecture.md, "Texels"): a brick owning the world box
-``[lo, hi]`` gets ``B`` texels per axis, ``step = (hi - lo) / (B - 2)``,
-``origin = lo - step / 2``. A texel's value is the input's Catmull-Rom
-interpolant at its centre (4 taps per axis, indices clamped to the volume);
-gradients are central differences ``(f[i+1] - f[i-1]) / (2 s)`` with indices
-clamped at the volume's faces, resampled the same way.
+Conventions (docs/contract.md#conventions, "Bricks and texels"): a brick
+owning the world box ``[lo, hi]`` gets ``B`` texels per axis,
+``step = (hi - lo) / (B - 2)``, ``origin = lo - step / 2``. A texel's value
+is the input's Catmull-Rom interpolant at its centre (4 taps per axis,
+indices clamped to the volume); gradients are central differences
+``(f[i+1] - f[i-1]) / (2 s)`` with indices clamped at the volume's faces,
+resampled the same way.
 """
 
 from __future__ import annotations
