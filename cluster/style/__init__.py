@@ -26,12 +26,11 @@ from cluster.style.document import (
     StyleError,
     Tone,
     Transfer,
-    View,
-    ViewError,
-    merge_patch,
 )
+from cluster.style.json_docs import merge_patch
 from cluster.style.palettes import Palettes, build_palettes, piecewise
 from cluster.style.presets import check_style_arg, load_style, load_view
+from cluster.style.view import View, ViewError
 
 __all__ = [
     "Camera",

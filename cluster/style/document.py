@@ -1,4 +1,4 @@
-"""Typed, validated style and view documents (docs/contract.md#style-document, #view-document).
+"""The typed, validated style document (docs/contract.md#style-document, #view-document).
 
 Documents are immutable dataclasses. ``from_dict`` fills missing fields with
 their defaults and rejects anything else that is wrong with a
@@ -11,81 +11,25 @@ in docs/style.md.
 
 from __future__ import annotations
 
-import copy
-import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
 from cluster.errors import UserError
 from cluster.style import _check as ck
+from cluster.style.json_docs import merge_patch, plain, read_json, write_json
 
 MAX_SETS = 8
 #: Refinement passes of a still (``passes``): the range, and the default
 #: chosen by measurement (docs/performance.md, "Refinement passes").
 MAX_PASSES = 64
 DEFAULT_PASSES = 3
-MAX_IMAGE_SIDE = 4096
-COORD_BOUND = 1000.0  # world-space coordinates of eye/center are within +-this
-MAX_CLIP_PLANES = 6
-CLIP_BOUND = 1e6  # |nx|, |ny|, |nz| and |d| of a clip plane are within this
 
 
 class StyleError(UserError):
     """A style document (or patch) is invalid; the message names the field."""
-
-
-class ViewError(UserError):
-    """A view document (or patch) is invalid; the message names the field."""
-
-
-def merge_patch(target: Any, patch: Any) -> Any:
-    """RFC 7386 JSON merge patch; returns a new value and leaves both inputs alone.
-
-    An object patch merges key by key, ``null`` deletes a key, and anything
-    else (arrays included) replaces the target wholesale.
-    """
-    if not isinstance(patch, Mapping):
-        return copy.deepcopy(patch)
-    result = dict(target) if isinstance(target, Mapping) else {}
-    for key, value in patch.items():
-        if value is None:
-            result.pop(key, None)
-        else:
-            result[key] = merge_patch(result.get(key), value)
-    return {k: copy.deepcopy(v) for k, v in result.items()}
-
-
-def _plain(value: Any) -> Any:
-    """Dataclasses and tuples to JSON-ready dicts and lists."""
-    if is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
-    if isinstance(value, tuple | list):
-        return [_plain(v) for v in value]
-    return value
-
-
-def _read_json(path: str | Path, err: type[UserError], what: str) -> Any:
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise err(f"{what} file {str(p)!r} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise err(f"{what} file {str(p)!r} cannot be read: {exc}") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise err(
-            f"{what} file {str(p)!r} is not valid JSON: {exc.msg} "
-            f"at line {exc.lineno} column {exc.colno}"
-        ) from None
-
-
-def _write_json(data: dict[str, Any], path: str | Path) -> None:
-    Path(path).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
 
 
 # --------------------------------------------------------------------- style
@@ -341,18 +285,18 @@ class Style:
 
     @classmethod
     def from_json(cls, path: str | Path) -> Style:
-        data = _read_json(path, StyleError, "style")
+        data = read_json(path, StyleError, "style")
         try:
             return cls.from_dict(data)
         except StyleError as exc:
             raise StyleError(f"style file {str(path)!r}: {exc}") from None
 
     def to_dict(self) -> dict[str, Any]:
-        doc: dict[str, Any] = _plain(self)
+        doc: dict[str, Any] = plain(self)
         return doc
 
     def to_json(self, path: str | Path) -> None:
-        _write_json(self.to_dict(), path)
+        write_json(self.to_dict(), path)
 
     def patch(self, d: Any) -> Style:
         """A new style: this one with the RFC 7386 merge patch ``d`` applied."""
@@ -363,99 +307,3 @@ class Style:
     @property
     def enabled_sets(self) -> tuple[RenderSet, ...]:
         return tuple(s for s in self.sets if s.enabled)
-
-
-# ---------------------------------------------------------------------- view
-
-
-def _clip_planes(value: Any) -> tuple[tuple[float, float, float, float], ...]:
-    """``clip``: up to 6 planes ``[nx, ny, nz, d]`` with a non-zero normal."""
-    items = ck.array(value, "clip", ViewError, max_len=MAX_CLIP_PLANES)
-    out: list[Any] = []
-    for i, item in enumerate(items):
-        path = f"clip[{i}]"
-        plane = ck.vector(item, path, ViewError, 4, -CLIP_BOUND, CLIP_BOUND)
-        if math.sqrt(sum(c * c for c in plane[:3])) < 1e-9:
-            raise ViewError(f"{path} normal must be non-zero, got {ck.show(list(plane))}")
-        out.append(plane)
-    return tuple(out)
-
-
-@dataclass(frozen=True)
-class View:
-    """Camera document (docs/contract.md#view-document); world-space eye, center and up."""
-
-    eye: tuple[float, float, float] = (0.0, 0.0, 3.0)
-    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    up: tuple[float, float, float] = (0.0, 1.0, 0.0)
-    projection: str = "orthographic"
-    ortho_height: float = 1.2
-    fov_y: float = 30.0
-    size: tuple[int, int] = (512, 512)
-    #: Planes ``(nx, ny, nz, d)``, world space: samples with ``n . p <= d`` are kept.
-    clip: tuple[tuple[float, float, float, float], ...] = ()
-
-    @classmethod
-    def from_dict(cls, d: Any) -> View:
-        V = ViewError
-        names = ["eye", "center", "up", "projection", "ortho_height", "fov_y", "size", "clip"]
-        d = ck.mapping(d, "", V, names)
-        base = cls()
-        eye = ck.vector(d.get("eye", base.eye), "eye", V, 3, -COORD_BOUND, COORD_BOUND)
-        center = ck.vector(d.get("center", base.center), "center", V, 3, -COORD_BOUND, COORD_BOUND)
-        up = ck.nonzero_vector(d.get("up", base.up), "up", V, 1e6)
-        projection = ck.choice(
-            d.get("projection", base.projection), "projection", V, ["orthographic", "perspective"]
-        )
-        ortho_height = ck.number(
-            d.get("ortho_height", base.ortho_height), "ortho_height", V, 0, 100, lo_open=True
-        )
-        fov_y = ck.number(d.get("fov_y", base.fov_y), "fov_y", V, 1, 170)
-        size_raw = ck.array(d.get("size", base.size), "size", V, length=2)
-        size = tuple(
-            ck.integer(v, f"size[{i}]", V, 1, MAX_IMAGE_SIDE) for i, v in enumerate(size_raw)
-        )
-        fwd = [c - e for c, e in zip(center, eye, strict=True)]
-        dist = math.sqrt(sum(v * v for v in fwd))
-        if dist < 1e-6:
-            raise ViewError(f"eye must differ from center, both are {ck.show(list(eye))}")
-        fwd = [v / dist for v in fwd]
-        up_len = math.sqrt(sum(v * v for v in up))
-        cos = abs(sum(a * b for a, b in zip(fwd, up, strict=True))) / up_len
-        if cos > 1 - 1e-6:
-            raise ViewError(
-                f"up must not be parallel to the view direction (center - eye), "
-                f"got up {ck.show(list(up))}"
-            )
-        clip = _clip_planes(d.get("clip", base.clip))
-        args = (eye, center, up, projection, ortho_height, fov_y, size, clip)
-        return cls(*args)  # type: ignore[arg-type]
-
-    @classmethod
-    def from_json(cls, path: str | Path) -> View:
-        data = _read_json(path, ViewError, "view")
-        try:
-            return cls.from_dict(data)
-        except ViewError as exc:
-            raise ViewError(f"view file {str(path)!r}: {exc}") from None
-
-    def to_dict(self) -> dict[str, Any]:
-        doc: dict[str, Any] = _plain(self)
-        return doc
-
-    def to_json(self, path: str | Path) -> None:
-        _write_json(self.to_dict(), path)
-
-    def patch(self, d: Any) -> View:
-        """A new view: this one with the RFC 7386 merge patch ``d`` applied."""
-        if not isinstance(d, Mapping):
-            raise ViewError(f"view patch must be an object, got {ck.show(d)}")
-        return View.from_dict(merge_patch(self.to_dict(), d))
-
-    @property
-    def width(self) -> int:
-        return self.size[0]
-
-    @property
-    def height(self) -> int:
-        return self.size[1]

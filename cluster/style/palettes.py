@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 
 from cluster.style.camera import Camera
-from cluster.style.document import RenderSet, Style, Transfer, View
+from cluster.style.document import RenderSet, Style, Transfer
+from cluster.style.view import View
 
 N_DIRECTIONS = 240
 NO_GRADIENT = 255

@@ -22,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from cluster.style.document import Style, StyleError, View
+from cluster.style.document import Style, StyleError
 from cluster.style.thresholds import otsu3
+from cluster.style.view import View
 
 SHELL_COLOUR = (0.93, 0.76, 0.62)
 DENSE_COLOUR = (1.0, 0.98, 0.92)

@@ -24,8 +24,9 @@ import numpy as np
 
 from cluster.protocol.quality import Quality
 from cluster.style.camera import Camera
-from cluster.style.document import Style, View
+from cluster.style.document import Style
 from cluster.style.palettes import Palettes, build_palettes
+from cluster.style.view import View
 
 #: round(2^24 * (sqrt(5) - 1) / 2): the golden-ratio step between seeds.
 GOLDEN_24 = 10368890
