@@ -1,4 +1,4 @@
-"""The typed, validated style document (docs/contract.md#style-document, #view-document).
+"""The typed, validated style document (docs/contract.md#style-document).
 
 Documents are immutable dataclasses. ``from_dict`` fills missing fields with
 their defaults and rejects anything else that is wrong with a
