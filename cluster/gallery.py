@@ -21,8 +21,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image, ImageDraw
 
 from cluster.errors import UserError
+from cluster.node import create_context
+from cluster.node.offline import OfflineRenderer
+from cluster.protocol.pixels import to_rgb8
+from cluster.style import Style, View, merge_patch, presets
+from cluster.volume import load, resolve
+from cluster.volume.prepare import MAX_BRICK, MIN_BRICK
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 SIZE = 512
@@ -39,8 +46,6 @@ FIGURE8 = ("vhf_head_ct", "bunny_ct", "headsq_quarter_ct")
 
 
 def _label(rgb: np.ndarray, text: str) -> np.ndarray:
-    from PIL import Image, ImageDraw
-
     im = Image.fromarray(rgb)
     ImageDraw.Draw(im).text((6, 4), text, fill=(20, 20, 20))
     return np.asarray(im)
@@ -54,19 +59,11 @@ def aligned_brick(source: str) -> int:
     (the ``quality`` bench suite found resampling the largest error source of
     a 128^3 or 256^3 brick: docs/performance.md, "Image quality").
     """
-    from cluster.volume import load
-    from cluster.volume.prepare import MAX_BRICK, MIN_BRICK
-
     shape = load(source, lazy=True).data.shape
     return int(min(MAX_BRICK, max(MIN_BRICK, max(shape) + 2)))
 
 
 def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> list:
-    from cluster.node.offline import OfflineRenderer
-    from cluster.protocol.pixels import to_rgb8
-    from cluster.style import View, presets
-    from cluster.volume import resolve
-
     path = resolve(source, 1, aligned_brick(source), progress=False)
     view = View.from_dict({"size": [SIZE, SIZE], **view_patch})
     images = []
@@ -74,8 +71,6 @@ def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> l
         for preset in presets.names():
             image, pal = offline.render(presets.get(preset, offline.meta), view)
             rgb = to_rgb8(image, pal.background)
-            from PIL import Image
-
             Image.fromarray(rgb).save(out / f"{name}_{preset}.png", optimize=True)
             images.append((preset, rgb))
     return images
@@ -95,8 +90,6 @@ Panel = tuple[str, dict] | tuple[str, dict, dict]
 
 def _patched(base: dict, top: dict | None = None, **set0: Any) -> dict:
     """``base`` with a merge patch on the document and one on its first set."""
-    from cluster.style import merge_patch
-
     doc = merge_patch(copy.deepcopy(base), top or {})
     if set0:
         doc["sets"] = [merge_patch(doc["sets"][0], set0), *doc["sets"][1:]]
@@ -119,8 +112,6 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
     the specular strip darkens the tone keys so highlights show, and the sets
     strip takes the ``illustration`` preset apart.
     """
-    from cluster.style import presets
-
     c = presets.classify(meta)
     d = presets.DENSE_COLOUR
     top = max(c.top, c.t_dense + 2 * c.ramp)
@@ -260,8 +251,6 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
 
 def _labelled(rgb: np.ndarray, text: str) -> np.ndarray:
     """``rgb`` with a white band below it holding ``text``."""
-    from PIL import Image, ImageDraw
-
     h, w = rgb.shape[:2]
     im = Image.new("RGB", (w, h + LABEL_BAND), (255, 255, 255))
     im.paste(Image.fromarray(rgb), (0, 0))
@@ -281,13 +270,6 @@ def render_features(
 
     Returns, per group, the panels' labels and unlabelled 8-bit images.
     """
-    from PIL import Image
-
-    from cluster.node.offline import OfflineRenderer
-    from cluster.protocol.pixels import to_rgb8
-    from cluster.style import Style, View
-    from cluster.volume import resolve
-
     path = resolve(source, 1, brick, progress=False)
     view = View.from_dict({"size": [size, size], **FEATURE_VIEW})
     done: dict[str, list[tuple[str, np.ndarray]]] = {}
@@ -324,10 +306,6 @@ def main(argv: list[str] | None = None) -> int:
         help="only this feature group (repeatable), e.g. --group tone",
     )
     args = parser.parse_args(argv)
-    from PIL import Image
-
-    from cluster.node import create_context
-
     args.out.mkdir(parents=True, exist_ok=True)
     ctx = create_context()
     montage_done = False

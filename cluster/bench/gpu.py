@@ -12,12 +12,16 @@ one it was.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from cluster.bench.report import Headline
+from cluster.bench.report import Headline, suite_document, write_document
+from cluster.bench.scaling import PASSES, STYLES, measure_config
+from cluster.node import create_context
+from cluster.service.launch import fair_threads
 
 DEFAULTS: dict[str, Any] = {"size": 512, "image": 512, "frames": 8, "workers": (1, 4), "brick": 256}
 
@@ -31,12 +35,6 @@ def run(
     brick: int | None = None,
 ) -> dict:
     """Measure each worker count; quick = a 64^3 volume at 128^2, 3 frames."""
-    import os
-
-    from cluster.bench.scaling import STYLES, measure_config
-    from cluster.bench.served import gl_renderer
-    from cluster.service.launch import fair_threads
-
     size = size or (64 if quick else DEFAULTS["size"])
     image = image or (128 if quick else DEFAULTS["image"])
     frames = frames or (3 if quick else DEFAULTS["frames"])
@@ -70,9 +68,16 @@ def run(
     }
 
 
-def headlines(results: dict) -> list[Headline]:
-    from cluster.bench.scaling import PASSES, STYLES
+def gl_renderer() -> str:
+    """The GL_RENDERER string of a context like the workers' (asks the renderer package)."""
+    ctx = create_context()
+    try:
+        return str(ctx.info.get("GL_RENDERER", "unknown"))
+    finally:
+        ctx.release()
 
+
+def headlines(results: dict) -> list[Headline]:
     rows = []
     where = f"{results['volume']} at {results['image']}^2"
     for key in STYLES:
@@ -96,8 +101,6 @@ def headlines(results: dict) -> list[Headline]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from cluster.bench.report import suite_document, write_document
-
     parser = argparse.ArgumentParser(prog="python -m cluster.bench.gpu", description=__doc__)
     parser.add_argument("--size", type=int, default=DEFAULTS["size"], help="volume edge N")
     parser.add_argument("--image", type=int, default=DEFAULTS["image"], help="image edge")

@@ -3,7 +3,7 @@
 Two services in one run, one after the other, on the same prepared volume
 (bunny_ct, P = 2, 512^2 with the bars and 1024^2 reported only): the
 interactive mode (``serve --interactive-fps 15``: drafts while updates keep
-arriving, then the still refined in passes) and today's fixed-quality mode
+arriving, then the still refined in passes) and the fixed-quality mode
 (``--interactive-fps 0``: every frame a full still, then its passes). For
 each, one Python client subscribed as the web page is (stills at JPEG 90,
 drafts at JPEG 50):
@@ -25,11 +25,19 @@ drafts at JPEG 50):
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
 
-from cluster.bench.report import Headline, percentile, pyplot, save_figure, spread
+from cluster.bench import DATA
+from cluster.bench.report import Headline, pyplot, save_figure, spread
+from cluster.bench.served import ServiceRun, measure_orbit, orbit_views
+from cluster.client import Client, ClientTimeout
+from cluster.client.orbit import orbit_eye
+from cluster.protocol import messages as P
+from cluster.summary import percentile
+from cluster.volume import resolve
 
 VOLUME_FILE = "bunny_ct.h5"
 FALLBACK_VOLUME = "builtin:phantom@256"
@@ -44,7 +52,7 @@ STYLE = "preset:depth-cue"
 STILL_QUALITY, DRAFT_QUALITY = 90, 50
 #: serve --interactive-fps of each mode, in the order they run.
 MODES = (("interactive", 15), ("fixed", 0))
-#: Bars (issue 10): at IMAGE, interactive mode.
+#: Bars, at IMAGE in the interactive mode.
 BAR_FPS = 12.0
 BAR_P50_S = 0.150
 BAR_P95_S = 0.300
@@ -53,8 +61,6 @@ BAR_STILL_X = 1.5
 
 def default_volume() -> str:
     """bunny_ct from ``../shared/data`` beside the checkout, else the built-in phantom."""
-    from cluster.bench.render import DATA
-
     path = DATA / VOLUME_FILE
     return str(path) if path.is_file() else FALLBACK_VOLUME
 
@@ -65,18 +71,12 @@ def _view(image: int) -> dict[str, Any]:
 
 def _still_frame(client: Any, image: int, frames: int) -> dict[str, Any]:
     """One still frame's time: one full-size, full-spacing pass per request (``served``)."""
-    from cluster.bench.served import measure_orbit, orbit_views
-
     one = measure_orbit(client, orbit_views(frames, image), STYLE)
     return {"frame_s": one["frame_s"], "stages": one["stages"]}
 
 
 def _drag(client: Any, image: int, seconds: float, rate: float) -> dict[str, Any]:
     """The 30 Hz drag while subscribed; latencies, fps, times to the still after it."""
-    from cluster.client import ClientTimeout
-    from cluster.client.orbit import orbit_eye
-    from cluster.protocol import messages as P
-
     base = client.set_view(_view(image))
     v0, start_view = base["version"], base["view"]
     client.subscribe("jpeg", STILL_QUALITY, draft_encoding="jpeg", draft_quality=DRAFT_QUALITY)
@@ -150,8 +150,6 @@ def _drag_figures(
 
 
 def _burst(client: Any, image: int, updates: int) -> dict[str, Any]:
-    from cluster.protocol import messages as P
-
     client.set_view({"eye": [1.2, 0.8, 2.6], "size": [image, image]})
     client.set_style(STYLE)
     client.frame("jpeg")
@@ -190,12 +188,6 @@ def run(
     updates: int | None = None,
 ) -> dict:
     """Both modes at every size; quick = a 32^3 phantom at 64^2, 2 s drags, 100 updates."""
-    import os
-
-    from cluster.bench.served import ServiceRun
-    from cluster.client import Client
-    from cluster.volume import resolve
-
     volume = volume or ("builtin:phantom@32" if quick else default_volume())
     sizes = sizes or ((64,) if quick else (IMAGE, *REPORT_IMAGES))
     seconds = seconds or (2.0 if quick else DRAG_S)

@@ -15,7 +15,9 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from cluster import security
 from cluster.bench import netns
+from cluster.service.job import Job
 
 VOLUME = "builtin:phantom@128"
 BRICK = 64
@@ -24,9 +26,6 @@ STARTUP_S = 300.0
 
 def service_fps(cluster: netns.NetnsCluster, workers: int, size: int, quick: bool) -> dict:
     """Frames per second of one orbit with ``workers`` render nodes (needs P + 1 nodes)."""
-    from cluster import security
-    from cluster.service.job import Job
-
     frames = 3 if quick else 8
     size = min(size, 128) if quick else size
     with tempfile.TemporaryDirectory(prefix="nprc-bench-") as tmp:

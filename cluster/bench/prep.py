@@ -12,61 +12,14 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import resource
+import os
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-
-def _child(size: int, workers: int, brick: int, out: Path, queue) -> None:
-    from cluster.volume.fileformat import write_bricks
-    from cluster.volume.prepare import build_meta, iter_bricks
-    from cluster.volume.readers import load
-
-    times: dict[str, float] = {}
-    t0 = time.perf_counter()
-    vol = load(f"builtin:phantom@{size}")
-    times["load"] = time.perf_counter() - t0
-    t = time.perf_counter()
-    meta = build_meta(vol, workers, brick)
-    times["statistics"] = time.perf_counter() - t
-    compute = 0.0
-
-    def timed():
-        nonlocal compute
-        it = iter_bricks(vol, meta)
-        while True:
-            t1 = time.perf_counter()
-            try:
-                b = next(it)
-            except StopIteration:
-                return
-            finally:
-                compute += time.perf_counter() - t1
-            yield b
-
-    t = time.perf_counter()
-    write_bricks(out, meta, timed())
-    total_bricks = time.perf_counter() - t
-    times["bricks"] = compute
-    times["write"] = total_bricks - compute
-    times["total"] = time.perf_counter() - t0
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    peak = usage.ru_maxrss * 1024  # KiB on Linux
-    queue.put(
-        {
-            "size": size,
-            "workers": workers,
-            "brick": brick,
-            "seconds": times,
-            "cpu_seconds": usage.ru_utime + usage.ru_stime,
-            "peak_rss_bytes": peak,
-            "input_bytes": int(vol.data.nbytes),
-            "rss_ratio": peak / vol.data.nbytes,
-            "file_bytes": out.stat().st_size,
-        }
-    )
+from cluster.bench import prep_ooc
+from cluster.bench.prep_child import prepare_timed
+from cluster.bench.report import Headline, pyplot, save_figure
 
 
 def run(
@@ -79,10 +32,8 @@ def run(
 ) -> dict:
     """Prepare builtin:phantom@size for ``workers`` bricks in a child process; stage timings.
 
-    ``out_of_core``: also issue 13's out-of-core / MPI bars (cluster/bench/prep_ooc.py).
+    ``out_of_core``: also the out-of-core / MPI bars (:mod:`cluster.bench.prep_ooc`).
     """
-    import os
-
     size = size or (128 if quick else 512)
     brick = brick or (64 if quick else 256)
     load_before = os.getloadavg()
@@ -90,7 +41,7 @@ def run(
     queue = ctx.Queue()
     with tempfile.TemporaryDirectory() as tmp:
         proc = ctx.Process(
-            target=_child, args=(size, workers, brick, Path(tmp) / "bench.h5", queue)
+            target=prepare_timed, args=(size, workers, brick, Path(tmp) / "bench.h5", queue)
         )
         proc.start()
         result = queue.get()
@@ -98,13 +49,11 @@ def run(
     result["loadavg_before"] = list(load_before)
     result["loadavg_after"] = list(os.getloadavg())
     if out_of_core:
-        from cluster.bench import prep_ooc
-
         result["out_of_core"] = prep_ooc.run(quick=quick, workers=workers)
     return result
 
 
-#: The foundation issue's bars, stated for a 512^3 volume into 8 bricks.
+#: The bars of in-memory prep, stated for a 512^3 volume into 8 bricks.
 BAR_TOTAL_S = 60.0
 BAR_RSS_RATIO = 4.0
 BAR_SIZE = 512
@@ -112,15 +61,11 @@ BAR_SIZE = 512
 
 def headlines(results: dict) -> list:
     """Wall time against <= 60 s and peak RSS against <= 4 x the input's size."""
-    from cluster.bench.report import Headline
-
     s = results["seconds"]
     where = f"phantom@{results['size']} into {results['workers']} x {results['brick']}^3"
     scope = "" if results["size"] == BAR_SIZE else f"; the bars are stated for {BAR_SIZE}^3"
     extra = []
     if results.get("out_of_core"):
-        from cluster.bench import prep_ooc
-
         extra = prep_ooc.headlines(results["out_of_core"])
     rss = results.get("peak_rss_bytes")
     peak = f"peak RSS {rss / 1e6:.0f} MB" if rss is not None else "peak RSS not recorded"
@@ -150,10 +95,7 @@ def headlines(results: dict) -> list:
 
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
-    from cluster.bench.report import pyplot, save_figure
-
     plt = pyplot()
-
     stages = [k for k in results["seconds"] if k != "total"]
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
     ax.barh(stages, [results["seconds"][k] for k in stages], color="tab:green")

@@ -1,9 +1,9 @@
-"""Out-of-core and MPI-parallel prep (issue 13's bars), measured side by side in one run.
+"""Out-of-core and MPI-parallel prep against their bars, measured side by side in one run.
 
 * ``big``: an N^3 uint16 volume (N = 1024; quick 128) that this bench writes
   chunked to HDF5 slab by slab (never held whole), prepared for 8 workers by
   one process and by ``mpiexec -n 2``: peak RSS per process / input size.
-* ``mid``: N = 512 (quick 96) for 8 workers: today's in-memory prep, the
+* ``mid``: N = 512 (quick 96) for 8 workers: the in-memory prep, the
   streaming prep and ``mpiexec -n 2`` prep; the three files must be identical
   and the two-rank wall time at most 0.65x the one-process one. Then the
   service (``serve`` under mpiexec, as ``launch`` starts it) on the same
@@ -24,6 +24,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from cluster.bench.report import Headline
+from cluster.bench.soak import ranks_of
+from cluster.client import Client
+from cluster.service.job import ServiceJob
 
 CHUNK = 64
 RSS_ONE, RSS_RANK, WALL_RATIO = 0.5, 0.35, 0.65
@@ -150,10 +155,6 @@ def _peak_rss(pid: int) -> int:
 
 def launch_unprepared(src: Path, cache: Path, workers: int, brick: int, timeout: float) -> dict:
     """The service (as ``launch`` starts it) on an unprepared input, up to its first frame."""
-    from cluster.bench.soak import ranks_of
-    from cluster.client import Client
-    from cluster.service.job import ServiceJob
-
     t = time.perf_counter()
     env = {"NPR_CLUSTER_CACHE": str(cache)}
     svc = ServiceJob(src, workers, "--brick", str(brick), deadline_s=timeout, env=env)
@@ -174,8 +175,6 @@ def launch_unprepared(src: Path, cache: Path, workers: int, brick: int, timeout:
 
 
 def headlines(r: dict) -> list:
-    from cluster.bench.report import Headline
-
     big, mid, launch = r["big"], r["mid"], r["launch_unprepared"]
     where = f"{big['size']}^3 uint16 chunked HDF5 into {r['workers']} x {r['brick']}^3"
     scope = "" if big["size"] == 1024 else "; the bars are stated for 1024^3"

@@ -42,6 +42,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import simplejpeg
 
 from cluster.bench.report import RESULTS_DIR, Headline, pyplot, save_figure
 
@@ -77,8 +78,6 @@ def _measure_blend_per_pixel(n: int = 512) -> float:
 
 
 def _measure_jpeg(n: int = 512) -> float:
-    import simplejpeg
-
     img = (np.random.default_rng(1).random((n, n, 3)) * 255).astype(np.uint8)
     times = []
     for _ in range(7):

@@ -21,12 +21,36 @@ built-in phantom at 48^3, 64 x 64 pixels, two presets, brick 32.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image
+
+from cluster.bench.image_metrics import mse, psnr, ssim
+from cluster.bench.report import Headline, pyplot, save_figure
+from cluster.gallery import DATA, VOLUMES
+from cluster.node.offline import OfflineRenderer
+from cluster.reference.exact import (
+    REFERENCE_SAMPLING,
+    SOURCES,
+    Sources,
+    _lights,
+    brick_grid,
+    compiled_available,
+    curve,
+    input_grid,
+    octahedral,
+    render_exact,
+)
+from cluster.style import Camera, Style, View, build_palettes
+from cluster.style import presets as preset_docs
+from cluster.style.palettes import silhouette_curve
+from cluster.volume import direction_index, directions, load, open_prepared, resolve
+from cluster.volume.codebook import random_directions
 
 SIZE = 256
 BRICKS = (128, 256)  # the gallery's brick and the default one
@@ -35,12 +59,10 @@ _IMAGES: dict[str, np.ndarray] = {}  # comparison strips for plot(), by file ste
 
 
 def _volumes(quick: bool) -> dict[str, tuple[str, dict]]:
-    from cluster.gallery import DATA, VOLUMES
-
     if quick:
         return QUICK["datasets"]
     found = {}
-    # the issue's volume first: its figures are the ones asked about
+    # vhf_head_ct first: docs/performance.md's quality figures lead with it
     order = sorted(VOLUMES, key=lambda n: n != "vhf_head_ct")
     for name in order:
         source, patch = VOLUMES[name]
@@ -61,8 +83,6 @@ def _rgb(image: np.ndarray, background: np.ndarray) -> np.ndarray:
 def _gl_frames(path: str, styles: dict, view: Any) -> dict[str, np.ndarray] | None:
     """The GL renderer's premultiplied frame per preset, or None without EGL."""
     try:
-        from cluster.node.offline import OfflineRenderer
-
         with OfflineRenderer(path) as offline:
             return {name: offline.render(style, view)[0] for name, style in styles.items()}
     except Exception as exc:  # no EGL here: the numpy product frame stands in
@@ -71,8 +91,6 @@ def _gl_frames(path: str, styles: dict, view: Any) -> dict[str, np.ndarray] | No
 
 
 def _score(records: list, ref: np.ndarray, img: np.ndarray, **fields: Any) -> None:
-    from cluster.bench.image_metrics import mse, psnr, ssim
-
     p = psnr(ref, img)
     records.append(
         {
@@ -88,11 +106,6 @@ def run_dataset(
     name: str, source: str, patch: dict, presets: list[str], bricks: tuple[int, ...], size: int
 ) -> list[dict]:
     """Every variant of every preset of one dataset, scored against its exact frame."""
-    from cluster.reference.exact import SOURCES, Sources, brick_grid, input_grid, render_exact
-    from cluster.style import View
-    from cluster.style import presets as preset_docs
-    from cluster.volume import load, open_prepared, resolve
-
     volume = load(source, progress=False)
     metas, paths = {}, {}
     for b in bricks:
@@ -164,9 +177,6 @@ def _oct_table() -> np.ndarray:
 def _oct_palettes(style: Any, cam: Any, normals: np.ndarray) -> np.ndarray:
     """Per set, the direction palettes at 65536 normals as (K, 2, 65536, 4) float32:
     [tone rgb, sil] and [spec rgb, 0] (what a per-frame upload of the design would hold)."""
-    from cluster.reference.exact import _lights, curve
-    from cluster.style.palettes import silhouette_curve
-
     sets = style.enabled_sets
     ndl, ndv, ndh = (normals @ _lights(style, cam).T).T
     # below 1e-3 the lobe is < 1e-24 at shininess >= 8: zero it rather than compute
@@ -189,10 +199,6 @@ def design_costs(quick: bool = False, repeats: int = 5) -> dict:
     the prep-time encoding of a million gradient directions, and the bytes each
     layout adds (palette texture per set, prepared file per texel).
     """
-    from cluster.reference.exact import octahedral
-    from cluster.style import Camera, Style, View, build_palettes
-    from cluster.volume import direction_index, directions
-    from cluster.volume.codebook import random_directions
 
     def median_time(fn: Any) -> float:
         times = []
@@ -223,7 +229,7 @@ def design_costs(quick: bool = False, repeats: int = 5) -> dict:
         "palette_bytes_per_set_240": 256 * 4 * 4 * 3,  # tone, sil, spec rows of 256 RGBA f32
         "palette_bytes_per_set_oct16": 2 * 65536 * 4 * 4,  # two 256 x 256 RGBA f32 textures
         "file_bytes_per_texel": {"240": 3, "oct16": 4},
-        "gpu_bytes_per_texel": {"240": 4, "oct16": 4},  # RGBA8: the a byte is free today
+        "gpu_bytes_per_texel": {"240": 4, "oct16": 4},  # RGBA8: a is spare with the 240 code
     }
 
 
@@ -235,11 +241,6 @@ def run(
     size: int | None = None,
 ) -> dict:
     """PSNR / SSIM records of every variant (see the module docstring)."""
-    import os
-
-    from cluster.reference.exact import REFERENCE_SAMPLING, SOURCES, compiled_available
-    from cluster.style import presets as preset_docs
-
     presets = presets or (["tone", "tone-silhouette"] if quick else preset_docs.names())
     bricks = bricks or ((32,) if quick else BRICKS)
     size = size or (64 if quick else SIZE)
@@ -295,8 +296,6 @@ def dominant(records: list, dataset: str, brick: int) -> tuple[str, float]:
 
 def headlines(results: dict) -> list:
     """Per dataset and brick: PSNR of the product and the source whose removal gains most."""
-    from cluster.bench.report import Headline
-
     recs = results["records"]
     heads = []
     for name in results["datasets"]:
@@ -375,10 +374,6 @@ def merge(parts: list[dict]) -> dict:
 
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
-    from PIL import Image
-
-    from cluster.bench.report import pyplot, save_figure
-
     plt = pyplot()
     recs, paths = results["records"], []
     for b in results["bricks"]:

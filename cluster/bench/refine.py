@@ -4,9 +4,9 @@ For each case (volume, style) the offline renderer (P = 2 bricks, one
 process) renders:
 
 - the reference: the still at 1/8 of the style's sample spacing, unjittered;
-- today's still: sampling 1, unjittered (seed 0), the baseline;
+- the plain still: sampling 1, unjittered (seed 0), the baseline;
 - the refined still after k = 1..32 jittered passes (the running mean of
-  :class:`cluster.compositing.Refinement`, as the service and
+  :class:`cluster.style.refinement.Refinement`, as the service and
   ``npr-cluster render`` build it).
 
 Error: RMSE and 99th percentile of |difference| in 8-bit levels of the final
@@ -24,9 +24,16 @@ from typing import Any
 
 import numpy as np
 
+from cluster.bench import DATA
 from cluster.bench.report import Headline, pyplot, save_figure
+from cluster.node.offline import OfflineRenderer
+from cluster.protocol.pixels import to_rgb8
+from cluster.protocol.quality import Quality
+from cluster.style import Style, View, presets
+from cluster.style.document import DEFAULT_PASSES
+from cluster.style.refinement import Refinement
+from cluster.volume import resolve
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 PASSES = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
 #: (file in ../shared/data, style preset or "default")
 CASES = (
@@ -39,26 +46,15 @@ EYE = [0.0, 0.6, 2.9]
 
 
 def _style(preset: str, meta: Any) -> Any:
-    from cluster.style import Style, presets
-
     return Style() if preset == "default" else presets.get(preset, meta)
 
 
 def _errors(image: np.ndarray, ref8: np.ndarray, background: Any) -> dict[str, float]:
-    from cluster.protocol.pixels import to_rgb8
-
     d = np.abs(to_rgb8(image, background).astype(np.float64) - ref8)
     return {"rmse": float(np.sqrt((d**2).mean())), "p99": float(np.percentile(d, 99))}
 
 
 def _case(volume: str, brick: int, preset: str, size: int, time_size: int) -> dict[str, Any]:
-    from cluster.style.refinement import Refinement
-    from cluster.node.offline import OfflineRenderer
-    from cluster.protocol.pixels import to_rgb8
-    from cluster.protocol.quality import Quality
-    from cluster.style import View
-    from cluster.volume import resolve
-
     path = resolve(volume, WORKERS, brick, progress=False)
     with OfflineRenderer(path) as off:
         style = _style(preset, off.meta)
@@ -114,8 +110,6 @@ def gain(case: dict[str, Any], passes: int) -> float:
 
 
 def headlines(results: dict[str, Any]) -> list[Headline]:
-    from cluster.style.document import DEFAULT_PASSES
-
     heads = []
     for c in results["cases"]:
         where = f"{c['volume']} {c['style']} {c['size']}^2"

@@ -20,17 +20,23 @@ threading, side by side.
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from cluster.bench.report import Headline, pyplot, save_figure
+from cluster.bench.served import ServiceRun, measure_orbit, orbit_views
+from cluster.client import Client
+from cluster.volume import resolve
 
 VOLUME = "builtin:phantom@512"
 IMAGE = 512
 WORKERS = (1, 2, 4, 8)
 STYLES = {"one_set": "preset:depth-cue", "two_sets": "preset:illustration"}
 PASSES = {"one_set": 2, "two_sets": 4}
-#: Bar of the issue: compositing + gather share of the frame at the largest P.
+#: Bar: compositing + gather share of the frame at the largest P.
 COMPOSITE_SHARE_BAR = 0.10
 SPEEDUP_BARS = {2: 0.8, 8: 0.6}
 
@@ -53,12 +59,6 @@ def measure_config(
     warmup: int = 1,
 ) -> dict[str, Any]:
     """Prepare (cached), serve and orbit one configuration; results per style."""
-    import time
-
-    from cluster.bench.served import ServiceRun, measure_orbit, orbit_views
-    from cluster.client import Client
-    from cluster.volume import resolve
-
     t0 = time.perf_counter()
     path = resolve(volume, workers, brick, progress=False)
     prep_s = time.perf_counter() - t0
@@ -218,8 +218,6 @@ def breakdown_rows(style_result: dict[str, Any]) -> list[tuple[str, float]]:
 
 def plot(results: dict, out_dir: Path) -> list[Path]:
     plt = pyplot()
-    import numpy as np
-
     paths = []
     configs = results["configs"]
     ps = [c["workers"] for c in configs]

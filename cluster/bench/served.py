@@ -21,7 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from cluster.bench.report import spread
+from cluster.protocol import messages as P
 from cluster.service.job import GRACE_S, ROOT, ServiceJob, cpu_seconds
+from cluster.service.launch import concrete_bind
 
 
 def orbit_views(frames: int, size: int, distance: float = 3.0, elevation: float = 0.35) -> list:
@@ -62,8 +64,6 @@ class ServiceRun(ServiceJob):
         env: dict[str, str] | None = None,
         options: tuple[str, ...] = (),
     ) -> None:
-        from cluster.service.launch import concrete_bind
-
         py_path = os.environ.get("PYTHONPATH")
         py_path = str(ROOT) + (os.pathsep + py_path if py_path else "")
         super().__init__(
@@ -135,8 +135,6 @@ def measure_orbit(
     job's CPU seconds) also the CPU seconds the job used per frame and the
     load average around the orbit.
     """
-    from cluster.protocol import messages as P
-
     # One frame = one full-size, full-spacing pass (a plain frame request
     # waits for all of the style's refinement passes): the finest draft level
     # renders exactly what still pass 1 does.
@@ -182,14 +180,3 @@ def summarise(frames: list[dict[str, Any]], elapsed: float) -> dict[str, Any]:
         "frame_s": frame,
         "stages": stages,
     }
-
-
-def gl_renderer() -> str:
-    """The GL_RENDERER string of a context like the workers' (asks the renderer package)."""
-    from cluster.node import create_context
-
-    ctx = create_context()
-    try:
-        return str(ctx.info.get("GL_RENDERER", "unknown"))
-    finally:
-        ctx.release()

@@ -21,6 +21,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+from cluster.bench.report import Headline, pyplot, save_figure
+from cluster.client import Client
+from cluster.client.orbit import orbit_eye
 from cluster.service.job import ServiceJob, descendants
 
 VOLUME = "builtin:phantom@24"
@@ -92,9 +95,6 @@ def _style_patch(i: int) -> dict[str, Any]:
 
 def soak(frames: int, sample_every: int = 20, style_every: int = 5) -> dict[str, Any]:
     """Run the soak for ``frames`` frames; raw series per rank."""
-    from cluster.client import Client
-    from cluster.client.orbit import orbit_eye
-
     job = ServiceJob(VOLUME, WORKERS, "--brick", str(BRICK), deadline_s=DEADLINE_S)
     samples: list[dict[str, Any]] = []
     try:
@@ -173,8 +173,6 @@ def run(quick: bool = False) -> dict[str, Any]:
 
 def headlines(results: dict[str, Any]) -> list:
     """RSS growth per rank and fd change, against the 10 % / no-leak bars."""
-    from cluster.bench.report import Headline
-
     rows = []
     for rank, v in sorted(results["summary"]["per_rank"].items(), key=lambda kv: int(kv[0])):
         who = "host" if int(rank) == 0 else f"worker {rank}"
@@ -212,10 +210,7 @@ def headlines(results: dict[str, Any]) -> list:
 
 def plot(results: dict[str, Any], out_dir: Path) -> list[Path]:
     """RSS over frames, one line per rank (and fds on a second axis panel)."""
-    from cluster.bench.report import pyplot, save_figure
-
     plt = pyplot()
-
     samples = results["samples"]
     xs = [s["frame"] for s in samples]
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
