@@ -19,10 +19,9 @@ RESULTS_DIR = Path("bench") / "results"
 #: says so in a row of its own rather than leaving the suite silently out.
 MISSING_REASONS = {
     "gpu": (
-        "the GPU run (`bench/gpu.sh` -> `bench/results/gpu.json`) was not measured: "
-        "no GPU machine was lent to the task that produced these results (the device "
-        "tool's status said 'not drawn'); run `bench/gpu.sh` on an NVIDIA machine and "
-        "commit its gpu.json, and this row gives way to its figures"
+        "the GPU run (`bench/gpu.sh` -> `bench/results/gpu.json`) needs an NVIDIA machine "
+        "and is not part of `bench all`; run `bench/gpu.sh` there and commit its gpu.json, "
+        "and this row gives way to its figures"
     ),
     "network": (
         "the namespace-cluster run needs root and iproute2 (`deploy/netns-cluster.sh`); "
@@ -98,19 +97,6 @@ def spread(values: list[float]) -> dict[str, float]:
     mid = n // 2
     median = ordered[mid] if n % 2 else 0.5 * (ordered[mid - 1] + ordered[mid])
     return {"median": median, "min": ordered[0], "max": ordered[-1], "n": n}
-
-
-def percentile(values: list[float], q: float) -> float:
-    """The ``q``-th percentile (0..100) by linear interpolation between order statistics."""
-    if not values:
-        raise ValueError("percentile() of no values")
-    if not 0 <= q <= 100:
-        raise ValueError(f"percentile q must be in [0, 100], got {q}")
-    ordered = sorted(float(v) for v in values)
-    pos = (len(ordered) - 1) * q / 100
-    lo = int(pos)
-    hi = min(lo + 1, len(ordered) - 1)
-    return ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
 
 
 def git_revision() -> str:

@@ -4,11 +4,14 @@ and the pure parts of each suite (headlines and plots from synthetic results).""
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
 from cluster.bench import composite, latency, prep, report, scaling
 from cluster.bench.report import Headline
+from cluster.bench.served import stage_values, summarise
+from cluster.summary import percentile
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -16,20 +19,27 @@ pytestmark = pytest.mark.timeout(60)
 def test_spread_and_percentile_against_sorted_lists():
     assert report.spread([3.0, 1.0, 2.0]) == {"median": 2.0, "min": 1.0, "max": 3.0, "n": 3}
     assert report.spread([4, 1, 3, 2])["median"] == 2.5
+    # the benchmarks' percentile is cluster.summary's (the one linear rule)
     values = list(range(101))
-    assert report.percentile(values, 50) == 50
-    assert report.percentile(values, 95) == 95
-    assert report.percentile([0.0, 10.0], 25) == 2.5
+    assert percentile(values, 50) == 50
+    assert percentile(values, 95) == 95
+    assert percentile([0.0, 10.0], 25) == 2.5
     with pytest.raises(ValueError, match="q must be"):
-        report.percentile(values, 101)
+        percentile(values, 101)
     with pytest.raises(ValueError):
         report.spread([])
 
 
 def test_machine_records_load_average():
+    before = os.getloadavg()
     info = report.machine()
-    assert len(info["loadavg"]) == 3 and all(v >= 0 for v in info["loadavg"])
-    assert info["cpus"] >= 1
+    after = os.getloadavg()
+    # the kernel updates the averages every few seconds: the recorded one is
+    # what the system said just before or just after the call
+    assert len(info["loadavg"]) == 3
+    for recorded, b, a in zip(info["loadavg"], before, after, strict=True):
+        assert min(b, a) <= recorded <= max(b, a)
+    assert info["cpus"] == os.cpu_count()
 
 
 def test_suite_json_and_readme_table(tmp_path):
@@ -49,19 +59,22 @@ def test_suite_json_and_readme_table(tmp_path):
     assert len(rows) == 3
     assert "2.50 fps" in rows[0] and "before 1.25" in rows[0] and "| met |" in rows[0]
     assert "**missed**" in rows[1] and "folded" in rows[1]
-    assert "| - |" in rows[2].replace(" - ", "| - |")  # no value renders as a dash
+    # no value and no baseline value each render as a dash, empty fields as nothing
+    assert [cell.strip() for cell in rows[2].split("|")[1:-1]] == [
+        "demo", "info", "-", "-", "", "", "",
+    ]  # fmt: skip
     # gpu.json is expected by default: absent, the README says it was not measured
     gpu = [line for line in readme.splitlines() if line.startswith("| gpu |")]
     assert len(gpu) == 1 and "**not measured**" in gpu[0]
     notes = readme.split("## Not measured", 1)[1]
     assert "- **gpu**: the GPU run (`bench/gpu.sh` -> `bench/results/gpu.json`)" in notes
-    assert "was not measured" in notes and "'not drawn'" in notes
+    assert "needs an NVIDIA machine" in notes
     listed = report.write_readme(tmp_path, expected=["demo", "scaling"]).read_text()
     assert "| scaling | **not measured** |" in listed and "| gpu |" not in listed
     assert "| demo | **not measured**" not in listed
     report.write_suite("gpu", {}, [Headline("fps", 3.0, "fps")], tmp_path)
     with_gpu = report.write_readme(tmp_path).read_text()
-    assert "not drawn" not in with_gpu and "| gpu | fps | 3.00 fps |" in with_gpu
+    assert "NVIDIA" not in with_gpu and "| gpu | fps | 3.00 fps |" in with_gpu
 
 
 def _style_result(frame_s, render, palette=0.01, host_gather=None, compose=0.05):
@@ -77,14 +90,10 @@ def _style_result(frame_s, render, palette=0.01, host_gather=None, compose=0.05)
             "encode": {"max": 0.002, "mean": 0.002},
         }
         frames.append({"frame_s": dt, "stages": scaling_stage_values(stages)})
-    from cluster.bench.served import summarise
-
     return summarise(frames, sum(frame_s))
 
 
 def scaling_stage_values(stages):
-    from cluster.bench.served import stage_values
-
     return stage_values({"stats": stages})
 
 
