@@ -65,7 +65,7 @@ def test_prep_quick_writes_json_with_bars_plot_and_readme_row(bench_out):
     assert r["size"] == 128 and r["brick"] == 64  # quick really is small
     assert r["seconds"]["total"] > 0 and r["peak_rss_bytes"] > r["input_bytes"] > 0
     bars = {h["bar"]: h for h in doc["headlines"]}
-    # in-memory prep's two bars, then issue 13's out-of-core and MPI bars
+    # in-memory prep's two bars, then the out-of-core and MPI bars
     assert set(bars) == {"<= 60 s", "<= 4 x", "<= 0.5 x", "<= 0.35 x", "== 1", "<= 0.65 x"}
     mid = r["out_of_core"]["mid"]
     # bit-identical output is a correctness bar: it holds at any size and load
@@ -101,8 +101,8 @@ def test_composite_quick_keeps_every_repeat(bench_out):
 @pytest.mark.slow
 def test_projection_quick_writes_json_plot_and_readme_row(bench_out):
     doc = _document(bench_out, "projection")
-    if not (ROOT / "bench" / "results" / "scaling.json").is_file():
-        pytest.skip("no saved scaling results in the checkout: projection draws no plot")
+    # projection reads the scaling results committed with the checkout
+    assert (ROOT / "bench" / "results" / "scaling.json").is_file()
     assert doc["results"]["measured_costs"]["source"] == "scaling"
     assert (bench_out / "projection_two_passes.png").stat().st_size > 1000
     assert len(_readme_rows(bench_out, "projection")) == len(doc["headlines"])

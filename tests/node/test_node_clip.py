@@ -1,4 +1,4 @@
-"""Clip planes (issue 11 section 4): the view's ``clip`` keeps samples with
+"""Clip planes (docs/contract.md#sampling): the view's ``clip`` keeps samples with
 ``n . p <= d``. GL against the numpy reference, split against unsplit, and
 analytic cases (a plane keeping nothing, a plane keeping everything)."""
 

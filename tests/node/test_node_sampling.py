@@ -1,4 +1,4 @@
-"""Jittered frames and drafts (SPEC section 3): GL against the numpy reference,
+"""Jittered frames and drafts (docs/contract.md#sampling): GL against the numpy reference,
 and split bricks against the whole one (tiny volumes, small images)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Split frames have no seams (issue 11 section 1).
+"""Split frames have no seams.
 
 A view along an axis with an odd image side puts a column (or row) of ray
 origins exactly on a k-d split plane; a ray lying in a brick's face must still
