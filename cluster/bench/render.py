@@ -205,10 +205,10 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
         build_palettes(styles["eight"], v, meta)
         t.append(time.perf_counter() - t0)
     results["palettes_8sets_ms"] = float(np.median(t) * 1e3)
-    # Then without GL (with VTK's EGL windows open, moderngl's frames came out
+    # Then without GL (with VTK's EGL windows open, moderngl's frames come out
     # empty): the CPU backend's 1, 2 and 8 sets and VTK's fixed-point mapper
     # take turns view by view, so the bars compare frames made under the same
-    # load (this machine's speed drifts by up to 20 % over minutes).
+    # load (a shared machine's speed drifts by up to 20 % over minutes).
     results["vtk"], vtk_mappers = vtk_session(
         brick, meta, styles["one"], views, size, results.get("cpu_threads")
     )
