@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 WORKERS ?= 4
 PYTEST_ARGS ?=
 
-.PHONY: all venv debian-deps gl-deps demo test bench lint format gallery clean
+.PHONY: all venv debian-deps gl-deps demo test pictures bench lint format gallery clean
 
 all: test
 
@@ -32,6 +32,11 @@ demo: venv gl-deps
 
 test: venv debian-deps
 	$(BIN)/python -m pytest -q -rs $(PYTEST_ARGS) tests
+
+# Rewrite the picture tests' reference PNGs (tests/pictures) from this
+# checkout's renders; look at `git diff --stat tests/pictures` before committing.
+pictures: venv gl-deps
+	$(BIN)/python -m pytest -q -p no:cacheprovider tests/pictures --regenerate-pictures
 
 bench: venv gl-deps
 	$(BIN)/python -m pip install -q -e '.[bench,peer]'
