@@ -2,7 +2,8 @@
 
 Pages measure ``display time - input time`` on their own clock and send the
 samples (milliseconds) to the gateway, which keeps the most recent ones and
-serves their percentiles at ``GET /metrics`` for benchmarks.
+serves their percentiles at ``GET /metrics`` for benchmarks (the one rule of
+:func:`cluster.summary.percentile`: linear between order statistics).
 """
 
 from __future__ import annotations
@@ -13,20 +14,13 @@ from collections import deque
 from collections.abc import Iterable
 from typing import Any
 
+from cluster.summary import percentile
+
 #: Samples kept (over all sessions) for the percentiles.
 WINDOW = 2000
 #: Largest latency sample accepted, in milliseconds (anything larger is a
 #: page with a broken clock, not a measurement).
 MAX_SAMPLE_MS = 600_000.0
-
-
-def percentile(values: Iterable[float], q: float) -> float | None:
-    """Nearest-rank percentile (q in [0, 100]); None for no values."""
-    s = sorted(values)
-    if not s:
-        return None
-    rank = math.ceil(q / 100.0 * len(s))
-    return s[min(max(rank - 1, 0), len(s) - 1)]
 
 
 class Metrics:
@@ -76,8 +70,8 @@ class Metrics:
             "latency_ms": {
                 "count": len(lat),
                 "total": self.latency_samples_total,
-                "p50": percentile(lat, 50),
-                "p95": percentile(lat, 95),
+                "p50": percentile(lat, 50) if lat else None,
+                "p95": percentile(lat, 95) if lat else None,
                 "max": max(lat) if lat else None,
             },
         }

@@ -56,13 +56,22 @@ def test_origin_ok(origin, host, ok):
     assert security.origin_ok(origin, host) is ok
 
 
-def test_percentile_nearest_rank():
-    values = list(range(1, 101))  # 1..100
-    assert metrics.percentile(values, 50) == 50
-    assert metrics.percentile(values, 95) == 95
-    assert metrics.percentile(values, 100) == 100
-    assert metrics.percentile([7.0], 95) == 7.0
-    assert metrics.percentile([], 50) is None
+def _latency(samples):
+    m = metrics.Metrics(window=len(samples) or 1)
+    m.add_latency(samples)
+    return m.snapshot()["latency_ms"]
+
+
+def test_latency_percentiles_are_linear_between_order_statistics():
+    lat = _latency(list(range(1, 101)))  # 1..100: the k-th smallest is k
+    # p50 sits half way between the 50th and 51st values (rank 0.5 * 99 = 49.5).
+    assert lat["p50"] == pytest.approx(50 + 0.5 * (51 - 50))
+    # p95 at rank 0.95 * 99 = 94.05: 5 % of the way from the 95th to the 96th.
+    assert lat["p95"] == pytest.approx(95 + 0.05 * (96 - 95))
+    assert lat["max"] == 100
+    assert _latency([7.0])["p95"] == 7.0
+    none = _latency([])
+    assert none["count"] == 0 and none["p50"] is None and none["p95"] is None
 
 
 def test_metrics_keep_only_valid_samples_and_window():
@@ -71,7 +80,7 @@ def test_metrics_keep_only_valid_samples_and_window():
     assert kept == 5
     snap = m.snapshot()
     assert snap["latency_ms"]["count"] == 4  # window keeps the newest four: 2.5, 3, 4, 5
-    assert snap["latency_ms"]["p50"] == 3
+    assert snap["latency_ms"]["p50"] == (3 + 4) / 2  # the middle two of an even count
     assert snap["latency_ms"]["max"] == 5
     assert snap["latency_ms"]["total"] == 5
 
