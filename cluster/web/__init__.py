@@ -12,10 +12,13 @@ wire format; this package only uses its helpers)::
                                                                   |
                                                            host ROUTER (rank 0)
 
-``security.py`` checks the per-launch token and the WebSocket Origin,
-``metrics.py`` keeps the input-to-display latencies that pages report
-(served as ``GET /metrics``). The page itself is in ``static/``; the
-browser-side message format is described in ``docs/web.md``.
+``messages.py`` parses and checks what the page sends (and packs the frames
+it gets), ``inputs.py`` coalesces the page's pending inputs, ``frames.py``
+says what each pushed frame is and which inputs it shows. ``security.py``
+checks the per-launch token and the WebSocket Origin, ``metrics.py`` keeps
+the input-to-display latencies that pages report (served as
+``GET /metrics``). The page itself is in ``static/`` (ES modules, no build
+step); the page's messages are described in ``docs/web.md``.
 """
 
 from cluster.web.gateway import BackgroundGateway, GatewayConfig, create_app, run_gateway

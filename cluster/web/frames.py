@@ -1,11 +1,10 @@
 """What the gateway tells the page about each frame: its quality and its inputs.
 
-An interactive host (``serve --interactive-fps F``, F > 0, or a fixed-quality
-one that refines stills in passes) pushes frames to the gateway's
-subscription: small drafts while updates arrive, then the still's passes.
-The page needs, per frame, what it is (:func:`quality_fields`) and which of
-its inputs it shows (:class:`InputLedger`), so that it can mark inputs
-handled and measure input-to-pixels latency once per input batch.
+The host pushes frames to the gateway's subscription: small drafts while
+updates arrive (``serve --interactive-fps F``), then the still, refined in
+passes. The page needs, per frame, what it is (:func:`quality_fields`) and
+which of its inputs it shows (:class:`InputLedger`), so that it can mark
+inputs handled and measure input-to-pixels latency once per input batch.
 """
 
 from __future__ import annotations
@@ -16,28 +15,24 @@ from typing import Any
 from cluster.protocol.quality import quality_of
 
 
-def quality_fields(header: dict[str, Any], jpeg_draft: bool, jpeg_quality: int) -> dict[str, Any]:
+def quality_fields(header: dict[str, Any]) -> dict[str, Any]:
     """The page's quality fields of a host frame header.
 
-    ``kind`` / ``draft``: the host's draft (reduced grid, coarser spacing) or,
-    from an older fixed-quality host, a frame the gateway asked for at the
-    draft JPEG quality (``jpeg_draft``); ``label`` is the status-line text;
-    ``pass`` / ``passes`` / ``final`` the still's refinement; ``true_width`` /
-    ``true_height`` the view's size, which the page draws the (possibly
-    smaller) image at.
+    ``kind`` / ``draft``: the host's draft (reduced grid, coarser spacing) or
+    a still; ``label`` is the status-line text; ``pass`` / ``passes`` /
+    ``final`` the still's refinement; ``true_width`` / ``true_height`` the
+    view's size, which the page draws the (possibly smaller) image at.
     """
     q = quality_of(header)
-    draft = q.is_draft or jpeg_draft
-    label = q.label() if q.is_draft or not draft else f"draft · q{jpeg_quality}"
     return {
-        "kind": "draft" if draft else "still",
-        "draft": draft,
-        "label": label,
+        "kind": "draft" if q.is_draft else "still",
+        "draft": q.is_draft,
+        "label": q.label(),
         "ratio": q.ratio,
         "spacing": q.spacing,
         "pass": q.pass_index,
         "passes": q.passes,
-        "final": q.is_final and not draft,
+        "final": q.is_final and not q.is_draft,
         "true_width": q.true_size[0],
         "true_height": q.true_size[1],
     }

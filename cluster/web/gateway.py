@@ -15,6 +15,7 @@ import asyncio
 import contextlib
 import logging
 import signal
+import threading
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -23,11 +24,13 @@ from typing import Any
 import zmq.asyncio
 from aiohttp import web
 
+from cluster.errors import UserError
 from cluster.security import is_loopback_host
+from cluster.style import presets
 from cluster.web import security
 from cluster.web.hostlink import HostLink
 from cluster.web.metrics import Metrics
-from cluster.web.session import Quality, Session
+from cluster.web.session import JpegSettings, Session
 
 log = logging.getLogger(__name__)
 
@@ -65,8 +68,6 @@ SOCKETS: web.AppKey[set[Any]] = web.AppKey("sockets", set)
 
 def preset_names() -> list[str]:
     """Names of the built-in presets, from ``cluster.style.presets``."""
-    from cluster.style import presets
-
     return list(presets.names())
 
 
@@ -112,7 +113,7 @@ async def _websocket(request: web.Request) -> web.StreamResponse:
         ws,
         link,
         metrics,
-        quality=Quality(config.quality, config.draft_quality),
+        jpeg=JpegSettings(config.quality, config.draft_quality),
         presets=preset_names(),
     )
     link.on_broadcast = session.on_host_broadcast
@@ -163,8 +164,6 @@ async def start(config: GatewayConfig) -> tuple[web.AppRunner, int]:
         await site.start()
     except OSError as exc:
         await runner.cleanup()
-        from cluster.errors import UserError
-
         raise UserError(
             f"cannot listen on {config.host}:{config.port} (--host/--port): {exc.strerror}"
         ) from None
@@ -209,8 +208,6 @@ class BackgroundGateway:
     """
 
     def __init__(self, config: GatewayConfig) -> None:
-        import threading
-
         self.config = config
         self.port: int | None = None
         self._loop = asyncio.new_event_loop()

@@ -4,8 +4,8 @@ Requests get increasing integer ids; a single reader task matches replies to
 the waiting callers by id. Frames pushed for a subscription (they carry the
 ``subscribe`` request's id) go to its ``on_frame`` callback. Messages with
 ``id`` None (service-wide errors such as ``worker_failure`` or ``shutdown``)
-go to ``on_broadcast``. Framing and
-validation are ``cluster.protocol.messages``'s.
+go to ``on_broadcast``. Framing and validation are
+``cluster.protocol.messages``'s.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import zmq
 import zmq.asyncio
 
 from cluster.protocol import messages as protocol
+from cluster.security import apply_client
 
 log = logging.getLogger(__name__)
 
@@ -54,8 +55,6 @@ class HostLink:
         self._socket = context.socket(zmq.DEALER)
         self._socket.setsockopt(zmq.LINGER, 0)
         if curve is not None:
-            from cluster.security import apply_client
-
             apply_client(self._socket, curve)
         self._socket.connect(endpoint)
         self._ids = itertools.count(1)

@@ -2,45 +2,25 @@
 
 Streaming rule (newest frame wins): at most one frame is on its way to the
 page (the page acks each frame once drawn). Inputs that arrive meanwhile only
-overwrite the pending view/style, so a burst of drags becomes one update at
-the newest state instead of a queue of stale frames.
+overwrite the pending view/style (:mod:`cluster.web.inputs`), so a burst of
+drags becomes one update at the newest state instead of a queue of stale
+frames.
 
-Two ways to get frames, chosen by the host's ``hello``:
-
-- **pushed** (a host with interactive frames: its hello has ``render``): the
-  session subscribes once, stills at the full JPEG quality and drafts at the
-  draft quality; the host decides what to render (drafts while updates keep
-  coming, then the still's refinement passes) and pushes each frame; the
-  session forwards the newest one whenever the page has acked the last. A
-  page ``still`` message is answered once the final still is on its way.
-- **pulled** (an older host): at most one ``frame`` request is out at a time,
-  at the draft JPEG quality while the page drags and at full quality for the
-  page's ``still``.
-
-Page -> gateway messages are JSON text (see ``docs/web.md``)::
-
-    {"type": "view",    "view": {...}, "patch": false, "t": ms, "draft": true}
-    {"type": "style",   "style": {...}, "patch": false, "t": ms, "draft": false, "sid": n}
-    {"type": "preset",  "name": "tone", "t": ms}
-    {"type": "still",   "t": ms}            # one full-quality frame of the current state
-    {"type": "ack",     "seq": n}           # frame n is on screen
-    {"type": "latency", "samples": [ms, ...]}
-
-Every input may carry ``n``, the page's counter of its inputs; frames echo the
-newest ``n`` they include as ``input_n``, and a batch of inputs that yields no
-frame (e.g. a rejected style) is answered by ``{"type": "done", "input_n": n}``.
-
-Gateway -> page: JSON ``hello`` / ``state`` / ``style`` / ``view`` / ``error`` /
-``status`` / ``done`` messages, and binary frames: a little-endian uint32 header
-length, that many bytes of JSON header, then the image file (JPEG).
+Frames: at the page's first inputs the session subscribes to the host's
+frames, stills at the full JPEG quality and drafts at the draft quality. The
+host decides what to render (drafts while updates keep coming, then the
+still's refinement passes) and pushes each frame; the session forwards the
+newest one whenever the page has acked the last. A page ``still`` message is
+answered once the final still is on its way. The messages themselves are
+:mod:`cluster.web.messages`'s.
 
 Other clients: the state is shared, so the session watches the host's state
 version. It knows every version its own updates produced; a version it did
 not produce (seen in a frame, in a reply that skipped a number, or in a
 ``stats`` poll while the page is idle) means another client changed the
 state. The session then asks the host for ``hello`` and sends the page
-``{"type": "state", "view", "style", "version"}``, plus a still frame when
-the page has not seen that version yet.
+``{"type": "state", "view", "style", "version"}``; the subscription brings
+the frames of that version.
 """
 
 from __future__ import annotations
@@ -49,8 +29,6 @@ import asyncio
 import contextlib
 import json
 import logging
-import math
-import struct
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -58,9 +36,10 @@ from typing import Any
 from aiohttp import WSMsgType, web
 
 from cluster.protocol import messages as protocol
-from cluster.style import merge_patch
 from cluster.web.frames import InputLedger, quality_fields
 from cluster.web.hostlink import HostError, HostLink
+from cluster.web.inputs import PendingInputs, StyleOp
+from cluster.web.messages import PageError, pack_frame, parse_page_message
 from cluster.web.metrics import Metrics
 
 log = logging.getLogger(__name__)
@@ -71,77 +50,20 @@ ACK_TIMEOUT_S = 2.0
 #: Seconds between ``stats`` polls of the host's state version (to notice
 #: other clients' changes while this page sends nothing).
 POLL_S = 1.0
-#: Largest page message accepted (a style document is a few KiB).
-MAX_PAGE_MESSAGE = 256 * 1024
-PAGE_TYPES = ("view", "style", "preset", "still", "ack", "latency")
 
 
 @dataclass
-class Quality:
+class JpegSettings:
+    """The JPEG qualities a session asks the host for: stills and drafts."""
+
     full: int = 90
     draft: int = 50
-
-
-@dataclass
-class StyleOp:
-    """One pending style change from the page."""
-
-    kind: str  # "doc" or "preset"
-    value: Any  # the document (or patch), or the preset name
-    patch: bool  # value is an RFC 7386 merge patch
-    sid: Any  # the page's edit id, echoed in the reply
-
-
-class PageError(Exception):
-    """A page message that the gateway cannot use; reported back to the page."""
-
-
-def _timestamp(msg: dict[str, Any]) -> float | None:
-    t = msg.get("t")
-    if t is None:
-        return None
-    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
-        raise PageError(f"'t' must be a finite number, got {t!r}")
-    return float(t)
-
-
-def parse_page_message(text: str) -> dict[str, Any]:
-    """Decode and shape-check one page message; :class:`PageError` names the problem."""
-    if len(text) > MAX_PAGE_MESSAGE:
-        raise PageError(f"message is {len(text)} characters, more than {MAX_PAGE_MESSAGE}")
-    try:
-        msg = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PageError(f"message is not JSON: {exc.msg} at character {exc.pos}") from None
-    if not isinstance(msg, dict):
-        raise PageError(f"message must be a JSON object, got {type(msg).__name__}")
-    kind = msg.get("type")
-    if kind not in PAGE_TYPES:
-        raise PageError(f"unknown message type {kind!r}; known: {', '.join(PAGE_TYPES)}")
-    _timestamp(msg)
-    if kind == "view" and not isinstance(msg.get("view"), dict):
-        raise PageError("a 'view' message needs an object field 'view'")
-    if kind == "style" and not isinstance(msg.get("style"), dict):
-        raise PageError("a 'style' message needs an object field 'style'")
-    if kind in ("view", "style") and not isinstance(msg.get("patch", False), bool):
-        raise PageError(f"'patch' must be true or false, got {msg.get('patch')!r}")
-    if kind == "preset" and not isinstance(msg.get("name"), str):
-        raise PageError("a 'preset' message needs a string field 'name'")
-    if kind == "latency" and not isinstance(msg.get("samples"), list):
-        raise PageError("a 'latency' message needs a list field 'samples'")
-    return msg
 
 
 def _version(header: dict[str, Any]) -> int | None:
     """The state version in a host reply, or None when it carries none."""
     v = header.get("version")
     return v if isinstance(v, int) and not isinstance(v, bool) else None
-
-
-def pack_frame(header: dict[str, Any], pixels: bytes) -> bytes:
-    """Binary WebSocket message of one frame: ``<u32 len><JSON header><image>``."""
-    head = json.dumps(header, separators=(",", ":")).encode()
-    return struct.pack("<I", len(head)) + head + bytes(pixels)
 
 
 class Session:
@@ -153,40 +75,29 @@ class Session:
         link: HostLink,
         metrics: Metrics,
         *,
-        quality: Quality,
+        jpeg: JpegSettings,
         presets: list[str],
     ) -> None:
         self.ws = ws
         self.link = link
         self.metrics = metrics
-        self.quality = quality
+        self.jpeg = jpeg
         self.presets = presets
         self._send_lock = asyncio.Lock()
         self._wake = asyncio.Event()
         self._acked = asyncio.Event()
         self._acked.set()
         self._sent_seq = 0
-        # Pending inputs (overwritten by newer ones until the loop takes them).
-        self._view: dict[str, Any] | None = None
-        self._view_patch = False  # the pending view is a merge patch over the host's
-        # Pending style operations, applied in order: a whole document or a
-        # preset replaces everything before it, merge patches queue behind.
-        self._styles: list[StyleOp] = []
-        self._still = False
-        self._draft = False
-        self._input_t: float | None = None
-        self._input_n: Any = None  # the page's counter of its newest input
+        self._pending = PendingInputs()  # overwritten by newer inputs until taken
         # Host transactions (a batch of inputs, a poll) one at a time, so the
         # version bookkeeping below sees every reply in order.
         self._host_lock = asyncio.Lock()
         self._known_version: int | None = None  # newest version this session accounts for
-        self._frame_version: int | None = None  # version of the last frame sent to the page
         self._stale = False  # another client changed the state; the page needs it
         self._check = asyncio.Event()
         self._poll_failed = False
         self.poll_s = POLL_S
-        # Pushed mode: the newest frame from the host not yet sent to the page.
-        self.pushed = False
+        # The newest frame from the host not yet sent to the page.
         self._subscribed = False
         self._newest: tuple[dict[str, Any], bytes | None] | None = None
         self._newest_ready = asyncio.Event()
@@ -243,16 +154,17 @@ class Session:
                 "style": hello.get("style", {}),
                 "version": hello.get("version"),
                 "presets": self.presets,
-                "quality": {"full": self.quality.full, "draft": self.quality.draft},
+                "quality": {"full": self.jpeg.full, "draft": self.jpeg.draft},
             }
         )
         self._known_version = _version(hello)
         # Subscribed at the page's first inputs (it sends its size and a 'still'
         # right after the hello), so the first pushed frame already shows them.
-        self.pushed = isinstance(hello.get("render"), dict)
-        tasks = [asyncio.create_task(self._frame_loop()), asyncio.create_task(self._watch_loop())]
-        if self.pushed:
-            tasks.append(asyncio.create_task(self._push_loop()))
+        tasks = [
+            asyncio.create_task(self._frame_loop()),
+            asyncio.create_task(self._watch_loop()),
+            asyncio.create_task(self._push_loop()),
+        ]
         try:
             await self._read_page()
         finally:
@@ -287,24 +199,8 @@ class Session:
             self.metrics.add_latency(msg["samples"])
             return
         self.metrics.inputs += 1
-        if kind == "view":
-            self._queue_view(msg["view"], bool(msg.get("patch", False)))
-        elif kind == "style":
-            self._queue_style(
-                StyleOp("doc", msg["style"], bool(msg.get("patch", False)), msg.get("sid"))
-            )
-        elif kind == "preset":
-            self._queue_style(StyleOp("preset", msg["name"], False, None))
-        elif kind == "still":
-            self._still = True
-        if kind != "still":
-            self._draft = self._draft or bool(msg.get("draft", False))
-        n = msg.get("n")
-        if isinstance(n, int) and not isinstance(n, bool):
-            self._input_n = n if self._input_n is None else max(n, self._input_n)
-        t = _timestamp(msg)
-        if t is not None and (self._input_t is None or t < self._input_t):
-            self._input_t = t  # the oldest input not yet on screen: honest latency
+        if self._pending.add(msg):
+            self.metrics.inputs_coalesced += 1
         self._wake.set()
 
     async def _frame_loop(self) -> None:
@@ -313,55 +209,41 @@ class Session:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._acked.wait(), ACK_TIMEOUT_S)
             self._wake.clear()
-            view, view_patch, styles, still = (
-                self._view,
-                self._view_patch,
-                self._styles,
-                self._still,
-            )
-            draft, t, n = self._draft, self._input_t, self._input_n
-            self._view, self._view_patch, self._styles, self._still = None, False, [], False
-            self._draft, self._input_t = False, None
-            if view is None and not styles and not still:
+            batch = self._pending.take()
+            if batch.empty:
                 continue
             async with self._host_lock:
                 changed = False
-                for op in styles:
+                for op in batch.styles:
                     changed |= await self._apply_style(op)
-                if view is not None:
-                    changed |= await self._apply_view(view, view_patch)
-                if self.pushed and (self._subscribed or await self._subscribe()):
-                    await self._after_inputs(changed, still, t, n)
-                    continue
-                sent = False
-                if changed or still:
-                    # A still request after drafting wins over the draft flag.
-                    sent = await self._send_frame(draft=draft and not still, t=t, n=n)
-                if not sent:
-                    # Tell the page its inputs up to n are handled (rejected ones too).
-                    await self.send_json({"type": "done", "input_n": n})
+                if batch.view is not None:
+                    changed |= await self._apply_view(batch.view, batch.view_patch)
+                if self._subscribed or await self._subscribe():
+                    await self._after_inputs(changed, batch.still, batch.t, batch.n)
+                else:
+                    # Handled (the page has the error); no frame will show them.
+                    await self.send_json({"type": "done", "input_n": batch.n})
 
     # ------------------------------------------------------------ pushed frames
     async def _subscribe(self) -> bool:
-        """Subscribe to the host's frames; on failure fall back to pulling them."""
+        """Subscribe to the host's frames; on failure the next inputs try again."""
         try:
             await self.link.subscribe(
                 self._on_pushed,
                 encoding="jpeg",
-                quality=self.quality.full,
+                quality=self.jpeg.full,
                 draft_encoding="jpeg",
-                draft_quality=self.quality.draft,
+                draft_quality=self.jpeg.draft,
             )
         except HostError as exc:
             self.metrics.host_errors += 1
             await self.send_error(exc.message, "subscribe", exc.code, exc.field)
-            self.pushed = False
             return False
         self._subscribed = True
         return True
 
     async def _after_inputs(self, changed: bool, still: bool, t: float | None, n: Any) -> None:
-        """Pushed mode: the host will push the frames; note what they will show."""
+        """The host will push the frames; note what they will show."""
         if changed and self._known_version is not None:
             self._ledger.record(self._known_version, n, t)
             return
@@ -373,7 +255,7 @@ class Session:
 
     def _on_pushed(self, header: dict[str, Any], pixels: bytes | None) -> None:
         if self._newest is not None:
-            self.metrics.frames_superseded += 1  # the page never sees the older one
+            self.metrics.frames_superseded += 1  # the page never sees the one replaced
         self._newest = (header, pixels)
         self._newest_ready.set()
 
@@ -392,7 +274,7 @@ class Session:
                 version = _version(header)
                 self._note_version(version, own=False)
                 n, t = self._ledger.take(version) if version is not None else (None, None)
-                fields = quality_fields(header, False, self.quality.full)
+                fields = quality_fields(header)
                 if (
                     fields["final"]
                     and version is not None
@@ -461,38 +343,8 @@ class Session:
                 "version": version,
             }
         )
-        seen = self._frame_version
-        if self.pushed:
-            return  # the subscription brings that version's frames
-        if version is not None and (seen is None or version > seen):
-            self._still = True  # the frame loop fetches one full-quality frame
-            self._wake.set()
 
-    def _queue_view(self, view: dict[str, Any], patch: bool) -> None:
-        """Coalesce views: a whole document replaces, a patch merges into what is pending."""
-        if self._view is None:
-            self._view, self._view_patch = view, patch
-            return
-        self.metrics.inputs_coalesced += 1
-        if patch:
-            self._view = merge_patch(self._view, view)  # stays a patch iff it was one
-        else:
-            self._view, self._view_patch = view, False
-
-    def _queue_style(self, op: StyleOp) -> None:
-        """Coalesce: newest wins, without losing the effect of merge patches."""
-        pending = self._styles
-        if pending:
-            self.metrics.inputs_coalesced += 1
-        if not op.patch:
-            self._styles = [op]
-        elif pending and pending[-1].kind == "doc" and not pending[-1].patch:
-            # A patch over a whole pending document: apply it here (exact).
-            last = pending[-1]
-            pending[-1] = StyleOp("doc", merge_patch(last.value, op.value), False, op.sid)
-        else:
-            pending.append(op)
-
+    # ------------------------------------------------------------ host requests
     async def _apply_style(self, op: StyleOp) -> bool:
         kind, value, patch, sid = op.kind, op.value, op.patch, op.sid
         doc = f"preset:{value}" if kind == "preset" else value
@@ -529,23 +381,6 @@ class Session:
         )
         return True
 
-    async def _send_frame(self, *, draft: bool, t: float | None, n: Any) -> bool:
-        quality = self.quality.draft if draft else self.quality.full
-        start = time.perf_counter()
-        try:
-            header, pixels = await self.link.request(
-                protocol.FRAME, t=t, encoding="jpeg", quality=quality
-            )
-        except HostError as exc:
-            self.metrics.host_errors += 1
-            await self.send_error(exc.message, "frame", exc.code, exc.field)
-            return False
-        self._note_version(_version(header), own=False)
-        header.setdefault("quality", quality)  # older hosts do not echo it
-        fields = quality_fields(header, draft, quality)
-        await self._forward(header, pixels, fields, header.get("t", t), n, start)
-        return True
-
     async def _forward(
         self,
         header: dict[str, Any],
@@ -557,9 +392,6 @@ class Session:
     ) -> None:
         """Send one host frame to the page (a binary message); the next waits for its ack."""
         self._sent_seq += 1
-        version = _version(header)
-        if version is not None:
-            self._frame_version = max(version, self._frame_version or version)
         out = {
             "seq": self._sent_seq,
             "host_seq": header.get("seq"),

@@ -1,5 +1,5 @@
 """Frame quality as the clients read it: the header's render map, scaling a
-draft to its true size, and the gateway's input bookkeeping for pushed frames."""
+draft to its true size (the gateway's use of them: tests/web/test_web_unit.py)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from cluster.protocol.quality import StreamFrame, quality_of, scale_to
-from cluster.web.frames import InputLedger, quality_fields
 
 
 def header(render=None, width=128, height=96, **extra):
@@ -63,26 +62,3 @@ def test_full_scales_a_draft_to_its_true_size():
     means = big.reshape(96, 4, 128, 4, 3).mean(axis=(1, 3))
     assert np.abs(means - small).max() <= 2
     assert scale_to(small, (128, 96)) is small  # a still is returned as is
-
-
-def test_page_fields_for_host_drafts_and_jpeg_drafts():
-    f = quality_fields(header(DRAFT), False, 90)
-    assert f["draft"] and f["label"] == "draft 1/4 · s2" and not f["final"]
-    assert (f["true_width"], f["true_height"]) == (512, 384)
-    # An older host: the gateway's own low-quality JPEG frame while dragging.
-    f = quality_fields(header(None), True, 50)
-    assert f["draft"] and f["label"] == "draft · q50" and not f["final"]
-    f = quality_fields(header(None), False, 90)
-    assert not f["draft"] and f["final"] and f["label"] == "still 1/1"
-
-
-def test_ledger_reports_each_input_once_by_version():
-    ledger = InputLedger()
-    ledger.record(5, 1, 100.0)
-    ledger.record(6, 3, 120.0)
-    ledger.record(8, 4, 130.0)
-    assert ledger.take(4) == (None, None)  # older than every input
-    assert ledger.take(6) == (3, 100.0)  # newest n, oldest t of versions <= 6
-    assert ledger.take(6) == (None, None)  # a later pass of version 6: nothing new
-    assert ledger.take(9) == (4, 130.0)
-    assert ledger.entries == []

@@ -364,39 +364,3 @@ def test_another_clients_style_reaches_the_page_as_state_and_a_frame(gateway):
     assert state["view"] == gateway.host.view.to_dict()
     assert h3["version"] == state["version"] and not h3["draft"]
 
-
-def test_a_host_without_render_frames_is_pulled_draft_then_still():
-    """A host whose hello has no ``render`` (before interactive frames): the
-    gateway asks for frames itself, at the draft JPEG quality while the page
-    drags and at full quality for its 'still'; the page's quality fields say so."""
-    from cluster.protocol import messages as P
-
-    with LocalService(delay_s=0.01, style=Style(passes=1)) as host:
-        hello = host.service._hello
-
-        def old_hello(req):
-            header = P.unpack(hello(req)[0])
-            del header["render"]
-            return [P.pack(header)]
-
-        host.service._hello = old_hello
-        with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)) as gw:
-
-            async def go():
-                async with aiohttp.ClientSession() as s:
-                    async with s.ws_connect(_ws_url(gw)) as ws:
-                        hello = await _recv_json(ws, "hello")
-                        view = dict(hello["view"], eye=[0, 2, 2])
-                        await ws.send_json({"type": "view", "view": view, "draft": True, "n": 1})
-                        draft, _, _ = await _recv_frame(ws)
-                        await ws.send_json({"type": "ack", "seq": draft["seq"]})
-                        await ws.send_json({"type": "still", "n": 2})
-                        still, _, _ = await _recv_frame(ws)
-                        return draft, still
-
-            draft, still = run(go())
-    assert draft["draft"] and draft["quality"] == 50 and draft["label"] == "draft · q50"
-    assert not draft["final"] and draft["input_n"] == 1
-    assert not still["draft"] and still["quality"] == 90 and still["final"]
-    assert still["label"] == "still 1/1" and still["input_n"] == 2
-    assert still["version"] == draft["version"]

@@ -1,5 +1,6 @@
 """Pure parts of the web gateway: token and Origin checks, latency
-percentiles, page message validation, frame packing, command arguments."""
+percentiles, page message validation, input coalescing, frame packing and
+quality fields, command arguments."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ import sys
 import pytest
 
 from cluster.web import metrics, security
-from cluster.web.session import PageError, pack_frame, parse_page_message
+from cluster.web.frames import InputLedger, quality_fields
+from cluster.web.inputs import PendingInputs
+from cluster.web.messages import PageError, pack_frame, parse_page_message
 
 
 def test_new_tokens_are_random_and_url_safe():
@@ -117,6 +120,80 @@ def test_pack_frame_layout():
     (n,) = struct.unpack("<I", data[:4])
     assert json.loads(data[4 : 4 + n]) == header
     assert data[4 + n :] == b"\xff\xd8jpeg"
+
+
+def test_pending_inputs_coalesce_newest_wins_and_keep_patches():
+    pending = PendingInputs()
+    assert pending.take().empty
+    assert not pending.add({"type": "view", "view": {"eye": [0, 0, 3]}, "t": 5.0, "n": 1})
+    assert pending.add({"type": "view", "view": {"up": [0, 1, 0]}, "patch": True, "t": 7.0})
+    assert pending.add({"type": "view", "view": {"eye": [1, 0, 3]}, "t": 3.0, "n": 3})
+    assert not pending.add({"type": "style", "style": {"sampling": 2}, "patch": False, "sid": 1})
+    assert pending.add({"type": "style", "style": {"light": [0, 1, 1]}, "patch": True, "sid": 2})
+    assert pending.add({"type": "preset", "name": "tone", "draft": True, "n": 2})
+    assert pending.add({"type": "style", "style": {"sampling": 3}, "patch": True, "sid": 4})
+    batch = pending.take()
+    assert batch.view == {"eye": [1, 0, 3]} and not batch.view_patch  # a whole view replaces
+    assert [(op.kind, op.value, op.patch) for op in batch.styles] == [
+        ("preset", "tone", False),  # the preset replaced the document and its patch
+        ("doc", {"sampling": 3}, True),  # a patch behind a preset queues
+    ]
+    assert batch.draft and not batch.still
+    assert batch.t == 3.0 and batch.n == 3  # the oldest input's time, the newest counter
+    assert pending.take().empty
+
+
+def test_pending_inputs_merge_patches_and_carry_the_counter():
+    pending = PendingInputs()
+    pending.add({"type": "view", "view": {"clip": [[1, 0, 0, 0]]}, "patch": True, "n": 4})
+    pending.add({"type": "view", "view": {"ortho_height": 2.0}, "patch": True})
+    pending.add({"type": "style", "style": {"sampling": 2}, "sid": 1})
+    pending.add({"type": "style", "style": {"light": [0, 1, 1]}, "patch": True, "sid": 2})
+    first = pending.take()
+    assert first.view == {"clip": [[1, 0, 0, 0]], "ortho_height": 2.0} and first.view_patch
+    (op,) = first.styles  # a patch over a whole pending document is merged into it
+    assert (op.value, op.patch, op.sid) == ({"sampling": 2, "light": [0, 1, 1]}, False, 2)
+    assert not first.draft and first.t is None
+    pending.add({"type": "still", "draft": True})
+    second = pending.take()
+    assert second.still and not second.draft  # a still is never a draft
+    assert second.n == 4  # the newest counter seen so far, for the 'done' reply
+
+
+DRAFT = {"quality": "draft", "ratio": 0.25, "spacing": 2, "seed": 5, "pass": 1, "passes": 1}
+DRAFT.update(final=False, size=[512, 384])
+
+
+def _frame_header(render=None, width=128, height=96):
+    h = {"type": "frame", "version": 3, "width": width, "height": height}
+    if render is not None:
+        h["render"] = render
+    return h
+
+
+def test_page_fields_for_host_drafts_and_stills():
+    f = quality_fields(_frame_header(DRAFT))
+    assert f["kind"] == "draft" and f["draft"] and not f["final"]
+    assert f["label"] == "draft 1/4 · s2"
+    assert (f["true_width"], f["true_height"]) == (512, 384)
+    still = {"quality": "still", "ratio": 1, "spacing": 1, "seed": 2, "pass": 2, "passes": 3}
+    f = quality_fields(_frame_header(dict(still, final=False, size=[128, 96])))
+    assert f["kind"] == "still" and not f["draft"] and not f["final"]
+    assert (f["label"], f["pass"], f["passes"]) == ("still 2/3", 2, 3)
+    f = quality_fields(_frame_header(None))
+    assert not f["draft"] and f["final"] and f["label"] == "still 1/1"
+
+
+def test_ledger_reports_each_input_once_by_version():
+    ledger = InputLedger()
+    ledger.record(5, 1, 100.0)
+    ledger.record(6, 3, 120.0)
+    ledger.record(8, 4, 130.0)
+    assert ledger.take(4) == (None, None)  # older than every input
+    assert ledger.take(6) == (3, 100.0)  # newest n, oldest t of versions <= 6
+    assert ledger.take(6) == (None, None)  # a later pass of version 6: nothing new
+    assert ledger.take(9) == (4, 130.0)
+    assert ledger.entries == []
 
 
 @pytest.mark.parametrize(

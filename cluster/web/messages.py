@@ -1,0 +1,86 @@
+"""The messages between the page and the gateway (``docs/web.md`` describes them).
+
+Page -> gateway messages are JSON text::
+
+    {"type": "view",    "view": {...}, "patch": false, "t": ms, "draft": true}
+    {"type": "style",   "style": {...}, "patch": false, "t": ms, "draft": false, "sid": n}
+    {"type": "preset",  "name": "tone", "t": ms}
+    {"type": "still",   "t": ms}            # the final still of the current state
+    {"type": "ack",     "seq": n}           # frame n is on screen
+    {"type": "latency", "samples": [ms, ...]}
+
+Every input may carry ``n``, the page's counter of its inputs; frames echo the
+newest ``n`` they include as ``input_n``, and a batch of inputs that yields no
+frame (e.g. a rejected style) is answered by ``{"type": "done", "input_n": n}``.
+
+Gateway -> page: JSON ``hello`` / ``state`` / ``style`` / ``view`` / ``error`` /
+``status`` / ``done`` messages, and binary frames (:func:`pack_frame`): a
+little-endian uint32 header length, that many bytes of JSON header, then the
+image file (JPEG).
+
+The host side of the gateway speaks ``cluster.protocol.messages`` instead.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from typing import Any
+
+#: Largest page message accepted (a style document is a few KiB).
+MAX_PAGE_MESSAGE = 256 * 1024
+PAGE_TYPES = ("view", "style", "preset", "still", "ack", "latency")
+
+
+class PageError(Exception):
+    """A page message that the gateway cannot use; reported back to the page."""
+
+
+def timestamp(msg: dict[str, Any]) -> float | None:
+    """The message's ``t`` (page clock, ms), or None; :class:`PageError` if not a number."""
+    t = msg.get("t")
+    if t is None:
+        return None
+    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+        raise PageError(f"'t' must be a finite number, got {t!r}")
+    return float(t)
+
+
+def input_number(msg: dict[str, Any]) -> int | None:
+    """The message's ``n`` (the page's input counter) when it is an integer."""
+    n = msg.get("n")
+    return n if isinstance(n, int) and not isinstance(n, bool) else None
+
+
+def parse_page_message(text: str) -> dict[str, Any]:
+    """Decode and shape-check one page message; :class:`PageError` names the problem."""
+    if len(text) > MAX_PAGE_MESSAGE:
+        raise PageError(f"message is {len(text)} characters, more than {MAX_PAGE_MESSAGE}")
+    try:
+        msg = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PageError(f"message is not JSON: {exc.msg} at character {exc.pos}") from None
+    if not isinstance(msg, dict):
+        raise PageError(f"message must be a JSON object, got {type(msg).__name__}")
+    kind = msg.get("type")
+    if kind not in PAGE_TYPES:
+        raise PageError(f"unknown message type {kind!r}; known: {', '.join(PAGE_TYPES)}")
+    timestamp(msg)
+    if kind == "view" and not isinstance(msg.get("view"), dict):
+        raise PageError("a 'view' message needs an object field 'view'")
+    if kind == "style" and not isinstance(msg.get("style"), dict):
+        raise PageError("a 'style' message needs an object field 'style'")
+    if kind in ("view", "style") and not isinstance(msg.get("patch", False), bool):
+        raise PageError(f"'patch' must be true or false, got {msg.get('patch')!r}")
+    if kind == "preset" and not isinstance(msg.get("name"), str):
+        raise PageError("a 'preset' message needs a string field 'name'")
+    if kind == "latency" and not isinstance(msg.get("samples"), list):
+        raise PageError("a 'latency' message needs a list field 'samples'")
+    return msg
+
+
+def pack_frame(header: dict[str, Any], pixels: bytes) -> bytes:
+    """Binary WebSocket message of one frame: ``<u32 len><JSON header><image>``."""
+    head = json.dumps(header, separators=(",", ":")).encode()
+    return struct.pack("<I", len(head)) + head + bytes(pixels)
