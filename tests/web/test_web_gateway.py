@@ -7,11 +7,14 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import struct
+from pathlib import Path
 
 import aiohttp
 import pytest
 
+import cluster.web
 from cluster.service.local import LocalService
 from cluster.style import Style
 from cluster.web import BackgroundGateway, GatewayConfig
@@ -90,11 +93,37 @@ def test_page_and_static_files_are_served(gateway):
 
     out = run(go())
     assert out["/"][0] == 200 and "<canvas" in out["/"][2]
+    assert '<script type="module" src="static/js/main.js">' in out["/"][2]
     assert out["/static/js/main.js"][0] == 200
     assert "javascript" in out["/static/js/main.js"][1]
     assert out["/static/app.css"][1] == "text/css"
     assert isinstance(json.loads(out["/presets"][2])["presets"], list)
     assert "latency_ms" in json.loads(out[f"/metrics?token={TOKEN}"][2])
+
+
+def test_every_module_of_the_page_is_served_as_javascript(gateway):
+    """main.js and every module it imports, followed import by import: a module
+    script is only run when it comes with a JavaScript MIME type."""
+
+    async def go():
+        served = {}
+        todo = ["main.js"]
+        async with aiohttp.ClientSession() as s:
+            while todo:
+                name = todo.pop()
+                if name in served:
+                    continue
+                async with s.get(f"{gateway.base}/static/js/{name}") as r:
+                    served[name] = (r.status, r.content_type)
+                    text = await r.text()
+                todo += re.findall(r'^import [^;]+ from "\./([\w-]+\.js)";', text, re.M)
+        return served
+
+    served = run(go())
+    assert {"main.js", "connection.js", "frames.js", "navigation.js", "others.js"} <= set(served)
+    assert all(status == 200 and "javascript" in kind for status, kind in served.values()), served
+    on_disk = {p.name for p in (Path(cluster.web.__file__).parent / "static" / "js").glob("*.js")}
+    assert set(served) == on_disk  # no module left unused, none missing
 
 
 def test_metrics_need_the_token(gateway):
@@ -222,9 +251,6 @@ def test_latency_samples_reach_metrics(gateway):
 
 def test_notebook_example_in_docs_runs(tmp_path, monkeypatch):
     """The notebook snippet of docs/web.md, run against the real host loop."""
-    import re
-    from pathlib import Path
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -363,4 +389,3 @@ def test_another_clients_style_reaches_the_page_as_state_and_a_frame(gateway):
     assert state["style"] == gateway.host.style.to_dict()
     assert state["view"] == gateway.host.view.to_dict()
     assert h3["version"] == state["version"] and not h3["draft"]
-

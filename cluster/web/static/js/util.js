@@ -32,12 +32,15 @@ export function fnv1a(bytes) {
   return (h >>> 0).toString(16).padStart(8, "0");
 }
 
-/** Nearest-rank percentile of a numeric array (q in [0, 100]). */
+/** The q-th percentile (q in [0, 100]) of a numeric array, linear between
+ * order statistics (the gateway's rule, cluster/summary.py); null for none. */
 export function percentile(values, q) {
   if (!values.length) return null;
   const s = [...values].sort((a, b) => a - b);
-  const rank = Math.ceil((q / 100) * s.length);
-  return s[clamp(rank - 1, 0, s.length - 1)];
+  const pos = ((s.length - 1) * q) / 100;
+  const lo = Math.floor(pos);
+  const hi = Math.min(lo + 1, s.length - 1);
+  return s[lo] + (s[hi] - s[lo]) * (pos - lo);
 }
 
 /** Piecewise-linear colour of sorted points at x (components from `at`). */
