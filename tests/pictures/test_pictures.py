@@ -198,6 +198,7 @@ def test_multiset(tmp_path, check_picture):
     check_picture("multiset", render_cli(tmp_path, str(style), VIEW))
 
 
+@pytest.mark.gl
 @pytest.mark.usefixtures("ctx")  # skips (or fails under NPR_REQUIRE=gl) without headless GL
 def test_gl_backend_matches_the_cpu_pictures(tmp_path):
     """The GL renderer (llvmpipe here) meets the CPU backend's reference within the tolerance."""
