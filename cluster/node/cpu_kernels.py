@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit, prange
 
 from cluster.node.simd import fma4, fma8, ld
+from cluster.style.opacity import correct_opacity
 
 #: No NaN/Inf/signed-zero care; reciprocals, fast library calls and fused
 #: multiply-adds (``contract``: 10-30 % of the shading) allowed. No
@@ -83,15 +84,16 @@ def _jitter(px: int, py: int, seed: int) -> float:
     return j / 16777216.0
 
 
+_correct = njit(fastmath=FASTMATH, inline="always")(correct_opacity)
+
+
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _corr(a: float, e: float) -> float:
+def _corr(a, e):
+    """:func:`cluster.style.opacity.correct_opacity` (the references' own function) as
+    float32; a transparent unit (``a <= 0``, often the silhouette's) skips it: corr is 0 there."""
     if a <= 0.0:
-        return 0.0
-    if a >= 1.0:
-        return 1.0
-    if e == 1.0:
-        return a
-    return 1.0 - math.exp(e * math.log1p(-a))
+        return np.float32(0.0)
+    return np.float32(_correct(a, e))
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -392,9 +394,9 @@ def _shade_ray(
                 pb = np.float32(setv[k, S_POS + 2])
                 pa = np.float32(setv[k, S_POS + 3])
             base_a = ca * pa
-            a1 = np.float32(_corr(base_a * g1, e))
-            am = np.float32(_corr(base_a * g2, e))
-            a_s = np.float32(_corr(base_a * sil * g2, e))
+            a1 = _corr(base_a * g1, e)
+            am = _corr(base_a * g2, e)
+            a_s = _corr(base_a * sil * g2, e)
             m = np.float32(1.0) - aa
             ar += m * (a_s * np.float32(setv[k, S_SIL]) + am * sr)
             ag += m * (a_s * np.float32(setv[k, S_SIL + 1]) + am * sg)

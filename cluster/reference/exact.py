@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from cluster.style.camera import Camera
+from cluster.style.opacity import correct_opacity
 from cluster.style.palettes import Palettes, build_palettes, silhouette_curve
 from cluster.volume.kdtree import World
 from cluster.volume.prepare import quantise_texels
@@ -356,11 +357,6 @@ def _gather(arr: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def _corr(a: np.ndarray, e: float) -> np.ndarray:
-    out: np.ndarray = 1.0 - (1.0 - np.clip(a, 0.0, 1.0)) ** e
-    return out
-
-
 def _shade(cls: _Classified, grid: Grid, pal: Palettes, p: np.ndarray) -> np.ndarray:
     t = (p - grid.origin_xyz) / grid.step_xyz - cls.offset_xyz
     alpha = _gather(cls.alpha, t)
@@ -390,12 +386,12 @@ def _shade(cls: _Classified, grid: Grid, pal: Palettes, p: np.ndarray) -> np.nda
         f = (ux - i0)[:, None]
         pos = pal.pos[i, i0] * (1 - f) + pal.pos[i, i0 + 1] * f
         ca = alpha[:, i]
-        a1 = _corr(ca * g1[i] * pos[:, 3], e)
+        a1 = correct_opacity(ca * g1[i] * pos[:, 3], e)
         p1 = np.concatenate(
             [a1[:, None] * tf[i, :, :3] * tone[i] * depth * pos[:, :3], a1[:, None]], 1
         )
-        am = _corr(ca * g2[i] * pos[:, 3], e)
-        a_s = _corr(ca * sil[i, :, 0] * g2[i] * pos[:, 3], e)
+        am = correct_opacity(ca * g2[i] * pos[:, 3], e)
+        a_s = correct_opacity(ca * sil[i, :, 0] * g2[i] * pos[:, 3], e)
         p2 = np.concatenate(
             [a_s[:, None] * pal.sil_color[i] + am[:, None] * spec[i], a_s[:, None]], 1
         )

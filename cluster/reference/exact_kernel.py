@@ -14,16 +14,15 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from cluster.style.opacity import correct_opacity
+
 # Unit slots per set in ``chan`` / ``const``: tf r, g, b; tone r, g, b; sil;
 # spec r, g, b; g1; g2 (the TF alpha has its own array).
 SLOTS = ("tf", 3), ("tone", 3), ("sil", 1), ("spec", 3), ("g1", 1), ("g2", 1)
 N_SLOTS = 12
 
 
-@numba.njit(cache=True, fastmath=False)
-def _corr(a: float, e: float) -> float:
-    a = min(max(a, 0.0), 1.0)
-    return 1.0 - (1.0 - a) ** e
+_corr = numba.njit(inline="always")(correct_opacity)
 
 
 @numba.njit(parallel=True, cache=True)

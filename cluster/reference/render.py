@@ -17,6 +17,7 @@ import numpy as np
 
 from cluster.compositing import SparseImage
 from cluster.style.camera import Camera
+from cluster.style.opacity import correct_opacity
 from cluster.style.palettes import Palettes
 from cluster.style.sampling import jitter_image
 from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
@@ -40,10 +41,6 @@ def _outer_faces(brick: Brick, meta: VolumeMeta) -> tuple[np.ndarray, np.ndarray
     lower = np.asarray(brick.lo_xyz, dtype=np.float64) <= -face + _EPS
     upper = np.asarray(brick.hi_xyz, dtype=np.float64) >= face - _EPS
     return lower, upper
-
-
-def _corr(a: np.ndarray, exponent: float) -> np.ndarray:
-    return np.asarray(1.0 - (1.0 - np.clip(a, 0.0, 1.0)) ** exponent)
 
 
 def _over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
@@ -105,12 +102,12 @@ def shade(brick: Brick, pal: Palettes, p: np.ndarray) -> np.ndarray:
         pos = pal.pos[k, i0] * (1 - f) + pal.pos[k, i0 + 1] * f  # (S, 4)
         c = u["tf"][k]
         ca = c[:, 3]
-        a1 = _corr(ca * u["g1"][k] * pos[:, 3], e)
+        a1 = correct_opacity(ca * u["g1"][k] * pos[:, 3], e)
         p1 = np.concatenate(
             [a1[:, None] * c[:, :3] * u["tone"][k] * depth * pos[:, :3], a1[:, None]], axis=1
         )
-        am = _corr(ca * u["g2"][k] * pos[:, 3], e)
-        a_s = _corr(ca * u["sil"][k] * u["g2"][k] * pos[:, 3], e)
+        am = correct_opacity(ca * u["g2"][k] * pos[:, 3], e)
+        a_s = correct_opacity(ca * u["sil"][k] * u["g2"][k] * pos[:, 3], e)
         rgb2 = a_s[:, None] * pal.sil_color[k] + am[:, None] * u["spec"][k]
         p2 = np.concatenate([rgb2, a_s[:, None]], axis=1)
         acc = _over(p2, _over(p1, acc))

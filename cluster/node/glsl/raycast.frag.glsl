@@ -51,6 +51,7 @@ out vec4 frag;
 #include "palettes.glsl"
 #include "jitter.glsl"
 
+// The opacity correction: cluster/style/opacity.py's correct_opacity, in GLSL.
 float corr(float a) {
     a = clamp(a, 0.0, 1.0);
     if (u_corr_exp == 1.0) return a;
