@@ -111,13 +111,16 @@ def test_disconnected_subscriber_is_forgotten(service):
 
 
 def test_burst_of_1000_updates_is_coalesced(service):
+    """1,000 view patches posted at once: far fewer frames rendered and pushed,
+    the host keeps the last update, and the last frame (non-square) is what
+    another client gets asked fresh for that view."""
     from cluster.client import Client
     from cluster.client.orbit import orbit_eye
     from cluster.protocol import messages as P
 
     n = 1000
     with Client(service.address, timeout=60) as c, Client(service.address, timeout=60) as probe:
-        base = c.set_view({"eye": [0.0, 0.5, 3.0], "size": [40, 40]})["view"]
+        base = c.set_view({"eye": [0.0, 0.5, 3.0], "size": [48, 40]})["view"]
         c.subscribe("raw")
         c.next_frame()
         frames_before = c.stats()["frames"]
@@ -137,6 +140,7 @@ def test_burst_of_1000_updates_is_coalesced(service):
         expected, _ = probe.frame("raw")
     print(f"burst of {n} updates: {rendered} frames rendered, {len(received)} pushed")
     assert rendered < n / 10 and len(received) < n / 10
+    assert received[-1].shape == (40, 48, 3)
     assert np.array_equal(received[-1], expected)
 
 

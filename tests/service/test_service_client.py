@@ -1,5 +1,6 @@
-"""The real service under mpiexec (P = 2): client round trips, coalescing,
-the per-frame log, the client CLI, worker failure, clean shutdown, launch."""
+"""The real service under mpiexec (P = 2): client round trips, the per-frame
+log, the client CLI, worker failure, clean shutdown, launch. (A burst of
+updates coalesced: test_reliability_service.py.)"""
 
 from __future__ import annotations
 
@@ -87,31 +88,6 @@ def test_errors_and_versions(service):
         assert (r1["version"], r2["version"]) == (v0 + 1, v0 + 2)
         _, h = c.frame("raw")
         assert h["version"] == v0 + 2
-
-
-def test_burst_is_coalesced_and_final_frame_shows_last_update(service):
-    from cluster.client.orbit import orbit_eye
-    from cluster.protocol import messages as P
-
-    with client(service) as c, client(service) as probe:
-        base = c.set_view({"size": [48, 40]})["view"]
-        c.subscribe("raw")
-        c.next_frame()
-        n = 40
-        for i in range(1, n + 1):
-            c.post(P.SET_VIEW, view={"eye": orbit_eye(base, 0.05 * i)}, patch=True)
-        final = c.hello()["version"]
-        frames = []
-        while True:
-            image, header = c.next_frame()
-            frames.append(image)
-            if header["version"] == final and header["render"]["final"]:
-                break  # drafts and earlier passes of the final version came before
-        assert len(frames) < n / 2, f"{len(frames)} frames for {n} updates"
-        c.unsubscribe()
-        # The same view asked for fresh, by another client, renders the same.
-        expected, _ = probe.frame("raw")
-        assert np.abs(frames[-1].astype(int) - expected.astype(int)).max() <= 1
 
 
 def test_log_has_one_json_line_per_frame(service):

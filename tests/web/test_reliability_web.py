@@ -1,23 +1,27 @@
 """The browser gateway under hostile input (its public entry points, the real host
 loop with synthetic workers).
 
-Admission: no token, a wrong token and a foreign Origin are refused with 403
-before any WebSocket exists; the right token (with the page's own Origin) is
-admitted. Hostile WebSocket messages (not JSON, JSON of the wrong shape, a
-binary frame, bad documents, one over the 1 MiB message cap) never take the
-gateway down: a fresh session still gets a hello and a frame.
+Hostile WebSocket messages (not JSON, JSON of the wrong shape, a binary
+frame, bad documents, one over the 1 MiB message cap) never take the gateway
+down: the session answers its next input, and a fresh session still gets a
+hello and a frame. (Admission, the token and Origin refusals:
+test_web_gateway.py.)
 """
 
 from __future__ import annotations
 
 import asyncio
 import json
+import socket
+import struct
 
 import aiohttp
 import pytest
+import zmq.asyncio
 
 from cluster.service.local import LocalService
 from cluster.web import BackgroundGateway, GatewayConfig
+from cluster.web.hostlink import HostError, HostLink
 
 pytestmark = pytest.mark.timeout(90)
 
@@ -47,20 +51,20 @@ async def first(ws, want, timeout=15):
             return None
 
 
-@pytest.mark.parametrize(
-    ("token", "origin"),
-    [(None, None), ("", None), ("x" * 24, None), (TOKEN + "x", None), (TOKEN, "http://evil.test")],
-)
-def test_admission_is_refused_without_the_token(gateway, token, origin):
-    async def go():
-        headers = {"Origin": origin} if origin else {}
-        async with aiohttp.ClientSession() as s:
-            with pytest.raises(aiohttp.WSServerHandshakeError) as info:
-                await s.ws_connect(url(gateway, token), headers=headers)
-            return info.value.status
-
-    assert asyncio.run(go()) == 403
-    assert gateway.metrics()["rejected_connections"] >= 1
+async def answered(ws, n, timeout=15):
+    """True once a frame or ``done`` answers the page's input ``n``; False if the socket ends."""
+    while True:
+        msg = await asyncio.wait_for(ws.receive(), timeout)
+        if msg.type == aiohttp.WSMsgType.BINARY:
+            (size,) = struct.unpack("<I", msg.data[:4])
+            if json.loads(msg.data[4 : 4 + size]).get("input_n") == n:
+                return True
+        elif msg.type == aiohttp.WSMsgType.TEXT:
+            data = json.loads(msg.data)
+            if data.get("type") == "done" and data.get("input_n") == n:
+                return True
+        else:
+            return False
 
 
 def test_hostile_websocket_messages_do_not_take_the_gateway_down(gateway):
@@ -86,7 +90,10 @@ def test_hostile_websocket_messages_do_not_take_the_gateway_down(gateway):
                 for text in junk:
                     await ws.send_str(text)
                 await ws.send_bytes(b"\x00\x01binary junk")
-                await asyncio.sleep(0.5)
+                # Handled in order: the next input is answered once the host has
+                # seen (and refused) the documents above.
+                await ws.send_str(json.dumps({"type": "still", "n": 1}))
+                assert await answered(ws, 1)
             try:  # over the 1 MiB cap: the gateway closes this socket only
                 async with s.ws_connect(url(gateway), headers=origin) as ws:
                     await first(ws, "hello")
@@ -107,12 +114,6 @@ def test_a_host_that_never_takes_the_requests_times_them_out():
     """Nothing listens at the endpoint: the DEALER queues requests up to its
     send high-water mark (1000), then its send would wait forever. Every
     request's deadline covers its send too, so all of them time out."""
-    import socket
-
-    import zmq.asyncio
-
-    from cluster.web.hostlink import HostError, HostLink
-
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

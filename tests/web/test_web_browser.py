@@ -122,6 +122,18 @@ class PageDriver:
         return loc.inner_text() if loc.is_visible() else ""
 
 
+def wait_until(read: Any, done: Any, timeout_s: float = 10.0, every_s: float = 0.05) -> Any:
+    """Call ``read()`` until ``done(value)`` holds; that value (AssertionError on timeout)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = read()
+        if done(value):
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"not reached within {timeout_s:g} s: {value!r}")
+        time.sleep(every_s)
+
+
 def open_page(browser: Any, url: str) -> PageDriver:
     page = browser.new_page(viewport={"width": 1280, "height": 1000})
     driver = PageDriver(page)
@@ -400,8 +412,7 @@ def test_bad_uploads_show_errors_and_keep_frame_and_style(page, fake_gateway):
     page.page.wait_for_function("__npr.errors.length > 1")
     text = page.error_text()
     assert "sets[0].silhouette.width" in text and "5" in text  # the host's own message
-    time.sleep(0.5)
-    after = page.hooks()
+    after = page.settle()  # every input answered: no frame is on its way
     assert after["frameCount"] == before["frameCount"]
     assert after["lastFrameHash"] == before["lastFrameHash"]
     assert after["style"] == before["style"]
@@ -411,14 +422,15 @@ def test_bad_uploads_show_errors_and_keep_frame_and_style(page, fake_gateway):
 
 def test_latency_readout_and_metrics(page, fake_gateway):
     page.settle()
+    reported = fake_gateway.metrics()["latency_ms"]["total"]
     page.drag_canvas(-40, 30)
     after = page.settle()
     lat = after["latency"]
     assert lat["count"] >= 1 and lat["p50"] > 0 and lat["p95"] >= lat["p50"]
     text = page.page.locator("[data-testid=latency]").inner_text()
     assert "p50" in text and any(ch.isdigit() for ch in text)
-    time.sleep(1.3)  # the page reports once a second
-    snap = fake_gateway.metrics()
+    # The page reports its new samples once a second.
+    snap = wait_until(lambda: fake_gateway.metrics(), lambda m: m["latency_ms"]["total"] > reported)
     assert snap["latency_ms"]["count"] >= 1 and snap["latency_ms"]["p95"] is not None
 
 
@@ -488,7 +500,9 @@ def test_another_clients_style_waits_while_the_user_drags(page, fake_gateway):
         with Client(fake_gateway.host.endpoint) as other:
             other.set_style(style)
         page.page.wait_for_function("__npr.statePending()", timeout=5000)
-        time.sleep(0.7)  # two retries of the settle timer
+        deferred = page.page.evaluate("__npr.stateDeferrals")
+        # Two more retries of the settle timer, each finding the pointer held.
+        page.page.wait_for_function(f"__npr.stateDeferrals >= {deferred + 2}", timeout=5000)
         assert page.page.evaluate(SIL_WIDTH) == pytest.approx(width)
         assert page.page.evaluate("__npr.statePending()")
     finally:
@@ -564,7 +578,8 @@ def test_page_stops_retrying_when_the_restarted_gateway_refuses_its_token(browse
             driver.page.wait_for_function("__npr.state === 'refused'", timeout=20_000)
             assert "refuses this page's token" in driver.error_text()
             rejected = gw.metrics()["rejected_connections"]
-            time.sleep(2.5)  # longer than the next back-off step would be
+            # No retry is scheduled (a pending one would show its delay), and none went out.
+            assert driver.page.evaluate("__npr.retryInMs") is None
             assert driver.page.evaluate("__npr.state") == "refused"
             assert gw.metrics()["rejected_connections"] == rejected
         finally:

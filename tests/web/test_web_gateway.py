@@ -1,7 +1,8 @@
 """The gateway against the real host loop with synthetic workers
-(cluster.service.local), without a browser:
-admission (token, Origin), the hello, coalescing of inputs with one frame in
-flight, host rejections passed through, metrics."""
+(cluster.service.local), without a browser: admission (token, Origin; the
+one test of refusals, for every way the gateway is started), the hello,
+coalescing of inputs with one frame in flight, host rejections passed
+through, metrics."""
 
 from __future__ import annotations
 
@@ -9,15 +10,18 @@ import asyncio
 import json
 import re
 import struct
+import time
 from pathlib import Path
 
 import aiohttp
 import pytest
 
 import cluster.web
+from cluster.client import Client
 from cluster.service.local import LocalService
 from cluster.style import Style
 from cluster.web import BackgroundGateway, GatewayConfig
+from cluster.web.session import ACK_TIMEOUT_S
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -61,16 +65,36 @@ async def _recv_frame(ws, timeout=10):
         texts.append(json.loads(msg.data))
 
 
+async def _until(condition, timeout=10.0):
+    """Poll ``condition()`` until it holds (AssertionError after ``timeout`` seconds)."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout
+    while not condition():
+        if loop.time() > deadline:
+            raise AssertionError(f"not reached within {timeout:g} s")
+        await asyncio.sleep(0.02)
+
+
 def run(coro):
     return asyncio.run(asyncio.wait_for(coro, 45))
 
 
 @pytest.mark.parametrize(
     ("token", "origin"),
-    [(None, None), ("wrong-token-xyz", None), (TOKEN, "http://evil.example")],
-    ids=["missing-token", "wrong-token", "foreign-origin"],
+    [
+        (None, None),
+        ("", None),
+        ("wrong-token-xyz", None),
+        ("x" * 24, None),  # as long as a generated token
+        (TOKEN + "x", None),  # the right token and one character more
+        (TOKEN, "http://evil.example"),
+    ],
+    ids=["missing-token", "empty-token", "wrong-token", "token-length", "longer", "foreign-origin"],
 )
 def test_rejected_connections(gateway, token, origin):
+    """No token, a wrong one or a foreign Origin: 403 before any WebSocket, counted."""
+    rejected = gateway.metrics()["rejected_connections"]
+
     async def go():
         headers = {"Origin": origin} if origin else {}
         async with aiohttp.ClientSession() as s:
@@ -79,6 +103,7 @@ def test_rejected_connections(gateway, token, origin):
             return info.value.status
 
     assert run(go()) == 403
+    assert gateway.metrics()["rejected_connections"] == rejected + 1
 
 
 def test_page_and_static_files_are_served(gateway):
@@ -277,7 +302,6 @@ def test_notebook_example_in_docs_runs(tmp_path, monkeypatch):
 def test_one_frame_in_flight_until_the_page_acks(gateway):
     """Without an ack the gateway holds the next frame (up to ACK_TIMEOUT_S);
     the ack releases it at once, showing the newest input."""
-    from cluster.web.session import ACK_TIMEOUT_S
 
     async def go():
         async with aiohttp.ClientSession() as s:
@@ -350,11 +374,18 @@ def test_coalesced_merge_patches_keep_every_effect(gateway):
     assert len([t for t in texts if t["type"] == "style"]) == 1  # folded into one request
 
 
-def test_another_clients_style_reaches_the_page_as_state_and_a_frame(gateway):
+def test_another_clients_style_reaches_the_page_as_state_and_a_frame(gateway, monkeypatch):
     """A style set by a second client (the Python client, straight to the host)
     comes to an idle page as a ``state`` message with the host's documents,
     followed by a still frame of that version; the page's own edit does not."""
-    from cluster.client import Client
+    polls = []  # the host's answers to ``stats``: the session's version polls
+    stats = gateway.host.service.stats
+
+    def counted_stats():
+        polls.append(time.monotonic())
+        return stats()
+
+    monkeypatch.setattr(gateway.host.service, "stats", counted_stats)
 
     async def go():
         origin = f"http://127.0.0.1:{gateway.port}"
@@ -371,7 +402,10 @@ def test_another_clients_style_reaches_the_page_as_state_and_a_frame(gateway):
                 h2, _, texts = await _recv_frame(ws)
                 await ws.send_json({"type": "ack", "seq": h2["seq"]})
                 own = [t["type"] for t in texts]
-                await asyncio.sleep(2.5 * 1.0)  # a few polls: nothing foreign yet
+                # Two polls after our edit: a state message they caused (our own
+                # version taken for another client's) would be queued before theirs.
+                edited = len(polls)
+                await _until(lambda: len(polls) >= edited + 2)
 
                 def other_client():
                     with Client(gateway.host.endpoint) as c:

@@ -1,19 +1,16 @@
 """The page in headless Chromium against the real service: ``npr-cluster
 serve`` under mpiexec (P = 2 workers, builtin:phantom@32, 16^3 bricks) and the
-``npr-cluster web`` command as a subprocess, at 256x256."""
+``npr-cluster web`` command as a subprocess, at 256x256. (The gateway's
+refusals of a wrong token or Origin: test_web_gateway.py.)"""
 
 from __future__ import annotations
 
-import asyncio
 import json
 import re
 import sys
-import time
 import urllib.request
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import aiohttp
 import pytest
 from test_web_browser import (
     CHROMIUM,
@@ -23,8 +20,10 @@ from test_web_browser import (
     check_status_draft_while_dragging_still_at_rest,
     need_browser,
     open_page,
+    wait_until,
 )
 
+from cluster.client import Client
 from cluster.service.job import Job, ServiceJob
 from testkit import need
 
@@ -120,8 +119,6 @@ HALVES = """() => {
 
 
 def test_clip_handles_send_planes_and_change_the_frame(page: PageDriver, service):
-    from cluster.client import Client
-
     page.page.locator("[data-testid=canvas]").dblclick()  # the first view: +x to the right
     before = page.settle()
     assert page.page.evaluate(HALVES)["right"] > 3, "the right half shows the phantom"
@@ -172,8 +169,6 @@ def test_adding_a_second_set_changes_image(page: PageDriver):
 def test_style_from_a_python_client_reaches_the_panels(page: PageDriver, service):
     """Another client of the real service changes the silhouette width: the
     idle page's slider follows and it shows a frame of that version."""
-    from cluster.client import Client
-
     before = page.settle()
     width = 0.37 if abs(page.page.evaluate(SIL_WIDTH) - 0.37) > 0.05 else 0.61
     with Client(service, timeout=60) as other:
@@ -226,40 +221,22 @@ def test_invalid_uploads_show_error_and_keep_frame(page: PageDriver):
     assert after["style"] == before["style"]
 
 
+def metrics(gateway: str) -> dict:
+    with urllib.request.urlopen(base(gateway) + f"/metrics?token={TOKEN}", timeout=10) as r:
+        return json.load(r)
+
+
 def test_latency_readout_and_gateway_metrics(page: PageDriver, gateway):
     page.settle()
+    reported = metrics(gateway)["latency_ms"]["total"]
     page.drag_canvas(-50, -30)
     after = page.settle()
     assert after["latency"]["count"] >= 1 and after["latency"]["p50"] > 0
     assert re.search(r"p50 \d", page.page.locator("[data-testid=latency]").inner_text())
-    time.sleep(1.3)  # pages report once a second
-
-    with urllib.request.urlopen(base(gateway) + f"/metrics?token={TOKEN}", timeout=10) as r:
-        snap = json.load(r)
+    # The page reports its new samples once a second.
+    snap = wait_until(lambda: metrics(gateway), lambda m: m["latency_ms"]["total"] > reported)
     assert snap["latency_ms"]["count"] >= 1
     assert snap["latency_ms"]["p95"] >= snap["latency_ms"]["p50"] > 0
-
-
-@pytest.mark.parametrize(
-    ("token", "origin"),
-    [(None, None), ("wrong-token-123", None), (TOKEN, "http://attacker.example")],
-    ids=["missing-token", "wrong-token", "foreign-origin"],
-)
-def test_gateway_rejects(gateway, token, origin):
-    ws_url = base(gateway).replace("http://", "ws://") + "/ws"
-    if token:
-        ws_url += f"?token={token}"
-
-    async def go():
-        headers = {"Origin": origin} if origin else {}
-        async with aiohttp.ClientSession() as s:
-            with pytest.raises(aiohttp.WSServerHandshakeError) as info:
-                await s.ws_connect(ws_url, headers=headers)
-            return info.value.status
-
-    # Playwright's sync API owns this thread's event loop; use another thread.
-    with ThreadPoolExecutor(1) as pool:
-        assert pool.submit(asyncio.run, go()).result(30) == 403
 
 
 def test_screenshot(page: PageDriver, artifacts):
