@@ -24,17 +24,7 @@ const SET_COLOURS = [
 
 const $ = (id) => document.getElementById(id);
 
-// While a state set by another client is shown, focused sliders, colours
-// and menus follow it too (input has settled; they merely kept the focus);
-// text and number fields that have focus are still left alone.
-let settled = false;
 const TYPED = new Set(["text", "number"]);
-
-/** Set a control's value unless the user is editing it right now (has focus):
- * a host reply must not overwrite half-typed input. */
-function setValue(el, value) {
-  if (document.activeElement !== el || (settled && !TYPED.has(el.type))) el.value = value;
-}
 
 /** Style-document defaults for the parts of a new set (the transfer is made per volume). */
 function defaultSet(name, transfer) {
@@ -62,6 +52,7 @@ export class StylePanels {
     this.selected = 0;
     this.volume = {};
     this.logHist = true;
+    this.settled = false; // another client's style is being shown (see _setValue)
     this._build();
   }
 
@@ -83,12 +74,21 @@ export class StylePanels {
     }
     this.style = clone(style);
     this.selected = clamp(this.selected, 0, this.style.sets.length - 1);
-    settled = external;
+    this.settled = external;
     try {
       this._refresh();
     } finally {
-      settled = false;
+      this.settled = false;
     }
+  }
+
+  /** Set a control's value unless the user is editing it right now (has focus):
+   * a host reply must not overwrite half-typed input. While a state set by
+   * another client is shown (`settled`), focused sliders, colours and menus
+   * follow it too (input has settled; they merely kept the focus); text and
+   * number fields that have focus are still left alone. */
+  _setValue(el, value) {
+    if (document.activeElement !== el || (this.settled && !TYPED.has(el.type))) el.value = value;
   }
 
   _emit(final) {
@@ -225,7 +225,7 @@ export class StylePanels {
     const out = $(`${id}-out`);
     this._ranges = this._ranges || [];
     this._ranges.push(() => {
-      setValue(el, get());
+      this._setValue(el, get());
       if (out) out.textContent = round(get(), 3);
     });
     const apply = (final) => {
@@ -239,7 +239,7 @@ export class StylePanels {
   _colour(id, get, set) {
     const el = $(id);
     this._colours = this._colours || [];
-    this._colours.push(() => setValue(el, rgbToHex(get())));
+    this._colours.push(() => this._setValue(el, rgbToHex(get())));
     el.addEventListener("input", () => {
       set(hexToRgb(el.value));
       this._emit(false);
@@ -303,7 +303,7 @@ export class StylePanels {
     });
   }
   _refreshLight() {
-    ["x", "y", "z"].forEach((a, i) => setValue($(`light-${a}`), round(this.style.light[i], 3)));
+    ["x", "y", "z"].forEach((a, i) => this._setValue($(`light-${a}`), round(this.style.light[i], 3)));
     this._drawLightPad();
   }
   _drawLightPad() {
@@ -485,7 +485,7 @@ export class StylePanels {
     for (const f of [...this._ranges, ...this._colours, ...this._checks]) f();
     this._refreshLight();
     this._renderSetList();
-    setValue($("set-name"), s.name);
+    this._setValue($("set-name"), s.name);
     $("tf-space").value = s.transfer.space || "index";
     this._syncTfRange();
     this.tf.setPoints(s.transfer.points);
@@ -499,7 +499,7 @@ export class StylePanels {
     this.g1.setPoints(s.gradient.tone);
     this.g2.setPoints(s.gradient.outline);
     $("pos-space").value = s.position.space;
-    ["ax", "ay", "az"].forEach((id, i) => setValue($(`pos-${id}`), round(s.position.axis[i], 3)));
+    ["ax", "ay", "az"].forEach((id, i) => this._setValue($(`pos-${id}`), round(s.position.axis[i], 3)));
     this.pos.setPoints(s.position.points);
     this._syncPointColour(this.pos, "pos-color");
   }
