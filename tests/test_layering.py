@@ -11,8 +11,8 @@ PKG = Path(__file__).resolve().parent.parent / "cluster"
 
 # outside system -> the modules (path prefixes under cluster/) allowed to import it
 OWNERS = {
-    "moderngl": ("node/",),
-    "glcontext": ("node/",),
+    "moderngl": ("node/gl/",),
+    "glcontext": ("node/gl/",),
     "zmq": ("host/front.py", "client/", "web/", "security.py"),
     "mpi4py": ("host/", "service/", "commands/serve.py", "bench/"),
     "imageio": ("movies/",),
@@ -55,7 +55,7 @@ def test_outside_systems_are_imported_by_their_owners_only(path):
 
 def test_layering_check_sees_the_renderer():
     """Guard against the test silently checking nothing."""
-    assert "moderngl" in _imports(PKG / "node" / "renderer.py")
+    assert "moderngl" in _imports(PKG / "node" / "gl" / "renderer.py")
     assert len(MODULES) > 40
 
 

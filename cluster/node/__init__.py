@@ -1,25 +1,27 @@
-"""The GL renderer of one brick: the only package that imports moderngl.
+"""One brick's renderers: ``gl/`` and ``cpu/`` over a shared ``core/``.
 
 ::
 
-    create_context()  -- EGL, GL >= 4.3 (llvmpipe is the target)
-    BrickRenderer(brick, meta, ctx)
-        voxels -> RGBA8 3-D texture (once)       block min/max -> occupancy (per frame)
-        palettes -> float table (per frame)      camera -> uniforms
-        render(palettes, camera) -> SparseImage  (fragment-shader ray caster on the
-                                                  global sample-plane lattice)
+    create_renderer(brick, meta, backend="auto"|"gl"|"cpu", ctx=None)   (backend.py)
+        |-- gl/   BrickRenderer(brick, meta, ctx): fragment-shader ray caster over EGL,
+        |         create_context() (GL >= 4.3; llvmpipe is the target). The only
+        |         package that imports moderngl.
+        |-- cpu/  CpuBrickRenderer(brick, meta, threads): the same caster as numba-compiled
+        |         threaded code, for nodes where GL is a software rasteriser
+        '-- core/ what both decide alike: owned box, occupancy and empty-space
+                  distances, walk box, screen rectangle, frame stats (BrickFrames)
 
-GLSL sources live in ``glsl/`` and are composed by :mod:`cluster.node.shaders`.
+    renderer.render(palettes, camera, seed=0) -> SparseImage   (either backend)
 
-    create_renderer(brick, meta, backend="auto"|"gl"|"cpu", ctx=None)
-        the GL renderer, or CpuBrickRenderer (cluster.node.cpu: the same caster
-        as numba-compiled threaded code) where GL is a software rasteriser
+Both cast rays on the global sample-plane lattice (docs/contract.md#sampling),
+so split renders composite to the whole. Importing this package loads moderngl
+but not numba: ``cluster.node.cpu`` is imported when the CPU backend is chosen.
 """
 
 from cluster.node.backend import BACKENDS, choose_backend, create_renderer
-from cluster.node.bounds import BrickBounds, screen_rect
-from cluster.node.context import RendererError, create_context
-from cluster.node.renderer import BrickRenderer
+from cluster.node.core.errors import RendererError
+from cluster.node.core.frames import BrickBounds, screen_rect
+from cluster.node.gl import BrickRenderer, create_context
 
 __all__ = [
     "BACKENDS",

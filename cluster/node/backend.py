@@ -3,8 +3,8 @@
 ::
 
     create_renderer(brick, meta, backend="auto" | "gl" | "cpu", ctx=None, threads=None)
-        "gl"   -> BrickRenderer (GL 4.3 over EGL)
-        "cpu"  -> CpuBrickRenderer (numba, threaded)
+        "gl"   -> BrickRenderer (cluster.node.gl: GL 4.3 over EGL)
+        "cpu"  -> CpuBrickRenderer (cluster.node.cpu: numba, threaded)
         "auto" -> "cpu" when the GL renderer is a software rasteriser (llvmpipe,
                   softpipe) or there is no GL at all, and numba imports;
                   "gl" otherwise
@@ -17,6 +17,10 @@ why "auto" prefers it there; with a real GPU the fragment shader wins.
 from __future__ import annotations
 
 from typing import Any
+
+from cluster.node.core.errors import RendererError
+from cluster.node.gl import context as gl_context
+from cluster.node.gl.renderer import BrickRenderer
 
 BACKENDS = ("auto", "gl", "cpu")
 #: Substrings of GL_RENDERER naming a rasteriser that runs on the CPU.
@@ -46,8 +50,6 @@ def choose_backend(requested: str, gl_renderer: str | None, have_numba: bool) ->
     Raises ValueError for an unknown request, RendererError when the request
     cannot be met here.
     """
-    from cluster.node.context import RendererError
-
     if requested not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {requested!r}")
     if requested == "cpu" and not have_numba:
@@ -77,8 +79,6 @@ def create_renderer(
     what GL is here; "auto" closes it again if the CPU backend is chosen.
     ``threads`` applies to the CPU backend.
     """
-    from cluster.node.context import RendererError, create_context
-
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     own = None
@@ -86,7 +86,7 @@ def create_renderer(
     if backend != "cpu":
         if ctx is None:
             try:
-                ctx = own = create_context()
+                ctx = own = gl_context.create_context()
             except RendererError:
                 if backend == "gl":
                     raise
@@ -101,11 +101,11 @@ def create_renderer(
     if chosen == "cpu":
         if own is not None:
             own.release()
+        # deferred: the CPU backend imports numba and loads its kernels (seconds);
+        # importing cluster.node does neither
         from cluster.node.cpu import CpuBrickRenderer
 
         return CpuBrickRenderer(brick, meta, threads=threads)
-    from cluster.node.renderer import BrickRenderer
-
     # ctx=None makes the renderer own (and release) a context of its own.
     if own is not None:
         own.release()

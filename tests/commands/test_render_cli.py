@@ -117,7 +117,8 @@ def test_a_renderer_failure_is_internal_exit_1_not_bad_input(capsys, monkeypatch
     """No GL here (or a shader that does not build) is not the user's fault: exit 1."""
     from cluster import cli
     from cluster.errors import InternalError, UserError
-    from cluster.node import RendererError, context
+    from cluster.node import RendererError
+    from cluster.node.gl import context
 
     assert issubclass(RendererError, InternalError) and not issubclass(RendererError, UserError)
 

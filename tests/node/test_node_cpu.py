@@ -108,7 +108,7 @@ def test_random_styles_match_reference(blob, seed, artifacts):
 
 
 def test_jitter_hash_is_the_sampling_module_s():
-    from cluster.node.cpu_kernels import _jitter
+    from cluster.node.cpu.kernels import _jitter
 
     rng = np.random.default_rng(5)
     px = rng.integers(0, 70000, 200)
@@ -235,7 +235,7 @@ def test_occupied_depth_range_changes_no_sample(blob, seed, monkeypatch):
     super-block boxes behind it) keeps exactly the samples of a walk of the
     whole box: the same image to the bit, orthographic, perspective, an eye
     inside the volume, whole and split bricks."""
-    from cluster.node import cpu_kernels
+    from cluster.node.cpu import kernels
 
     st, vw = random_case(seed)
     cases = [(blob, 0, vw)]
@@ -245,7 +245,7 @@ def test_occupied_depth_range_changes_no_sample(blob, seed, monkeypatch):
     split = prepared(blob_volume(), workers=3, brick=16)
     cases += [(split, i, vw) for i in range(3)]
     bounded = [render_cpu(p.bricks[i], p.meta, st, v) for p, i, v in cases]
-    monkeypatch.setattr(cpu_kernels, "depth_bounds", _no_depth_bounds)
+    monkeypatch.setattr(kernels, "depth_bounds", _no_depth_bounds)
     for (p, i, v), want in zip(cases, bounded, strict=True):
         got = render_cpu(p.bricks[i], p.meta, st, v)
         assert np.array_equal(got, want), f"brick {i} of {len(p.bricks)}, view {v.eye}"
@@ -255,7 +255,8 @@ def test_occupied_depth_range_changes_no_sample(blob, seed, monkeypatch):
 def _owned_samples(lo, hi, o, d, ds=0.01):
     """(samples the kernel reads, samples the exact per-sample test owns) of one
     ray through an empty-free 9^3 grid over the owned box [lo, hi)."""
-    from cluster.node import cpu_kernels as K
+    from cluster.node.cpu import layout as K
+    from cluster.node.cpu.ray import shade_ray
 
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     step = (hi - lo) / 8
@@ -269,7 +270,7 @@ def _owned_samples(lo, hi, o, d, ds=0.01):
     geo[K.G_DS], geo[K.G_CORR], geo[K.G_RADIUS], geo[K.G_STOP] = ds, 1.0, 1.0, 0.999
     ip[K.I_DIM : K.I_DIM + 3], ip[K.I_NB : K.I_NB + 3] = 9, 3
     ip[K.I_SHIFT], ip[K.I_THREADS] = 2, 1
-    counts = K._shade_ray(
+    counts = shade_ray(
         np.zeros((1, 1, 4), np.float32), 0, 0, *o, *d, 0.0, -1e300, 1e300,
         np.zeros(9**3, np.uint32), np.zeros(27, np.uint8), np.zeros((1, 256, K.COLS), np.float32),
         np.zeros((1, 256, K.POS_COLS), np.float32), np.zeros(256, np.uint8),

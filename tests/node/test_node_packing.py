@@ -1,4 +1,5 @@
-"""Pure-numpy parts of the GL renderer: palette packing, block ranges, skipping maps."""
+"""Pure-numpy parts of the renderers: the GL palette packing; the shared core's block
+ranges, skipping maps and screen rectangle."""
 
 from __future__ import annotations
 
@@ -7,14 +8,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cluster.node.packing import (
-    ROWS_PER_SET,
+from cluster.node.core.occupancy import (
     block_occupancy,
     block_range,
     empty_distance,
     occupied_texel_box,
-    pack_palettes,
 )
+from cluster.node.gl.packing import ROWS_PER_SET, pack_palettes
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -88,7 +88,7 @@ def test_pack_palettes_layout():
 
 @pytest.mark.parametrize("projection", ["orthographic", "perspective"])
 def test_screen_rect_holds_every_pixel_whose_ray_meets_the_box(projection):
-    from cluster.node.bounds import screen_rect
+    from cluster.node.core.frames import screen_rect
     from cluster.style import Camera, View
 
     lo, hi = np.array([-0.3, -0.1, -0.4]), np.array([0.2, 0.35, 0.1])

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from cluster.node.packing import block_range
+from cluster.node.core.occupancy import block_range
 from cluster.style import Style
 from cluster.volume import Brick, Volume, prepare
 

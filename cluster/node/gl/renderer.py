@@ -3,9 +3,13 @@
 ::
 
     Brick --(once)--> RGBA8 3-D texture (scalar, direction, magnitude)
-    Palettes --(per frame)--> float palette table + 8^3 block occupancy
+                      + block min / max (``block`` texels a side, 4 by default)
+    Palettes --(per frame)--> float palette table + occupancy distance field (3-D texture)
     Camera --(per frame)--> uniforms --> draw the brick's screen rectangle
                                      --> RGBA32F read back --> SparseImage
+
+The frame's set-up (occupancy, walk box, screen rectangle) and bookkeeping
+are the shared core's (:class:`cluster.node.core.frames.BrickFrames`).
 """
 
 from __future__ import annotations
@@ -17,9 +21,17 @@ import moderngl
 import numpy as np
 
 from cluster.compositing.sparse import SparseImage
-from cluster.node import packing, shaders
-from cluster.node.bounds import BrickBounds, BrickFrames, EmptyDistance
-from cluster.node.context import RendererError, create_context
+from cluster.node.core.errors import RendererError
+from cluster.node.core.frames import (
+    SKIP_BLOCK,
+    STOP_ALPHA,
+    BrickFrames,
+    check_block,
+    clip_planes,
+    frame_stats,
+)
+from cluster.node.gl import packing, shaders
+from cluster.node.gl.context import create_context
 from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes
 from cluster.volume.types import Brick, VolumeMeta
@@ -27,22 +39,7 @@ from cluster.volume.types import Brick, VolumeMeta
 MAX_CLIP = 6
 """Clip planes the shader takes (``MAX_CLIP`` in raycast.frag.glsl)."""
 
-STOP_ALPHA = 1.0 - 1.0 / 2048.0
-"""Rays stop once this opaque: what lies behind changes a channel by < 1/2048."""
-
-
 PALETTE_MODES = ("ubo", "texture", "ssbo")
-
-SKIP_BLOCK = 4
-"""Edge of the empty-space-skipping blocks, in texels. The brick's own 8^3
-``block_min``/``block_max`` are used when this is 8; finer blocks are computed
-once from the texels and cut the transparent samples shaded near surfaces."""
-
-
-def _sparse_image(full_shape: tuple[int, int], rect: tuple[int, int, int, int], data: np.ndarray):
-    from cluster.compositing import SparseImage
-
-    return SparseImage(full_shape=full_shape, rect=rect, data=data)
 
 
 class BrickRenderer(BrickFrames):
@@ -54,6 +51,9 @@ class BrickRenderer(BrickFrames):
         A :class:`cluster.volume.Brick` and the volume's ``VolumeMeta``.
     ctx
         A moderngl context to share; ``None`` creates (and later releases) one.
+    block
+        Edge of the empty-space-skipping blocks, in texels
+        (:data:`~cluster.node.core.frames.SKIP_BLOCK` by default).
     palette_mode
         Where palettes live: ``"ubo"`` (uniform buffers, the default and the
         fastest on llvmpipe), ``"texture"`` (a float 2-D texture) or
@@ -70,8 +70,7 @@ class BrickRenderer(BrickFrames):
     ) -> None:
         if palette_mode not in PALETTE_MODES:
             raise ValueError(f"palette_mode must be one of {PALETTE_MODES}, got {palette_mode!r}")
-        if block not in (1, 2, 4, 8, 16, 32):
-            raise ValueError(f"block must be a power of two in 1..32, got {block!r}")
+        check_block(block)
         self.block = block
         self._own_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
@@ -84,17 +83,7 @@ class BrickRenderer(BrickFrames):
         self._pal_tex: Any = None
         self._pal_rows = 0
         self._ubos: list[moderngl.Buffer] = []
-        self.stats: dict[str, Any] = {
-            "voxel_bytes_uploaded": 0,
-            "bytes_uploaded_total": 0,
-            "last_frame_bytes": 0,
-            "last_frame_palette_bytes": 0,
-            "last_frame_occupancy_bytes": 0,
-            "last_frame_uniform_bytes": 0,
-            "frames": 0,
-            "last_render_s": 0.0,
-            "last_rect": (0, 0, 0, 0),
-        }
+        self.stats: dict[str, Any] = frame_stats()
         try:
             self._setup(brick, meta)
         except Exception:
@@ -111,12 +100,8 @@ class BrickRenderer(BrickFrames):
         self._objects.append(self._vbo)
         self._default_fbo = ctx.detect_framebuffer(0)
 
-        if self.block == 8:
-            self.block_min = np.ascontiguousarray(brick.block_min, np.uint8)
-            self.block_max = np.ascontiguousarray(brick.block_max, np.uint8)
-        else:
-            self.block_min, self.block_max = packing.block_range(brick.scalar, self.block)
-        self._empty = EmptyDistance()
+        self._setup_frames(brick, meta, self.block)
+        bounds = self.bounds
         voxels = packing.pack_voxels(brick)
         nz, ny, nx = voxels.shape[:3]
         self._vox = ctx.texture3d((nx, ny, nz), 4, voxels.tobytes(), alignment=1, dtype="f1")
@@ -125,12 +110,8 @@ class BrickRenderer(BrickFrames):
         self._occ = ctx.texture3d((bx, by, bz), 1, None, alignment=1, dtype="f1")
         self._occ.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self._objects += [self._vox, self._occ]
-        nbytes = voxels.nbytes + self.block_min.nbytes + self.block_max.nbytes
-        self.stats["voxel_bytes_uploaded"] += voxels.nbytes
-        self.stats["bytes_uploaded_total"] += nbytes
+        self._count_upload(voxels.nbytes)
 
-        self.bounds = bounds = BrickBounds.of(brick, meta)
-        self.lo, self.hi = bounds.lo, bounds.hi
         self._static = {
             "u_vox": 0,
             "u_occ": 1,
@@ -250,9 +231,7 @@ class BrickRenderer(BrickFrames):
         W, H = int(camera.width), int(camera.height)
         x0, y0, w, h = rect
         if walk is None or w == 0 or h == 0:
-            self._count(0, 0, 0, t0)
-            self.stats["last_readback_s"] = 0.0
-            return _sparse_image((H, W), (0, 0, 0, 0), np.zeros((0, 0, 4), np.float32))
+            return self._empty_frame(camera, t0, last_readback_s=0.0)
 
         table = packing.pack_palettes(palettes)
         pal_bytes = self._upload_palettes(table)
@@ -266,7 +245,7 @@ class BrickRenderer(BrickFrames):
         sil = np.ascontiguousarray(palettes.sil_color, np.float32).reshape(k, 3)
         axis = np.ascontiguousarray(palettes.pos_axis, np.float32).reshape(k, 3)
         persp = camera.projection == "perspective"
-        clip = np.asarray(getattr(camera, "clip", ()), np.float64).reshape(-1, 4)
+        clip = clip_planes(camera)
         if len(clip) > MAX_CLIP:
             raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
         self._use_program(k, clip=len(clip))
@@ -313,23 +292,13 @@ class BrickRenderer(BrickFrames):
         self.ctx.finish()  # so the read below times the readback alone
         t_read = time.perf_counter()
         raw = fbo.read(viewport=(0, 0, w, h), components=4, dtype="f4")
-        self.stats["last_readback_s"] = time.perf_counter() - t_read
+        readback_s = time.perf_counter() - t_read
         # Leave the default framebuffer bound: moderngl rebinds "the bound
         # framebuffer" after creating one, which is an error once ours is gone.
         self._default_fbo.use()
         data = np.frombuffer(raw, np.float32).reshape(h, w, 4)[::-1].copy()
-        self._count(pal_bytes, occ_bytes, uni_bytes, t0)
-        return _sparse_image((H, W), rect, data)
-
-    def _count(self, pal: int, occ: int, uni: int, t0: float) -> None:
-        s = self.stats
-        s["last_frame_palette_bytes"] = pal
-        s["last_frame_occupancy_bytes"] = occ
-        s["last_frame_uniform_bytes"] = uni
-        s["last_frame_bytes"] = pal + occ + uni
-        s["bytes_uploaded_total"] += pal + occ + uni
-        s["frames"] += 1
-        s["last_render_s"] = time.perf_counter() - t0
+        sent = (pal_bytes, occ_bytes, uni_bytes)
+        return self._image(camera, rect, data, t0, sent, last_readback_s=readback_s)
 
     # -- lifetime ------------------------------------------------------------
 
@@ -352,9 +321,3 @@ class BrickRenderer(BrickFrames):
         self._ubos.clear()
         if self._own_ctx:
             self.ctx.release()
-
-    def __enter__(self) -> BrickRenderer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()

@@ -10,7 +10,7 @@ _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.MULTILINE)
 
 def read(name: str) -> str:
     """The text of ``glsl/<name>`` as shipped with the package."""
-    return (resources.files("cluster.node") / "glsl" / name).read_text(encoding="utf-8")
+    return (resources.files("cluster.node.gl") / "glsl" / name).read_text(encoding="utf-8")
 
 
 def source(name: str, defines: dict[str, str] | None = None, _depth: int = 0) -> str:

@@ -1,23 +1,20 @@
-"""The headless OpenGL context (EGL) and the renderer's error type."""
+"""The headless OpenGL context (EGL) the GL renderer draws in."""
 
 from __future__ import annotations
 
 import moderngl
 
-from cluster.errors import InternalError
+from cluster.node.core.errors import RendererError
 
 GL_REQUIRED = 430
-
-
-class RendererError(InternalError):
-    """The GL renderer cannot run here (no EGL, GL too old, shader failure)."""
 
 
 def create_context(require: int = GL_REQUIRED) -> moderngl.Context:
     """A standalone moderngl context over EGL with at least GL ``require``.
 
-    Raises :class:`RendererError` with a readable message when EGL or the
-    needed GL version is missing, instead of failing deep inside a draw.
+    Raises :class:`~cluster.node.core.errors.RendererError` with a readable
+    message when EGL or the needed GL version is missing, instead of failing
+    deep inside a draw.
     """
     try:
         # moderngl's stub types ``backend`` wrongly (a dict); it is the backend name.

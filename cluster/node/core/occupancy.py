@@ -1,8 +1,14 @@
-"""Per-frame packing of palettes for the GL renderer (pure numpy, no GL).
+"""Which blocks of a brick a frame's transfer functions can show (pure numpy).
 
-The shader reads every palette through one float RGBA table of 256-entry rows
-(``glsl/palettes.glsl``): five rows per enabled set and one last row holding
-the maximum TF alpha over all sets, used for the combined early-out.
+::
+
+    brick scalars --block_range--> per-block min / max index (once)
+    TF alpha > 0 --visible_indices--> 256 bools --block_occupancy--> occupied blocks
+        --empty_distance--> per-block distance to an occupied one (empty-space jumps)
+        --occupied_texel_box--> texel box of the occupied blocks (the walk box)
+
+Both brick renderers take their empty-space skipping from here, so they skip
+exactly the same blocks.
 """
 
 from __future__ import annotations
@@ -12,29 +18,6 @@ from scipy import ndimage
 
 from cluster.style.palettes import Palettes
 from cluster.volume.resample import block_summary
-from cluster.volume.types import Brick
-
-ROWS_PER_SET = 5
-ROW_TF, ROW_TONE_SIL, ROW_SPEC, ROW_GRAD, ROW_POS = range(ROWS_PER_SET)
-
-
-def pack_palettes(pal: Palettes) -> np.ndarray:
-    """Rows of the palette table, ``(ROWS_PER_SET * K + 1, 256, 4)`` float32."""
-    tf = np.asarray(pal.tf, np.float32)
-    k = tf.shape[0]
-    if not 1 <= k <= 8:
-        raise ValueError(f"palettes must hold 1..8 sets, got {k}")
-    out = np.zeros((ROWS_PER_SET * k + 1, 256, 4), np.float32)
-    sets = out[: ROWS_PER_SET * k].reshape(k, ROWS_PER_SET, 256, 4)
-    sets[:, ROW_TF] = tf
-    sets[:, ROW_TONE_SIL, :, :3] = pal.tone
-    sets[:, ROW_TONE_SIL, :, 3] = pal.sil
-    sets[:, ROW_SPEC, :, :3] = pal.spec
-    sets[:, ROW_GRAD, :, 0] = pal.g1
-    sets[:, ROW_GRAD, :, 1] = pal.g2
-    sets[:, ROW_POS] = pal.pos
-    out[-1, :, 3] = tf[:, :, 3].max(axis=0)
-    return out
 
 
 def block_range(scalar: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]:
@@ -68,16 +51,6 @@ def block_occupancy(
     return (csum[hi + 1] - csum[lo]) > 0
 
 
-def pack_voxels(brick: Brick) -> np.ndarray:
-    """Scalar, direction and magnitude interleaved as RGBA8 texels, ``(B, B, B, 4)``."""
-    shape = np.shape(brick.scalar)
-    out = np.zeros((*shape, 4), np.uint8)
-    out[..., 0] = brick.scalar
-    out[..., 1] = brick.direction
-    out[..., 2] = brick.magnitude
-    return out
-
-
 def empty_distance(occupied: np.ndarray) -> np.ndarray:
     """``uint8`` per block: 0 if occupied, else its chessboard distance to one.
 
@@ -105,3 +78,22 @@ def occupied_texel_box(occupied: np.ndarray, block: int) -> tuple[np.ndarray, np
     lo = np.array([is_[0], js[0], ks[0]], np.float64) * block
     hi = (np.array([is_[-1], js[-1], ks[-1]], np.float64) + 1) * block
     return lo, hi
+
+
+class EmptyDistance:
+    """The empty-block distance field of the last occupancy, rebuilt when it changes.
+
+    Occupancy follows the transfer functions, not the view, so an orbit
+    reuses one field; ``update`` returns the new field only when it changed.
+    """
+
+    def __init__(self) -> None:
+        self.occupied: np.ndarray | None = None
+
+    def update(self, occupied: np.ndarray) -> np.ndarray | None:
+        if occupied is self.occupied:  # BrickFrames hands back its cached array
+            return None
+        if self.occupied is not None and np.array_equal(occupied, self.occupied):
+            return None
+        self.occupied = occupied
+        return empty_distance(occupied)

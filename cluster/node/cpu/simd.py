@@ -10,9 +10,9 @@ wrap (two instructions per read in the hottest loop).
 
 The caller guarantees the flat offsets are in range; nothing is checked.
 
-numba's on-disk cache of the kernels is keyed on ``cpu_kernels.py``, not on
-this module: after editing this file, touch ``cpu_kernels.py`` (or clear its
-``__pycache__``) so the kernels are compiled again.
+numba's on-disk cache of the kernels is keyed on their own files, not on
+this module: after editing this file, touch ``ray.py`` and ``kernels.py`` (or
+clear ``cluster/node/cpu/__pycache__``) so the kernels are compiled again.
 """
 
 from __future__ import annotations

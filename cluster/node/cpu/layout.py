@@ -1,0 +1,45 @@
+"""The CPU kernels' argument layout: offsets into their flat parameter arrays and tables.
+
+The renderer (:mod:`cluster.node.cpu.renderer`, :mod:`cluster.node.cpu.tables`)
+fills the arrays by these names; the kernels (:mod:`cluster.node.cpu.ray`,
+:mod:`cluster.node.cpu.kernels`) read them. Plain Python, so the renderer's
+packing needs no numba. numba folds these values into the compiled kernels:
+after changing one, clear the kernels' numba cache (see
+:mod:`cluster.node.cpu.kernels`).
+"""
+
+from __future__ import annotations
+
+#: No NaN/Inf/signed-zero care; reciprocals, fast library calls and fused
+#: multiply-adds (``contract``: 10-30 % of the shading) allowed. No
+#: ``reassoc``: every brick runs the same instructions on the same ray and
+#: plane number, so neighbouring bricks compute bit-identical sample
+#: positions and decide ownership of shared-face samples alike.
+FASTMATH = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
+
+# Float parameters (``geo``), by offset.
+G_ORIGIN, G_INV_STEP, G_STEP, G_OWN_LO, G_OWN_HI, G_WALK_LO, G_WALK_HI = 0, 3, 6, 9, 12, 15, 18
+G_EYE, G_FWD, G_RIGHT, G_UP, G_VIEW = 21, 24, 27, 30, 33
+G_NEAR, G_FAR = 36, 39
+G_HALF_X, G_HALF_Y, G_W, G_H, G_DS, G_CORR, G_RADIUS, G_STOP = 42, 43, 44, 45, 46, 47, 48, 49
+N_GEO = 50
+# Integer parameters (``ipar``), by offset.
+I_DIM, I_NB, I_SHIFT, I_HI_INCL, I_PERSP, I_RECT, I_SEED, I_DEPTH = 0, 3, 6, 7, 10, 11, 15, 16
+#: Threads of the call (numba.get_num_threads() inside a kernel would stop numba caching it).
+I_THREADS = 17
+N_IPAR = 18
+#: Palette columns per set and index (``pal``), one 64-byte line per (set, index), in
+#: three vector-aligned groups by the index that selects them: TF rgba (scalar) |
+#: tone rgb, sil, spec rgb, pad (direction) | G1, G2, pad, pad (magnitude). A
+#: corner adds each group with one vector multiply-add (:mod:`cluster.node.cpu.simd`).
+COLS = 16
+C_TF, C_TONE, C_SIL, C_SPEC, C_G1, C_G2 = 0, 4, 7, 8, 12, 13
+C_DIR, C_MAG = 4, 12
+#: Per-set values (``setv``): position axis times 255 / (2 radius) (so Pos's table
+#: coordinate is ``p . axis' + 127.5``), Pos on?, constant Pos rgba, silhouette colour.
+S_AXIS, S_POS_ON, S_POS, S_SIL = 0, 4, 5, 9
+N_SETV = 12
+#: Pos table (``pos``) per set and entry: rgba, then the step to the next entry's rgba.
+POS_COLS = 8
+#: Edge of the super-blocks (in skip blocks) whose projections bound each ray's walk.
+SUPER = 2
