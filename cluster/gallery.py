@@ -25,7 +25,7 @@ from PIL import Image, ImageDraw
 
 from cluster.errors import UserError
 from cluster.node import create_context
-from cluster.node.offline import OfflineRenderer
+from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8
 from cluster.style import Style, View, merge_patch, presets
 from cluster.volume import load, resolve

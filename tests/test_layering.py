@@ -127,7 +127,8 @@ def test_library_code_never_reaches_the_command_line(name):
 
 
 def test_import_graph_sees_function_level_and_relative_imports():
-    assert "cluster.node.offline" in GRAPH["cluster.commands.render"]  # inside run()
+    assert "cluster.offline" in GRAPH["cluster.commands.render"]
+    assert "cluster.node.cpu" in GRAPH["cluster.node.backend"]  # inside create_renderer()
     assert "cluster.volume.cache" in GRAPH["cluster.volume"]  # from .cache import resolve
     assert "cluster.service.launch" in _reachable("cluster.commands.launch")
     assert _is_cli("cluster.commands.serve") and not _is_cli("cluster.client")

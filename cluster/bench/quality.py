@@ -33,7 +33,7 @@ from PIL import Image
 from cluster.bench.image_metrics import mse, psnr, ssim
 from cluster.bench.report import Headline, pyplot, save_figure
 from cluster.gallery import DATA, VOLUMES
-from cluster.node.offline import OfflineRenderer
+from cluster.offline import OfflineRenderer
 from cluster.reference.exact import (
     REFERENCE_SAMPLING,
     SOURCES,

@@ -26,7 +26,7 @@ import numpy as np
 
 from cluster.bench import DATA
 from cluster.bench.report import Headline, pyplot, save_figure
-from cluster.node.offline import OfflineRenderer
+from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8
 from cluster.protocol.quality import Quality
 from cluster.style import Style, View, presets

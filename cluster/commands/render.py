@@ -29,7 +29,7 @@ import numpy as np
 from cluster.errors import UserError, check_writable
 from cluster.movies.keyframes import load_animation
 from cluster.movies.writer import MOVIE_SUFFIXES, MovieWriter, check_fps, check_movie_path
-from cluster.node.offline import OfflineRenderer
+from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8  # the one float -> 8-bit step (served frames too)
 from cluster.style import check_style_arg, load_style, load_view
 from cluster.volume import resolve

@@ -94,7 +94,7 @@ def test_bad_animations_name_the_key(doc, needle):
 
 
 def _offline(views_styles):
-    from cluster.node.offline import OfflineRenderer
+    from cluster.offline import OfflineRenderer
     from cluster.protocol.pixels import to_rgb8
     from cluster.volume import resolve
 

@@ -34,7 +34,7 @@ import pytest
 from PIL import Image
 
 from cluster.cli import main
-from cluster.node.offline import OfflineRenderer
+from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8
 from cluster.protocol.quality import DRAFT, Quality
 from cluster.style import View, presets

@@ -49,7 +49,7 @@ def test_refinement_is_the_running_mean_of_the_passes():
 
 @pytest.mark.gl
 def test_refinement_error_falls_as_passes_accumulate(ctx, npr_cache):
-    from cluster.node.offline import OfflineRenderer
+    from cluster.offline import OfflineRenderer
     from cluster.protocol.pixels import to_rgb8
     from cluster.style import View, presets
     from cluster.volume import resolve

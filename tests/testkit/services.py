@@ -113,7 +113,7 @@ def feature_style(value_range: list[float]) -> dict[str, Any]:
 
 def render_offline(path: str | Path, view: dict[str, Any], style: dict[str, Any]) -> np.ndarray:
     """The frame as ``npr-cluster render`` makes it (its OfflineRenderer), RGB8."""
-    from cluster.node.offline import OfflineRenderer
+    from cluster.offline import OfflineRenderer
     from cluster.protocol.pixels import to_rgb8
     from cluster.style import Style, View
 

@@ -1,7 +1,16 @@
-"""Every brick of a prepared file, rendered in turn (one shared GL context) and composited.
+"""The offline render pipeline: every brick of a prepared file, rendered in turn and composited.
 
-The offline path of ``npr-cluster render``, the gallery and the tests that
-compare a served frame with an offline one.
+::
+
+    prepared .h5 --open_prepared--> bricks --cluster.node.create_renderer--> one renderer each
+    style + view + quality --frame_inputs--> palettes, camera
+        --each renderer--> SparseImage per brick --composite_serial (visibility order)-->
+        one pass --Refinement (style.passes jittered passes)--> the still
+
+The path of ``npr-cluster render``, the gallery, the quality and refinement
+benchmarks and the tests that compare a served frame with an offline one. GL
+renderers share one context (node, compositing and style together: a
+pipeline, so it lives above them).
 """
 
 from __future__ import annotations
@@ -10,6 +19,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from cluster import node
+from cluster.compositing import composite_serial, visibility_order
+from cluster.style.refinement import Refinement
+from cluster.style.sampling import frame_inputs
+from cluster.volume import open_prepared
 
 
 class OfflineRenderer:
@@ -20,15 +35,13 @@ class OfflineRenderer:
     """
 
     def __init__(self, prepared_path: str | Path, ctx: Any = None, backend: str = "auto") -> None:
-        from cluster.node import RendererError, create_context, create_renderer
-        from cluster.volume import open_prepared
-
         self._own_ctx = ctx is None
         self.ctx = ctx
         if ctx is None and backend != "cpu":
             try:
-                self.ctx = create_context()
-            except RendererError:
+                # (looked up on the package at call time, so a test can stand in for GL)
+                self.ctx = node.create_context()
+            except node.RendererError:
                 if backend == "gl":
                     raise
         self.renderers: list[Any] = []
@@ -36,7 +49,7 @@ class OfflineRenderer:
             with open_prepared(prepared_path) as pf:
                 self.meta = pf.meta
                 for i in range(self.meta.workers):
-                    r = create_renderer(pf.brick(i), self.meta, backend, self.ctx)
+                    r = node.create_renderer(pf.brick(i), self.meta, backend, self.ctx)
                     self.renderers.append(r)
         except Exception:
             self.release()
@@ -47,9 +60,6 @@ class OfflineRenderer:
 
         The image is ``(H, W, 4)`` float32 at the frame's grid (reduced for a draft).
         """
-        from cluster.compositing import composite_serial, visibility_order
-        from cluster.style.sampling import frame_inputs
-
         pal, cam = frame_inputs(style, view, self.meta, quality)
         images = [r.render(pal, cam, seed=quality.seed) for r in self.renderers]
         order = visibility_order(self.meta.tree, cam)
@@ -58,11 +68,9 @@ class OfflineRenderer:
     def render(self, style: Any, view: Any) -> tuple[np.ndarray, Any]:
         """The refined still (mean of ``style.passes`` jittered passes) and its palettes.
 
-        The same :class:`~cluster.compositing.Refinement` the service's host uses,
-        so an offline still equals the served final still.
+        The same :class:`~cluster.style.refinement.Refinement` the service's host
+        uses, so an offline still equals the served final still.
         """
-        from cluster.style.refinement import Refinement
-
         refinement = Refinement(style.passes)
         while not refinement.done:
             image, pal = self.render_pass(style, view, refinement.next_quality())
