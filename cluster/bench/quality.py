@@ -34,18 +34,9 @@ from cluster.bench.image_metrics import mse, psnr, ssim
 from cluster.bench.report import Headline, pyplot, save_figure
 from cluster.gallery import DATA, VOLUMES
 from cluster.offline import OfflineRenderer
-from cluster.reference.exact import (
-    REFERENCE_SAMPLING,
-    SOURCES,
-    Sources,
-    _lights,
-    brick_grid,
-    compiled_available,
-    curve,
-    input_grid,
-    octahedral,
-    render_exact,
-)
+from cluster.reference.exact import REFERENCE_SAMPLING, compiled_available, render_exact
+from cluster.reference.exact_classify import _lights, curve, octahedral
+from cluster.reference.exact_grid import SOURCES, Sources, brick_grid, input_grid
 from cluster.style import Camera, Style, View, build_palettes
 from cluster.style import presets as preset_docs
 from cluster.style.palettes import silhouette_curve

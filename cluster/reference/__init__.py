@@ -1,13 +1,17 @@
-"""Independent numpy renderer of the rendering model (docs/contract.md#rendering-model).
+"""Independent renderers of the rendering model (docs/contract.md#rendering-model).
 
-Owns :func:`render_brick`, used by tests to check the GL renderer on small
-volumes and images::
+Owns :func:`render_brick` (``render.py``, numpy), used by tests to check both
+brick renderers on small volumes and images::
 
     Brick texels --post-classify (palettes at 8 neighbours, trilinear)--> units
         --the two passes per set, P2_K over P1_K ... over P1_1--> sample
         --front to back over the global plane lattice--> SparseImage
 
-It shares only :mod:`cluster.style` (palettes, camera) with the GL renderer.
+and the exact float64 frame of the quality benchmark (``exact.py``: grids and
+error-source switches in ``exact_grid.py``, unit classification in
+``exact_classify.py``, the ray loop in numpy or compiled with numba in
+``exact_kernel.py``, imported only when that loop runs). They share only
+:mod:`cluster.style` (palettes, camera, opacity correction) with the renderers.
 """
 
 from cluster.reference.render import classify, render_brick, shade

@@ -1,9 +1,10 @@
-"""The ray loop of :mod:`cluster.reference.exact` compiled with numba (the bench extra).
+"""The ray loop of :mod:`cluster.reference.exact` compiled with numba.
 
-The same lattice, ownership, trilinear blend, passes and front-to-back ``over``
-as :func:`cluster.reference.exact.march`, one ray per loop iteration, so a
-sampling-1/8 frame of a 256^3 volume takes seconds instead of minutes.
-``tests/test_reference_exact.py`` checks it against the numpy loop.
+The same lattice, ownership, trilinear blend, passes, opacity correction
+(:func:`cluster.style.opacity.correct_opacity`, compiled in) and front-to-back
+``over`` as :func:`cluster.reference.exact.march`, one ray per loop iteration,
+so a sampling-1/8 frame of a 256^3 volume takes seconds instead of minutes.
+``tests/reference/test_reference_exact.py`` checks it against the numpy loop.
 """
 
 # mypy: disable-error-code="no-any-return,no-untyped-def"

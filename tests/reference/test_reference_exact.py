@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from cluster.bench.image_metrics import psnr, ssim
-from cluster.reference import exact
-from cluster.reference.exact import Sources, brick_grid, input_grid, render_exact
+from cluster.reference import exact, exact_classify, exact_grid
+from cluster.reference.exact import render_exact
+from cluster.reference.exact_grid import Sources, brick_grid, input_grid
 from cluster.reference.render import render_brick
 from cluster.style import Camera, Style, View, build_palettes, piecewise, presets
 from cluster.volume import Volume, direction_index, load, prepare
@@ -144,13 +145,13 @@ def test_spacing_on_uses_the_styles_sampling():
 def test_curve_is_piecewise_steps_included():
     pts = [[0, 0, 1], [0.3, 1, 0], [0.3, 0.2, 0.5], [1, 0.4, 0.4]]
     x = np.concatenate([np.linspace(-0.5, 1.5, 201), [0.3, 0.0, 1.0]])
-    np.testing.assert_allclose(exact.curve(pts, x), piecewise(pts, x), atol=1e-12)
+    np.testing.assert_allclose(exact_classify.curve(pts, x), piecewise(pts, x), atol=1e-12)
 
 
 def test_sources_helpers():
     assert Sources.product().without("codebook") == Sources(True, True, False, True, True)
     assert Sources.only("spacing") == Sources(spacing=True)
-    assert set(exact.SOURCES) == set(Sources.__dataclass_fields__)
+    assert set(exact_grid.SOURCES) == set(Sources.__dataclass_fields__)
 
 
 # --------------------------------------------------------------- PSNR and SSIM
@@ -184,11 +185,11 @@ def test_octahedral_code_is_within_a_degree_of_every_direction():
     from cluster.volume.codebook import random_directions
 
     v = random_directions(20000, seed=4)
-    d = exact.octahedral(v)
+    d = exact_classify.octahedral(v)
     err = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", d, v), -1, 1)))
     assert err.max() < 1.0 and err.mean() < 0.4  # the 240 codebook: 5 deg mean, 10.5 max
     axes = np.vstack([np.eye(3), -np.eye(3)])  # 0 falls between two codes: half a step off
-    cos = np.einsum("ij,ij->i", exact.octahedral(axes), axes)
+    cos = np.einsum("ij,ij->i", exact_classify.octahedral(axes), axes)
     assert np.all(np.degrees(np.arccos(np.minimum(cos, 1))) < 0.5)
 
 
