@@ -45,8 +45,8 @@ from cluster.bench.render_report import headlines, plot
 from cluster.bench.vtk_peer import vtk_session
 from cluster.node import BrickRenderer, choose_backend, create_context
 from cluster.node.backend import numba_available
-from cluster.node.gl.context import describe
 from cluster.node.cpu import CpuBrickRenderer
+from cluster.node.gl.context import describe
 from cluster.style import Camera, Style, View, build_palettes, presets
 from cluster.volume import open_prepared, resolve
 

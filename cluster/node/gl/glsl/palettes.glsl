@@ -1,5 +1,5 @@
 // Palette access: 256-entry RGBA float rows, five per enabled set (see
-// cluster/node/packing.py) plus one row whose .a is the max TF alpha over sets.
+// cluster/node/gl/packing.py) plus one row whose .a is the max TF alpha over sets.
 //   SETPAL_K(unit, index)  row `unit` of set SET_K (shade_set.glsl defines SET_K):
 //                          0 TF rgba | 1 tone rgb + sil | 2 spec rgb | 3 (G1, G2) | 4 Pos rgba
 //   ANYPAL(index)          .a = max over sets of TF alpha
