@@ -6,7 +6,8 @@ Every pixel's ray meets the planes of the global lattice ``dot(p, forward) =
 ``<=`` on the volume's outer upper faces) are classified unit by unit at their 8 texel
 neighbours and blended trilinearly (post-classification), combined per set
 and pass, and composited front to back (smallest ``n`` nearest). Written
-independently of the GL shader; it shares only the palettes and the camera.
+independently of the brick renderers; it shares only :mod:`cluster.style` with
+them (the palettes, the camera and the opacity correction).
 """
 
 from __future__ import annotations

@@ -1,4 +1,9 @@
-"""Helpers for the GL renderer tests: a shared EGL context and tiny volumes."""
+"""Helpers for the brick renderer tests: tiny volumes and bricks, views, styles, diff images.
+
+``gl_frame`` builds ``cluster.node.BrickRenderer`` at call time, so a module that
+adopts the GL tests with the CPU backend standing in (``testkit.stand_in``) gets
+the CPU renderer there.
+"""
 
 from __future__ import annotations
 

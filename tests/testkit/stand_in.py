@@ -6,7 +6,9 @@ calling test module and adds a module-scoped autouse fixture that replaces
 :class:`cluster.node.cpu.CpuBrickRenderer` (the GL context argument is
 ignored), so every ``BrickRenderer(...)`` in those tests builds the CPU
 renderer. Tests that never build a renderer (reference-only checks) are left
-out: their module already runs them.
+out: their module already runs them. The patch reaches only a lookup made while
+the test runs: the GL tests (and ``testkit.scenes.gl_frame``) therefore import
+``BrickRenderer`` from ``cluster.node`` inside the test, not at module top.
 """
 
 from __future__ import annotations
@@ -15,6 +17,9 @@ import inspect
 from typing import Any
 
 import pytest
+
+import cluster.node
+from cluster.node.cpu import CpuBrickRenderer
 
 
 def _uses_renderer(obj: Any) -> bool:
@@ -34,9 +39,6 @@ def adopt(namespace: dict[str, Any], module: Any) -> None:
 
     @pytest.fixture(scope="module", autouse=True)
     def cpu_stands_in_for_gl():
-        import cluster.node
-        from cluster.node.cpu import CpuBrickRenderer
-
         def make(brick: Any, meta: Any, ctx: Any = None, **kw: Any) -> CpuBrickRenderer:
             return CpuBrickRenderer(brick, meta)
 
