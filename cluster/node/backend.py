@@ -101,8 +101,8 @@ def create_renderer(
     if chosen == "cpu":
         if own is not None:
             own.release()
-        # deferred: the CPU backend imports numba and loads its kernels (seconds);
-        # importing cluster.node does neither
+        # deferred: the CPU backend imports numba and llvmlite, which a GL node
+        # never needs; importing cluster.node imports neither
         from cluster.node.cpu import CpuBrickRenderer
 
         return CpuBrickRenderer(brick, meta, threads=threads)

@@ -107,8 +107,8 @@ def _shade(cls: _Classified, grid: Grid, pal: Palettes, p: np.ndarray) -> np.nda
 def _compiled(
     grid: Grid, cls: _Classified, pal: Palettes, o: np.ndarray, d: np.ndarray, span: tuple[Any, ...]
 ) -> np.ndarray:
-    # deferred: the compiled loop imports numba (seconds); the numpy loop and
-    # importing this module need none
+    # deferred: the compiled loop imports numba; the numpy loop, and importing
+    # this module, need none
     from cluster.reference.exact_kernel import N_SLOTS, SLOTS, march_rays
 
     k = pal.count

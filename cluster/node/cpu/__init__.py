@@ -9,8 +9,10 @@
     layout    offsets into the kernels' flat parameter arrays
     simd      vector multiply-adds (LLVM intrinsics) for the palette blend
 
-Importing this package imports numba (and loads the compiled kernels);
-:func:`cluster.node.create_renderer` imports it only when the CPU backend is chosen.
+Importing this package imports numba; the kernels are compiled (or loaded from
+numba's cache beside them) on first use, which :func:`warm_up` does when a
+renderer is built. :func:`cluster.node.create_renderer` imports this package
+only when the CPU backend is chosen.
 """
 
 from cluster.node.cpu.renderer import CpuBrickRenderer, default_threads, max_threads, warm_up

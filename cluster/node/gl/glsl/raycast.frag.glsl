@@ -26,7 +26,8 @@ uniform vec3 u_forward;
 uniform vec3 u_right;
 uniform vec3 u_up;
 uniform int u_perspective;
-uniform vec2 u_half;           // ortho: half extents; perspective: tan(fov/2) * (W/H, 1)
+uniform vec2 u_half;           // Camera.half_extent(): ortho: half extents; perspective:
+                               // tan(fov/2) * (W/H, 1)
 uniform vec2 u_size;           // frame W, H
 uniform ivec2 u_rect_origin;   // rect x0 and y0 (y0 counted from the top)
 uniform int u_rect_h;
