@@ -1,65 +1,53 @@
-"""Package boundaries: one package owns each outside system (docs/architecture.md)."""
+"""What import-linter cannot say about the layers (docs/architecture.md, "Layers").
+
+`make lint` runs import-linter on the contracts in pyproject.toml (which
+package may import which). This file checks the rest:
+
+- each outside system (moderngl, zmq, mpi4py, ...) is imported by its owners only;
+- the pure packages import no outside system at all;
+- no import cycle between any two files, counting imports inside functions;
+- imports of our own modules sit at module top, but for a few deferred ones,
+  each with a comment that says why;
+- no file under cluster/ is longer than the house limit;
+- the host loop and its synthetic workers run without MPI and without GL.
+"""
 
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 PKG = Path(__file__).resolve().parent.parent / "cluster"
+MODULES = sorted(PKG.rglob("*.py"))
 
-# outside system -> the modules (path prefixes under cluster/) allowed to import it
+#: outside system -> the modules (path prefixes under cluster/) allowed to import it
 OWNERS = {
     "moderngl": ("node/gl/",),
     "glcontext": ("node/gl/",),
+    "numba": ("node/cpu/", "node/backend.py", "reference/exact_kernel.py"),  # backend: a probe
+    "llvmlite": ("node/cpu/",),
     "zmq": ("host/front.py", "client/", "web/", "security.py"),
-    "mpi4py": ("host/", "service/", "commands/serve.py", "bench/"),
+    "mpi4py": ("service/", "bench/"),
+    "aiohttp": ("web/",),
     "imageio": ("movies/",),
     "jupyter_rfb": ("notebook/",),
     "ipywidgets": ("notebook/",),
+    "vtk": ("bench/vtk_peer.py",),
 }
-# packages that must stay pure numpy: no GL, no MPI, no sockets
-PURE = ("volume/", "style/", "compositing/", "reference/")
+#: packages that stay numpy (and h5py/scipy for files and filters): no GL, MPI or sockets
+PURE = ("volume/", "style/", "compositing/", "protocol/", "summary.py", "errors.py")
+#: the most imports of our own modules that may sit inside functions, package-wide
+MAX_DEFERRED = 15
+#: the longest a file under cluster/ may be (docs/architecture.md, "House rules")
+MAX_LINES = 450
 
 
-def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text(), filename=str(path))
-    names: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(a.name.split(".")[0] for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module.split(".")[0])
-    return names
-
-
-MODULES = sorted(PKG.rglob("*.py"))
-
-
-@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PKG)))
-def test_outside_systems_are_imported_by_their_owners_only(path):
-    rel = path.relative_to(PKG).as_posix()
-    imported = _imports(path)
-    for system, owners in OWNERS.items():
-        if system in imported:
-            assert rel.startswith(owners), f"{rel} imports {system}; only {owners} may"
-    if rel.startswith(PURE):
-        assert not imported & set(OWNERS), f"{rel} must stay pure numpy"
-        assert "cluster" not in imported or not any(
-            isinstance(n, ast.ImportFrom) and n.module and n.module.startswith(bad)
-            for n in ast.walk(ast.parse(path.read_text()))
-            for bad in ("cluster.node", "cluster.host", "cluster.web", "cluster.client")
-        ), f"{rel} (pure) imports a GL/socket package"
-
-
-def test_layering_check_sees_the_renderer():
-    """Guard against the test silently checking nothing."""
-    assert "moderngl" in _imports(PKG / "node" / "gl" / "renderer.py")
-    assert len(MODULES) > 40
-
-
-# ------------------------------------------------------------ the CLI is on top
+def _rel(path: Path) -> str:
+    return path.relative_to(PKG).as_posix()
 
 
 def _module_name(path: Path) -> str:
@@ -70,14 +58,33 @@ def _module_name(path: Path) -> str:
 NAMES = {_module_name(p): p for p in MODULES}
 
 
-def _cluster_imports(path: Path) -> set[str]:
-    """Every ``cluster`` module ``path`` imports (function-level imports too),
-    with the packages Python imports on the way (``cluster.a`` for ``cluster.a.b``)."""
+def _outside_imports(path: Path) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module.split(".")[0])
+    return names - {"cluster"}
+
+
+@pytest.mark.parametrize("path", MODULES, ids=_rel)
+def test_outside_systems_are_imported_by_their_owners_only(path):
+    rel = _rel(path)
+    imported = _outside_imports(path)
+    for system, owners in OWNERS.items():
+        if system in imported:
+            assert rel.startswith(owners), f"{rel} imports {system}; only {owners} may"
+    if rel.startswith(PURE):
+        assert not imported & set(OWNERS), f"{rel} must import no GL, MPI or sockets"
+
+
+def _project_imports(path: Path) -> list[tuple[ast.AST, list[str]]]:
+    """Every import statement of ``path`` naming our modules, with the modules it names."""
     me = _module_name(path)
     package = me if path.name == "__init__.py" else me.rpartition(".")[0]
-    found: set[str] = set()
+    found = []
     for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
-        targets: list[str] = []
         if isinstance(node, ast.Import):
             targets = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -85,66 +92,121 @@ def _cluster_imports(path: Path) -> set[str]:
             if node.level:
                 anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
                 base = ".".join([*anchor, base] if base else anchor)
-            targets = [base] + [f"{base}.{a.name}" for a in node.names]
-        for target in targets:
-            parts = target.split(".")
-            for i in range(1, len(parts) + 1):
-                name = ".".join(parts[:i])
-                if name in NAMES:
-                    found.add(name)
-    return found - {me}
+            targets = [
+                f"{base}.{a.name}" if f"{base}.{a.name}" in NAMES else base for a in node.names
+            ]
+        else:
+            continue
+        named = sorted({t for t in targets if t in NAMES and t != me})
+        if named:
+            found.append((node, named))
+    return found
 
 
-GRAPH = {name: _cluster_imports(path) for name, path in NAMES.items()}
+GRAPH = {name: {t for _, ts in _project_imports(p) for t in ts} for name, p in NAMES.items()}
 
 
-def _reachable(start: str) -> set[str]:
-    seen: set[str] = set()
-    todo = [start]
-    while todo:
-        for nxt in GRAPH[todo.pop()]:
-            if nxt not in seen:
-                seen.add(nxt)
-                todo.append(nxt)
-    return seen
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
 
 
-def _is_cli(name: str) -> bool:
-    return (
-        name == "cluster.cli" or name == "cluster.commands" or name.startswith("cluster.commands.")
-    )
+def test_no_import_cycle_between_files():
+    assert _cycles(GRAPH) == []
 
 
-LIBRARY = sorted(n for n in NAMES if not _is_cli(n))
+def test_the_cycle_check_finds_a_cycle():
+    """Guard against the check above silently checking nothing."""
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert "cluster.protocol.messages" in GRAPH["cluster.host.service"]
+    assert "cluster.node.cpu" in GRAPH["cluster.node.backend"]  # an import inside a function
 
 
-@pytest.mark.parametrize("name", LIBRARY)
-def test_library_code_never_reaches_the_command_line(name):
-    """Only cluster/commands/ and cluster/cli.py may import cluster.commands, directly
-    or through anything they import (docs/architecture.md, "Ownership rules")."""
-    bad = sorted(n for n in _reachable(name) if _is_cli(n))
-    assert not bad, f"{name} imports (transitively) {bad}"
+def _deferred() -> list[tuple[str, int, bool]]:
+    """(module, line, has a comment saying why) of each in-function import of our modules."""
+    found = []
+    for name, path in NAMES.items():
+        lines = path.read_text().splitlines()
+        tree = ast.parse("\n".join(lines), filename=str(path))
+        in_functions = {
+            id(n)
+            for f in ast.walk(tree)
+            if isinstance(f, ast.FunctionDef | ast.AsyncFunctionDef)
+            for n in ast.walk(f)
+        }
+        for node, _ in _project_imports(path):
+            if id(node) not in in_functions:
+                continue
+            k = node.lineno - 2
+            comment = []
+            while k >= 0 and lines[k].strip().startswith("#"):
+                comment.append(lines[k])
+                k -= 1
+            found.append((name, node.lineno, any("deferred:" in c for c in comment)))
+    return found
 
 
-def test_import_graph_sees_function_level_and_relative_imports():
-    assert "cluster.offline" in GRAPH["cluster.commands.render"]
-    assert "cluster.node.cpu" in GRAPH["cluster.node.backend"]  # inside create_renderer()
-    assert "cluster.volume.cache" in GRAPH["cluster.volume"]  # from .cache import resolve
-    assert "cluster.service.launch" in _reachable("cluster.commands.launch")
-    assert _is_cli("cluster.commands.serve") and not _is_cli("cluster.client")
+def test_imports_of_our_modules_are_at_module_top_but_a_few_that_say_why():
+    deferred = _deferred()
+    assert len(deferred) <= MAX_DEFERRED, deferred
+    silent = [f"{m}:{line}" for m, line, why in deferred if not why]
+    assert not silent, f"in-function imports without a '# deferred: why' comment: {silent}"
 
 
-def test_the_host_loop_runs_without_mpi():
-    """Importing the host loop and its synthetic workers starts no MPI (and no GL)."""
-    import subprocess
-    import sys
+@pytest.mark.parametrize("path", MODULES, ids=_rel)
+def test_files_stay_short(path):
+    count = len(path.read_text().splitlines())
+    assert count <= MAX_LINES, f"{_rel(path)} has {count} lines (at most {MAX_LINES})"
 
+
+def test_the_host_loop_runs_without_mpi_or_gl():
+    """Importing the host loop and its synthetic workers starts no MPI and loads no GL."""
     code = (
         "import sys, cluster.host.service, cluster.service.local; "
-        "print(sorted(m for m in ('mpi4py', 'moderngl') if m in sys.modules))"
+        "print(sorted(m for m in ('mpi4py', 'moderngl', 'numba') if m in sys.modules))"
     )
     run = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=PKG.parent, timeout=60
     )
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "[]"
+
+
+def test_the_command_line_starts_no_mpi():
+    """`npr-cluster --help` imports every command module; none of them may start MPI."""
+    code = "import sys, cluster.cli; cluster.cli.build_parser(); print('mpi4py.MPI' in sys.modules)"
+    run = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=PKG.parent, timeout=60
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "False"
