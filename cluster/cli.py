@@ -11,8 +11,8 @@ import argparse
 import importlib
 import sys
 
-from cluster.version import __version__
 from cluster.errors import InternalError, UserError
+from cluster.version import __version__
 
 # Order here is the order in ``--help``.
 COMMANDS = [

@@ -30,7 +30,6 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
-from cluster.version import __version__
 from cluster.host.delivery import Delivery
 from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
@@ -49,6 +48,7 @@ from cluster.protocol import messages as P
 from cluster.protocol.pixels import to_rgb8
 from cluster.protocol.quality import MAX_SPACING, RATIOS, Quality
 from cluster.style.refinement import Refinement, still_pass
+from cluster.version import __version__
 
 __all__ = ["CachedFrame", "HostService", "WorkerFailure", "WorkerStartError"]
 
