@@ -11,13 +11,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from cluster import security
-from cluster.client import Client, ClientTimeout
-from testkit.services import feature_style
+# Run as a script inside a namespace: tests/ (for testkit) is not on the path there.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cluster import security  # noqa: E402
+from cluster.client import Client, ClientTimeout  # noqa: E402
+from testkit.services import feature_style  # noqa: E402
 
 
 def main() -> None:
