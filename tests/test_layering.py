@@ -28,7 +28,13 @@ MODULES = sorted(PKG.rglob("*.py"))
 OWNERS = {
     "moderngl": ("node/gl/",),
     "glcontext": ("node/gl/",),
-    "numba": ("node/cpu/", "node/backend.py", "reference/exact_kernel.py"),  # backend: a probe
+    # node/backend.py only probes whether numba imports; the reference's kernels are numba
+    "numba": (
+        "node/cpu/",
+        "node/backend.py",
+        "reference/exact_kernel.py",
+        "reference/continuous_kernel.py",
+    ),
     "llvmlite": ("node/cpu/",),
     "zmq": ("host/front.py", "client/", "web/", "security.py"),
     "mpi4py": ("service/", "bench/"),

@@ -19,7 +19,7 @@ import numpy as np
 from cluster.compositing import SparseImage
 from cluster.style.camera import Camera
 from cluster.style.opacity import correct_opacity
-from cluster.style.palettes import Palettes
+from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes, silhouette_curve
 from cluster.style.sampling import jitter_image
 from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
 
@@ -88,9 +88,68 @@ def classify(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray
     return out
 
 
+def _lerp_rows(table: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``table`` (K, 256, ...) read at fractional entries ``x`` (S,) in [0, 255], per set."""
+    i0 = np.minimum(np.floor(x).astype(np.int64), 254)
+    f = x - i0
+    f = f.reshape((1, -1) + (1,) * (table.ndim - 2))
+    return np.asarray(table[:, i0] * (1.0 - f) + table[:, i0 + 1] * f)
+
+
+def classify_interpolated(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray]:
+    """The interpolated classification (docs/contract.md#classification) at ``p`` ``(S, 3)``.
+
+    The 8 texel neighbours' index, magnitude byte and magnitude-weighted normal
+    are blended trilinearly first; the units then read the blended index and
+    magnitude at fractional table entries and light the blended normal. Same
+    keys and shapes as :func:`classify`.
+    """
+    origin = np.asarray(brick.origin_xyz, dtype=np.float64)
+    step = np.asarray(brick.step_xyz, dtype=np.float64)
+    shape_xyz = np.array(brick.scalar.shape[::-1])
+    t = (p - origin) / step
+    base = np.floor(t)
+    frac = t - base
+    base = base.astype(np.int64)
+    normals = np.asarray(pal.normals, dtype=np.float64)
+    s_bar = np.zeros(len(p))
+    m_bar = np.zeros(len(p))
+    g_bar = np.zeros((len(p), 3))
+    for corner in range(8):
+        offs = np.array([(corner >> a) & 1 for a in range(3)])
+        idx = np.clip(base + offs, 0, shape_xyz - 1)
+        w = np.prod(np.where(offs == 1, frac, 1.0 - frac), axis=1)
+        zyx = (idx[:, 2], idx[:, 1], idx[:, 0])
+        m = brick.magnitude[zyx].astype(np.float64)
+        s_bar += w * brick.scalar[zyx]
+        m_bar += w * m
+        g_bar += (w * m / 255.0)[:, None] * normals[brick.direction[zyx]]
+    length = np.sqrt((g_bar * g_bar).sum(axis=1))
+    lit = length >= MIN_NORMAL_LENGTH
+    n = g_bar / np.where(lit, length, 1.0)[:, None]
+    ndl, ndv, ndh = (n @ np.asarray(pal.lights, dtype=np.float64).T).T
+    k = pal.count
+    tone = _lerp_rows(pal.tone_nl, np.clip((ndl + 1.0) * 127.5, 0.0, 255.0))
+    tone = np.where(lit[None, :, None], tone, pal.tone[:, 255][:, None, :])
+    width, fade, opacity = (pal.sil_params[:, i].astype(np.float64)[:, None] for i in range(3))
+    sil = np.where(lit[None, :], silhouette_curve(np.abs(ndv)[None, :], width, fade, opacity), 0.0)
+    strength, shininess = (pal.spec_params[:, i].astype(np.float64)[:, None] for i in range(2))
+    highlight = np.where(lit[None, :], strength * np.maximum(ndh, 0.0)[None, :] ** shininess, 0.0)
+    spec = highlight[:, :, None] * pal.spec_color[:, None, :]
+    assert tone.shape[0] == k
+    return {
+        "tf": _lerp_rows(pal.tf, s_bar),
+        "tone": tone,
+        "sil": sil,
+        "spec": spec,
+        "g1": _lerp_rows(pal.g1, m_bar),
+        "g2": _lerp_rows(pal.g2, m_bar),
+    }
+
+
 def shade(brick: Brick, pal: Palettes, p: np.ndarray) -> np.ndarray:
     """Premultiplied RGBA ``(S, 4)`` of samples at world points ``p`` (all owned)."""
-    u = classify(brick, pal, p)
+    u = classify_interpolated(brick, pal, p) if pal.interpolated else classify(brick, pal, p)
     r = pal.radius
     z = np.clip((p @ pal.view_dir.astype(np.float64) + r) / (2 * r), 0.0, 1.0)[:, None]
     depth = pal.depth_near + (pal.depth_far - pal.depth_near) * z  # (S, 3)

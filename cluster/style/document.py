@@ -22,6 +22,13 @@ from cluster.style import _check as ck
 from cluster.style.json_docs import merge_patch, plain, read_json, write_json
 
 MAX_SETS = 8
+#: How a sample is classified (docs/contract.md#classification): ``corners`` applies
+#: the palettes at the 8 texel neighbours and blends the results (the paper's
+#: paletted textures); ``interpolated`` blends the texel data first and classifies
+#: the blended value and normal once. The default was chosen by measurement
+#: (docs/performance.md, "Classification").
+CLASSIFICATIONS = ("corners", "interpolated")
+DEFAULT_CLASSIFICATION = "corners"
 #: Refinement passes of a still (``passes``): the range, and the default
 #: chosen by measurement (docs/performance.md, "Refinement passes").
 MAX_PASSES = 64
@@ -264,10 +271,11 @@ class Style:
     depth_cue: DepthCue = field(default_factory=DepthCue)
     sets: tuple[RenderSet, ...] = (RenderSet(),)
     passes: int = DEFAULT_PASSES
+    classification: str = DEFAULT_CLASSIFICATION
 
     @classmethod
     def from_dict(cls, d: Any) -> Style:
-        names = ["background", "light", "sampling", "depth_cue", "sets", "passes"]
+        names = ["background", "light", "sampling", "depth_cue", "sets", "passes", "classification"]
         d = ck.mapping(d, "", E, names)
         base = cls()
         background = ck.colour(d.get("background", base.background), "background", E)
@@ -281,7 +289,10 @@ class Style:
             items = ck.array(d["sets"], "sets", E, min_len=1, max_len=MAX_SETS)
             sets = tuple(RenderSet.parse(s, f"sets[{i}]", i) for i, s in enumerate(items))
         passes = ck.integer(d.get("passes", base.passes), "passes", E, 1, MAX_PASSES)
-        return cls(background, light, sampling, depth, sets, passes)
+        classification = ck.choice(
+            d.get("classification", base.classification), "classification", E, CLASSIFICATIONS
+        )
+        return cls(background, light, sampling, depth, sets, passes, classification)
 
     @classmethod
     def from_json(cls, path: str | Path) -> Style:

@@ -13,13 +13,23 @@ G = 1, Pos = 1) so renderers never branch on "enabled". Table layout is the
     i / 255               --position points-->            pos  (K, 256, 4)
 
 Directions ``j >= 240`` (255 = "no gradient") take Tone(0), Sil = 0, Spec = 0.
+
+The ``interpolated`` classification (docs/contract.md#classification) reads
+the same ``tf``, ``g1``, ``g2`` and ``pos`` tables at fractional entries and,
+instead of the per-direction tables, evaluates the lighting of the sample's
+own normal::
+
+    n . L  in [-1, 1]     --tone keys-->                  tone_nl   (K, 256, 3)
+    |n . V|               --sil_params (width, fade, opacity)
+    n . H                 --spec_params (strength, shininess), spec_color
+    direction index j     --codebook-->                   normals   (256, 3), 0 for j >= 240
 """
 
 from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -53,6 +63,14 @@ class Palettes:
     corr_exponent: float
     background: np.ndarray  # (3,)
     names: tuple[str, ...] = ()  # names of the enabled sets, in pass order
+    #: The interpolated classification's inputs (docs/contract.md#classification).
+    interpolated: bool = False
+    tone_nl: np.ndarray = field(default_factory=lambda: np.ones((1, 256, 3), np.float32))
+    sil_params: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
+    spec_params: np.ndarray = field(default_factory=lambda: np.zeros((1, 2), np.float32))
+    spec_color: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
+    lights: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
+    normals: np.ndarray = field(default_factory=lambda: np.zeros((256, 3), np.float32))
 
     @property
     def count(self) -> int:
@@ -119,6 +137,20 @@ def piecewise_many(curves: Sequence[tuple[Any, ...]], x: np.ndarray) -> np.ndarr
     w = np.minimum(np.maximum(w, 0.0), 1.0)[:, :, None]
     lo = pts[rows, i, 1:]
     return np.asarray(lo + w * (pts[rows, i + 1, 1:] - lo))
+
+
+#: An interpolated normal vector shorter than this (in units of the magnitude
+#: byte / 255) has no direction: the sample is lit as direction index 255 is
+#: (Tone(0), no silhouette, no highlight). docs/contract.md#classification.
+MIN_NORMAL_LENGTH = 1e-4
+
+#: Entries of the tone table over ``n . L``: entry i is ``n . L = -1 + 2 i / 255``.
+TONE_NL_ENTRIES = 256
+
+
+def tone_nl_x() -> np.ndarray:
+    """The ``n . L`` of each entry of ``Palettes.tone_nl``."""
+    return np.linspace(-1.0, 1.0, TONE_NL_ENTRIES)
 
 
 def _unit(v: Any) -> np.ndarray:
@@ -238,6 +270,12 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
     sp_color = np.array([rs.specular.color for rs in sets])
     spec[:, :n] = (strength * np.maximum(ndh, 0.0) ** shininess)[:, :, None] * sp_color[:, None]
 
+    tone_nl = np.ones((k, TONE_NL_ENTRIES, 3), dtype=np.float32)
+    if on:
+        tone_nl[on] = piecewise_many([sets[i].tone.keys for i in on], tone_nl_x())
+    table = np.zeros((256, 3), dtype=np.float32)
+    table[:n] = normals
+
     axis = np.tile(cam.forward, (k, 1))
     for i, rs in enumerate(sets):
         if rs.position.enabled:
@@ -266,6 +304,15 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
         corr_exponent=float(style.sampling),
         background=np.array(style.background, dtype=f32),
         names=names,
+        interpolated=style.classification == "interpolated",
+        tone_nl=tone_nl,
+        sil_params=np.stack([width[:, 0], fade[:, 0], (opacity * sil_on)[:, 0]], axis=1).astype(
+            f32
+        ),
+        spec_params=np.stack([strength[:, 0], shininess[:, 0]], axis=1).astype(f32),
+        spec_color=sp_color.astype(f32),
+        lights=np.stack([light, v, h]).astype(f32),
+        normals=table,
     )
 
 
