@@ -13,6 +13,7 @@ them (the palettes, the camera and the opacity correction).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -48,12 +49,8 @@ def _over(front: np.ndarray, back: np.ndarray) -> np.ndarray:
     return np.asarray(front + (1.0 - front[..., 3:4]) * back)
 
 
-def classify(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray]:
-    """Post-classified unit outputs at world points ``p`` ``(S, 3)``, per set.
-
-    Returns arrays with a leading set axis ``K``: ``tf`` (K, S, 4), ``tone``
-    (K, S, 3), ``sil`` (K, S), ``spec`` (K, S, 3), ``g1``, ``g2`` (K, S).
-    """
+def _corners(brick: Brick, p: np.ndarray) -> Iterator[tuple[np.ndarray, tuple[np.ndarray, ...]]]:
+    """The 8 texel neighbours of world points ``p`` ``(S, 3)``: (trilinear weight, (z, y, x))."""
     origin = np.asarray(brick.origin_xyz, dtype=np.float64)
     step = np.asarray(brick.step_xyz, dtype=np.float64)
     shape_xyz = np.array(brick.scalar.shape[::-1])
@@ -61,6 +58,19 @@ def classify(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray
     base = np.floor(t)
     frac = t - base
     base = base.astype(np.int64)
+    for corner in range(8):
+        offs = np.array([(corner >> a) & 1 for a in range(3)])
+        idx = np.clip(base + offs, 0, shape_xyz - 1)
+        w = np.prod(np.where(offs == 1, frac, 1.0 - frac), axis=1)
+        yield w, (idx[:, 2], idx[:, 1], idx[:, 0])
+
+
+def classify(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray]:
+    """Post-classified unit outputs at world points ``p`` ``(S, 3)``, per set.
+
+    Returns arrays with a leading set axis ``K``: ``tf`` (K, S, 4), ``tone``
+    (K, S, 3), ``sil`` (K, S), ``spec`` (K, S, 3), ``g1``, ``g2`` (K, S).
+    """
     k = pal.count
     s_n = len(p)
     out = {
@@ -71,11 +81,7 @@ def classify(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray
         "g1": np.zeros((k, s_n)),
         "g2": np.zeros((k, s_n)),
     }
-    for corner in range(8):
-        offs = np.array([(corner >> a) & 1 for a in range(3)])
-        idx = np.clip(base + offs, 0, shape_xyz - 1)
-        w = np.prod(np.where(offs == 1, frac, 1.0 - frac), axis=1)
-        zyx = (idx[:, 2], idx[:, 1], idx[:, 0])
+    for w, zyx in _corners(brick, p):
         s = brick.scalar[zyx]
         d = brick.direction[zyx]
         m = brick.magnitude[zyx]
@@ -104,22 +110,11 @@ def classify_interpolated(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[st
     magnitude at fractional table entries and light the blended normal. Same
     keys and shapes as :func:`classify`.
     """
-    origin = np.asarray(brick.origin_xyz, dtype=np.float64)
-    step = np.asarray(brick.step_xyz, dtype=np.float64)
-    shape_xyz = np.array(brick.scalar.shape[::-1])
-    t = (p - origin) / step
-    base = np.floor(t)
-    frac = t - base
-    base = base.astype(np.int64)
     normals = np.asarray(pal.normals, dtype=np.float64)
     s_bar = np.zeros(len(p))
     m_bar = np.zeros(len(p))
     g_bar = np.zeros((len(p), 3))
-    for corner in range(8):
-        offs = np.array([(corner >> a) & 1 for a in range(3)])
-        idx = np.clip(base + offs, 0, shape_xyz - 1)
-        w = np.prod(np.where(offs == 1, frac, 1.0 - frac), axis=1)
-        zyx = (idx[:, 2], idx[:, 1], idx[:, 0])
+    for w, zyx in _corners(brick, p):
         m = brick.magnitude[zyx].astype(np.float64)
         s_bar += w * brick.scalar[zyx]
         m_bar += w * m
