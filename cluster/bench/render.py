@@ -15,7 +15,12 @@ process CPU): every configuration keeps each frame's wall time
   view once GL is gone; ``cpu_beside_gl``: the same, timed view by view
   beside GL. ``backend`` is what ``create_renderer(backend="auto")`` picks
   here, and the three bars (1 set <= VTK fixed-point, 2 sets <= 1.3x 1 set,
-  8 sets <= 4x 1 set) are judged on it;
+  8 sets <= 4x 1 set) are judged on it. These are the ``corners``
+  classification (docs/contract.md#classification);
+- ``cpu_interp_1set``, ``cpu_interp_2sets``, ``cpu_interp_8sets``: the same
+  styles with the ``interpolated`` classification, in the same turns (bars:
+  1 set <= 0.6x VTK fixed-point, 2 sets <= 1.3x, 8 sets <= 3x its 1 set);
+  ``npr_interp_1set``: GL's interpolated frame beside GL's corners frames;
 - ``palette_modes``: the one-set frame with palettes in uniform buffers,
   a float texture and a storage buffer;
 - ``palettes_8sets_ms``: building the palettes of an 8-set style;
@@ -93,11 +98,12 @@ def _styles(meta: Any) -> dict[str, Any]:
         ],
     }
     eight = dict(base, sets=[dict(full, name=f"s{i}") for i in range(8)])
-    return {
-        "one": Style.from_dict(base),
-        "two": Style.from_dict(dict(base, sets=[full, second])),
-        "eight": Style.from_dict(eight),
-    }
+    docs = {"one": base, "two": dict(base, sets=[full, second]), "eight": eight}
+    styles = {}
+    for key, doc in docs.items():
+        styles[key] = Style.from_dict(dict(doc, classification="corners"))
+        styles[f"{key}_interp"] = Style.from_dict(dict(doc, classification="interpolated"))
+    return styles
 
 
 def _time_npr(renderer: Any, style: Any, views: list[Any], meta: Any) -> dict[str, float]:
@@ -189,6 +195,14 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
                 jobs: dict[str, tuple[Any, Any]] = {n: (r, styles[key]) for n, r in rs.items()}
                 for name, rec in _time_in_turn(jobs, views, meta).items():
                     results[f"{name}_{suffix}"] = rec
+            gl_interp = stack.enter_context(BrickRenderer(brick, meta, ctx))
+            _time_npr(gl_interp, styles["one_interp"], views[:1], meta)
+            pair = {
+                "npr": (rs["npr"], styles["one"]),
+                "npr_interp": (gl_interp, styles["one_interp"]),
+            }
+            timed_gl = _time_in_turn(pair, views, meta)
+            results["npr_interp_1set"] = timed_gl["npr_interp"]
             results["voxel_bytes_uploaded"] = rs["npr"].stats["voxel_bytes_uploaded"]
             results["last_frame_bytes"] = rs["npr"].stats["last_frame_bytes"]
         modes = {}
@@ -219,9 +233,10 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
             # A renderer per style, so each keeps its style's occupancy (as a
             # served style does) instead of rebuilding it every frame.
             for suffix, key in SET_COUNTS:
-                cpu = stack.enter_context(CpuBrickRenderer(brick, meta))
-                _time_npr(cpu, styles[key], views[:1], meta)  # warm-up: occupancy
-                jobs[f"cpu_{suffix}"] = (cpu, styles[key])
+                for tag, style_key in (("cpu", key), ("cpu_interp", f"{key}_interp")):
+                    cpu = stack.enter_context(CpuBrickRenderer(brick, meta))
+                    _time_npr(cpu, styles[style_key], views[:1], meta)  # warm-up: occupancy
+                    jobs[f"{tag}_{suffix}"] = (cpu, styles[style_key])
         peers = {"vtk_fixed": vtk_mappers["fixed"].render} if vtk_mappers else {}
         timed = _time_in_turn(jobs, views, meta, peers)
     if "vtk_fixed" in timed:

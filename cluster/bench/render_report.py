@@ -19,6 +19,10 @@ BAR_VS_VTK_GPU = 1.0
 BAR_VS_VTK_FIXED = 1.0
 BAR_TWO_SETS = 1.3
 BAR_EIGHT_SETS = 4.0
+#: The interpolated classification's bars (docs/contract.md#classification).
+BAR_INTERP_VS_VTK_FIXED = 0.6
+BAR_INTERP_TWO_SETS = 1.3
+BAR_INTERP_EIGHT_SETS = 3.0
 
 
 def _range(rec: dict) -> str:
@@ -70,6 +74,7 @@ def headlines(results: dict) -> list[Headline]:
                 note=f"{n} sets {rec['median_s']:.3f} s, {_range(rec)}",
             )
         )
+    heads += _interpolated(results, prefix, label, one, fixed)
     gl_one = results["npr_1set"]["median_s"]
     heads.append(
         Headline(
@@ -126,6 +131,57 @@ def headlines(results: dict) -> list[Headline]:
     return heads
 
 
+def _interpolated(
+    results: dict, prefix: str, label: str, corners: float, fixed: dict | None
+) -> list[Headline]:
+    """The interpolated classification's rows: against VTK, its set counts, against corners."""
+    rec = results.get(f"{prefix}_interp_1set")
+    if rec is None:
+        return []
+    one = rec["median_s"]
+    heads = [
+        Headline(
+            f"NPR frame, 1 set, interpolated classification ({label})",
+            round(one, 3),
+            "s",
+            "VTK fixed-point ray cast" if fixed else "",
+            round(fixed["median_s"], 3) if fixed else None,
+            f"<= {BAR_INTERP_VS_VTK_FIXED}x VTK fixed-point",
+            passed=(one <= BAR_INTERP_VS_VTK_FIXED * fixed["median_s"]) if fixed else None,
+            note=f"ours {_range(rec)}; the corners frame {corners:.3f} s in the same turns",
+        )
+    ]
+    for suffix, n, bar in (
+        ("2sets", 2, BAR_INTERP_TWO_SETS),
+        ("8sets", 8, BAR_INTERP_EIGHT_SETS),
+    ):
+        more = results.get(f"{prefix}_interp_{suffix}")
+        if more is None:
+            continue
+        heads.append(
+            Headline(
+                f"NPR frame, {n} sets / 1 set, interpolated ({label})",
+                round(more["median_s"] / one, 2),
+                "x",
+                "1 set, interpolated",
+                round(one, 3),
+                f"<= {bar}x",
+                passed=more["median_s"] <= bar * one,
+                note=f"{n} sets {more['median_s']:.3f} s, {_range(more)}",
+            )
+        )
+    heads.append(
+        Headline(
+            f"interpolated / corners, 1 set ({label})",
+            round(one / corners, 2),
+            "x",
+            "corners, 1 set",
+            round(corners, 3),
+        )
+    )
+    return heads
+
+
 #: The configurations of the plot: (label, path in the results, ours?).
 CONFIGS = (
     ("ours, 1 set", ("npr_1set",), True),
@@ -134,6 +190,10 @@ CONFIGS = (
     ("CPU, 1 set", ("cpu_1set",), True),
     ("CPU, 2 sets", ("cpu_2sets",), True),
     ("CPU, 8 sets", ("cpu_8sets",), True),
+    ("CPU interp., 1 set", ("cpu_interp_1set",), True),
+    ("CPU interp., 2 sets", ("cpu_interp_2sets",), True),
+    ("CPU interp., 8 sets", ("cpu_interp_8sets",), True),
+    ("GL interp., 1 set", ("npr_interp_1set",), True),
     ("VTK GPU ray cast", ("vtk", "gpu"), False),
     ("VTK fixed-point", ("vtk", "fixed"), False),
 )
@@ -155,7 +215,7 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     """Bar chart of the median frame time with min-max bars (and each frame as a dot)."""
     plt = pyplot()
     configs = configurations(results)
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    fig, ax = plt.subplots(figsize=(9, 4))
     xs = np.arange(len(configs))
     med = [rec["median_s"] for _, rec, _ in configs]
     lo = [rec["median_s"] - rec.get("min_s", rec["median_s"]) for _, rec, _ in configs]
@@ -165,7 +225,7 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
     for x, (_, rec, _) in zip(xs, configs, strict=True):
         frames = rec.get("frame_s", [])
         ax.plot(np.full(len(frames), x + 0.25), frames, "k.", markersize=3)
-    ax.set_xticks(xs, [label for label, _, _ in configs], fontsize=8)
+    ax.set_xticks(xs, [label for label, _, _ in configs], fontsize=7, rotation=30, ha="right")
     ax.set_ylabel("seconds per frame (median, min-max; dots: frames)", fontsize=8)
     vtk = results.get("vtk", {})
     tail = f", VTK {vtk['version']}" if vtk.get("available") else ", VTK not available"

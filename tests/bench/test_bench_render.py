@@ -123,6 +123,8 @@ def test_quick_run_records_frames_of_every_configuration(tmp_path):
     # where the optional ``peer`` extra is installed.
     expected = ["ours, 1 set", "ours, 2 sets", "ours, 8 sets"]
     expected += ["CPU, 1 set", "CPU, 2 sets", "CPU, 8 sets"]
+    expected += ["CPU interp., 1 set", "CPU interp., 2 sets", "CPU interp., 8 sets"]
+    expected += ["GL interp., 1 set"]
     if importlib.util.find_spec("vtk") is not None:
         expected += ["VTK GPU ray cast", "VTK fixed-point"]
     assert labels == expected
@@ -131,3 +133,28 @@ def test_quick_run_records_frames_of_every_configuration(tmp_path):
         assert rec["min_s"] == min(rec["frame_s"]) and rec["max_s"] == max(rec["frame_s"])
         assert rec["min_s"] <= rec["median_s"] <= rec["max_s"]
     assert render_report.plot(results, tmp_path)[0].stat().st_size > 1000
+
+
+def test_interpolated_rows_judge_their_own_bars():
+    results = synthetic(vtk=True, cpu=True)
+    results["cpu_interp_1set"] = render._summary([0.12, 0.1, 0.11])  # 0.11 s
+    results["cpu_interp_2sets"] = render._summary([0.15, 0.16, 0.14])  # 1.36x: over 1.3x
+    results["cpu_interp_8sets"] = render._summary([0.3, 0.32, 0.31])  # 2.82x: within 3x
+    heads = {h.name: h for h in render_report.headlines(results)}
+    one = heads["NPR frame, 1 set, interpolated classification (CPU backend)"]
+    # VTK fixed-point's median is 0.65 s: 0.11 <= 0.6 * 0.65 = 0.39
+    assert one.value == 0.11 and one.baseline_value == 0.65 and one.passed is True
+    two = heads["NPR frame, 2 sets / 1 set, interpolated (CPU backend)"]
+    assert two.value == round(0.15 / 0.11, 2) and two.passed is False
+    eight = heads["NPR frame, 8 sets / 1 set, interpolated (CPU backend)"]
+    assert eight.value == round(0.31 / 0.11, 2) and eight.passed is True
+    ratio = heads["interpolated / corners, 1 set (CPU backend)"]
+    assert ratio.value == round(0.11 / 0.3, 2) and ratio.baseline_value == 0.3
+    slow = dict(results, cpu_interp_1set=render._summary([0.5, 0.5, 0.5]))
+    heads = {h.name: h for h in render_report.headlines(slow)}
+    assert heads["NPR frame, 1 set, interpolated classification (CPU backend)"].passed is False
+
+
+def test_no_interpolated_rows_without_their_figures():
+    names = [h.name for h in render_report.headlines(synthetic(cpu=True))]
+    assert not [n for n in names if "interpolated" in n]
