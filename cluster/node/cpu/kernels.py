@@ -32,12 +32,13 @@ from cluster.node.cpu.layout import (
     G_RIGHT,
     G_UP,
     G_W,
+    I_INTERP,
     I_PERSP,
     I_RECT,
     I_SEED,
     I_THREADS,
 )
-from cluster.node.cpu.ray import shade_ray
+from cluster.node.cpu.ray import shade_ray, shade_ray_interpolated
 
 
 @njit(cache=True, inline="always")
@@ -57,8 +58,11 @@ def _jitter(px: int, py: int, seed: int) -> float:
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True)
-def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds):
+def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds, itp):
     """Cast every ray of the rectangle ``ipar[I_RECT:I_RECT+4]`` into ``out`` (h, w, 4).
+
+    ``ipar[I_INTERP]`` picks the classification (per ray: the two walks are
+    compiled apart); ``itp`` holds the interpolated one's flat table.
 
     ``counts[row]`` gets the row's work counts (see :func:`cluster.node.cpu.ray.shade_ray`);
     ``bounds[row, col]`` is the pixel's occupied depth range (:func:`depth_bounds`;
@@ -73,17 +77,20 @@ def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, b
     lanes = max(min(ipar[I_THREADS], h), 1)
     for lane in prange(lanes):
         for row in range(lane, h, lanes):
-            _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds)
+            _cast_row(
+                out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds, itp
+            )
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds):
+def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds, itp):
     """One row of :func:`render_rect`."""
     x0, y0, w = ipar[I_RECT], ipar[I_RECT + 1], ipar[I_RECT + 2]
     seed = ipar[I_SEED]
     width, height = geo[G_W], geo[G_H]
     hxw, hyw = geo[G_HALF_X], geo[G_HALF_Y]
     persp = ipar[I_PERSP] != 0
+    interp = ipar[I_INTERP] != 0
     ex, ey, ez = geo[G_EYE], geo[G_EYE + 1], geo[G_EYE + 2]
     fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
     rx, ry, rz = geo[G_RIGHT], geo[G_RIGHT + 1], geo[G_RIGHT + 2]
@@ -115,10 +122,16 @@ def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip
             oy = ey + a * ry + b * uy
             oz = ez + a * rz + b * uz
             dx, dy, dz = fx, fy, fz
-        k0, k1, k2, k3 = shade_ray(
-            out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-            vox, dist, pal, pos, anya, setv, geo, ipar, clip,
-        )  # fmt: skip
+        if interp:
+            k0, k1, k2, k3 = shade_ray_interpolated(
+                out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+                vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
+            )  # fmt: skip
+        else:
+            k0, k1, k2, k3 = shade_ray(
+                out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+                vox, dist, pal, pos, anya, setv, geo, ipar, clip,
+            )  # fmt: skip
         c0 += k0
         c1 += k1
         c2 += k2

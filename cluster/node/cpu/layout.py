@@ -27,7 +27,9 @@ N_GEO = 50
 I_DIM, I_NB, I_SHIFT, I_HI_INCL, I_PERSP, I_RECT, I_SEED, I_DEPTH = 0, 3, 6, 7, 10, 11, 15, 16
 #: Threads of the call (numba.get_num_threads() inside a kernel would stop numba caching it).
 I_THREADS = 17
-N_IPAR = 18
+#: The classification (docs/contract.md#classification): 0 corners, 1 interpolated.
+I_INTERP = 18
+N_IPAR = 19
 #: Palette columns per set and index (``pal``), one 64-byte line per (set, index), in
 #: three vector-aligned groups by the index that selects them: TF rgba (scalar) |
 #: tone rgb, sil, spec rgb, pad (direction) | G1, G2, pad, pad (magnitude). A
@@ -41,5 +43,27 @@ S_AXIS, S_POS_ON, S_POS, S_SIL = 0, 4, 5, 9
 N_SETV = 12
 #: Pos table (``pos``) per set and entry: rgba, then the step to the next entry's rgba.
 POS_COLS = 8
+
+# The interpolated classification's tables. ``pal`` holds one 64-byte line
+# per (set, entry) here too: TF rgba at entry i | the step to entry i + 1 (the
+# TF at a fractional index is one multiply-add) | tone_nl rgb, pad | its step,
+# pad. ``anya`` is (256 * 256,): bit k of ``[a * 256 + b]`` says set k's TF
+# alpha is above 0 somewhere in entries a..b. ``itp`` (float32, flat):
+#: L, V, H (world), each padded to 4;
+IT_LIGHTS = 0
+#: the codebook's normals / 255 and 1 (lane 3 blends the magnitude byte), 256 x 4;
+IT_NORMALS = 16
+#: per set and magnitude entry: G1, G2 and their steps to the next entry, K x 256 x 4;
+IT_G = IT_NORMALS + 256 * 4
+#: per set, one 64-byte line (at ``IT_G + K * 256 * 4``) of the closed-form units' inputs.
+IT_SET_COLS = 16
+#: silhouette width, 1 / fade, opacity; highlight strength, shininess, colour; the
+#: tone of a sample with no normal (Tone(0)).
+T_WIDTH, T_INV_FADE, T_SIL_OPACITY, T_SPEC, T_SHININESS = 0, 1, 2, 3, 4
+T_SPEC_RGB, T_UNLIT_RGB = 5, 8
+#: Columns of ``pal`` in the interpolated mode.
+C_ISTEP, C_TONE_NL, C_TONE_STEP = 4, 8, 12
+#: ``1 / fade`` standing in for a zero fade (a step at the width), finite for fastmath.
+HARD_FADE = 1e30
 #: Edge of the super-blocks (in skip blocks) whose projections bound each ray's walk.
 SUPER = 2

@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
+from cluster.node.cpu.interpolated import shade_sample
 from cluster.node.cpu.layout import (
     C_DIR,
     C_MAG,
@@ -55,7 +56,7 @@ from cluster.node.cpu.layout import (
     S_SIL,
 )
 from cluster.node.cpu.simd import fma4, fma8, ld
-from cluster.style.opacity import correct_opacity
+from cluster.node.cpu.units import corr as _corr
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -64,18 +65,6 @@ def _corner(pal, base, v, w, accd, accm):
     accd = fma8(accd, w, pal, base + ((v >> 8) & 255) * COLS + C_DIR)
     accm = fma4(accm, w, pal, base + ((v >> 16) & 255) * COLS + C_MAG)
     return accd, accm
-
-
-_correct = njit(fastmath=FASTMATH, inline="always")(correct_opacity)
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _corr(a, e):
-    """:func:`cluster.style.opacity.correct_opacity` (the references' own function) as
-    float32; a transparent unit (``a <= 0``, often the silhouette's) skips it: corr is 0 there."""
-    if a <= 0.0:
-        return np.float32(0.0)
-    return np.float32(_correct(a, e))
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -117,13 +106,39 @@ def shade_ray(
     out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
     vox, dist, pal, pos, anya, setv, geo, ipar, clip,
 ):  # fmt: skip
-    """Composite one ray's owned samples into ``out[row, col]``.
+    """Composite one ray's owned samples into ``out[row, col]``, classified at the corners.
 
     ``[d_lo, d_hi]`` bounds ``dot(p, forward)`` of the occupied space on this
     ray (:func:`cluster.node.cpu.kernels.depth_bounds`). Returns the ray's work
     counts: (lattice steps, empty-cube jumps, samples whose 8 texels were read,
     samples shaded).
     """
+    return _march(
+        out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, pal.reshape(-1), False,
+    )  # fmt: skip
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def shade_ray_interpolated(
+    out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+    vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
+):  # fmt: skip
+    """:func:`shade_ray` in the interpolated classification
+    (:func:`cluster.node.cpu.interpolated.shade_sample`; its tables in ``pal``,
+    ``anya`` and ``itp``: :func:`cluster.node.cpu.tables.interpolated_tables`)."""
+    return _march(
+        out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, True,
+    )  # fmt: skip
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _march(
+    out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+    vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, interp,
+):  # fmt: skip
+    """Both entry points' walk; ``interp`` (a constant in each) picks the classification."""
     ds = geo[G_DS]
     e = geo[G_CORR]
     r = geo[G_RADIUS]
@@ -308,88 +323,95 @@ def shade_ray(
         v5 = ld(vox, i + oz1 + ox1)
         v6 = ld(vox, i + oz1 + oy1)
         v7 = ld(vox, i + oz1 + oy1 + ox1)
-        # Which sets have alpha at any of the 8 scalar indices (bit k: set k);
-        # none: nothing to shade.
-        sets = (
-            ld(anya, v0 & 255) | ld(anya, v1 & 255) | ld(anya, v2 & 255) | ld(anya, v3 & 255)
-            | ld(anya, v4 & 255) | ld(anya, v5 & 255) | ld(anya, v6 & 255) | ld(anya, v7 & 255)
-        )  # fmt: skip
-        if sets == 0:
-            n += 1
-            continue
-        shaded += 1
-        ux, uy, uz = 1.0 - wx, 1.0 - wy, 1.0 - wz
-        w0 = np.float32(ux * uy * uz)
-        w1 = np.float32(wx * uy * uz)
-        w2 = np.float32(ux * wy * uz)
-        w3 = np.float32(wx * wy * uz)
-        w4 = np.float32(ux * uy * wz)
-        w5 = np.float32(wx * uy * wz)
-        w6 = np.float32(ux * wy * wz)
-        w7 = np.float32(wx * wy * wz)
-        if depth_on:
-            z = min(max(px * vdx + py * vdy + pz * vdz + 0.5, 0.0), 1.0)
-            dr = np.float32(near_r + span_r * z)
-            dg = np.float32(near_g + span_g * z)
-            db = np.float32(near_b + span_b * z)
+        if interp:
+            ar, ag, ab, aa, hit = shade_sample(
+                v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on,
+                e, ar, ag, ab, aa, pal, pos, anya, setv, geo, itp,
+            )  # fmt: skip
+            shaded += hit
         else:
-            dr, dg, db = np.float32(near_r), np.float32(near_g), np.float32(near_b)
-        # Layers of one sample, front first: P2_K, P1_K, ..., P2_1, P1_1.
-        for k in range(nsets - 1, -1, -1):
-            if (sets >> k) & 1 == 0:
-                continue  # no alpha at any corner: every layer of this set is clear
-            base = k * 256 * COLS
-            acct = (z32, z32, z32, z32)
-            acct = fma4(acct, w0, pal, base + (v0 & 255) * COLS)
-            acct = fma4(acct, w1, pal, base + (v1 & 255) * COLS)
-            acct = fma4(acct, w2, pal, base + (v2 & 255) * COLS)
-            acct = fma4(acct, w3, pal, base + (v3 & 255) * COLS)
-            acct = fma4(acct, w4, pal, base + (v4 & 255) * COLS)
-            acct = fma4(acct, w5, pal, base + (v5 & 255) * COLS)
-            acct = fma4(acct, w6, pal, base + (v6 & 255) * COLS)
-            acct = fma4(acct, w7, pal, base + (v7 & 255) * COLS)
-            cr, cg, cb, ca = acct
-            if ca <= z32:
-                continue  # every layer of this set is transparent here
-            accd = (z32, z32, z32, z32, z32, z32, z32, z32)
-            accm = (z32, z32, z32, z32)
-            accd, accm = _corner(pal, base, v0, w0, accd, accm)
-            accd, accm = _corner(pal, base, v1, w1, accd, accm)
-            accd, accm = _corner(pal, base, v2, w2, accd, accm)
-            accd, accm = _corner(pal, base, v3, w3, accd, accm)
-            accd, accm = _corner(pal, base, v4, w4, accd, accm)
-            accd, accm = _corner(pal, base, v5, w5, accd, accm)
-            accd, accm = _corner(pal, base, v6, w6, accd, accm)
-            accd, accm = _corner(pal, base, v7, w7, accd, accm)
-            tr, tg, tb, sil, sr, sg, sb, _pad = accd
-            g1, g2, _pad1, _pad2 = accm
-            if setv[k, S_POS_ON] != 0.0:
-                # Pos(u): linear between the 256 entries at u = i / 255, clamped.
-                xq = px * setv[k, S_AXIS] + py * setv[k, S_AXIS + 1] + pz * setv[k, S_AXIS + 2]
-                xq = min(max(xq + 127.5, 0.0), 255.0)
-                q = min(int(xq), 254)
-                po = (k * 256 + q) * POS_COLS
-                pv = fma4((z32, z32, z32, z32), np.float32(1.0), pos, po)
-                pr, pg, pb, pa = fma4(pv, np.float32(xq - q), pos, po + 4)
+            # Which sets have alpha at any of the 8 scalar indices (bit k: set k);
+            # none: nothing to shade.
+            sets = (
+                ld(anya, v0 & 255) | ld(anya, v1 & 255) | ld(anya, v2 & 255) | ld(anya, v3 & 255)
+                | ld(anya, v4 & 255) | ld(anya, v5 & 255) | ld(anya, v6 & 255) | ld(anya, v7 & 255)
+            )  # fmt: skip
+            if sets == 0:
+                n += 1
+                continue
+            shaded += 1
+            ux, uy, uz = 1.0 - wx, 1.0 - wy, 1.0 - wz
+            w0 = np.float32(ux * uy * uz)
+            w1 = np.float32(wx * uy * uz)
+            w2 = np.float32(ux * wy * uz)
+            w3 = np.float32(wx * wy * uz)
+            w4 = np.float32(ux * uy * wz)
+            w5 = np.float32(wx * uy * wz)
+            w6 = np.float32(ux * wy * wz)
+            w7 = np.float32(wx * wy * wz)
+            if depth_on:
+                z = min(max(px * vdx + py * vdy + pz * vdz + 0.5, 0.0), 1.0)
+                dr = np.float32(near_r + span_r * z)
+                dg = np.float32(near_g + span_g * z)
+                db = np.float32(near_b + span_b * z)
             else:
-                pr = np.float32(setv[k, S_POS])
-                pg = np.float32(setv[k, S_POS + 1])
-                pb = np.float32(setv[k, S_POS + 2])
-                pa = np.float32(setv[k, S_POS + 3])
-            base_a = ca * pa
-            a1 = _corr(base_a * g1, e)
-            am = _corr(base_a * g2, e)
-            a_s = _corr(base_a * sil * g2, e)
-            m = np.float32(1.0) - aa
-            ar += m * (a_s * np.float32(setv[k, S_SIL]) + am * sr)
-            ag += m * (a_s * np.float32(setv[k, S_SIL + 1]) + am * sg)
-            ab += m * (a_s * np.float32(setv[k, S_SIL + 2]) + am * sb)
-            aa += m * a_s
-            m = np.float32(1.0) - aa
-            ar += m * a1 * cr * tr * dr * pr
-            ag += m * a1 * cg * tg * dg * pg
-            ab += m * a1 * cb * tb * db * pb
-            aa += m * a1
+                dr, dg, db = np.float32(near_r), np.float32(near_g), np.float32(near_b)
+            # Layers of one sample, front first: P2_K, P1_K, ..., P2_1, P1_1.
+            for k in range(nsets - 1, -1, -1):
+                if (sets >> k) & 1 == 0:
+                    continue  # no alpha at any corner: every layer of this set is clear
+                base = k * 256 * COLS
+                acct = (z32, z32, z32, z32)
+                acct = fma4(acct, w0, pal, base + (v0 & 255) * COLS)
+                acct = fma4(acct, w1, pal, base + (v1 & 255) * COLS)
+                acct = fma4(acct, w2, pal, base + (v2 & 255) * COLS)
+                acct = fma4(acct, w3, pal, base + (v3 & 255) * COLS)
+                acct = fma4(acct, w4, pal, base + (v4 & 255) * COLS)
+                acct = fma4(acct, w5, pal, base + (v5 & 255) * COLS)
+                acct = fma4(acct, w6, pal, base + (v6 & 255) * COLS)
+                acct = fma4(acct, w7, pal, base + (v7 & 255) * COLS)
+                cr, cg, cb, ca = acct
+                if ca <= z32:
+                    continue  # every layer of this set is transparent here
+                accd = (z32, z32, z32, z32, z32, z32, z32, z32)
+                accm = (z32, z32, z32, z32)
+                accd, accm = _corner(pal, base, v0, w0, accd, accm)
+                accd, accm = _corner(pal, base, v1, w1, accd, accm)
+                accd, accm = _corner(pal, base, v2, w2, accd, accm)
+                accd, accm = _corner(pal, base, v3, w3, accd, accm)
+                accd, accm = _corner(pal, base, v4, w4, accd, accm)
+                accd, accm = _corner(pal, base, v5, w5, accd, accm)
+                accd, accm = _corner(pal, base, v6, w6, accd, accm)
+                accd, accm = _corner(pal, base, v7, w7, accd, accm)
+                tr, tg, tb, sil, sr, sg, sb, _pad = accd
+                g1, g2, _pad1, _pad2 = accm
+                if setv[k, S_POS_ON] != 0.0:
+                    # Pos(u): linear between the 256 entries at u = i / 255, clamped.
+                    xq = px * setv[k, S_AXIS] + py * setv[k, S_AXIS + 1] + pz * setv[k, S_AXIS + 2]
+                    xq = min(max(xq + 127.5, 0.0), 255.0)
+                    q = min(int(xq), 254)
+                    po = (k * 256 + q) * POS_COLS
+                    pv = fma4((z32, z32, z32, z32), np.float32(1.0), pos, po)
+                    pr, pg, pb, pa = fma4(pv, np.float32(xq - q), pos, po + 4)
+                else:
+                    pr = np.float32(setv[k, S_POS])
+                    pg = np.float32(setv[k, S_POS + 1])
+                    pb = np.float32(setv[k, S_POS + 2])
+                    pa = np.float32(setv[k, S_POS + 3])
+                base_a = ca * pa
+                a1 = _corr(base_a * g1, e)
+                am = _corr(base_a * g2, e)
+                a_s = _corr(base_a * sil * g2, e)
+                m = np.float32(1.0) - aa
+                ar += m * (a_s * np.float32(setv[k, S_SIL]) + am * sr)
+                ag += m * (a_s * np.float32(setv[k, S_SIL + 1]) + am * sg)
+                ab += m * (a_s * np.float32(setv[k, S_SIL + 2]) + am * sb)
+                aa += m * a_s
+                m = np.float32(1.0) - aa
+                ar += m * a1 * cr * tr * dr * pr
+                ag += m * a1 * cg * tg * dg * pg
+                ab += m * a1 * cb * tb * db * pb
+                aa += m * a1
         n += 1
         if aa > stop:
             break

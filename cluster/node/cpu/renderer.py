@@ -81,6 +81,7 @@ def warm_up() -> None:
         np.zeros(L.N_IPAR, np.int64),
         np.zeros((0, 4), np.float64),
         np.zeros((0, 0, 2), np.float64),
+        np.zeros(16, np.float32),
     )
     kernels.depth_bounds(
         np.zeros((0, 0, 2), np.float64),
@@ -158,7 +159,7 @@ class CpuBrickRenderer(BrickFrames):
         if walk is None or w == 0 or h == 0:
             return self._empty_frame(camera, t0, last_readback_s=0.0, last_kernel_s=0.0)
 
-        table, pos, any_alpha, setv, depth_on = pack_tables(palettes)
+        table, pos, any_alpha, setv, itp, depth_on = pack_tables(palettes)
         occ_bytes = 0
         dist = self._empty.update(occ)
         if dist is not None:
@@ -190,6 +191,7 @@ class CpuBrickRenderer(BrickFrames):
         ip[L.I_SEED] = int(seed)
         ip[L.I_DEPTH] = int(depth_on)
         ip[L.I_THREADS] = self.threads
+        ip[L.I_INTERP] = int(bool(palettes.interpolated))
 
         data = np.zeros((h, w, 4), np.float32)
         counts = np.zeros((h, len(COUNT_NAMES)), np.int64)
@@ -212,12 +214,13 @@ class CpuBrickRenderer(BrickFrames):
                 ip,
                 clip,
                 depth,
+                itp,
             )
         finally:
             numba.set_num_threads(previous)
         kernel_s = time.perf_counter() - t_k
         self.stats["last_counts"] = dict(zip(COUNT_NAMES, counts.sum(axis=0).tolist(), strict=True))
-        pal_bytes = table.nbytes + pos.nbytes + any_alpha.nbytes + setv.nbytes
+        pal_bytes = table.nbytes + pos.nbytes + any_alpha.nbytes + setv.nbytes + itp.nbytes
         sent = (pal_bytes, occ_bytes, 0)
         # The image is written in place: nothing to read back.
         times = {"last_readback_s": 0.0, "last_kernel_s": kernel_s}
