@@ -5,6 +5,7 @@
     create_context()  -- EGL, GL >= 4.3 (llvmpipe is the target)
     BrickRenderer(brick, meta, ctx)
         voxels -> RGBA8 3-D texture (once)       block min/max -> occupancy (per frame)
+               + float16 filtered textures (first interpolated frame)
         palettes -> float table (per frame)      camera -> uniforms
         render(palettes, camera) -> SparseImage  (fragment-shader ray caster on the
                                                   global sample-plane lattice)

@@ -4,6 +4,8 @@
 
     Brick --(once)--> RGBA8 3-D texture (scalar, direction, magnitude)
                       + block min / max (``block`` texels a side, 4 by default)
+          --(first interpolated frame)--> float16 3-D textures, linear filtering:
+                      scalar; (m / 255) * normal and m
     Palettes --(per frame)--> float palette table + occupancy distance field (3-D texture)
     Camera --(per frame)--> uniforms --> draw the brick's screen rectangle
                                      --> RGBA32F read back --> SparseImage
@@ -33,7 +35,7 @@ from cluster.node.core.frames import (
 from cluster.node.gl import packing, shaders
 from cluster.node.gl.context import create_context
 from cluster.style.camera import Camera
-from cluster.style.palettes import Palettes
+from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes
 from cluster.volume.types import Brick, VolumeMeta
 
 MAX_CLIP = 6
@@ -83,6 +85,7 @@ class BrickRenderer(BrickFrames):
         self._pal_tex: Any = None
         self._pal_rows = 0
         self._ubos: list[moderngl.Buffer] = []
+        self._interp_tex: tuple[moderngl.Texture3D, moderngl.Texture3D] | None = None
         self.stats: dict[str, Any] = frame_stats()
         try:
             self._setup(brick, meta)
@@ -94,7 +97,7 @@ class BrickRenderer(BrickFrames):
 
     def _setup(self, brick: Brick, meta: VolumeMeta) -> None:
         ctx = self.ctx
-        self._programs: dict[tuple[int, int], tuple[moderngl.Program, moderngl.VertexArray]] = {}
+        self._programs: dict[tuple[int, int, bool], tuple[Any, moderngl.VertexArray]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
         self._objects.append(self._vbo)
@@ -111,11 +114,16 @@ class BrickRenderer(BrickFrames):
         self._occ.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self._objects += [self._vox, self._occ]
         self._count_upload(voxels.nbytes)
+        # Kept for the interpolated classification's textures, made on first use.
+        self._brick, self._directions = brick, meta.directions
 
         self._static = {
             "u_vox": 0,
             "u_occ": 1,
+            "u_scal": 3,
+            "u_grad": 4,
             "u_texdim": (nx, ny, nz),
+            "u_inv_texdim": (1.0 / nx, 1.0 / ny, 1.0 / nz),
             "u_nblocks": (bx, by, bz),
             "u_origin": tuple(bounds.origin),
             "u_step": tuple(bounds.step),
@@ -130,19 +138,23 @@ class BrickRenderer(BrickFrames):
             self._static["u_pal"] = 2
         self._use_program(1)  # build the common one-set program now: fail early
 
-    def _use_program(self, nsets: int, clip: int = 0) -> None:
-        """Select (building on first use) the program for ``nsets`` sets, ``clip`` planes.
+    def _use_program(self, nsets: int, clip: int = 0, interpolated: bool = False) -> None:
+        """Select (building on first use) the program for ``nsets`` sets, ``clip``
+        planes and the classification (``interpolated`` or corners).
 
-        Both counts are compile-time constants so the compiler unrolls the
+        All three are compile-time constants so the compiler unrolls the
         per-set loop and indexes the palette blocks with constants, and a
         frame without clip planes runs no clip code (a loop over a uniform
         count cost ~20% on llvmpipe even at 0 planes; unrolled, ~3% per plane).
         """
-        key = (nsets, clip)
+        key = (nsets, clip, interpolated)
         if key not in self._programs:
             defines = {"NSETS": str(nsets)}
             if clip:
                 defines["CLIP"] = str(clip)
+            if interpolated:
+                defines["INTERPOLATED"] = "1"
+                defines["MIN_NORMAL_LENGTH"] = repr(float(MIN_NORMAL_LENGTH))
             if self.palette_mode == "ubo":
                 defines["PALETTE_UBO"] = "1"
             elif self.palette_mode == "ssbo":
@@ -174,6 +186,29 @@ class BrickRenderer(BrickFrames):
             return len(data)
         uniform.value = value
         return 4 * (len(value) if isinstance(value, tuple) else 1)
+
+    def _interpolated_textures(self) -> tuple[moderngl.Texture3D, moderngl.Texture3D]:
+        """The scalar and gradient textures of the interpolated classification.
+
+        Made and uploaded on the first interpolated frame (counted with the
+        voxels), so a renderer that only ever classifies at the corners holds
+        and sends nothing more.
+        """
+        if self._interp_tex is None:
+            scalar, grad = packing.pack_interpolated_voxels(self._brick, self._directions)
+            nz, ny, nx = scalar.shape
+            texs = (
+                self.ctx.texture3d((nx, ny, nz), 1, scalar.tobytes(), alignment=1, dtype="f2"),
+                self.ctx.texture3d((nx, ny, nz), 4, grad.tobytes(), alignment=1, dtype="f2"),
+            )
+            for tex in texs:
+                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+                tex.repeat_x = tex.repeat_y = tex.repeat_z = False  # CLAMP_TO_EDGE
+            self._objects += list(texs)
+            self.stats["voxel_bytes_uploaded"] += scalar.nbytes + grad.nbytes
+            self.stats["bytes_uploaded_total"] += scalar.nbytes + grad.nbytes
+            self._interp_tex = texs
+        return self._interp_tex
 
     # -- per frame -----------------------------------------------------------
 
@@ -233,7 +268,11 @@ class BrickRenderer(BrickFrames):
         if walk is None or w == 0 or h == 0:
             return self._empty_frame(camera, t0, last_readback_s=0.0)
 
-        table = packing.pack_palettes(palettes)
+        interp = bool(palettes.interpolated)
+        if interp:
+            table = packing.pack_interpolated_palettes(palettes)
+        else:
+            table = packing.pack_palettes(palettes)
         pal_bytes = self._upload_palettes(table)
         occ_bytes = 0
         dist = self._empty.update(occ)
@@ -248,7 +287,7 @@ class BrickRenderer(BrickFrames):
         clip = clip_planes(camera)
         if len(clip) > MAX_CLIP:
             raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
-        self._use_program(k, clip=len(clip))
+        self._use_program(k, clip=len(clip), interpolated=interp)
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
@@ -272,6 +311,14 @@ class BrickRenderer(BrickFrames):
             "u_walk_lo": tuple(walk[0]),
             "u_walk_hi": tuple(walk[1]),
         }
+        if interp:
+            uniforms |= {
+                "u_lights": np.ascontiguousarray(palettes.lights, np.float32).reshape(3, 3),
+                "u_tone_flat": np.ascontiguousarray(np.asarray(palettes.tone)[:, 255], np.float32),
+                "u_sil_params": np.ascontiguousarray(palettes.sil_params, np.float32),
+                "u_spec_params": np.ascontiguousarray(palettes.spec_params, np.float32),
+                "u_spec_color": np.ascontiguousarray(palettes.spec_color, np.float32),
+            }
         uni_bytes = sum(self._set(name, value) for name, value in uniforms.items())
 
         fbo = self._fbo_for(w, h)
@@ -280,6 +327,10 @@ class BrickRenderer(BrickFrames):
         self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         self._vox.use(0)
         self._occ.use(1)
+        if interp:
+            scal_tex, grad_tex = self._interpolated_textures()
+            scal_tex.use(3)
+            grad_tex.use(4)
         if self.palette_mode == "ubo":
             for i in range(8):
                 self._ubos[min(i, k - 1)].bind_to_uniform_block(i)

@@ -4,7 +4,9 @@
 // where it crosses the global planes dot(p, forward) = (n + j) * ds (j: the
 // pixel's lattice jitter, 0 unless the frame is jittered); the brick keeps the
 // samples it owns (lo <= p < hi) and that every clip plane keeps, so split
-// renders composite to the whole.
+// renders composite to the whole. The classification is compiled in
+// (docs/contract.md#classification): corners by default, INTERPOLATED when
+// #defined (interpolated.glsl, units_interpolated.glsl).
 
 uniform sampler3D u_vox;       // r = scalar index, g = direction index, b = magnitude
 uniform sampler3D u_occ;       // per block: 0 if possibly visible, else distance (in
@@ -51,6 +53,9 @@ out vec4 frag;
 
 #include "palettes.glsl"
 #include "jitter.glsl"
+#ifdef INTERPOLATED
+#include "interpolated.glsl"
+#endif
 
 // The opacity correction: cluster/style/opacity.py's correct_opacity, in GLSL.
 float corr(float a) {
@@ -121,8 +126,13 @@ void main() {
     for (;;) {
         bool found = false;
         vec3 p;
+#ifdef INTERPOLATED
+        vec3 tc_found;
+        float s_bar;
+#else
         float wt[8];
         ivec3 vi[8];
+#endif
         while (n <= n_end) {
             // p from n afresh: neighbouring bricks classify shared-face samples alike.
             float t = ((float(n) + jit) * u_ds - of) / df;
@@ -158,6 +168,21 @@ void main() {
                 n = max(n + 1, int(ceil((of + t_exit * df) / u_ds - jit)));
                 continue;
             }
+#ifdef INTERPOLATED
+            // Skipped where every set's TF alpha is 0 at the blended index s itself
+            // (ANYPAL: the max over sets): its three opacities are then 0 and it
+            // adds exactly nothing. The contract's index-range rule is for a test
+            // made before s is known; this one skips at least as much, as exactly.
+            s_bar = blended_scalar(tc);
+            int a0;
+            float af;
+            frac_entry(s_bar, a0, af);
+            if (mix(ANYPAL(a0).a, ANYPAL(a0 + 1).a, af) > 0.0) {
+                tc_found = tc;
+                found = true;
+                break;
+            }
+#else
             vec3 w = tc - fl;
             ivec3 i1 = min(i0 + 1, bmax);
             float any_a = 0.0;
@@ -174,9 +199,26 @@ void main() {
                 found = true;
                 break;
             }
+#endif
             n++;
         }
         if (!found) break;
+#ifdef INTERPOLATED
+        // Once per sample for all sets: blended magnitude and normal, the
+        // normal's lighting and the fractional table entries.
+        vec4 gm = textureLod(u_grad, (tc_found + 0.5) * u_inv_texdim, 0.0);
+        float glen = length(gm.xyz);
+        bool lit = glen >= MIN_NORMAL_LENGTH;
+        vec3 nrm = gm.xyz / max(glen, MIN_NORMAL_LENGTH);
+        float ndl = dot(nrm, u_lights[0]);
+        float andv = abs(dot(nrm, u_lights[1]));
+        float ndh = dot(nrm, u_lights[2]);
+        int s0, m0, l0;
+        float sf, mf, lf;
+        frac_entry(s_bar, s0, sf);
+        frac_entry(clamp(gm.w, 0.0, 255.0), m0, mf);
+        frac_entry(clamp((ndl + 1.0) * 127.5, 0.0, 255.0), l0, lf);
+#endif
 
         float z = clamp((dot(p, u_view_dir) + u_radius) / (2.0 * u_radius), 0.0, 1.0);
         vec3 dcue = mix(u_depth_near, u_depth_far, z);

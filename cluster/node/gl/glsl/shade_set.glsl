@@ -1,7 +1,12 @@
-// One set's two passes for the current sample, composited under `acc`.
+// One set's two passes for the current sample, composited under `acc`; its
+// units by the classification compiled in (corners, or INTERPOLATED).
 // Included once per enabled set, last set first (it is in front), with
 // SET_K (the set number) and SET_ROWS (its palette block) defined.
 {
+#ifdef INTERPOLATED
+#include "units_interpolated.glsl"
+#else
+    // Corners: each palette at the 8 neighbours, blended with their weights.
     vec4 tf = vec4(0.0);
     vec4 ts = vec4(0.0);
     vec3 sp = vec3(0.0);
@@ -12,6 +17,7 @@
         sp += wt[c] * SETPAL_K(ROW_SPEC, vi[c].y).rgb;
         g += wt[c] * SETPAL_K(ROW_GRAD, vi[c].z).rg;
     }
+#endif
     // Pos(u): linear between the 256 entries at u = i / 255, clamped.
     float u = (dot(p, u_pos_axis[SET_K]) + u_radius) / (2.0 * u_radius);
     float x = clamp(u, 0.0, 1.0) * 255.0;
