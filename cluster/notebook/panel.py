@@ -1,11 +1,13 @@
 """A small ipywidgets panel for a :class:`~cluster.notebook.Viewer`: a preset, the
-first rendering set's silhouette width and tone keys, and depth cueing."""
+first rendering set's silhouette width and tone keys, depth cueing and the
+classification (docs/contract.md#classification)."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from cluster.style import presets
+from cluster.style.document import CLASSIFICATIONS, DEFAULT_CLASSIFICATION
 
 
 def _hex(rgb: list[float]) -> str:
@@ -36,6 +38,11 @@ def make_panel(viewer: Any) -> Any:
     cool = w.ColorPicker(value=_hex(keys[0][1:]), description="tone cool")
     warm = w.ColorPicker(value=_hex(keys[-1][1:]), description="tone warm")
     depth = w.Checkbox(value=bool(style["depth_cue"]["enabled"]), description="depth cue")
+    classification = w.Dropdown(
+        options=list(CLASSIFICATIONS),
+        value=style.get("classification", DEFAULT_CLASSIFICATION),
+        description="classify",
+    )
 
     def on_preset(change: dict) -> None:
         if change["new"] != "(current)":
@@ -51,9 +58,13 @@ def make_panel(viewer: Any) -> Any:
     def on_depth(change: dict) -> None:
         viewer.style = {"depth_cue": {"enabled": bool(change["new"])}}
 
+    def on_classification(change: dict) -> None:
+        viewer.style = {"classification": change["new"]}
+
     preset.observe(on_preset, names="value")
     width.observe(on_width, names="value")
     cool.observe(on_tone, names="value")
     warm.observe(on_tone, names="value")
     depth.observe(on_depth, names="value")
-    return w.HBox([viewer, w.VBox([preset, width, cool, warm, depth])])
+    classification.observe(on_classification, names="value")
+    return w.HBox([viewer, w.VBox([preset, width, cool, warm, depth, classification])])

@@ -126,6 +126,10 @@ def test_viewer_from_a_client_and_the_panel():
             assert v.style["sets"][0]["silhouette"]["width"] == pytest.approx(0.33)
             controls[4].value = not controls[4].value  # depth cue toggles
             assert v.style["depth_cue"]["enabled"] is controls[4].value
+            menu = controls[5]  # the classification, shown as the shared style has it
+            assert menu.value == v.style["classification"]
+            menu.value = next(name for name in menu.options if name != menu.value)
+            assert v.style["classification"] == menu.value  # patched at the top level
             v.wait()
         finally:
             v.close()

@@ -376,6 +376,29 @@ def test_scene_specular_gradient_and_position_controls_reach_the_host(page, fake
     assert s0.gradient.outline[-1][1] == pytest.approx(0.5, abs=0.05)
 
 
+def test_classification_menu_sets_the_field_and_follows_the_host(page, fake_gateway):
+    page.settle()
+    menu = page.page.locator("[data-testid=classification]")
+    assert menu.input_value() == fake_gateway.host.style.classification
+    menu.select_option("interpolated")
+    after = page.settle()
+    assert fake_gateway.host.style.classification == "interpolated"
+    assert after["style"]["classification"] == "interpolated"
+    menu.select_option("corners")
+    page.settle()
+    assert fake_gateway.host.style.classification == "corners"
+    # Another client's choice reaches the idle page's menu.
+    with Client(fake_gateway.host.endpoint) as other:
+        other.patch_style({"classification": "interpolated"})
+    page.page.wait_for_function(
+        "document.querySelector('[data-testid=classification]').value === 'interpolated'",
+        timeout=5000,
+    )
+    menu.select_option("corners")
+    page.settle()
+    assert fake_gateway.host.style.classification == "corners"
+
+
 def test_cel_toggle_moves_tone_keys_close(page, fake_gateway):
     page.settle()
     page.page.locator("[data-testid=tone-cel]").check()

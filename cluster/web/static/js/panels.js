@@ -100,6 +100,8 @@ export class StylePanels {
     // Scene-wide fields.
     this._colour("background", () => this.style.background, (v) => (this.style.background = v));
     this._range("sampling", () => this.style.sampling, (v) => (this.style.sampling = v));
+    // corners | interpolated (docs/contract.md#classification); the host's style always has it.
+    this._select("classification", () => this.style.classification, (v) => (this.style.classification = v));
     ["x", "y", "z"].forEach((axis, i) => {
       $(`light-${axis}`).addEventListener("change", (ev) => {
         const v = Number(ev.target.value);
@@ -256,6 +258,15 @@ export class StylePanels {
     el.addEventListener("change", () => {
       set(el.checked);
       if (id === "pos-enabled" || id.startsWith("set-")) this._renderSetList();
+      this._emit(true);
+    });
+  }
+  _select(id, get, set) {
+    const el = $(id);
+    this._selects = this._selects || [];
+    this._selects.push(() => this._setValue(el, get()));
+    el.addEventListener("change", () => {
+      set(el.value);
       this._emit(true);
     });
   }
@@ -482,7 +493,7 @@ export class StylePanels {
   _refresh() {
     if (!this.style) return;
     const s = this.set;
-    for (const f of [...this._ranges, ...this._colours, ...this._checks]) f();
+    for (const f of [...this._ranges, ...this._colours, ...this._checks, ...this._selects]) f();
     this._refreshLight();
     this._renderSetList();
     this._setValue($("set-name"), s.name);
