@@ -10,7 +10,10 @@ brick renderers on small volumes and images::
 and the exact float64 frame of the quality benchmark (``exact.py``: grids and
 error-source switches in ``exact_grid.py``, unit classification in
 ``exact_classify.py``, the ray loop in numpy or compiled with numba in
-``exact_kernel.py``, imported only when that loop runs). They share only
+``exact_kernel.py``, imported only when that loop runs), and the float64
+frame of the continuous interpolated model that both classifications are
+scored against (``continuous.py``, its numba loop in ``continuous_kernel.py``,
+imported alike). They share only
 :mod:`cluster.style` (palettes, camera, opacity correction) with the renderers.
 """
 
