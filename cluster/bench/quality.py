@@ -16,6 +16,10 @@ The sources are ``scalars`` (8-bit Lloyd-Max), ``magnitude`` (8-bit |grad|),
 ``codebook`` (240 directions), ``resampling`` (the B^3 brick grid) and
 ``spacing`` (the style's sampling instead of 1/8). ``run(quick=True)``: the
 built-in phantom at 48^3, 64 x 64 pixels, two presets, brick 32.
+
+In the same run, :mod:`cluster.bench.quality_classification` scores the CPU
+backend's ``corners`` and ``interpolated`` frames against the continuous
+model (``results["classification"]``, its headlines first, the forehead strip).
 """
 
 from __future__ import annotations
@@ -30,7 +34,9 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
+from cluster.bench import quality_classification
 from cluster.bench.image_metrics import mse, psnr, ssim
+from cluster.bench.quality_classification import over_background
 from cluster.bench.report import Headline, pyplot, save_figure
 from cluster.gallery import DATA, VOLUMES
 from cluster.offline import OfflineRenderer
@@ -64,11 +70,6 @@ def _volumes(quick: bool) -> dict[str, tuple[str, dict]]:
         else:
             print(f"bench quality: skipping {name}: {source} not found", file=sys.stderr)
     return found
-
-
-def _rgb(image: np.ndarray, background: np.ndarray) -> np.ndarray:
-    a = np.asarray(image, dtype=np.float64)
-    return np.clip(a[..., :3] + (1.0 - a[..., 3:4]) * np.asarray(background, float), 0.0, 1.0)
 
 
 def _gl_frames(path: str, styles: dict, view: Any) -> dict[str, np.ndarray] | None:
@@ -114,11 +115,11 @@ def run_dataset(
         t0 = time.perf_counter()
         exact, pal = render_exact(fine, style, view, meta, Sources())
         bg = pal.background
-        ref = _rgb(exact, bg)
+        ref = over_background(exact, bg)
         base = {"dataset": name, "preset": preset}
 
         def score(variant: str, image: np.ndarray, ref=ref, bg=bg, base=base, **extra: Any):
-            _score(records, ref, _rgb(image, bg), **base, variant=variant, **extra)
+            _score(records, ref, over_background(image, bg), **base, variant=variant, **extra)
 
         for s in SOURCES:
             if s != "resampling":
@@ -142,8 +143,9 @@ def run_dataset(
                 img, _ = render_exact(g, style, view, m, Sources.product().without(s))
                 score(f"without:{s}@{b}", img, source=s, brick=b)
             if preset == "tone" and b == bricks[0]:
-                diff = np.clip(np.abs(_rgb(product, bg) - ref).max(axis=2, keepdims=True) * 4, 0, 1)
-                strip = np.concatenate([ref, _rgb(product, bg), np.repeat(1 - diff, 3, 2)], axis=1)
+                shown = over_background(product, bg)
+                diff = np.clip(np.abs(shown - ref).max(axis=2, keepdims=True) * 4, 0, 1)
+                strip = np.concatenate([ref, shown, np.repeat(1 - diff, 3, 2)], axis=1)
                 _IMAGES[f"quality_{name}_{preset}"] = strip
         for grid in (fine, *coarse.values()):
             grid.forget()
@@ -243,6 +245,8 @@ def run(
     t0 = time.perf_counter()
     for name, (source, patch) in volumes.items():
         records += run_dataset(name, source, patch, presets, bricks, size)
+    # corners and interpolated against the continuous model, at 512^2 (its own sizes)
+    classes = quality_classification.run(quick, datasets)
     return {
         "size": size,
         "bricks": list(bricks),
@@ -252,6 +256,7 @@ def run(
         "reference_sampling": REFERENCE_SAMPLING,
         "compiled": compiled_available(),
         "records": records,
+        "classification": classes,
         "design": design_costs(quick),
         "seconds": time.perf_counter() - t0,
         "loadavg_before": list(load_before),
@@ -288,7 +293,7 @@ def dominant(records: list, dataset: str, brick: int) -> tuple[str, float]:
 def headlines(results: dict) -> list:
     """Per dataset and brick: PSNR of the product and the source whose removal gains most."""
     recs = results["records"]
-    heads = []
+    heads = quality_classification.headlines(results["classification"])
     for name in results["datasets"]:
         for b in results["bricks"]:
             best, frac = dominant(recs, name, b)
@@ -358,6 +363,7 @@ def merge(parts: list[dict]) -> dict:
             seen += [x for x in p[key] if key == "records" or x not in seen]
         out[key] = seen
     out["bricks"] = sorted(out["bricks"])
+    out["classification"] = quality_classification.merge([p["classification"] for p in parts])
     out["seconds"] = sum(p["seconds"] for p in parts)
     out["loadavg_before"] = [p["loadavg_before"] for p in parts]
     out["loadavg_after"] = [p["loadavg_after"] for p in parts]
@@ -388,7 +394,7 @@ def plot(results: dict, out_dir: Path) -> list[Path]:
         path = out_dir / f"{stem}.png"
         Image.fromarray(np.rint(strip * 255).astype(np.uint8)).save(path, optimize=True)
         paths.append(path)
-    return paths
+    return paths + quality_classification.plot(results["classification"], out_dir)
 
 
 if __name__ == "__main__":
