@@ -83,6 +83,8 @@ FEATURE_BRICK = 128
 FEATURE_SIZE = 160
 FEATURE_VIEW = {"eye": [1.2, 1.4, 2.4], "ortho_height": 1.0}
 LABEL_BAND = 16
+#: A close-up of the ellipsoid's upper left rim (the classification strip).
+CLOSE_UP = {"ortho_height": 0.3, "center": [-0.12, 0.14, 0.05]}
 
 Panel = tuple[str, dict] | tuple[str, dict, dict]
 """``(label, style document)``, or with a view patch for the view-field strips."""
@@ -240,6 +242,11 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
             ("[1,0,0,0]: x <= 0", preset, {"clip": [[1, 0, 0, 0]]}),
             ("[1.2,1.4,2.4,0]: far half", preset, {"clip": [[1.2, 1.4, 2.4, 0]]}),
             ("2 planes: |y| <= 0.08", preset, {"clip": [[0, 1, 0, 0.08], [0, -1, 0, 0.08]]}),
+        ],
+        "classification": [
+            (name + label, _patched(base, {"classification": name}), view)
+            for label, view in (("", {}), (", close-up", CLOSE_UP))
+            for name in ("corners", "interpolated")
         ],
         "sets": [
             ("1 set: inner", {**illus, "sets": [inner]}),
