@@ -9,9 +9,13 @@
 The arguments become the same ``ServeOptions`` as ``npr-cluster launch``'s and go
 through the same ``cluster.service.launch.service_command`` (the same checks,
 thread share and ``serve`` command line);
-the service runs as a :class:`cluster.service.job.Job` (its own process group
-under a deadline, output collected), so it cannot outlive a crashed kernel by
-more than ``deadline_s``. ``style`` and ``view`` may be documents (dicts):
+the service runs as a :class:`cluster.service.job.Job` (its own session,
+output collected) and **ends with this process**: when the Python process
+that called ``launch`` exits in any way (a kernel restart, a crash, SIGKILL),
+the service stops within seconds (:mod:`cluster.service.owner`).
+``detach=True`` is the one exception: the service then runs until
+``stop()`` or ``deadline_s``, whichever comes first (``deadline_s`` is the
+last resort either way). ``style`` and ``view`` may be documents (dicts):
 they are set through a client once the service listens.
 """
 
@@ -27,7 +31,7 @@ from cluster.service.job import LISTEN, Job
 from cluster.service.launch import GRACE_S, service_command
 from cluster.service.options import ServeOptions
 
-#: A safety net: a service started from a notebook is killed after this long.
+#: The last resort: a service started from Python is killed after this long.
 DEFAULT_DEADLINE_S = 24 * 3600.0
 
 
@@ -75,6 +79,7 @@ def launch(
     mpiexec: str | None = None,
     ready_timeout_s: float = 300.0,
     deadline_s: float = DEFAULT_DEADLINE_S,
+    detach: bool = False,
     **options: Any,
 ) -> Service:
     """Start ``mpiexec`` with the host and ``workers`` renderers; return once it listens.
@@ -85,6 +90,7 @@ def launch(
     ``insecure=True``, ``backend="cpu"``); the web gateway is not offered (run ``npr-cluster
     web`` beside it). Bad values raise :class:`~cluster.errors.UserError`; a
     service that fails to start raises RuntimeError with its last output.
+    ``detach``: the service outlives this process (until ``deadline_s``).
     """
     known = {f.name for f in fields(ServeOptions)} - {"volume", "bind", "style", "view"}
     unknown = sorted(set(options) - known)
@@ -104,7 +110,8 @@ def launch(
         **options,
     )
     cmd, env, address = service_command(opts, workers, mpiexec)
-    job = Job(cmd, deadline_s, {"LP_NUM_THREADS": env["LP_NUM_THREADS"]}, name="service")
+    threads = {"LP_NUM_THREADS": env["LP_NUM_THREADS"]}
+    job = Job(cmd, deadline_s, threads, name="service", detach=detach)
     try:
         job.wait_for(LISTEN, ready_timeout_s)
         service = Service(job, address, workers)

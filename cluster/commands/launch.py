@@ -5,6 +5,13 @@ group, with a fair ``LP_NUM_THREADS`` per rank, prints the address, and on
 Ctrl-C / SIGTERM asks the service to stop (mpiexec forwards the signal to the
 ranks; the host broadcasts shutdown to the workers) and waits for every rank
 to exit, killing the group only if it does not within a grace period.
+
+The web page's URL is printed once the host answers (its front is bound
+before it prepares the volume, so the page shows the start-up's progress);
+the host prints the same states on the terminal. The service and the gateway
+end with this command however it ends, SIGKILL included
+(:class:`cluster.service.job.OwnerPipe`); ``--detach`` leaves them running
+instead and returns once the host answers.
 """
 
 from __future__ import annotations
@@ -18,11 +25,13 @@ import sys
 import time
 from typing import Any
 
+from cluster.client import Client, ClientError, ClientTimeout
 from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
 from cluster.host.policy import DEFAULT_FPS
 from cluster.protocol.messages import DEFAULT_BIND
-from cluster.service.job import stop_group
+from cluster.security import load_client
+from cluster.service.job import OwnerPipe, stop_group
 from cluster.service.launch import GRACE_S, hostfile_options, serve_flags, service_command
 from cluster.service.options import BACKENDS, ServeOptions
 
@@ -54,6 +63,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--backend", default="auto", choices=BACKENDS, help="see serve --backend (default auto)"
     )
     p.add_argument(
+        "--detach",
+        action="store_true",
+        help="leave the service (and gateway) running after this command exits; "
+        "by default they stop when it stops, however it stops",
+    )
+    p.add_argument(
         "--interactive-fps",
         type=float,
         default=DEFAULT_FPS,
@@ -80,24 +95,81 @@ def run(args: argparse.Namespace) -> int:
     )
     procs: dict[str, subprocess.Popen[Any]] = {}
     stop: list[int] = []
+    owner = None if args.detach else OwnerPipe()
 
     def on_signal(signum: int, frame: Any) -> None:
         stop.append(signum)
 
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        procs["service"] = subprocess.Popen(cmd, env=env, start_new_session=True)
-        if args.web is not None:
-            _start_web(args, address, procs)
+        procs["service"] = _start(cmd, env, owner)
+        url, port = _start_web(args, address, procs, owner) if args.web is not None else ("", 0)
+        _wait_answers(procs, address, port, args, stop)
+        if url:
+            print(f"npr-cluster launch: web page at {url}", flush=True)
+        if args.detach:
+            pids = ", ".join(f"{name} {p.pid}" for name, p in procs.items())
+            print(
+                f"npr-cluster launch: detached ({pids}); stop with kill -TERM PID",
+                flush=True,
+            )
+            return 0
         return _supervise(procs, stop)
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
-        for proc in procs.values():
-            stop_group(proc, GRACE_S, kill_wait_s=None)
+        if not args.detach:
+            for proc in procs.values():
+                stop_group(proc, GRACE_S, kill_wait_s=None)
+        if owner is not None:
+            owner.close()
 
 
-def _start_web(args: argparse.Namespace, address: str, procs: dict[str, Any]) -> None:
+def _start(cmd: list[str], env: dict[str, str] | None, owner: OwnerPipe | None) -> Any:
+    """``cmd`` in a session of its own; under the owner watcher unless detached."""
+    if owner is None:
+        return subprocess.Popen(cmd, env=env, start_new_session=True)
+    return subprocess.Popen(
+        owner.wrap(cmd), env=env, start_new_session=True, pass_fds=owner.pass_fds
+    )
+
+
+def _wait_answers(
+    procs: dict[str, Any], address: str, port: int, args: argparse.Namespace, stop: list[int]
+) -> None:
+    """Until the host answers (any status) and the gateway accepts connections.
+
+    Returns early when a process exits or a signal arrives (the supervisor
+    reports it). The host's front is bound before it prepares anything, so
+    this takes seconds, not the whole start-up.
+    """
+    try:
+        keys = load_client(args.keys) if args.keys else None
+    except UserError:
+        return  # the gateway will say what is wrong with the keys
+    service = procs["service"]
+    with Client(address, timeout=0.5, keys=keys) as client:
+        while not stop and service.poll() is None:
+            try:
+                client.hello()
+                break
+            except ClientTimeout:
+                continue
+            except ClientError:
+                break
+    web = procs.get("web")
+    while web is not None and not stop and web.poll() is None:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.settimeout(0.5)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+
+
+def _start_web(
+    args: argparse.Namespace, address: str, procs: dict[str, Any], owner: OwnerPipe | None
+) -> tuple[str, int]:
+    """Start the gateway; the page's URL and port."""
     token = secrets.token_urlsafe(18)
     port = args.web
     if port == 0:  # pick one now so the printed URL is the real one
@@ -108,8 +180,8 @@ def _start_web(args: argparse.Namespace, address: str, procs: dict[str, Any]) ->
     cmd += ["--port", str(port), "--token", token]
     if args.keys:
         cmd += ["--key", str(args.keys)]
-    procs["web"] = subprocess.Popen(cmd, start_new_session=True)
-    print(f"npr-cluster launch: web page at http://127.0.0.1:{port}/?token={token}", flush=True)
+    procs["web"] = _start(cmd, None, owner)
+    return f"http://127.0.0.1:{port}/?token={token}", port
 
 
 def _supervise(procs: dict[str, subprocess.Popen[Any]], stop: list[int]) -> int:

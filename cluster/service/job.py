@@ -8,10 +8,13 @@
     .wait(timeout_s)             exit status once it ends by itself (output all read)
     .stop(grace_s)               SIGTERM, then SIGKILL of the whole group -> returncode
 
-The child runs in its own session (so its process group holds it and
-everything it starts: mpiexec, hydra's proxy, the ranks) under
-``timeout -s KILL``, so even a caller that dies without cleaning up leaves
-nothing running past the deadline. ``stop()`` sends SIGTERM (``timeout``
+The child runs in its own session under ``timeout -s KILL`` and, unless
+``detach=True``, under :mod:`cluster.service.owner`, which stops it within
+seconds once the caller has gone, however it went (even SIGKILL): the caller
+holds one end of a pipe (:class:`OwnerPipe`), the watcher the other. The
+deadline is the last resort (a caller that dies while the watcher is killed
+too). mpiexec starts hydra's proxy and the ranks in sessions of their own;
+they go when mpiexec goes. ``stop()`` sends SIGTERM (``timeout``
 passes it to the command; mpiexec forwards it to the ranks) and kills the
 group if it has not exited after the grace period. ``stop()`` is idempotent;
 ``release()`` and leaving a ``with`` block call it.
@@ -148,11 +151,46 @@ def serve_command(
     return [*cmd, "serve", str(volume), "--bind", bind, *options]
 
 
+class OwnerPipe:
+    """This process as the owner of a child: the child ends when this process does.
+
+    ``wrap(cmd)`` runs ``cmd`` under :mod:`cluster.service.owner`, which watches
+    the read end of a pipe whose write end only this process holds; start the
+    child with ``pass_fds=pipe.pass_fds``, then call ``started()``. ``close()``
+    (idempotent) lets go of the write end: the child then stops, as it does
+    when this process dies in any way.
+    """
+
+    def __init__(self) -> None:
+        self._read, self._write = os.pipe()  # neither is inherited unless passed
+
+    @property
+    def pass_fds(self) -> tuple[int, ...]:
+        return (self._read,) if self._read >= 0 else ()
+
+    def wrap(self, cmd: Sequence[str]) -> list[str]:
+        return [sys.executable, "-m", "cluster.service.owner", str(self._read), "--", *cmd]
+
+    def started(self) -> None:
+        """The child has its copy of the read end; close ours."""
+        if self._read >= 0:
+            os.close(self._read)
+            self._read = -1
+
+    def close(self) -> None:
+        self.started()
+        if self._write >= 0:
+            os.close(self._write)
+            self._write = -1
+
+
 class Job:
     """``cmd`` in its own session under ``timeout -s KILL deadline_s``; output collected.
 
     ``env`` is added to this process's environment; stdout and stderr are
-    merged into ``lines`` (without newlines) by a reader thread.
+    merged into ``lines`` (without newlines) by a reader thread. Unless
+    ``detach``, the job also ends within seconds of this process's end, however
+    it ends (:class:`OwnerPipe`); ``deadline_s`` is the last resort.
     """
 
     def __init__(
@@ -162,6 +200,7 @@ class Job:
         env: Mapping[str, str] | None = None,
         cwd: str | Path = ROOT,
         name: str | None = None,
+        detach: bool = False,
     ) -> None:
         if not cmd:
             raise ValueError("cmd must name a program, got an empty command")
@@ -172,15 +211,22 @@ class Job:
         self.deadline_s = deadline_s
         self.lines: list[str] = []
         self.started = time.monotonic()
-        self.proc = subprocess.Popen(
-            ["timeout", "-s", "KILL", str(math.ceil(deadline_s)), *self.cmd],
-            cwd=cwd,
-            env={**os.environ, **(env or {})},
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            start_new_session=True,
-        )
+        self.owner = None if detach else OwnerPipe()
+        run = self.cmd if self.owner is None else self.owner.wrap(self.cmd)
+        try:
+            self.proc = subprocess.Popen(
+                ["timeout", "-s", "KILL", str(math.ceil(deadline_s)), *run],
+                cwd=cwd,
+                env={**os.environ, **(env or {})},
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                start_new_session=True,
+                pass_fds=() if self.owner is None else self.owner.pass_fds,
+            )
+        finally:
+            if self.owner is not None:
+                self.owner.started()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
@@ -248,14 +294,20 @@ class Job:
         ``subprocess.TimeoutExpired`` when it is still running after ``timeout_s``.
         """
         rc = self.proc.wait(timeout=timeout_s)
+        self._release_owner()
         self._reader.join(timeout=5)
         return rc
 
     def stop(self, grace_s: float = GRACE_S) -> int:
         """SIGTERM, then SIGKILL of the group after ``grace_s``; the exit status."""
         rc = stop_group(self.proc, grace_s)
+        self._release_owner()
         self._reader.join(timeout=5)
         return rc
+
+    def _release_owner(self) -> None:
+        if self.owner is not None:
+            self.owner.close()
 
     def kill(self) -> int:
         """SIGKILL to the whole group now; the exit status."""
@@ -264,6 +316,7 @@ class Job:
         except ProcessLookupError:
             pass
         rc = self.proc.wait(timeout=KILL_WAIT_S)
+        self._release_owner()
         self._reader.join(timeout=5)
         return rc
 

@@ -60,6 +60,8 @@ class Service(ServiceJob):
                 cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
+            if b"cluster.service.owner" in cmdline[:3]:
+                continue  # the owner watcher (cluster.service.owner) runs mpiexec
             if b"cluster.cli" in cmdline and not any(b"mpiexec" in c for c in cmdline[:3]):
                 if not any(c.endswith(b"timeout") for c in cmdline[:1]):
                     found.append(pid)
