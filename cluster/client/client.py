@@ -196,16 +196,26 @@ class Client:
         quality: int = P.DEFAULT_QUALITY,
         t: float | None = None,
         render: dict[str, Any] | None = None,
+        *,
+        style: dict[str, Any] | str | None = None,
+        view: dict[str, Any] | None = None,
     ) -> Frame:
         """The current frame: ``(RGB uint8 (H, W, 3), header)``.
 
         Without ``render`` an interactive host answers with the final refined
         still; ``render={"quality": "draft"}`` asks for one draft (optionally
         with ``ratio`` and ``spacing``), whose image is its reduced grid.
+        ``style`` (a document or ``"preset:NAME"``) and ``view`` (a merge patch,
+        e.g. ``{"size": [96, 96]}``) ask for the final still with those instead
+        of the shared state's, which stays as it is (the header has ``override``).
         """
         body: dict[str, Any] = {"encoding": encoding, "quality": quality}
         if render is not None:
             body["render"] = render
+        if style is not None:
+            body["style"] = style
+        if view is not None:
+            body["view"] = view
         return self.request(P.FRAME, t, **body)  # type: ignore[return-value]
 
     def stats(self) -> dict[str, Any]:

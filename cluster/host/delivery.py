@@ -19,6 +19,7 @@ from cluster.host.policy import Level
 from cluster.host.stats import FrameWindow
 from cluster.protocol import messages as P
 from cluster.protocol.pixels import encode
+from cluster.protocol.quality import AUTO, draft_jpeg_quality
 
 #: ``(version, peer identity, client time)`` of the newest accepted update.
 LastUpdate = tuple[int, bytes, Any]
@@ -70,11 +71,19 @@ class Delivery:
         header["render"] = P.render_info(frame.quality, frame.size)
         return P.make_frame(header, data)
 
-    def reply_frame(self, request: FrameRequest, frame: CachedFrame) -> None:
+    def reply_frame(
+        self, request: FrameRequest, frame: CachedFrame, override: bool = False
+    ) -> None:
+        """Answer ``request`` with ``frame`` (``override``: a frame of its own style or view)."""
         body = request.request.body
         frames = self.frame_message(frame, request.request.id, body["encoding"], body["quality"])
-        if request.request.t is not None:
-            frames[0] = with_t(frames, request.request.t)
+        if request.request.t is not None or override:
+            header = P.unpack(frames[0])
+            if request.request.t is not None:
+                header["t"] = request.request.t
+            if override:
+                header["override"] = True
+            frames[0] = P.pack(header)
         self.outbox.reply(self.outbox.peer(request.identity), frames)
 
     def answer_stills(
@@ -124,7 +133,11 @@ class Delivery:
             if (sub.sent_version, sub.sent_rank) >= latest.key:
                 continue
             if latest.quality.kind == P.DRAFT and sub.draft_encoding is not None:
-                encoding, quality = sub.draft_encoding, int(sub.draft_quality or sub.quality)
+                encoding, asked = sub.draft_encoding, sub.draft_quality or sub.quality
+                if asked == AUTO:  # by the draft's pixel count (the one rule)
+                    quality = draft_jpeg_quality(latest.rgb.shape[0] * latest.rgb.shape[1])
+                else:
+                    quality = int(asked)
             else:
                 encoding, quality = sub.encoding, sub.quality
             frames = self.frame_message(latest, sub.id, encoding, quality)

@@ -17,6 +17,7 @@ from cluster.host.policy import Level, Policy
 from cluster.host.state import Snapshot
 from cluster.host.stats import Breakdown
 from cluster.protocol import messages as P
+from cluster.protocol.pixels import to_rgb8
 from cluster.protocol.quality import Quality
 from cluster.style.refinement import Refinement, still_pass
 
@@ -83,6 +84,15 @@ class Progress:
 
     def next_still_quality(self) -> Quality:
         return still_pass(self.passes_done + 1, self.passes)
+
+    def still_from_draft(self, seq: int, quality: Quality, breakdown: Breakdown) -> CachedFrame:
+        """Still pass 1 from this version's full-size draft (no render)."""
+        assert self.full_draft is not None and self.refinement is not None
+        image = self.refinement.add(self.full_draft)
+        rgb = to_rgb8(image, self.snapshot.background)
+        cache = CachedFrame(self.snapshot, seq, rgb, breakdown, rgba=image, quality=quality)
+        cache.logged = True  # the log and stats.frames count rendered frames; this one was not
+        return cache
 
 
 @dataclass

@@ -50,7 +50,7 @@ class Subscription:
     quality: int
     sent_version: int = -1
     draft_encoding: str | None = None
-    draft_quality: int | None = None
+    draft_quality: int | str | None = None  # str: "auto", the quality by the draft's pixels
     sent_rank: int = -1
 
 

@@ -34,6 +34,7 @@ from cluster.host.delivery import Delivery
 from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
 from cluster.host.outbox import Outbox, Peer, Subscription
+from cluster.host.overrides import Overrides
 from cluster.host.policy import FULL_DRAFT, Policy
 from cluster.host.state import Snapshot, State, StateError
 from cluster.host.stats import FrameLog, FrameWindow, aggregate
@@ -89,6 +90,7 @@ class HostService:
         self.strategy = strategy
         self.log = log
         self.frame_requests: list[FrameRequest] = []
+        self.overrides = Overrides()  # frame requests of their own style or view
         self.window = FrameWindow()
         self.delivery = Delivery(self.outbox, self.window)
         self.latest: CachedFrame | None = None  # the newest frame rendered
@@ -158,7 +160,7 @@ class HostService:
         timeout = IDLE_POLL_S
         if isinstance(plan, float):
             timeout = min(timeout, plan)  # the idle gap ends then
-        elif plan is not None:
+        elif plan is not None or self.overrides.waiting:
             timeout = 0.0  # a frame is due: only drain what has arrived
         if self.outbox.pending:
             timeout = min(timeout, BUSY_POLL_S)
@@ -215,6 +217,10 @@ class HostService:
             self._reply(peer, self._hello(req))
         elif kind in (P.SET_VIEW, P.SET_STYLE):
             self._update(peer, req)
+        elif kind == P.FRAME and "override" in req.body:
+            error = self.overrides.add(self.state, identity, req)
+            if error is not None:
+                self._reply(peer, error)
         elif kind == P.FRAME:
             self.frame_requests.append(FrameRequest(identity, req, self.state.version))
         elif kind == P.SUBSCRIBE:
@@ -343,6 +349,8 @@ class HostService:
         """Answer what can be answered, render one frame if one is due, deliver it."""
         self._answer_stills()
         self.delivery.push_latest(self.latest, self.last_update)
+        if self.overrides.render_next(self.render, self.delivery):
+            return  # one per frame boundary; the shared state's frames go on next step
         plan = self._plan(time.monotonic())
         if plan is None or isinstance(plan, float):
             return
@@ -353,7 +361,9 @@ class HostService:
             prog.refinement = Refinement(prog.passes)
         reused = quality == still_pass(1, prog.passes) and prog.full_draft is not None
         if reused:
-            self.latest = self._still_from_draft(prog, quality)
+            self.seq += 1
+            breakdown = dict(self.latest.breakdown) if self.latest is not None else {}
+            self.latest = prog.still_from_draft(self.seq, quality, breakdown)
         else:
             self.latest = self.render(prog.snapshot, quality, prog.refinement)
         t1 = time.perf_counter()
@@ -374,17 +384,6 @@ class HostService:
             self.latest.logged = True
             record = self.delivery.record(self.latest, self.last_send_s)
             self.log.write({**record, "workers": self.workers.count, "strategy": self.strategy})
-
-    def _still_from_draft(self, prog: Progress, quality: Quality) -> CachedFrame:
-        """Still pass 1 from the full-size draft of the same version (no render)."""
-        assert prog.full_draft is not None and prog.refinement is not None
-        self.seq += 1
-        image = prog.refinement.add(prog.full_draft)
-        rgb = to_rgb8(image, prog.snapshot.background)
-        breakdown = dict(self.latest.breakdown) if self.latest is not None else {}
-        cache = CachedFrame(prog.snapshot, self.seq, rgb, breakdown, rgba=image, quality=quality)
-        cache.logged = True  # the log and stats.frames count rendered frames; this one was not
-        return cache
 
     def _answer_stills(self) -> None:
         self.frame_requests = self.delivery.answer_stills(self.frame_requests, self.final)

@@ -47,12 +47,7 @@ class State:
 
     def set_view(self, doc: Any, patch: bool = False) -> dict[str, Any]:
         """Replace (or merge-patch) the view; returns the full new document."""
-        try:
-            view = self.view.patch(doc) if patch else View.from_dict(doc)
-        except UserError as exc:
-            raise StateError("view", str(exc)) from None
-        except (TypeError, ValueError) as exc:
-            raise StateError("view", f"view rejected: {exc}") from None
+        view = self._view(doc, patch)
         self.view = view
         self._view_dict = view.to_dict()
         self.version += 1
@@ -60,23 +55,44 @@ class State:
 
     def set_style(self, doc: Any, patch: bool = False) -> dict[str, Any]:
         """Replace (or merge-patch) the style, or load ``"preset:NAME"``."""
-        try:
-            if isinstance(doc, str):
-                style = self._preset(doc)
-            else:
-                style = self.style.patch(doc) if patch else Style.from_dict(doc)
-        except UserError as exc:
-            raise StateError("style", str(exc)) from None
-        except (TypeError, ValueError) as exc:
-            raise StateError("style", f"style rejected: {exc}") from None
+        style = self._style(doc, patch)
         self.style = style
         self._style_dict = style.to_dict()
         self.version += 1
         self.style_version += 1
         return self._style_dict
 
-    def _preset(self, name: str) -> Style:
-        return load_style(name, self.meta)
+    def _view(self, doc: Any, patch: bool) -> View:
+        """The view ``doc`` makes (a merge patch over the current one when ``patch``)."""
+        try:
+            return self.view.patch(doc) if patch else View.from_dict(doc)
+        except UserError as exc:
+            raise StateError("view", str(exc)) from None
+        except (TypeError, ValueError) as exc:
+            raise StateError("view", f"view rejected: {exc}") from None
+
+    def _style(self, doc: Any, patch: bool) -> Style:
+        """The style ``doc`` makes: a document, a merge patch or ``"preset:NAME"``."""
+        try:
+            if isinstance(doc, str):
+                return load_style(doc, self.meta)
+            return self.style.patch(doc) if patch else Style.from_dict(doc)
+        except UserError as exc:
+            raise StateError("style", str(exc)) from None
+        except (TypeError, ValueError) as exc:
+            raise StateError("style", f"style rejected: {exc}") from None
+
+    def override(self, doc: dict[str, Any], key: int) -> Snapshot:
+        """The current state with ``doc``'s ``style`` and/or ``view`` (a merge patch) instead.
+
+        Validated like an update, but nothing here changes: the snapshot has the
+        current ``version`` and ``key`` (negative, unique) as its style version,
+        so the workers take its style for this frame only.
+        """
+        style = self._style(doc["style"], False) if "style" in doc else self.style
+        view = self._view(doc["view"], True) if "view" in doc else self.view
+        background = tuple(float(c) for c in style.background)
+        return Snapshot(self.version, key, view.to_dict(), style.to_dict(), background)  # type: ignore[arg-type]
 
     def snapshot(self) -> Snapshot:
         return Snapshot(

@@ -25,7 +25,24 @@ from typing import Any
 
 import msgpack
 
-from cluster.protocol.quality import MAX_SPACING, RATIOS, Quality
+# Re-exported: clients write messages.E_BAD_VALUE, messages.ProtocolError.
+from cluster.protocol.errors import (  # noqa: F401
+    E_BAD_MESSAGE,
+    E_BAD_STYLE,
+    E_BAD_VALUE,
+    E_BAD_VIEW,
+    E_EVICTED,
+    E_INTERNAL,
+    E_SHUTDOWN,
+    E_UNKNOWN_REQUEST,
+    E_VERSION,
+    E_WORKER,
+    ERROR_CODES,
+    MAX_QUOTE_CHARS,
+    ProtocolError,
+    quote,
+)
+from cluster.protocol.quality import AUTO, Quality, render_request
 
 PROTOCOL_VERSION = 1
 DEFAULT_BIND = "tcp://127.0.0.1:5555"
@@ -41,8 +58,6 @@ MAX_DEPTH = 12
 #: Most maps, arrays and scalars in one request header (a full style with 8
 #: sets of 256 control points each is about 20,000).
 MAX_NODES = 100_000
-#: Longest excerpt of a client's value quoted back in an error message.
-MAX_QUOTE_CHARS = 60
 
 # Request types (client -> host).
 HELLO = "hello"
@@ -71,44 +86,10 @@ DRAFT = "draft"
 STILL = "still"
 RENDER_QUALITIES = (DRAFT, STILL)
 
-# Error codes (``code`` of an ``error`` reply).
-E_BAD_MESSAGE = "bad_message"  # undecodable header, not a map, missing/mistyped field
-E_UNKNOWN_REQUEST = "unknown_request"  # ``type`` not in REQUEST_TYPES
-E_VERSION = "version_mismatch"  # ``v`` differs from PROTOCOL_VERSION
-E_BAD_VALUE = "bad_value"  # a protocol field out of range (encoding, quality)
-E_BAD_VIEW = "bad_view"  # the view document was rejected (message names the field)
-E_BAD_STYLE = "bad_style"  # the style document was rejected (message names the field)
-E_WORKER = "worker_failure"  # a worker raised; the service is going down
-E_SHUTDOWN = "shutdown"  # the service is shutting down
-E_INTERNAL = "internal_error"  # the host failed to handle a request; it keeps serving
-E_EVICTED = "evicted"  # too many clients: this subscription ended (id = the subscribe's id)
-ERROR_CODES = (
-    E_BAD_MESSAGE,
-    E_UNKNOWN_REQUEST,
-    E_VERSION,
-    E_BAD_VALUE,
-    E_BAD_VIEW,
-    E_BAD_STYLE,
-    E_WORKER,
-    E_SHUTDOWN,
-    E_INTERNAL,
-    E_EVICTED,
-)
-
 #: Per-frame stage names in the ``stats`` breakdown (seconds, except
 #: ``bytes_sent``). Compositing adds ``swap_0``, ``swap_1``, ... (one per
 #: round) and possibly other keys; clients must accept unknown stage names.
 STAGES = ("palette", "render", "readback", "compose", "gather", "encode", "send")
-
-
-class ProtocolError(Exception):
-    """A message that breaks the protocol; becomes an ``error`` reply."""
-
-    def __init__(self, code: str, message: str, field: str | None = None) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-        self.field = field
 
 
 @dataclass
@@ -144,14 +125,6 @@ def unpack(data: bytes) -> dict[str, Any]:
             E_BAD_MESSAGE, f"header must be a msgpack map, got {type(obj).__name__}"
         )
     return obj
-
-
-def quote(value: Any) -> str:
-    """``repr(value)`` cut to MAX_QUOTE_CHARS, for error messages (never echo megabytes)."""
-    text = repr(value)
-    if len(text) > MAX_QUOTE_CHARS:
-        text = text[: MAX_QUOTE_CHARS - 3] + "..."
-    return text
 
 
 def check_structure(obj: Any, max_depth: int = MAX_DEPTH, max_nodes: int = MAX_NODES) -> None:
@@ -222,88 +195,40 @@ def request_id_of(frames: list[bytes]) -> int | str | None:
         return None
 
 
-def _encoding_fields(header: dict[str, Any]) -> dict[str, Any]:
-    encoding = header.get("encoding", DEFAULT_ENCODING)
-    if encoding not in ENCODINGS:
+def _encoding(header: dict[str, Any], prefix: str, encoding: str, quality: int) -> tuple:
+    """``PREFIXencoding`` and ``PREFIXquality`` of a request (defaults: ``encoding``, ``quality``).
+
+    A draft quality may also be ``"auto"``: the host picks it per draft from its
+    pixel count (``cluster.protocol.quality.draft_jpeg_quality``).
+    """
+    enc = header.get(f"{prefix}encoding", encoding)
+    if enc not in ENCODINGS:
         raise ProtocolError(
             E_BAD_VALUE,
-            f"encoding must be one of {', '.join(ENCODINGS)}, got {quote(encoding)}",
-            "encoding",
+            f"{prefix}encoding must be one of {', '.join(ENCODINGS)}, got {quote(enc)}",
+            f"{prefix}encoding",
         )
-    quality = header.get("quality", DEFAULT_QUALITY)
-    if isinstance(quality, bool) or not isinstance(quality, int) or not 1 <= quality <= 100:
+    q = header.get(f"{prefix}quality", quality)
+    auto = prefix == "draft_" and q == AUTO
+    if not auto and (isinstance(q, bool) or not isinstance(q, int) or not 1 <= q <= 100):
+        also = " or 'auto'" if prefix else ""
         raise ProtocolError(
-            E_BAD_VALUE, f"quality must be an integer in [1, 100], got {quote(quality)}", "quality"
+            E_BAD_VALUE,
+            f"{prefix}quality must be an integer in [1, 100]{also}, got {quote(q)}",
+            f"{prefix}quality",
         )
+    return enc, q
+
+
+def _encoding_fields(header: dict[str, Any]) -> dict[str, Any]:
+    encoding, quality = _encoding(header, "", DEFAULT_ENCODING, DEFAULT_QUALITY)
     return {"encoding": encoding, "quality": quality}
 
 
 def _draft_encoding_fields(header: dict[str, Any], still: dict[str, Any]) -> dict[str, Any]:
     """``draft_encoding`` / ``draft_quality`` of a subscription (default: the still's)."""
-    encoding = header.get("draft_encoding", still["encoding"])
-    if encoding not in ENCODINGS:
-        raise ProtocolError(
-            E_BAD_VALUE,
-            f"draft_encoding must be one of {', '.join(ENCODINGS)}, got {quote(encoding)}",
-            "draft_encoding",
-        )
-    quality = header.get("draft_quality", still["quality"])
-    if isinstance(quality, bool) or not isinstance(quality, int) or not 1 <= quality <= 100:
-        raise ProtocolError(
-            E_BAD_VALUE,
-            f"draft_quality must be an integer in [1, 100], got {quote(quality)}",
-            "draft_quality",
-        )
+    encoding, quality = _encoding(header, "draft_", still["encoding"], still["quality"])
     return {"draft_encoding": encoding, "draft_quality": quality}
-
-
-def _render_field(header: dict[str, Any]) -> dict[str, Any]:
-    """``render`` of a frame request: ``{"quality", "ratio", "spacing"}`` (None: host's choice).
-
-    A still takes no level (it is always ratio 1, spacing 1).
-    """
-    render = header.get("render", {"quality": STILL})
-    if not isinstance(render, dict):
-        raise ProtocolError(E_BAD_MESSAGE, f"render must be a map, got {quote(render)}", "render")
-    unknown = sorted(str(k) for k in render if k not in ("quality", "ratio", "spacing"))
-    if unknown:
-        raise ProtocolError(
-            E_BAD_VALUE, f"unknown field render.{unknown[0][:MAX_QUOTE_CHARS]}", "render"
-        )
-    quality = render.get("quality", STILL)
-    if quality not in RENDER_QUALITIES:
-        raise ProtocolError(
-            E_BAD_VALUE,
-            f"render.quality must be one of {', '.join(RENDER_QUALITIES)}, got {quote(quality)}",
-            "render.quality",
-        )
-    ratio = render.get("ratio")
-    if ratio is not None and not (
-        _number(ratio) and any(math.isclose(float(ratio), r) for r in RATIOS)
-    ):
-        allowed = ", ".join(f"{r:g}" for r in RATIOS)
-        raise ProtocolError(
-            E_BAD_VALUE,
-            f"render.ratio must be one of {allowed}, got {quote(ratio)}",
-            "render.ratio",
-        )
-    spacing = render.get("spacing")
-    if spacing is not None and not (_number(spacing) and 1.0 <= float(spacing) <= MAX_SPACING):
-        raise ProtocolError(
-            E_BAD_VALUE,
-            f"render.spacing must be a number in [1, {MAX_SPACING:g}], got {quote(spacing)}",
-            "render.spacing",
-        )
-    if quality == STILL and (ratio is not None or spacing is not None):
-        field = "render.ratio" if ratio is not None else "render.spacing"
-        raise ProtocolError(
-            E_BAD_VALUE, f"{field} is only for drafts (a still is ratio 1, spacing 1)", field
-        )
-    return {
-        "quality": quality,
-        "ratio": None if ratio is None else next(r for r in RATIOS if math.isclose(ratio, r)),
-        "spacing": None if spacing is None else float(spacing),
-    }
 
 
 def _patch_flag(header: dict[str, Any]) -> bool:
@@ -313,6 +238,44 @@ def _patch_flag(header: dict[str, Any]) -> bool:
             E_BAD_MESSAGE, f"patch must be true or false, got {quote(patch)}", "patch"
         )
     return patch
+
+
+def _style_doc(style: Any, kind: str) -> dict[str, Any] | str:
+    """A request's ``style``: a map, or the string ``"preset:NAME"``."""
+    if isinstance(style, str):
+        if not style.startswith("preset:") or len(style) > MAX_ID_CHARS:
+            raise ProtocolError(
+                E_BAD_STYLE, f"style as a string must be 'preset:NAME', got {quote(style)}", "style"
+            )
+    elif not isinstance(style, dict):
+        raise ProtocolError(
+            E_BAD_MESSAGE, f"{kind} needs a field 'style' (a map or 'preset:NAME')", "style"
+        )
+    return style
+
+
+def _override_field(header: dict[str, Any], render: dict[str, Any]) -> dict[str, Any]:
+    """``style`` / ``view`` of a frame request: a still of those, the shared state untouched.
+
+    ``style`` is a whole document or ``"preset:NAME"``; ``view`` a merge patch
+    over the current view (e.g. ``{"size": [96, 96]}``).
+    """
+    out: dict[str, Any] = {}
+    if "style" in header:
+        out["style"] = _style_doc(header["style"], "frame")
+    if "view" in header:
+        if not isinstance(header["view"], dict):
+            raise ProtocolError(
+                E_BAD_MESSAGE, f"frame's view must be a map, got {quote(header['view'])}", "view"
+            )
+        out["view"] = header["view"]
+    if out and render["quality"] != STILL:
+        raise ProtocolError(
+            E_BAD_VALUE,
+            "a frame of its own style or view is a still (render.quality 'still')",
+            "render.quality",
+        )
+    return out
 
 
 def parse_request(frames: list[bytes]) -> ClientRequest:
@@ -362,21 +325,12 @@ def parse_request(frames: list[bytes]) -> ClientRequest:
             raise ProtocolError(E_BAD_MESSAGE, "set_view needs a map field 'view'", "view")
         body = {"view": view, "patch": _patch_flag(header)}
     elif kind == SET_STYLE:
-        style = header.get("style")
-        if isinstance(style, str):
-            if not style.startswith("preset:") or len(style) > MAX_ID_CHARS:
-                raise ProtocolError(
-                    E_BAD_STYLE,
-                    f"style as a string must be 'preset:NAME', got {quote(style)}",
-                    "style",
-                )
-        elif not isinstance(style, dict):
-            raise ProtocolError(
-                E_BAD_MESSAGE, "set_style needs a field 'style' (a map or 'preset:NAME')", "style"
-            )
-        body = {"style": style, "patch": _patch_flag(header)}
+        body = {"style": _style_doc(header.get("style"), kind), "patch": _patch_flag(header)}
     elif kind == FRAME:
-        body = {**_encoding_fields(header), "render": _render_field(header)}
+        body = {**_encoding_fields(header), "render": render_request(header)}
+        override = _override_field(header, body["render"])
+        if override:
+            body["override"] = override
     elif kind == SUBSCRIBE:
         body = _encoding_fields(header)
         body.update(_draft_encoding_fields(header, body))

@@ -9,7 +9,11 @@ A host in interactive mode (``serve --interactive-fps N``) pushes small
 sample spacing) and, once they stop, the **still** refined in passes. The
 frame header's ``render`` map says which (``docs/protocol.md``);
 :func:`quality_of` reads it, and treats a header without one as a final
-still, pass 1 of 1, at its own size.
+still, pass 1 of 1, at its own size. :func:`render_request` checks the
+``render`` map of a ``frame`` request.
+
+:func:`draft_jpeg_quality` is the JPEG quality of a draft by its pixel count
+(a subscription's ``draft_quality: "auto"``), the one place of that rule.
 
 :class:`StreamFrame` is what :meth:`cluster.client.Client.stream` yields: the
 image **as sent** (a draft's is the reduced grid, e.g. 128x128 for a 512x512
@@ -24,6 +28,14 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+
+from cluster.protocol.errors import (
+    E_BAD_MESSAGE,
+    E_BAD_VALUE,
+    MAX_QUOTE_CHARS,
+    ProtocolError,
+    quote,
+)
 
 DRAFT = "draft"
 STILL = "still"
@@ -60,6 +72,88 @@ class Quality:
             raise ValueError("a still has ratio 1 and spacing 1")
         if not 1 <= self.pass_index <= self.passes:
             raise ValueError(f"pass {self.pass_index} of {self.passes} is out of range")
+
+
+#: ``draft_quality: "auto"`` of a subscription: the host picks each draft's
+#: JPEG quality from its pixel count (:func:`draft_jpeg_quality`).
+AUTO = "auto"
+#: The rule's best quality (drafts of up to DRAFT_JPEG_SMALL pixels), its step
+#: down per doubling of the pixels beyond that, and its floor.
+DRAFT_JPEG_BEST = 90
+DRAFT_JPEG_SMALL = 128 * 128
+DRAFT_JPEG_STEP = 5
+DRAFT_JPEG_FLOOR = 60
+
+
+def draft_jpeg_quality(pixels: int) -> int:
+    """The JPEG quality of a draft of ``pixels`` (width x height as sent).
+
+    A small draft is scaled up a lot, so its JPEG blocks grow with it: up to
+    128 x 128 it gets 90; beyond, 5 less per doubling of the pixels (10 per
+    doubling of the side: 256^2 -> 80, 512^2 -> 70), never below 60. Measured
+    on the demo volume in docs/performance.md, "Draft JPEG quality".
+    """
+    if pixels <= DRAFT_JPEG_SMALL:
+        return DRAFT_JPEG_BEST
+    q = DRAFT_JPEG_BEST - DRAFT_JPEG_STEP * math.log2(pixels / DRAFT_JPEG_SMALL)
+    return max(DRAFT_JPEG_FLOOR, round(q))
+
+
+def _number(value: Any) -> bool:
+    return (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and math.isfinite(float(value))
+    )
+
+
+def render_request(header: dict[str, Any]) -> dict[str, Any]:
+    """``render`` of a frame request: ``{"quality", "ratio", "spacing"}`` (None: host's choice).
+
+    A still takes no level (it is always ratio 1, spacing 1); ``docs/protocol.md``.
+    """
+    render = header.get("render", {"quality": STILL})
+    if not isinstance(render, dict):
+        raise ProtocolError(E_BAD_MESSAGE, f"render must be a map, got {quote(render)}", "render")
+    unknown = sorted(str(k) for k in render if k not in ("quality", "ratio", "spacing"))
+    if unknown:
+        raise ProtocolError(
+            E_BAD_VALUE, f"unknown field render.{unknown[0][:MAX_QUOTE_CHARS]}", "render"
+        )
+    quality = render.get("quality", STILL)
+    if quality not in (DRAFT, STILL):
+        raise ProtocolError(
+            E_BAD_VALUE,
+            f"render.quality must be one of {', '.join((DRAFT, STILL))}, got {quote(quality)}",
+            "render.quality",
+        )
+    ratio = render.get("ratio")
+    if ratio is not None and not (
+        _number(ratio) and any(math.isclose(float(ratio), r) for r in RATIOS)
+    ):
+        allowed = ", ".join(f"{r:g}" for r in RATIOS)
+        raise ProtocolError(
+            E_BAD_VALUE,
+            f"render.ratio must be one of {allowed}, got {quote(ratio)}",
+            "render.ratio",
+        )
+    spacing = render.get("spacing")
+    if spacing is not None and not (_number(spacing) and 1.0 <= float(spacing) <= MAX_SPACING):
+        raise ProtocolError(
+            E_BAD_VALUE,
+            f"render.spacing must be a number in [1, {MAX_SPACING:g}], got {quote(spacing)}",
+            "render.spacing",
+        )
+    if quality == STILL and (ratio is not None or spacing is not None):
+        field = "render.ratio" if ratio is not None else "render.spacing"
+        raise ProtocolError(
+            E_BAD_VALUE, f"{field} is only for drafts (a still is ratio 1, spacing 1)", field
+        )
+    return {
+        "quality": quality,
+        "ratio": None if ratio is None else next(r for r in RATIOS if math.isclose(ratio, r)),
+        "spacing": None if spacing is None else float(spacing),
+    }
 
 
 def _int(value: Any, default: int) -> int:
