@@ -114,8 +114,9 @@ class BrickRenderer(BrickFrames):
         self._occ.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self._objects += [self._vox, self._occ]
         self._count_upload(voxels.nbytes)
-        # Kept for the interpolated classification's textures, made on first use.
-        self._brick, self._directions = brick, meta.directions
+        # Kept for the interpolated classification's textures, made on first use
+        # (and let go then).
+        self._pending: tuple[Brick, np.ndarray] | None = (brick, np.asarray(meta.directions))
 
         self._static = {
             "u_vox": 0,
@@ -191,11 +192,14 @@ class BrickRenderer(BrickFrames):
         """The scalar and gradient textures of the interpolated classification.
 
         Made and uploaded on the first interpolated frame (counted with the
-        voxels), so a renderer that only ever classifies at the corners holds
-        and sends nothing more.
+        voxels), so a renderer that only ever classifies at the corners sends
+        and holds on the GPU nothing more (10 bytes a texel: two float16
+        textures; the brick is referenced until then).
         """
         if self._interp_tex is None:
-            scalar, grad = packing.pack_interpolated_voxels(self._brick, self._directions)
+            assert self._pending is not None
+            scalar, grad = packing.pack_interpolated_voxels(*self._pending)
+            self._pending = None
             nz, ny, nx = scalar.shape
             texs = (
                 self.ctx.texture3d((nx, ny, nz), 1, scalar.tobytes(), alignment=1, dtype="f2"),
