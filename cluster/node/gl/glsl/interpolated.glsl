@@ -6,7 +6,11 @@
 // The blends are the hardware's: u_scal and u_grad are half-float textures
 // with linear filtering and CLAMP_TO_EDGE, read at (t + 0.5) / B, so texel
 // (i, j, k) weighs in at its centre origin + (i, j, k) * step and a neighbour
-// past the brick clamps to [0, B - 1] as the contract's does.
+// past the brick clamps to [0, B - 1] as the contract's does. Half floats,
+// not the RGBA8 voxels: llvmpipe filters 8-bit unorm textures with 8-bit
+// weights and rounds the result to 8 bits, which put frames up to 7.3/255 off
+// the reference (float16: 0.12/255, as close as texelFetch of the 8 neighbours
+// blended here, and faster); snorm8 normals alone were 3.7/255 off.
 uniform sampler3D u_scal;        // r = scalar index s (0..255)
 uniform sampler3D u_grad;        // xyz = (m / 255) N_d, w = magnitude byte m
 uniform vec3 u_inv_texdim;       // 1 / texels per axis
