@@ -24,6 +24,7 @@ COMMANDS = [
     "client",
     "web",
     "keys",
+    "cache",
     "bench",
 ]
 

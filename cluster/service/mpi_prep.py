@@ -36,13 +36,15 @@ from mpi4py import MPI
 from cluster.compositing.waiting import Backoff
 from cluster.errors import UserError, check_writable
 from cluster.service.mpi import bcast_command, collect_objects, poll_object, send_object
-from cluster.volume.cache import cache_path, lock, valid
+from cluster.volume.cache import cache_path, lock, used
+from cluster.volume.cachefiles import evict, max_bytes
 from cluster.volume.fileformat import is_prepared, write_bricks
 from cluster.volume.kdtree import World
 from cluster.volume.prepare import check_params, iter_bricks, meta_from_stats
 from cluster.volume.readers import load, partial_kind
 from cluster.volume.stream import (
     STREAM_SLAB_TEXELS,
+    Report,
     SlabStats,
     check_range,
     chunk_depth,
@@ -50,6 +52,7 @@ from cluster.volume.stream import (
     finish_stats,
     guarded,
     one_pass,
+    phase_ticks,
     range_pass,
     slab_ranges,
 )
@@ -78,23 +81,34 @@ def _share(items: list[Any], rank: int, size: int) -> list[Any]:
     return items[rank * n // size : (rank + 1) * n // size]
 
 
-def _statistics(comm: MPI.Comm, volume: Any, workers: int, brick: int, progress: bool) -> Any:
+def _statistics(
+    comm: MPI.Comm, volume: Any, workers: int, brick: int, progress: bool, report: Report | None
+) -> Any:
     """Every rank's share of the statistics, merged on rank 0; the meta on every rank."""
     from tqdm import tqdm
 
     rank, size = comm.Get_rank(), comm.Get_size()
+    tick = phase_ticks(report)[0] if rank == 0 else None
     sp = volume.spacing_zyx
     world = World(volume.shape_zyx, (float(sp[0]), float(sp[1]), float(sp[2])))
     slabs = slab_ranges(volume.shape_zyx, chunk_depth(volume.data))
     mine = _share(slabs, rank, size)
     single = one_pass(np.dtype(volume.data.dtype))
+    total = len(mine) * (1 if single else 2)
     bar = tqdm(
-        total=len(mine) * (1 if single else 2),
+        total=total,
         desc=f"statistics (rank 0's share of {size})",
         disable=not (progress and rank == 0),
         leave=False,
         unit="slab",
     )
+    counted = [0]
+
+    def step() -> None:  # rank 0's own share stands for everyone's
+        bar.update()
+        counted[0] += 1
+        if tick is not None:
+            tick(counted[0], total)
 
     def gather(compute: Any) -> list[Any]:
         """Each rank's result on rank 0 (rank order); raises everywhere on any error."""
@@ -142,13 +156,13 @@ def _statistics(comm: MPI.Comm, volume: Any, workers: int, brick: int, progress:
             check_range(volume, m.lo, m.hi)
             return (m.lo, m.hi)
 
-        vrange = agree(gather(lambda: range_pass(volume, mine, bar.update)), ranges)
+        vrange = agree(gather(lambda: range_pass(volume, mine, step)), ranges)
 
     def finish(parts: list[SlabStats]) -> Any:
         vr, q, scale = finish_stats(volume, world, merged(parts), vrange)
         return meta_from_stats(volume, workers, brick, vr, q, scale)
 
-    meta = agree(gather(lambda: count_pass(volume, mine, world, vrange, bar.update)), finish)
+    meta = agree(gather(lambda: count_pass(volume, mine, world, vrange, step)), finish)
     bar.close()
     return meta
 
@@ -189,7 +203,13 @@ def _wait_ask(comm: MPI.Comm) -> int:
 
 
 def _write_bricks(
-    comm: MPI.Comm, volume: Any, meta: Any, out: Path, progress: bool, skip_root: bool
+    comm: MPI.Comm,
+    volume: Any,
+    meta: Any,
+    out: Path,
+    progress: bool,
+    skip_root: bool,
+    report: Report | None = None,
 ) -> Path:
     """Rank 0: compute its own bricks, fetch the others' in index order, write them all."""
     from tqdm import tqdm
@@ -205,6 +225,7 @@ def _write_bricks(
     )
     # Left on screen: the one record that every rank's bricks arrived.
     bar = tqdm(total=n, desc=f"bricks ({size} ranks)", disable=not progress, leave=True)
+    tick = phase_ticks(report)[1]
 
     def every_brick() -> Any:
         for i in range(n):
@@ -217,6 +238,8 @@ def _write_bricks(
                 if error is not None:
                     raise UserError(error)
             bar.update()
+            if tick is not None:
+                tick(i + 1, n)
             yield brick
 
     try:
@@ -244,6 +267,7 @@ def prepare_parallel(
     comm: MPI.Comm | None = None,
     skip_root: bool = False,
     opener: Callable[[], Any] | None = None,
+    report: Report | None = None,
 ) -> Path | None:
     """Prepare ``input_arg`` into ``output`` with every rank of ``comm``; rank 0 returns the path.
 
@@ -281,21 +305,28 @@ def prepare_parallel(
         raise RankFailed(verdict["error"])
 
     volume = guarded(opened["volume"])
-    meta = _statistics(comm, volume, workers, brick, progress)
+    meta = _statistics(comm, volume, workers, brick, progress, report)
     if rank == 0:
-        return _write_bricks(comm, volume, meta, Path(output), progress, skip_root)
+        return _write_bricks(comm, volume, meta, Path(output), progress, skip_root, report)
     _serve_bricks(comm, volume, meta, skip_root)
     return None
 
 
 def prepare_for_service(
-    comm: MPI.Comm, volume_arg: str, workers: int, brick: int, dataset: str | None = None
+    comm: MPI.Comm,
+    volume_arg: str,
+    workers: int,
+    brick: int,
+    dataset: str | None = None,
+    report: Report | None = None,
 ) -> None:
     """Collective, before the service starts: prepare an unprepared input into the cache.
 
     Rank 0 looks up the cache file (same key as :func:`cluster.volume.resolve`);
     when it is missing, every rank prepares (:func:`prepare_parallel`, workers
-    computing their own bricks, rank 0 writing) under the cache's lock. Built-in
+    computing their own bricks, rank 0 writing) under the cache's lock, then
+    trims the cache to its cap. ``report(fraction, message)`` (rank 0) hears how
+    it goes. Built-in
     volumes and prepared files are left to ``resolve`` (one process). Raises
     like :func:`prepare_parallel`.
     """
@@ -311,6 +342,7 @@ def prepare_for_service(
             progress=False,
             comm=comm,
             skip_root=True,
+            report=report,
         )
 
     rank = comm.Get_rank()
@@ -324,20 +356,29 @@ def prepare_for_service(
         check_params(workers, brick)
         # Inputs read whole stay with resolve (one process), not one copy per rank.
         if partial_kind(volume_arg) and not is_prepared(volume_arg):
+            if report is not None:
+                report(0.0, f"checking the cache for {volume_arg}")
             target = cache_path(volume_arg, workers, brick, dataset)
     except UserError:
         target = None  # resolve reports it
-    if target is None:
+    if target is None or used(target, workers):
         bcast_command(comm, {})
         return
     with lock(target):
-        if target.is_file() and valid(target, workers):
+        if used(target, workers):
             bcast_command(comm, {})
             return
         bcast_command(comm, {"target": str(target)})
         prepare(target)
+    evict(max_bytes(), keep=[target])
     size = comm.Get_size()
     print(f"npr-cluster serve: prepared {target} on {size} ranks", file=sys.stderr, flush=True)
+
+
+def skip_preparation(comm: MPI.Comm) -> None:
+    """Rank 0, failing before :func:`prepare_for_service`: tell the others there is
+    nothing to prepare (they go on to wait for the host's set-up, or its error)."""
+    bcast_command(comm, {})
 
 
 def main_prep(args: Any) -> int:

@@ -4,30 +4,27 @@ Cache folder: ``$NPR_CLUSTER_CACHE``, default ``~/.cache/npr-cluster``. Key:
 SHA-256 over the input's bytes (built-ins: their canonical name), the HDF5
 dataset name, workers, brick and the format version. Concurrent callers (the
 ranks of one job) serialise on a lock file, so one prepares and the rest reuse.
+Each use marks the file used (its mtime); after a preparation the least
+recently used files go until the folder is under its cap. Locks, listing,
+clearing and the cap: :mod:`cluster.volume.cachefiles` (``npr-cluster cache``).
 """
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import hashlib
-import os
 import re
-from collections.abc import Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 from cluster.errors import UserError
 
+from .cachefiles import cache_dir, evict, lock, max_bytes, touch
 from .fileformat import is_prepared, open_prepared
 from .prepare import check_params
 from .readers import canonical_builtin, is_builtin, load, sidecar_path
 from .stream import prepare_file
 from .types import FORMAT_VERSION
-
-
-def cache_dir() -> Path:
-    root = os.environ.get("NPR_CLUSTER_CACHE")
-    return Path(root) if root else Path.home() / ".cache" / "npr-cluster"
 
 
 def _content_hash(path: Path) -> str:
@@ -76,17 +73,7 @@ def cache_path(
     return cache_dir() / f"{stem}-w{workers}-b{brick}-{key}.h5"
 
 
-@contextlib.contextmanager
-def lock(path: Path) -> Iterator[None]:
-    import fcntl
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_suffix(".lock"), "w") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+__all__ = ["cache_dir", "cache_key", "cache_path", "lock", "resolve", "used", "valid"]
 
 
 def valid(path: Path, workers: int) -> bool:
@@ -103,13 +90,15 @@ def resolve(
     brick: int = 256,
     progress: bool = True,
     dataset: str | None = None,
+    report: Callable[[float, str], None] | None = None,
 ) -> Path:
     """A prepared file for ``volume_arg`` with ``workers`` bricks.
 
     A prepared file is returned as is when its worker count matches; otherwise
     its original input is prepared again (when still known: a built-in or an
     existing file), else UserError. Any other input is prepared into the cache
-    (once; later calls return the cached file).
+    (once; later calls return the cached file). ``report(fraction, message)``
+    hears how a preparation goes.
     """
     check_params(workers, brick)
     if not is_builtin(volume_arg):
@@ -123,15 +112,30 @@ def resolve(
                 return path
             source = meta.source
             if is_builtin(source) or (source and Path(source).exists()):
-                return resolve(source, workers, meta.brick, progress, meta.dataset)
+                return resolve(source, workers, meta.brick, progress, meta.dataset, report)
             raise UserError(
                 f"prepared file '{path}' has {meta.workers} bricks but {workers} workers were "
                 f"asked for, and its input '{source}' is not available to prepare it again"
             )
+    if report is not None:
+        report(0.0, f"checking the cache for {volume_arg}")
     target = cache_path(volume_arg, workers, brick, dataset)
+    if used(target, workers):  # files appear whole (renamed into place): no lock needed
+        return target
     with lock(target):
-        if target.is_file() and valid(target, workers):
+        if used(target, workers):
             return target
+        if report is not None:
+            report(0.0, f"reading {volume_arg}")
         volume = load(volume_arg, dataset=dataset, progress=progress, lazy=True)
-        prepare_file(volume, target, workers, brick, progress)
+        prepare_file(volume, target, workers, brick, progress, report)
+    evict(max_bytes(), keep=[target])
     return target
+
+
+def used(target: Path, workers: int) -> bool:
+    """Whether ``target`` is a valid cache file for ``workers``; if so, mark it used now."""
+    if target.is_file() and valid(target, workers):
+        touch(target)
+        return True
+    return False

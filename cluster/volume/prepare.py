@@ -14,7 +14,7 @@ uint8 texels plus one slab's float32 temporaries.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -229,13 +229,14 @@ def iter_bricks(
     progress: bool = False,
     indices: Sequence[int] | None = None,
     slab_texels: int = SLAB_TEXELS,
+    tick: Callable[[int, int], None] | None = None,
 ) -> Iterator[Brick]:
     """Compute each brick in turn (one brick's texels in memory at a time).
 
     ``indices`` picks some bricks (in that order); each reads only its own
     ghosted voxel region, one slab of about ``slab_texels`` texels at a time
     (each texel row is resampled on its own, so the slab size changes memory,
-    never the result).
+    never the result). ``tick(done, total)`` after each slab of texels.
     """
     world = World(meta.shape_zyx, meta.spacing_zyx)
     b = meta.brick
@@ -244,6 +245,7 @@ def iter_bricks(
     nslabs = -(-b // rows)
     chosen = meta.bricks if indices is None else [meta.bricks[i] for i in indices]
     bar = _bar(progress, nslabs * len(chosen), "bricks")
+    done = 0
     for info in chosen:
         lo, hi = np.array(info["lo_xyz"]), np.array(info["hi_xyz"])
         taps = brick_taps(world, lo, hi, b)
@@ -256,6 +258,9 @@ def iter_bricks(
             s, d, m = quantise_texels(f, g, thresholds, meta.magnitude_scale)
             scalar[t0:t1], direction[t0:t1], magnitude[t0:t1] = s, d, m
             bar.update()
+            if tick is not None:
+                done += 1
+                tick(done, nslabs * len(chosen))
         bmin, bmax = block_summary(scalar)
         origin, step = texel_geometry(lo, hi, b)
         yield Brick(

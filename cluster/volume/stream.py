@@ -37,6 +37,11 @@ from .prepare import (
 from .quantize import FINE_BINS
 from .types import Volume, VolumeMeta
 
+#: ``tick(done, total)``: one more unit of a phase's work is done.
+Tick = Callable[[int, int], None]
+#: ``report(fraction, message)``: how far a whole preparation has come, in [0, 1].
+Report = Callable[[float, str], None]
+
 #: Voxels per statistics slab (whole z planes; at least one plane).
 SLAB_VOXELS = 1 << 24
 #: A volume is cut into at least this many slabs (where it has the planes), so
@@ -267,8 +272,13 @@ def check_range(volume: Volume, lo: float, hi: float) -> None:
         raise UserError(f"'{volume.source}': float data contains NaN or Inf")
 
 
-def stream_meta(volume: Volume, workers: int, brick: int, progress: bool = False) -> VolumeMeta:
-    """:func:`cluster.volume.prepare.build_meta`, reading one slab at a time."""
+def stream_meta(
+    volume: Volume, workers: int, brick: int, progress: bool = False, tick: Tick | None = None
+) -> VolumeMeta:
+    """:func:`cluster.volume.prepare.build_meta`, reading one slab at a time.
+
+    ``tick(done, total)`` after each slab read.
+    """
     from tqdm import tqdm
 
     check_params(workers, brick)
@@ -282,34 +292,76 @@ def stream_meta(volume: Volume, workers: int, brick: int, progress: bool = False
         leave=False,
         unit="slab",
     )
+    total = len(slabs) * (1 if single else 2)
+    done = [0]
+
+    def step() -> None:
+        bar.update()
+        done[0] += 1
+        if tick is not None:
+            tick(done[0], total)
+
     vrange = None
     if not single:
-        r = range_pass(volume, slabs, bar.update)
+        r = range_pass(volume, slabs, step)
         check_range(volume, r.lo, r.hi)
         vrange = (r.lo, r.hi)
-    merged = count_pass(volume, slabs, world, vrange, bar.update)
+    merged = count_pass(volume, slabs, world, vrange, step)
     bar.close()
     vrange, q, scale = finish_stats(volume, world, merged, vrange)
     return meta_from_stats(volume, workers, brick, vrange, q, scale)
 
 
+#: Share of a preparation's progress given to the statistics (the bricks get the rest).
+STATS_SHARE = 0.3
+
+
+def phase_ticks(report: Report | None) -> tuple[Tick | None, Tick | None]:
+    """``report(fraction, message)`` as the statistics' and the bricks' ``tick(done, total)``."""
+    if report is None:
+        return None, None
+
+    def stats(done: int, total: int) -> None:
+        report(STATS_SHARE * done / max(1, total), "preparing the volume: statistics")
+
+    def bricks(done: int, total: int) -> None:
+        frac = STATS_SHARE + (1 - STATS_SHARE) * done / max(1, total)
+        report(frac, "preparing the volume: bricks")
+
+    return stats, bricks
+
+
 def prepare_stream(
-    volume: Volume, path: str | Path, workers: int, brick: int = 256, progress: bool = True
+    volume: Volume,
+    path: str | Path,
+    workers: int,
+    brick: int = 256,
+    progress: bool = True,
+    report: Report | None = None,
 ) -> Path:
-    """Prepare ``volume`` into ``path`` out of core (same bytes as the in-memory prep)."""
+    """Prepare ``volume`` into ``path`` out of core (same bytes as the in-memory prep).
+
+    ``report(fraction, message)`` hears the progress (statistics, then bricks).
+    """
     check_writable(path)
     volume = guarded(volume)
-    meta = stream_meta(volume, workers, brick, progress)
-    bricks = iter_bricks(volume, meta, progress, slab_texels=STREAM_SLAB_TEXELS)
+    stats_tick, bricks_tick = phase_ticks(report)
+    meta = stream_meta(volume, workers, brick, progress, stats_tick)
+    bricks = iter_bricks(volume, meta, progress, slab_texels=STREAM_SLAB_TEXELS, tick=bricks_tick)
     return write_bricks(path, meta, bricks)
 
 
 def prepare_file(
-    volume: Volume, path: str | Path, workers: int, brick: int = 256, progress: bool = True
+    volume: Volume,
+    path: str | Path,
+    workers: int,
+    brick: int = 256,
+    progress: bool = True,
+    report: Report | None = None,
 ) -> Path:
     """Prepare ``volume`` straight into ``path``, holding one brick in memory at a time.
 
     Out of core when ``volume.data`` is on disk (``load(..., lazy=True)``): see
     :func:`prepare_stream` (the same bytes either way).
     """
-    return prepare_stream(volume, path, workers, brick, progress)
+    return prepare_stream(volume, path, workers, brick, progress, report)

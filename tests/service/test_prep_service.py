@@ -29,4 +29,5 @@ def test_serve_prepares_an_unprepared_input_in_parallel_and_renders(tmp_path, mo
     target = cache_path(src, workers, 16)  # the cache key resolve uses
     assert target.is_file()
     assert_same(target, prepare(load(src), workers, 16, progress=False))
-    assert sorted(p.suffix for p in cache.iterdir()) == [".h5", ".lock"]  # no temporary left
+    # No temporary file left, and no lock file after the service's clean exit.
+    assert sorted(p.suffix for p in cache.iterdir()) == [".h5"]
