@@ -12,6 +12,14 @@ against it by PSNR and SSIM (RGB over the background, float)::
     corners        the paper's classification (palettes at the 8 texel neighbours, blended)
     interpolated   the texel data blended first, classified once
 
+The continuous reference is the ``interpolated`` model itself, unquantised, so
+``corners`` is scored there for its model's difference as well as its
+quantisation. Both are therefore also scored against the ``corners`` model's
+own float64 frame (:func:`cluster.reference.exact.render_exact` on the input's
+voxels, every prep source off but the style's sampling): records carry
+``reference`` ``"continuous"`` or ``"corners_exact"``; the headlines and the bar
+are the continuous ones.
+
 Every frame is one unjittered pass (seed 0) on the style's own plane lattice,
 the reference included, so the scores measure classification and quantisation,
 not sampling. The bar: **interpolated >= corners + 3 dB PSNR on the VHF head**
@@ -38,13 +46,15 @@ from cluster.gallery import DATA, VOLUMES, aligned_brick
 from cluster.offline import OfflineRenderer
 from cluster.protocol.quality import Quality
 from cluster.reference.continuous import render_continuous
-from cluster.reference.exact_grid import input_grid
+from cluster.reference.exact import render_exact
+from cluster.reference.exact_grid import Sources, input_grid
 from cluster.style import View
 from cluster.style import presets as preset_docs
 from cluster.volume import load, resolve
 
 DATASETS = ("vhf_head_ct", "bunny_ct", "carotid_mra", "neghip_sim")
 MODES = ("corners", "interpolated")
+REFERENCES = ("continuous", "corners_exact")
 SIZE = 512
 BAR_DB = 3.0
 HEAD = "vhf_head_ct"
@@ -99,11 +109,17 @@ def run_dataset(name: str, source: str, patch: dict, presets: list[str], size: i
         meta = offline.meta
         for preset in presets:
             style = preset_docs.get(preset, meta)
-            t0 = time.perf_counter()
-            ref, pal = render_continuous(grid, style, view, meta)
-            t_ref = time.perf_counter() - t0
-            ref_rgb = over_background(ref, pal.background)
-            shown = {"reference": ref_rgb}
+            refs, seconds = {}, {}
+            for ref_name in REFERENCES:
+                t0 = time.perf_counter()
+                if ref_name == "continuous":
+                    ref, pal = render_continuous(grid, style, view, meta)
+                else:
+                    ref, pal = render_exact(grid, style, view, meta, Sources.only("spacing"))
+                    grid.forget()
+                seconds[ref_name] = time.perf_counter() - t0
+                refs[ref_name] = over_background(ref, pal.background)
+            shown = {"reference": refs["continuous"]}
             for mode in MODES:
                 t0 = time.perf_counter()
                 img, _ = offline.render_pass(
@@ -112,20 +128,22 @@ def run_dataset(name: str, source: str, patch: dict, presets: list[str], size: i
                 t_frame = time.perf_counter() - t0
                 rgb = over_background(img, pal.background)
                 shown[mode] = rgb
-                p = psnr(ref_rgb, rgb)
-                records.append(
-                    {
-                        "dataset": name,
-                        "preset": preset,
-                        "mode": mode,
-                        "brick": brick,
-                        "psnr_db": p if math.isfinite(p) else None,
-                        "ssim": ssim(ref_rgb, rgb),
-                        "mse": mse(ref_rgb, rgb),
-                        "frame_s": t_frame,
-                        "reference_s": t_ref,
-                    }
-                )
+                for ref_name, ref_rgb in refs.items():
+                    p = psnr(ref_rgb, rgb)
+                    records.append(
+                        {
+                            "dataset": name,
+                            "preset": preset,
+                            "mode": mode,
+                            "reference": ref_name,
+                            "brick": brick,
+                            "psnr_db": p if math.isfinite(p) else None,
+                            "ssim": ssim(ref_rgb, rgb),
+                            "mse": mse(ref_rgb, rgb),
+                            "frame_s": t_frame,
+                            "reference_s": seconds[ref_name],
+                        }
+                    )
             if preset == FIGURE_PRESET and name in (HEAD, *QUICK):
                 (r0, r1), (c0, c1) = FOREHEAD
                 rows = slice(int(r0 * size), int(r1 * size))
@@ -134,7 +152,8 @@ def run_dataset(name: str, source: str, patch: dict, presets: list[str], size: i
                 crops = [shown[k][rows, cols] for k in order]
                 _CROPS[f"quality_classification_{name}_forehead"] = _strip(crops, order)
             print(
-                f"bench quality: classification {name} {preset}: reference {t_ref:.0f} s",
+                f"bench quality: classification {name} {preset}: references "
+                f"{seconds['continuous']:.0f} s, {seconds['corners_exact']:.0f} s",
                 file=sys.stderr,
                 flush=True,
             )
@@ -178,8 +197,8 @@ def headlines(results: dict) -> list[Headline]:
     """Per dataset: interpolated against corners (PSNR of the mean MSE); the bar on the VHF head."""
     recs, heads = results["records"], []
     for name in results["datasets"]:
-        interp = mean_psnr(recs, dataset=name, mode="interpolated")
-        corners = mean_psnr(recs, dataset=name, mode="corners")
+        interp = mean_psnr(recs, dataset=name, mode="interpolated", reference="continuous")
+        corners = mean_psnr(recs, dataset=name, mode="corners", reference="continuous")
         gain = None if interp is None or corners is None else interp - corners
         bar = f"interpolated >= corners + {BAR_DB:g} dB" if name == HEAD else ""
         heads.append(
@@ -197,26 +216,31 @@ def headlines(results: dict) -> list[Headline]:
     return heads
 
 
+def _cell(recs: list, **match: Any) -> str:
+    """``PSNR / SSIM``: PSNR of the mean MSE and the mean SSIM of the matching records."""
+    p = mean_psnr(recs, **match)
+    rows = [r["ssim"] for r in recs if all(r.get(k) == v for k, v in match.items())]
+    return f"{'inf' if p is None else f'{p:.1f}'} / {np.mean(rows):.3f}"
+
+
 def markdown(results: dict) -> str:
-    """Per dataset and preset: PSNR (dB) / SSIM of each classification, and the gain."""
+    """Per dataset and preset: PSNR (dB) / SSIM of each classification against each reference."""
     recs = results["records"]
     lines = [
-        "| dataset | preset | corners | interpolated | gain (dB) |",
-        "|---|---|---|---|---|",
+        "| dataset | preset | corners | interpolated | gain (dB) "
+        "| vs the corners model: corners | interpolated |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name in results["datasets"]:
         for preset in [*results["presets"], None]:
             match = {"dataset": name, **({"preset": preset} if preset else {})}
-            cells = []
-            for mode in MODES:
-                p = mean_psnr(recs, **match, mode=mode)
-                s = np.mean([r["ssim"] for r in recs if r["mode"] == mode and all(
-                    r.get(k) == v for k, v in match.items())])  # fmt: skip
-                cells.append(f"{'inf' if p is None else f'{p:.1f}'} / {s:.3f}")
-            a = mean_psnr(recs, **match, mode="interpolated")
-            b = mean_psnr(recs, **match, mode="corners")
-            gain = "-" if a is None or b is None else f"{a - b:+.1f}"
-            lines.append(f"| {name} | {preset or '**all**'} | {cells[0]} | {cells[1]} | {gain} |")
+            cont = {"reference": "continuous", **match}
+            a = mean_psnr(recs, **cont, mode="interpolated")
+            b = mean_psnr(recs, **cont, mode="corners")
+            cells = [_cell(recs, **cont, mode=m) for m in MODES]
+            cells.append("-" if a is None or b is None else f"{a - b:+.1f}")
+            cells += [_cell(recs, **match, reference="corners_exact", mode=m) for m in MODES]
+            lines.append(f"| {name} | {preset or '**all**'} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

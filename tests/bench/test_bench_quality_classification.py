@@ -21,15 +21,18 @@ def test_quick_run_scores_both_classifications_of_every_preset(quick, tmp_path):
     r = quick
     assert r["datasets"] == ["phantom"] and r["size"] == 96 and r["backend"] == "cpu"
     recs = r["records"]
-    assert {(x["preset"], x["mode"]) for x in recs} == {
-        (p, m) for p in r["presets"] for m in qc.MODES
-    }
+    keys = [(x["preset"], x["mode"], x["reference"]) for x in recs]
+    assert sorted(keys) == sorted(
+        (p, m, ref) for p in r["presets"] for m in qc.MODES for ref in qc.REFERENCES
+    )
     for x in recs:
         assert 0 < x["ssim"] <= 1 and x["mse"] > 0
         assert x["psnr_db"] == pytest.approx(-10 * math.log10(x["mse"]))
-    by = {(x["preset"], x["mode"]): x["mse"] for x in recs}
-    for p in r["presets"]:  # two different frames were scored, not one twice
-        assert by[p, "corners"] != by[p, "interpolated"]
+    by = {k: x["mse"] for k, x in zip(keys, recs, strict=True)}
+    for p in r["presets"]:
+        # two different frames were scored, not one twice, and each mode is nearer its own model
+        assert by[p, "interpolated", "continuous"] < by[p, "corners", "continuous"]
+        assert by[p, "corners", "corners_exact"] < by[p, "interpolated", "corners_exact"]
     paths = qc.plot(r, tmp_path)
     assert [p.name for p in paths] == ["quality_classification_phantom_forehead.png"]
     assert paths[0].stat().st_size > 1000
@@ -38,7 +41,7 @@ def test_quick_run_scores_both_classifications_of_every_preset(quick, tmp_path):
 
 
 def _records(name, corners_mse, interp_mse):
-    base = {"dataset": name, "preset": "tone", "ssim": 0.9}
+    base = {"dataset": name, "preset": "tone", "reference": "continuous", "ssim": 0.9}
     return [
         {**base, "mode": "corners", "mse": corners_mse},
         {**base, "mode": "interpolated", "mse": interp_mse},
