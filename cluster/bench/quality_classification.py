@@ -92,7 +92,7 @@ def _strip(images: list[np.ndarray], labels: list[str], zoom: int = 3) -> np.nda
     for img, text in zip(images, labels, strict=True):
         big = np.repeat(np.repeat(np.rint(img * 255).astype(np.uint8), zoom, 0), zoom, 1)
         im = Image.fromarray(big)
-        ImageDraw.Draw(im).text((6, 4), text, fill=(255, 255, 255))
+        ImageDraw.Draw(im).text((6, 4), text, fill=(20, 20, 20))  # on the presets' white
         tiles += [np.asarray(im), np.full((big.shape[0], 4, 3), 255, np.uint8)]
     return np.concatenate(tiles[:-1], axis=1)
 
