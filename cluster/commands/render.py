@@ -1,5 +1,9 @@
 """``npr-cluster render VOLUME --style S.json --view V.json -o out.png [--workers P]``.
 
+``npr-cluster render [VOLUME] --session FILE -o out.png``: the style and view of a
+session document (docs/contract.md#session-document); VOLUME defaults to the
+one the session names, and a session for another volume is refused.
+
 One process renders every brick in turn (GL, or the numba CPU backend:
 ``--backend``), composites them
 in visibility order over the background and writes an 8-bit PNG::
@@ -32,6 +36,7 @@ from cluster.movies.writer import MOVIE_SUFFIXES, MovieWriter, check_fps, check_
 from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8  # the one float -> 8-bit step (served frames too)
 from cluster.style import check_style_arg, load_style, load_view
+from cluster.style.session import Session, VolumeId, volume_id
 from cluster.volume import resolve
 from cluster.volume.prepare import check_params
 
@@ -43,13 +48,23 @@ DEFAULT_STYLE = "preset:tone-silhouette"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "volume", metavar="VOLUME", help="prepared file, input volume or builtin:phantom[@N]"
+        "volume",
+        metavar="VOLUME",
+        nargs="?",
+        default=None,
+        help="prepared file, input volume or builtin:phantom[@N] (default: --session's)",
     )
     p.add_argument(
         "--style",
-        default=DEFAULT_STYLE,
+        default=None,
         metavar="S.json",
         help=f"style JSON or preset:NAME (default {DEFAULT_STYLE})",
+    )
+    p.add_argument(
+        "--session",
+        default=None,
+        metavar="FILE",
+        help="session JSON (style, view; saved by the page or serve --state)",
     )
     p.add_argument(
         "--view", default=None, metavar="V.json", help="view JSON (default: the default view)"
@@ -134,7 +149,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"-o must name a .png, .mp4, .webm or .gif file, got {str(out)!r}")
     check_writable(out, "-o")
     check_params(args.workers, args.brick)
-    check_style_arg(args.style)
+    session = _session(args)
+    style_arg = args.style or DEFAULT_STYLE
+    check_style_arg(style_arg)
     if args.orbit < 0 or args.orbit > 3600:
         raise UserError(f"--orbit must be in 0..3600, got {args.orbit}")
     if args.orbit and args.animation:
@@ -145,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     if movie and not many:
         raise UserError(f"a movie ({out.suffix}) needs --orbit N or --animation A.json")
     fps = check_fps(args.fps)
-    view = load_view(args.view)
+    view = load_view(args.view) if session is None else session.view
     if args.size:
         w, h = parse_size(args.size)
         view = view.patch({"size": [w, h]})
@@ -155,7 +172,10 @@ def run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     with OfflineRenderer(path, backend=getattr(args, "backend", "auto")) as offline:
-        style = load_style(args.style, offline.meta)
+        if session is None:
+            style = load_style(style_arg, offline.meta)
+        else:
+            style = _session_style(args, session, offline.meta)
         frames = _frames(args, view, style, fps)
         if movie:
             count = _write_movie(offline, frames, out, fps, args.quiet)
@@ -166,6 +186,34 @@ def run(args: argparse.Namespace) -> int:
         what = f"{count} frames to {out}" if many else str(out)
         print(f"rendered {what} ({args.workers} bricks) in {dt:.2f} s", file=sys.stderr)
     return 0
+
+
+def _session(args: argparse.Namespace) -> Session | None:
+    """The ``--session`` document (checked whole), and VOLUME from it when not given."""
+    if args.session is None:
+        if args.volume is None:
+            raise UserError("VOLUME is required (or --session FILE naming one)")
+        return None
+    if args.style is not None or args.view is not None:
+        raise UserError("--session holds the style and the view: leave out --style and --view")
+    session = Session.from_json(args.session)
+    if args.volume is None:
+        if session.volume is None or not session.volume.source:
+            raise UserError(f"session file {args.session!r} names no volume: give VOLUME")
+        args.volume = session.volume.source
+    return session
+
+
+def _session_style(args: argparse.Namespace, session: Session, meta: Any) -> Any:
+    """The session's style, once its volume is known to be the one rendered."""
+    mine = session.volume
+    if mine is not None and mine.id != volume_id(meta):
+        here = VolumeId.of(meta).describe()
+        raise UserError(
+            f"session file {args.session!r} is for volume {mine.describe()}, not {here}; "
+            "open it in the page to load what fits"
+        )
+    return session.style
 
 
 def _frames(args: argparse.Namespace, view: Any, style: Any, fps: float) -> list[tuple[Any, Any]]:

@@ -118,12 +118,18 @@ class Outbox:
         self.forget(victim)
 
     def reply(self, peer: Peer, frames: list[Any]) -> None:
-        """Queue a reply for ``peer``; bounded per peer and over all peers."""
+        """Queue a reply for ``peer``; bounded per peer and over all peers.
+
+        The newest reply always stays within the per-peer bound, so one frame
+        larger than it (a 4096 x 4096 capture) still goes out.
+        """
         size = _size(frames)
         peer.control.append(frames)
         peer.control_bytes += size
         self.queued_bytes += size
-        while len(peer.control) > MAX_CONTROL or peer.control_bytes > MAX_CONTROL_BYTES:
+        while len(peer.control) > 1 and (
+            len(peer.control) > MAX_CONTROL or peer.control_bytes > MAX_CONTROL_BYTES
+        ):
             self._drop_oldest(peer)
         while self.queued_bytes > MAX_QUEUED_BYTES:
             self._drop_oldest(max(self.peers.values(), key=lambda p: p.control_bytes))

@@ -37,6 +37,7 @@ from cluster.service.mpi_workers import MPIWorkers
 from cluster.service.options import ServeOptions, check_options, volume_info
 from cluster.service.worker_rank import run_worker
 from cluster.style import load_style, load_view
+from cluster.style.session import VolumeId
 from cluster.volume import open_prepared, resolve
 
 
@@ -55,7 +56,8 @@ def prepare_host(opts: ServeOptions, workers: int) -> dict[str, Any]:
     style = load_style(opts.style, meta)
     view = load_view(opts.view)
     if opts.state:
-        restored = persist.restore(opts.state, _warn)
+        served = VolumeId.of(volume_info(meta, opts.volume))
+        restored = persist.restore(opts.state, _warn, served, (view, style))
         if restored is not None:
             view, style = restored
             print(f"npr-cluster serve: resumed view and style from {opts.state}", flush=True)
@@ -120,10 +122,10 @@ def run_host(world: Any, opts: ServeOptions, setup: dict[str, Any], workers: int
     info = volume_info(setup["meta"], opts.volume)
     persist_fn = None
     if opts.state:
-        state_path = opts.state
+        state_path, served = opts.state, VolumeId.of(info)
 
         def persist_fn(st: State) -> None:
-            persist.save(state_path, st.view.to_dict(), st.style.to_dict())
+            persist.save(state_path, st.view.to_dict(), st.style.to_dict(), served)
 
     mpi_workers = MPIWorkers(world)
     policy = Policy(opts.interactive_fps)

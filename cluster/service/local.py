@@ -19,6 +19,7 @@ import time
 from typing import Any
 
 from cluster.host.front import Front
+from cluster.host.policy import Policy
 from cluster.host.service import HostService
 from cluster.host.state import State
 from cluster.host.stats import FrameLog
@@ -56,6 +57,7 @@ class LocalService:
         draw: Draw = sketch,
         view: View | None = None,
         style: Style | None = None,
+        policy: Policy | None = None,
     ) -> None:
         meta = phantom_meta()
         self.front = Front(endpoint)
@@ -64,7 +66,7 @@ class LocalService:
         state = State(style or Style(), view or View(size=(128, 128)), meta)
         info = volume_info(meta, VOLUME)
         self.service = HostService(
-            self.workers, self.front, state, info, "binary-swap", FrameLog(None)
+            self.workers, self.front, state, info, "binary-swap", FrameLog(None), policy=policy
         )
         self.service.wait_ready()
         self.status: int | None = None

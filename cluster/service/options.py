@@ -8,12 +8,14 @@ and loads no renderer.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 from cluster.compositing import STRATEGIES
 from cluster.errors import UserError, check_writable
 from cluster.host.policy import DEFAULT_FPS, MAX_FPS
 from cluster.style import check_style_arg, load_view
+from cluster.style.session import volume_id
 
 #: Brick renderers a worker can use (``cluster.node.BACKENDS``; not imported
 #: here: rank 0 never loads GL).
@@ -70,6 +72,11 @@ def volume_info(meta: Any, name: str) -> dict[str, Any]:
             info[key] = plain(getattr(meta, key))
     if hasattr(meta, "dtype"):
         info["dtype"] = str(meta.dtype)
+    # What a session document records of the volume (cluster/style/session.py):
+    # its fingerprint, and where serve found it (absolute, for render --session).
+    info["source"] = str(Path(name).resolve()) if Path(name).exists() else name
+    if "histogram" in info and "dtype" in info:
+        info["id"] = volume_id(info)
     return info
 
 

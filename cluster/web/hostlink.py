@@ -67,9 +67,15 @@ class HostLink:
         self._on_frame: Callable[[dict[str, Any], bytes | None], None] | None = None
 
     async def request(
-        self, kind: str, t: float | None = None, *, _rid: int | None = None, **body: Any
+        self,
+        kind: str,
+        t: float | None = None,
+        *,
+        _rid: int | None = None,
+        _timeout: float | None = None,
+        **body: Any,
     ) -> Reply:
-        """Send one request and wait for its reply, both within ``timeout``.
+        """Send one request and wait for its reply, both within ``timeout`` (or ``_timeout``).
 
         Raises :class:`HostError` for an ``error`` reply or a timeout. The send
         is inside the deadline too: a DEALER with no host connected, or with
@@ -89,12 +95,13 @@ class HostLink:
             await self._socket.send_multipart(message)
             return await fut
 
+        limit = self.timeout if _timeout is None else _timeout
         try:
-            header, pixels = await asyncio.wait_for(exchange(), self.timeout)
+            header, pixels = await asyncio.wait_for(exchange(), limit)
         except TimeoutError:
             raise HostError(
                 "timeout",
-                f"the host at {self.endpoint} did not answer {kind!r} within {self.timeout:g} s",
+                f"the host at {self.endpoint} did not answer {kind!r} within {limit:g} s",
             ) from None
         finally:
             self._waiting.pop(rid, None)

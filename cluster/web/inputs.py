@@ -37,6 +37,7 @@ class Batch:
     draft: bool = False  # some input was sent as a draft (a drag, a slider moving)
     t: float | None = None  # time of the oldest input (page clock, ms)
     n: int | None = None  # the page's counter of its newest input so far
+    session: dict[str, Any] | None = None  # a session loaded: {"note", "origin"}
 
     @property
     def empty(self) -> bool:
@@ -44,7 +45,11 @@ class Batch:
 
 
 class PendingInputs:
-    """Inputs of the page (``view``, ``style``, ``preset``, ``still`` messages) not yet taken."""
+    """Inputs of the page (``view``, ``style``, ``preset``, ``still``, ``session``) not yet taken.
+
+    A ``session`` message arrives checked and fitted (``cluster.web.sessions``):
+    a view (whole, or a size patch) and a whole style.
+    """
 
     def __init__(self) -> None:
         self._batch = Batch()
@@ -63,6 +68,10 @@ class PendingInputs:
             coalesced = self._queue_style(StyleOp("preset", msg["name"], False, None))
         elif kind == "still":
             self._batch.still = True
+        elif kind == "session":
+            coalesced = self._queue_view(msg["view"], bool(msg["view_patch"]))
+            coalesced |= self._queue_style(StyleOp("doc", msg["style"], False, None))
+            self._batch.session = {"note": msg["note"], "origin": msg.get("origin")}
         if kind != "still":
             self._batch.draft = self._batch.draft or bool(msg.get("draft", False))
         n = input_number(msg)

@@ -8,6 +8,8 @@ Page -> gateway messages are JSON text::
     {"type": "still",   "t": ms}            # the final still of the current state
     {"type": "ack",     "seq": n}           # frame n is on screen
     {"type": "latency", "samples": [ms, ...]}
+    {"type": "session", "session": {...}, "origin": "file s.json"}   # load a session
+    {"type": "capture", "id": k, "view": {...}, "style": {...}}     # a PNG still of them
 
 Every input may carry ``n``, the page's counter of its inputs; frames echo the
 newest ``n`` they include as ``input_n``, and a batch of inputs that yields no
@@ -30,11 +32,20 @@ from typing import Any
 
 #: Largest page message accepted (a style document is a few KiB).
 MAX_PAGE_MESSAGE = 256 * 1024
-PAGE_TYPES = ("view", "style", "preset", "still", "ack", "latency")
+PAGE_TYPES = ("view", "style", "preset", "still", "ack", "latency", "session", "capture")
 
 
 class PageError(Exception):
-    """A page message that the gateway cannot use; reported back to the page."""
+    """A page message that the gateway cannot use; reported back to the page.
+
+    ``request`` is what the page's error line says was refused; ``input_n`` the
+    refused input's number, when the page waits for an answer to it.
+    """
+
+    def __init__(self, message: str, request: str = "message", input_n: int | None = None) -> None:
+        super().__init__(message)
+        self.request = request
+        self.input_n = input_n
 
 
 def timestamp(msg: dict[str, Any]) -> float | None:
@@ -77,6 +88,12 @@ def parse_page_message(text: str) -> dict[str, Any]:
         raise PageError("a 'preset' message needs a string field 'name'")
     if kind == "latency" and not isinstance(msg.get("samples"), list):
         raise PageError("a 'latency' message needs a list field 'samples'")
+    if kind == "session" and not isinstance(msg.get("session"), dict):
+        raise PageError("a 'session' message needs an object field 'session'", "session")
+    if kind == "capture":
+        for key in ("view", "style"):
+            if not isinstance(msg.get(key), dict):
+                raise PageError(f"a 'capture' message needs an object field '{key}'", "capture")
     return msg
 
 

@@ -36,11 +36,13 @@ from typing import Any
 from aiohttp import WSMsgType, web
 
 from cluster.protocol import messages as protocol
+from cluster.style.session import VolumeId
 from cluster.web.frames import InputLedger, quality_fields
 from cluster.web.hostlink import HostError, HostLink
 from cluster.web.inputs import PendingInputs, StyleOp
 from cluster.web.messages import PageError, pack_frame, parse_page_message
 from cluster.web.metrics import Metrics
+from cluster.web.sessions import PageCaptures, session_input
 
 log = logging.getLogger(__name__)
 
@@ -104,6 +106,8 @@ class Session:
         self._ledger = InputLedger()
         self._still_n: Any = None  # a page 'still' waiting for the final still
         self._final_version: int | None = None  # version of the last final still sent
+        self._volume: VolumeId | None = None  # the served volume (sessions are fitted to it)
+        self._captures = PageCaptures(link, self.send_json, self.send_bytes)
 
     # ------------------------------------------------------------ sending
     async def send_json(self, msg: dict[str, Any]) -> None:
@@ -112,6 +116,13 @@ class Session:
         async with self._send_lock:
             with contextlib.suppress(ConnectionResetError):
                 await self.ws.send_str(json.dumps(msg, separators=(",", ":")))
+
+    async def send_bytes(self, data: bytes) -> None:
+        if self.ws.closed:
+            return
+        async with self._send_lock:
+            with contextlib.suppress(ConnectionResetError):
+                await self.ws.send_bytes(data)
 
     async def send_error(
         self, message: str, request: str | None, code: str = "error", field: str | None = None
@@ -158,6 +169,8 @@ class Session:
             }
         )
         self._known_version = _version(hello)
+        with contextlib.suppress(KeyError, TypeError, ValueError):
+            self._volume = VolumeId.of(hello.get("volume") or {})
         # Subscribed at the page's first inputs (it sends its size and a 'still'
         # right after the hello), so the first pushed frame already shows them.
         tasks = [
@@ -168,6 +181,7 @@ class Session:
         try:
             await self._read_page()
         finally:
+            await self._captures.close()
             for task in tasks:
                 task.cancel()
             for task in tasks:
@@ -179,8 +193,12 @@ class Session:
             if raw.type == WSMsgType.TEXT:
                 try:
                     msg = parse_page_message(raw.data)
+                    if msg["type"] == "session":
+                        msg = {**msg, **session_input(msg, self._volume)}
                 except PageError as exc:
-                    await self.send_error(str(exc), "message", "bad_message")
+                    await self.send_error(str(exc), exc.request, "bad_message")
+                    if exc.input_n is not None:  # answered: refused whole, nothing applied
+                        await self.send_json({"type": "done", "input_n": exc.input_n})
                     continue
                 self._take(msg)
             elif raw.type == WSMsgType.BINARY:
@@ -197,6 +215,9 @@ class Session:
             return
         if kind == "latency":
             self.metrics.add_latency(msg["samples"])
+            return
+        if kind == "capture":
+            self._captures.start(msg)
             return
         self.metrics.inputs += 1
         if self._pending.add(msg):
@@ -218,6 +239,8 @@ class Session:
                     changed |= await self._apply_style(op)
                 if batch.view is not None:
                     changed |= await self._apply_view(batch.view, batch.view_patch)
+                if batch.session is not None:  # the page adopts the view and style just sent
+                    await self.send_json({"type": "session", "ok": changed, **batch.session})
                 if self._subscribed or await self._subscribe():
                     await self._after_inputs(changed, batch.still, batch.t, batch.n)
                 else:

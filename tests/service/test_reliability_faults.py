@@ -222,8 +222,8 @@ def test_state_file_unit(tmp_path):
     path = tmp_path / "s.json"
     assert persist.load(path) is None
     persist.save(path, View().to_dict(), Style().to_dict())
-    view, style = persist.load(path)
-    assert view.to_dict() == View().to_dict() and style.to_dict() == Style().to_dict()
+    session = persist.load(path)
+    assert session.view == View() and session.style == Style()
     for bad in (
         b"\xff\xfe",
         b"[]",

@@ -8,6 +8,8 @@
 //   others.js      other clients' state, applied once input has settled
 //   navigation.js  drag / pan / zoom / reset on the canvas (camera.js maths)
 //   stylefiles.js  presets, save and load JSON
+//   session.js     session documents: save, load, the "copy link" fragment
+//   history.js     undo / redo over the page's sessions; capture.js  PNG captures
 //   panels.js, clip.js  the style and clip panels; status.js the status line
 //
 // The page's documents live in `state` (below): the view it shows, its first
@@ -17,14 +19,17 @@
 // Test hooks: window.__npr (state, counters, last frame identity) and
 // data-testid attributes on the controls.
 
+import { Capture } from "./capture.js";
 import { ClipPanel } from "./clip.js";
 import { Connection } from "./connection.js";
-import { FrameView } from "./frames.js";
+import { FrameView, parseFrame } from "./frames.js";
+import { History } from "./history.js";
 import { createHooks } from "./hooks.js";
 import { Inputs, STILL_DELAY_MS } from "./inputs.js";
 import { Navigation } from "./navigation.js";
 import { OtherClients } from "./others.js";
 import { StylePanels } from "./panels.js";
+import { SessionFiles, makeSession } from "./session.js";
 import { Status } from "./status.js";
 import { StyleFiles } from "./stylefiles.js";
 import { clone } from "./util.js";
@@ -44,7 +49,7 @@ const state = {
 };
 const canvas = document.getElementById("view");
 const status = new Status(hooks);
-const conn = new Connection({ url: wsUrl, hooks, status, onJson, onFrame: (buffer) => frames.receive(buffer), onClose: () => frames.dropWaiting() });
+const conn = new Connection({ url: wsUrl, hooks, status, onJson, onFrame, onClose: () => frames.dropWaiting() });
 const panels = new StylePanels({ onEdit: (style, final) => inputs.sendStyle(style, !final) });
 const clip = new ClipPanel({
   onEdit: (planes, final) => state.view && inputs.sendViewPatch({ clip: planes }, !final),
@@ -53,10 +58,17 @@ const clip = new ClipPanel({
 const inputs = new Inputs({ state, hooks, conn, clip });
 const nav = new Navigation({ canvas, state, inputs, clip });
 const files = new StyleFiles({ state, status, inputs });
+/** The page's session document now (the style as the panels show it). */
+const currentSession = () =>
+  state.view && state.accepted ? makeSession(hooks.hello?.volume, state.view, panels.style ?? state.accepted) : null;
+/** Load a session document (the gateway checks and fits it); false when not sent. */
+const loadSession = (doc, origin) => conn.send({ type: "session", session: doc, origin, t: performance.now() });
+const sessions = new SessionFiles({ hooks, status, current: currentSession, load: loadSession });
+const capture = new Capture({ hooks, status, conn, session: currentSession });
 const others = new OtherClients({
   hooks,
   settleMs: STILL_DELAY_MS,
-  inputBusy: () => nav.dragging || inputs.stillPending || files.reading || inputs.unanswered,
+  inputBusy: () => nav.dragging || inputs.stillPending || files.reading || sessions.reading || inputs.unanswered,
   applyStyle: (style) => {
     state.accepted = style;
     hooks.style = clone(style);
@@ -77,16 +89,44 @@ const frames = new FrameView({
   pointerBusy: () => others.pointerHeld || nav.dragging,
 });
 
+const history = new History({
+  hooks,
+  current: () => (state.view && state.accepted ? { view: state.view, style: state.accepted } : null),
+  settled: () =>
+    hooks.connected && !others.pointerHeld && !nav.dragging && !inputs.stillPending && !inputs.unanswered && !files.reading && !sessions.reading,
+  apply: ({ view, style }) => loadSession(makeSession(hooks.hello?.volume, { ...view, size: state.view.size }, style), "undo"),
+});
+/** What the buttons and keys do (shortcuts map keys to these). */
+const actions = {
+  undo: () => history.undo(),
+  redo: () => history.redo(),
+  capture: () => capture.capture(),
+  saveSession: () => sessions.save(),
+  copyLink: () => sessions.copyLink(),
+};
+hooks.actions = actions;
+document.getElementById("undo").addEventListener("click", actions.undo);
+document.getElementById("redo").addEventListener("click", actions.redo);
+
+/** The settled session is the history's current entry (an edit has become a step). */
+hooks.historyTaken = () => history.taken();
 /** True while another client's state waits for input to settle. */
 hooks.statePending = () => others.statePending;
 /** True when every input sent is handled and the frame on screen is the final still
  * (the host's last refinement pass). */
 hooks.idle = () => {
   const final = !hooks.lastFrame || hooks.lastFrame.final !== false;
-  return hooks.connected && !inputs.stillPending && !frames.busy && !files.reading && !inputs.unanswered && final;
+  return hooks.connected && !inputs.stillPending && !frames.busy && !files.reading && !sessions.reading && !inputs.unanswered && final;
 };
 /** Pixel statistics of the canvas (for "is it blank?" checks). */
 hooks.pixelStats = () => frames.pixelStats();
+
+/** A binary message: a capture's PNG, or a frame of the stream. */
+function onFrame(buffer) {
+  const frame = parseFrame(buffer);
+  if (frame.header.capture !== undefined) capture.receive(frame);
+  else frames.receive(buffer);
+}
 
 function onJson(msg) {
   switch (msg.type) {
@@ -115,6 +155,17 @@ function onJson(msg) {
       state.acceptedView = msg.view;
       others.ownView(msg.version);
       break;
+    case "session":
+      // The gateway applied a loaded session (its "style" and "view" replies came first).
+      history.applied();
+      if (msg.ok && state.acceptedView) {
+        state.view = clone(state.acceptedView);
+        hooks.view = state.view;
+        clip.setView(state.view, true);
+        panels.setStyle(state.accepted, true);
+      }
+      if (msg.note) status.showError(msg.note, { request: "session", code: "another_volume" });
+      break;
     case "done":
       inputs.markHandled(msg.input_n);
       break;
@@ -127,6 +178,9 @@ function onJson(msg) {
       }
       // The host keeps its previous view (e.g. refused clip planes); so does the page.
       if (msg.request === "view") inputs.restoreView();
+      // A refused session changed nothing; a refused capture is forgotten.
+      if (msg.request === "session") history.applied();
+      if (msg.request === "capture") capture.failed(msg);
       if (msg.fatal) status.setConn("closed");
       break;
     default:
@@ -162,6 +216,8 @@ function onHello(msg) {
   status.info(`${msg.server || "host"} · ${msg.workers ?? "?"} workers · ${msg.strategy || ""}`);
   if (resize) inputs.sendView(false);
   conn.send({ type: "still" });
+  capture.setDefaults(view, msg.style);
+  sessions.applyLink(); // a link's session, once, over the state the host has
 }
 
 conn.connect();
