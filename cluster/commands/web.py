@@ -39,7 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--quality", type=int, default=90, help="JPEG quality of still frames")
     parser.add_argument(
-        "--draft-quality", type=int, default=50, help="JPEG quality while the user drags or edits"
+        "--draft-quality",
+        default="auto",
+        help="JPEG quality while the user drags or edits: 1..100, or 'auto' (default: by each "
+        "draft's pixel count, docs/performance.md 'Draft JPEG quality')",
     )
     parser.add_argument(
         "--timeout", type=float, default=30.0, help="seconds to wait for a host reply"
@@ -57,10 +60,11 @@ def config_from_args(args: argparse.Namespace) -> GatewayConfig:
         )
     if not 0 <= args.port <= 65535:
         raise UserError(f"--port must be in [0, 65535], got {args.port}")
-    for name in ("quality", "draft_quality"):
-        value = getattr(args, name)
-        if not 1 <= value <= 100:
-            raise UserError(f"--{name.replace('_', '-')} must be in [1, 100], got {value}")
+    if not 1 <= args.quality <= 100:
+        raise UserError(f"--quality must be in [1, 100], got {args.quality}")
+    draft = str(args.draft_quality)
+    if draft != "auto" and not (draft.isdigit() and 1 <= int(draft) <= 100):
+        raise UserError(f"--draft-quality must be 'auto' or in [1, 100], got {draft!r:.40}")
     if not args.timeout > 0:
         raise UserError(f"--timeout must be positive, got {args.timeout}")
     token = args.token
@@ -75,7 +79,7 @@ def config_from_args(args: argparse.Namespace) -> GatewayConfig:
         port=args.port,
         token=token or new_token(),
         quality=args.quality,
-        draft_quality=args.draft_quality,
+        draft_quality=draft if draft == "auto" else int(draft),
         timeout_s=args.timeout,
         curve=curve,
     )

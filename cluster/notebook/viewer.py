@@ -95,7 +95,7 @@ class Viewer(RemoteFrameBuffer):
     def _receive(self, encoding: str, keys: Any, timeout: float) -> None:
         try:
             with Client(self.address, timeout=timeout, keys=keys) as stream:
-                stream.subscribe(encoding, draft_encoding="jpeg", draft_quality=60)
+                stream.subscribe(encoding, draft_encoding="jpeg", draft_quality="auto")
                 stream.timeout = POLL_S
                 while not self._stop.is_set():
                     try:

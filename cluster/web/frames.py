@@ -12,7 +12,20 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from cluster.protocol.quality import quality_of
+from cluster.protocol.quality import AUTO, quality_of
+
+
+@dataclass
+class JpegSettings:
+    """The JPEG qualities a session asks the host for: stills and drafts.
+
+    ``draft`` is ``"auto"`` unless set (``web --draft-quality``): the host then
+    picks each draft's quality from its pixel count, by the one rule
+    ``cluster.protocol.quality.draft_jpeg_quality``.
+    """
+
+    full: int = 90
+    draft: int | str = AUTO
 
 
 def quality_fields(header: dict[str, Any]) -> dict[str, Any]:

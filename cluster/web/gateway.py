@@ -28,9 +28,11 @@ from cluster.errors import UserError
 from cluster.security import is_loopback_host
 from cluster.style import presets
 from cluster.web import security
+from cluster.web.frames import JpegSettings
 from cluster.web.hostlink import HostLink
 from cluster.web.metrics import Metrics
-from cluster.web.session import JpegSettings, Session
+from cluster.web.session import Session
+from cluster.web.thumbnails import ThumbnailCache
 
 log = logging.getLogger(__name__)
 
@@ -46,7 +48,7 @@ class GatewayConfig:
     port: int = 8080
     token: str = field(default_factory=security.new_token)
     quality: int = 90
-    draft_quality: int = 50
+    draft_quality: int | str = "auto"  # or 1..100 (cluster.web.frames.JpegSettings)
     timeout_s: float = 30.0
     curve: Any = None  # cluster.security.ClientKeys or None
 
@@ -64,6 +66,7 @@ CONFIG = web.AppKey("config", GatewayConfig)
 METRICS = web.AppKey("metrics", Metrics)
 ZMQ = web.AppKey("zmq", zmq.asyncio.Context)
 SOCKETS: web.AppKey[set[Any]] = web.AppKey("sockets", set)
+THUMBNAILS = web.AppKey("thumbnails", ThumbnailCache)
 
 
 def preset_names() -> list[str]:
@@ -115,6 +118,7 @@ async def _websocket(request: web.Request) -> web.StreamResponse:
         metrics,
         jpeg=JpegSettings(config.quality, config.draft_quality),
         presets=preset_names(),
+        thumbnails=request.app[THUMBNAILS],
     )
     link.on_broadcast = session.on_host_broadcast
     try:
@@ -144,6 +148,7 @@ def create_app(config: GatewayConfig) -> web.Application:
     app[METRICS] = Metrics()
     app[ZMQ] = zmq.asyncio.Context()
     app[SOCKETS] = set()
+    app[THUMBNAILS] = ThumbnailCache(app[METRICS])
     app.router.add_get("/", _index)
     app.router.add_get("/ws", _websocket)
     app.router.add_get("/metrics", _metrics)

@@ -10,6 +10,7 @@ Page -> gateway messages are JSON text::
     {"type": "latency", "samples": [ms, ...]}
     {"type": "session", "session": {...}, "origin": "file s.json"}   # load a session
     {"type": "capture", "id": k, "view": {...}, "style": {...}}     # a PNG still of them
+    {"type": "thumbnails", "size": 96}      # a picture of each preset (cluster.web.thumbnails)
 
 Every input may carry ``n``, the page's counter of its inputs; frames echo the
 newest ``n`` they include as ``input_n``, and a batch of inputs that yields no
@@ -30,9 +31,21 @@ import math
 import struct
 from typing import Any
 
+from cluster.web import thumbnails
+
 #: Largest page message accepted (a style document is a few KiB).
 MAX_PAGE_MESSAGE = 256 * 1024
-PAGE_TYPES = ("view", "style", "preset", "still", "ack", "latency", "session", "capture")
+PAGE_TYPES = (
+    "view",
+    "style",
+    "preset",
+    "still",
+    "ack",
+    "latency",
+    "session",
+    "capture",
+    "thumbnails",
+)
 
 
 class PageError(Exception):
@@ -64,6 +77,14 @@ def input_number(msg: dict[str, Any]) -> int | None:
     return n if isinstance(n, int) and not isinstance(n, bool) else None
 
 
+def thumbnail_size(size: Any) -> int:
+    """The side of the preset thumbnails a page asks for; :class:`PageError` if out of range."""
+    lo, hi = thumbnails.MIN_SIZE, thumbnails.MAX_SIZE
+    if isinstance(size, bool) or not isinstance(size, int) or not lo <= size <= hi:
+        raise PageError(f"thumbnail size must be an integer in [{lo}, {hi}], got {size!r:.40}")
+    return size
+
+
 def parse_page_message(text: str) -> dict[str, Any]:
     """Decode and shape-check one page message; :class:`PageError` names the problem."""
     if len(text) > MAX_PAGE_MESSAGE:
@@ -86,6 +107,8 @@ def parse_page_message(text: str) -> dict[str, Any]:
         raise PageError(f"'patch' must be true or false, got {msg.get('patch')!r}")
     if kind == "preset" and not isinstance(msg.get("name"), str):
         raise PageError("a 'preset' message needs a string field 'name'")
+    if kind == "thumbnails":
+        msg["size"] = thumbnail_size(msg.get("size", thumbnails.DEFAULT_SIZE))
     if kind == "latency" and not isinstance(msg.get("samples"), list):
         raise PageError("a 'latency' message needs a list field 'samples'")
     if kind == "session" and not isinstance(msg.get("session"), dict):

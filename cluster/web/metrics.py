@@ -39,6 +39,8 @@ class Metrics:
         self.rejected_connections = 0
         self.host_errors = 0
         self.latency_samples_total = 0
+        self.thumbnails_rendered = 0  # preset thumbnails asked of the host (cluster.web.thumbnails)
+        self.thumbnails_cached = 0  # ... and those answered from the cache
 
     def add_latency(self, samples: Iterable[Any]) -> int:
         """Add valid samples (finite, 0..MAX_SAMPLE_MS); returns how many were kept."""
@@ -67,6 +69,7 @@ class Metrics:
             "inputs_coalesced": self.inputs_coalesced,
             "rejected_connections": self.rejected_connections,
             "host_errors": self.host_errors,
+            "thumbnails": {"rendered": self.thumbnails_rendered, "cached": self.thumbnails_cached},
             "latency_ms": {
                 "count": len(lat),
                 "total": self.latency_samples_total,

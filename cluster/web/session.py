@@ -30,19 +30,19 @@ import contextlib
 import json
 import logging
 import time
-from dataclasses import dataclass
 from typing import Any
 
 from aiohttp import WSMsgType, web
 
 from cluster.protocol import messages as protocol
 from cluster.style.session import VolumeId
-from cluster.web.frames import InputLedger, quality_fields
+from cluster.web.frames import InputLedger, JpegSettings, quality_fields
 from cluster.web.hostlink import HostError, HostLink
 from cluster.web.inputs import PendingInputs, StyleOp
 from cluster.web.messages import PageError, pack_frame, parse_page_message
 from cluster.web.metrics import Metrics
 from cluster.web.sessions import PageCaptures, session_input
+from cluster.web.thumbnails import PageThumbnails, ThumbnailCache
 
 log = logging.getLogger(__name__)
 
@@ -52,14 +52,6 @@ ACK_TIMEOUT_S = 2.0
 #: Seconds between ``stats`` polls of the host's state version (to notice
 #: other clients' changes while this page sends nothing).
 POLL_S = 1.0
-
-
-@dataclass
-class JpegSettings:
-    """The JPEG qualities a session asks the host for: stills and drafts."""
-
-    full: int = 90
-    draft: int = 50
 
 
 def _version(header: dict[str, Any]) -> int | None:
@@ -79,6 +71,7 @@ class Session:
         *,
         jpeg: JpegSettings,
         presets: list[str],
+        thumbnails: ThumbnailCache | None = None,
     ) -> None:
         self.ws = ws
         self.link = link
@@ -108,6 +101,7 @@ class Session:
         self._final_version: int | None = None  # version of the last final still sent
         self._volume: VolumeId | None = None  # the served volume (sessions are fitted to it)
         self._captures = PageCaptures(link, self.send_json, self.send_bytes)
+        self._thumbs = PageThumbnails(link, self.send_json, thumbnails or ThumbnailCache(), presets)
 
     # ------------------------------------------------------------ sending
     async def send_json(self, msg: dict[str, Any]) -> None:
@@ -182,6 +176,7 @@ class Session:
             await self._read_page()
         finally:
             await self._captures.close()
+            await self._thumbs.close()
             for task in tasks:
                 task.cancel()
             for task in tasks:
@@ -215,6 +210,9 @@ class Session:
             return
         if kind == "latency":
             self.metrics.add_latency(msg["samples"])
+            return
+        if kind == "thumbnails":
+            self._thumbs.start(msg)
             return
         if kind == "capture":
             self._captures.start(msg)

@@ -18,6 +18,7 @@ import pytest
 
 import cluster.web
 from cluster.client import Client
+from cluster.protocol.quality import draft_jpeg_quality
 from cluster.service.local import LocalService
 from cluster.style import Style
 from cluster.web import BackgroundGateway, GatewayConfig
@@ -181,7 +182,7 @@ def test_hello_then_frame_with_echoed_timestamp(gateway):
     assert hello["volume"]["histogram"] and hello["style"]["sets"]
     assert jpeg[:2] == b"\xff\xd8"
     assert not h1["draft"] and h1["quality"] == 90
-    assert h2["draft"] and h2["quality"] == 50
+    assert h2["draft"] and h2["quality"] == draft_jpeg_quality(h2["width"] * h2["height"])
     assert h2["input_t"] == 1234.5
     assert h2["version"] > h1["version"]
     assert any(t["type"] == "view" and t["view"]["eye"] == [0, 2, 2] for t in texts)

@@ -96,8 +96,10 @@ export class FrameView {
         canvas.width = w;
         canvas.height = h;
       }
+      // Smooth (not blocky) scaling of a small draft up to the view's size.
       this.ctx2d.imageSmoothingEnabled = true;
       this.ctx2d.imageSmoothingQuality = "high";
+      hooks.smoothing = this.ctx2d.imageSmoothingQuality;
       this.ctx2d.drawImage(bitmap, 0, 0, w, h);
       bitmap.close();
       const now = performance.now();
@@ -137,7 +139,14 @@ export class FrameView {
     el.textContent = label;
     el.className = `quality ${header.draft ? "draft" : "still"}`;
     const qualities = this.hooks.qualities;
-    qualities.push({ label, kind: header.draft ? "draft" : "still", busy: Boolean(this.pointerBusy()) });
+    qualities.push({
+      label,
+      kind: header.draft ? "draft" : "still",
+      busy: Boolean(this.pointerBusy()),
+      jpeg: header.encoding === "png" ? null : header.quality, // the host's choice per draft size
+      width: header.width, // as sent (a draft's reduced grid)
+      height: header.height,
+    });
     if (qualities.length > 500) qualities.shift();
   }
 

@@ -14,7 +14,7 @@ export function createHooks() {
     lastFrame: null,
     drafts: 0,
     stills: 0,
-    qualities: [], // {label, kind, busy} of each frame shown (the newest 500)
+    qualities: [], // {label, kind, busy, jpeg, width, height} of each frame shown (the newest 500)
     style: null,
     view: null,
     errors: [],

@@ -7,7 +7,9 @@
 //   inputs.js      view/style inputs, the still request, inputs answered
 //   others.js      other clients' state, applied once input has settled
 //   navigation.js  drag / pan / zoom / reset on the canvas (camera.js maths)
-//   stylefiles.js  presets, save and load JSON
+//   stylefiles.js  presets, save and load JSON; presetmenu.js  the presets' pictures
+//   layout.js      the image fills what the sidebar leaves; the render size follows it
+//   shortcuts.js   keys for the `actions` below, and the help overlay (?)
 //   session.js     session documents: save, load, the "copy link" fragment
 //   history.js     undo / redo over the page's sessions; capture.js  PNG captures
 //   panels.js, clip.js  the style and clip panels; status.js the status line
@@ -26,10 +28,13 @@ import { FrameView, parseFrame } from "./frames.js";
 import { History } from "./history.js";
 import { createHooks } from "./hooks.js";
 import { Inputs, STILL_DELAY_MS } from "./inputs.js";
+import { Layout } from "./layout.js";
 import { Navigation } from "./navigation.js";
 import { OtherClients } from "./others.js";
 import { StylePanels } from "./panels.js";
+import { PresetMenu } from "./presetmenu.js";
 import { SessionFiles, makeSession } from "./session.js";
+import { Shortcuts } from "./shortcuts.js";
 import { Status } from "./status.js";
 import { StyleFiles } from "./stylefiles.js";
 import { clone } from "./util.js";
@@ -58,6 +63,18 @@ const clip = new ClipPanel({
 const inputs = new Inputs({ state, hooks, conn, clip });
 const nav = new Navigation({ canvas, state, inputs, clip });
 const files = new StyleFiles({ state, status, inputs });
+const presetMenu = new PresetMenu({ conn, inputs, hooks });
+// The render size follows the image's box (debounced), unless the URL fixes it.
+const layout = new Layout({
+  hooks,
+  fixed: sizeParam ? [Number(sizeParam[1]), Number(sizeParam[2])] : null,
+  onSize: (size) => {
+    const now = state.view?.size;
+    if (!hooks.connected || !state.view || (now?.[0] === size[0] && now?.[1] === size[1])) return false;
+    inputs.sendViewPatch({ size }, false);
+    return true;
+  },
+});
 /** The page's session document now (the style as the panels show it). */
 const currentSession = () =>
   state.view && state.accepted ? makeSession(hooks.hello?.volume, state.view, panels.style ?? state.accepted) : null;
@@ -103,10 +120,15 @@ const actions = {
   capture: () => capture.capture(),
   saveSession: () => sessions.save(),
   copyLink: () => sessions.copyLink(),
+  resetView: () => nav.reset(),
+  toggleSidebar: () => layout.toggleSidebar(),
 };
 hooks.actions = actions;
 document.getElementById("undo").addEventListener("click", actions.undo);
 document.getElementById("redo").addEventListener("click", actions.redo);
+// Constructed after History, whose own Ctrl+Z handler then comes first (and this one
+// leaves a key already taken alone).
+new Shortcuts({ actions, hooks });
 
 /** The settled session is the history's current entry (an edit has become a step). */
 hooks.historyTaken = () => history.taken();
@@ -166,6 +188,9 @@ function onJson(msg) {
       }
       if (msg.note) status.showError(msg.note, { request: "session", code: "another_volume" });
       break;
+    case "thumbnail":
+      presetMenu.receive(msg);
+      break;
     case "done":
       inputs.markHandled(msg.input_n);
       break;
@@ -205,14 +230,16 @@ function onHello(msg) {
   const view = clone(msg.view);
   state.view = view;
   state.acceptedView = clone(msg.view);
-  const resize = sizeParam && (view.size?.[0] !== Number(sizeParam[1]) || view.size?.[1] !== Number(sizeParam[2]));
-  if (sizeParam) view.size = [Number(sizeParam[1]), Number(sizeParam[2])];
+  const size = layout.wanted(); // the URL's size, or what the image's box wants
+  const resize = view.size?.[0] !== size[0] || view.size?.[1] !== size[1];
+  view.size = size;
   if (!state.initialView) state.initialView = clone(view);
   panels.setVolume(msg.volume);
   panels.setStyle(msg.style);
   clip.setVolume(msg.volume);
   clip.setView(view, true);
   files.setPresets(msg.presets);
+  presetMenu.setPresets(msg.presets);
   status.info(`${msg.server || "host"} · ${msg.workers ?? "?"} workers · ${msg.strategy || ""}`);
   if (resize) inputs.sendView(false);
   conn.send({ type: "still" });

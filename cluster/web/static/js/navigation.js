@@ -1,5 +1,5 @@
 // Mouse navigation on the canvas: drag = rotate, shift-drag = pan, wheel =
-// zoom, double-click = back to the first view. The maths is camera.js's;
+// zoom, double-click (or the `r` key) = back to the first view. The maths is camera.js's;
 // this module turns pointer events into new views and sends them as drafts.
 
 import { orbit, pan, zoom } from "./camera.js";
@@ -18,7 +18,7 @@ export class Navigation {
     canvas.addEventListener("pointerup", (ev) => this._end(ev));
     canvas.addEventListener("pointercancel", (ev) => this._end(ev));
     canvas.addEventListener("wheel", (ev) => this._wheel(ev), { passive: false });
-    canvas.addEventListener("dblclick", () => this._reset());
+    canvas.addEventListener("dblclick", () => this.reset());
   }
 
   get dragging() {
@@ -60,9 +60,10 @@ export class Navigation {
     this.inputs.sendView(true);
   }
 
-  _reset() {
+  /** Back to the first view: its camera and clip planes, at the render size of now. */
+  reset() {
     if (!this.state.initialView) return;
-    this.state.view = clone(this.state.initialView);
+    this.state.view = { ...clone(this.state.initialView), size: this.state.view.size };
     this.clip.setView(this.state.view, true); // the first view's planes on the handles too
     this.inputs.sendView(false);
   }
