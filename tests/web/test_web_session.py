@@ -339,8 +339,23 @@ def test_capture_during_a_drag_is_the_full_still_of_the_session(page, gateway, t
     assert cli([*argv, "--brick", str(BRICK), "--backend", "cpu", "--quiet"]) == 0
     offline_shot = np.asarray(Image.open(out).convert("RGB"))
     assert np.abs(shot.astype(int) - offline_shot.astype(int)).max() <= 1
-    # Over the cap: a clear message, nothing sent.
-    p.locator("[data-testid=capture-width]").fill("5000")
-    p.locator("[data-testid=capture]").click()
-    err = last_error(page)
-    assert err["request"] == "capture" and "at most 4096 on the longer side" in err["message"]
+    # Over the cap, or no passes: a clear message, nothing sent.
+    for field, value, message in (
+        ("capture-width", "5000", "at most 4096 on the longer side; got 5000x80"),
+        ("capture-passes", "0", "passes must be an integer in [1, 64]; got 0"),
+    ):
+        old = p.locator(f"[data-testid={field}]").input_value()
+        p.locator(f"[data-testid={field}]").fill(value)
+        p.locator("[data-testid=capture]").click()
+        err = last_error(page)
+        assert err["request"] == "capture" and message in err["message"], err
+        p.locator(f"[data-testid={field}]").fill(old)
+    assert p.evaluate("__npr.captures.length") == 1
+    # Empty fields: the view's size and the style's passes, as they are now.
+    for field in ("capture-width", "capture-height", "capture-passes"):
+        p.locator(f"[data-testid={field}]").fill("")
+    with p.expect_download():
+        p.locator("[data-testid=capture]").click()
+    second = p.evaluate("__npr.captures[1]")
+    assert (second["width"], second["height"]) == (SIZE, SIZE)
+    assert second["session"]["style"]["passes"] == gateway.host.style.passes

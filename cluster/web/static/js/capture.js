@@ -31,29 +31,26 @@ export class Capture {
     return this.waiting.size > 0;
   }
 
-  /** The capture fields' defaults: the view's size and the style's passes. */
+  /** What an empty field stands for (its placeholder): the view's size, the style's passes. */
   setDefaults(view, style) {
-    const w = $("capture-width");
-    const h = $("capture-height");
-    const p = $("capture-passes");
-    if (!w.value && view?.size) [w.value, h.value] = view.size.map(String);
-    if (!p.value && style?.passes) p.value = String(style.passes);
+    if (view?.size) [$("capture-width").placeholder, $("capture-height").placeholder] = view.size.map(String);
+    if (style?.passes) $("capture-passes").placeholder = String(style.passes);
   }
 
-  /** The size and passes asked for, or an Error saying what is wrong. */
-  _settings() {
-    const read = (id) => Number($(id).value);
-    const w = read("capture-width");
-    const h = read("capture-height");
-    const passes = read("capture-passes");
+  /** The size and passes asked for (an empty field: the session's), or an Error saying what is wrong. */
+  _settings(session) {
+    const read = (id, fallback) => ($(id).value.trim() === "" ? fallback : Number($(id).value));
+    const w = read("capture-width", session.view.size[0]);
+    const h = read("capture-height", session.view.size[1]);
+    const passes = read("capture-passes", session.style.passes);
     if (![w, h].every((v) => Number.isInteger(v) && v >= 1)) {
-      throw new Error(`the capture size must be whole pixels, at least 1x1; got ${$("capture-width").value}x${$("capture-height").value}`);
+      throw new Error(`the capture size must be whole pixels, at least 1x1; got ${w}x${h}`);
     }
     if (Math.max(w, h) > MAX_CAPTURE_SIDE) {
       throw new Error(`the capture size is at most ${MAX_CAPTURE_SIDE} on the longer side; got ${w}x${h}`);
     }
     if (!(Number.isInteger(passes) && passes >= 1 && passes <= 64)) {
-      throw new Error(`the capture passes must be an integer in [1, 64]; got ${$("capture-passes").value}`);
+      throw new Error(`the capture passes must be an integer in [1, 64]; got ${passes}`);
     }
     return { size: [w, h], passes };
   }
@@ -62,9 +59,10 @@ export class Capture {
   capture() {
     const base = this.session();
     if (!base) return null;
+    this.setDefaults(base.view, base.style);
     let settings;
     try {
-      settings = this._settings();
+      settings = this._settings(base);
     } catch (err) {
       this.status.showError(err.message, { request: "capture" });
       return null;
