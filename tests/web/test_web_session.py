@@ -221,6 +221,7 @@ def test_copied_link_opens_the_same_frame_in_another_context(browser, page, gate
         assert wait_until(lambda: gateway.host.style.to_dict() == sent["style"])
         fresh.settle()
         assert gateway.host.view.to_dict() == sent["view"]
+        assert "#" not in fresh.page.url  # loaded once: a reload shows the shared state
         assert same_frame(pixels(fresh), frame)
     finally:
         context.close()

@@ -164,6 +164,8 @@ export class SessionFiles {
     } finally {
       this.reading = false;
     }
-    if (doc) this.load(doc, "the link's session");
+    if (!doc) return;
+    // Loaded once: a reload shows the shared state as it is by then, not the link again.
+    if (this.load(doc, "the link's session")) window.history.replaceState(null, "", location.pathname + location.search);
   }
 }
