@@ -27,7 +27,7 @@ from typing import Any
 
 from cluster.client import Client
 from cluster.errors import UserError
-from cluster.service.job import LISTEN, Job
+from cluster.service.job import LISTEN, STARTING, Job
 from cluster.service.launch import GRACE_S, service_command
 from cluster.service.options import ServeOptions
 
@@ -51,6 +51,12 @@ class Service:
     def output(self) -> str:
         """What the ranks printed so far (for a failing start or a post-mortem)."""
         return self.job.output
+
+    def wait_ready(self, timeout_s: float = 300.0, progress: bool = True) -> Service:
+        """Block until every worker is ready (``launch(wait=False)``); ``progress``
+        prints the start-up's states meanwhile. RuntimeError if it fails to start."""
+        self.job.wait_for(LISTEN, timeout_s, on_line=_echo if progress else None)
+        return self
 
     def stop(self, grace_s: float | None = None) -> int:
         """Stop every rank (idempotent); the service's exit status."""
@@ -80,6 +86,8 @@ def launch(
     ready_timeout_s: float = 300.0,
     deadline_s: float = DEFAULT_DEADLINE_S,
     detach: bool = False,
+    wait: bool = True,
+    progress: bool = True,
     **options: Any,
 ) -> Service:
     """Start ``mpiexec`` with the host and ``workers`` renderers; return once it listens.
@@ -91,6 +99,10 @@ def launch(
     web`` beside it). Bad values raise :class:`~cluster.errors.UserError`; a
     service that fails to start raises RuntimeError with its last output.
     ``detach``: the service outlives this process (until ``deadline_s``).
+    ``wait``: return once every worker is ready (else as soon as the host
+    answers: clients, the notebook ``Viewer`` among them, see its start-up
+    status; ``Service.wait_ready()`` waits for the rest). ``progress``: print
+    the start-up's states (preparing, loading, compiling, ready) meanwhile.
     """
     known = {f.name for f in fields(ServeOptions)} - {"volume", "bind", "style", "view"}
     unknown = sorted(set(options) - known)
@@ -109,13 +121,19 @@ def launch(
         view=view if isinstance(view, str) else None,
         **options,
     )
+    documents = isinstance(style, dict) or isinstance(view, dict)
+    if documents and not wait:
+        raise UserError(
+            "cluster.launch: style or view documents need wait=True (or set them later)"
+        )
     cmd, env, address = service_command(opts, workers, mpiexec)
     threads = {"LP_NUM_THREADS": env["LP_NUM_THREADS"]}
     job = Job(cmd, deadline_s, threads, name="service", detach=detach)
     try:
-        job.wait_for(LISTEN, ready_timeout_s)
+        echo = _echo if progress else None
+        job.wait_for(LISTEN if wait else STARTING, ready_timeout_s, on_line=echo)
         service = Service(job, address, workers)
-        if isinstance(style, dict) or isinstance(view, dict):
+        if documents:
             with Client(address, timeout=60.0) as client:
                 if isinstance(style, dict):
                     client.set_style(style)
@@ -125,3 +143,9 @@ def launch(
         job.stop(GRACE_S)
         raise
     return service
+
+
+def _echo(line: str) -> None:
+    """The service's own lines (its start-up states, warnings, errors), as it prints them."""
+    if line.startswith("npr-cluster"):
+        print(line, flush=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -21,6 +21,7 @@ from cluster import security
 from cluster.protocol import messages as P
 from cluster.protocol.pixels import decode
 from cluster.protocol.quality import StreamFrame, quality_of
+from cluster.protocol.startup import describe, is_ready, parse_status
 
 Frame = tuple[np.ndarray, dict[str, Any]]
 
@@ -220,6 +221,36 @@ class Client:
 
     def stats(self) -> dict[str, Any]:
         return self.request(P.STATS)  # type: ignore[return-value]
+
+    def wait_ready(
+        self,
+        timeout_s: float | None = None,
+        on_status: Callable[[dict[str, Any]], None] | None = None,
+        every_s: float = 0.25,
+    ) -> dict[str, Any]:
+        """Ask ``hello`` until the service is ready (it answers while it starts); the hello.
+
+        ``on_status`` gets each new start-up status (a ``cluster.protocol.startup``
+        map: state, fraction, message). ClientTimeout after ``timeout_s``; a
+        service that fails to start ends with its ``shutdown`` ClientError.
+        """
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        last = None
+        while True:
+            hello = self.hello()
+            status = parse_status(hello)
+            seen = (status["state"], status["fraction"], status["message"])
+            if on_status is not None and seen != last:
+                on_status(status)
+            last = seen
+            if is_ready(hello):
+                return hello
+            if deadline is not None and time.monotonic() > deadline:
+                raise ClientTimeout(
+                    f"{self.address} was still starting after {timeout_s:g} s ({describe(status)})",
+                    code="timeout",
+                )
+            time.sleep(every_s)
 
     def subscribe(
         self, encoding: str = "jpeg", quality: int = P.DEFAULT_QUALITY, **options: Any

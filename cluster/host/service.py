@@ -48,6 +48,7 @@ from cluster.host.workers import (
 from cluster.protocol import messages as P
 from cluster.protocol.pixels import to_rgb8
 from cluster.protocol.quality import MAX_SPACING, RATIOS, Quality
+from cluster.protocol.startup import ready_fields
 from cluster.style.refinement import Refinement, still_pass
 from cluster.version import __version__
 
@@ -114,9 +115,9 @@ class HostService:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, handle)
 
-    def wait_ready(self, timeout: float | None = None) -> None:
-        """Wait for every worker to load its brick; WorkerFailure if one could not."""
-        self.worker_processes = self.workers.ready(timeout)
+    def wait_ready(self, timeout: float | None = None, progress: Any = None) -> None:
+        """Wait for every worker to load its brick (``progress``: see Workers.ready)."""
+        self.worker_processes = self.workers.ready(timeout, progress)
 
     def run(self) -> int:
         """Serve until a signal or a worker failure; returns the exit status."""
@@ -262,6 +263,7 @@ class HostService:
                 "max_spacing": MAX_SPACING,
                 "interactive_fps": self.policy.fps,
             },
+            **ready_fields(),
         )
 
     def _update(self, peer: Peer, req: P.ClientRequest) -> None:
@@ -283,6 +285,7 @@ class HostService:
     def stats(self) -> dict[str, Any]:
         subs = sum(1 for p in self.peers.values() if p.subscription is not None)
         return {
+            **ready_fields(),
             "fps": self.window.fps(),
             "frames": self.window.count,
             "dropped": self.delivery.dropped,

@@ -17,10 +17,14 @@ add entries (workers ignore the ones they do not know).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+
+#: ``progress({rank: stage})`` while the workers start (see Workers.ready).
+Progress = Callable[[dict[int, str]], None]
 
 # Commands (the "cmd" field of a broadcast).
 CMD_FRAME = "frame"
@@ -61,11 +65,16 @@ class Workers(Protocol):
         """Number of workers (bricks)."""
         ...
 
-    def ready(self, timeout: float | None = None) -> dict[int, tuple[str, int]]:
+    def ready(
+        self, timeout: float | None = None, progress: Progress | None = None
+    ) -> dict[int, tuple[str, int]]:
         """Wait until every worker has loaded its brick: rank -> (host name, pid).
 
-        Raises WorkerStartError when every failure was bad input, WorkerFailure
-        for any other failure, TimeoutError after ``timeout`` seconds.
+        ``progress`` hears each worker's stage meanwhile: ``{rank: stage}``,
+        stage ``loading`` (reading its brick), ``compiling`` (building its
+        renderer) or ``ready`` (cluster/protocol/startup.py's names). Raises
+        WorkerStartError when every failure was bad input, WorkerFailure for
+        any other failure, TimeoutError after ``timeout`` seconds.
         """
         ...
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from cluster.errors import UserError
 from cluster.notebook.panel import make_panel
+from cluster.notebook.startup import placeholder
 
 try:
     from jupyter_rfb import RemoteFrameBuffer
@@ -34,6 +35,7 @@ except ImportError:  # pragma: no cover - the message is the point
     ) from None
 
 from cluster.client import Client, ClientError, ClientTimeout, StreamFrame
+from cluster.protocol.startup import FAILED, describe, is_ready, make_status, parse_status
 from cluster.style import merge_patch, navigation
 
 #: Seconds the receiver waits per frame before it looks at its stop flag.
@@ -46,6 +48,9 @@ class Viewer(RemoteFrameBuffer):
     ``source`` is an address (``tcp://host:port``) or a :class:`Client` (its
     address is used for a second, streaming connection; pass ``keys`` for
     CURVE). ``size`` (width, height) sets the shared view's image size.
+    A service that is still starting is shown as its state (``status``:
+    preparing the volume, loading bricks, compiling kernels) until it is ready
+    (``wait_ready()``); the frames follow.
     ``encoding`` applies to stills (``png``: exact), drafts travel as JPEG.
     """
 
@@ -71,12 +76,22 @@ class Viewer(RemoteFrameBuffer):
         self._drag: dict[str, Any] | None = None
         #: Frames received so far by quality ("draft", "still"); the last one's header.
         self.counts = {"draft": 0, "still": 0}
-        self._view: dict[str, Any] = self.client.hello()["view"]
-        if size is not None and list(size) != list(self._view.get("size", [])):
-            self._view = self.client.set_view({"size": [int(size[0]), int(size[1])]}, patch=True)[
-                "view"
-            ]
-        w, h = self._view["size"]
+        # A starting service answers at once; until it is ready the widget shows
+        # its state (``status``) and the receiver thread waits for it.
+        hello = self.client.hello()
+        self._size = size
+        self._ready = threading.Event()
+        #: The service's start-up status (cluster/protocol/startup.py): state, fraction, message.
+        self.status: dict[str, Any] = parse_status(hello)
+        self._view: dict[str, Any] = {}
+        self._placeholder: np.ndarray | None = None
+        if is_ready(hello):
+            self._view = self._sized(self.client, hello["view"])
+            self._ready.set()
+            w, h = self._view["size"]
+        else:
+            w, h = size or (512, 512)
+            self._placeholder = placeholder(w, h, self.status)
         self.css_width, self.css_height = f"{w}px", f"{h}px"
         self.resizable = False
         try:
@@ -92,9 +107,46 @@ class Viewer(RemoteFrameBuffer):
 
     # ------------------------------------------------------------ frames
 
+    def _sized(self, client: Client, view: dict[str, Any]) -> dict[str, Any]:
+        """The shared view, at ``size`` if one was asked for."""
+        size = self._size
+        if size is not None and list(size) != list(view.get("size", [])):
+            patch = {"size": [int(size[0]), int(size[1])]}
+            view = client.set_view(patch, patch=True)["view"]
+        return view
+
+    def _until_ready(self, stream: Client) -> bool:
+        """Show each start-up status until the service is ready; False if closed first."""
+        while not self._ready.is_set():
+            hello = stream.hello()
+            self.status = parse_status(hello)
+            if is_ready(hello):
+                self._view = self._sized(stream, hello["view"])
+                self._ready.set()
+                break
+            w, h = self._size or (512, 512)
+            with self._changed:
+                self._placeholder = placeholder(w, h, self.status)
+            self._draw_soon()
+            if self._stop.wait(POLL_S):
+                return False
+        return True
+
+    def _draw_soon(self) -> None:
+        if self._loop is not None and not self._loop.is_closed():
+            self._loop.call_soon_threadsafe(self.request_draw)
+
+    def wait_ready(self, timeout: float = 300.0) -> dict[str, Any]:
+        """Block until the service is ready (it may still be starting); its status."""
+        if not self._ready.wait(timeout):
+            raise TimeoutError(f"the service is still starting after {timeout:g} s")
+        return self.status
+
     def _receive(self, encoding: str, keys: Any, timeout: float) -> None:
         try:
             with Client(self.address, timeout=timeout, keys=keys) as stream:
+                if not self._until_ready(stream):
+                    return
                 stream.subscribe(encoding, draft_encoding="jpeg", draft_quality="auto")
                 stream.timeout = POLL_S
                 while not self._stop.is_set():
@@ -107,22 +159,26 @@ class Viewer(RemoteFrameBuffer):
                         self._frame, self._image = frame, image
                         self.counts[frame.quality.kind] += 1
                         self._changed.notify_all()
-                    if self._loop is not None and not self._loop.is_closed():
-                        self._loop.call_soon_threadsafe(self.request_draw)
+                    self._draw_soon()
         except ClientError as exc:
             self._error = str(exc)
             with self._changed:
+                if not self._ready.is_set():  # it failed to start: say so in the widget
+                    self.status = make_status(FAILED, None, str(exc))
+                    self._placeholder = placeholder(*(self._size or (512, 512)), self.status)
                 self._changed.notify_all()
+            self._draw_soon()
 
     def get_frame(self) -> np.ndarray | None:
         with self._lock:
-            return self._image
+            return self._image if self._image is not None else self._placeholder
 
     def snapshot(self, pixel_ratio: Any = None) -> np.ndarray:
         """The frame on screen now: ``(H, W, 3)`` uint8 at the view's size (a copy)."""
         with self._lock:
             if self._image is None:
-                raise RuntimeError(self._error or "no frame has arrived yet")
+                starting = "" if self._ready.is_set() else f" ({describe(self.status)})"
+                raise RuntimeError(self._error or f"no frame has arrived yet{starting}")
             return self._image.copy()
 
     def _repr_mimebundle_(self, **kwargs: Any) -> Any:
@@ -138,6 +194,7 @@ class Viewer(RemoteFrameBuffer):
 
     def wait(self, timeout: float = 60.0) -> np.ndarray:
         """Block until the final still of the current state is on screen; return it."""
+        self.wait_ready(timeout)
         version = int(self.client.hello()["version"])
         deadline = time.monotonic() + timeout
         with self._changed:
@@ -154,10 +211,17 @@ class Viewer(RemoteFrameBuffer):
 
     # ------------------------------------------------------------ shared state
 
+    def _shared(self) -> dict[str, Any]:
+        """The host's hello; RuntimeError while the service is still starting."""
+        hello = self.client.hello()
+        if not is_ready(hello):
+            raise RuntimeError(f"the service is still starting ({describe(parse_status(hello))})")
+        return hello
+
     @property
     def view(self) -> dict[str, Any]:
         """The shared view document (read from the host)."""
-        self._view = self.client.hello()["view"]
+        self._view = self._shared()["view"]
         return self._view
 
     @view.setter
@@ -168,7 +232,7 @@ class Viewer(RemoteFrameBuffer):
     @property
     def style(self) -> dict[str, Any]:
         """The shared style document (read from the host)."""
-        return self.client.hello()["style"]
+        return self._shared()["style"]
 
     @style.setter
     def style(self, patch: dict[str, Any] | str) -> None:
@@ -196,6 +260,8 @@ class Viewer(RemoteFrameBuffer):
 
     def handle_event(self, event: dict[str, Any]) -> None:
         kind = event.get("type") or event.get("event_type")
+        if not self._ready.is_set():
+            return  # nothing to navigate yet
         if kind == "pointer_down" and event.get("button") == 1:
             self._view = dict(self._view)
             self._drag = {"x": event["x"], "y": event["y"]}

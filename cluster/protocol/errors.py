@@ -22,6 +22,7 @@ E_WORKER = "worker_failure"  # a worker raised; the service is going down
 E_SHUTDOWN = "shutdown"  # the service is shutting down
 E_INTERNAL = "internal_error"  # the host failed to handle a request; it keeps serving
 E_EVICTED = "evicted"  # too many clients: this subscription ended (id = the subscribe's id)
+E_NOT_READY = "not_ready"  # the service is still starting (cluster/protocol/startup.py)
 ERROR_CODES = (
     E_BAD_MESSAGE,
     E_UNKNOWN_REQUEST,
@@ -33,6 +34,7 @@ ERROR_CODES = (
     E_SHUTDOWN,
     E_INTERNAL,
     E_EVICTED,
+    E_NOT_READY,
 )
 
 

@@ -33,6 +33,7 @@ from cluster.protocol.errors import (  # noqa: F401
     E_BAD_VIEW,
     E_EVICTED,
     E_INTERNAL,
+    E_NOT_READY,
     E_SHUTDOWN,
     E_UNKNOWN_REQUEST,
     E_VERSION,

@@ -2,9 +2,11 @@
 
 ::
 
-    rank 0: validate options -> resolve (prepare) the volume -> bind the front
-            -> broadcast the prepared path -> HostService(MPIWorkers) until stopped
-    ranks 1..P: wait for the path (or the host's failure) -> worker loop
+    rank 0: validate options -> bind the front, answer it from a thread with the
+            start-up status (cluster/host/startup.py) -> resolve (prepare) the volume
+            -> broadcast the prepared path -> wait for the workers (their stages
+            in the status) -> the front to HostService(MPIWorkers) until stopped
+    ranks 1..P: wait for the path (or the host's failure) -> load, compile -> worker loop
 
 The command module only parses arguments into
 :class:`~cluster.service.options.ServeOptions`. Importing this module imports
@@ -18,6 +20,7 @@ import socket
 import sys
 import time
 import traceback
+from pathlib import Path
 from typing import Any
 
 from mpi4py import MPI
@@ -29,24 +32,40 @@ from cluster.host.front import Front
 from cluster.host.liveness import FRAME_TIMEOUT_S, Watchdog
 from cluster.host.policy import Policy
 from cluster.host.service import HostService, WorkerFailure, WorkerStartError
+from cluster.host.startup import StartupResponder, StartupStatus
 from cluster.host.state import State
 from cluster.host.stats import FrameLog
+from cluster.protocol.startup import READY
 from cluster.service import mpi
-from cluster.service.mpi_prep import RankFailed, prepare_for_service
+from cluster.service.mpi_prep import (
+    PreparationFailed,
+    RankFailed,
+    prepare_for_service,
+    skip_preparation,
+)
 from cluster.service.mpi_workers import MPIWorkers
 from cluster.service.options import ServeOptions, check_options, volume_info
 from cluster.service.worker_rank import run_worker
 from cluster.style import load_style, load_view
 from cluster.style.session import VolumeId
 from cluster.volume import open_prepared, resolve
+from cluster.volume.cachefiles import in_use
 
 
-def prepare_host(opts: ServeOptions, workers: int) -> dict[str, Any]:
-    """Everything rank 0 does before the workers start; raises UserError."""
+def open_front(opts: ServeOptions, workers: int) -> StartupResponder:
+    """Rank 0's first step: check the options, bind the front, answer it with the
+    start-up status from a thread of its own; raises UserError."""
     check_options(opts)
     keys = security.load_server(opts.keys) if opts.keys else None
     security.check_bind(opts.bind, keys, opts.insecure)
-    path = str(resolve(opts.volume, workers, opts.brick, progress=False))
+    front = Front(opts.bind, keys=keys)
+    print(f"npr-cluster serve: starting at {front.address} ({workers} workers)", flush=True)
+    return StartupResponder(front, StartupStatus(), workers).start()
+
+
+def prepare_host(opts: ServeOptions, workers: int, status: StartupStatus) -> dict[str, Any]:
+    """Everything rank 0 does before the workers start; raises UserError."""
+    path = str(resolve(opts.volume, workers, opts.brick, progress=False, report=status.preparing))
     with open_prepared(path) as prepared:
         meta = prepared.meta
     if meta.workers != workers:
@@ -65,8 +84,7 @@ def prepare_host(opts: ServeOptions, workers: int) -> dict[str, Any]:
         log = FrameLog(opts.log)
     except OSError as exc:
         raise UserError(f"cannot open --log {opts.log!r}: {exc.strerror}") from None
-    front = Front(opts.bind, keys=keys)
-    return {"path": path, "meta": meta, "style": style, "view": view, "log": log, "front": front}
+    return {"path": path, "meta": meta, "style": style, "view": view, "log": log}
 
 
 def _warn(message: str) -> None:
@@ -83,6 +101,8 @@ def serve(opts: ServeOptions) -> int:
             "run it as mpiexec -n P+1 npr-cluster serve ..., or use npr-cluster launch"
         )
     workers = size - 1
+    if rank == 0:
+        return _serve_host(world, opts, workers)
 
     # An unprepared input: the workers prepare their own bricks, rank 0 writes
     # the cache file; no rank holds the volume (cluster/service/mpi_prep.py).
@@ -90,34 +110,49 @@ def serve(opts: ServeOptions) -> int:
         prepare_for_service(world, opts.volume, workers, opts.brick)
     except RankFailed:
         return 2
+    got = mpi.bcast_command(world, None)
+    if "error" in got:
+        return 2
+    comm = world.Split(0, rank)
+    return run_worker(world, comm, got["path"], opts.strategy, got.get("host"), opts.backend)
 
-    setup: dict[str, Any] = {}
-    if rank == 0:
+
+def _serve_host(world: Any, opts: ServeOptions, workers: int) -> int:
+    """Rank 0: the front first (clients see the start-up), then the same steps as the workers."""
+    try:
+        responder = open_front(opts, workers)
+    except BaseException as exc:
+        skip_preparation(world)  # the workers wait for the preparation's plan, then the path
+        mpi.bcast_command(world, {"error": str(exc) if isinstance(exc, UserError) else "failed"})
+        raise
+    status = responder.status
+    handed = False
+    try:
         try:
-            setup = prepare_host(opts, workers)
+            prepare_for_service(world, opts.volume, workers, opts.brick, report=status.preparing)
+            setup = prepare_host(opts, workers, status)
             host = (socket.gethostname(), os.getpid())
             mpi.bcast_command(world, {"path": setup["path"], "host": host})
-        except UserError as exc:
-            mpi.bcast_command(world, {"error": str(exc)})
+        except BaseException as exc:
+            message = str(exc) if isinstance(exc, UserError) else "host failed to start"
+            responder.fail(message)
+            if not isinstance(exc, PreparationFailed):  # else the workers have stopped
+                mpi.bcast_command(world, {"error": message})
             raise
-        except BaseException:
-            mpi.bcast_command(world, {"error": "host failed to start"})
-            raise
-    else:
-        got = mpi.bcast_command(world, None)
-        if "error" in got:
-            return 2
-        setup = {"path": got["path"], "host": got.get("host")}
-
-    comm = world.Split(0 if rank > 0 else MPI.UNDEFINED, rank)
-    if rank > 0:
-        return run_worker(world, comm, setup["path"], opts.strategy, setup["host"], opts.backend)
-    return run_host(world, opts, setup, workers)
+        world.Split(MPI.UNDEFINED, 0)
+        setup.update(front=responder.front, responder=responder)
+        handed = True  # run_host closes the front
+        with in_use(Path(setup["path"])):  # the cache's cap leaves it while we serve
+            return run_host(world, opts, setup, workers)
+    finally:
+        responder.stop()
+        if not handed:
+            responder.front.close(linger_s=0.5)
 
 
 def run_host(world: Any, opts: ServeOptions, setup: dict[str, Any], workers: int) -> int:
     """Rank 0 after the set-up: wait for the workers, serve, shut down."""
-    front, log = setup["front"], setup["log"]
+    front, log, responder = setup["front"], setup["log"], setup["responder"]
     state = State(setup["style"], setup["view"], setup["meta"])
     info = volume_info(setup["meta"], opts.volume)
     persist_fn = None
@@ -136,17 +171,21 @@ def run_host(world: Any, opts: ServeOptions, setup: dict[str, Any], workers: int
     watchdog = None
     try:
         try:
-            host.wait_ready()
+            host.wait_ready(progress=lambda stages: responder.status.workers(stages, workers))
         except WorkerStartError as exc:
             print(f"npr-cluster: {exc}", file=sys.stderr, flush=True)
             log.write({"event": "error", "message": str(exc)})
+            responder.fail(str(exc))
             host.shutdown_workers(2)
             return 2
         except WorkerFailure as exc:
             print(f"npr-cluster serve: {exc}", file=sys.stderr, flush=True)
             log.write({"event": "error", "message": str(exc)})
+            responder.fail(str(exc))
             host.shutdown_workers(1)
             return 1
+        responder.stop()  # the front is the host loop's from here on
+        responder.status.set(READY)
 
         def on_failure(message: str) -> None:
             # Runs on the watchdog thread: no zmq or log calls here (the main

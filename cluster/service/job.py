@@ -35,7 +35,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +62,8 @@ def find_mpiexec(explicit: str | None) -> str:
 ROOT = Path(__file__).resolve().parents[2]
 #: The line the service's host prints once it accepts clients.
 LISTEN = re.compile(r"listening on (tcp://\S+)")
+#: The line it prints once its front is bound (it answers with its start-up status).
+STARTING = re.compile(r"starting at (tcp://\S+)")
 #: Seconds a job gets to exit after SIGTERM before its group is killed.
 GRACE_S = 20.0
 #: Seconds to wait for the exit status once the group has been killed.
@@ -168,8 +170,10 @@ class OwnerPipe:
     def pass_fds(self) -> tuple[int, ...]:
         return (self._read,) if self._read >= 0 else ()
 
-    def wrap(self, cmd: Sequence[str]) -> list[str]:
-        return [sys.executable, "-m", "cluster.service.owner", str(self._read), "--", *cmd]
+    def wrap(self, cmd: Sequence[str], group: bool = False) -> list[str]:
+        """``cmd`` under the watcher; ``group``: signals reach the whole group (``timeout``)."""
+        flag = ["--group"] if group else []
+        return [sys.executable, "-m", "cluster.service.owner", *flag, str(self._read), "--", *cmd]
 
     def started(self) -> None:
         """The child has its copy of the read end; close ours."""
@@ -212,7 +216,7 @@ class Job:
         self.lines: list[str] = []
         self.started = time.monotonic()
         self.owner = None if detach else OwnerPipe()
-        run = self.cmd if self.owner is None else self.owner.wrap(self.cmd)
+        run = self.cmd if self.owner is None else self.owner.wrap(self.cmd, group=True)
         try:
             self.proc = subprocess.Popen(
                 ["timeout", "-s", "KILL", str(math.ceil(deadline_s)), *run],
@@ -254,13 +258,17 @@ class Job:
         return descendants(self.proc.pid)
 
     def wait_for(
-        self, pattern: str | re.Pattern[str], timeout_s: float, grace_s: float = GRACE_S
+        self,
+        pattern: str | re.Pattern[str],
+        timeout_s: float,
+        grace_s: float = GRACE_S,
+        on_line: Callable[[str], None] | None = None,
     ) -> re.Match[str]:
         """The first output line's match of ``pattern``, waiting up to ``timeout_s``.
 
         RuntimeError, with the last lines of output, when the job exits without
         printing such a line or time runs out; the job is stopped first
-        (``stop(grace_s)``).
+        (``stop(grace_s)``). ``on_line`` sees each line meanwhile.
         """
         rx = re.compile(pattern)
         deadline = time.monotonic() + timeout_s
@@ -272,6 +280,8 @@ class Job:
             new = self.lines[seen:]
             seen += len(new)
             for line in new:
+                if on_line is not None:
+                    on_line(line)
                 m = rx.search(line)
                 if m:
                     return m

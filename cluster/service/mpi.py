@@ -22,6 +22,7 @@ from cluster.host.workers import CMD_FRAME, CMD_SHUTDOWN  # noqa: F401 - the wor
 TAG_READY = 11  # worker -> host once its brick is loaded (or failed to load)
 TAG_REPORT = 12  # worker -> host after each frame: stage times, error or None
 TAG_ERROR = 13  # worker -> host: an unexpected failure outside a frame's render
+TAG_STAGE = 14  # worker -> host while starting: {"rank", "stage": loading | compiling}
 
 #: Back-off cap of the host <-> worker waits (seconds; the first sleep is
 #: compositing's MIN_SLEEP_S). After IDLE_RELAX_S of waiting for a command the

@@ -24,6 +24,7 @@ the cores. Rank 0's one progress bar counts every rank's bricks.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import traceback
 from collections.abc import Callable
@@ -64,6 +65,10 @@ TAG_BRICK = 43  # rank -> 0: (Brick | None, error | None)
 
 class RankFailed(UserError):
     """This rank stops because another one failed (rank 0 prints the cause)."""
+
+
+class PreparationFailed(UserError):
+    """Rank 0: the ranks' preparation failed, and every rank knows (the cause is the message)."""
 
 
 def _describe(exc: BaseException) -> str:
@@ -326,9 +331,11 @@ def prepare_for_service(
     when it is missing, every rank prepares (:func:`prepare_parallel`, workers
     computing their own bricks, rank 0 writing) under the cache's lock, then
     trims the cache to its cap. ``report(fraction, message)`` (rank 0) hears how
-    it goes. Built-in
-    volumes and prepared files are left to ``resolve`` (one process). Raises
-    like :func:`prepare_parallel`.
+    it goes. Built-in volumes and prepared files are left to ``resolve`` (one
+    process). Raises like :func:`prepare_parallel`, but on rank 0 a failure of
+    the ranks' preparation (every rank knows of it and stops) is a
+    :class:`PreparationFailed`; any other error on rank 0 came before the
+    others were given work, and they wait for the host's next word.
     """
 
     def prepare(target: str | Path) -> None:
@@ -357,19 +364,27 @@ def prepare_for_service(
         # Inputs read whole stay with resolve (one process), not one copy per rank.
         if partial_kind(volume_arg) and not is_prepared(volume_arg):
             if report is not None:
-                report(0.0, f"checking the cache for {volume_arg}")
+                report(None, f"checking the cache for {volume_arg}")
             target = cache_path(volume_arg, workers, brick, dataset)
     except UserError:
         target = None  # resolve reports it
     if target is None or used(target, workers):
         bcast_command(comm, {})
         return
-    with lock(target):
-        if used(target, workers):
+    with contextlib.ExitStack() as held:
+        try:
+            held.enter_context(lock(target))  # an unwritable cache folder: UserError
+            fresh = used(target, workers)
+        except BaseException:
             bcast_command(comm, {})
+            raise
+        bcast_command(comm, {} if fresh else {"target": str(target)})
+        if fresh:
             return
-        bcast_command(comm, {"target": str(target)})
-        prepare(target)
+        try:
+            prepare(target)
+        except Exception as exc:
+            raise PreparationFailed(_describe(exc)) from exc
     evict(max_bytes(), keep=[target])
     size = comm.Get_size()
     print(f"npr-cluster serve: prepared {target} on {size} ranks", file=sys.stderr, flush=True)

@@ -9,7 +9,13 @@ from typing import Any
 from mpi4py import MPI
 
 from cluster.compositing import gather
-from cluster.host.workers import CMD_SHUTDOWN, Rendered, WorkerFailure, WorkerStartError
+from cluster.host.workers import (
+    CMD_SHUTDOWN,
+    Progress,
+    Rendered,
+    WorkerFailure,
+    WorkerStartError,
+)
 from cluster.service import mpi
 
 #: Longest wait for the workers' per-frame reports after the gather.
@@ -27,8 +33,29 @@ class MPIWorkers:
     def count(self) -> int:
         return len(self.ranks)
 
-    def ready(self, timeout: float | None = None) -> dict[int, tuple[str, int]]:
-        got = mpi.collect_objects(self.world, self.ranks, mpi.TAG_READY, timeout=timeout)
+    def ready(
+        self, timeout: float | None = None, progress: Progress | None = None
+    ) -> dict[int, tuple[str, int]]:
+        stages: dict[int, str] = {}
+
+        def heard() -> None:  # each worker's stage, until all are ready
+            changed = False
+            while True:
+                ok, obj, source = mpi.poll_object(self.world, MPI.ANY_SOURCE, mpi.TAG_STAGE)
+                if not ok:
+                    break
+                if stages.get(source) != "ready":
+                    stages[source] = str(obj.get("stage"))
+                    changed = True
+            if changed and progress is not None:
+                progress(dict(stages))
+
+        got = mpi.collect_objects(
+            self.world, self.ranks, mpi.TAG_READY, timeout=timeout, idle=heard
+        )
+        heard()  # every stage message is taken; none is left behind
+        if progress is not None:
+            progress({rank: "ready" for rank in got})
         processes = {rank: (str(r["host"]), int(r["pid"])) for rank, r in got.items() if "pid" in r}
         failed = [r for _, r in sorted(got.items()) if r.get("error")]
         if failed and all(r.get("user") for r in failed):

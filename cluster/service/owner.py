@@ -1,4 +1,4 @@
-"""A command that ends with its owner: ``python -m cluster.service.owner FD -- CMD...``.
+"""A command that ends with its owner: ``python -m cluster.service.owner [--group] FD -- CMD...``.
 
 ::
 
@@ -6,7 +6,9 @@
       holds the write end of a pipe ----------------------+
     owner.py (this module, the child)                     | EOF when the owner
       watches the read end FD  <--------------------------+ exits in any way
-      runs CMD (mpiexec ...), forwards SIGTERM/SIGINT/SIGHUP to it
+      runs CMD (mpiexec ...), forwards SIGTERM/SIGINT/SIGHUP to it (not with
+      --group: under ``timeout`` every signal reaches the whole process group
+      already, and mpiexec must not hear a stop twice: it tears the job down)
       at EOF: SIGTERM to CMD, then after OWNER_GRACE_S SIGKILL to every
       process still below this one; exits
 
@@ -29,6 +31,7 @@ Standard library and :mod:`cluster.service.job`'s process-tree helper only.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import select
@@ -66,13 +69,18 @@ def _say(message: str) -> None:
 class Watch:
     """``cmd`` as a child; its exit status once it ended (or the owner went)."""
 
-    def __init__(self, fd: int, cmd: list[str]) -> None:
+    def __init__(self, fd: int, cmd: list[str], forward: bool = True) -> None:
         self.fd = fd
-        self.child = subprocess.Popen(cmd)  # close_fds: the child does not get ``fd``
-        self.status: int | None = None  # waitpid status of the child
+        self.forward_signals = forward
         self.signals: list[int] = []
-        for sig in FORWARDED:
+        for sig in FORWARDED:  # before the child starts: a stop never kills the watcher
             signal.signal(sig, lambda signum, frame: self.signals.append(signum))
+        self.child = subprocess.Popen(cmd)  # close_fds: the child does not get ``fd``
+        try:  # readable once the child exits: the watcher wakes at once, not at its tick
+            self.pidfd: int | None = os.pidfd_open(self.child.pid)
+        except (AttributeError, OSError):
+            self.pidfd = None
+        self.status: int | None = None  # waitpid status of the child
 
     def reap(self) -> None:
         """Collect every exited child (ours and orphans handed to this subreaper)."""
@@ -88,8 +96,9 @@ class Watch:
                 self.child.returncode = os.waitstatus_to_exitcode(status)
 
     def owner_gone(self) -> bool:
-        ready, _, _ = select.select([self.fd], [], [], TICK_S)
-        if not ready:
+        watched = [self.fd] if self.pidfd is None else [self.fd, self.pidfd]
+        ready, _, _ = select.select(watched, [], [], TICK_S)
+        if self.fd not in ready:
             return False
         try:
             return os.read(self.fd, 4096) == b""
@@ -99,7 +108,7 @@ class Watch:
     def forward(self) -> None:
         while self.signals:
             sig = self.signals.pop(0)
-            if self.status is None:
+            if self.status is None and self.forward_signals:
                 try:
                     self.child.send_signal(sig)
                 except ProcessLookupError:
@@ -165,13 +174,22 @@ def _exit_like(status: int) -> int:
 
 
 def main(argv: list[str]) -> int:
+    group = argv[:1] == ["--group"]
+    if group:
+        argv = argv[1:]
     if len(argv) < 3 or argv[1] != "--" or not argv[0].isdigit():
-        print("usage: python -m cluster.service.owner FD -- CMD...", file=sys.stderr)
+        print("usage: python -m cluster.service.owner [--group] FD -- CMD...", file=sys.stderr)
         return 2
     _subreaper()
-    watch = Watch(int(argv[0]), argv[2:])
+    watch = Watch(int(argv[0]), argv[2:], forward=not group)
     return _exit_like(watch.run())
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    code = main(sys.argv[1:])
+    # Straight out: a stop signal arriving during the interpreter's shutdown
+    # (its handlers are gone by then) would kill us and hide the child's status.
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)

@@ -123,9 +123,14 @@ class SyntheticWorkers:
     def count(self) -> int:
         return self._count
 
-    def ready(self, timeout: float | None = None) -> dict[int, tuple[str, int]]:
+    def ready(
+        self, timeout: float | None = None, progress: Any = None
+    ) -> dict[int, tuple[str, int]]:
         me = (socket.gethostname(), os.getpid())
-        return {rank: me for rank in range(1, self._count + 1)}
+        ranks = range(1, self._count + 1)
+        if progress is not None:
+            progress({rank: "ready" for rank in ranks})
+        return {rank: me for rank in ranks}
 
     def render(self, command: dict[str, Any]) -> Rendered:
         if command.get("cmd") != CMD_FRAME:

@@ -41,6 +41,7 @@ from cluster.service.mpi import (
     TAG_ERROR,
     TAG_READY,
     TAG_REPORT,
+    TAG_STAGE,
     bcast_command,
     send_object,
     wait_request,
@@ -133,7 +134,9 @@ def run_worker(
     renderer = None
     me = {"rank": rank, "host": socket.gethostname(), "pid": os.getpid()}
     try:
+        send_object(world, {"stage": "loading"}, 0, TAG_STAGE)
         meta, brick = _load_brick(path, rank - 1)
+        send_object(world, {"stage": "compiling"}, 0, TAG_STAGE)
         renderer = create_renderer(brick, meta, backend)
     except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
         user = isinstance(exc, UserError)

@@ -90,7 +90,7 @@ def resolve(
     brick: int = 256,
     progress: bool = True,
     dataset: str | None = None,
-    report: Callable[[float, str], None] | None = None,
+    report: Callable[[float | None, str], None] | None = None,
 ) -> Path:
     """A prepared file for ``volume_arg`` with ``workers`` bricks.
 
@@ -118,7 +118,7 @@ def resolve(
                 f"asked for, and its input '{source}' is not available to prepare it again"
             )
     if report is not None:
-        report(0.0, f"checking the cache for {volume_arg}")
+        report(None, f"checking the cache for {volume_arg}")
     target = cache_path(volume_arg, workers, brick, dataset)
     if used(target, workers):  # files appear whole (renamed into place): no lock needed
         return target
@@ -126,7 +126,7 @@ def resolve(
         if used(target, workers):
             return target
         if report is not None:
-            report(0.0, f"reading {volume_arg}")
+            report(None, f"reading {volume_arg}")
         volume = load(volume_arg, dataset=dataset, progress=progress, lazy=True)
         prepare_file(volume, target, workers, brick, progress, report)
     evict(max_bytes(), keep=[target])

@@ -39,8 +39,9 @@ from .types import Volume, VolumeMeta
 
 #: ``tick(done, total)``: one more unit of a phase's work is done.
 Tick = Callable[[int, int], None]
-#: ``report(fraction, message)``: how far a whole preparation has come, in [0, 1].
-Report = Callable[[float, str], None]
+#: ``report(fraction, message)``: how far a whole preparation has come, in [0, 1]
+#: (None: a step whose share is not known, such as reading the input).
+Report = Callable[[float | None, str], None]
 
 #: Voxels per statistics slab (whole z planes; at least one plane).
 SLAB_VOXELS = 1 << 24

@@ -42,6 +42,7 @@ from cluster.web.inputs import PendingInputs, StyleOp
 from cluster.web.messages import PageError, pack_frame, parse_page_message
 from cluster.web.metrics import Metrics
 from cluster.web.sessions import PageCaptures, session_input
+from cluster.web.startup import wait_until_ready
 from cluster.web.thumbnails import PageThumbnails, ThumbnailCache
 
 log = logging.getLogger(__name__)
@@ -142,11 +143,13 @@ class Session:
     # ------------------------------------------------------------ main
     async def run(self) -> None:
         await self.send_json({"type": "status", "message": f"connecting to {self.link.endpoint}"})
-        try:
-            hello, _ = await self.link.request(protocol.HELLO)
+        try:  # a starting host answers at once: the page shows its progress meanwhile
+            hello = await wait_until_ready(self.link, self.send_json, lambda: self.ws.closed)
         except HostError as exc:
             self.metrics.host_errors += 1
             await self.send_error(exc.message, "hello", exc.code)
+            return
+        if hello is None:
             return
         await self.send_json(
             {

@@ -260,15 +260,15 @@ def test_launch_starts_and_stops_everything(npr_cache):
         first = job.lines[0]
         assert "service at tcp://127.0.0.1:" in first and "LP_NUM_THREADS=" in first
         address = first.rsplit("service at ", 1)[1].strip()
-        ready = job.lines[1]
-        assert "listening on" in ready, job.output
+        assert "starting at tcp://127.0.0.1:" in job.lines[1], job.output  # the front, bound
+        ready = next(line for line in job.lines if "listening on" in line)
         with Client(address, timeout=60) as c:
             assert c.hello()["workers"] == 1
             _, h = c.frame("raw")
             assert h["width"] == c.hello()["view"]["size"][0]
         job.proc.send_signal(signal.SIGINT)  # `timeout` forwards it to launch
         rc = job.wait(30)
-        rest = "\n".join(job.lines[2:])
+        rest = "\n".join(job.lines[job.lines.index(ready) + 1 :])
         assert rc == 0, rest
         assert "stopped" in rest
     finally:

@@ -91,7 +91,7 @@ def test_env_and_cwd_reach_the_child(tmp_path):
     cmd = ["sh", "-c", "echo $JOB_TEST_VALUE; pwd -P"]
     job = Job(cmd, env={"JOB_TEST_VALUE": "x42"}, cwd=tmp_path)
     assert job.wait_for("x42", 10)
-    assert job.stop() == 0
+    assert job.wait(10) == 0  # it ends by itself (a stop could land before its last line)
     assert job.lines[1] == str(tmp_path.resolve())
 
 

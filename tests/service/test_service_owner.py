@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from cluster.service.job import descendants
 from testkit import need, wait_until
 
 pytestmark = pytest.mark.timeout(120)
@@ -113,8 +114,6 @@ def test_npr_cluster_launch_killed_takes_its_service_along(tmp_path):
     launch = subprocess.Popen([*cmd, str(script)], stdout=subprocess.DEVNULL)
     try:
         assert wait_until(lambda: (tmp_path / "pid").is_file(), 30)
-        from cluster.service.job import descendants
-
         assert wait_until(lambda: len(descendants(launch.pid)) >= 5, 10)
         pids = [p for p in descendants(launch.pid) if p != launch.pid]
     finally:
@@ -131,7 +130,9 @@ def test_cluster_launch_service_ends_when_its_python_is_killed():
         """
         import json
         import cluster
-        service = cluster.launch("builtin:phantom@24", workers=2, brick=16, backend="cpu")
+        service = cluster.launch(
+            "builtin:phantom@24", workers=2, brick=16, backend="cpu", progress=False
+        )
         print(json.dumps(service.job.pids()), flush=True)
         """
     )

@@ -6,6 +6,8 @@ export function createHooks() {
   return {
     state: "connecting",
     connected: false,
+    progress: null, // the service's start-up state while it starts ({state, fraction, message})
+    progressStates: [], // every start-up state shown, in order
     hello: null,
     stateVersion: null,
     frameCount: 0,

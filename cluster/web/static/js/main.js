@@ -155,6 +155,9 @@ function onJson(msg) {
     case "status":
       status.info(msg.message);
       break;
+    case "progress":
+      status.progress(msg);
+      break;
     case "hello":
       onHello(msg);
       break;
@@ -206,7 +209,10 @@ function onJson(msg) {
       // A refused session changed nothing; a refused capture is forgotten.
       if (msg.request === "session") history.applied();
       if (msg.request === "capture") capture.failed(msg);
-      if (msg.fatal) status.setConn("closed");
+      if (msg.fatal) {
+        status.progress(null);
+        status.setConn("closed");
+      }
       break;
     default:
       status.showError(`unknown message from the gateway: ${JSON.stringify(msg).slice(0, 120)}`);
@@ -214,6 +220,8 @@ function onJson(msg) {
 }
 
 function onHello(msg) {
+  status.progress(null); // the service is ready
+  if (conn.open) status.setConn("open");
   if (conn.hello()) {
     hooks.reconnects += 1;
     status.clearError(); // the errors of the outage stay in __npr.errors

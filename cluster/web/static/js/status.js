@@ -50,4 +50,28 @@ export class Status {
     }
     $("timings").textContent = parts.length ? `ms: ${parts.join(" · ")}` : "";
   }
+
+  /** The service's start-up state (`progress` messages: preparing, loading,
+   * compiling, with the fraction done), over the image and in the status line;
+   * `null` (the hello of a ready service) hides it. */
+  progress(p) {
+    const box = $("startup");
+    this.hooks.progress = p;
+    if (!p) {
+      box.hidden = true;
+      return;
+    }
+    if (!this.hooks.progressStates.includes(p.state)) this.hooks.progressStates.push(p.state);
+    // Workers' states count in words ("1 of 2 workers"); the volume's preparation in percent.
+    const counted = p.state === "loading" || p.state === "compiling";
+    const pct = typeof p.fraction === "number" && !counted ? ` ${Math.round(p.fraction * 100)}%` : "";
+    const text = `${p.message || p.state}${pct}`;
+    $("startup-text").textContent = `the service is starting: ${text}`;
+    const bar = $("startup-bar");
+    if (typeof p.fraction === "number") bar.value = p.fraction;
+    else bar.removeAttribute("value"); // indeterminate
+    box.hidden = false;
+    this.setConn("starting", p.state);
+    this.info(text);
+  }
 }
