@@ -39,7 +39,7 @@ class StartupStatus:
 
     ``say`` gets each line for the terminal (default: stdout, prefixed
     ``npr-cluster serve:``); a state prints when it begins and then every
-    tenth of its fraction.
+    tenth of its fraction (``failed`` does not: its error is printed where met).
     """
 
     def __init__(self, say: Callable[[str], None] | None = None) -> None:
@@ -54,6 +54,8 @@ class StartupStatus:
         with self._lock:
             self._state, self._fraction, self._message = state, status["fraction"], message
         tenth = -1 if status["fraction"] is None else int(status["fraction"] * 10)
+        if state == S.FAILED:
+            return  # the failure is printed once, by whoever met it
         if self._printed is None or self._printed[0] != state or tenth > self._printed[1]:
             self._printed = (state, tenth)
             self._say(S.describe(status))
