@@ -39,14 +39,15 @@ class StartupStatus:
 
     ``say`` gets each line for the terminal (default: stdout, prefixed
     ``npr-cluster serve:``); a state prints when it begins and then every
-    tenth of its fraction (``failed`` does not: its error is printed where met).
+    tenth of its fraction, or with each new message while the fraction is
+    unknown (``failed`` does not: its error is printed where met).
     """
 
     def __init__(self, say: Callable[[str], None] | None = None) -> None:
         self._lock = threading.Lock()
         self._t0 = time.monotonic()
         self._state, self._fraction, self._message = S.STARTING, None, ""
-        self._printed: tuple[str, int] | None = None
+        self._printed: tuple[str, int, str] | None = None
         self._say = say or _print
 
     def set(self, state: str, fraction: float | None = None, message: str = "") -> None:
@@ -56,8 +57,10 @@ class StartupStatus:
         tenth = -1 if status["fraction"] is None else int(status["fraction"] * 10)
         if state == S.FAILED:
             return  # the failure is printed once, by whoever met it
-        if self._printed is None or self._printed[0] != state or tenth > self._printed[1]:
-            self._printed = (state, tenth)
+        last = self._printed
+        moved = last is None or last[0] != state or tenth > last[1]
+        if moved or (tenth < 0 and last is not None and message != last[2]):  # a new step
+            self._printed = (state, tenth, message)
             self._say(S.describe(status))
 
     def preparing(self, fraction: float | None, message: str) -> None:

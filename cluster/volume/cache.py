@@ -126,7 +126,8 @@ def resolve(
         if used(target, workers):
             return target
         if report is not None:
-            report(None, f"reading {volume_arg}")
+            verb = "generating" if is_builtin(volume_arg) else "reading"
+            report(None, f"{verb} {volume_arg}")
         volume = load(volume_arg, dataset=dataset, progress=progress, lazy=True)
         prepare_file(volume, target, workers, brick, progress, report)
     evict(max_bytes(), keep=[target])
