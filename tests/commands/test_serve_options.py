@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from cluster.errors import UserError
-from cluster.service.assemble import prepare_host
+from cluster.service.assemble import open_front
 from cluster.service.options import ServeOptions, check_options
 
 
@@ -37,7 +37,7 @@ def test_serve_validates_before_preparing(cache, change, message):
     for key, value in change.items():
         setattr(opts, key, value)
     with pytest.raises(UserError, match=message):
-        prepare_host(opts, 2)
+        open_front(opts, 2)  # rank 0's first step: before the front is bound
     assert list(cache.iterdir()) == []  # the volume was not prepared
 
 
