@@ -5,7 +5,13 @@ A ``frame`` request with ``style`` (a document or ``"preset:NAME"``) and/or
 asks for the final still of the current state with those instead::
 
     request arrives --State.override (validated like an update)--> waiting
-    next frame boundary --> all its passes at once --> the reply, ``override: true``
+    each frame boundary --> one of its passes --> after the last, the reply (``override: true``)
+
+One pass per frame boundary keeps the host answering between passes (a
+capture at 4096^2 with 64 passes is many seconds of rendering), and each
+client may have at most :data:`MAX_WAITING_PER_CLIENT` such requests waiting:
+more are refused at once (``bad_value``), so no client can fill the host's
+time with them.
 
 Nothing of the shared state changes: not the style, the view or the
 version, and the frame is neither pushed to subscribers nor taken as the
@@ -19,7 +25,7 @@ from __future__ import annotations
 import itertools
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from cluster.host.delivery import Delivery
 from cluster.host.frames import CachedFrame, FrameRequest
@@ -27,6 +33,9 @@ from cluster.host.state import Snapshot, State, StateError
 from cluster.protocol import messages as P
 from cluster.protocol.quality import Quality
 from cluster.style.refinement import Refinement
+
+#: Override frame requests one client may have waiting at once.
+MAX_WAITING_PER_CLIENT = 4
 
 #: ``render(snapshot, quality, refinement)``: one pass from the workers.
 Render = Callable[[Snapshot, Quality, Refinement], CachedFrame]
@@ -38,6 +47,7 @@ class Waiting:
 
     request: FrameRequest
     snapshot: Snapshot
+    refinement: Refinement | None = field(default=None)
 
 
 class Overrides:
@@ -51,6 +61,13 @@ class Overrides:
 
     def add(self, state: State, identity: bytes, req: P.ClientRequest) -> list[bytes] | None:
         """Queue ``req``; the error reply instead when its style or view is refused."""
+        mine = sum(1 for w in self.waiting if w.request.identity == identity)
+        if mine >= MAX_WAITING_PER_CLIENT:
+            message = (
+                f"{mine} frames of their own style or view are already waiting for this "
+                f"client (at most {MAX_WAITING_PER_CLIENT}); ask again once one has arrived"
+            )
+            return P.make_error(req.id, P.E_BAD_VALUE, message, "style")
         try:
             snap = state.override(req.body["override"], -next(self._keys))
         except StateError as exc:
@@ -60,13 +77,16 @@ class Overrides:
         return None
 
     def render_next(self, render: Render, delivery: Delivery) -> bool:
-        """Render the oldest waiting request's still (all passes) and reply; False if none."""
+        """Render the next pass of the oldest waiting request (its reply after the last);
+        False if none waits."""
         if not self.waiting:
             return False
-        item = self.waiting.popleft()
-        refinement = Refinement(int(item.snapshot.style["passes"]))
-        while not refinement.done:
-            frame = render(item.snapshot, refinement.next_quality(), refinement)
-        self.rendered += 1
-        delivery.reply_frame(item.request, frame, override=True)
+        item = self.waiting[0]
+        if item.refinement is None:
+            item.refinement = Refinement(int(item.snapshot.style["passes"]))
+        frame = render(item.snapshot, item.refinement.next_quality(), item.refinement)
+        if item.refinement.done:
+            self.waiting.popleft()
+            self.rendered += 1
+            delivery.reply_frame(item.request, frame, override=True)
         return True

@@ -8,6 +8,7 @@ import pytest
 import zmq
 
 from cluster.client import Client, ClientError
+from cluster.host.overrides import MAX_WAITING_PER_CLIENT
 from cluster.host.policy import Policy
 from cluster.host.state import State
 from cluster.protocol import messages as P
@@ -145,3 +146,28 @@ def test_auto_draft_quality_follows_each_drafts_pixels():
             assert h["quality"] == draft_jpeg_quality(h["width"] * h["height"])
         assert frames[-1]["encoding"] == "png"
         sub.sock.close()
+
+
+def test_overrides_render_a_pass_per_step_and_each_client_has_a_few_waiting():
+    """A long override does not stop the host answering; a flood of them is refused."""
+    state = State(Style(passes=1), View.from_dict({"size": [16, 16]}), phantom_meta())
+    workers = SyntheticWorkers(2, by_style, delay_s=0.05)  # 50 ms a pass
+    with running_host(workers, state, Policy(0)) as host:
+        flood = zmq.Context.instance().socket(zmq.DEALER)
+        flood.setsockopt(zmq.LINGER, 0)
+        flood.connect(host.address)
+        many = Style(passes=20).to_dict()  # 20 passes: about a second each
+        for i in range(MAX_WAITING_PER_CLIENT + 3):
+            flood.send_multipart(P.make_request(P.FRAME, i, None, encoding="raw", style=many))
+        refused = []
+        while len(refused) < 3:
+            assert flood.poll(10_000), "the host did not refuse the extra overrides"
+            header, _ = P.parse_reply(flood.recv_multipart())
+            assert header["type"] == P.ERROR and header["code"] == P.E_BAD_VALUE
+            refused.append(header["id"])
+        assert sorted(refused) == list(range(MAX_WAITING_PER_CLIENT, MAX_WAITING_PER_CLIENT + 3))
+        # While the waiting overrides render, pass by pass, the host still answers.
+        with Client(host.address, timeout=5) as c:
+            for _ in range(3):
+                assert c.hello()["version"] == 0
+        flood.close()

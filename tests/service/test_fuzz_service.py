@@ -8,7 +8,10 @@ DEALER, then the replies are collected. Bars:
 
 - every message gets exactly one reply: non-frame replies come back in
   request order with the id and error code that ``protocol.parse_request``
-  predicts; valid ``frame`` requests get one frame each;
+  predicts; valid ``frame`` requests get one frame each (a frame of its own
+  style or view, which the host may render or refuse by its state and its
+  per-client limit, is sent as a plain frame request instead: those are
+  tested in tests/host/test_host_overrides.py);
 - the host never fails internally (``stats.internal_errors == 0``) and keeps
   serving a second client during the fuzz;
 - after the fuzz, with the view and style restored, the frame equals the one
@@ -51,6 +54,8 @@ def predict(frames: list[bytes]):
         req = P.parse_request(frames)
     except P.ProtocolError as exc:
         return P.request_id_of(frames), exc.code
+    if req.type == P.FRAME and "override" in req.body:
+        return req.id, "override"
     if req.type == P.FRAME:
         return "frame", None
     if req.type in (P.SET_VIEW, P.SET_STYLE):
@@ -110,6 +115,9 @@ def test_fuzz_keeps_serving_and_frames_unchanged(service):
             rid, what = predict(m)
             if what == "subscribe":  # pushed frames would blur the count: replace
                 m[:] = [P.pack({"type": "stats", "id": rid})]
+                rid, what = predict(m)
+            if what == "override":  # a frame or a refusal, by the host's state: replace
+                m[:] = [P.pack({"type": "frame", "id": rid, "encoding": "raw"})]
                 rid, what = predict(m)
             if rid == "frame":
                 frames_expected += 1
