@@ -34,8 +34,9 @@ from cluster.protocol import messages as P
 from cluster.protocol.quality import Quality
 from cluster.style.refinement import Refinement
 
-#: Override frame requests one client may have waiting at once.
-MAX_WAITING_PER_CLIENT = 4
+#: Override frame requests one client may have waiting at once (a web gateway is
+#: one client for all its pages: a page's preset pictures are 5 at once).
+MAX_WAITING_PER_CLIENT = 16
 
 #: ``render(snapshot, quality, refinement)``: one pass from the workers.
 Render = Callable[[Snapshot, Quality, Refinement], CachedFrame]

@@ -55,10 +55,13 @@ def test_the_page_shows_the_start_up_then_the_first_frame(tmp_path):
             shown = time.monotonic() - t0
             box = page.locator("[data-testid=startup]")
             text = page.locator("[data-testid=startup-text]").inner_text()
+            conn = page.locator("[data-testid=conn]").inner_text()
+            # Read after the status line: the list only grows, so what the line
+            # showed is in it even if the service moved on meanwhile.
             states = page.evaluate("__npr.progressStates")
             print(f"start-up state shown {shown:.2f} s after load: {states} ({text!r})")
             assert box.is_visible() and "the service is starting" in text
-            assert page.locator("[data-testid=conn]").inner_text() in states
+            assert conn in states
             assert shown < 3.0
             h = driver.wait_frame(timeout_s=180)
             assert h["frameCount"] >= 1 and not box.is_visible()
