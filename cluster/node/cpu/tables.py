@@ -80,14 +80,6 @@ def _alpha_bits(tf: np.ndarray) -> np.ndarray:
     return bits
 
 
-def _lines(shape: tuple[int, ...]) -> np.ndarray:
-    """float32 zeros starting on a 64-byte cache line (a row of 16 is then one line)."""
-    n = int(np.prod(shape)) * 4
-    buf = np.zeros(n + 64, np.uint8)
-    start = -buf.ctypes.data % 64
-    return buf[start : start + n].view(np.float32).reshape(shape)
-
-
 def _steps(entries: np.ndarray) -> np.ndarray:
     """Per entry along axis 1, the step to the next entry (0 at the last)."""
     out = np.zeros_like(entries)
@@ -131,12 +123,12 @@ def interpolated_tables(pal: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     tf = np.asarray(pal.tf, np.float32)
     k = tf.shape[0]
     tone = np.asarray(pal.tone_nl, np.float32)
-    table = _lines((k, 256, L.COLS))
+    table = np.zeros((k, 256, L.COLS), np.float32)
     table[:, :, L.C_TF : L.C_TF + 4] = tf
     table[:, :, L.C_ISTEP : L.C_ISTEP + 4] = _steps(tf)
     table[:, :, L.C_TONE_NL : L.C_TONE_NL + 3] = tone
     table[:, :, L.C_TONE_STEP : L.C_TONE_STEP + 3] = _steps(tone)
-    itp = _lines((L.IT_G + k * 256 * 4 + k * L.IT_SET_COLS,))
+    itp = np.zeros(L.IT_G + k * 256 * 4 + k * L.IT_SET_COLS, np.float32)
     lights = np.zeros((3, 4), np.float32)
     lights[:, :3] = pal.lights
     itp[L.IT_LIGHTS : L.IT_LIGHTS + 12] = lights.reshape(-1)
