@@ -23,8 +23,6 @@ from cluster.compositing import composite_serial, visibility_order
 from cluster.node.core.frames import STOP_ALPHA
 from cluster.node.core.occupancy import block_range
 from cluster.node.cpu import CpuBrickRenderer
-from cluster.node.cpu.interpolated import highlight
-from cluster.node.cpu.kernels import pack_voxels
 from cluster.node.cpu.tables import range_alpha_bits
 from cluster.protocol.quality import Quality
 from cluster.reference import render_brick
@@ -431,6 +429,8 @@ def test_the_range_table_says_where_each_set_has_alpha():
 
 def test_the_inlined_power_is_numpy_s():
     """The highlight's log2 / exp2 (no library call in the kernel) against numpy's power."""
+    from cluster.node.cpu.interpolated import highlight
+
     rng = np.random.default_rng(11)
     x = np.concatenate([rng.uniform(0, 1, 4000), [0.0, 1e-30, 1e-6, 0.5, 0.999999, 1.0]])
     x = x.astype(np.float32)
@@ -445,6 +445,8 @@ def test_the_inlined_power_is_numpy_s():
 
 def test_the_voxels_are_packed_in_tiles_read_by_index_parts():
     """kernels.pack_voxels: texel (x, y, z) at out[out[x] + out[nx + y] + out[nx + ny + z]]."""
+    from cluster.node.cpu.kernels import pack_voxels
+
     rng = np.random.default_rng(2)
     nz, ny, nx = 7, 5, 9
     s, d, m = (rng.integers(0, 256, (nz, ny, nx), dtype=np.uint8) for _ in range(3))
