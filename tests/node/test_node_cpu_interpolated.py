@@ -425,35 +425,3 @@ def test_the_range_table_says_where_each_set_has_alpha():
             if a <= b and (tf[k, a : b + 1, 3] > 0).any():
                 want |= 1 << k
         assert bits[a, b] == want, (a, b)
-
-
-def test_the_inlined_power_is_numpy_s():
-    """The highlight's log2 / exp2 (no library call in the kernel) against numpy's power."""
-    from cluster.node.cpu.interpolated import highlight
-
-    rng = np.random.default_rng(11)
-    x = np.concatenate([rng.uniform(0, 1, 4000), [0.0, 1e-30, 1e-6, 0.5, 0.999999, 1.0]])
-    x = x.astype(np.float32)
-    for shininess in (1.0, 8.0, 24.0, 64.0, 512.0):
-        s32 = np.float32(shininess)
-        got = np.array([highlight(v, np.float32(0.7), s32) for v in x])
-        want = 0.7 * x.astype(np.float64) ** shininess
-        np.testing.assert_allclose(got, want, rtol=1e-6 * (1 + shininess), atol=1e-9)
-    assert highlight(np.float32(-0.3), np.float32(1.0), np.float32(8.0)) == 0.0
-    assert highlight(np.float32(0.9), np.float32(0.0), np.float32(8.0)) == 0.0
-
-
-def test_the_voxels_are_packed_in_tiles_read_by_index_parts():
-    """kernels.pack_voxels: texel (x, y, z) at out[out[x] + out[nx + y] + out[nx + ny + z]]."""
-    from cluster.node.cpu.kernels import pack_voxels
-
-    rng = np.random.default_rng(2)
-    nz, ny, nx = 7, 5, 9
-    s, d, m = (rng.integers(0, 256, (nz, ny, nx), dtype=np.uint8) for _ in range(3))
-    out = pack_voxels(s, d, m)
-    z, y, x = np.indices((nz, ny, nx))
-    idx = out[x] + out[nx + y] + out[nx + ny + z].astype(np.int64)
-    assert len(np.unique(idx)) == idx.size and idx.min() >= nx + ny + nz
-    want = s.astype(np.uint32) | d.astype(np.uint32) << 8 | m.astype(np.uint32) << 16
-    np.testing.assert_array_equal(out[idx], want)
-    assert out[0] % 16 == 0  # the voxels start on a 64-byte line

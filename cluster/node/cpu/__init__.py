@@ -5,12 +5,9 @@
     renderer  CpuBrickRenderer(brick, meta, threads=None, block=4), warm_up()
     tables    palettes -> the kernels' per-frame tables; occupancy -> super-block boxes
     kernels   depth_bounds, render_rect (a frame's calls), pack_voxels
-    ray       shade_ray, shade_ray_interpolated: one ray's owned samples, shaded
-              and composited (docs/contract.md#classification: corners, interpolated)
-    interpolated  one sample of the interpolated classification
-    units     per-set steps (opacity correction, Pos, depth cue)
+    ray       shade_ray: one ray's owned samples, shaded and composited
     layout    offsets into the kernels' flat parameter arrays
-    simd      vector multiply-adds and loads (LLVM intrinsics)
+    simd      vector multiply-adds (LLVM intrinsics) for the palette blend
 
 Importing this package imports numba; the kernels are compiled (or loaded from
 numba's cache beside them) on first use, which :func:`warm_up` does when a

@@ -4,18 +4,15 @@
 
     depth_bounds(bounds, boxes, geo, ipar)   per pixel: occupied depth range (super-block boxes)
     render_rect(out, counts, ...)            every ray of the brick's screen rectangle, in
-                                             threads, each through ray.shade_ray or
-                                             ray.shade_ray_interpolated
+                                             threads, each through ray.shade_ray
     pack_voxels(scalar, direction, magnitude) -> uint32 per voxel, in 4^3 tiles (once per brick)
 
 numba caches each compiled kernel beside its module and checks only that
-module's file (a hash of its text: touching it changes nothing): a kernel
-here holds the compiled :mod:`~cluster.node.cpu.ray`,
-:mod:`~cluster.node.cpu.interpolated`, :mod:`~cluster.node.cpu.units`,
+module's file: a kernel here holds the compiled :mod:`~cluster.node.cpu.ray`,
 :mod:`~cluster.node.cpu.simd` and :mod:`~cluster.node.cpu.layout` code and
-:func:`cluster.style.opacity.correct_opacity` too. After editing any of
-those, clear ``cluster/node/cpu/__pycache__`` so the kernels are compiled
-again.
+:func:`cluster.style.opacity.correct_opacity` too. After editing any of those,
+touch this file and ``ray.py`` (or clear ``cluster/node/cpu/__pycache__``) so
+the kernels are compiled again.
 """
 
 from __future__ import annotations

@@ -4,16 +4,11 @@ The sample contract is the GL shader's and the reference's
 (docs/contract.md#rendering-model, #sampling): samples where the ray crosses
 the global planes ``dot(p, forward) = (n + j) * ds``, kept where the brick
 owns them (``lo <= p < hi``, ``<=`` on the volume's outer upper faces) and
-inside every clip plane, classified (docs/contract.md#classification: in
-:func:`shade_ray` palette at the 8 texel neighbours, then a trilinear blend,
-unit by unit; in :func:`shade_ray_interpolated` the texels blended first,
-:func:`cluster.node.cpu.interpolated.shade_sample`), opacity corrected
+inside every clip plane, post-classified (palette at the 8 texel neighbours,
+then a trilinear blend, unit by unit), opacity corrected
 (:func:`cluster.style.opacity.correct_opacity`), composited front to back
 until the ray is opaque. Empty space is jumped with the per-block distance
-field, as the shader does. Both entry points inline one walk
-(:func:`_march`) with the classification a constant, so each compiles only
-its own sample code. Texels are read through the per-axis index parts at
-the head of ``vox`` (:func:`cluster.node.cpu.kernels.pack_voxels`).
+field, as the shader does.
 
 Geometry (ray, sample position, ownership, texel coordinates) is float64, so
 the kept samples are the numpy reference's up to the last bit of a fused

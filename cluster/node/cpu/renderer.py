@@ -7,8 +7,6 @@ GL would be a software rasteriser (docs/performance.md says why)::
     Brick --(once)--> uint32 per voxel (scalar | direction << 8 | magnitude << 16), 4^3 tiles
                       + block min / max (``block`` texels a side, 4 by default)
     Palettes --(per frame)--> one 64-byte row per (set, index) + occupancy distance field
-                              (interpolated classification: + lights, codebook, G rows,
-                              a line of scalars per set, alpha bits per index range)
     Camera --(per frame)--> kernels.render_rect over the brick's screen rectangle
                          --> SparseImage
 

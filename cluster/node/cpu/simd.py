@@ -12,13 +12,9 @@ in the hottest loop).
 
 The caller guarantees the flat offsets are in range; nothing is checked.
 
-The row intrinsics take an array or an address (``arr.ctypes.data``);
-``ld_u8``, ``ld_f32``, ``ld_f64`` read by address; ``float_bits`` and
-``float_of_bits`` reinterpret a float32 (the inlined log2 / exp2).
-
 numba's on-disk cache of the kernels is keyed on their own files, not on
-this module: after editing this file, clear ``cluster/node/cpu/__pycache__``
-so the kernels are compiled again.
+this module: after editing this file, touch ``ray.py`` and ``kernels.py`` (or
+clear ``cluster/node/cpu/__pycache__``) so the kernels are compiled again.
 """
 
 from __future__ import annotations

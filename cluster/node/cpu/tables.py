@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import numpy as np
@@ -88,28 +87,20 @@ def _steps(entries: np.ndarray) -> np.ndarray:
 
 
 def range_alpha_bits(tf: np.ndarray) -> np.ndarray:
-    """:func:`_range_alpha_bits`, cached on the sets' alpha (an orbit keeps its TFs)."""
-    alpha = np.ascontiguousarray(np.asarray(tf)[:, :, 3] > 0)
-    return _range_alpha_bits(alpha.tobytes(), alpha.shape[0])
-
-
-@functools.lru_cache(maxsize=16)
-def _range_alpha_bits(alpha_bytes: bytes, k: int) -> np.ndarray:
     """``(256 * 256,)`` uint8: bit k of ``[a * 256 + b]`` says set k's TF alpha is above
     0 at some entry in ``a..b`` (``a <= b``; entries with ``a > b`` are 0).
 
     The interpolated classification's skip test: a sample whose 8 neighbours'
     indices span ``a..b`` reads the TF somewhere in there (docs/contract.md#classification).
     """
-    alpha = np.frombuffer(alpha_bytes, dtype=bool).reshape(k, 256)
+    k = tf.shape[0]
     # count[k, i]: entries below i with alpha > 0; any in a..b iff count[b + 1] > count[a]
     count = np.zeros((k, 257), np.int64)
-    count[:, 1:] = np.cumsum(alpha, axis=1)
+    count[:, 1:] = np.cumsum(tf[:, :, 3] > 0, axis=1)
     bits = np.zeros((256, 256), np.uint8)
     for i in range(k):
         seen = count[i, None, 1:] > count[i, :256, None]  # [a, b]
         bits |= seen.astype(np.uint8) << np.uint8(i)
-    # shared between frames; left writable, as the kernels' signature takes it
     return np.triu(bits).reshape(-1)
 
 
