@@ -5,7 +5,7 @@
     depth_bounds(bounds, boxes, geo, ipar)   per pixel: occupied depth range (super-block boxes)
     render_rect(out, counts, ...)            every ray of the brick's screen rectangle, in
                                              threads, each through ray.shade_ray
-    pack_voxels(scalar, direction, magnitude) -> uint32 per voxel, in 4^3 tiles (once per brick)
+    pack_voxels(scalar, direction, magnitude) -> uint32 per voxel (once per brick)
 
 numba caches each compiled kernel beside its module and checks only that
 module's file: a kernel here holds the compiled :mod:`~cluster.node.cpu.ray`,
@@ -231,30 +231,12 @@ def _project_box(hulls, j, boxes, geo, ipar):
 
 @njit(cache=True)
 def pack_voxels(scalar, direction, magnitude):
-    """``scalar | direction << 8 | magnitude << 16`` per voxel (uint32), in 4^3 tiles.
-
-    ``out[:nx + ny + nz]`` holds the x, y and z parts of each texel's index:
-    texel ``(x, y, z)`` is ``out[out[x] + out[nx + y] + out[nx + ny + z]]``. A
-    tile is 64 voxels (4 cache lines, one per z layer), x fastest, then y, z;
-    tiles follow in x, y, z order. The 8 neighbours of a sample then mostly
-    share 2 lines of one 4 KiB page (a z-major layout puts each z layer of a
-    256^2 brick 256 KiB apart). Grid sides are padded to multiples of 4.
-    """
-    nz, ny, nx = scalar.shape
-    tx, ty, tz = (nx + 3) // 4, (ny + 3) // 4, (nz + 3) // 4
-    head = (nx + ny + nz + 15) // 16 * 16  # the voxels start on a 64-byte boundary
-    out = np.zeros(head + tx * ty * tz * 64, np.uint32)
-    for x in range(nx):
-        out[x] = head + (x >> 2) * 64 + (x & 3)
-    for y in range(ny):
-        out[nx + y] = (y >> 2) * 64 * tx + (y & 3) * 4
-    for z in range(nz):
-        out[nx + ny + z] = (z >> 2) * 64 * tx * ty + (z & 3) * 16
-    for z in range(nz):
-        for y in range(ny):
-            base = out[nx + ny + z] + out[nx + y]
-            for x in range(nx):
-                out[base + out[x]] = (
+    """``scalar | direction << 8 | magnitude << 16`` per voxel, uint32 ``(z, y, x)``."""
+    out = np.empty(scalar.shape, np.uint32)
+    for z in range(scalar.shape[0]):
+        for y in range(scalar.shape[1]):
+            for x in range(scalar.shape[2]):
+                out[z, y, x] = (
                     np.uint32(scalar[z, y, x])
                     | (np.uint32(direction[z, y, x]) << np.uint32(8))
                     | (np.uint32(magnitude[z, y, x]) << np.uint32(16))

@@ -205,7 +205,7 @@ def _march(
     safe_lo = int(math.ceil(_lattice(of, max(s0, t0), df, inv_ds, jit))) + 1
     safe_hi = int(math.floor(_lattice(of, min(s1, t1), df, inv_ds, jit))) - 1
     nx, ny, nz = ipar[I_DIM], ipar[I_DIM + 1], ipar[I_DIM + 2]
-    z_part = nx + ny  # where the z parts of the texel indices start in vox
+    nxy = nx * ny
     nbx, nby, nbz = ipar[I_NB], ipar[I_NB + 1], ipar[I_NB + 2]
     shift = ipar[I_SHIFT]
     bsize = 1 << shift
@@ -220,9 +220,6 @@ def _march(
     span_r, span_g, span_b = geo[G_FAR] - near_r, geo[G_FAR + 1] - near_g, geo[G_FAR + 2] - near_b
     depth_on = ipar[I_DEPTH] != 0
     nsets = pal.shape[0]
-    # (the interpolated sample reads the tables by address: see its module)
-    a_pal, a_pos, a_anya = pal.ctypes.data, pos.ctypes.data, anya.ctypes.data
-    a_setv, a_geo, a_itp = setv.ctypes.data, geo.ctypes.data, itp.ctypes.data
     z32 = np.float32(0.0)
     ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0
@@ -314,22 +311,22 @@ def _march(
         x1 = min(max(int(flx) + 1, 0), nx - 1)
         y1 = min(max(int(fly) + 1, 0), ny - 1)
         z1 = min(max(int(flz) + 1, 0), nz - 1)
-        # A texel's index is the sum of its x, y and z parts (kernels.pack_voxels).
-        ix0, ix1 = int(ld(vox, x0)), int(ld(vox, x1))
-        iy0, iy1 = int(ld(vox, nx + y0)), int(ld(vox, nx + y1))
-        iz0, iz1 = int(ld(vox, z_part + z0)), int(ld(vox, z_part + z1))
-        v0 = ld(vox, ix0 + iy0 + iz0)
-        v1 = ld(vox, ix1 + iy0 + iz0)
-        v2 = ld(vox, ix0 + iy1 + iz0)
-        v3 = ld(vox, ix1 + iy1 + iz0)
-        v4 = ld(vox, ix0 + iy0 + iz1)
-        v5 = ld(vox, ix1 + iy0 + iz1)
-        v6 = ld(vox, ix0 + iy1 + iz1)
-        v7 = ld(vox, ix1 + iy1 + iz1)
+        i = (z0 * ny + y0) * nx + x0
+        ox1 = x1 - x0
+        oy1 = (y1 - y0) * nx
+        oz1 = (z1 - z0) * nxy
+        v0 = ld(vox, i)
+        v1 = ld(vox, i + ox1)
+        v2 = ld(vox, i + oy1)
+        v3 = ld(vox, i + oy1 + ox1)
+        v4 = ld(vox, i + oz1)
+        v5 = ld(vox, i + oz1 + ox1)
+        v6 = ld(vox, i + oz1 + oy1)
+        v7 = ld(vox, i + oz1 + oy1 + ox1)
         if interp:
             ar, ag, ab, aa, hit = shade_sample(
-                v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
-                ar, ag, ab, aa, nsets, a_pal, a_pos, a_anya, a_setv, a_geo, a_itp,
+                v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on,
+                e, ar, ag, ab, aa, pal, pos, anya, setv, geo, itp,
             )  # fmt: skip
             shaded += hit
         else:

@@ -4,7 +4,7 @@ Same interface, sample contract and output as the GL
 :class:`~cluster.node.gl.renderer.BrickRenderer`, for nodes without a GPU, where
 GL would be a software rasteriser (docs/performance.md says why)::
 
-    Brick --(once)--> uint32 per voxel (scalar | direction << 8 | magnitude << 16), 4^3 tiles
+    Brick --(once)--> uint32 per voxel (scalar | direction << 8 | magnitude << 16)
                       + block min / max (``block`` texels a side, 4 by default)
     Palettes --(per frame)--> one 64-byte row per (set, index) + occupancy distance field
     Camera --(per frame)--> kernels.render_rect over the brick's screen rectangle
@@ -123,7 +123,7 @@ class CpuBrickRenderer(BrickFrames):
         )
         self._dist = np.zeros(self.block_min.shape, np.uint8)
         self._boxes = np.zeros((0, 6), np.float64)
-        nz, ny, nx = brick.scalar.shape
+        nz, ny, nx = self._vox.shape
         bz, by, bx = self.block_min.shape
 
         bounds = self.bounds
@@ -143,7 +143,7 @@ class CpuBrickRenderer(BrickFrames):
         ip[L.I_HI_INCL : L.I_HI_INCL + 3] = bounds.outer_hi.astype(np.int64)
         warm_up()
         self.stats: dict[str, Any] = frame_stats(last_kernel_s=0.0, threads=self.threads)
-        self._count_upload(brick.scalar.size * 4)  # the voxels (not the tiles' padding)
+        self._count_upload(self._vox.nbytes)
 
     def render(self, palettes: Any, camera: Any, seed: int = 0) -> SparseImage:
         """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage.
@@ -204,7 +204,7 @@ class CpuBrickRenderer(BrickFrames):
             kernels.render_rect(
                 data,
                 counts,
-                self._vox,
+                self._vox.reshape(-1),
                 self._dist.reshape(-1),
                 table,
                 pos,
@@ -231,5 +231,5 @@ class CpuBrickRenderer(BrickFrames):
         if self._released:
             return
         self._released = True
-        self._vox = np.zeros(0, np.uint32)
+        self._vox = np.zeros((0, 0, 0), np.uint32)
         self._dist = np.zeros((0, 0, 0), np.uint8)
