@@ -126,8 +126,9 @@ def test_resizing_the_window_changes_the_next_still(page, gateway):
     finally:
         page.page.set_viewport_size(dict(WINDOW))
     wait_until(lambda: still_size(page), lambda s: s == before, timeout_s=20)
-    # Changes closer together than the debounce send nothing in between.
-    n = page.page.evaluate("__npr.sent")
+    # Changes closer together than the debounce send no size in between (other
+    # messages, such as the periodic latency report, may go out meanwhile).
+    n = layout(page)["sizesSent"]
     page.page.evaluate(
         """async () => {
             const b = document.querySelector('[data-testid=sidebar-toggle]');
@@ -137,7 +138,7 @@ def test_resizing_the_window_changes_the_next_still(page, gateway):
             await new Promise((r) => setTimeout(r, 400));
         }"""
     )
-    assert page.page.evaluate("__npr.sent") == n and still_size(page) == before
+    assert layout(page)["sizesSent"] == n and still_size(page) == before
 
 
 def test_keys_and_the_help_overlay(page):
