@@ -4,7 +4,9 @@ Renders the five presets (the Figure 8 sequence of Lum & Ma: plain, tone,
 tone-silhouette, depth-cue, illustration) on the built-in phantom and on each
 real volume found in ``../shared/data`` (missing ones are skipped), as small
 PNGs ``<volume>_<preset>.png``, plus ``figure8_<volume>.png``: a labelled
-montage of the sequence on a real CT, for the README.
+montage of the sequence on a real CT, for the README, and
+``forehead_vhf_head_ct.png``: the VHF head's forehead in the ``tone`` still
+with each classification, side by side (docs/performance.md#classification).
 
 It also renders the feature strips for docs/style.md, ``feature_<group>.png``:
 per group of style fields (and the view's ``clip``), 2-4 labelled panels of
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
@@ -28,6 +31,7 @@ from cluster.node import create_context
 from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8
 from cluster.style import Style, View, merge_patch, presets
+from cluster.style.document import CLASSIFICATIONS, DEFAULT_CLASSIFICATION
 from cluster.volume import load, resolve
 from cluster.volume.prepare import MAX_BRICK, MIN_BRICK
 
@@ -43,6 +47,8 @@ VOLUMES: dict[str, tuple[str, dict[str, Any]]] = {
     "neghip_sim": ("neghip_sim.h5", {"eye": [1.6, 1.2, 2.2]}),
 }
 FIGURE8 = ("vhf_head_ct", "bunny_ct", "headsq_quarter_ct")
+#: The forehead figure: volume, preset, crop (rows, columns as fractions of the frame), zoom.
+FOREHEAD = ("vhf_head_ct", "tone", (0.18, 0.48), (0.32, 0.68), 3)
 
 
 def _label(rgb: np.ndarray, text: str) -> np.ndarray:
@@ -74,6 +80,38 @@ def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> l
             Image.fromarray(rgb).save(out / f"{name}_{preset}.png", optimize=True)
             images.append((preset, rgb))
     return images
+
+
+def render_forehead(
+    source: str, view_patch: dict, out: Path, ctx: Any = None, brick: int = 0, size: int = SIZE
+) -> list[tuple[str, np.ndarray]]:
+    """``out/forehead_vhf_head_ct.png`` (:data:`FOREHEAD`): the crop of each classification's still.
+
+    The product's still (the preset's passes, jittered, as ``npr-cluster
+    render`` writes it) on the gallery's brick (``brick`` 0: the aligned one),
+    cropped, enlarged by nearest neighbour and labelled. Returns the labels and
+    the unenlarged 8-bit crops.
+    """
+    name, preset, (r0, r1), (c0, c1), zoom = FOREHEAD
+    path = resolve(source, 1, brick or aligned_brick(source), progress=False)
+    view = View.from_dict({"size": [size, size], **view_patch})
+    rows = slice(round(r0 * size), round(r1 * size))
+    cols = slice(round(c0 * size), round(c1 * size))
+    crops = []
+    with OfflineRenderer(path, ctx) as offline:
+        style = presets.get(preset, offline.meta)
+        for mode in CLASSIFICATIONS:
+            image, pal = offline.render(dataclasses.replace(style, classification=mode), view)
+            label = f"{mode} (default)" if mode == DEFAULT_CLASSIFICATION else mode
+            crops.append((label, to_rgb8(image, pal.background)[rows, cols]))
+    tiles = [
+        _labelled(np.repeat(np.repeat(crop, zoom, 0), zoom, 1), f"{label}, {preset}, {zoom}x")
+        for label, crop in crops
+    ]
+    gap = np.full((tiles[0].shape[0], 6, 3), 255, np.uint8)
+    row = np.concatenate([tiles[0], *(t for tile in tiles[1:] for t in (gap, tile))], axis=1)
+    Image.fromarray(row).save(out / f"forehead_{name}.png", optimize=True)
+    return crops
 
 
 # --- Feature strips: one style field varied per strip, for docs/style.md ------
@@ -335,6 +373,9 @@ def main(argv: list[str] | None = None) -> int:
                 source = str(DATA / source)
             images = render_volume(name, source, view_patch, args.out, ctx)
             print(f"gallery: {name}: {len(images)} presets", file=sys.stderr)
+            if name == FOREHEAD[0]:
+                render_forehead(source, view_patch, args.out, ctx)
+                print(f"gallery: forehead_{name}.png", file=sys.stderr)
             if name in FIGURE8 and not montage_done:
                 row = np.concatenate([_label(rgb, p) for p, rgb in images], axis=1)
                 Image.fromarray(row).save(args.out / f"figure8_{name}.png", optimize=True)

@@ -108,3 +108,27 @@ def test_unknown_group_is_a_user_error(ctx, tmp_path, monkeypatch):
     monkeypatch.setenv("NPR_CLUSTER_CACHE", str(tmp_path / "cache"))
     with pytest.raises(gallery.UserError, match="unknown feature group"):
         gallery.render_features(tmp_path, ctx, groups=["nope"], **TINY)
+
+
+@pytest.mark.gl
+@pytest.mark.timeout(120)
+def test_forehead_figure_is_each_classification_s_crop_enlarged_and_labelled(
+    ctx, tmp_path, monkeypatch
+):
+    monkeypatch.setenv("NPR_CLUSTER_CACHE", str(tmp_path / "cache"))
+    crops = gallery.render_forehead(
+        TINY["source"], gallery.FEATURE_VIEW, tmp_path, ctx, brick=TINY["brick"], size=64
+    )
+    assert [label for label, _ in crops] == ["corners (default)", "interpolated"]
+    (a, b) = (crop for _, crop in crops)
+    assert a.shape == b.shape == (19, 24, 3)  # rows 0.18-0.48, columns 0.32-0.68 of 64
+    # The classification is what differs: most of the crop changes (35 levels at the most here).
+    assert int(np.abs(a.astype(np.int16) - b).max()) >= MIN_CHANGE
+    zoom = gallery.FOREHEAD[-1]
+    png = np.asarray(Image.open(tmp_path / f"forehead_{gallery.FOREHEAD[0]}.png"))
+    assert png.shape == (19 * zoom + gallery.LABEL_BAND, 2 * 24 * zoom + 6, 3)
+    for i, (_, crop) in enumerate(crops):
+        x0 = i * (24 * zoom + 6)
+        big = np.repeat(np.repeat(crop, zoom, 0), zoom, 1)
+        np.testing.assert_array_equal(png[: 19 * zoom, x0 : x0 + 24 * zoom], big)
+        assert (png[19 * zoom :, x0 : x0 + 24 * zoom] < 128).any(), f"panel {i}: no label"
