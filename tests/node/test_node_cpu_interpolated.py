@@ -23,6 +23,7 @@ from cluster.compositing import composite_serial, visibility_order
 from cluster.node.core.frames import STOP_ALPHA
 from cluster.node.core.occupancy import block_range
 from cluster.node.cpu import CpuBrickRenderer
+from cluster.node.cpu.interpolated import highlight
 from cluster.node.cpu.tables import range_alpha_bits
 from cluster.protocol.quality import Quality
 from cluster.reference import render_brick
@@ -425,3 +426,17 @@ def test_the_range_table_says_where_each_set_has_alpha():
             if a <= b and (tf[k, a : b + 1, 3] > 0).any():
                 want |= 1 << k
         assert bits[a, b] == want, (a, b)
+
+
+def test_the_inlined_power_is_numpy_s():
+    """The highlight's log2 / exp2 (no library call in the kernel) against numpy's power."""
+    rng = np.random.default_rng(11)
+    x = np.concatenate([rng.uniform(0, 1, 4000), [0.0, 1e-30, 1e-6, 0.5, 0.999999, 1.0]])
+    x = x.astype(np.float32)
+    for shininess in (1.0, 8.0, 24.0, 64.0, 512.0):
+        s32 = np.float32(shininess)
+        got = np.array([highlight(v, np.float32(0.7), s32) for v in x])
+        want = 0.7 * x.astype(np.float64) ** shininess
+        np.testing.assert_allclose(got, want, rtol=1e-6 * (1 + shininess), atol=1e-9)
+    assert highlight(np.float32(-0.3), np.float32(1.0), np.float32(8.0)) == 0.0
+    assert highlight(np.float32(0.9), np.float32(0.0), np.float32(8.0)) == 0.0

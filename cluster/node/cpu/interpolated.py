@@ -5,21 +5,24 @@ when ``ipar[I_INTERP]`` is set. Per sample, shared by every set:
 
 - the 8 neighbours' scalar indices span ``a..b``; ``anya[a * 256 + b]`` says
   which sets have TF alpha anywhere in there (none: the sample is skipped);
-- the blended index ``s`` (8 multiply-adds); then per set the TF read at ``s``
-  (one row and its step, :func:`~cluster.node.cpu.simd.lerp4`); a set whose
-  alpha is 0 there is skipped;
+- the blended index ``s``; then per set the TF read at ``s`` (one row and its
+  step, :func:`~cluster.node.cpu.simd.lerp4`); a set whose alpha is 0 there
+  is skipped;
 - once, for the first set that shows: the magnitude-weighted codebook normals
   of the 8 neighbours blended (one 4-wide multiply-add each; lane 3 blends
   the magnitude byte), one normalisation, ``n . L``, ``|n . V|``, ``n . H``.
 
 Then per set: tone read at ``(n . L + 1) * 127.5``, G1/G2 at the blended
-magnitude, the silhouette and the highlight in closed form, Pos and the two
-passes as in the corners classification.
+magnitude, the silhouette and the highlight in closed form (the power by an
+inlined log2 / exp2: a library call would spill every live register), Pos and
+the two passes as in the corners classification.
+
+The tables come in as addresses (``arr.ctypes.data``), not arrays: numba
+counts references to an array handed to an inlined function with a loop in
+it, two atomic operations per array and sample.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from numba import njit
@@ -32,6 +35,7 @@ from cluster.node.cpu.layout import (
     IT_LIGHTS,
     IT_NORMALS,
     IT_SET_COLS,
+    N_SETV,
     S_SIL,
     T_INV_FADE,
     T_SHININESS,
@@ -41,8 +45,16 @@ from cluster.node.cpu.layout import (
     T_UNLIT_RGB,
     T_WIDTH,
 )
-from cluster.node.cpu.simd import fma4, ld, lerp4
-from cluster.node.cpu.units import corr, depth_cue, pos_rgba
+from cluster.node.cpu.simd import (
+    float_bits,
+    float_of_bits,
+    fma4,
+    ld_f32,
+    ld_f64,
+    ld_u8,
+    lerp4,
+)
+from cluster.node.cpu.units import corr, depth_cue_at, pos_rgba_at
 from cluster.style.palettes import MIN_NORMAL_LENGTH
 
 _MIN_LENGTH2 = np.float32(MIN_NORMAL_LENGTH * MIN_NORMAL_LENGTH)
@@ -56,55 +68,92 @@ def _entry(x):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _normal(v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7, itp):
-    """The blended normal's (lit?, n . L, |n . V|, n . H) and the blended magnitude byte."""
-    z32 = np.float32(0.0)
-    acc = (z32, z32, z32, z32)
-    acc = fma4(acc, w0 * np.float32((v0 >> 16) & 255), itp, IT_NORMALS + ((v0 >> 8) & 255) * 4)
-    acc = fma4(acc, w1 * np.float32((v1 >> 16) & 255), itp, IT_NORMALS + ((v1 >> 8) & 255) * 4)
-    acc = fma4(acc, w2 * np.float32((v2 >> 16) & 255), itp, IT_NORMALS + ((v2 >> 8) & 255) * 4)
-    acc = fma4(acc, w3 * np.float32((v3 >> 16) & 255), itp, IT_NORMALS + ((v3 >> 8) & 255) * 4)
-    acc = fma4(acc, w4 * np.float32((v4 >> 16) & 255), itp, IT_NORMALS + ((v4 >> 8) & 255) * 4)
-    acc = fma4(acc, w5 * np.float32((v5 >> 16) & 255), itp, IT_NORMALS + ((v5 >> 8) & 255) * 4)
-    acc = fma4(acc, w6 * np.float32((v6 >> 16) & 255), itp, IT_NORMALS + ((v6 >> 8) & 255) * 4)
-    acc = fma4(acc, w7 * np.float32((v7 >> 16) & 255), itp, IT_NORMALS + ((v7 >> 8) & 255) * 4)
-    gx, gy, gz, mag = acc
-    length2 = gx * gx + gy * gy + gz * gz
-    if not length2 >= _MIN_LENGTH2:
-        return False, z32, z32, z32, mag
-    inv = np.float32(1.0) / np.float32(math.sqrt(length2))
-    gx, gy, gz = gx * inv, gy * inv, gz * inv
-    b = IT_LIGHTS
-    ndl = gx * ld(itp, b) + gy * ld(itp, b + 1) + gz * ld(itp, b + 2)
-    ndv = gx * ld(itp, b + 4) + gy * ld(itp, b + 5) + gz * ld(itp, b + 6)
-    ndh = gx * ld(itp, b + 8) + gy * ld(itp, b + 9) + gz * ld(itp, b + 10)
-    return True, ndl, abs(ndv), ndh, mag
+def log2_unit(x):
+    """``log2(x)`` of a float32 ``x`` in [1e-30, 1] (relative error below 1e-7)."""
+    b = float_bits(x)
+    e = np.float32(((b >> 23) & 255) - 127)
+    m = float_of_bits((b & 0x007FFFFF) | 0x3F800000)  # x = m 2^e, m in [1, 2)
+    if m > np.float32(1.4142135):
+        m *= np.float32(0.5)
+        e += np.float32(1.0)
+    # log2 m = (2 / ln 2) atanh(t), t = (m - 1) / (m + 1), |t| <= 0.172
+    t = (m - np.float32(1.0)) / (m + np.float32(1.0))
+    t2 = t * t
+    p = np.float32(0.41219858) * t2 + np.float32(0.57707802)
+    p = p * t2 + np.float32(0.96179669)
+    p = p * t2 + np.float32(2.8853901)
+    return e + t * p
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _highlight(ndh, strength, shininess):
-    """``strength * max(0, n . H)^shininess`` (0 where either factor is)."""
-    if ndh <= 0.0 or strength <= 0.0:
+def exp2_neg(y):
+    """``2^y`` of a float32 ``y <= 0`` (0 below -126; relative error below 2e-7)."""
+    if y < np.float32(-126.0):
         return np.float32(0.0)
-    return strength * np.float32(math.exp2(shininess * math.log2(ndh)))
+    n = int(y - np.float32(0.5))  # round to nearest: y - n in [-0.5, 0.5]
+    f = y - np.float32(n)
+    p = np.float32(1.5403530e-4) * f + np.float32(1.3333558e-3)
+    p = p * f + np.float32(9.6181291e-3)
+    p = p * f + np.float32(5.5504109e-2)
+    p = p * f + np.float32(2.4022651e-1)
+    p = p * f + np.float32(6.9314718e-1)
+    p = p * f + np.float32(1.0)
+    return p * float_of_bits((n + 127) << 23)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def highlight(ndh, strength, shininess):
+    """``strength * max(0, n . H)^shininess`` (0 where either factor is)."""
+    if ndh <= np.float32(1e-30) or strength <= np.float32(0.0):
+        return np.float32(0.0)
+    return strength * exp2_neg(shininess * log2_unit(min(ndh, np.float32(1.0))))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _normal(v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7, itp):
+    """The blended normal's (lit?, n . L, |n . V|, n . H) and the blended magnitude byte."""
+    z32 = np.float32(0.0)
+    a = (z32, z32, z32, z32)
+    nb = itp + 4 * IT_NORMALS  # the codebook's rows, by address
+    a = fma4(a, w0 * np.float32((v0 >> 16) & 255), nb, ((v0 >> 8) & 255) * 4)
+    a = fma4(a, w1 * np.float32((v1 >> 16) & 255), nb, ((v1 >> 8) & 255) * 4)
+    a = fma4(a, w2 * np.float32((v2 >> 16) & 255), nb, ((v2 >> 8) & 255) * 4)
+    a = fma4(a, w3 * np.float32((v3 >> 16) & 255), nb, ((v3 >> 8) & 255) * 4)
+    b = (z32, z32, z32, z32)
+    b = fma4(b, w4 * np.float32((v4 >> 16) & 255), nb, ((v4 >> 8) & 255) * 4)
+    b = fma4(b, w5 * np.float32((v5 >> 16) & 255), nb, ((v5 >> 8) & 255) * 4)
+    b = fma4(b, w6 * np.float32((v6 >> 16) & 255), nb, ((v6 >> 8) & 255) * 4)
+    b = fma4(b, w7 * np.float32((v7 >> 16) & 255), nb, ((v7 >> 8) & 255) * 4)
+    gx, gy, gz, mag = a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]
+    length2 = gx * gx + gy * gy + gz * gz
+    if not length2 >= _MIN_LENGTH2:
+        return False, z32, z32, z32, mag
+    inv = np.float32(1.0) / np.sqrt(length2)
+    gx, gy, gz = gx * inv, gy * inv, gz * inv
+    lb = IT_LIGHTS
+    ndl = gx * ld_f32(itp, lb) + gy * ld_f32(itp, lb + 1) + gz * ld_f32(itp, lb + 2)
+    ndv = gx * ld_f32(itp, lb + 4) + gy * ld_f32(itp, lb + 5) + gz * ld_f32(itp, lb + 6)
+    ndh = gx * ld_f32(itp, lb + 8) + gy * ld_f32(itp, lb + 9) + gz * ld_f32(itp, lb + 10)
+    return True, ndl, abs(ndv), ndh, mag
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def shade_sample(
     v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
-    ar, ag, ab, aa, pal, pos, anya, setv, geo, itp,
+    ar, ag, ab, aa, nsets, pal, pos, anya, setv, geo, itp,
 ):  # fmt: skip
     """``(ar, ag, ab, aa)`` with one sample's layers composited under them, and
     whether its 8 neighbours' index range let it be shaded (1) or skipped (0).
 
     ``v*``: the neighbours' packed voxels, ``w*`` the fractions of the sample
-    in its cell, ``p*`` its world position.
+    in its cell, ``p*`` its world position; ``pal`` ... ``itp``: the tables'
+    addresses (``nsets`` sets).
     """
     s0, s1, s2, s3 = v0 & 255, v1 & 255, v2 & 255, v3 & 255
     s4, s5, s6, s7 = v4 & 255, v5 & 255, v6 & 255, v7 & 255
     lo = min(min(min(s0, s1), min(s2, s3)), min(min(s4, s5), min(s6, s7)))
     hi = max(max(max(s0, s1), max(s2, s3)), max(max(s4, s5), max(s6, s7)))
-    sets = ld(anya, lo * 256 + hi)
+    sets = ld_u8(anya, lo * 256 + hi)
     if sets == 0:
         return ar, ag, ab, aa, 0
     ux, uy, uz = 1.0 - wx, 1.0 - wy, 1.0 - wz
@@ -116,13 +165,12 @@ def shade_sample(
     w5 = np.float32(wx * uy * wz)
     w6 = np.float32(ux * wy * wz)
     w7 = np.float32(wx * wy * wz)
-    s = (
-        w0 * np.float32(s0) + w1 * np.float32(s1) + w2 * np.float32(s2) + w3 * np.float32(s3)
-        + w4 * np.float32(s4) + w5 * np.float32(s5) + w6 * np.float32(s6) + w7 * np.float32(s7)
-    )  # fmt: skip
+    f32 = np.float32
+    s = ((w0 * f32(s0) + w1 * f32(s1)) + (w2 * f32(s2) + w3 * f32(s3))) + (
+        (w4 * f32(s4) + w5 * f32(s5)) + (w6 * f32(s6) + w7 * f32(s7))
+    )
     si, sf = _entry(min(max(s, np.float32(0.0)), np.float32(255.0)))
-    dr, dg, db = depth_cue(geo, depth_on, px, py, pz)
-    nsets = pal.shape[0]
+    dr, dg, db = depth_cue_at(geo, depth_on, px, py, pz)
     sets_base = IT_G + nsets * 256 * 4
     z32 = np.float32(0.0)
     one = np.float32(1.0)
@@ -146,29 +194,30 @@ def shade_sample(
         b = sets_base + k * IT_SET_COLS
         if lit:
             tr, tg, tb, _pad = lerp4(pal, (k * 256 + ti) * COLS + C_TONE_NL, tf)
-            ramp = one - (andv - ld(itp, b + T_WIDTH)) * ld(itp, b + T_INV_FADE)
-            sil = ld(itp, b + T_SIL_OPACITY) * min(max(ramp, z32), one)
-            hl = _highlight(ndh, ld(itp, b + T_SPEC), ld(itp, b + T_SHININESS))
-            sr = hl * ld(itp, b + T_SPEC_RGB)
-            sg = hl * ld(itp, b + T_SPEC_RGB + 1)
-            sb = hl * ld(itp, b + T_SPEC_RGB + 2)
+            ramp = one - (andv - ld_f32(itp, b + T_WIDTH)) * ld_f32(itp, b + T_INV_FADE)
+            sil = ld_f32(itp, b + T_SIL_OPACITY) * min(max(ramp, z32), one)
+            hl = highlight(ndh, ld_f32(itp, b + T_SPEC), ld_f32(itp, b + T_SHININESS))
+            sr = hl * ld_f32(itp, b + T_SPEC_RGB)
+            sg = hl * ld_f32(itp, b + T_SPEC_RGB + 1)
+            sb = hl * ld_f32(itp, b + T_SPEC_RGB + 2)
         else:
-            tr = ld(itp, b + T_UNLIT_RGB)
-            tg = ld(itp, b + T_UNLIT_RGB + 1)
-            tb = ld(itp, b + T_UNLIT_RGB + 2)
+            tr = ld_f32(itp, b + T_UNLIT_RGB)
+            tg = ld_f32(itp, b + T_UNLIT_RGB + 1)
+            tb = ld_f32(itp, b + T_UNLIT_RGB + 2)
             sil = sr = sg = sb = z32
         g = IT_G + (k * 256 + mi) * 4
-        g1 = ld(itp, g) + mf * ld(itp, g + 2)
-        g2 = ld(itp, g + 1) + mf * ld(itp, g + 3)
-        pr, pg, pb, pa = pos_rgba(pos, setv, k, px, py, pz)
+        g1 = ld_f32(itp, g) + mf * ld_f32(itp, g + 2)
+        g2 = ld_f32(itp, g + 1) + mf * ld_f32(itp, g + 3)
+        pr, pg, pb, pa = pos_rgba_at(pos, setv, k, px, py, pz)
         base_a = ca * pa
         a1 = corr(base_a * g1, e)
         am = corr(base_a * g2, e)
         a_s = corr(base_a * sil * g2, e)
+        sc = k * N_SETV + S_SIL
         m = one - aa
-        ar += m * (a_s * np.float32(setv[k, S_SIL]) + am * sr)
-        ag += m * (a_s * np.float32(setv[k, S_SIL + 1]) + am * sg)
-        ab += m * (a_s * np.float32(setv[k, S_SIL + 2]) + am * sb)
+        ar += m * (a_s * np.float32(ld_f64(setv, sc)) + am * sr)
+        ag += m * (a_s * np.float32(ld_f64(setv, sc + 1)) + am * sg)
+        ab += m * (a_s * np.float32(ld_f64(setv, sc + 2)) + am * sb)
         aa += m * a_s
         m = one - aa
         ar += m * a1 * cr * tr * dr * pr

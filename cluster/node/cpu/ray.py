@@ -220,6 +220,9 @@ def _march(
     span_r, span_g, span_b = geo[G_FAR] - near_r, geo[G_FAR + 1] - near_g, geo[G_FAR + 2] - near_b
     depth_on = ipar[I_DEPTH] != 0
     nsets = pal.shape[0]
+    # (the interpolated sample reads the tables by address: see its module)
+    a_pal, a_pos, a_anya = pal.ctypes.data, pos.ctypes.data, anya.ctypes.data
+    a_setv, a_geo, a_itp = setv.ctypes.data, geo.ctypes.data, itp.ctypes.data
     z32 = np.float32(0.0)
     ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0
@@ -325,8 +328,8 @@ def _march(
         v7 = ld(vox, i + oz1 + oy1 + ox1)
         if interp:
             ar, ag, ab, aa, hit = shade_sample(
-                v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on,
-                e, ar, ag, ab, aa, pal, pos, anya, setv, geo, itp,
+                v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
+                ar, ag, ab, aa, nsets, a_pal, a_pos, a_anya, a_setv, a_geo, a_itp,
             )  # fmt: skip
             shaded += hit
         else:

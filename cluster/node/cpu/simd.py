@@ -27,18 +27,39 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 
+def _is_f32_rows(arr: Any) -> bool:
+    """A C-contiguous float32 array, or an integer: the address of float32 data."""
+    if isinstance(arr, types.Integer):
+        return True
+    return isinstance(arr, types.Array) and arr.dtype == types.float32 and arr.layout == "C"
+
+
+def _rows_type(arr: Any) -> Any:
+    """The argument type a row intrinsic takes for ``arr``: the array's, or an address."""
+    return arr if isinstance(arr, types.Array) else types.intp
+
+
+def _elements(context: Any, builder: Any, ty: Any, val: Any, elem: Any) -> Any:
+    """Pointer to the first element: an array's data, or an address (``elem`` elements)."""
+    if isinstance(ty, types.Integer):
+        return builder.inttoptr(val, elem.as_pointer())
+    return context.make_array(ty)(context, builder, val).data
+
+
 def _fma_row(width: int) -> Any:
     tup = types.UniTuple(types.float32, width)
 
     def typer(typingctx: Any, acc: Any, w: Any, arr: Any, off: Any) -> Any:
-        if not (isinstance(arr, types.Array) and arr.dtype == types.float32 and arr.layout == "C"):
+        if not _is_f32_rows(arr):
             return None
-        sig = tup(tup, types.float32, arr, types.intp)
+        sig = tup(
+            tup, types.float32, arr if isinstance(arr, types.Array) else types.intp, types.intp
+        )
 
         def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
             acc_v, w_v, arr_v, off_v = args
-            ary = context.make_array(sig.args[2])(context, builder, arr_v)
-            ptr = builder.gep(ary.data, [off_v], inbounds=True)
+            data = _elements(context, builder, sig.args[2], arr_v, ir.FloatType())
+            ptr = builder.gep(data, [off_v], inbounds=True)
             vty = ir.VectorType(ir.FloatType(), width)
             row = builder.load(builder.bitcast(ptr, vty.as_pointer()), align=4)
             accv = ir.Constant(vty, ir.Undefined)
@@ -70,16 +91,16 @@ fma8 = _fma_row(8)
 def _lerp4(typingctx: Any, arr: Any, off: Any, f: Any) -> Any:
     """``arr.flat[off:off + 4] + f * arr.flat[off + 4:off + 8]``, 4 float32 (a table row and
     its step to the next row: the row read at a fractional entry)."""
-    if not (isinstance(arr, types.Array) and arr.dtype == types.float32 and arr.layout == "C"):
+    if not _is_f32_rows(arr):
         return None
     tup = types.UniTuple(types.float32, 4)
-    sig = tup(arr, types.intp, types.float32)
+    sig = tup(_rows_type(arr), types.intp, types.float32)
 
     def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
         arr_v, off_v, f_v = args
-        ary = context.make_array(sig.args[0])(context, builder, arr_v)
+        data = _elements(context, builder, sig.args[0], arr_v, ir.FloatType())
         vty = ir.VectorType(ir.FloatType(), 4)
-        ptr = builder.gep(ary.data, [off_v], inbounds=True)
+        ptr = builder.gep(data, [off_v], inbounds=True)
         row = builder.load(builder.bitcast(ptr, vty.as_pointer()), align=4)
         step_ptr = builder.gep(ptr, [ir.Constant(ir.IntType(64), 4)], inbounds=True)
         step = builder.load(builder.bitcast(step_ptr, vty.as_pointer()), align=4)
@@ -115,3 +136,55 @@ def _ld(typingctx: Any, arr: Any, off: Any) -> Any:
 
 
 ld: Any = intrinsic(_ld)
+
+
+def _load_at(dtype: Any, llvm_type: Any) -> Any:
+    def typer(typingctx: Any, addr: Any, off: Any) -> Any:
+        if not isinstance(addr, types.Integer):
+            return None
+        sig = dtype(types.intp, types.intp)
+
+        def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+            ptr = builder.inttoptr(args[0], llvm_type.as_pointer())
+            return builder.load(builder.gep(ptr, [args[1]], inbounds=True))
+
+        return sig, codegen
+
+    typer.__name__ = f"ld_{dtype}"
+    typer.__doc__ = f"The {dtype} at element ``off`` of the data at address ``addr``."
+    return intrinsic(typer)
+
+
+#: Loads by address (``arr.ctypes.data``): code inlined into a loop holds no
+#: array, so numba counts no references there (two atomic operations per array
+#: and call otherwise).
+ld_u8 = _load_at(types.uint8, ir.IntType(8))
+ld_f32 = _load_at(types.float32, ir.FloatType())
+ld_f64 = _load_at(types.float64, ir.DoubleType())
+
+
+def _bits(typingctx: Any, x: Any) -> Any:
+    """The bits of a float32 as an int32."""
+    if x != types.float32:
+        return None
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        return builder.bitcast(args[0], ir.IntType(32))
+
+    return types.int32(types.float32), codegen
+
+
+def _from_bits(typingctx: Any, i: Any) -> Any:
+    """The float32 whose bits are the int32 ``i``."""
+    if not isinstance(i, types.Integer):
+        return None
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        v = builder.trunc(args[0], ir.IntType(32)) if sig.args[0].bitwidth > 32 else args[0]
+        return builder.bitcast(v, ir.FloatType())
+
+    return types.float32(i), codegen
+
+
+float_bits: Any = intrinsic(_bits)
+float_of_bits: Any = intrinsic(_from_bits)
