@@ -1,4 +1,4 @@
-"""``npr-cluster info FILE [--json]``: describe an input volume or a prepared file.
+"""``npr-cluster info FILE [--json]``: describe an input volume, a time series or a prepared file.
 
 The ``--json`` keys are documented in docs/format.md.
 """
@@ -16,6 +16,8 @@ from cluster.volume.codebook import codebook_errors
 from cluster.volume.fileformat import is_prepared, open_prepared
 from cluster.volume.quantize import value_range
 from cluster.volume.readers import is_builtin, load
+from cluster.volume.series import VolumeSeries, uniform_step
+from cluster.volume.seriesreaders import open_series
 
 NAME = "info"
 HELP = "describe an input volume or a prepared brick file"
@@ -23,7 +25,9 @@ HELP = "describe an input volume or a prepared brick file"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "file", metavar="FILE", help="input volume, builtin:phantom or prepared file"
+        "file",
+        metavar="FILE",
+        help="input volume or time series, builtin:phantom, builtin:series@N:T or prepared file",
     )
     add_source_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -77,6 +81,9 @@ def describe(target: str, dataset: str | None = None, level: int | None = None) 
             "source": m.source,
             "dataset": m.dataset,
         }
+    series = open_series(target, dataset, level)
+    if series is not None:
+        return describe_series(series, str(target))
     vol = load(target, dataset=dataset, level=level)
     return {
         "kind": "input",
@@ -89,7 +96,48 @@ def describe(target: str, dataset: str | None = None, level: int | None = None) 
     }
 
 
+def describe_series(series: VolumeSeries, path: str) -> dict[str, Any]:
+    """The ``info`` record of a time series: its grid and times, read from metadata only."""
+    times = [float(t) for t in series.times]
+    return {
+        "kind": "series",
+        "path": path,
+        "steps": series.steps,
+        "times": times,
+        "time_first": times[0],
+        "time_last": times[-1],
+        "time_step": uniform_step(series.times),
+        "shape_zyx": list(series.shape_zyx),
+        "dtype": str(series.dtype.newbyteorder("=")),
+        "spacing_zyx": list(series.spacing_zyx),
+        "dataset": series.dataset,
+    }
+
+
+def _series_text(rec: dict[str, Any]) -> str:
+    if rec["steps"] == 1:
+        times = f"{rec['time_first']:g} (one step)"
+    elif rec["time_step"] is not None:
+        times = (
+            f"{rec['time_first']:g} .. {rec['time_last']:g} (uniform, step {rec['time_step']:g})"
+        )
+    else:
+        times = f"{rec['time_first']:g} .. {rec['time_last']:g} (not uniform)"
+    return "\n".join(
+        [
+            f"{rec['path']}: time series of {rec['steps']} steps",
+            f"  steps             {rec['steps']}",
+            f"  times             {times}",
+            f"  shape (z, y, x)   {tuple(rec['shape_zyx'])} per step",
+            f"  dtype             {rec['dtype']}",
+            f"  spacing (z, y, x) {tuple(rec['spacing_zyx'])}",
+        ]
+    )
+
+
 def _text(rec: dict[str, Any]) -> str:
+    if rec["kind"] == "series":
+        return _series_text(rec)
     lines = [
         f"{rec['path']}: {rec['kind']} volume",
         f"  shape (z, y, x)   {tuple(rec['shape_zyx'])}",

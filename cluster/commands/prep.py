@@ -8,7 +8,8 @@ import sys
 
 from cluster.errors import check_writable
 from cluster.volume.prepare import check_params
-from cluster.volume.readers import load, reads_partially
+from cluster.volume.readers import reads_partially
+from cluster.volume.seriesreaders import load_volume
 from cluster.volume.stream import prepare_file
 
 NAME = "prep"
@@ -57,7 +58,9 @@ def run(args: argparse.Namespace) -> int:
         return main_prep(args)
     check_writable(args.output)
     progress = not args.quiet
-    volume = load(args.input, dataset=args.dataset, progress=progress, level=args.level, lazy=True)
+    volume = load_volume(
+        args.input, dataset=args.dataset, progress=progress, level=args.level, lazy=True
+    )
     if progress and not reads_partially(volume):
         print(f"{args.input}: this format is read whole (no partial reads)", file=sys.stderr)
     path = prepare_file(volume, args.output, args.workers, args.brick, progress)

@@ -42,7 +42,8 @@ from cluster.volume.cachefiles import evict, max_bytes
 from cluster.volume.fileformat import is_prepared, write_bricks
 from cluster.volume.kdtree import World
 from cluster.volume.prepare import check_params, iter_bricks, meta_from_stats
-from cluster.volume.readers import load, partial_kind
+from cluster.volume.readers import partial_kind
+from cluster.volume.seriesreaders import load_volume, open_series
 from cluster.volume.stream import (
     STREAM_SLAB_TEXELS,
     Report,
@@ -292,7 +293,7 @@ def prepare_parallel(
         if opener is not None:  # a Volume from elsewhere (tests: storage that fails)
             opened["volume"] = opener()
         else:
-            opened["volume"] = load(input_arg, dataset=dataset, level=level, lazy=True)
+            opened["volume"] = load_volume(input_arg, dataset=dataset, level=level, lazy=True)
         error = None
     except Exception as exc:
         error = f"rank {rank}: {_describe(exc)}" if rank else _describe(exc)
@@ -361,8 +362,10 @@ def prepare_for_service(
     target = None
     try:
         check_params(workers, brick)
-        # Inputs read whole stay with resolve (one process), not one copy per rank.
-        if partial_kind(volume_arg) and not is_prepared(volume_arg):
+        # Inputs read whole stay with resolve (one process), not one copy per rank;
+        # so do time series (resolve refuses them with one line).
+        series = partial_kind(volume_arg) and open_series(volume_arg, dataset) is not None
+        if partial_kind(volume_arg) and not is_prepared(volume_arg) and not series:
             if report is not None:
                 report(None, f"checking the cache for {volume_arg}")
             target = cache_path(volume_arg, workers, brick, dataset)

@@ -13,6 +13,10 @@
         v
     prepared .h5  (fileformat.py: write_prepared / open_prepared; cache.py: resolve)
 
+    4-D HDF5 / 4-D NIfTI / OME-Zarr with t / TIFF hyperstack / folder of steps / builtin:series
+        | open_series()     seriesreaders.py, seriesformats.py -> VolumeSeries (series.py)
+        v                   T steps of one grid, each read when asked for (step(i))
+
 The file layout and the ``info --json`` keys are documented in docs/format.md.
 """
 
@@ -23,6 +27,8 @@ from .kdtree import World, kd_split
 from .prepare import prepare
 from .quantize import lloyd_max
 from .readers import load
+from .series import VolumeSeries
+from .seriesreaders import load_volume, open_series
 from .stream import prepare_file
 from .types import FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
 
@@ -34,6 +40,7 @@ __all__ = [
     "PreparedFile",
     "Volume",
     "VolumeMeta",
+    "VolumeSeries",
     "World",
     "codebook_errors",
     "direction_index",
@@ -42,7 +49,9 @@ __all__ = [
     "kd_split",
     "lloyd_max",
     "load",
+    "load_volume",
     "open_prepared",
+    "open_series",
     "prepare",
     "prepare_file",
     "resolve",

@@ -23,6 +23,8 @@ from .cachefiles import cache_dir, evict, lock, max_bytes, touch
 from .fileformat import is_prepared, open_prepared
 from .prepare import check_params
 from .readers import canonical_builtin, is_builtin, load, sidecar_path
+from .series import not_supported
+from .seriesreaders import open_series
 from .stream import prepare_file
 from .types import FORMAT_VERSION
 
@@ -98,9 +100,12 @@ def resolve(
     its original input is prepared again (when still known: a built-in or an
     existing file), else UserError. Any other input is prepared into the cache
     (once; later calls return the cached file). ``report(fraction, message)``
-    hears how a preparation goes.
+    hears how a preparation goes. A time series is refused (UserError).
     """
     check_params(workers, brick)
+    series = open_series(volume_arg, dataset)
+    if series is not None:
+        raise UserError(not_supported(series))
     if not is_builtin(volume_arg):
         path = Path(volume_arg)
         if not path.exists():

@@ -1,4 +1,4 @@
-"""The built-in demo volume: a deterministic 16-bit phantom made by code.
+"""The built-in demo volume and time series: deterministic 16-bit volumes made by code.
 
 ``builtin:phantom`` (256^3) or ``builtin:phantom@N`` (N^3), spacing 1. What
 you should see: an ellipsoidal outer shell (value ~1200) around a soft interior
@@ -6,6 +6,9 @@ you should see: an ellipsoidal outer shell (value ~1200) around a soft interior
 a rounded block (1800) with a hollow (600), and thin vessels (3000): a ring,
 straight tubes along x and z, and a short tilted tube. Every edge falls off
 smoothly over about two voxels, so gradients are meaningful.
+
+``builtin:series@N:T`` (default 64^3 x 16 steps): blobs that move, merge and
+split over T steps (:func:`series_blobs`), one step made at a time.
 """
 
 from __future__ import annotations
@@ -141,4 +144,54 @@ def phantom(n: int = DEFAULT_SIZE, progress: bool = False) -> np.ndarray:
         out[z0:z1] = v
         bar.update(z1 - z0)
     bar.close()
+    return out
+
+
+SERIES_DEFAULT_SIZE = 64
+SERIES_DEFAULT_STEPS = 16
+
+
+def series_blobs(index: int, steps: int) -> list[tuple[float, tuple[float, float, float], float]]:
+    """The blobs of step ``index`` of ``steps``: (value, centre xyz in [-1, 1], radius).
+
+    Over the series (s = index / (steps - 1) from 0 to 1): a pair of blobs (1000)
+    approaches along x and merges past s ~ 0.7; a blob (2000) splits into two
+    along x past s ~ 0.3; a smaller blob (3000) drifts along z from bottom to top.
+    So the count of separate structures goes 4, 5, 4 over the series.
+    """
+    s = index / (steps - 1) if steps > 1 else 0.0
+    d = 0.7 * (1.0 - s)
+    e = 0.6 * s
+    return [
+        (1000.0, (-d, -0.5, 0.0), 0.2),
+        (1000.0, (d, -0.5, 0.0), 0.2),
+        (2000.0, (-e, 0.5, 0.0), 0.18),
+        (2000.0, (e, 0.5, 0.0), 0.18),
+        (3000.0, (0.0, 0.0, -0.6 + 1.2 * s), 0.16),
+    ]
+
+
+def series_step(n: int, index: int, steps: int) -> np.ndarray:
+    """Step ``index`` of the built-in series ``builtin:series@n:steps``: (n, n, n) uint16.
+
+    Deterministic (no randomness); each blob's edge falls off smoothly over
+    about two voxels, and overlapping blobs take the larger value.
+    """
+    if n < 2 or steps < 1 or not 0 <= index < steps:
+        raise ValueError(f"series step {index} of {steps} at size {n} does not exist")
+    coords = ((np.arange(n, dtype=np.float32) + 0.5) * (2.0 / n) - 1.0).astype(np.float32)
+    width = np.float32(FALLOFF_VOXELS * 2.0 / n)
+    out = np.empty((n, n, n), dtype=np.uint16)
+    blobs = series_blobs(index, steps)
+    x = coords[None, None, :]
+    y = coords[None, :, None]
+    slab = max(1, min(n, (1 << 22) // (n * n)))
+    for z0 in range(0, n, slab):
+        z = coords[z0 : z0 + slab, None, None]
+        v = np.zeros((len(z), n, n), dtype=np.float32)
+        for value, (cx, cy, cz), radius in blobs:
+            dist = np.sqrt((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2) - np.float32(radius)
+            s = np.clip(0.5 - dist / width, 0.0, 1.0)
+            np.maximum(v, np.float32(value) * s * s * (3.0 - 2.0 * s), out=v)
+        out[z0 : z0 + slab] = np.rint(v)
     return out
