@@ -28,6 +28,16 @@ class InternalError(Exception):
     exit_code = 1
 
 
+class WriteFailed(UserError):
+    """The machine refused to store an output: a full disk, a folder removed meanwhile.
+
+    One line naming the file and the cause, like a UserError, but exit status 1:
+    the input was good, the same command succeeds where there is room.
+    """
+
+    exit_code = 1
+
+
 def check_writable(path: str | Path, label: str = "output") -> Path:
     """Fail early (before any work) when ``path`` cannot be written.
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 from mpi4py import MPI
+from mpi4py.util import pkl5
 
 from cluster.compositing.waiting import MIN_SLEEP_S, Backoff
 from cluster.host.workers import CMD_FRAME, CMD_SHUTDOWN  # noqa: F401 - the worker loop's
@@ -121,6 +122,27 @@ def poll_object(comm: MPI.Comm, source: int, tag: int) -> tuple[bool, Any, int]:
     if message is None:
         return False, None, -1
     return True, message.recv(), status.Get_source()
+
+
+def send_large(comm: MPI.Comm, obj: Any, dest: int, tag: int) -> None:
+    """:func:`send_object` for objects of big arrays: pickle 5 with the arrays out of
+    band (mpi4py.util.pkl5), so neither side copies their bytes. Receive with
+    :func:`receive_large` (a pkl5 message is several MPI messages)."""
+    request = pkl5.Intracomm(comm).isend(obj, dest=dest, tag=tag)
+    backoff = Backoff(MIN_SLEEP_S, 2e-3)
+    while not request.test()[0]:
+        backoff.sleep()
+
+
+def receive_large(comm: MPI.Comm, source: int, tag: int) -> Any:
+    """The object ``source`` sends with :func:`send_large` (test + sleep)."""
+    wrapped = pkl5.Intracomm(comm)
+    backoff = Backoff(MIN_SLEEP_S, MAX_SLEEP_S)
+    while True:
+        message = wrapped.improbe(source=source, tag=tag)
+        if message is not None:
+            return message.recv()
+        backoff.sleep()
 
 
 def collect_objects(

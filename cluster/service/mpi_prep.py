@@ -36,7 +36,14 @@ from mpi4py import MPI
 
 from cluster.compositing.waiting import Backoff
 from cluster.errors import UserError, check_writable
-from cluster.service.mpi import bcast_command, collect_objects, poll_object, send_object
+from cluster.service.mpi import (
+    bcast_command,
+    collect_objects,
+    poll_object,
+    receive_large,
+    send_large,
+    send_object,
+)
 from cluster.volume.cache import cache_path, lock, used
 from cluster.volume.cachefiles import evict, max_bytes
 from cluster.volume.fileformat import is_prepared, write_bricks
@@ -65,7 +72,14 @@ TAG_BRICK = 43  # rank -> 0: (Brick | None, error | None)
 
 
 class RankFailed(UserError):
-    """This rank stops because another one failed (rank 0 prints the cause)."""
+    """This rank stops because another one failed (rank 0 prints the cause).
+
+    ``exit_code`` is rank 0's (1: the output could not be stored, 2: bad input).
+    """
+
+    def __init__(self, message: str, exit_code: int = 2) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
 
 
 class PreparationFailed(UserError):
@@ -191,12 +205,14 @@ def _serve_bricks(comm: MPI.Comm, volume: Any, meta: Any, skip_root: bool) -> No
             result = (None, f"rank {rank}: brick {i}: {_describe(exc)}")
         want = _wait_ask(comm)
         if want < 0:
-            raise RankFailed("stopped by rank 0")
-        send_object(comm, result, 0, TAG_BRICK)
+            raise RankFailed("stopped by rank 0", -want)
+        send_large(comm, result, 0, TAG_BRICK)  # no copy of the brick: one in memory
         if result[1] is not None:
             raise RankFailed(result[1])
-    if _wait_ask(comm) < 0:  # the final word: -1 failed, else done
-        raise RankFailed("stopped by rank 0")
+        del result  # before the next brick is computed: one brick in memory
+    final = _wait_ask(comm)  # the final word: -(exit status) failed, else done
+    if final < 0:
+        raise RankFailed("stopped by rank 0", -final)
 
 
 def _wait_ask(comm: MPI.Comm) -> int:
@@ -240,19 +256,21 @@ def _write_bricks(
                 brick = next(own)
             else:
                 send_object(comm, i, rank, TAG_ASK)
-                brick, error = collect_objects(comm, [rank], TAG_BRICK)[rank]
+                brick, error = receive_large(comm, rank, TAG_BRICK)
                 if error is not None:
                     raise UserError(error)
             bar.update()
             if tick is not None:
                 tick(i + 1, n)
             yield brick
+            del brick  # before the next one arrives: one brick in memory
 
     try:
         path = write_bricks(out, meta, every_brick())
-    except BaseException:
+    except BaseException as exc:
+        code = int(getattr(exc, "exit_code", 2))  # the others exit as rank 0 does
         for r in range(1, size):  # eager small sends: nobody waits on them
-            comm.isend(-1, dest=r, tag=TAG_ASK)
+            comm.isend(-code, dest=r, tag=TAG_ASK)
         raise
     finally:
         bar.close()
@@ -416,8 +434,8 @@ def main_prep(args: Any) -> int:
             level=args.level,
             progress=progress,
         )
-    except RankFailed:
-        return 2  # rank 0 prints the cause
+    except RankFailed as exc:
+        return exc.exit_code  # rank 0 prints the cause
     if rank == 0 and progress:
         size = MPI.COMM_WORLD.Get_size()
         print(

@@ -165,7 +165,8 @@ def _lookup() -> tuple[np.ndarray, np.ndarray]:
     g = GRID
     edges = np.linspace(-1.0, 1.0, g + 1)
     centres = (edges[:-1] + edges[1:]) / 2
-    masks: list[np.ndarray] = []
+    orders: list[np.ndarray] = []
+    counts: list[np.ndarray] = []
     for face in range(6):
         uc, wc = np.meshgrid(centres, centres, indexing="ij")
         m = _cell_dirs(face, uc, wc).reshape(-1, 3)
@@ -179,12 +180,18 @@ def _lookup() -> tuple[np.ndarray, np.ndarray]:
                 rho = np.maximum(rho, ang)
         ang = np.arccos(np.clip(m @ code.T, -1.0, 1.0))  # (cells, K)
         bound = ang.min(axis=1) + 2.0 * rho + 1e-6
-        masks.append(ang <= bound[:, None])
-    mask = np.concatenate(masks)
-    count = mask.sum(axis=1)
-    # Candidates of each cell in index order (stable sort puts the True entries first).
-    order = np.argsort(~mask, axis=1, kind="stable")[:, : count.max()]
-    pad = np.arange(order.shape[1])[None, :] >= count[:, None]
+        mask = ang <= bound[:, None]
+        counts.append(mask.sum(axis=1))
+        # Candidates of each cell in index order (stable sort puts the True entries
+        # first); sorted face by face, so the peak is one face's (cells, K), not six.
+        order = np.argsort(~mask, axis=1, kind="stable")[:, : counts[-1].max()]
+        orders.append(order.astype(np.uint8))  # a copy: the full argsort is freed
+    count = np.concatenate(counts)
+    width = int(count.max())
+    order = np.concatenate(
+        [np.pad(o, ((0, 0), (0, width - o.shape[1])), mode="edge") for o in orders]
+    )
+    pad = np.arange(width)[None, :] >= count[:, None]
     cand = np.where(pad, order[:, :1], order).astype(np.uint8)
     return cand, count.astype(np.uint8)
 

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
+import re
+import shlex
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -12,11 +15,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cluster.errors import UserError, check_writable
+from cluster.errors import UserError, WriteFailed, check_writable
 
 if TYPE_CHECKING:
     import h5py
 
+from .h5files import HeldWrites, Padded
 from .types import FORMAT_NAME, FORMAT_VERSION, Brick, Prepared, VolumeMeta
 
 COMPRESSION = "lzf"
@@ -33,8 +37,16 @@ _BRICK_VOLUMES = ("scalar", "direction", "magnitude")
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """A temporary name in the same folder, renamed to ``path`` only on success."""
-    path = check_writable(path)
+    """A temporary name in the same folder, renamed to ``path`` only on success.
+
+    A folder that is gone raises FileNotFoundError (the commands checked it at
+    start, so it went away meanwhile); other unwritable outputs: UserError.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(folder))
+    check_writable(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
@@ -79,23 +91,57 @@ def _write_brick(fh: h5py.File, brick: Brick) -> None:
 
 
 def write_bricks(path: str | Path, meta: VolumeMeta, bricks: Iterable[Brick]) -> Path:
-    """Write meta and bricks (consumed one at a time) atomically to ``path``."""
+    """Write meta and bricks (consumed one at a time) atomically to ``path``.
+
+    The file is written under a temporary name in the same folder, closed,
+    synced and renamed to ``path`` only when complete: a failure leaves no
+    partial file and an existing ``path`` as it was. A write the machine
+    refuses (a full disk, an I/O error, the folder removed meanwhile) raises
+    :class:`WriteFailed` (exit 1) naming ``path`` and the cause.
+    """
     import h5py
 
     path = Path(path)
+    held: list[HeldWrites] = []
     try:
         with atomic_path(path) as tmp:
-            with h5py.File(tmp, "w") as fh:
-                _write_meta(fh, meta)
-                count = 0
-                for brick in bricks:
-                    _write_brick(fh, brick)
-                    count += 1
-                if count != len(meta.bricks):
-                    raise RuntimeError(f"wrote {count} bricks, meta lists {len(meta.bricks)}")
+            target = HeldWrites(tmp)
+            held.append(target)
+            try:
+                with h5py.File(target, "w") as fh:
+                    _write_meta(fh, meta)
+                    target.check()
+                    count = 0
+                    for brick in bricks:
+                        _write_brick(fh, brick)
+                        del brick  # before the next one is computed
+                        target.check()
+                        count += 1
+                    if count != len(meta.bricks):
+                        raise RuntimeError(f"wrote {count} bricks, meta lists {len(meta.bricks)}")
+                target.sync()
+            finally:
+                target.close()
     except OSError as exc:
-        raise UserError(f"cannot write output file '{path}': {exc}") from None
+        raise WriteFailed(write_failure(path, exc, held[0] if held else None)) from None
     return path
+
+
+def write_failure(path: Path, exc: OSError, target: HeldWrites | None) -> str:
+    """One line: which file could not be written, and why."""
+    folder = path.parent if str(path.parent) else Path(".")
+    kept = f"'{path}' is left as it was" if path.exists() else "nothing was written"
+    if exc.errno == errno.ENOSPC:
+        cause = f"no space left on the device of '{folder}'"
+    elif exc.errno == errno.EDQUOT:
+        cause = f"disk quota exceeded in '{folder}'"
+    elif not folder.is_dir():
+        cause = f"its folder '{folder}' no longer exists"
+    elif target is not None and target.vanished:
+        cause = f"its temporary file '{target.path.name}' was removed while it was written"
+    else:
+        cause = exc.strerror or str(exc)
+    return f"cannot write output file '{path}': {cause}; {kept}"
 
 
 def write_prepared(prepared: Prepared, path: str | Path) -> Path:
@@ -104,7 +150,8 @@ def write_prepared(prepared: Prepared, path: str | Path) -> Path:
 
 
 def is_prepared(path: str | Path) -> bool:
-    """True when ``path`` is an HDF5 file marked as a prepared file."""
+    """True when ``path`` is an HDF5 file marked as a prepared file (a truncated one too:
+    :func:`open_prepared` then refuses it, saying how to prepare it again)."""
     import h5py
 
     try:
@@ -112,8 +159,52 @@ def is_prepared(path: str | Path) -> bool:
             return False
         with h5py.File(path, "r") as fh:
             return bool(fh.attrs.get("format") == FORMAT_NAME)
+    except OSError as exc:
+        cut = truncation(exc)
+        return cut is not None and surviving_attrs(path, cut[1]).get("format") == FORMAT_NAME
+
+
+_TRUNCATED = re.compile(r"truncated file: eof = (\d+),.*stored_eof = (\d+)")
+
+
+def truncation(exc: OSError) -> tuple[int, int] | None:
+    """``(bytes present, bytes written)`` when HDF5 refused a file for being cut short."""
+    m = _TRUNCATED.search(str(exc))
+    return (int(m.group(1)), int(m.group(2))) if m else None
+
+
+def surviving_attrs(path: str | Path, size: int) -> dict[str, Any]:
+    """The root attributes of a truncated file, read as if it had ``size`` bytes ({} if lost)."""
+    import h5py
+
+    try:
+        padded = Padded(path, size)
     except OSError:
-        return False
+        return {}
+    try:
+        with h5py.File(padded, "r") as fh:
+            return {k: fh.attrs[k] for k in fh.attrs}
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError):
+        return {}
+    finally:
+        padded.close()
+
+
+def truncated_message(path: Path, present: int, written: int) -> str:
+    """One line: the file is cut short, and the command that prepares it again."""
+    a = surviving_attrs(path, written)
+    if "source" in a and "workers" in a and "brick" in a:
+        source, out = shlex.quote(str(a["source"])), shlex.quote(str(path))
+        again = f"npr-cluster prep {source} -o {out} --workers {int(a['workers'])}"
+        again += f" --brick {int(a['brick'])}"
+        if str(a.get("dataset", "")):
+            again += f" --dataset {shlex.quote(str(a['dataset']))}"
+    else:
+        again = f"npr-cluster prep INPUT -o {shlex.quote(str(path))} --workers P"
+    return (
+        f"prepared file '{path}' is truncated ({present} of {written} bytes); "
+        f"prepare it again: {again}"
+    )
 
 
 class PreparedFile:
@@ -128,6 +219,9 @@ class PreparedFile:
         try:
             self._fh: Any = h5py.File(self.path, "r")
         except OSError as exc:
+            cut = truncation(exc)
+            if cut is not None:
+                raise UserError(truncated_message(self.path, *cut)) from None
             raise UserError(f"cannot read prepared file '{self.path}': {exc}") from None
         try:
             self.meta = self._read_meta()

@@ -223,6 +223,44 @@ def quantise_texels(
     return s_idx, direction, mbyte
 
 
+def _compute_brick(
+    volume: Volume,
+    meta: VolumeMeta,
+    world: World,
+    info: dict[str, Any],
+    rows: int,
+    slab_done: Callable[[], None],
+) -> Brick:
+    """One brick from its ghosted voxel region, ``rows`` texel rows at a time."""
+    b = meta.brick
+    thresholds = np.asarray(meta.thresholds, dtype=np.float32)
+    lo, hi = np.array(info["lo_xyz"]), np.array(info["hi_xyz"])
+    taps = brick_taps(world, lo, hi, b)
+    scalar = np.empty((b, b, b), np.uint8)
+    direction = np.empty((b, b, b), np.uint8)
+    magnitude = np.empty((b, b, b), np.uint8)
+    for t0 in range(0, b, rows):
+        t1 = min(b, t0 + rows)
+        f, g = resample_fields(volume.data, meta.spacing_zyx, taps, (t0, t1))
+        s, d, m = quantise_texels(f, g, thresholds, meta.magnitude_scale)
+        scalar[t0:t1], direction[t0:t1], magnitude[t0:t1] = s, d, m
+        slab_done()
+    bmin, bmax = block_summary(scalar)
+    origin, step = texel_geometry(lo, hi, b)
+    return Brick(
+        index=int(info["index"]),
+        scalar=scalar,
+        direction=direction,
+        magnitude=magnitude,
+        origin_xyz=origin,
+        step_xyz=step,
+        lo_xyz=lo,
+        hi_xyz=hi,
+        block_min=bmin,
+        block_max=bmax,
+    )
+
+
 def iter_bricks(
     volume: Volume,
     meta: VolumeMeta,
@@ -241,40 +279,21 @@ def iter_bricks(
     world = World(meta.shape_zyx, meta.spacing_zyx)
     b = meta.brick
     rows = max(1, slab_texels // (b * b))
-    thresholds = np.asarray(meta.thresholds, dtype=np.float32)
     nslabs = -(-b // rows)
     chosen = meta.bricks if indices is None else [meta.bricks[i] for i in indices]
     bar = _bar(progress, nslabs * len(chosen), "bricks")
-    done = 0
+    done = [0]
+
+    def slab_done() -> None:
+        bar.update()
+        if tick is not None:
+            done[0] += 1
+            tick(done[0], nslabs * len(chosen))
+
     for info in chosen:
-        lo, hi = np.array(info["lo_xyz"]), np.array(info["hi_xyz"])
-        taps = brick_taps(world, lo, hi, b)
-        scalar = np.empty((b, b, b), np.uint8)
-        direction = np.empty((b, b, b), np.uint8)
-        magnitude = np.empty((b, b, b), np.uint8)
-        for t0 in range(0, b, rows):
-            t1 = min(b, t0 + rows)
-            f, g = resample_fields(volume.data, meta.spacing_zyx, taps, (t0, t1))
-            s, d, m = quantise_texels(f, g, thresholds, meta.magnitude_scale)
-            scalar[t0:t1], direction[t0:t1], magnitude[t0:t1] = s, d, m
-            bar.update()
-            if tick is not None:
-                done += 1
-                tick(done, nslabs * len(chosen))
-        bmin, bmax = block_summary(scalar)
-        origin, step = texel_geometry(lo, hi, b)
-        yield Brick(
-            index=int(info["index"]),
-            scalar=scalar,
-            direction=direction,
-            magnitude=magnitude,
-            origin_xyz=origin,
-            step_xyz=step,
-            lo_xyz=lo,
-            hi_xyz=hi,
-            block_min=bmin,
-            block_max=bmax,
-        )
+        # Built in a function of its own: while this generator waits at the yield it
+        # holds neither the brick nor a slab's temporaries (one brick in memory, not two).
+        yield _compute_brick(volume, meta, world, info, rows, slab_done)
     bar.close()
 
 
