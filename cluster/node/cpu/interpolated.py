@@ -156,25 +156,21 @@ def shade_sample(
     sets = ld_u8(anya, lo * 256 + hi)
     if sets == 0:
         return ar, ag, ab, aa, 0
-    ux, uy, uz = 1.0 - wx, 1.0 - wy, 1.0 - wz
-    w0 = np.float32(ux * uy * uz)
-    w1 = np.float32(wx * uy * uz)
-    w2 = np.float32(ux * wy * uz)
-    w3 = np.float32(wx * wy * uz)
-    w4 = np.float32(ux * uy * wz)
-    w5 = np.float32(wx * uy * wz)
-    w6 = np.float32(ux * wy * wz)
-    w7 = np.float32(wx * wy * wz)
+    one = np.float32(1.0)
+    fx, fy, fz = np.float32(wx), np.float32(wy), np.float32(wz)
+    ux, uy, uz = one - fx, one - fy, one - fz
+    uyz, fyz, uyfz, fyuz = uy * uz, fy * fz, uy * fz, fy * uz
+    w0, w1, w2, w3 = ux * uyz, fx * uyz, ux * fyuz, fx * fyuz
+    w4, w5, w6, w7 = ux * uyfz, fx * uyfz, ux * fyz, fx * fyz
     f32 = np.float32
     s = ((w0 * f32(s0) + w1 * f32(s1)) + (w2 * f32(s2) + w3 * f32(s3))) + (
         (w4 * f32(s4) + w5 * f32(s5)) + (w6 * f32(s6) + w7 * f32(s7))
     )
     si, sf = _entry(min(max(s, np.float32(0.0)), np.float32(255.0)))
-    dr, dg, db = depth_cue_at(geo, depth_on, px, py, pz)
     sets_base = IT_G + nsets * 256 * 4
     z32 = np.float32(0.0)
-    one = np.float32(1.0)
     have = lit = False
+    dr = dg = db = z32
     andv = ndh = z32
     ti = mi = 0
     tf = mf = z32
@@ -186,6 +182,7 @@ def shade_sample(
             continue  # every layer of this set is transparent here
         if not have:
             have = True
+            dr, dg, db = depth_cue_at(geo, depth_on, px, py, pz)
             lit, ndl, andv, ndh, mag = _normal(
                 v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7, itp
             )
