@@ -1,9 +1,11 @@
 """What a prep process holds: no renderer imports, and a peak RSS per rank under the bar.
 
 Each process of ``npr-cluster prep`` (alone, and every rank of ``mpiexec -n 2``)
-writes the modules it imported and its peak RSS (``ru_maxrss``: the most
-resident memory the process ever had, imports, MPI, the input and the bricks
-included) to a file of its own after the command returns.
+writes the modules it imported and its peak RSS (``VmHWM`` of
+/proc/self/status: the most resident memory the process had, imports, MPI,
+the input and the bricks included) to a file of its own after the command
+returns. Not ``ru_maxrss``: it survives exec and would count the forking
+test process.
 """
 
 from __future__ import annotations
@@ -43,11 +45,12 @@ FORBIDDEN = (
 PEAK_MB = 200
 
 PROBE = (
-    "import json, os, resource, sys\n"
+    "import json, os, sys\n"
     "from cluster import cli\n"
     "rc = cli.main(sys.argv[2:])\n"
     "rank = os.environ.get('PMI_RANK', 'alone')\n"
-    "peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+    "status = open('/proc/self/status').read().split('VmHWM:')[1]\n"
+    "peak = int(status.split()[0]) / 1024\n"
     "record = {'rc': rc, 'modules': sorted(sys.modules), 'peak_mb': peak}\n"
     "with open(os.path.join(sys.argv[1], rank + '.json'), 'w') as fh:\n"
     "    json.dump(record, fh)\n"
@@ -60,6 +63,8 @@ def probe(tmp_path: Path, ranks: int, *args: str) -> list[dict]:
     out.mkdir()
     cmd = [sys.executable, "-c", PROBE, str(out), "prep", "builtin:phantom@64"]
     cmd += ["-o", str(tmp_path / "out.h5"), "--quiet", *args]
+    if not Path("/proc/self/status").is_file():
+        need("tools", "no /proc/self/status here (the peak RSS of a process)")
     if ranks:
         if not MPIEXEC.exists():
             need("mpi", f"no mpiexec beside {sys.executable}")
