@@ -21,7 +21,38 @@ import os
 from pathlib import Path
 
 
-class HeldWrites:
+class _Positioned:
+    """A descriptor ``fd`` read and written at ``pos`` in a file of ``size`` bytes:
+    the file-object protocol's position, ``read`` over the subclass's
+    ``readinto``, and ``close``."""
+
+    fd: int
+    pos: int
+    size: int
+
+    def seek(self, offset: int, whence: int = os.SEEK_SET) -> int:
+        base = {os.SEEK_SET: 0, os.SEEK_CUR: self.pos, os.SEEK_END: self.size}[whence]
+        self.pos = base + offset
+        return self.pos
+
+    def tell(self) -> int:
+        return self.pos
+
+    def readinto(self, buf: bytearray | memoryview) -> int:
+        raise NotImplementedError
+
+    def read(self, size: int = -1) -> bytes:
+        buf = bytearray(self.size - self.pos if size < 0 else size)
+        return bytes(buf[: self.readinto(buf)])
+
+    def close(self) -> None:
+        """Close the descriptor (idempotent)."""
+        fd, self.fd = self.fd, -1
+        if fd >= 0:
+            os.close(fd)
+
+
+class HeldWrites(_Positioned):
     """An open file for HDF5 (``read``/``readinto``/``write``/``seek``/``truncate``/``flush``).
 
     Writes go through ``os.pwrite`` until one fails; from then on they are kept
@@ -39,14 +70,6 @@ class HeldWrites:
         self.held: list[tuple[int, bytes]] = []  # (offset, bytes) written after the failure
 
     # The file-object protocol h5py's driver uses.
-    def seek(self, offset: int, whence: int = os.SEEK_SET) -> int:
-        base = {os.SEEK_SET: 0, os.SEEK_CUR: self.pos, os.SEEK_END: self.size}[whence]
-        self.pos = base + offset
-        return self.pos
-
-    def tell(self) -> int:
-        return self.pos
-
     def write(self, data: bytes | bytearray | memoryview) -> int:
         view = memoryview(data).cast("B")
         n = len(view)
@@ -83,10 +106,6 @@ class HeldWrites:
                 out[lo - self.pos : hi - self.pos] = data[lo - start : hi - start]
         self.pos += n
         return n
-
-    def read(self, size: int = -1) -> bytes:
-        buf = bytearray(self.size - self.pos if size < 0 else size)
-        return bytes(buf[: self.readinto(buf)])
 
     def truncate(self, size: int | None = None) -> int:
         size = self.pos if size is None else size
@@ -127,28 +146,14 @@ class HeldWrites:
                 self.error = exc
         self.check()
 
-    def close(self) -> None:
-        """Close the descriptor (idempotent)."""
-        fd, self.fd = self.fd, -1
-        if fd >= 0:
-            os.close(fd)
 
-
-class Padded:
+class Padded(_Positioned):
     """A file read as if it had ``size`` bytes (zeros past its end): HDF5 opens a
     truncated file through it, to read what survived (root attributes)."""
 
     def __init__(self, path: str | Path, size: int) -> None:
         self.fd = os.open(path, os.O_RDONLY)
         self.pos, self.size = 0, size
-
-    def seek(self, offset: int, whence: int = os.SEEK_SET) -> int:
-        base = {os.SEEK_SET: 0, os.SEEK_CUR: self.pos, os.SEEK_END: self.size}[whence]
-        self.pos = base + offset
-        return self.pos
-
-    def tell(self) -> int:
-        return self.pos
 
     def readinto(self, buf: bytearray | memoryview) -> int:
         out = memoryview(buf).cast("B")
@@ -159,10 +164,6 @@ class Padded:
         self.pos += n
         return n
 
-    def read(self, size: int = -1) -> bytes:
-        buf = bytearray(self.size - self.pos if size < 0 else size)
-        return bytes(buf[: self.readinto(buf)])
-
     def write(self, data: bytes) -> int:
         raise OSError(9, "read only")
 
@@ -171,8 +172,3 @@ class Padded:
 
     def flush(self) -> None:
         pass
-
-    def close(self) -> None:
-        fd, self.fd = self.fd, -1
-        if fd >= 0:
-            os.close(fd)
