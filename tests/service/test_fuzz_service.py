@@ -74,7 +74,10 @@ def test_fuzz_keeps_serving_and_frames_unchanged(service):
 
     with Client(service.address, timeout=60) as c:
         hello = c.hello()
-        style = feature_style(hello["volume"]["value_range"])
+        # Two refinement passes, not the default three: frames still finish
+        # over more than one frame boundary (fuzz arrives between passes and
+        # abandons a still half done) at two thirds of the render time.
+        style = {**feature_style(hello["volume"]["value_range"]), "passes": 2}
         c.set_style(style)
         view = c.set_view({"eye": [1.0, 1.5, 2.5], "size": list(SIZE)})["view"]
         style = c.hello()["style"]

@@ -68,6 +68,11 @@ def test_subscriber_that_never_reads_cannot_stall_others(service):
     pid = host_pid(service)
     try:
         with Client(service.address, timeout=60) as c:
+            # One refinement pass per still: each frame request renders and
+            # pushes one 256x256 frame (the bound below is stated per frame)
+            # instead of three passes' worth; the module's style comes back after.
+            passes = c.hello()["style"]["passes"]
+            c.patch_style({"passes": 1})
             base = c.set_view({"eye": [0.5, 0.8, 3.0], "size": [256, 256]})["view"]
             stalled.send_multipart(P.make_request(P.SUBSCRIBE, 1, encoding="raw"))
             assert wait_until(lambda: c.stats()["subscribers"] == 1, 10)
@@ -81,6 +86,7 @@ def test_subscriber_that_never_reads_cannot_stall_others(service):
                 assert image.shape == (256, 256, 3)
             rss1 = rss(pid)
             stats = c.stats()
+            c.patch_style({"passes": passes})
     finally:
         stalled.close(0)
         ctx.term()

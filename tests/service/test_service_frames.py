@@ -4,10 +4,11 @@ One service per parameter (module-scoped), P = 1, 2, 3, 4, 5, 7, 8 workers on
 the tiny builtin:phantom@24 (oversubscribed on purpose). The offline
 reference renders every brick of the *same prepared file* in this process
 with BrickRenderer, composites them serially in visibility order and
-converts with the host's own over-background/8-bit step; frames must agree
-within 1/255 per channel. P = 5 also runs with direct send, whose frames must
-equal binary swap's. P = 2 uses near-native bricks (26^3 for a 24^3 volume)
-and is compared with the unsplit 1-brick render (PSNR, no seam).
+converts with the host's own over-background/8-bit step (one OfflineRenderer
+per service, opened once); frames must agree within 1/255 per channel. P = 5
+also runs with direct send, whose frames must equal binary swap's. P = 2
+uses near-native bricks (26^3 for a 24^3 volume) and is compared with the
+unsplit 1-brick render (PSNR, no seam).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cluster.offline import OfflineRenderer
 from testkit import need
 from testkit.services import (
     MPIEXEC,
@@ -74,13 +76,14 @@ def served(request, npr_cache):
     try:
         address = svc.wait_ready()
         path = resolve(VOLUME, workers, brick, progress=False)
-        with Client(address, timeout=60) as client:
+        with Client(address, timeout=60) as client, OfflineRenderer(path) as offline:
             hello = client.hello()
             client.set_style(feature_style(hello["volume"]["value_range"]))
             yield {
                 "svc": svc,
                 "client": client,
                 "path": path,
+                "offline": offline,
                 "workers": workers,
                 "strategy": strategy,
                 "brick": brick,
@@ -107,7 +110,7 @@ def test_served_frames_equal_offline_render(served, artifacts):
         image, header = client.frame("raw")
         assert header["version"] == reply["version"]
         assert image.shape == (SIZE[1], SIZE[0], 3)
-        expected = render_offline(served["path"], reply["view"], served["style"])
+        expected = render_offline(served["offline"], reply["view"], served["style"])
         diff = np.abs(image.astype(int) - expected.astype(int))
         if diff.max() > 1:
             name = f"served_vs_offline_P{served['workers']}_{served['strategy']}_view{i}"
@@ -129,7 +132,7 @@ def test_odd_image_sizes(served):
         reply = client.set_view({"eye": [1.2, 0.7, 2.4], "size": size})
         image, header = client.frame("raw")
         assert image.shape == (size[1], size[0], 3)
-        expected = render_offline(served["path"], reply["view"], served["style"])
+        expected = render_offline(served["offline"], reply["view"], served["style"])
         assert np.abs(image.astype(int) - expected.astype(int)).max() <= 1, size
 
 

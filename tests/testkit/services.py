@@ -113,15 +113,22 @@ def feature_style(value_range: list[float]) -> dict[str, Any]:
     }
 
 
-def render_offline(path: str | Path, view: dict[str, Any], style: dict[str, Any]) -> np.ndarray:
-    """The frame as ``npr-cluster render`` makes it (its OfflineRenderer), RGB8."""
+def render_offline(source: Any, view: dict[str, Any], style: dict[str, Any]) -> np.ndarray:
+    """The frame as ``npr-cluster render`` makes it (its OfflineRenderer), RGB8.
+
+    ``source`` is a prepared file's path, or an open ``OfflineRenderer`` of one
+    (a test that renders many frames of one file opens it once).
+    """
     from cluster.offline import OfflineRenderer
     from cluster.protocol.pixels import to_rgb8
     from cluster.style import Style, View
 
     st, vw = Style.from_dict(style), View.from_dict(view)
-    with OfflineRenderer(path) as offline:
-        image, palettes = offline.render(st, vw)
+    if isinstance(source, OfflineRenderer):
+        image, palettes = source.render(st, vw)
+    else:
+        with OfflineRenderer(source) as offline:
+            image, palettes = offline.render(st, vw)
     return to_rgb8(image, palettes.background)
 
 
