@@ -7,7 +7,8 @@
   streaming prep and ``mpiexec -n 2`` prep; the three files must be identical
   and the two-rank wall time at most 0.65x the one-process one. Then the
   service (``serve`` under mpiexec, as ``launch`` starts it) on the same
-  unprepared input, up to its first frame: the largest rank's peak RSS.
+  unprepared input, up to its first frame (the default 512^2 view; quick
+  128^2): the largest rank's peak RSS.
 
 Every measurement runs in a fresh wrapper process whose RUSAGE_CHILDREN peak
 is the largest RSS of the command's processes (each rank, not their sum).
@@ -31,6 +32,8 @@ from cluster.client import Client
 from cluster.service.job import ServiceJob
 
 CHUNK = 64
+#: The first frame's size in a quick run (a full run keeps the default view's).
+QUICK_FRAME = 128
 RSS_ONE, RSS_RANK, WALL_RATIO = 0.5, 0.35, 0.65
 
 _WRAPPER = (
@@ -132,7 +135,8 @@ def run(quick: bool = False, workers: int = 8, timeout: float = 7200.0) -> dict:
             m["rss_ratio"] = m["peak_rss_bytes"] / mid_bytes
             mid[key] = m
             files[key] = target.read_bytes()
-        launch = launch_unprepared(d / "mid.h5", d / "cache", workers, brick, timeout)
+        frame = QUICK_FRAME if quick else None
+        launch = launch_unprepared(d / "mid.h5", d / "cache", workers, brick, timeout, frame)
         launch["rss_ratio"] = launch["max_rank_peak_rss_bytes"] / mid_bytes
         cached = list((d / "cache").glob("*.h5"))
         launch["cache_identical"] = (
@@ -153,14 +157,21 @@ def _peak_rss(pid: int) -> int:
     return 0
 
 
-def launch_unprepared(src: Path, cache: Path, workers: int, brick: int, timeout: float) -> dict:
-    """The service (as ``launch`` starts it) on an unprepared input, up to its first frame."""
+def launch_unprepared(
+    src: Path, cache: Path, workers: int, brick: int, timeout: float, frame: int | None = None
+) -> dict:
+    """The service (as ``launch`` starts it) on an unprepared input, up to its first frame.
+
+    ``frame``: that frame's side in pixels (else the default view's).
+    """
     t = time.perf_counter()
     env = {"NPR_CLUSTER_CACHE": str(cache)}
     svc = ServiceJob(src, workers, "--brick", str(brick), deadline_s=timeout, env=env)
     try:
         address = svc.wait_ready(timeout_s=timeout)
         with Client(address, timeout=timeout) as client:
+            if frame is not None:
+                client.set_view({"size": [frame, frame]}, patch=True)
             client.frame()
         first = time.perf_counter() - t
         peaks = {rank: _peak_rss(pid) for rank, pid in ranks_of(svc.pid).items()}
