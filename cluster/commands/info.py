@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from cluster.commands.prep import add_source_arguments
+from cluster.volume.bricksize import describe_bricks, resample_factors, resample_line, texels_zyx
 from cluster.volume.codebook import codebook_errors
 from cluster.volume.fileformat import is_prepared, open_prepared
 from cluster.volume.quantize import value_range
@@ -54,6 +55,7 @@ def describe(target: str, dataset: str | None = None, level: int | None = None) 
                     "hi_xyz",
                 )
             }
+            | {"texels_zyx": list(texels_zyx(m, b))}
             for b in m.bricks
         ]
         return {
@@ -66,6 +68,11 @@ def describe(target: str, dataset: str | None = None, level: int | None = None) 
             "value_range": list(m.value_range),
             "workers": m.workers,
             "brick": m.brick,
+            "brick_request": m.brick_request or None,
+            "memory_per_worker": m.memory_per_worker or None,
+            "bricks_text": describe_bricks(m),
+            "resampled_xyz": list(resample_factors(m)),
+            "resampled": resample_line(m),
             "bricks": bricks,
             "tree": m.tree,
             "mse_lloyd_max": m.mse_lloyd_max,
@@ -149,14 +156,16 @@ def _text(rec: dict[str, Any]) -> str:
         lines += [
             f"  format version    {rec['format_version']}",
             f"  workers           {rec['workers']}",
-            f"  brick             {rec['brick']}^3 texels",
+            f"  bricks            {rec['bricks_text']}",
             f"  MSE Lloyd-Max     {rec['mse_lloyd_max']:.6g}",
             f"  MSE uniform       {rec['mse_uniform']:.6g}",
             f"  codebook error    mean {rec['codebook_mean_error_deg']:.2f} deg, "
             f"max {rec['codebook_max_error_deg']:.2f} deg ({rec['codebook_size']} directions)",
             f"  magnitude scale   {rec['magnitude_scale']:.6g}",
-            "  bricks (voxel range z, y, x; [with ghosts]):",
         ]
+        if rec["resampled"] is not None:
+            lines.append(f"  {rec['resampled']}")
+        lines.append("  bricks (voxel range z, y, x; [with ghosts]; texels z, y, x):")
         for b in rec["bricks"]:
             own = " ".join(
                 f"{lo}:{hi}" for lo, hi in zip(b["voxel_lo_zyx"], b["voxel_hi_zyx"], strict=True)
@@ -164,7 +173,8 @@ def _text(rec: dict[str, Any]) -> str:
             gh = " ".join(
                 f"{lo}:{hi}" for lo, hi in zip(b["ghost_lo_zyx"], b["ghost_hi_zyx"], strict=True)
             )
-            lines.append(f"    {b['index']:3d}  {own}  [{gh}]")
+            tex = " ".join(str(t) for t in b["texels_zyx"])
+            lines.append(f"    {b['index']:3d}  {own}  [{gh}]  {tex}")
     return "\n".join(lines)
 
 

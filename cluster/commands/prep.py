@@ -1,4 +1,4 @@
-"""``npr-cluster prep INPUT -o OUT.h5 --workers P [--brick 256] [--dataset NAME]``."""
+"""``npr-cluster prep INPUT -o OUT.h5 --workers P [--brick 256|native|auto] [--dataset NAME]``."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import os
 import sys
 
 from cluster.errors import check_writable
+from cluster.volume.bricksize import DEFAULT_MEMORY, brick_size, report_prepared, split_texels
 from cluster.volume.prepare import check_params
 from cluster.volume.readers import reads_partially
 from cluster.volume.seriesreaders import load_volume
@@ -20,7 +21,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="INPUT", help="volume file or builtin:phantom[@N]")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.h5", help="prepared file")
     parser.add_argument("--workers", type=int, required=True, metavar="P", help="bricks (>= 1)")
-    parser.add_argument("--brick", type=int, default=256, metavar="B", help="texels per axis")
+    parser.add_argument(
+        "--brick",
+        default="256",
+        metavar="B|native|auto",
+        help="texels per axis of every brick (default 256, ghosts included); native: each "
+        "brick at the input's own resolution; auto: native where it fits --memory-per-worker, "
+        "else the finest resampling that does",
+    )
+    parser.add_argument(
+        "--memory-per-worker",
+        default=DEFAULT_MEMORY,
+        metavar="SIZE",
+        help=f"a worker's memory for its brick, 7 bytes a texel (e.g. 512M; default "
+        f"{DEFAULT_MEMORY}): sizes --brick auto, refuses a larger --brick N or native",
+    )
     add_source_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -49,6 +64,7 @@ def under_mpiexec() -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
+    args.brick = brick_size(args.brick, args.memory_per_worker)
     check_params(args.workers, args.brick)
     if under_mpiexec():
         # deferred: cluster.service.mpi_prep imports mpi4py, which initialises
@@ -63,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if progress and not reads_partially(volume):
         print(f"{args.input}: this format is read whole (no partial reads)", file=sys.stderr)
+    split_texels(args.brick, volume.shape_zyx, volume.spacing_zyx, args.workers)  # fits?
     path = prepare_file(volume, args.output, args.workers, args.brick, progress)
     if progress:
-        print(f"wrote {path} ({args.workers} bricks of {args.brick}^3)", file=sys.stderr)
+        report_prepared(str(path))
     return 0

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from cluster.volume.bricksize import texels_zyx
 from cluster.volume.kdtree import World
 from cluster.volume.prepare import quantise_texels
 from cluster.volume.resample import brick_taps, resample_fields, texel_geometry
@@ -101,7 +102,8 @@ def brick_grid(data: np.ndarray, meta: Any, index: int = 0) -> Grid:
     info = meta.bricks[index]
     lo, hi = np.array(info["lo_xyz"], float), np.array(info["hi_xyz"], float)
     world = World(tuple(meta.shape_zyx), tuple(meta.spacing_zyx))
-    taps = brick_taps(world, lo, hi, meta.brick)
-    f, g = resample_fields(data, tuple(meta.spacing_zyx), taps, (0, meta.brick))
-    origin, step = texel_geometry(lo, hi, meta.brick)
+    shape = texels_zyx(meta, info)
+    taps = brick_taps(world, lo, hi, shape[::-1])
+    f, g = resample_fields(data, tuple(meta.spacing_zyx), taps, (0, shape[0]))
+    origin, step = texel_geometry(lo, hi, shape[::-1])
     return Grid(f, g, origin, step, lo, hi)

@@ -44,6 +44,7 @@ from cluster.service.mpi import (
     send_large,
     send_object,
 )
+from cluster.volume.bricksize import report_prepared
 from cluster.volume.cache import cache_path, lock, used
 from cluster.volume.cachefiles import evict, max_bytes
 from cluster.volume.fileformat import is_prepared, write_bricks
@@ -437,8 +438,5 @@ def main_prep(args: Any) -> int:
     except RankFailed as exc:
         return exc.exit_code  # rank 0 prints the cause
     if rank == 0 and progress:
-        size = MPI.COMM_WORLD.Get_size()
-        print(
-            f"wrote {path} ({args.workers} bricks of {args.brick}^3, {size} ranks)", file=sys.stderr
-        )
+        report_prepared(str(path), f", {MPI.COMM_WORLD.Get_size()} ranks")
     return 0

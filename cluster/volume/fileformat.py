@@ -71,6 +71,10 @@ def _write_meta(fh: h5py.File, meta: VolumeMeta) -> None:
         fh.attrs[key] = float(getattr(meta, key))
     fh.attrs["workers"] = int(meta.workers)
     fh.attrs["brick"] = int(meta.brick)
+    if meta.brick_request:
+        fh.attrs["brick_request"] = str(meta.brick_request)
+    if meta.memory_per_worker:
+        fh.attrs["memory_per_worker"] = int(meta.memory_per_worker)
     fh.attrs["tree"] = json.dumps(meta.tree)
     fh.attrs["bricks"] = json.dumps(meta.bricks)
     group = fh.create_group("meta")
@@ -80,8 +84,8 @@ def _write_meta(fh: h5py.File, meta: VolumeMeta) -> None:
 
 def _write_brick(fh: h5py.File, brick: Brick) -> None:
     group = fh.create_group(f"bricks/{brick.index}")
-    b = brick.scalar.shape[0]
-    chunks = (min(b, 32), b, b)
+    bz, by, bx = brick.scalar.shape
+    chunks = (min(bz, 32), by, bx)
     for key in _BRICK_VOLUMES:
         group.create_dataset(key, data=getattr(brick, key), chunks=chunks, compression=COMPRESSION)
     group.create_dataset("block_min", data=brick.block_min)
@@ -196,7 +200,7 @@ def truncated_message(path: Path, present: int, written: int) -> str:
     if "source" in a and "workers" in a and "brick" in a:
         source, out = shlex.quote(str(a["source"])), shlex.quote(str(path))
         again = f"npr-cluster prep {source} -o {out} --workers {int(a['workers'])}"
-        again += f" --brick {int(a['brick'])}"
+        again += f" --brick {str(a.get('brick_request', '')) or int(a['brick'])}"
         if str(a.get("dataset", "")):
             again += f" --dataset {shlex.quote(str(a['dataset']))}"
     else:
@@ -265,6 +269,8 @@ class PreparedFile:
             radius=float(a["radius"]),
             workers=int(a["workers"]),
             brick=int(a["brick"]),
+            brick_request=str(a.get("brick_request", "")),
+            memory_per_worker=int(a.get("memory_per_worker", 0)),
             tree=json.loads(a["tree"]),
             bricks=json.loads(a["bricks"]),
             thresholds=arrays["thresholds"],

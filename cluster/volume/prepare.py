@@ -21,22 +21,26 @@ import numpy as np
 
 from cluster.errors import UserError
 
+from .bricksize import MAX_BRICK as MAX_BRICK
+from .bricksize import MIN_BRICK as MIN_BRICK
+from .bricksize import BrickSize, BrickSpec, brick_texels, texels_zyx
 from .codebook import NO_GRADIENT, direction_index, directions
 from .kdtree import World, kd_split, world_box
 from .quantize import fine_histogram, lloyd_max, mse, uniform_levels, value_range
 from .resample import block_summary, brick_taps, resample_fields, texel_geometry
 from .types import FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
 
-MIN_BRICK, MAX_BRICK = 8, 1024
 MAGNITUDE_PERCENTILE = 99.9
 MAGNITUDE_SAMPLES = 8_000_000
 SLAB_TEXELS = 1 << 20  # texels per processing slab
 HISTOGRAM_BINS = 256
 
 
-def check_params(workers: int, brick: int) -> None:
+def check_params(workers: int, brick: BrickSpec) -> None:
     if not isinstance(workers, int | np.integer) or workers < 1:
         raise UserError(f"--workers must be an integer >= 1, got {workers}")
+    if isinstance(brick, BrickSize):
+        return  # checked by cluster.volume.bricksize.brick_size
     if not isinstance(brick, int | np.integer) or not MIN_BRICK <= brick <= MAX_BRICK:
         raise UserError(f"--brick must be in [{MIN_BRICK}, {MAX_BRICK}], got {brick}")
 
@@ -133,7 +137,9 @@ def scale_from_magnitudes(m: np.ndarray, percentile: float = MAGNITUDE_PERCENTIL
     return scale if scale > 0 else 1.0
 
 
-def build_meta(volume: Volume, workers: int, brick: int, progress: bool = False) -> VolumeMeta:
+def build_meta(
+    volume: Volume, workers: int, brick: BrickSpec, progress: bool = False
+) -> VolumeMeta:
     """Everything but the voxels (statistics over the whole volume, k-d tree, bricks)."""
     check_params(workers, brick)
     from tqdm import tqdm
@@ -154,19 +160,25 @@ def build_meta(volume: Volume, workers: int, brick: int, progress: bool = False)
 def meta_from_stats(
     volume: Volume,
     workers: int,
-    brick: int,
+    brick: BrickSpec,
     vrange: tuple[float, float],
     q: dict[str, Any],
     scale: float,
 ) -> VolumeMeta:
-    """The meta from the whole-volume statistics (``volume.data`` is not read)."""
+    """The meta from the whole-volume statistics (``volume.data`` is not read).
+
+    ``brick``: texels per axis, or a :class:`BrickSize` (each brick's texels in
+    its record's ``texels_zyx``, see cluster.volume.bricksize).
+    """
     shape = volume.shape_zyx
     world = World(shape, tuple(float(s) for s in volume.spacing_zyx))  # type: ignore[arg-type]
     tree, boxes = kd_split(shape, world.spacing_zyx, workers)
+    extents = [[h - lo for lo, h in zip(vlo, vhi, strict=True)] for vlo, vhi in boxes]
+    texels = brick_texels(brick, extents)
     bricks = []
     for i, (vlo, vhi) in enumerate(boxes):
         lo, hi = world_box(world, vlo, vhi)
-        taps = brick_taps(world, lo, hi, brick)
+        taps = brick_taps(world, lo, hi, texels[i][::-1])
         bricks.append(
             {
                 "index": i,
@@ -176,6 +188,7 @@ def meta_from_stats(
                 "voxel_hi_zyx": list(vhi),
                 "ghost_lo_zyx": [t.lo for t in taps],
                 "ghost_hi_zyx": [t.hi for t in taps],
+                "texels_zyx": list(texels[i]),
             }
         )
     return VolumeMeta(
@@ -194,7 +207,7 @@ def meta_from_stats(
         dref=world.dref,
         radius=world.radius,
         workers=int(workers),
-        brick=int(brick),
+        brick=max(max(t) for t in texels),
         tree=tree,
         bricks=bricks,
         thresholds=q["thresholds"],
@@ -204,6 +217,8 @@ def meta_from_stats(
         name=volume.name,
         source=volume.source,
         dataset=volume.dataset,
+        brick_request=brick.request if isinstance(brick, BrickSize) else str(int(brick)),
+        memory_per_worker=brick.memory if isinstance(brick, BrickSize) else 0,
     )
 
 
@@ -232,21 +247,21 @@ def _compute_brick(
     slab_done: Callable[[], None],
 ) -> Brick:
     """One brick from its ghosted voxel region, ``rows`` texel rows at a time."""
-    b = meta.brick
+    shape = texels_zyx(meta, info)
     thresholds = np.asarray(meta.thresholds, dtype=np.float32)
     lo, hi = np.array(info["lo_xyz"]), np.array(info["hi_xyz"])
-    taps = brick_taps(world, lo, hi, b)
-    scalar = np.empty((b, b, b), np.uint8)
-    direction = np.empty((b, b, b), np.uint8)
-    magnitude = np.empty((b, b, b), np.uint8)
-    for t0 in range(0, b, rows):
-        t1 = min(b, t0 + rows)
+    taps = brick_taps(world, lo, hi, shape[::-1])
+    scalar = np.empty(shape, np.uint8)
+    direction = np.empty(shape, np.uint8)
+    magnitude = np.empty(shape, np.uint8)
+    for t0 in range(0, shape[0], rows):
+        t1 = min(shape[0], t0 + rows)
         f, g = resample_fields(volume.data, meta.spacing_zyx, taps, (t0, t1))
         s, d, m = quantise_texels(f, g, thresholds, meta.magnitude_scale)
         scalar[t0:t1], direction[t0:t1], magnitude[t0:t1] = s, d, m
         slab_done()
     bmin, bmax = block_summary(scalar)
-    origin, step = texel_geometry(lo, hi, b)
+    origin, step = texel_geometry(lo, hi, shape[::-1])
     return Brick(
         index=int(info["index"]),
         scalar=scalar,
@@ -277,27 +292,29 @@ def iter_bricks(
     never the result). ``tick(done, total)`` after each slab of texels.
     """
     world = World(meta.shape_zyx, meta.spacing_zyx)
-    b = meta.brick
-    rows = max(1, slab_texels // (b * b))
-    nslabs = -(-b // rows)
     chosen = meta.bricks if indices is None else [meta.bricks[i] for i in indices]
-    bar = _bar(progress, nslabs * len(chosen), "bricks")
+    shapes = [texels_zyx(meta, info) for info in chosen]
+    rows = [max(1, slab_texels // (t[1] * t[2])) for t in shapes]
+    nslabs = sum(-(-t[0] // r) for t, r in zip(shapes, rows, strict=True))
+    bar = _bar(progress, nslabs, "bricks")
     done = [0]
 
     def slab_done() -> None:
         bar.update()
         if tick is not None:
             done[0] += 1
-            tick(done[0], nslabs * len(chosen))
+            tick(done[0], nslabs)
 
-    for info in chosen:
+    for info, r in zip(chosen, rows, strict=True):
         # Built in a function of its own: while this generator waits at the yield it
         # holds neither the brick nor a slab's temporaries (one brick in memory, not two).
-        yield _compute_brick(volume, meta, world, info, rows, slab_done)
+        yield _compute_brick(volume, meta, world, info, r, slab_done)
     bar.close()
 
 
-def prepare(volume: Volume, workers: int, brick: int = 256, progress: bool = True) -> Prepared:
+def prepare(
+    volume: Volume, workers: int, brick: BrickSpec = 256, progress: bool = True
+) -> Prepared:
     """Prepare a volume in memory: meta plus every brick (see :func:`prepare_file` for big ones)."""
     meta = build_meta(volume, workers, brick, progress)
     return Prepared(meta, list(iter_bricks(volume, meta, progress)))

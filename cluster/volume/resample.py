@@ -1,8 +1,9 @@
 """Central-difference gradients and separable Catmull-Rom resampling.
 
 Conventions (docs/contract.md#conventions, "Bricks and texels"): a brick
-owning the world box ``[lo, hi]`` gets ``B`` texels per axis,
-``step = (hi - lo) / (B - 2)``, ``origin = lo - step / 2``. A texel's value
+owning the world box ``[lo, hi]`` gets ``B`` texels along an axis (``B`` may
+differ between axes: cluster.volume.bricksize), ``step = (hi - lo) / (B - 2)``,
+``origin = lo - step / 2``. A texel's value
 is the input's Catmull-Rom interpolant at its centre (4 taps per axis,
 indices clamped to the volume); gradients are central differences
 ``(f[i+1] - f[i-1]) / (2 s)`` with indices clamped at the volume's faces,
@@ -11,6 +12,7 @@ resampled the same way.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,9 +54,10 @@ class AxisTaps:
 
 
 def texel_geometry(
-    lo_xyz: ArrayLike, hi_xyz: ArrayLike, brick: int
+    lo_xyz: ArrayLike, hi_xyz: ArrayLike, brick: int | Sequence[int]
 ) -> tuple[np.ndarray, np.ndarray]:
-    step = (np.asarray(hi_xyz, float) - np.asarray(lo_xyz, float)) / (brick - 2)
+    """Origin and step (xyz) of a brick of ``brick`` texels per axis (one number, or x, y, z)."""
+    step = (np.asarray(hi_xyz, float) - np.asarray(lo_xyz, float)) / (_texels_xyz(brick) - 2)
     origin = np.asarray(lo_xyz, float) - step / 2
     return origin, step
 
@@ -69,11 +72,17 @@ def axis_taps(world: World, axis_xyz: int, positions: np.ndarray) -> AxisTaps:
     return AxisTaps(idx, w)
 
 
-def brick_taps(world: World, lo_xyz: ArrayLike, hi_xyz: ArrayLike, brick: int) -> list[AxisTaps]:
-    """Taps for every texel axis of a brick, in zyx order."""
+def _texels_xyz(brick: int | Sequence[int]) -> np.ndarray:
+    return np.broadcast_to(np.asarray(brick, dtype=np.int64), (3,))
+
+
+def brick_taps(
+    world: World, lo_xyz: ArrayLike, hi_xyz: ArrayLike, brick: int | Sequence[int]
+) -> list[AxisTaps]:
+    """Taps for every texel axis of a brick (``brick`` texels: one number, or x, y, z); zyx."""
     origin, step = texel_geometry(lo_xyz, hi_xyz, brick)
-    texels = np.arange(brick)
-    return [axis_taps(world, a, origin[a] + texels * step[a]) for a in (2, 1, 0)]
+    n = _texels_xyz(brick)
+    return [axis_taps(world, a, origin[a] + np.arange(n[a]) * step[a]) for a in (2, 1, 0)]
 
 
 def apply_axis(a: np.ndarray, taps: AxisTaps, axis: int, offset: int) -> np.ndarray:
@@ -129,7 +138,7 @@ def resample_fields(
     taps: list[AxisTaps],
     z_range: tuple[int, int],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Texel rows ``z_range`` of one brick: scalar (tz, B, B) and gradient (tz, B, B, 3) xyz.
+    """Texel rows ``z_range`` of one brick: scalar (tz, By, Bx) and gradient (tz, By, Bx, 3) xyz.
 
     Values are float32 before quantisation (used by prepare and by tests).
     """

@@ -24,6 +24,7 @@ import numpy as np
 
 from cluster.errors import UserError, check_writable
 
+from .bricksize import BrickSpec
 from .fileformat import write_bricks
 from .kdtree import World
 from .prepare import (
@@ -274,7 +275,11 @@ def check_range(volume: Volume, lo: float, hi: float) -> None:
 
 
 def stream_meta(
-    volume: Volume, workers: int, brick: int, progress: bool = False, tick: Tick | None = None
+    volume: Volume,
+    workers: int,
+    brick: BrickSpec,
+    progress: bool = False,
+    tick: Tick | None = None,
 ) -> VolumeMeta:
     """:func:`cluster.volume.prepare.build_meta`, reading one slab at a time.
 
@@ -336,7 +341,7 @@ def prepare_stream(
     volume: Volume,
     path: str | Path,
     workers: int,
-    brick: int = 256,
+    brick: BrickSpec = 256,
     progress: bool = True,
     report: Report | None = None,
 ) -> Path:
@@ -356,7 +361,7 @@ def prepare_file(
     volume: Volume,
     path: str | Path,
     workers: int,
-    brick: int = 256,
+    brick: BrickSpec = 256,
     progress: bool = True,
     report: Report | None = None,
 ) -> Path:

@@ -69,6 +69,10 @@ class VolumeMeta:
     name: str = ""
     source: str = ""
     dataset: str | None = None
+    brick_request: str = ""
+    """``prep --brick`` as asked: ``native``, ``auto`` or ``N`` ("": not stated)."""
+    memory_per_worker: int = 0
+    """``prep --memory-per-worker`` in bytes (0: not stated)."""
 
 
 @dataclass
