@@ -61,6 +61,9 @@ class BrickSize:
     def fixed(self) -> int | None:
         return int(self.request) if self.request.isdigit() else None
 
+    def __str__(self) -> str:
+        return self.request
+
 
 BrickSpec = int | BrickSize
 """What the preparation takes: a plain ``N`` (no budget) or a :class:`BrickSize`."""

@@ -200,7 +200,10 @@ def truncated_message(path: Path, present: int, written: int) -> str:
     if "source" in a and "workers" in a and "brick" in a:
         source, out = shlex.quote(str(a["source"])), shlex.quote(str(path))
         again = f"npr-cluster prep {source} -o {out} --workers {int(a['workers'])}"
-        again += f" --brick {str(a.get('brick_request', '')) or int(a['brick'])}"
+        request = str(a.get("brick_request", ""))
+        again += f" --brick {request or int(a['brick'])}"
+        if request in ("native", "auto") and "memory_per_worker" in a:
+            again += f" --memory-per-worker {int(a['memory_per_worker'])}"
         if str(a.get("dataset", "")):
             again += f" --dataset {shlex.quote(str(a['dataset']))}"
     else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shlex
 from pathlib import Path
 
 import h5py
@@ -149,3 +150,20 @@ def test_bad_brick_and_budget_exit_2_with_one_line(capsys, tmp_path, odd, extra,
     assert len(err.strip().splitlines()) == 1 and err.startswith("npr-cluster: ")
     assert message in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.h5"]
+
+
+def test_a_truncated_auto_file_names_the_command_with_its_budget(capsys, tmp_path, odd):
+    out = tmp_path / "out.h5"
+    argv = ["prep", str(odd), "-o", str(out), "--workers", "2", "--brick", "auto"]
+    assert _run(capsys, *argv, "--memory-per-worker", "40K", "--quiet")[0] == 0
+    with open_prepared(out) as pf:
+        want = [b["texels_zyx"] for b in pf.meta.bricks]
+    data = out.read_bytes()
+    out.write_bytes(data[: len(data) * 2 // 3])
+    rc, _, err = _run(capsys, "info", str(out))
+    assert rc == 2
+    command = err.strip().split("prepare it again: ", 1)[1]
+    assert command.endswith("--workers 2 --brick auto --memory-per-worker 40960")
+    assert _run(capsys, *shlex.split(command)[1:], "--quiet")[0] == 0
+    with open_prepared(out) as pf:
+        assert [b["texels_zyx"] for b in pf.meta.bricks] == want

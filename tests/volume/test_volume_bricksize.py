@@ -164,6 +164,7 @@ def test_budgets_that_no_brick_fits_and_bricks_above_the_budget():
     with pytest.raises(UserError, match=r"^--brick 512 needs 896.0 MiB per worker, above"):
         brick_size("512", "512M")
     assert brick_size("256", "512M") == BrickSize("256", 512 << 20)
+    assert f"{brick_size('256', '2G')}^3" == "256^3" and str(brick_size("native", "2G")) == "native"
     vol = odd_volume()
     need = (SHAPE[0] + 2) * (SHAPE[1] + 2) * (SHAPE[2] + 2) * BYTES_PER_TEXEL
     assert build_meta(vol, 1, native(need)).bricks[0]["texels_zyx"] == [25, 31, 21]
