@@ -16,6 +16,8 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+from queue import Empty
+from typing import Any
 
 from cluster.bench import prep_ooc
 from cluster.bench.prep_child import prepare_timed
@@ -44,13 +46,25 @@ def run(
             target=prepare_timed, args=(size, workers, brick, Path(tmp) / "bench.h5", queue)
         )
         proc.start()
-        result = queue.get()
+        result = _result_of(proc, queue)
         proc.join()
     result["loadavg_before"] = list(load_before)
     result["loadavg_after"] = list(os.getloadavg())
     if out_of_core:
         result["out_of_core"] = prep_ooc.run(quick=quick, workers=workers)
     return result
+
+
+def _result_of(proc: Any, queue: Any) -> dict:
+    """The child's result from ``queue``; an error if the child ends without one."""
+    while True:
+        try:
+            return queue.get(timeout=1.0)
+        except Empty:
+            if not proc.is_alive() and queue.empty():
+                raise RuntimeError(
+                    f"bench prep: the prep child ended (exit {proc.exitcode}) without a result"
+                ) from None
 
 
 #: The bars of in-memory prep, stated for a 512^3 volume into 8 bricks.
