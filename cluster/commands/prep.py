@@ -7,10 +7,19 @@ import os
 import sys
 
 from cluster.errors import check_writable
-from cluster.volume.bricksize import DEFAULT_MEMORY, brick_size, report_prepared, split_texels
+from cluster.volume.bricksize import (
+    DEFAULT_MEMORY,
+    brick_size,
+    describe_bricks,
+    report_prepared,
+    resample_line,
+    split_texels,
+)
 from cluster.volume.prepare import check_params
 from cluster.volume.readers import reads_partially
-from cluster.volume.seriesreaders import load_volume
+from cluster.volume.series_file import open_prepared_series
+from cluster.volume.series_prep import prepare_series
+from cluster.volume.seriesreaders import load_volume, open_series
 from cluster.volume.stream import prepare_file
 
 NAME = "prep"
@@ -74,6 +83,13 @@ def run(args: argparse.Namespace) -> int:
         return main_prep(args)
     check_writable(args.output)
     progress = not args.quiet
+    series = open_series(args.input, args.dataset, args.level)
+    if series is not None:
+        split_texels(args.brick, series.shape_zyx, series.spacing_zyx, args.workers)  # fits?
+        path = prepare_series(series, args.output, args.workers, args.brick, progress)
+        if progress:
+            report_series(str(path))
+        return 0
     volume = load_volume(
         args.input, dataset=args.dataset, progress=progress, level=args.level, lazy=True
     )
@@ -84,3 +100,13 @@ def run(args: argparse.Namespace) -> int:
     if progress:
         report_prepared(str(path))
     return 0
+
+
+def report_series(path: str) -> None:
+    """Prep's last lines for a series (stderr): the resampling, then what was written."""
+    with open_prepared_series(path) as ps:
+        meta, steps = ps.meta, ps.steps
+    line = resample_line(meta)
+    if line is not None:
+        print(line, file=sys.stderr)
+    print(f"wrote {path} ({steps} steps, {describe_bricks(meta)})", file=sys.stderr)

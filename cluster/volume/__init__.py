@@ -15,7 +15,10 @@
 
     4-D HDF5 / 4-D NIfTI / OME-Zarr with t / TIFF hyperstack / folder of steps / builtin:series
         | open_series()     seriesreaders.py, seriesformats.py -> VolumeSeries (series.py)
-        v                   T steps of one grid, each read when asked for (step(i))
+        |                   T steps of one grid, each read when asked for (step(i))
+        | prepare_series()  series_prep.py: shared tables from sampled steps, one step at a time
+        v
+    prepared series .h5 (series_file.py: write_series / open_prepared_series)
 
 The file layout and the ``info --json`` keys are documented in docs/format.md.
 """
@@ -28,6 +31,8 @@ from .prepare import prepare
 from .quantize import lloyd_max
 from .readers import load
 from .series import VolumeSeries
+from .series_file import PreparedSeries, open_prepared_series
+from .series_prep import prepare_series
 from .seriesreaders import load_volume, open_series
 from .stream import prepare_file
 from .types import FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
@@ -38,6 +43,7 @@ __all__ = [
     "Brick",
     "Prepared",
     "PreparedFile",
+    "PreparedSeries",
     "Volume",
     "VolumeMeta",
     "VolumeSeries",
@@ -51,9 +57,11 @@ __all__ = [
     "load",
     "load_volume",
     "open_prepared",
+    "open_prepared_series",
     "open_series",
     "prepare",
     "prepare_file",
+    "prepare_series",
     "resolve",
     "write_prepared",
 ]

@@ -33,6 +33,10 @@ _META_ARRAYS = (
     "index_histogram",
 )
 _BRICK_VOLUMES = ("scalar", "direction", "magnitude")
+#: Root ``kind`` attribute and ``format_version`` of a prepared time series
+#: (cluster/volume/series_file.py); a 3-D prepared file has no ``kind``.
+SERIES_KIND = "series"
+SERIES_FORMAT_VERSION = 2
 
 
 @contextlib.contextmanager
@@ -217,6 +221,10 @@ def truncated_message(path: Path, present: int, written: int) -> str:
 class PreparedFile:
     """A prepared file opened lazily: ``.meta`` on open, voxels only via ``.brick(i)``."""
 
+    #: The layout this class reads: a 3-D file (no root ``kind``) of FORMAT_VERSION.
+    KIND = ""
+    VERSION = FORMAT_VERSION
+
     def __init__(self, path: str | Path) -> None:
         import h5py
 
@@ -243,11 +251,14 @@ class PreparedFile:
         a = self._fh.attrs
         if a.get("format") != FORMAT_NAME:
             raise UserError(f"'{self.path}' is not a prepared file (no format={FORMAT_NAME!r})")
+        kind = str(a.get("kind", ""))
+        if kind != self.KIND:
+            raise UserError(kind_mismatch(self.path, kind, a))
         version = int(a["format_version"])
-        if version != FORMAT_VERSION:
+        if version != self.VERSION:
             raise UserError(
                 f"prepared file '{self.path}' has format_version {version}, "
-                f"this program reads {FORMAT_VERSION}; prepare it again"
+                f"this program reads {self.VERSION}; prepare it again"
             )
         arrays = {k: self._fh["meta"][k][()] for k in _META_ARRAYS}
         dataset = str(a["dataset"]) or None
@@ -322,6 +333,19 @@ class PreparedFile:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def kind_mismatch(path: Path, kind: str, attrs: Any) -> str:
+    """One line: a series opened as a 3-D file, or a 3-D file opened as a series."""
+    if kind == SERIES_KIND:
+        return (
+            f"'{path}' is a prepared time series of {int(attrs.get('steps', 0))} steps, "
+            "not one 3-D volume; read it with cluster.volume.open_prepared_series "
+            "(rendering and serving a time series is not supported yet)"
+        )
+    if not kind:
+        return f"'{path}' is a prepared 3-D volume, not a time series; read it with open_prepared"
+    return f"prepared file '{path}' holds {kind!r}, which this program does not read"
 
 
 def open_prepared(path: str | Path) -> PreparedFile:

@@ -187,6 +187,6 @@ def not_supported(series: VolumeSeries) -> str:
     """The one line for code that takes one 3-D volume and was given a series."""
     return (
         f"'{series.source}' is a time series of {series.steps} steps; "
-        "preparing, rendering and serving a time series is not supported yet "
-        "(give one 3-D step)"
+        "rendering and serving a time series is not supported yet "
+        "(npr-cluster prep prepares one in a single process; give one 3-D step)"
     )

@@ -1,6 +1,7 @@
 """Bad time series give one UserError naming the step (index and file) or the
-field; ``info`` describes a series; code that takes one 3-D volume (prep,
-render, resolve) refuses a series in one line, never taking one of its steps."""
+field; ``info`` describes a series; code that takes one 3-D volume (render,
+serve, resolve) refuses a series in one line, never taking one of its steps;
+``prep`` prepares one (in one process; under mpiexec it refuses)."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ import zarr
 from cluster.cli import main
 from cluster.errors import UserError
 from cluster.volume import load_volume, open_series, resolve
+from cluster.volume.series_file import open_prepared_series
 from testkit import need
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -271,19 +273,24 @@ def _sources(tmp_path):
     ]
 
 
-@pytest.mark.parametrize("command", ["prep", "render"])
-def test_commands_refuse_a_series_in_one_line(tmp_path, capsys, command):
+def test_render_refuses_a_series_in_one_line(tmp_path, capsys):
     for src in _sources(tmp_path):
-        if command == "prep":
-            args = ["prep", src, "-o", str(tmp_path / "p.h5"), "--workers", "1", "--quiet"]
-        else:
-            args = ["render", src, "-o", str(tmp_path / "f.png"), "--quiet"]
+        args = ["render", src, "-o", str(tmp_path / "f.png"), "--quiet"]
         assert main(args) == 2, src
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1, err
         assert "is a time series of 3 steps" in err[0]
-        assert "not supported yet" in err[0]
-        assert not (tmp_path / "p.h5").exists() and not (tmp_path / "f.png").exists()
+        assert "rendering and serving a time series is not supported yet" in err[0]
+        assert not (tmp_path / "f.png").exists()
+
+
+def test_prep_of_a_series_writes_a_prepared_series(tmp_path, capsys):
+    for i, src in enumerate(_sources(tmp_path)):
+        out = tmp_path / f"p{i}.h5"
+        args = ["prep", src, "-o", str(out), "--workers", "1", "--brick", "8", "--quiet"]
+        assert main(args) == 0, (src, capsys.readouterr().err)
+        with open_prepared_series(out) as ps:
+            assert ps.steps == 3 and ps.brick(0, 2).scalar.shape == (8, 8, 8)
 
 
 def test_resolve_and_load_volume_refuse_a_series(tmp_path):

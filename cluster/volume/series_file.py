@@ -1,0 +1,232 @@
+"""The prepared time-series file (layout in docs/format.md): atomic writing, lazy reading.
+
+One HDF5 file for T steps of one grid: the root attributes and ``meta/``
+arrays of a 3-D prepared file (one k-d split, one brick geometry, one
+quantiser, magnitude scale and codebook for every step), ``kind = "series"``
+and ``format_version = 2``, the steps' times, and per brick 4-D datasets
+``(T, B, B, B)`` chunked one step at a time, so step ``t`` of brick ``k`` is
+read alone. A reader of the 3-D layout refuses the file (its version), and
+:func:`cluster.volume.open_prepared` names it a series.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cluster.errors import UserError, WriteFailed
+
+from .fileformat import (
+    SERIES_FORMAT_VERSION,
+    SERIES_KIND,
+    PreparedFile,
+    _write_meta,
+    atomic_path,
+    write_failure,
+)
+from .h5files import HeldWrites
+from .types import Brick, VolumeMeta
+
+#: Per-step brick texels: the filter and the texel rows per chunk (one step per
+#: chunk); chosen by measurement (docs/format.md, "Prepared time series").
+SERIES_COMPRESSION: str | None = "gzip"
+SERIES_COMPRESSION_LEVEL: int | None = 1
+SERIES_CHUNK_ROWS = 32
+_FIELDS = ("scalar", "direction", "magnitude")
+_BLOCKS = ("block_min", "block_max")
+_GEOMETRY = ("origin_xyz", "step_xyz", "lo_xyz", "hi_xyz")
+
+
+@dataclass
+class SeriesStep:
+    """One step as the writer takes it: its value range and its bricks (consumed in turn)."""
+
+    value_range: tuple[float, float]
+    bricks: Iterable[Brick]
+
+
+@dataclass
+class Layout:
+    """How per-step texels are stored: an h5py filter name (or None) and texel rows per chunk."""
+
+    compression: str | None = SERIES_COMPRESSION
+    chunk_rows: int = SERIES_CHUNK_ROWS
+    level: int | None = SERIES_COMPRESSION_LEVEL  # gzip's level (other filters: unused)
+
+
+def _create(fh: Any, brick: Brick, steps: int, layout: Layout) -> None:
+    group = fh.create_group(f"bricks/{brick.index}")
+    for key in _FIELDS:
+        shape = getattr(brick, key).shape
+        chunks = (1, min(shape[0], layout.chunk_rows), *shape[1:])
+        opts: dict[str, Any] = {"compression": layout.compression}
+        if layout.compression == "gzip" and layout.level is not None:
+            opts["compression_opts"] = layout.level
+        group.create_dataset(key, (steps, *shape), np.uint8, chunks=chunks, **opts)
+    for key in _BLOCKS:
+        shape = getattr(brick, key).shape
+        group.create_dataset(key, (steps, *shape), np.uint8, chunks=(1, *shape))
+    for key in _GEOMETRY:
+        group.attrs[key] = np.asarray(getattr(brick, key), dtype=np.float64)
+
+
+def _put(fh: Any, t: int, brick: Brick) -> None:
+    group = fh[f"bricks/{brick.index}"]
+    for key in _GEOMETRY:
+        if not np.array_equal(group.attrs[key], np.asarray(getattr(brick, key), np.float64)):
+            raise RuntimeError(f"brick {brick.index} of step {t}: {key} differs from step 0")
+    for key in (*_FIELDS, *_BLOCKS):
+        group[key][t] = getattr(brick, key)
+
+
+def write_series(
+    path: str | Path,
+    meta: VolumeMeta,
+    times: np.ndarray | Sequence[float],
+    steps: Iterable[SeriesStep],
+    sample: Sequence[int],
+    layout: Layout | None = None,
+) -> Path:
+    """Write a prepared series atomically to ``path``, one step (one brick) at a time.
+
+    ``steps`` yields each step in order; ``sample`` names the steps the shared
+    tables were estimated from. As :func:`cluster.volume.fileformat.write_bricks`:
+    a temporary name renamed into place when complete, a refused write is
+    :class:`WriteFailed`, any other failure leaves nothing behind ``path``.
+    """
+    import h5py
+
+    layout = layout or Layout()
+    path = Path(path)
+    count = len(times)
+    held: list[HeldWrites] = []
+    try:
+        with atomic_path(path) as tmp:
+            target = HeldWrites(tmp)
+            held.append(target)
+            try:
+                with h5py.File(target, "w") as fh:
+                    _write_meta(fh, meta)
+                    fh.attrs["format_version"] = SERIES_FORMAT_VERSION
+                    fh.attrs["kind"] = SERIES_KIND
+                    fh.attrs["steps"] = count
+                    fh.attrs["compression"] = layout.compression or "none"
+                    series = fh.create_group("series")
+                    series.create_dataset("times", data=np.asarray(times, np.float64))
+                    series.create_dataset("sample_steps", data=np.asarray(sample, np.int64))
+                    ranges = series.create_dataset("value_range", (count, 2), np.float64)
+                    target.check()
+                    done = 0
+                    for t, step in enumerate(steps):
+                        if t >= count:
+                            raise RuntimeError(f"more steps than the {count} times given")
+                        ranges[t] = step.value_range
+                        written = 0
+                        for brick in step.bricks:
+                            if t == 0:
+                                _create(fh, brick, count, layout)
+                            _put(fh, t, brick)
+                            del brick  # before the next one is computed
+                            target.check()
+                            written += 1
+                        if written != len(meta.bricks):
+                            raise RuntimeError(
+                                f"step {t}: wrote {written} bricks, meta lists {len(meta.bricks)}"
+                            )
+                        done += 1
+                    if done != count:
+                        raise RuntimeError(f"wrote {done} steps, {count} times given")
+                target.sync()
+            finally:
+                target.close()
+    except OSError as exc:
+        raise WriteFailed(write_failure(path, exc, held[0] if held else None)) from None
+    return path
+
+
+class _SeriesHead(PreparedFile):
+    """The shared meta of a series file (the 3-D reader's checks, for the series layout)."""
+
+    KIND = SERIES_KIND
+    VERSION = SERIES_FORMAT_VERSION
+
+
+class PreparedSeries:
+    """A prepared series opened lazily: ``.meta`` (shared by every step), ``.times``,
+    ``.steps`` on open; voxels only via ``.brick(k, t)``."""
+
+    def __init__(self, path: str | Path) -> None:
+        self._head = _SeriesHead(path)
+        self.path, self.meta = self._head.path, self._head.meta
+        fh = self._head._fh
+        try:
+            self.times: np.ndarray = fh["series/times"][()]
+            self.sample_steps: np.ndarray = fh["series/sample_steps"][()]
+            self.step_value_range: np.ndarray = fh["series/value_range"][()]
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            self.close()
+            raise UserError(f"prepared series '{self.path}' is damaged: {exc}") from None
+        self.steps = len(self.times)
+
+    def __len__(self) -> int:
+        return self.steps
+
+    def check_step(self, t: int) -> int:
+        """``t`` as a step index; UserError when it is not one of the series'."""
+        if isinstance(t, bool) or not isinstance(t, int | np.integer):
+            raise UserError(f"'{self.path}': a time index must be an integer, got {t!r}")
+        if not 0 <= int(t) < self.steps:
+            raise UserError(
+                f"'{self.path}': time index {int(t)} is outside the series "
+                f"(steps 0 .. {self.steps - 1})"
+            )
+        return int(t)
+
+    def brick(self, k: int, t: int) -> Brick:
+        """Read brick ``k`` of step ``t`` only (a :class:`Brick` as a 3-D file gives)."""
+        t = self.check_step(t)
+        if not 0 <= k < self.meta.workers:
+            raise UserError(f"brick index must be in [0, {self.meta.workers - 1}], got {k}")
+        try:
+            g = self._head._fh[f"bricks/{k}"]
+            return Brick(
+                index=int(k),
+                scalar=g["scalar"][t],
+                direction=g["direction"][t],
+                magnitude=g["magnitude"][t],
+                origin_xyz=np.asarray(g.attrs["origin_xyz"]),
+                step_xyz=np.asarray(g.attrs["step_xyz"]),
+                lo_xyz=np.asarray(g.attrs["lo_xyz"]),
+                hi_xyz=np.asarray(g.attrs["hi_xyz"]),
+                block_min=g["block_min"][t],
+                block_max=g["block_max"][t],
+            )
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            raise UserError(
+                f"prepared series '{self.path}' is damaged: cannot read brick {k} "
+                f"of step {t}: {exc}"
+            ) from None
+
+    def bricks(self, t: int) -> Iterator[Brick]:
+        """Every brick of step ``t``, in index order."""
+        for k in range(self.meta.workers):
+            yield self.brick(k, t)
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        self._head.close()
+
+    def __enter__(self) -> PreparedSeries:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_prepared_series(path: str | Path) -> PreparedSeries:
+    """Open a prepared series: meta and times now, voxels only through ``.brick(k, t)``."""
+    return PreparedSeries(path)
