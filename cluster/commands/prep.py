@@ -78,9 +78,9 @@ def run(args: argparse.Namespace) -> int:
     if under_mpiexec():
         # deferred: cluster.service.mpi_prep imports mpi4py, which initialises
         # MPI; only a prep started under mpiexec may do that.
-        from cluster.service.mpi_prep import main_prep
+        from cluster.service.mpi_series_prep import main_prep_any
 
-        return main_prep(args)
+        return main_prep_any(args)
     check_writable(args.output)
     progress = not args.quiet
     series = open_series(args.input, args.dataset, args.level)

@@ -312,12 +312,7 @@ def prepare_parallel(
         if opener is not None:  # a Volume from elsewhere (tests: storage that fails)
             opened["volume"] = opener()
         else:
-            series = open_series(input_arg, dataset, level)
-            if series is not None:
-                raise UserError(
-                    f"'{series.source}' is a time series of {series.steps} steps; prep under "
-                    "mpiexec does not prepare a series yet: run npr-cluster prep without mpiexec"
-                )
+            # a time series is refused in one line (prep routes one to mpi_series_prep)
             opened["volume"] = load_volume(input_arg, dataset=dataset, level=level, lazy=True)
         error = None
     except Exception as exc:

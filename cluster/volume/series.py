@@ -188,5 +188,5 @@ def not_supported(series: VolumeSeries) -> str:
     return (
         f"'{series.source}' is a time series of {series.steps} steps; "
         "rendering and serving a time series is not supported yet "
-        "(npr-cluster prep prepares one in a single process; give one 3-D step)"
+        "(npr-cluster prep prepares one; give one 3-D step)"
     )

@@ -57,7 +57,7 @@ def _grid(series: VolumeSeries) -> Volume:
 
 
 def series_stats(
-    series: VolumeSeries, sample: list[int], tick: Any = None
+    series: VolumeSeries, sample: list[int]
 ) -> tuple[tuple[float, float], dict[str, Any], float]:
     """Value range, quantiser and magnitude scale over the sampled steps.
 
@@ -67,27 +67,49 @@ def series_stats(
     MAGNITUDE_SAMPLES. Integers of <= 2 bytes read each sampled step once,
     other dtypes twice (the pooled range first, then the counts).
     """
-    grid = _grid(series)
-    world = World(series.shape_zyx, series.spacing_zyx)
-    slabs = slab_ranges(series.shape_zyx)
-    share = len(sample)
-    noop = tick or (lambda: None)
     vrange = None
     if not one_pass(series.dtype):
         r = SlabStats()
         for t in sample:
-            r.merge(range_pass(series.step(t), slabs, noop))
-        check_range(grid, r.lo, r.hi)
-        vrange = (r.lo, r.hi)
+            r.merge(step_range(series, t))
+        vrange = pooled_range(series, r)
     merged = SlabStats()
-    for i, t in enumerate(sample):
-        part = count_pass(series.step(t), slabs, world, vrange, noop)
-        mags = np.concatenate(part.mags)
-        if share > 1 and len(mags) * share > MAGNITUDE_SAMPLES:
-            mags = mags[i::share].copy()  # a view would keep the step's whole lattice
-        part.mags = [mags]
-        merged.merge(part)
-    return finish_stats(grid, world, merged, vrange)
+    for i in range(len(sample)):
+        merged.merge(step_counts(series, sample, i, vrange))
+    return finish_series(series, merged, vrange)
+
+
+def step_range(series: VolumeSeries, t: int) -> SlabStats:
+    """Min and max of step ``t`` (the first pass for dtypes counted over a range)."""
+    return range_pass(series.step(t), slab_ranges(series.shape_zyx), lambda: None)
+
+
+def pooled_range(series: VolumeSeries, merged: SlabStats) -> tuple[float, float]:
+    check_range(_grid(series), merged.lo, merged.hi)
+    return (merged.lo, merged.hi)
+
+
+def step_counts(
+    series: VolumeSeries, sample: list[int], i: int, vrange: tuple[float, float] | None
+) -> SlabStats:
+    """Counts and thinned lattice magnitudes of sampled step ``sample[i]`` (any order of
+    ``i`` merges to the same statistics: counts add, the percentile ignores order)."""
+    world = World(series.shape_zyx, series.spacing_zyx)
+    step = series.step(sample[i])
+    part = count_pass(step, slab_ranges(series.shape_zyx), world, vrange, lambda: None)
+    mags = np.concatenate(part.mags)
+    share = len(sample)
+    if share > 1 and len(mags) * share > MAGNITUDE_SAMPLES:
+        mags = mags[i::share].copy()  # a view would keep the step's whole lattice
+    part.mags = [mags]
+    return part
+
+
+def finish_series(
+    series: VolumeSeries, merged: SlabStats, vrange: tuple[float, float] | None
+) -> tuple[tuple[float, float], dict[str, Any], float]:
+    world = World(series.shape_zyx, series.spacing_zyx)
+    return finish_stats(_grid(series), world, merged, vrange)
 
 
 def series_meta(series: VolumeSeries, workers: int, brick: int, sample: list[int]) -> VolumeMeta:
@@ -97,15 +119,18 @@ def series_meta(series: VolumeSeries, workers: int, brick: int, sample: list[int
     return meta_from_stats(_grid(series), workers, brick, vrange, q, scale)
 
 
+def step_bricks(series: VolumeSeries, meta: VolumeMeta, t: int) -> SeriesStep:
+    """Step ``t`` read, its value range, and its bricks computed one at a time when iterated."""
+    volume = series.step(t)
+    vrange = (float(volume.data.min()), float(volume.data.max()))
+    return SeriesStep(vrange, iter_bricks(volume, meta, slab_texels=STREAM_SLAB_TEXELS))
+
+
 def _steps(
     series: VolumeSeries, meta: VolumeMeta, bar: Any, report: Report | None
 ) -> Iterator[SeriesStep]:
     for t in range(series.steps):
-        volume = series.step(t)
-        data = volume.data
-        vrange = (float(data.min()), float(data.max()))
-        yield SeriesStep(vrange, iter_bricks(volume, meta, slab_texels=STREAM_SLAB_TEXELS))
-        del volume, data  # the writer has consumed this step's bricks
+        yield step_bricks(series, meta, t)  # the writer consumes its bricks before the next
         bar.update()
         if report is not None:
             report(0.1 + 0.9 * (t + 1) / series.steps, "preparing the series: steps")

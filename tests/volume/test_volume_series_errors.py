@@ -1,7 +1,7 @@
 """Bad time series give one UserError naming the step (index and file) or the
 field; ``info`` describes a series; code that takes one 3-D volume (render,
 serve, resolve) refuses a series in one line, never taking one of its steps;
-``prep`` prepares one (in one process; under mpiexec it refuses)."""
+``prep`` prepares one (in one process, or with the ranks of mpiexec sharing the steps)."""
 
 from __future__ import annotations
 
@@ -302,19 +302,41 @@ def test_resolve_and_load_volume_refuse_a_series(tmp_path):
     assert load_volume("builtin:phantom@8").shape_zyx == (8, 8, 8)
 
 
-def test_prep_under_mpiexec_refuses_a_series_in_one_line(tmp_path):
+def _mpi_prep(src, out, ranks, *extra):
     if not MPIEXEC.exists():
         need("mpi", f"no mpiexec beside {sys.executable}")
-    src = _h5(tmp_path / "s.h5", np.zeros((3, 4, 5, 6), np.uint8))
-    out = tmp_path / "p.h5"
-    cmd = [str(MPIEXEC), "-launcher", "fork", "-n", "2", sys.executable, "-m", "cluster.cli"]
-    cmd += ["prep", str(src), "-o", str(out), "--workers", "2", "--quiet"]
+    cmd = [str(MPIEXEC), "-launcher", "fork", "-n", str(ranks), sys.executable, "-m", "cluster.cli"]
+    cmd += ["prep", str(src), "-o", str(out), "--workers", "3", "--brick", "8", "--quiet", *extra]
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_prep_under_mpiexec_shares_the_steps_and_writes_the_same_bytes(tmp_path, ranks):
+    # float32 (two statistics passes), 12 steps (8 sampled, shared between the ranks)
+    rng = np.random.default_rng(5)
+    src = _h5(tmp_path / "s.h5", rng.normal(size=(12, 9, 10, 11)).astype(np.float32))
+    alone = tmp_path / "alone.h5"
+    args = ["prep", str(src), "-o", str(alone), "--workers", "3", "--brick", "8", "--quiet"]
+    assert main(args) == 0
+    out = tmp_path / "p.h5"
+    proc = _mpi_prep(src, out, ranks)
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_bytes() == alone.read_bytes()
+
+
+def test_prep_under_mpiexec_a_bad_step_is_one_line_and_nothing_left(tmp_path):
+    rng = np.random.default_rng(6)
+    arrays = [rng.normal(size=(9, 10, 11)).astype(np.float32) for _ in range(12)]
+    arrays[1][2, 3, 4] = np.nan  # step 1 is not sampled: rank 1 finds it while writing
+    folder = _folder(tmp_path, arrays)
+    out = tmp_path / "p.h5"
+    proc = _mpi_prep(folder, out, 2)
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and "is a time series of 3 steps" in lines[0], proc.stderr
-    assert not out.exists()
+    assert len(lines) == 1 and "rank 1: step 1 (" in lines[0] and "NaN" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists() and not [p for p in tmp_path.iterdir() if p.suffix == ".tmp"]
 
 
 def test_serve_refuses_a_series_on_every_rank(tmp_path):
