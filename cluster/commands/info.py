@@ -18,6 +18,7 @@ from cluster.volume.fileformat import is_prepared, open_prepared
 from cluster.volume.quantize import value_range
 from cluster.volume.readers import is_builtin, load
 from cluster.volume.series import VolumeSeries, uniform_step
+from cluster.volume.series_file import is_prepared_series, open_prepared_series
 from cluster.volume.seriesreaders import open_series
 
 NAME = "info"
@@ -39,8 +40,18 @@ def describe(target: str, dataset: str | None = None, level: int | None = None) 
     from pathlib import Path
 
     if not is_builtin(target) and is_prepared(Path(target)):
-        with open_prepared(target) as pf:
-            m = pf.meta
+        steps: dict[str, Any] = {}
+        if is_prepared_series(target):
+            with open_prepared_series(target) as ps:
+                m = ps.meta
+                steps = {
+                    "steps": ps.steps,
+                    "times": [float(t) for t in ps.times],
+                    "sample_steps": [int(t) for t in ps.sample_steps],
+                }
+        else:
+            with open_prepared(target) as pf:
+                m = pf.meta
         mean_err, max_err = codebook_errors(np.asarray(m.directions))
         bricks = [
             {
@@ -87,7 +98,7 @@ def describe(target: str, dataset: str | None = None, level: int | None = None) 
             "scale": m.scale,
             "source": m.source,
             "dataset": m.dataset,
-        }
+        } | steps
     series = open_series(target, dataset, level)
     if series is not None:
         return describe_series(series, str(target))
@@ -145,8 +156,9 @@ def _series_text(rec: dict[str, Any]) -> str:
 def _text(rec: dict[str, Any]) -> str:
     if rec["kind"] == "series":
         return _series_text(rec)
+    what = f"time series of {rec['steps']} steps" if "steps" in rec else "volume"
     lines = [
-        f"{rec['path']}: {rec['kind']} volume",
+        f"{rec['path']}: {rec['kind']} {what}",
         f"  shape (z, y, x)   {tuple(rec['shape_zyx'])}",
         f"  dtype             {rec['dtype']}",
         f"  spacing (z, y, x) {tuple(rec['spacing_zyx'])}",
@@ -156,6 +168,14 @@ def _text(rec: dict[str, Any]) -> str:
         lines += [
             f"  format version    {rec['format_version']}",
             f"  workers           {rec['workers']}",
+        ]
+        if "steps" in rec:
+            lines += [
+                f"  steps             {rec['steps']}, times {rec['times'][0]:g} .. "
+                f"{rec['times'][-1]:g}",
+                f"  tables from steps {rec['sample_steps']} (shared by every step)",
+            ]
+        lines += [
             f"  bricks            {rec['bricks_text']}",
             f"  MSE Lloyd-Max     {rec['mse_lloyd_max']:.6g}",
             f"  MSE uniform       {rec['mse_uniform']:.6g}",

@@ -230,3 +230,14 @@ class PreparedSeries:
 def open_prepared_series(path: str | Path) -> PreparedSeries:
     """Open a prepared series: meta and times now, voxels only through ``.brick(k, t)``."""
     return PreparedSeries(path)
+
+
+def is_prepared_series(path: str | Path) -> bool:
+    """True when ``path`` is a prepared file of the series layout (root ``kind = "series"``)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as fh:
+            return bool(fh.attrs.get("kind") == SERIES_KIND)
+    except OSError:
+        return False

@@ -4,6 +4,7 @@ read alone, the 3-D reader refusing the file, interrupted writes leaving nothing
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import shutil
 import subprocess
@@ -284,3 +285,15 @@ def test_native_bricks_keep_each_bricks_own_shape(tmp_path):
         assert ps.meta.bricks == pf.meta.bricks
         for k in range(3):
             assert ps.brick(k, 2).scalar.shape == pf.brick(k).scalar.shape
+
+
+def test_info_describes_a_prepared_series(tmp_path, capsys):
+    out = _prep(tmp_path, "builtin:series@24:12")
+    assert main(["info", str(out), "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["kind"] == "prepared" and rec["format_version"] == 2
+    assert rec["steps"] == 12 and rec["times"] == list(range(12))
+    assert rec["sample_steps"] == sample_steps(12) and rec["workers"] == 2
+    assert main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "prepared time series of 12 steps" in text and "steps             12" in text
