@@ -1,7 +1,8 @@
 """Time series as input: each kind, written by its community's library, reads to
 the same steps and times as the same data written as one 4-D HDF5 dataset; steps
 are read one at a time on demand; folders go in natural name order; the built-in
-series is deterministic and its blobs move, merge and split."""
+series is deterministic and its blobs move, merge and split; each kind prepares
+to the same prepared series as the 4-D HDF5."""
 
 from __future__ import annotations
 
@@ -16,8 +17,9 @@ import tifffile
 import zarr
 from scipy import ndimage
 
+from cluster.cli import main
 from cluster.errors import UserError
-from cluster.volume import open_series
+from cluster.volume import open_prepared_series, open_series
 from cluster.volume.phantom import series_blobs
 
 T, SHAPE = 4, (5, 6, 7)
@@ -144,6 +146,31 @@ def test_each_kind_reads_as_the_4d_hdf5(tmp_path, kind):
     for t in range(T):
         np.testing.assert_array_equal(got.step(t).data, ref.step(t).data)
         np.testing.assert_array_equal(got.step(t).data, arr[t])
+
+
+@pytest.mark.parametrize("kind", sorted(WRITERS))
+def test_each_kind_prepares_as_the_4d_hdf5(tmp_path, kind):
+    """The prepared series of each kind equals the 4-D HDF5's: tables, times, every brick."""
+    arr = _steps()
+    files = {}
+    for name, src in (
+        ("ref", _hdf5(tmp_path / "ref.h5", arr)),
+        (kind, WRITERS[kind](tmp_path, arr)),
+    ):
+        files[name] = tmp_path / f"{name}.prepared.h5"
+        args = ["prep", str(src), "-o", str(files[name]), "--workers", "2", "--brick", "8"]
+        assert main([*args, "--quiet"]) == 0
+    with open_prepared_series(files["ref"]) as ref, open_prepared_series(files[kind]) as got:
+        np.testing.assert_allclose(got.times, ref.times)
+        for key in ("levels", "thresholds", "histogram", "index_histogram"):
+            np.testing.assert_array_equal(getattr(got.meta, key), getattr(ref.meta, key))
+        assert got.meta.magnitude_scale == ref.meta.magnitude_scale
+        assert got.meta.bricks == ref.meta.bricks and got.meta.tree == ref.meta.tree
+        for t in range(T):
+            for k in range(2):
+                a, b = got.brick(k, t), ref.brick(k, t)
+                for key in ("scalar", "direction", "magnitude", "block_min", "block_max"):
+                    np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
 
 
 def test_times_default_to_step_indices(tmp_path):
