@@ -39,8 +39,8 @@ from cluster.volume.prepare import check_params, meta_from_stats
 from cluster.volume.series import VolumeSeries
 from cluster.volume.series_file import SeriesStep, open_prepared_series, write_series
 from cluster.volume.series_prep import (
-    _grid,
     finish_series,
+    grid_volume,
     pooled_range,
     sample_steps,
     step_bricks,
@@ -106,7 +106,7 @@ def _meta(comm: MPI.Comm, series: VolumeSeries, workers: int, brick: Any) -> Any
 
     def finish(parts: list[list[tuple[int, SlabStats]]]) -> Any:
         vr, q, scale = finish_series(series, _merged(parts), vrange)
-        return meta_from_stats(_grid(series), workers, brick, vr, q, scale)
+        return meta_from_stats(grid_volume(series), workers, brick, vr, q, scale)
 
     return _agree(comm, lambda: [(i, step_counts(series, sample, i, vrange)) for i in mine], finish)
 

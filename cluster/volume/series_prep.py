@@ -50,7 +50,7 @@ def sample_steps(steps: int, count: int = SAMPLE_STEPS) -> list[int]:
     return sorted({int(round(v)) for v in np.linspace(0, steps - 1, n)})
 
 
-def _grid(series: VolumeSeries) -> Volume:
+def grid_volume(series: VolumeSeries) -> Volume:
     """A voxel-less stand-in with the series' grid (shape, dtype, spacing, names)."""
     empty = np.broadcast_to(np.zeros((), series.dtype), series.shape_zyx)
     return Volume(empty, series.spacing_zyx, series.name, series.source, series.dataset)
@@ -85,7 +85,7 @@ def step_range(series: VolumeSeries, t: int) -> SlabStats:
 
 
 def pooled_range(series: VolumeSeries, merged: SlabStats) -> tuple[float, float]:
-    check_range(_grid(series), merged.lo, merged.hi)
+    check_range(grid_volume(series), merged.lo, merged.hi)
     return (merged.lo, merged.hi)
 
 
@@ -109,14 +109,14 @@ def finish_series(
     series: VolumeSeries, merged: SlabStats, vrange: tuple[float, float] | None
 ) -> tuple[tuple[float, float], dict[str, Any], float]:
     world = World(series.shape_zyx, series.spacing_zyx)
-    return finish_stats(_grid(series), world, merged, vrange)
+    return finish_stats(grid_volume(series), world, merged, vrange)
 
 
 def series_meta(series: VolumeSeries, workers: int, brick: int, sample: list[int]) -> VolumeMeta:
     """The meta every step shares (statistics over ``sample``; no step held after)."""
     check_params(workers, brick)
     vrange, q, scale = series_stats(series, sample)
-    return meta_from_stats(_grid(series), workers, brick, vrange, q, scale)
+    return meta_from_stats(grid_volume(series), workers, brick, vrange, q, scale)
 
 
 def step_bricks(series: VolumeSeries, meta: VolumeMeta, t: int) -> SeriesStep:
