@@ -218,7 +218,11 @@ def meta_from_stats(
         source=volume.source,
         dataset=volume.dataset,
         brick_request=brick.request if isinstance(brick, BrickSize) else str(int(brick)),
-        memory_per_worker=brick.memory if isinstance(brick, BrickSize) else 0,
+        # The budget shapes the bricks only for native and auto: a file of --brick N
+        # does not depend on it (and equals the one prepare(volume, P, N) writes).
+        memory_per_worker=brick.memory
+        if isinstance(brick, BrickSize) and brick.fixed is None
+        else 0,
     )
 
 

@@ -116,7 +116,9 @@ def test_files_without_the_brick_fields_still_read(capsys, tmp_path, odd):
     assert _run(capsys, "prep", str(odd), "-o", str(out), "--workers", "2", "--brick", "12",
                 "--quiet")[0] == 0  # fmt: skip
     with h5py.File(out, "r+") as fh:
-        del fh.attrs["brick_request"], fh.attrs["memory_per_worker"]
+        # --brick N: the budget does not shape the bricks and is not stored
+        assert "memory_per_worker" not in fh.attrs
+        del fh.attrs["brick_request"]
         bricks = json.loads(fh.attrs["bricks"])
         for b in bricks:
             del b["texels_zyx"]
