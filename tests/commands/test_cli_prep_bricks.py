@@ -105,8 +105,8 @@ def test_auto_within_a_budget(capsys, tmp_path, odd):
 
 def test_upsampled_bricks_say_nothing(capsys, tmp_path, odd):
     out = tmp_path / "out.h5"
-    rc, _, err = _run(capsys, "prep", str(odd), "-o", str(out), "--workers", "2")
-    assert rc == 0 and "resampled" not in err and "2 bricks of 256^3" in err
+    rc, _, err = _run(capsys, "prep", str(odd), "-o", str(out), "--workers", "2", "--brick", "48")
+    assert rc == 0 and "resampled" not in err and "2 bricks of 48^3" in err
     rec, _ = _info(capsys, out)
     assert rec["resampled"] is None and max(rec["resampled_xyz"]) < 1
 

@@ -85,7 +85,8 @@ def test_a_series_file_is_never_taken_for_a_3d_file(tmp_path):
         resolve(str(out), 2, 16, progress=False)
     assert open_series(out) is None  # nor for an input series
     flat = tmp_path / "flat.h5"
-    assert main(["prep", "builtin:phantom@16", "-o", str(flat), "--workers", "2", "--quiet"]) == 0
+    args = ["prep", "builtin:phantom@16", "-o", str(flat), "--workers", "2", "--brick", "16"]
+    assert main([*args, "--quiet"]) == 0
     with pytest.raises(UserError, match="is a prepared 3-D volume, not a time series"):
         open_prepared_series(flat)
 
