@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import contextlib
 import sys
-import traceback
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -34,15 +33,20 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
-from cluster.compositing.waiting import Backoff
 from cluster.errors import UserError, check_writable
 from cluster.service.mpi import (
     bcast_command,
     collect_objects,
-    poll_object,
     receive_large,
     send_large,
     send_object,
+)
+from cluster.service.mpi_outcome import (
+    TAG_ASK,
+    RankFailed,
+    decide,
+    describe_failure,
+    wait_ask,
 )
 from cluster.volume.bricksize import report_prepared
 from cluster.volume.cache import cache_path, lock, used
@@ -68,32 +72,11 @@ from cluster.volume.stream import (
 )
 
 TAG_STATS = 41  # rank -> 0: (SlabStats | None, error | None)
-TAG_ASK = 42  # 0 -> rank: brick index wanted next, or -1: stop
 TAG_BRICK = 43  # rank -> 0: (Brick | None, error | None)
-
-
-class RankFailed(UserError):
-    """This rank stops because another one failed (rank 0 prints the cause).
-
-    ``exit_code`` is rank 0's (1: the output could not be stored, 2: bad input).
-    """
-
-    def __init__(self, message: str, exit_code: int = 2) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
 
 
 class PreparationFailed(UserError):
     """Rank 0: the ranks' preparation failed, and every rank knows (the cause is the message)."""
-
-
-def _describe(exc: BaseException) -> str:
-    if isinstance(exc, UserError):
-        return str(exc)
-    if isinstance(exc, MemoryError):
-        return "out of memory"
-    last = traceback.format_exception_only(type(exc), exc)[-1].strip()
-    return f"internal failure: {last}"
 
 
 def _share(items: list[Any], rank: int, size: int) -> list[Any]:
@@ -136,7 +119,7 @@ def _statistics(
         try:
             local, error = compute(), None
         except Exception as exc:  # reported by rank 0, then every rank stops
-            local, error = None, f"rank {rank}: {_describe(exc)}"
+            local, error = None, f"rank {rank}: {describe_failure(exc)}"
         if rank != 0:
             send_object(comm, (local, error), 0, TAG_STATS)
             return []
@@ -145,23 +128,7 @@ def _statistics(
         return parts
 
     def agree(parts: list[Any], merge: Any) -> Any:
-        """Rank 0 merges or finds the first error; every rank gets the outcome."""
-        message: dict[str, Any] = {}
-        if rank == 0:
-            errors = [e for _, e in parts if e]
-            if errors:
-                message = {"error": errors[0]}
-            else:
-                try:
-                    message = {"value": merge([p for p, _ in parts])}
-                except Exception as exc:
-                    message = {"error": f"rank 0: {_describe(exc)}"}
-        message = bcast_command(comm, message)
-        if "error" in message:
-            if rank == 0:
-                raise UserError(message["error"])
-            raise RankFailed(message["error"])
-        return message["value"]
+        return decide(comm, parts, merge)
 
     def merged(parts: list[SlabStats]) -> SlabStats:
         total = SlabStats()
@@ -203,26 +170,17 @@ def _serve_bricks(comm: MPI.Comm, volume: Any, meta: Any, skip_root: bool) -> No
         try:
             result: tuple[Any, str | None] = (next(bricks), None)
         except Exception as exc:
-            result = (None, f"rank {rank}: brick {i}: {_describe(exc)}")
-        want = _wait_ask(comm)
+            result = (None, f"rank {rank}: brick {i}: {describe_failure(exc)}")
+        want = wait_ask(comm)
         if want < 0:
             raise RankFailed("stopped by rank 0", -want)
         send_large(comm, result, 0, TAG_BRICK)  # no copy of the brick: one in memory
         if result[1] is not None:
             raise RankFailed(result[1])
         del result  # before the next brick is computed: one brick in memory
-    final = _wait_ask(comm)  # the final word: -(exit status) failed, else done
+    final = wait_ask(comm)  # the final word: -(exit status) failed, else done
     if final < 0:
         raise RankFailed("stopped by rank 0", -final)
-
-
-def _wait_ask(comm: MPI.Comm) -> int:
-    backoff = Backoff(cap=20e-3)
-    while True:
-        ok, obj, _ = poll_object(comm, 0, TAG_ASK)
-        if ok:
-            return int(obj)
-        backoff.sleep()
 
 
 def _write_bricks(
@@ -316,7 +274,7 @@ def prepare_parallel(
             opened["volume"] = load_volume(input_arg, dataset=dataset, level=level, lazy=True)
         error = None
     except Exception as exc:
-        error = f"rank {rank}: {_describe(exc)}" if rank else _describe(exc)
+        error = f"rank {rank}: {describe_failure(exc)}" if rank else describe_failure(exc)
     # Everyone agrees the input opens (and the output is writable) before any work.
     if rank != 0:
         send_object(comm, (None, error), 0, TAG_STATS)
@@ -407,7 +365,7 @@ def prepare_for_service(
         try:
             prepare(target)
         except Exception as exc:
-            raise PreparationFailed(_describe(exc)) from exc
+            raise PreparationFailed(describe_failure(exc)) from exc
     evict(max_bytes(), keep=[target])
     size = comm.Get_size()
     print(f"npr-cluster serve: prepared {target} on {size} ranks", file=sys.stderr, flush=True)

@@ -27,13 +27,19 @@ from mpi4py import MPI
 
 from cluster.errors import UserError, check_writable
 from cluster.service.mpi import (
-    bcast_command,
     collect_objects,
     receive_large,
     send_large,
     send_object,
 )
-from cluster.service.mpi_prep import RankFailed, _describe, _wait_ask, main_prep
+from cluster.service.mpi_outcome import (
+    TAG_ASK,
+    RankFailed,
+    decide,
+    describe_failure,
+    wait_ask,
+)
+from cluster.service.mpi_prep import main_prep
 from cluster.volume.bricksize import describe_bricks, resample_line
 from cluster.volume.prepare import check_params, meta_from_stats
 from cluster.volume.series import VolumeSeries
@@ -52,7 +58,6 @@ from cluster.volume.stream import SlabStats, one_pass
 from cluster.volume.types import Brick
 
 TAG_PARTS = 51  # rank -> 0: (list of (i, SlabStats) | None, error | None)
-TAG_ASK = 42  # 0 -> rank: the brick wanted next, or -(exit status): stop (as mpi_prep)
 TAG_BRICK = 53  # rank -> 0: (Brick | None, step value range | None, error | None)
 
 
@@ -62,27 +67,15 @@ def _agree(comm: MPI.Comm, compute: Any, merge: Any) -> Any:
     try:
         local, error = compute(), None
     except Exception as exc:
-        local, error = None, f"rank {rank}: {_describe(exc)}" if rank else _describe(exc)
-    message: dict[str, Any] = {}
+        local, error = (
+            None,
+            f"rank {rank}: {describe_failure(exc)}" if rank else describe_failure(exc),
+        )
     if rank != 0:
         send_object(comm, (local, error), 0, TAG_PARTS)
-    else:
-        got = collect_objects(comm, list(range(1, size)), TAG_PARTS)
-        parts = [(local, error)] + [got[r] for r in range(1, size)]
-        errors = [e for _, e in parts if e]
-        if errors:
-            message = {"error": errors[0]}
-        else:
-            try:
-                message = {"value": merge([p for p, _ in parts])}
-            except Exception as exc:
-                message = {"error": f"rank 0: {_describe(exc)}"}
-    message = bcast_command(comm, message)
-    if "error" in message:
-        if rank == 0:
-            raise UserError(message["error"])
-        raise RankFailed(message["error"])
-    return message["value"]
+        return decide(comm, [], merge)
+    got = collect_objects(comm, list(range(1, size)), TAG_PARTS)
+    return decide(comm, [(local, error)] + [got[r] for r in range(1, size)], merge)
 
 
 def _merged(parts: list[list[tuple[int, SlabStats]]]) -> SlabStats:
@@ -119,7 +112,7 @@ def _serve_steps(comm: MPI.Comm, series: VolumeSeries, meta: Any) -> None:
             step: SeriesStep | None = step_bricks(series, meta, t)
             error = None
         except Exception as exc:
-            step, error = None, f"rank {rank}: {_describe(exc)}"
+            step, error = None, f"rank {rank}: {describe_failure(exc)}"
         bricks = iter(step.bricks) if step is not None else iter(())
         for k in range(len(meta.bricks)):
             result: tuple[Any, Any, str | None]
@@ -130,8 +123,12 @@ def _serve_steps(comm: MPI.Comm, series: VolumeSeries, meta: Any) -> None:
                     assert step is not None
                     result = (next(bricks), step.value_range, None)
                 except Exception as exc:
-                    result = (None, None, f"rank {rank}: step {t} brick {k}: {_describe(exc)}")
-            want = _wait_ask(comm)
+                    result = (
+                        None,
+                        None,
+                        f"rank {rank}: step {t} brick {k}: {describe_failure(exc)}",
+                    )
+            want = wait_ask(comm)
             if want < 0:
                 raise RankFailed("stopped by rank 0", -want)
             send_large(comm, result, 0, TAG_BRICK)
@@ -139,7 +136,7 @@ def _serve_steps(comm: MPI.Comm, series: VolumeSeries, meta: Any) -> None:
                 raise RankFailed(result[2])
             del result  # before the next brick is computed
         del step, bricks  # before the next step is read
-    final = _wait_ask(comm)
+    final = wait_ask(comm)
     if final < 0:
         raise RankFailed("stopped by rank 0", -final)
 
