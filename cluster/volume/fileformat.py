@@ -107,9 +107,28 @@ def write_bricks(path: str | Path, meta: VolumeMeta, bricks: Iterable[Brick]) ->
     refuses (a full disk, an I/O error, the folder removed meanwhile) raises
     :class:`WriteFailed` (exit 1) naming ``path`` and the cause.
     """
+    path = Path(path)
+    with held_hdf5(path) as (fh, target):
+        _write_meta(fh, meta)
+        target.check()
+        count = 0
+        for brick in bricks:
+            _write_brick(fh, brick)
+            del brick  # before the next one is computed
+            target.check()
+            count += 1
+        if count != len(meta.bricks):
+            raise RuntimeError(f"wrote {count} bricks, meta lists {len(meta.bricks)}")
+    return path
+
+
+@contextlib.contextmanager
+def held_hdf5(path: Path) -> Iterator[tuple[Any, HeldWrites]]:
+    """``(h5py.File, HeldWrites)`` of a new HDF5 file written atomically to ``path``
+    (:func:`atomic_path`); synced on success. A write the machine refuses raises
+    :class:`WriteFailed` naming ``path`` and the cause (:func:`write_failure`)."""
     import h5py
 
-    path = Path(path)
     held: list[HeldWrites] = []
     try:
         with atomic_path(path) as tmp:
@@ -117,22 +136,12 @@ def write_bricks(path: str | Path, meta: VolumeMeta, bricks: Iterable[Brick]) ->
             held.append(target)
             try:
                 with h5py.File(target, "w") as fh:
-                    _write_meta(fh, meta)
-                    target.check()
-                    count = 0
-                    for brick in bricks:
-                        _write_brick(fh, brick)
-                        del brick  # before the next one is computed
-                        target.check()
-                        count += 1
-                    if count != len(meta.bricks):
-                        raise RuntimeError(f"wrote {count} bricks, meta lists {len(meta.bricks)}")
+                    yield fh, target
                 target.sync()
             finally:
                 target.close()
     except OSError as exc:
         raise WriteFailed(write_failure(path, exc, held[0] if held else None)) from None
-    return path
 
 
 def write_failure(path: Path, exc: OSError, target: HeldWrites | None) -> str:

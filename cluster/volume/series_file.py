@@ -18,17 +18,15 @@ from typing import Any
 
 import numpy as np
 
-from cluster.errors import UserError, WriteFailed
+from cluster.errors import UserError
 
 from .fileformat import (
     SERIES_FORMAT_VERSION,
     SERIES_KIND,
     PreparedFile,
     _write_meta,
-    atomic_path,
-    write_failure,
+    held_hdf5,
 )
-from .h5files import HeldWrites
 from .types import Brick, VolumeMeta
 
 #: Per-step brick texels: the filter and the texel rows per chunk (one step per
@@ -98,53 +96,40 @@ def write_series(
     a temporary name renamed into place when complete, a refused write is
     :class:`WriteFailed`, any other failure leaves nothing behind ``path``.
     """
-    import h5py
-
     layout = layout or Layout()
     path = Path(path)
     count = len(times)
-    held: list[HeldWrites] = []
-    try:
-        with atomic_path(path) as tmp:
-            target = HeldWrites(tmp)
-            held.append(target)
-            try:
-                with h5py.File(target, "w") as fh:
-                    _write_meta(fh, meta)
-                    fh.attrs["format_version"] = SERIES_FORMAT_VERSION
-                    fh.attrs["kind"] = SERIES_KIND
-                    fh.attrs["steps"] = count
-                    fh.attrs["compression"] = layout.compression or "none"
-                    series = fh.create_group("series")
-                    series.create_dataset("times", data=np.asarray(times, np.float64))
-                    series.create_dataset("sample_steps", data=np.asarray(sample, np.int64))
-                    ranges = series.create_dataset("value_range", (count, 2), np.float64)
-                    target.check()
-                    done = 0
-                    for t, step in enumerate(steps):
-                        if t >= count:
-                            raise RuntimeError(f"more steps than the {count} times given")
-                        ranges[t] = step.value_range
-                        written = 0
-                        for brick in step.bricks:
-                            if t == 0:
-                                _create(fh, brick, count, layout)
-                            _put(fh, t, brick)
-                            del brick  # before the next one is computed
-                            target.check()
-                            written += 1
-                        if written != len(meta.bricks):
-                            raise RuntimeError(
-                                f"step {t}: wrote {written} bricks, meta lists {len(meta.bricks)}"
-                            )
-                        done += 1
-                    if done != count:
-                        raise RuntimeError(f"wrote {done} steps, {count} times given")
-                target.sync()
-            finally:
-                target.close()
-    except OSError as exc:
-        raise WriteFailed(write_failure(path, exc, held[0] if held else None)) from None
+    with held_hdf5(path) as (fh, target):
+        _write_meta(fh, meta)
+        fh.attrs["format_version"] = SERIES_FORMAT_VERSION
+        fh.attrs["kind"] = SERIES_KIND
+        fh.attrs["steps"] = count
+        fh.attrs["compression"] = layout.compression or "none"
+        series = fh.create_group("series")
+        series.create_dataset("times", data=np.asarray(times, np.float64))
+        series.create_dataset("sample_steps", data=np.asarray(sample, np.int64))
+        ranges = series.create_dataset("value_range", (count, 2), np.float64)
+        target.check()
+        done = 0
+        for t, step in enumerate(steps):
+            if t >= count:
+                raise RuntimeError(f"more steps than the {count} times given")
+            ranges[t] = step.value_range
+            written = 0
+            for brick in step.bricks:
+                if t == 0:
+                    _create(fh, brick, count, layout)
+                _put(fh, t, brick)
+                del brick  # before the next one is computed
+                target.check()
+                written += 1
+            if written != len(meta.bricks):
+                raise RuntimeError(
+                    f"step {t}: wrote {written} bricks, meta lists {len(meta.bricks)}"
+                )
+            done += 1
+        if done != count:
+            raise RuntimeError(f"wrote {done} steps, {count} times given")
     return path
 
 
