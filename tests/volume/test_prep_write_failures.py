@@ -36,29 +36,6 @@ BIG = ["builtin:phantom@64", "--workers", "4", "--brick", "64", "--quiet"]
 SMALL = ["builtin:phantom@16", "--workers", "2", "--brick", "8", "--quiet"]
 
 
-@pytest.fixture
-def full_disk(tmp_path):
-    """A folder on a 512 KiB tmpfs of its own (unmounted afterwards)."""
-    if os.geteuid() != 0:
-        need("tools", "a small tmpfs for a full disk needs root (mount -t tmpfs)")
-    if shutil.which("mount") is None:
-        need("tools", "no mount command here")
-    folder = tmp_path / "small"
-    folder.mkdir()
-    r = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(folder)],
-        capture_output=True,
-        text=True,
-        timeout=30,
-    )
-    if r.returncode != 0:
-        need("tools", f"mount -t tmpfs failed here: {r.stderr.strip()}")
-    try:
-        yield folder
-    finally:
-        subprocess.run(["umount", str(folder)], capture_output=True, timeout=30, check=True)
-
-
 def run_prep(out: Path, args: list[str], ranks: int = 0) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "-m", "cluster.cli", "prep", args[0], "-o", str(out), *args[1:]]
     if ranks:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -198,25 +197,6 @@ def test_an_interrupted_series_write_leaves_nothing(tmp_path, exc):
         prepare_series(series, out, 2, 8, progress=False)
     assert out.read_bytes() == b"an older file"
     assert [p.name for p in tmp_path.iterdir()] == ["s.h5"]
-
-
-@pytest.fixture
-def full_disk(tmp_path):
-    """A folder on a 512 KiB tmpfs of its own (unmounted afterwards)."""
-    if os.geteuid() != 0:
-        need("tools", "a small tmpfs for a full disk needs root (mount -t tmpfs)")
-    if shutil.which("mount") is None:
-        need("tools", "no mount command here")
-    folder = tmp_path / "small"
-    folder.mkdir()
-    cmd = ["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(folder)]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=30)
-    if r.returncode != 0:
-        need("tools", f"mount -t tmpfs failed here: {r.stderr.strip()}")
-    try:
-        yield folder
-    finally:
-        subprocess.run(["umount", str(folder)], capture_output=True, timeout=30, check=True)
 
 
 def test_a_full_disk_is_one_line_and_leaves_nothing(full_disk):
