@@ -7,6 +7,10 @@
         --each renderer--> SparseImage per brick --composite_serial (visibility order)-->
         one pass --Refinement (style.passes jittered passes)--> the still
 
+A prepared time series renders one step at a time (``time=t``,
+:meth:`OfflineRenderer.set_time`): the bricks of that step under the
+series' shared meta.
+
 The path of ``npr-cluster render``, the gallery, the quality and refinement
 benchmarks and the tests that compare a served frame with an offline one. GL
 renderers share one context (node, compositing and style together: a
@@ -24,19 +28,28 @@ from cluster import node
 from cluster.compositing import composite_serial, visibility_order
 from cluster.style.refinement import Refinement
 from cluster.style.sampling import frame_inputs
-from cluster.volume import open_prepared
+from cluster.volume import open_prepared, open_prepared_series
 
 
 class OfflineRenderer:
     """All bricks of one prepared file, rendered in turn.
 
     ``backend`` picks the brick renderer (:func:`cluster.node.create_renderer`);
-    GL renderers share one context (``ctx``, or one made here).
+    GL renderers share one context (``ctx``, or one made here). ``time``: the
+    step of a prepared series to render (``prepared_path`` names a series file).
     """
 
-    def __init__(self, prepared_path: str | Path, ctx: Any = None, backend: str = "auto") -> None:
+    def __init__(
+        self,
+        prepared_path: str | Path,
+        ctx: Any = None,
+        backend: str = "auto",
+        time: int | None = None,
+    ) -> None:
         self._own_ctx = ctx is None
         self.ctx = ctx
+        self.path, self.backend = prepared_path, backend
+        self.time: int | None = None
         if ctx is None and backend != "cpu":
             try:
                 # (looked up on the package at call time, so a test can stand in for GL)
@@ -46,14 +59,35 @@ class OfflineRenderer:
                     raise
         self.renderers: list[Any] = []
         try:
-            with open_prepared(prepared_path) as pf:
-                self.meta = pf.meta
-                for i in range(self.meta.workers):
-                    r = node.create_renderer(pf.brick(i), self.meta, backend, self.ctx)
-                    self.renderers.append(r)
+            if time is not None:
+                self.set_time(time)
+            else:
+                with open_prepared(prepared_path) as pf:
+                    self.meta = pf.meta
+                    for i in range(self.meta.workers):
+                        r = node.create_renderer(pf.brick(i), self.meta, backend, self.ctx)
+                        self.renderers.append(r)
         except Exception:
             self.release()
             raise
+
+    def set_time(self, t: int) -> None:
+        """Render step ``t`` of the series from now on (its bricks replace the held ones)."""
+        fresh: list[Any] = []
+        try:
+            with open_prepared_series(self.path) as ps:
+                t = ps.check_step(t)
+                for k in range(ps.meta.workers):
+                    brick = ps.brick(k, t)
+                    fresh.append(node.create_renderer(brick, ps.meta, self.backend, self.ctx))
+                meta = ps.meta
+        except Exception:
+            for r in fresh:
+                r.release()
+            raise
+        for r in self.renderers:
+            r.release()
+        self.renderers, self.meta, self.time = fresh, meta, t
 
     def render_pass(self, style: Any, view: Any, quality: Any) -> tuple[np.ndarray, Any]:
         """One pass at ``quality``: composited premultiplied RGBA and the frame's palettes.

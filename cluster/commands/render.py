@@ -16,6 +16,10 @@ in visibility order over the background and writes an 8-bit PNG::
 ``--animation A.json`` interpolates keyframes (cluster/movies/keyframes.py) at
 ``--fps``. Either writes ``out_000.png`` ... for ``-o out.png`` (``--gif``:
 also ``out.gif``), or one movie for ``-o out.mp4`` / ``.webm`` / ``.gif``.
+
+``npr-cluster render SERIES.h5 --time T`` renders step T of a prepared time
+series, ``--time A:B`` every step A..B to a movie or one PNG per step
+(cluster/commands/render_time.py).
 """
 
 from __future__ import annotations
@@ -30,6 +34,15 @@ from typing import Any
 
 import numpy as np
 
+from cluster.commands.prep import add_brick_arguments, brick_request
+from cluster.commands.render_time import (
+    check_combination,
+    parse_time,
+    series_input,
+    step_list,
+    write_steps,
+)
+from cluster.commands.serve import PREPARED_NOTE
 from cluster.errors import UserError, check_writable
 from cluster.movies.keyframes import load_animation
 from cluster.movies.writer import MOVIE_SUFFIXES, MovieWriter, check_fps, check_movie_path
@@ -52,7 +65,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="VOLUME",
         nargs="?",
         default=None,
-        help="prepared file, input volume or builtin:phantom[@N] (default: --session's)",
+        help="prepared file or series, input volume or builtin:phantom[@N] (default: --session's)",
     )
     p.add_argument(
         "--style",
@@ -74,14 +87,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--output",
         required=True,
         metavar="out.png",
-        help="PNG to write, or a movie (.mp4, .webm, .gif) with --orbit or --animation",
+        help="PNG to write, or a movie (.mp4, .webm, .gif) with --orbit, --animation or --time A:B",
     )
     p.add_argument(
-        "--workers", type=int, default=1, metavar="P", help="bricks to split into (default 1)"
+        "--workers",
+        type=int,
+        default=None,
+        metavar="P",
+        help="bricks to split into (default 1; a prepared series: its own)",
     )
-    p.add_argument(
-        "--brick", type=int, default=256, metavar="B", help="texels per brick axis (default 256)"
-    )
+    add_brick_arguments(p, PREPARED_NOTE)
     p.add_argument("--size", default=None, metavar="WxH", help="image size, overrides the view's")
     p.add_argument(
         "--orbit", type=int, default=0, metavar="N", help="write an N-frame turntable instead"
@@ -94,6 +109,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--fps", type=float, default=24.0, metavar="F", help="movie frame rate (default 24)"
+    )
+    p.add_argument(
+        "--time",
+        default=None,
+        metavar="T|A:B",
+        help="a prepared series' step T, or every step A..B (both included) to a movie or PNGs",
     )
     p.add_argument("--gif", action="store_true", help="with --orbit: also write an animated GIF")
     p.add_argument(
@@ -148,7 +169,10 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix.lower() != ".png" and not movie:
         raise UserError(f"-o must name a .png, .mp4, .webm or .gif file, got {str(out)!r}")
     check_writable(out, "-o")
-    check_params(args.workers, args.brick)
+    workers = 1 if args.workers is None else args.workers
+    brick = brick_request(args)
+    check_params(workers, brick)
+    spec = parse_time(args.time) if args.time is not None else None
     session = _session(args)
     style_arg = args.style or DEFAULT_STYLE
     check_style_arg(style_arg)
@@ -156,11 +180,16 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--orbit must be in 0..3600, got {args.orbit}")
     if args.orbit and args.animation:
         raise UserError("--orbit and --animation cannot be combined")
-    many = bool(args.orbit or args.animation)
+    check_combination(spec, args)
+    steps = spec is not None and spec.is_range
+    many = bool(args.orbit or args.animation or steps)
     if args.gif and not many:
-        raise UserError("--gif needs --orbit N or --animation")
+        raise UserError("--gif needs --orbit N or --animation (or a series' --time A:B)")
     if movie and not many:
-        raise UserError(f"a movie ({out.suffix}) needs --orbit N or --animation A.json")
+        raise UserError(
+            f"a movie ({out.suffix}) needs --orbit N or --animation A.json "
+            "(or a series' --time A:B)"
+        )
     fps = check_fps(args.fps)
     view = load_view(args.view) if session is None else session.view
     if args.size:
@@ -168,23 +197,32 @@ def run(args: argparse.Namespace) -> int:
         view = view.patch({"size": [w, h]})
     if movie:
         check_movie_path(out, (view.size[0], view.size[1]))
-    path = resolve(args.volume, args.workers, args.brick, progress=not args.quiet)
+    series = series_input(args.volume, spec, args.workers)
+    if series is None:
+        path, times = resolve(args.volume, workers, brick, progress=not args.quiet), []
+    else:
+        assert spec is not None
+        path, times = series, step_list(spec, series)
 
     t0 = time.perf_counter()
-    with OfflineRenderer(path, backend=getattr(args, "backend", "auto")) as offline:
+    backend = getattr(args, "backend", "auto")
+    with OfflineRenderer(path, backend=backend, time=times[0] if times else None) as offline:
         if session is None:
             style = load_style(style_arg, offline.meta)
         else:
             style = _session_style(args, session, offline.meta)
-        frames = _frames(args, view, style, fps)
-        if movie:
-            count = _write_movie(offline, frames, out, fps, args.quiet)
+        bricks = offline.meta.workers
+        if steps:
+            count = write_steps(offline, times, view, style, out, movie, args.gif, fps, args.quiet)
+        elif movie:
+            count = _write_movie(offline, _frames(args, view, style, fps), out, fps, args.quiet)
         else:
+            frames = _frames(args, view, style, fps)
             count = _write_pngs(offline, frames, out, many, args.gif, fps)
     if not args.quiet:
         dt = time.perf_counter() - t0
         what = f"{count} frames to {out}" if many else str(out)
-        print(f"rendered {what} ({args.workers} bricks) in {dt:.2f} s", file=sys.stderr)
+        print(f"rendered {what} ({bricks} bricks) in {dt:.2f} s", file=sys.stderr)
     return 0
 
 

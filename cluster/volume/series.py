@@ -187,6 +187,7 @@ def not_supported(series: VolumeSeries) -> str:
     """The one line for code that takes one 3-D volume and was given a series."""
     return (
         f"'{series.source}' is a time series of {series.steps} steps; "
-        "rendering and serving a time series is not supported yet "
-        "(npr-cluster prep prepares one; give one 3-D step)"
+        "serving a time series is not supported yet "
+        "(npr-cluster prep prepares one, render --time renders its steps; "
+        "or give one 3-D step)"
     )

@@ -280,7 +280,7 @@ def test_render_refuses_a_series_in_one_line(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1, err
         assert "is a time series of 3 steps" in err[0]
-        assert "rendering and serving a time series is not supported yet" in err[0]
+        assert "render reads a prepared series: npr-cluster prep" in err[0], err
         assert not (tmp_path / "f.png").exists()
 
 
