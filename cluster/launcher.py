@@ -93,7 +93,8 @@ def launch(
     """Start ``mpiexec`` with the host and ``workers`` renderers; return once it listens.
 
     ``options`` are the other ``npr-cluster launch`` flags by name
-    (``brick=64``, ``strategy="direct-send"``, ``interactive_fps=0``,
+    (``brick=64`` or ``"native"`` / ``"auto"`` with ``memory_per_worker="512M"``,
+    ``strategy="direct-send"``, ``interactive_fps=0``,
     ``keys="DIR"``, ``state="FILE"``, ``log="FILE"``, ``frame_timeout=S``,
     ``insecure=True``, ``backend="cpu"``); the web gateway is not offered (run ``npr-cluster
     web`` beside it). Bad values raise :class:`~cluster.errors.UserError`; a

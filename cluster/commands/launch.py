@@ -26,6 +26,8 @@ import time
 from typing import Any
 
 from cluster.client import Client, ClientError, ClientTimeout
+from cluster.commands.prep import add_brick_arguments
+from cluster.commands.serve import PREPARED_NOTE
 from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
 from cluster.host.policy import DEFAULT_FPS
@@ -51,7 +53,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--launcher-exec", metavar="CMD", help="run CMD instead of ssh to start remote ranks"
     )
     p.add_argument("--strategy", default="binary-swap", choices=list(STRATEGIES))
-    p.add_argument("--brick", type=int, default=256)
+    add_brick_arguments(p, PREPARED_NOTE)
     p.add_argument("--log", metavar="FILE", help="per-frame JSON lines (passed to serve)")
     p.add_argument("--style", help="initial style: S.json or preset:NAME")
     p.add_argument("--view", help="initial view: V.json")

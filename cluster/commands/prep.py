@@ -9,9 +9,11 @@ import sys
 from cluster.errors import check_writable
 from cluster.volume.bricksize import (
     DEFAULT_MEMORY,
+    BrickSpec,
     brick_size,
     describe_bricks,
     report_prepared,
+    requested,
     resample_line,
     split_texels,
 )
@@ -30,13 +32,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="INPUT", help="volume file or builtin:phantom[@N]")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.h5", help="prepared file")
     parser.add_argument("--workers", type=int, required=True, metavar="P", help="bricks (>= 1)")
+    add_brick_arguments(parser)
+    add_source_arguments(parser)
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def add_brick_arguments(parser: argparse.ArgumentParser, note: str = "") -> None:
+    """``--brick`` and ``--memory-per-worker`` (prep, serve, launch, render); ``note``
+    ends ``--brick``'s help."""
     parser.add_argument(
         "--brick",
         default="256",
         metavar="B|native|auto",
         help="texels per axis of every brick (default 256, ghosts included); native: each "
         "brick at the input's own resolution; auto: native where it fits --memory-per-worker, "
-        "else the finest resampling that does",
+        "else the finest resampling that does" + note,
     )
     parser.add_argument(
         "--memory-per-worker",
@@ -45,8 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"a worker's memory for its brick, 7 bytes a texel (e.g. 512M; default "
         f"{DEFAULT_MEMORY}): sizes --brick auto, refuses a larger --brick N or native",
     )
-    add_source_arguments(parser)
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def brick_request(args: argparse.Namespace) -> BrickSpec:
+    """``--brick`` with ``--memory-per-worker``, checked: ``N`` as a plain int; UserError."""
+    return requested(brick_size(args.brick, args.memory_per_worker))
 
 
 def add_source_arguments(parser: argparse.ArgumentParser) -> None:

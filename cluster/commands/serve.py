@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 
+from cluster.commands.prep import add_brick_arguments
 from cluster.compositing import STRATEGIES
 from cluster.host.policy import DEFAULT_FPS
 from cluster.protocol.messages import DEFAULT_BIND
@@ -16,6 +17,11 @@ from cluster.service.options import BACKENDS, ServeOptions
 
 NAME = "serve"
 HELP = "run the rendering service (start under mpiexec -n P+1; rank 0 is the host)"
+#: The end of ``--brick``'s help where VOLUME may be a prepared file.
+PREPARED_NOTE = (
+    " (an input is prepared into the cache; a prepared file keeps its bricks, and is "
+    "prepared again for its own request when the worker count differs)"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bind", default=DEFAULT_BIND, help=f"ZeroMQ endpoint (default {DEFAULT_BIND})")
     p.add_argument("--strategy", default="binary-swap", choices=list(STRATEGIES))
     p.add_argument("--log", metavar="FILE", help="append one JSON line per frame to FILE")
-    p.add_argument("--brick", type=int, default=256, help="brick resolution (default 256)")
+    add_brick_arguments(p, PREPARED_NOTE)
     p.add_argument("--style", help="initial style: S.json or preset:NAME")
     p.add_argument("--view", help="initial view: V.json")
     p.add_argument("--keys", metavar="DIR", help="CURVE key folder (npr-cluster keys generate)")

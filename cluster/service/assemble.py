@@ -65,7 +65,8 @@ def open_front(opts: ServeOptions, workers: int) -> StartupResponder:
 
 def prepare_host(opts: ServeOptions, workers: int, status: StartupStatus) -> dict[str, Any]:
     """Everything rank 0 does before the workers start; raises UserError."""
-    path = str(resolve(opts.volume, workers, opts.brick, progress=False, report=status.preparing))
+    brick = opts.brick_spec()
+    path = str(resolve(opts.volume, workers, brick, progress=False, report=status.preparing))
     with open_prepared(path) as prepared:
         meta = prepared.meta
     if meta.workers != workers:
@@ -107,7 +108,7 @@ def serve(opts: ServeOptions) -> int:
     # An unprepared input: the workers prepare their own bricks, rank 0 writes
     # the cache file; no rank holds the volume (cluster/service/mpi_prep.py).
     try:
-        prepare_for_service(world, opts.volume, workers, opts.brick)
+        prepare_for_service(world, opts.volume, workers, None)  # rank 0 sends the brick
     except RankFailed:
         return 2
     got = mpi.bcast_command(world, None)
@@ -129,7 +130,8 @@ def _serve_host(world: Any, opts: ServeOptions, workers: int) -> int:
     handed = False
     try:
         try:
-            prepare_for_service(world, opts.volume, workers, opts.brick, report=status.preparing)
+            brick = opts.brick_spec()  # checked by open_front
+            prepare_for_service(world, opts.volume, workers, brick, report=status.preparing)
             setup = prepare_host(opts, workers, status)
             host = (socket.gethostname(), os.getpid())
             mpi.bcast_command(world, {"path": setup["path"], "host": host})

@@ -16,6 +16,7 @@ from typing import Any
 from cluster.errors import UserError
 from cluster.service.job import find_mpiexec, serve_command
 from cluster.service.options import check_options
+from cluster.volume.bricksize import DEFAULT_MEMORY
 
 
 def fair_threads(workers: int, cores: int | None = None) -> int:
@@ -61,6 +62,9 @@ def serve_flags(opts: Any) -> list[str]:
         if value:
             cmd += [f"--{flag.replace('_', '-')}", str(value)]
     cmd += ["--interactive-fps", f"{opts.interactive_fps:g}"]  # 0 is a mode, not "unset"
+    memory = str(getattr(opts, "memory_per_worker", DEFAULT_MEMORY))
+    if memory != DEFAULT_MEMORY:
+        cmd += ["--memory-per-worker", memory]
     if opts.insecure:
         cmd.append("--insecure")
     return cmd

@@ -48,7 +48,7 @@ from cluster.service.mpi_outcome import (
     describe_failure,
     wait_ask,
 )
-from cluster.volume.bricksize import report_prepared
+from cluster.volume.bricksize import BrickSpec, report_prepared
 from cluster.volume.cache import cache_path, lock, used
 from cluster.volume.cachefiles import evict, max_bytes
 from cluster.volume.fileformat import is_prepared, write_bricks
@@ -86,7 +86,12 @@ def _share(items: list[Any], rank: int, size: int) -> list[Any]:
 
 
 def _statistics(
-    comm: MPI.Comm, volume: Any, workers: int, brick: int, progress: bool, report: Report | None
+    comm: MPI.Comm,
+    volume: Any,
+    workers: int,
+    brick: BrickSpec,
+    progress: bool,
+    report: Report | None,
 ) -> Any:
     """Every rank's share of the statistics, merged on rank 0; the meta on every rank."""
     from tqdm import tqdm
@@ -242,7 +247,7 @@ def prepare_parallel(
     input_arg: str,
     output: str | Path,
     workers: int,
-    brick: int,
+    brick: BrickSpec,
     *,
     dataset: str | None = None,
     level: int | None = None,
@@ -300,7 +305,7 @@ def prepare_for_service(
     comm: MPI.Comm,
     volume_arg: str,
     workers: int,
-    brick: int,
+    brick: BrickSpec | None,
     dataset: str | None = None,
     report: Report | None = None,
 ) -> None:
@@ -311,13 +316,14 @@ def prepare_for_service(
     computing their own bricks, rank 0 writing) under the cache's lock, then
     trims the cache to its cap. ``report(fraction, message)`` (rank 0) hears how
     it goes. Built-in volumes and prepared files are left to ``resolve`` (one
-    process). Raises like :func:`prepare_parallel`, but on rank 0 a failure of
+    process). ``brick`` is rank 0's (the others take rank 0's and may pass
+    None). Raises like :func:`prepare_parallel`, but on rank 0 a failure of
     the ranks' preparation (every rank knows of it and stops) is a
     :class:`PreparationFailed`; any other error on rank 0 came before the
     others were given work, and they wait for the host's next word.
     """
 
-    def prepare(target: str | Path) -> None:
+    def prepare(target: str | Path, brick: BrickSpec) -> None:
         # every rank makes the same call; rank 0 writes, the others compute bricks
         prepare_parallel(
             volume_arg,
@@ -335,9 +341,11 @@ def prepare_for_service(
     if rank != 0:
         plan = bcast_command(comm, {})
         if plan.get("target"):
-            prepare(plan["target"])
+            prepare(plan["target"], plan["brick"])
         return
     target = None
+    if brick is None:
+        raise ValueError("rank 0 needs the brick request")
     try:
         check_params(workers, brick)
         # Inputs read whole stay with resolve (one process), not one copy per rank;
@@ -359,11 +367,11 @@ def prepare_for_service(
         except BaseException:
             bcast_command(comm, {})
             raise
-        bcast_command(comm, {} if fresh else {"target": str(target)})
+        bcast_command(comm, {} if fresh else {"target": str(target), "brick": brick})
         if fresh:
             return
         try:
-            prepare(target)
+            prepare(target, brick)
         except Exception as exc:
             raise PreparationFailed(describe_failure(exc)) from exc
     evict(max_bytes(), keep=[target])

@@ -16,6 +16,7 @@ from cluster.errors import UserError, check_writable
 from cluster.host.policy import DEFAULT_FPS, MAX_FPS
 from cluster.style import check_style_arg, load_view
 from cluster.style.session import volume_id
+from cluster.volume.bricksize import DEFAULT_MEMORY, BrickSpec, brick_size, requested
 
 #: Brick renderers a worker can use (``cluster.node.BACKENDS``; not imported
 #: here: rank 0 never loads GL).
@@ -28,7 +29,7 @@ class ServeOptions:
     bind: str
     strategy: str = "binary-swap"
     log: str | None = None
-    brick: int = 256
+    brick: int | str = 256
     style: str | None = None
     view: str | None = None
     keys: str | None = None
@@ -37,10 +38,15 @@ class ServeOptions:
     frame_timeout: float | None = None
     interactive_fps: float = DEFAULT_FPS
     backend: str = "auto"
+    memory_per_worker: str = DEFAULT_MEMORY
 
     @classmethod
     def from_namespace(cls, ns: Any) -> ServeOptions:
         return cls(**{f.name: getattr(ns, f.name) for f in fields(cls)})
+
+    def brick_spec(self) -> BrickSpec:
+        """``--brick`` with ``--memory-per-worker``, checked (``N`` as a plain int); UserError."""
+        return requested(brick_size(self.brick, str(self.memory_per_worker)))
 
 
 def volume_info(meta: Any, name: str) -> dict[str, Any]:
@@ -82,8 +88,7 @@ def volume_info(meta: Any, name: str) -> dict[str, Any]:
 
 def check_options(opts: ServeOptions) -> None:
     """Everything that can be rejected without reading the volume (fail fast)."""
-    if opts.brick < 8:
-        raise UserError(f"--brick must be at least 8, got {opts.brick}")
+    opts.brick_spec()
     if opts.strategy not in STRATEGIES:
         raise UserError(f"--strategy must be one of {', '.join(STRATEGIES)}, got {opts.strategy!r}")
     if opts.backend not in BACKENDS:

@@ -110,6 +110,22 @@ def brick_size(brick: str | int, memory: str) -> BrickSize:
     return size
 
 
+def requested(spec: BrickSpec) -> BrickSpec:
+    """What the bricks depend on: ``N`` as a plain int (no budget), native and auto with theirs."""
+    if isinstance(spec, BrickSize) and spec.fixed is not None:
+        return spec.fixed
+    return spec
+
+
+def spec_of(meta: Any) -> BrickSpec:
+    """The request a prepared file's bricks were made for (``brick`` when it records none)."""
+    request = str(getattr(meta, "brick_request", "") or "")
+    if request in ("native", "auto"):
+        memory = int(getattr(meta, "memory_per_worker", 0) or 0)
+        return BrickSize(request, memory or parse_memory(DEFAULT_MEMORY))
+    return int(meta.brick)
+
+
 def human(nbytes: float) -> str:
     """Bytes as ``3.5 KiB``, ``1.2 GiB``."""
     for unit in ("B", "KiB", "MiB", "GiB"):

@@ -2,7 +2,9 @@
 
 Cache folder: ``$NPR_CLUSTER_CACHE``, default ``~/.cache/npr-cluster``. Key:
 SHA-256 over the input's bytes (built-ins: their canonical name), the HDF5
-dataset name, workers, brick and the format version. Concurrent callers (the
+dataset name, workers, the brick request (``N``; ``native`` and ``auto`` with
+the ``--memory-per-worker`` budget in bytes) and the format version; the file
+is named ``NAME-wP-bB-KEY.h5``, ``B`` being ``N``, ``native`` or ``auto``. Concurrent callers (the
 ranks of one job) serialise on a lock file, so one prepares and the rest reuse.
 Each use marks the file used (its mtime); after a preparation the least
 recently used files go until the folder is under its cap. Locks, listing,
@@ -19,6 +21,7 @@ from pathlib import Path
 
 from cluster.errors import UserError
 
+from .bricksize import BrickSize, BrickSpec, requested, spec_of
 from .cachefiles import cache_dir, evict, lock, max_bytes, touch
 from .fileformat import is_prepared, open_prepared
 from .prepare import check_params
@@ -50,7 +53,22 @@ def _content_hash(path: Path) -> str:
     return h.hexdigest()
 
 
-def cache_key(volume_arg: str | Path, workers: int, brick: int, dataset: str | None = None) -> str:
+def _brick_key(brick: BrickSpec) -> str:
+    """``256`` for ``N`` (with or without a budget), ``native;memory=2147483648``."""
+    spec = requested(brick)
+    if isinstance(spec, BrickSize):
+        return f"{spec.request};memory={spec.memory}"
+    return str(int(spec))
+
+
+def _brick_name(brick: BrickSpec) -> str:
+    spec = requested(brick)
+    return spec.request if isinstance(spec, BrickSize) else str(int(spec))
+
+
+def cache_key(
+    volume_arg: str | Path, workers: int, brick: BrickSpec, dataset: str | None = None
+) -> str:
     """Hex key of one (input, parameters) pair."""
     if is_builtin(volume_arg):
         ident = "builtin:" + canonical_builtin(str(volume_arg))
@@ -59,12 +77,13 @@ def cache_key(volume_arg: str | Path, workers: int, brick: int, dataset: str | N
         if not path.exists():
             raise UserError(f"input file '{path}' not found")
         ident = "sha256:" + _content_hash(path)
-    text = f"{ident}|dataset={dataset or ''}|workers={workers}|brick={brick}|v{FORMAT_VERSION}"
+    brick_key = _brick_key(brick)
+    text = f"{ident}|dataset={dataset or ''}|workers={workers}|brick={brick_key}|v{FORMAT_VERSION}"
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
 def cache_path(
-    volume_arg: str | Path, workers: int, brick: int, dataset: str | None = None
+    volume_arg: str | Path, workers: int, brick: BrickSpec, dataset: str | None = None
 ) -> Path:
     if is_builtin(volume_arg):
         stem = canonical_builtin(str(volume_arg)).replace("builtin:", "").replace("@", "-")
@@ -72,7 +91,7 @@ def cache_path(
         stem = Path(volume_arg).stem
     stem = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:40]
     key = cache_key(volume_arg, workers, brick, dataset)
-    return cache_dir() / f"{stem}-w{workers}-b{brick}-{key}.h5"
+    return cache_dir() / f"{stem}-w{workers}-b{_brick_name(brick)}-{key}.h5"
 
 
 __all__ = ["cache_dir", "cache_key", "cache_path", "lock", "resolve", "used", "valid"]
@@ -89,7 +108,7 @@ def valid(path: Path, workers: int) -> bool:
 def resolve(
     volume_arg: str | Path,
     workers: int,
-    brick: int = 256,
+    brick: BrickSpec = 256,
     progress: bool = True,
     dataset: str | None = None,
     report: Callable[[float | None, str], None] | None = None,
@@ -97,10 +116,14 @@ def resolve(
     """A prepared file for ``volume_arg`` with ``workers`` bricks.
 
     A prepared file is returned as is when its worker count matches; otherwise
-    its original input is prepared again (when still known: a built-in or an
-    existing file), else UserError. Any other input is prepared into the cache
-    (once; later calls return the cached file). ``report(fraction, message)``
-    hears how a preparation goes. A time series is refused (UserError).
+    its original input is prepared again for the brick request the file was
+    made for (native stays native; ``brick`` is not used), when that input is
+    still known (a built-in or an existing file), else UserError. Any other
+    input is prepared into the cache (once; later calls return the cached
+    file). ``brick``: ``N`` (an int, or a :class:`BrickSize` of ``N``: the same
+    file) or a native / auto :class:`BrickSize` with its budget.
+    ``report(fraction, message)`` hears how a preparation goes. A time series
+    is refused (UserError).
     """
     check_params(workers, brick)
     series = open_series(volume_arg, dataset)
@@ -117,7 +140,7 @@ def resolve(
                 return path
             source = meta.source
             if is_builtin(source) or (source and Path(source).exists()):
-                return resolve(source, workers, meta.brick, progress, meta.dataset, report)
+                return resolve(source, workers, spec_of(meta), progress, meta.dataset, report)
             raise UserError(
                 f"prepared file '{path}' has {meta.workers} bricks but {workers} workers were "
                 f"asked for, and its input '{source}' is not available to prepare it again"
@@ -134,7 +157,7 @@ def resolve(
             verb = "generating" if is_builtin(volume_arg) else "reading"
             report(None, f"{verb} {volume_arg}")
         volume = load(volume_arg, dataset=dataset, progress=progress, lazy=True)
-        prepare_file(volume, target, workers, brick, progress, report)
+        prepare_file(volume, target, workers, requested(brick), progress, report)
     evict(max_bytes(), keep=[target])
     return target
 

@@ -2,7 +2,8 @@
 
 ::
 
-    NAME-wP-bB-KEY.h5     a prepared file (cache.py names it); its mtime is "last used"
+    NAME-wP-bB-KEY.h5     a prepared file (cache.py names it; B: N, native or auto);
+                          its mtime is "last used"
     NAME-wP-bB-KEY.lock   present only while someone holds it:
                             exclusive  while the file is prepared, checked or removed
                             shared     while a service runs from the file ("in use")
@@ -42,7 +43,7 @@ DEFAULT_MAX_BYTES = 10 * 1024**3
 #: just handed it has not opened it yet.
 FRESH_S = 60.0
 #: The name of a prepared file in the cache (cache.cache_path writes it).
-PREPARED_NAME = re.compile(r"^.+-w\d+-b\d+-[0-9a-f]{24}\.h5$")
+PREPARED_NAME = re.compile(r"^.+-w\d+-b(?:\d+|native|auto)-[0-9a-f]{24}\.h5$")
 TEMP_NAME = re.compile(r"^\.(?P<target>.+\.h5)\..+\.tmp$")
 
 _UNITS = {"": 1, "b": 1, "k": 1024, "m": 1024**2, "g": 1024**3, "t": 1024**4}
@@ -209,8 +210,14 @@ def _describe(path: Path) -> str:
             source = str(a.get("source", "")) or "?"
             shape = "x".join(str(int(v)) for v in a.get("shape_zyx", [])[::-1])
             workers, brick = int(a.get("workers", 0)), int(a.get("brick", 0))
+            request = str(a.get("brick_request", ""))
+            memory = int(a.get("memory_per_worker", 0))
     except (OSError, ValueError, TypeError):
         return "(unreadable: not a prepared file)"
+    if request == "native":
+        return f"{source} ({shape}), {workers} workers, native bricks"
+    if request == "auto":
+        return f"{source} ({shape}), {workers} workers, auto bricks ({memory} bytes per worker)"
     return f"{source} ({shape}), {workers} workers, {brick}^3 bricks"
 
 

@@ -22,7 +22,8 @@ def cache(tmp_path, monkeypatch):
     [
         ({"style": "preset:nope"}, "unknown preset 'nope'"),
         ({"view": "no-such-view.json"}, "no-such-view.json"),
-        ({"brick": 4}, "--brick must be at least 8"),
+        ({"brick": 4}, r"--brick must be native, auto or an integer in \[8, 1024\]"),
+        ({"brick": "native", "memory_per_worker": "0"}, "--memory-per-worker must be a size"),
         ({"strategy": "telepathy"}, "--strategy must be one of"),
         ({"frame_timeout": 0.0}, "--frame-timeout"),
         ({"interactive_fps": -1.0}, r"--interactive-fps must be in \[0, 240\], got -1"),
