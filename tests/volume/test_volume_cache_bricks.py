@@ -81,7 +81,7 @@ def test_a_native_file_of_its_own_is_prepared_again_native(folder, odd, tmp_path
 
 def test_each_request_has_a_cache_file_of_its_own(folder, odd):
     paths = {
-        "256": resolve(odd, 2, 256, progress=False),
+        "48": resolve(odd, 2, 48, progress=False),
         "16": resolve(odd, 2, 16, progress=False),
         "native": resolve(odd, 2, BrickSize("native", BUDGET), progress=False),
         "auto-big": resolve(odd, 2, BrickSize("auto", BUDGET), progress=False),
@@ -89,14 +89,14 @@ def test_each_request_has_a_cache_file_of_its_own(folder, odd):
     }
     assert len(set(paths.values())) == len(paths)
     assert all(PREPARED_NAME.match(p.name) for p in paths.values())
-    assert "-bnative-" in paths["native"].name and "-b256-" in paths["256"].name
+    assert "-bnative-" in paths["native"].name and "-b48-" in paths["48"].name
     assert texels(paths["auto-big"]) == ("auto", native_texels(2))  # native fits 2G
     request, small = texels(paths["auto-small"])
     assert request == "auto" and all(np.prod(t) * 7 <= 40 * 1024 for t in small)
     assert len(entries(folder)) == len(paths)  # every one listed by `npr-cluster cache`
     described = {e.path: e.what for e in entries(folder)}
     assert "native bricks" in described[paths["native"]]
-    assert "256^3 bricks" in described[paths["256"]]
+    assert "48^3 bricks" in described[paths["48"]]
     # A number with a budget is the number: the same file, the same key.
     assert resolve(odd, 2, BrickSize("16", BUDGET), progress=False) == paths["16"]
     assert cache_path(odd, 2, BrickSize("16", 1 << 20)) == cache_path(odd, 2, 16)
