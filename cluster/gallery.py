@@ -177,6 +177,11 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
     bounded = {"space": "value", "points": pts}
     # Darker tone keys for the specular strip, so white highlights stand out.
     dark = _patched(base, tone={"keys": [[-1, 0.12, 0.14, 0.3], [1, 0.55, 0.45, 0.28]]})
+    # A wide grey ramp lit from the upper right for the toon-bands strip, so
+    # the visible normals span most bands and the levels stand apart.
+    grey = _patched(
+        base, {"light": [1, 1, 0.4]}, tone={"keys": [[-1, 0.05, 0.05, 0.05], [1, 1, 1, 1]]}
+    )
 
     def spec(strength: float, shininess: float) -> dict:
         return {"enabled": True, "strength": strength, "shininess": shininess}
@@ -226,6 +231,16 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
                         ]
                     },
                 ),
+            ),
+        ],
+        "tone-bands": [
+            ("bands off (grey keys)", grey),
+            *(
+                (
+                    f"{k} bands{', smooth 0.5' if sm else ''}",
+                    _patched(grey, tone={"bands": k, "band_smooth": sm}),
+                )
+                for k, sm in ((3, 0.0), (6, 0.0), (3, 0.5))
             ),
         ],
         "silhouette-width": [

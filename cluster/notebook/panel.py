@@ -1,5 +1,5 @@
 """A small ipywidgets panel for a :class:`~cluster.notebook.Viewer`: a preset, the
-first rendering set's silhouette width and tone keys, depth cueing and the
+first rendering set's silhouette width, tone keys and toon bands, depth cueing and the
 classification (docs/contract.md#classification)."""
 
 from __future__ import annotations
@@ -7,7 +7,12 @@ from __future__ import annotations
 from typing import Any
 
 from cluster.style import presets
-from cluster.style.document import CLASSIFICATIONS, DEFAULT_CLASSIFICATION
+from cluster.style.document import (
+    CLASSIFICATIONS,
+    DEFAULT_CLASSIFICATION,
+    MAX_BANDS,
+    MIN_BANDS,
+)
 
 
 def _hex(rgb: list[float]) -> str:
@@ -37,6 +42,13 @@ def make_panel(viewer: Any) -> Any:
     )
     cool = w.ColorPicker(value=_hex(keys[0][1:]), description="tone cool")
     warm = w.ColorPicker(value=_hex(keys[-1][1:]), description="tone warm")
+    bands = w.IntSlider(
+        value=first["tone"].get("bands") or 0,
+        min=0,
+        max=MAX_BANDS,
+        description="bands (0 off)",
+        continuous_update=False,
+    )
     depth = w.Checkbox(value=bool(style["depth_cue"]["enabled"]), description="depth cue")
     classification = w.Dropdown(
         options=list(CLASSIFICATIONS),
@@ -55,6 +67,10 @@ def make_panel(viewer: Any) -> Any:
         tone = [[-1.0, *_rgb(cool.value)], [1.0, *_rgb(warm.value)]]
         viewer.patch_set(0, {"tone": {"enabled": True, "keys": tone}})
 
+    def on_bands(change: dict) -> None:
+        k = int(change["new"])
+        viewer.patch_set(0, {"tone": {"enabled": True, "bands": k if k >= MIN_BANDS else 0}})
+
     def on_depth(change: dict) -> None:
         viewer.style = {"depth_cue": {"enabled": bool(change["new"])}}
 
@@ -65,6 +81,7 @@ def make_panel(viewer: Any) -> Any:
     width.observe(on_width, names="value")
     cool.observe(on_tone, names="value")
     warm.observe(on_tone, names="value")
+    bands.observe(on_bands, names="value")
     depth.observe(on_depth, names="value")
     classification.observe(on_classification, names="value")
-    return w.HBox([viewer, w.VBox([preset, width, cool, warm, depth, classification])])
+    return w.HBox([viewer, w.VBox([preset, width, cool, warm, depth, classification, bands])])

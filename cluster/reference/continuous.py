@@ -186,7 +186,7 @@ def shade(
     acc = np.zeros((len(p), 4))
     for k, rs in enumerate(sets):
         ones = np.ones((len(p), 1))
-        tone = curve(rs.tone.keys, np.where(lit, ndl, 0.0)) if rs.tone.enabled else ones
+        tone = curve(rs.tone.curve, np.where(lit, ndl, 0.0)) if rs.tone.enabled else ones
         grads = rs.gradient
         g1 = curve(grads.tone, m)[:, 0] if grads.enabled else ones[:, 0]
         g2 = curve(grads.outline, m)[:, 0] if grads.enabled else ones[:, 0]
@@ -236,7 +236,7 @@ def _compiled(
     f64 = np.float64
     tables = (
         _pad([rs.transfer.points for rs in sets], 5),
-        _pad([rs.tone.keys if rs.tone.enabled else [[0.0, 1, 1, 1]] for rs in sets], 4),
+        _pad([rs.tone.curve if rs.tone.enabled else [[0.0, 1, 1, 1]] for rs in sets], 4),
         _pad([rs.gradient.tone if rs.gradient.enabled else one for rs in sets], 2),
         _pad([rs.gradient.outline if rs.gradient.enabled else one for rs in sets], 2),
         np.array([[s.width, s.fade, s.opacity * s.enabled] for s in sils]),

@@ -132,7 +132,7 @@ def _dir_units(  # noqa: PLR0913
     tone, sil, spec = np.ones((k, n, 3)), np.zeros((k, n, 1)), np.zeros((k, n, 3))
     for i, rs in enumerate(sets):
         if rs.tone.enabled:
-            tone[i] = curve(rs.tone.keys, np.where(live, ndl, 0.0))
+            tone[i] = curve(rs.tone.curve, np.where(live, ndl, 0.0))
         if rs.silhouette.enabled:
             s = rs.silhouette
             sil[i, :, 0] = silhouette_curve(np.abs(ndv), s.width, s.fade, s.opacity) * live

@@ -83,21 +83,73 @@ DEFAULT_TONE_KEYS = ((-1.0, 0.25, 0.3, 0.6), (1.0, 1.0, 0.85, 0.5))
 
 @dataclass(frozen=True)
 class Tone:
-    """``Tone_k(N.L)``: key colours over ``N.L`` in [-1, 1]."""
+    """``Tone_k(N.L)``: key colours over ``N.L`` in [-1, 1], optionally in toon bands.
+
+    ``bands`` k (0 = off, else 2..32) quantises the curve: band ``b`` covers
+    ``N.L`` in ``[-1 + 2b/k, -1 + 2(b+1)/k)`` at the keys' value at its centre;
+    ``band_smooth`` in [0, 1) ramps linearly between neighbouring levels over
+    that fraction of a band, centred on each edge (0 = hard edges).
+    """
 
     enabled: bool = True
     keys: tuple[tuple[float, ...], ...] = DEFAULT_TONE_KEYS
+    bands: int = 0
+    band_smooth: float = 0.0
 
     @staticmethod
     def parse(d: Any, path: str) -> Tone:
-        d = ck.mapping(d, path, E, ["enabled", "keys"])
-        out = Tone()
+        d = ck.mapping(d, path, E, ["enabled", "keys", "bands", "band_smooth"])
+        c = ck.child
+        keys: tuple[tuple[float, ...], ...] = DEFAULT_TONE_KEYS
+        enabled, bands, smooth = Tone.enabled, 0, 0.0
         if "enabled" in d:
-            out = Tone(ck.boolean(d["enabled"], ck.child(path, "enabled"), E), out.keys)
+            enabled = ck.boolean(d["enabled"], c(path, "enabled"), E)
         if "keys" in d:
-            keys = ck.control_points(d["keys"], ck.child(path, "keys"), E, 4, (-1, 1), (0, 1))
-            out = Tone(out.enabled, keys)
-        return out
+            keys = ck.control_points(d["keys"], c(path, "keys"), E, 4, (-1, 1), (0, 1))
+        raw = d.get("bands")
+        if raw is not None and (isinstance(raw, bool) or raw != 0):  # null and 0: off
+            bands = ck.integer(raw, c(path, "bands"), E, MIN_BANDS, MAX_BANDS)
+        if "band_smooth" in d:
+            smooth = ck.number(d["band_smooth"], c(path, "band_smooth"), E, 0, 1, hi_open=True)
+        return Tone(enabled, keys, bands, smooth)
+
+    @property
+    def curve(self) -> tuple[tuple[float, ...], ...]:
+        """The control points every renderer evaluates: ``keys``, or their bands."""
+        return self.keys if not self.bands else banded(self.keys, self.bands, self.band_smooth)
+
+
+MIN_BANDS, MAX_BANDS = 2, 32
+
+
+def _at(keys: tuple[tuple[float, ...], ...], x: float) -> tuple[float, ...]:
+    """The piecewise-linear ``keys`` at ``x`` (clamped ends, right-hand value at a step)."""
+    if x < keys[0][0]:
+        return keys[0][1:]
+    for a, b in zip(keys, keys[1:], strict=False):
+        if a[0] <= x < b[0]:
+            w = (x - a[0]) / (b[0] - a[0])
+            return tuple(p + w * (q - p) for p, q in zip(a[1:], b[1:], strict=True))
+    return keys[-1][1:]
+
+
+def banded(
+    keys: tuple[tuple[float, ...], ...], bands: int, smooth: float
+) -> tuple[tuple[float, ...], ...]:
+    """``keys`` quantised into ``bands`` levels over [-1, 1] (see :class:`Tone`).
+
+    Hard edges are zero-width steps (the upper band's level at the edge
+    itself); ``smooth`` > 0 turns each into a ramp ``smooth * 2 / bands`` wide.
+    """
+    width = 2.0 / bands
+    half = 0.5 * smooth * width
+    out: list[tuple[float, ...]] = []
+    for b in range(bands):
+        lo, hi = -1.0 + b * width, -1.0 + (b + 1) * width
+        level = _at(keys, -1.0 + (2 * b + 1) / bands)
+        out.append((lo + half if b else lo, *level))
+        out.append((hi - half if b < bands - 1 else hi, *level))
+    return tuple(out)
 
 
 @dataclass(frozen=True)

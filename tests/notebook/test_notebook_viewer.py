@@ -130,6 +130,10 @@ def test_viewer_from_a_client_and_the_panel():
             assert menu.value == v.style["classification"]
             menu.value = next(name for name in menu.options if name != menu.value)
             assert v.style["classification"] == menu.value  # patched at the top level
+            controls[6].value = 3  # toon bands on set 0; below 2 is off
+            assert v.style["sets"][0]["tone"]["bands"] == 3
+            controls[6].value = 1
+            assert v.style["sets"][0]["tone"]["bands"] == 0
             v.wait()
         finally:
             v.close()

@@ -412,6 +412,16 @@ def test_cel_toggle_moves_tone_keys_close(page, fake_gateway):
     assert [k[0] for k in keys] == [-1.0, 1.0]
 
 
+def test_tone_bands_slider_sets_bands_and_1_means_off(page, fake_gateway):
+    page.settle()
+    page.page.locator("[data-testid=tone-bands]").fill("4")
+    page.settle()
+    assert fake_gateway.host.style.sets[0].tone.bands == 4
+    page.page.locator("[data-testid=tone-bands]").fill("1")
+    page.settle()
+    assert fake_gateway.host.style.sets[0].tone.bands == 0
+
+
 def test_preset_menu_and_preset_json_upload_change_the_style(page, fake_gateway):
     page.settle()
     page.page.select_option("[data-testid=preset-select]", "illustration")

@@ -32,7 +32,7 @@ function defaultSet(name, transfer) {
     name,
     enabled: true,
     transfer,
-    tone: { enabled: true, keys: [[-1, 0.25, 0.3, 0.6], [1, 1.0, 0.85, 0.5]] },
+    tone: { enabled: true, keys: [[-1, 0.25, 0.3, 0.6], [1, 1.0, 0.85, 0.5]], bands: 0, band_smooth: 0 },
     silhouette: { enabled: true, width: 0.2, fade: 0.2, opacity: 1.0, color: [0, 0, 0] },
     specular: { enabled: true, strength: 0.4, shininess: 24, color: [1, 1, 1] },
     gradient: { enabled: true, tone: [[0, 1], [1, 1]], outline: [[0, 0], [0.15, 1], [1, 1]] },
@@ -168,6 +168,9 @@ export class StylePanels {
       this._emit(true);
     });
     this._pointColour("tone-color", () => this.tone);
+    // Toon bands: 0 is off; 1 band would be no band, so the slider's 1 means off too.
+    this._range("tone-bands", () => this.set.tone.bands ?? 0, (v) => (this.set.tone.bands = v >= 2 ? v : 0));
+    this._range("tone-band_smooth", () => this.set.tone.band_smooth ?? 0, (v) => (this.set.tone.band_smooth = v));
 
     // Silhouette and specular.
     this._check("sil-enabled", () => this.set.silhouette.enabled, (v) => (this.set.silhouette.enabled = v));
