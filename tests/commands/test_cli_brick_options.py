@@ -10,7 +10,6 @@ from __future__ import annotations
 import subprocess
 from pathlib import Path
 
-import h5py
 import numpy as np
 import pytest
 from PIL import Image
@@ -23,10 +22,9 @@ from cluster.service.assemble import open_front, prepare_host
 from cluster.service.options import ServeOptions
 from cluster.volume import open_prepared
 from cluster.volume.bricksize import BrickSize, parse_memory
-from cluster.volume.kdtree import kd_split
+from testkit.volumes import ODD_SHAPE, ODD_SPACING, odd_native_texels, write_odd
 
-SHAPE = (23, 29, 19)  # (z, y, x): odd, no power of two
-SPACING = (2.0, 0.7, 1.1)
+SHAPE, SPACING = ODD_SHAPE, ODD_SPACING  # (z, y, x): odd, no power of two
 TINY = ["--size", "32x32", "--backend", "cpu", "--quiet"]
 
 
@@ -40,18 +38,7 @@ def cache(tmp_path, monkeypatch) -> Path:
 
 @pytest.fixture
 def odd(tmp_path: Path) -> Path:
-    z, y, x = np.meshgrid(*(np.arange(n, dtype=np.float32) for n in SHAPE), indexing="ij")
-    data = (500 + 300 * np.sin(x / 3) * np.cos(y / 4) + 40 * z).astype(np.uint16)
-    path = tmp_path / "odd.h5"
-    with h5py.File(path, "w") as fh:
-        fh["volume"] = data
-        fh["volume"].attrs["spacing"] = SPACING
-    return path
-
-
-def native_texels(workers: int) -> list[tuple[int, int, int]]:
-    _, boxes = kd_split(SHAPE, SPACING, workers)
-    return [tuple(h - lo + 2 for lo, h in zip(a, b, strict=True)) for a, b in boxes]
+    return write_odd(tmp_path / "odd.h5")
 
 
 def bricks_of(path: str | Path) -> tuple[str, list[tuple[int, int, int]]]:
@@ -69,7 +56,7 @@ def test_render_native_equals_rendering_the_prepared_native_file(capsys, cache, 
     assert main(["render", str(odd), "--workers", "2", "--brick", "native", *TINY,
                  "-o", str(via)]) == 0  # fmt: skip
     [made] = cache.glob("*-w2-bnative-*.h5")
-    assert bricks_of(made) == ("native", native_texels(2))
+    assert bricks_of(made) == ("native", odd_native_texels(2))
     a, b = np.asarray(Image.open(direct)), np.asarray(Image.open(via))
     assert a.shape == (32, 32, 3) and a.std() > 0
     assert np.array_equal(a, b)
@@ -134,6 +121,6 @@ def test_serve_host_resolves_native_bricks(cache, odd):
         opts = ServeOptions(str(odd), "tcp://127.0.0.1:0", brick="native")
         setup = prepare_host(opts, workers, status)
         setup["log"].close()
-        assert bricks_of(setup["path"]) == ("native", native_texels(workers))
+        assert bricks_of(setup["path"]) == ("native", odd_native_texels(workers))
         with open_prepared(setup["path"]) as pf:
             assert pf.meta.memory_per_worker == parse_memory("2G")

@@ -12,9 +12,9 @@ import pytest
 
 from cluster.cli import main
 from cluster.volume import open_prepared
+from testkit.volumes import ODD_SHAPE, ODD_SPACING, write_odd
 
-SHAPE = (23, 29, 19)  # (z, y, x): odd, no power of two
-SPACING = (2.0, 0.7, 1.1)
+SHAPE, SPACING = ODD_SHAPE, ODD_SPACING  # (z, y, x): odd, no power of two
 
 
 def _run(capsys, *argv: str) -> tuple[int, str, str]:
@@ -25,13 +25,7 @@ def _run(capsys, *argv: str) -> tuple[int, str, str]:
 
 @pytest.fixture
 def odd(tmp_path: Path) -> Path:
-    z, y, x = np.meshgrid(*(np.arange(n, dtype=np.float32) for n in SHAPE), indexing="ij")
-    data = (500 + 300 * np.sin(x / 3) * np.cos(y / 4) + 40 * z).astype(np.uint16)
-    path = tmp_path / "odd.h5"
-    with h5py.File(path, "w") as fh:
-        fh["volume"] = data
-        fh["volume"].attrs["spacing"] = SPACING
-    return path
+    return write_odd(tmp_path / "odd.h5")
 
 
 def _info(capsys, path: Path) -> tuple[dict, str]:

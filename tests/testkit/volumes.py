@@ -8,6 +8,7 @@ import h5py
 import numpy as np
 
 from cluster.volume.fileformat import open_prepared
+from cluster.volume.kdtree import kd_split
 
 META_ARRAYS = ("levels", "thresholds", "histogram", "histogram_edges", "index_histogram")
 META_VALUES = ("value_range", "magnitude_scale", "mse_lloyd_max", "mse_uniform", "tree", "bricks")
@@ -55,3 +56,24 @@ def corrupt_chunk(path, index=-1):
         fh.seek(info.byte_offset)
         fh.write(b"\xff" * info.size)
     return info.chunk_offset
+
+
+#: An odd (z, y, x) grid with anisotropic spacing: no side a power of two, no two alike.
+ODD_SHAPE = (23, 29, 19)
+ODD_SPACING = (2.0, 0.7, 1.1)
+
+
+def write_odd(path):
+    """A smooth uint16 field on :data:`ODD_SHAPE` with :data:`ODD_SPACING`, as HDF5 at ``path``."""
+    z, y, x = np.meshgrid(*(np.arange(n, dtype=np.float32) for n in ODD_SHAPE), indexing="ij")
+    data = (500 + 300 * np.sin(x / 3) * np.cos(y / 4) + 40 * z).astype(np.uint16)
+    with h5py.File(path, "w") as fh:
+        fh["volume"] = data
+        fh["volume"].attrs["spacing"] = ODD_SPACING
+    return path
+
+
+def odd_native_texels(workers):
+    """Each k-d leaf's voxel extent of the odd grid plus one ghost texel on each side, (z, y, x)."""
+    _, boxes = kd_split(ODD_SHAPE, ODD_SPACING, workers)
+    return [tuple(h - lo + 2 for lo, h in zip(a, b, strict=True)) for a, b in boxes]

@@ -9,7 +9,6 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-import h5py
 import numpy as np
 import pytest
 
@@ -18,12 +17,11 @@ from cluster.volume import open_prepared, resolve
 from cluster.volume.bricksize import BrickSize, parse_memory
 from cluster.volume.cache import cache_key, cache_path
 from cluster.volume.cachefiles import PREPARED_NAME, entries
-from cluster.volume.kdtree import kd_split
 from cluster.volume.readers import canonical_builtin
 from cluster.volume.types import FORMAT_VERSION
+from testkit.volumes import ODD_SHAPE, ODD_SPACING, odd_native_texels, write_odd
 
-SHAPE = (23, 29, 19)  # (z, y, x): odd, no power of two
-SPACING = (2.0, 0.7, 1.1)
+SHAPE, SPACING = ODD_SHAPE, ODD_SPACING  # (z, y, x): odd, no power of two
 BUDGET = parse_memory("2G")
 
 
@@ -36,19 +34,7 @@ def folder(monkeypatch, tmp_path) -> Path:
 
 @pytest.fixture
 def odd(tmp_path: Path) -> Path:
-    z, y, x = np.meshgrid(*(np.arange(n, dtype=np.float32) for n in SHAPE), indexing="ij")
-    data = (500 + 300 * np.sin(x / 3) * np.cos(y / 4) + 40 * z).astype(np.uint16)
-    path = tmp_path / "odd.h5"
-    with h5py.File(path, "w") as fh:
-        fh["volume"] = data
-        fh["volume"].attrs["spacing"] = SPACING
-    return path
-
-
-def native_texels(workers: int) -> list[tuple[int, int, int]]:
-    """Each k-d leaf's voxel extent plus one ghost texel on each side, (z, y, x)."""
-    _, boxes = kd_split(SHAPE, SPACING, workers)
-    return [tuple(h - lo + 2 for lo, h in zip(a, b, strict=True)) for a, b in boxes]
+    return write_odd(tmp_path / "odd.h5")
 
 
 def texels(path: Path) -> tuple[str, list[tuple[int, int, int]]]:
@@ -60,12 +46,12 @@ def texels(path: Path) -> tuple[str, list[tuple[int, int, int]]]:
 def test_native_stays_native_at_every_worker_count(folder, odd):
     request = BrickSize("native", BUDGET)
     two = resolve(odd, 2, request, progress=False)
-    assert texels(two) == ("native", native_texels(2))
+    assert texels(two) == ("native", odd_native_texels(2))
     three = resolve(odd, 3, request, progress=False)
-    assert texels(three) == ("native", native_texels(3))
+    assert texels(three) == ("native", odd_native_texels(3))
     # A prepared native file asked for another worker count: its input, native again.
     again = resolve(two, 3, 256, progress=False)
-    assert again == three and texels(again) == ("native", native_texels(3))
+    assert again == three and texels(again) == ("native", odd_native_texels(3))
     assert resolve(two, 2, 256, progress=False) == two  # the worker count matches: as is
     with open_prepared(three) as pf:
         assert pf.meta.memory_per_worker == BUDGET
@@ -76,7 +62,7 @@ def test_a_native_file_of_its_own_is_prepared_again_native(folder, odd, tmp_path
     argv = ["prep", str(odd), "-o", str(own), "--workers", "2", "--brick", "native", "--quiet"]
     assert main(argv) == 0
     moved = resolve(own, 4, progress=False)
-    assert moved.parent == folder and texels(moved) == ("native", native_texels(4))
+    assert moved.parent == folder and texels(moved) == ("native", odd_native_texels(4))
 
 
 def test_each_request_has_a_cache_file_of_its_own(folder, odd):
@@ -90,7 +76,7 @@ def test_each_request_has_a_cache_file_of_its_own(folder, odd):
     assert len(set(paths.values())) == len(paths)
     assert all(PREPARED_NAME.match(p.name) for p in paths.values())
     assert "-bnative-" in paths["native"].name and "-b48-" in paths["48"].name
-    assert texels(paths["auto-big"]) == ("auto", native_texels(2))  # native fits 2G
+    assert texels(paths["auto-big"]) == ("auto", odd_native_texels(2))  # native fits 2G
     request, small = texels(paths["auto-small"])
     assert request == "auto" and all(np.prod(t) * 7 <= 40 * 1024 for t in small)
     assert len(entries(folder)) == len(paths)  # every one listed by `npr-cluster cache`
