@@ -4,7 +4,9 @@ Used by cluster/service/mpi_prep.py (one volume) and
 cluster/service/mpi_series_prep.py (a time series): a failing rank describes
 its failure in one line (:func:`describe_failure`), rank 0 merges every rank's
 part or picks the first error and broadcasts the outcome (:func:`decide`), and
-a rank waiting for rank 0's next request polls and sleeps (:func:`wait_ask`).
+a rank waiting for rank 0's next request polls and sleeps (:func:`wait_ask`),
+and rank 0's write ends with every rank told to stop or that it is done
+(:func:`root_writes`).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from mpi4py import MPI
 
 from cluster.compositing.waiting import Backoff
 from cluster.errors import UserError
-from cluster.service.mpi import bcast_command, poll_object
+from cluster.service.mpi import bcast_command, poll_object, send_object
 
 TAG_ASK = 42  # 0 -> rank: the item wanted next, or -(exit status): stop
 
@@ -73,3 +75,20 @@ def wait_ask(comm: MPI.Comm) -> int:
         if ok:
             return int(obj)
         backoff.sleep()
+
+
+def root_writes(comm: MPI.Comm, write: Callable[[], Any]) -> Any:
+    """Rank 0: ``write()``, then every other rank told on :data:`TAG_ASK` that it is
+    done (0) or, if ``write`` raised, to stop with rank 0's exit status (negated;
+    the exception propagates)."""
+    size = comm.Get_size()
+    try:
+        result = write()
+    except BaseException as exc:
+        code = int(getattr(exc, "exit_code", 2))  # the others exit as rank 0 does
+        for r in range(1, size):  # eager small sends: nobody waits on them
+            comm.isend(-code, dest=r, tag=TAG_ASK)
+        raise
+    for r in range(1, size):
+        send_object(comm, 0, r, TAG_ASK)
+    return result

@@ -46,6 +46,7 @@ from cluster.service.mpi_outcome import (
     RankFailed,
     decide,
     describe_failure,
+    root_writes,
     wait_ask,
 )
 from cluster.volume.bricksize import BrickSpec, report_prepared
@@ -230,17 +231,9 @@ def _write_bricks(
             del brick  # before the next one arrives: one brick in memory
 
     try:
-        path = write_bricks(out, meta, every_brick())
-    except BaseException as exc:
-        code = int(getattr(exc, "exit_code", 2))  # the others exit as rank 0 does
-        for r in range(1, size):  # eager small sends: nobody waits on them
-            comm.isend(-code, dest=r, tag=TAG_ASK)
-        raise
+        return root_writes(comm, lambda: write_bricks(out, meta, every_brick()))
     finally:
         bar.close()
-    for r in range(1, size):
-        send_object(comm, 0, r, TAG_ASK)
-    return path
 
 
 def prepare_parallel(

@@ -37,6 +37,7 @@ from cluster.service.mpi_outcome import (
     RankFailed,
     decide,
     describe_failure,
+    root_writes,
     wait_ask,
 )
 from cluster.service.mpi_prep import main_prep
@@ -203,19 +204,13 @@ def prepare_series_parallel(
             yield step_bricks(series, meta, t) if t % size == 0 else _remote_step(comm, t % size, n)
             bar.update()
 
+    times = np.asarray(series.times)
     try:
-        sample = sample_steps(series.steps)
-        path = write_series(output, meta, np.asarray(series.times), steps(), sample)
-    except BaseException as exc:
-        code = int(getattr(exc, "exit_code", 2))
-        for r in range(1, size):
-            comm.isend(-code, dest=r, tag=TAG_ASK)
-        raise
+        return root_writes(
+            comm, lambda: write_series(output, meta, times, steps(), sample_steps(series.steps))
+        )
     finally:
         bar.close()
-    for r in range(1, size):
-        send_object(comm, 0, r, TAG_ASK)
-    return path
 
 
 def main_prep_any(args: Any) -> int:
