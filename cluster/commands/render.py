@@ -38,6 +38,8 @@ from cluster.commands.prep import add_brick_arguments, brick_request
 from cluster.commands.render_time import (
     check_combination,
     parse_time,
+    save_gif,
+    save_png,
     series_input,
     step_list,
     write_steps,
@@ -153,15 +155,6 @@ def orbit_views(view: Any, frames: int) -> Iterator[Any]:
         yield view.patch({"eye": [float(v) for v in center + r]})
 
 
-def _save_png(rgb: np.ndarray, path: Path) -> None:
-    from PIL import Image
-
-    try:
-        Image.fromarray(rgb).save(path)
-    except OSError as exc:
-        raise UserError(f"cannot write {path}: {exc}") from exc
-
-
 def run(args: argparse.Namespace) -> int:
     # Everything that can be rejected is, before the volume is prepared.
     out = Path(args.output)
@@ -267,14 +260,10 @@ def _write_pngs(offline: Any, frames: list, out: Path, many: bool, gif: bool, fp
     for i, (v, style) in enumerate(frames):
         image, pal = offline.render(style, v)
         rgb = to_rgb8(image, pal.background)
-        _save_png(rgb, out if not many else out.with_name(f"{out.stem}_{i:03d}{out.suffix}"))
+        save_png(rgb, out if not many else out.with_name(f"{out.stem}_{i:03d}{out.suffix}"))
         rgbs.append(rgb)
     if gif:
-        from PIL import Image
-
-        first, *rest = (Image.fromarray(f) for f in rgbs)
-        ms = round(1000 / fps)
-        first.save(out.with_suffix(".gif"), save_all=True, append_images=rest, duration=ms, loop=0)
+        save_gif(rgbs, out.with_suffix(".gif"), fps)
     return len(rgbs)
 
 

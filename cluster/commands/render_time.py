@@ -131,7 +131,6 @@ def write_steps(
     quiet: bool,
 ) -> int:
     """Every step of ``steps`` at full quality: one movie, or one PNG per step (and a GIF)."""
-    from PIL import Image
     from tqdm import tqdm
 
     stills = tqdm(
@@ -148,15 +147,28 @@ def write_steps(
         return writer.frames
     rgbs = []
     for t, rgb in zip(steps, stills, strict=True):
-        path = out.with_name(f"{out.stem}_{t:03d}{out.suffix}")
-        try:
-            Image.fromarray(rgb).save(path)
-        except OSError as exc:
-            raise UserError(f"cannot write {path}: {exc}") from exc
+        save_png(rgb, out.with_name(f"{out.stem}_{t:03d}{out.suffix}"))
         if gif:
             rgbs.append(rgb)
     if gif:
-        first, *rest = (Image.fromarray(f) for f in rgbs)
-        ms = round(1000 / fps)
-        first.save(out.with_suffix(".gif"), save_all=True, append_images=rest, duration=ms, loop=0)
+        save_gif(rgbs, out.with_suffix(".gif"), fps)
     return len(steps)
+
+
+def save_png(rgb: np.ndarray, path: Path) -> None:
+    """One 8-bit RGB image as PNG; a file that cannot be written is a UserError naming it."""
+    from PIL import Image
+
+    try:
+        Image.fromarray(rgb).save(path)
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc}") from exc
+
+
+def save_gif(rgbs: list[np.ndarray], path: Path, fps: float) -> None:
+    """8-bit RGB frames as a looping GIF at ``fps``."""
+    from PIL import Image
+
+    first, *rest = (Image.fromarray(f) for f in rgbs)
+    ms = round(1000 / fps)
+    first.save(path, save_all=True, append_images=rest, duration=ms, loop=0)
