@@ -29,12 +29,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cluster.node.cpu import CpuBrickRenderer
 from cluster.reference import render_brick
 from cluster.style import Camera, Style, View, build_palettes
 from cluster.volume import Volume, prepare
 from cluster.volume.codebook import NO_GRADIENT
-from testkit.scenes import gl_frame, save_diff
+from testkit.scenes import save_diff
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -69,24 +68,6 @@ def unit(v):
 
 
 # ---------------------------------------------------------------- backends
-
-
-def _reference(brick, meta, pal, cam):
-    return render_brick(brick, meta, pal, cam).to_full()
-
-
-def _cpu(brick, meta, pal, cam):
-    with CpuBrickRenderer(brick, meta) as r:
-        return r.render(pal, cam).to_full()
-
-
-@pytest.fixture(params=["reference", "cpu", pytest.param("gl", marks=pytest.mark.gl)])
-def backend(request):
-    """``draw(brick, meta, palettes, camera)`` -> full premultiplied RGBA frame."""
-    if request.param == "gl":
-        ctx = request.getfixturevalue("gl")  # skips (testkit.need) without headless GL
-        return lambda brick, meta, pal, cam: gl_frame(ctx, brick, meta, pal, cam)
-    return {"reference": _reference, "cpu": _cpu}[request.param]
 
 
 def draw(backend, scene, sets, view=VIEW, **top):

@@ -21,12 +21,9 @@ import pytest
 
 from cluster.cli import main
 from cluster.host.state import State, StateError
-from cluster.node.cpu import CpuBrickRenderer
-from cluster.reference import render_brick
 from cluster.style import Camera, Style, StyleError, View, build_palettes
 from cluster.style.document import banded
 from cluster.volume import Volume, prepare
-from testkit.scenes import gl_frame
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -43,23 +40,6 @@ TONE_KEYS = [[-1, 0.1, 0.2, 0.3], [1, 0.9, 0.8, 0.7]]
 #: (0.12 in n . L), corners blends the palettes of neighbouring texels too.
 EDGE_MARGIN = {"corners": 0.17, "interpolated": 0.12}
 INSIDE = 0.85  # of the radius: "away from the outline"
-
-
-def _reference(brick, meta, pal, cam):
-    return render_brick(brick, meta, pal, cam).to_full()
-
-
-def _cpu(brick, meta, pal, cam):
-    with CpuBrickRenderer(brick, meta) as r:
-        return r.render(pal, cam).to_full()
-
-
-@pytest.fixture(params=["reference", "cpu", pytest.param("gl", marks=pytest.mark.gl)])
-def backend(request):
-    if request.param == "gl":
-        ctx = request.getfixturevalue("gl")  # skips (testkit.need) without headless GL
-        return lambda brick, meta, pal, cam: gl_frame(ctx, brick, meta, pal, cam)
-    return {"reference": _reference, "cpu": _cpu}[request.param]
 
 
 @pytest.fixture(scope="module")
