@@ -77,3 +77,12 @@ def odd_native_texels(workers):
     """Each k-d leaf's voxel extent of the odd grid plus one ghost texel on each side, (z, y, x)."""
     _, boxes = kd_split(ODD_SHAPE, ODD_SPACING, workers)
     return [tuple(h - lo + 2 for lo, h in zip(a, b, strict=True)) for a, b in boxes]
+
+
+def write_series_h5(path, arr, times=None):
+    """A 4-D ``(t, z, y, x)`` series as HDF5 dataset ``series`` at ``path`` (with ``times``)."""
+    with h5py.File(path, "w") as fh:
+        fh["series"] = arr
+        if times is not None:
+            fh["series"].attrs["times"] = times
+    return path

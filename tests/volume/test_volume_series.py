@@ -21,6 +21,7 @@ from cluster.cli import main
 from cluster.errors import UserError
 from cluster.volume import open_prepared_series, open_series
 from cluster.volume.phantom import series_blobs
+from testkit.volumes import write_series_h5
 
 T, SHAPE = 4, (5, 6, 7)
 TIMES = [0.0, 0.5, 1.0, 1.5]
@@ -33,11 +34,7 @@ def _steps() -> np.ndarray:
 
 
 def _hdf5(path, arr, times=TIMES):
-    with h5py.File(path, "w") as fh:
-        fh["series"] = arr
-        if times is not None:
-            fh["series"].attrs["times"] = times
-    return path
+    return write_series_h5(path, arr, times)
 
 
 def _folder_hdf5(folder, arr):

@@ -24,6 +24,7 @@ from cluster.errors import UserError
 from cluster.volume import load_volume, open_series, resolve
 from cluster.volume.series_file import open_prepared_series
 from testkit import need
+from testkit.volumes import write_series_h5
 
 ROOT = Path(__file__).resolve().parents[2]
 MPIEXEC = Path(sys.executable).parent / "mpiexec"
@@ -40,14 +41,6 @@ def _folder(tmp_path, arrays, suffix=".h5"):
         else:
             nrrd.write(str(path), a, index_order="C")
     return folder
-
-
-def _h5(path, arr, times=None):
-    with h5py.File(path, "w") as fh:
-        fh["series"] = arr
-        if times is not None:
-            fh["series"].attrs["times"] = times
-    return path
 
 
 # --------------------------------------------------------------------------- steps
@@ -106,7 +99,7 @@ def test_a_glob_that_matches_nothing(tmp_path):
 
 
 def test_time_index_outside_the_series(tmp_path):
-    s = open_series(_h5(tmp_path / "s.h5", np.zeros((3, 4, 5, 6), np.uint8)))
+    s = open_series(write_series_h5(tmp_path / "s.h5", np.zeros((3, 4, 5, 6), np.uint8)))
     assert s is not None
     for bad in (3, -1):
         with pytest.raises(UserError, match=rf"time index {bad} is outside .*steps 0 \.\. 2"):
@@ -116,7 +109,7 @@ def test_time_index_outside_the_series(tmp_path):
 def test_nan_in_a_step(tmp_path):
     arr = np.zeros((3, 4, 5, 6), np.float32)
     arr[1, 2, 2, 2] = np.nan
-    s = open_series(_h5(tmp_path / "s.h5", arr))
+    s = open_series(write_series_h5(tmp_path / "s.h5", arr))
     assert s is not None
     s.step(0)
     with pytest.raises(UserError, match=r"step 1 .*NaN"):
@@ -136,7 +129,7 @@ def test_nan_in_a_step(tmp_path):
     ],
 )
 def test_bad_times_attribute(tmp_path, times, match):
-    path = _h5(tmp_path / "s.h5", np.zeros((4, 3, 4, 5), np.uint8), times)
+    path = write_series_h5(tmp_path / "s.h5", np.zeros((4, 3, 4, 5), np.uint8), times)
     with pytest.raises(UserError, match=rf"dataset 'series' times: .*{match}"):
         open_series(path)
 
@@ -224,7 +217,8 @@ def test_bad_builtin_series():
 
 
 def test_info_on_a_series(tmp_path, capsys):
-    path = _h5(tmp_path / "s.h5", np.zeros((4, 3, 4, 5), np.uint16), [0.0, 0.25, 0.5, 0.75])
+    arr = np.zeros((4, 3, 4, 5), np.uint16)
+    path = write_series_h5(tmp_path / "s.h5", arr, [0.0, 0.25, 0.5, 0.75])
     assert main(["info", str(path), "--json"]) == 0
     rec = json.loads(capsys.readouterr().out)
     assert rec["kind"] == "series"
@@ -268,7 +262,7 @@ def test_info_on_a_3d_volume_is_unchanged(tmp_path, capsys):
 def _sources(tmp_path):
     return [
         "builtin:series@8:3",
-        str(_h5(tmp_path / "s.h5", np.zeros((3, 4, 5, 6), np.uint8))),
+        str(write_series_h5(tmp_path / "s.h5", np.zeros((3, 4, 5, 6), np.uint8))),
         str(_folder(tmp_path, [np.zeros((3, 4, 5), np.uint8)] * 3)),
     ]
 
@@ -315,7 +309,7 @@ def _mpi_prep(src, out, ranks, *extra):
 def test_prep_under_mpiexec_shares_the_steps_and_writes_the_same_bytes(tmp_path, ranks):
     # float32 (two statistics passes), 12 steps (8 sampled, shared between the ranks)
     rng = np.random.default_rng(5)
-    src = _h5(tmp_path / "s.h5", rng.normal(size=(12, 9, 10, 11)).astype(np.float32))
+    src = write_series_h5(tmp_path / "s.h5", rng.normal(size=(12, 9, 10, 11)).astype(np.float32))
     alone = tmp_path / "alone.h5"
     args = ["prep", str(src), "-o", str(alone), "--workers", "3", "--brick", "8", "--quiet"]
     assert main(args) == 0
