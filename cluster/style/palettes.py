@@ -245,8 +245,9 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
 
     tone = np.ones((k, 256, 3), dtype=np.float32)
     on = [i for i, rs in enumerate(sets) if rs.tone.enabled]
+    curves = [sets[i].tone.curve for i in on]  # (toon bands: built once for both tables)
     if on:
-        t = piecewise_many([sets[i].tone.curve for i in on], np.append(ndl, 0.0))
+        t = piecewise_many(curves, np.append(ndl, 0.0))
         tone[on, :n] = t[:, :n]
         tone[on, n:] = t[:, n : n + 1]
 
@@ -272,7 +273,7 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
 
     tone_nl = np.ones((k, TONE_NL_ENTRIES, 3), dtype=np.float32)
     if on:
-        tone_nl[on] = piecewise_many([sets[i].tone.curve for i in on], tone_nl_x())
+        tone_nl[on] = piecewise_many(curves, tone_nl_x())
     table = np.zeros((256, 3), dtype=np.float32)
     table[:n] = normals
 
