@@ -25,7 +25,7 @@ from __future__ import annotations
 import itertools
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from cluster.host.delivery import Delivery
 from cluster.host.frames import CachedFrame, FrameRequest
@@ -48,7 +48,7 @@ class Waiting:
 
     request: FrameRequest
     snapshot: Snapshot
-    refinement: Refinement | None = field(default=None)
+    refinement: Refinement | None = None
 
 
 class Overrides:
