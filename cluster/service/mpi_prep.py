@@ -120,21 +120,17 @@ def _statistics(
         if tick is not None:
             tick(counted[0], total)
 
-    def gather(compute: Any) -> list[Any]:
-        """Each rank's result on rank 0 (rank order); raises everywhere on any error."""
+    def agree(compute: Any, merge: Any) -> Any:
+        """Each rank's ``compute()`` merged on rank 0; every rank gets the outcome (or stops)."""
         try:
             local, error = compute(), None
         except Exception as exc:  # reported by rank 0, then every rank stops
             local, error = None, f"rank {rank}: {describe_failure(exc)}"
         if rank != 0:
             send_object(comm, (local, error), 0, TAG_STATS)
-            return []
+            return decide(comm, [], merge)
         got = collect_objects(comm, list(range(1, size)), TAG_STATS)
-        parts = [(local, error)] + [got[r] for r in range(1, size)]
-        return parts
-
-    def agree(parts: list[Any], merge: Any) -> Any:
-        return decide(comm, parts, merge)
+        return decide(comm, [(local, error)] + [got[r] for r in range(1, size)], merge)
 
     def merged(parts: list[SlabStats]) -> SlabStats:
         total = SlabStats()
@@ -150,13 +146,13 @@ def _statistics(
             check_range(volume, m.lo, m.hi)
             return (m.lo, m.hi)
 
-        vrange = agree(gather(lambda: range_pass(volume, mine, step)), ranges)
+        vrange = agree(lambda: range_pass(volume, mine, step), ranges)
 
     def finish(parts: list[SlabStats]) -> Any:
         vr, q, scale = finish_stats(volume, world, merged(parts), vrange)
         return meta_from_stats(volume, workers, brick, vr, q, scale)
 
-    meta = agree(gather(lambda: count_pass(volume, mine, world, vrange, step)), finish)
+    meta = agree(lambda: count_pass(volume, mine, world, vrange, step), finish)
     bar.close()
     return meta
 
