@@ -29,6 +29,7 @@ from typing import Any
 
 from cluster.errors import UserError
 
+from .cachefiles import human
 from .fileformat import open_prepared
 from .kdtree import kd_split
 
@@ -124,15 +125,6 @@ def spec_of(meta: Any) -> BrickSpec:
         memory = int(getattr(meta, "memory_per_worker", 0) or 0)
         return BrickSize(request, memory or parse_memory(DEFAULT_MEMORY))
     return int(meta.brick)
-
-
-def human(nbytes: float) -> str:
-    """Bytes as ``3.5 KiB``, ``1.2 GiB``."""
-    for unit in ("B", "KiB", "MiB", "GiB"):
-        if nbytes < 1024 or unit == "GiB":
-            return f"{nbytes:.0f} {unit}" if unit == "B" else f"{nbytes:.1f} {unit}"
-        nbytes /= 1024
-    return f"{nbytes:.1f} TiB"  # pragma: no cover
 
 
 def _bytes(t: Texels) -> int:
