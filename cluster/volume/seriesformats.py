@@ -112,7 +112,7 @@ def hdf5_series(path: Path, dataset: str | None) -> VolumeSeries | None:
 # --------------------------------------------------------------------------- NIfTI
 
 
-def _canonical_axes(nib: Any, img: Any) -> list[int]:
+def canonical_axes(nib: Any, img: Any) -> list[int]:
     """For each canonical (RAS+) axis x, y, z: the voxel axis of ``img`` that becomes it."""
     ornt = nib.orientations.io_orientation(img.affine)
     out = [0, 0, 0]
@@ -142,7 +142,7 @@ def nifti_series(path: Path) -> VolumeSeries | None:
     if len(shape) < 4 or shape[3] == 1:
         return None
     steps = shape[3]
-    axes = _canonical_axes(nib, img)
+    axes = canonical_axes(nib, img)
     zooms = img.header.get_zooms()
     spacing = formats._positive([float(zooms[axes[a]]) for a in (2, 1, 0)], str(path))
     dt = float(zooms[3]) if len(zooms) > 3 else 0.0

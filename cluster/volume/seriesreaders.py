@@ -31,7 +31,7 @@ from . import formats
 from .phantom import SERIES_DEFAULT_SIZE, SERIES_DEFAULT_STEPS, series_step
 from .readers import BUILTIN_PREFIX, MAX_BUILTIN_SIZE, detect_kind, is_builtin, load
 from .series import VolumeSeries, check_step, check_times, default_times, natural_key, not_supported
-from .seriesformats import hdf5_series, nifti_series, tiff_series, zarr_series
+from .seriesformats import canonical_axes, hdf5_series, nifti_series, tiff_series, zarr_series
 from .types import Volume
 
 SERIES_BUILTIN = "series"
@@ -286,11 +286,8 @@ def _probe(path: Path, dataset: str | None, level: int | None) -> tuple[Any, Any
             shape = shape[:3]
         if len(shape) != 3:
             raise UserError(f"volume must be 3-D, got shape {shape}")
-        ornt = nib.orientations.io_orientation(img.affine)
-        canon = [0, 0, 0]
-        for j in range(3):
-            canon[int(ornt[j, 0])] = shape[j]
-        return tuple(canon[::-1]), img.get_data_dtype(), None
+        axes = canonical_axes(nib, img)
+        return tuple(shape[axes[a]] for a in (2, 1, 0)), img.get_data_dtype(), None
     if kind == "tiff":
         tifffile = formats.need("tifffile")
         with tifffile.TiffFile(str(path)) as tf:
