@@ -52,9 +52,7 @@ def _fma_row(width: int) -> Any:
     def typer(typingctx: Any, acc: Any, w: Any, arr: Any, off: Any) -> Any:
         if not _is_f32_rows(arr):
             return None
-        sig = tup(
-            tup, types.float32, arr if isinstance(arr, types.Array) else types.intp, types.intp
-        )
+        sig = tup(tup, types.float32, _rows_type(arr), types.intp)
 
         def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
             acc_v, w_v, arr_v, off_v = args
