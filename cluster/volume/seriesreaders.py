@@ -259,8 +259,8 @@ def _sidecar_times(folder: Path, steps: int) -> np.ndarray | None:
     return check_times(values, steps, f"'{side}'")
 
 
-def _step_args(path: Path, dataset: str | None, level: int | None) -> dict[str, Any]:
-    kind = detect_kind(path)
+def _step_args(kind: str, dataset: str | None, level: int | None) -> dict[str, Any]:
+    """The ``load`` arguments of a step file of ``kind``: the ones its format takes."""
     return {
         "dataset": dataset if kind in ("hdf5", "zarr") else None,
         "level": level if kind == "zarr" else None,
@@ -274,10 +274,9 @@ def _close(vol: Volume) -> None:
         handle()
 
 
-def _probe(path: Path, dataset: str | None, level: int | None) -> tuple[Any, Any, Any]:
-    """(shape, dtype, spacing or None) of one step file, from its header where the
-    format allows; spacing None where that would read the voxels."""
-    kind = detect_kind(path)
+def _probe(path: Path, kind: str, args: dict[str, Any]) -> tuple[Any, Any, Any]:
+    """(shape, dtype, spacing or None) of one step file of ``kind``, from its header
+    where the format allows; spacing None where that would read the voxels."""
     if kind == "nifti":
         nib = formats.need("nibabel")
         img = nib.load(str(path))
@@ -301,7 +300,7 @@ def _probe(path: Path, dataset: str | None, level: int | None) -> tuple[Any, Any
         if header.get("encoding") != "raw" and int(header.get("dimension", 0)) == 3:
             shape = tuple(int(n) for n in header["sizes"])[::-1]
             return shape, np.dtype(nrrd.reader._determine_datatype(header)), None
-    vol = load(path, lazy=True, **_step_args(path, dataset, level))
+    vol = load(path, lazy=True, **args)
     try:
         return tuple(int(n) for n in vol.data.shape), vol.data.dtype, vol.spacing_zyx
     finally:
@@ -318,10 +317,13 @@ def _files_series(
 ) -> VolumeSeries:
     """One step per file; every file's header is checked against the first's."""
     grid: tuple[Any, Any, Any] | None = None
+    args: list[dict[str, Any]] = []
     for i, p in enumerate(files):
         where = f"step {i} ('{p}')"
         try:
-            got = _probe(p, dataset, level)
+            kind = detect_kind(p)
+            args.append(_step_args(kind, dataset, level))
+            got = _probe(p, kind, args[i])
         except UserError as exc:
             raise UserError(f"{where}: {exc}") from None
         except Exception as exc:  # the format libraries raise many types for bad files
@@ -337,14 +339,14 @@ def _files_series(
     assert grid is not None
     spacing = grid[2]
     if spacing is None:
-        first = load(files[0], **_step_args(files[0], dataset, level))
+        first = load(files[0], **args[0])
         spacing = first.spacing_zyx
     labels = [str(p) for p in files]
 
     def read(i: int) -> Volume:
         if not files[i].exists():
             raise UserError("the file is missing")
-        return load(files[i], **_step_args(files[i], dataset, level))
+        return load(files[i], **args[i])
 
     steps = len(files)
     return VolumeSeries(
