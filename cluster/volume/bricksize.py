@@ -133,10 +133,9 @@ def _bytes(t: Texels) -> int:
 
 def brick_texels(spec: BrickSpec, extents_zyx: Sequence[Sequence[int]]) -> list[Texels]:
     """Texels ``(z, y, x)`` of each brick from each brick's voxel extent ``(z, y, x)``."""
+    spec = requested(spec)
     if not isinstance(spec, BrickSize):
-        return [(int(spec), int(spec), int(spec)) for _ in extents_zyx]
-    if spec.fixed is not None:
-        n = spec.fixed
+        n = int(spec)
         return [(n, n, n) for _ in extents_zyx]
     native = [_scaled(e, 1.0) for e in extents_zyx]
     need = max(_bytes(t) for t in native)
