@@ -118,9 +118,14 @@ def requested(spec: BrickSpec) -> BrickSpec:
     return spec
 
 
+def _request_of(meta: Any) -> str:
+    """The ``--brick`` request a prepared file's meta records ("" when none)."""
+    return str(getattr(meta, "brick_request", "") or "")
+
+
 def spec_of(meta: Any) -> BrickSpec:
     """The request a prepared file's bricks were made for (``brick`` when it records none)."""
-    request = str(getattr(meta, "brick_request", "") or "")
+    request = _request_of(meta)
     if request in ("native", "auto"):
         memory = int(getattr(meta, "memory_per_worker", 0) or 0)
         return BrickSize(request, memory or parse_memory(DEFAULT_MEMORY))
@@ -210,7 +215,7 @@ def _factor(f: float) -> str:
 
 def fit_label(meta: Any) -> str:
     """What the bricks were sized to: ``256^3 bricks``, ``2.0 GiB per worker (...)``."""
-    request = str(getattr(meta, "brick_request", "") or "")
+    request = _request_of(meta)
     if request == "auto":
         return f"{human(int(meta.memory_per_worker))} per worker (--memory-per-worker)"
     if request == "native":
@@ -234,7 +239,7 @@ def resample_line(meta: Any) -> str | None:
 
 def describe_bricks(meta: Any) -> str:
     """``3 bricks of 256^3`` or ``3 native bricks, up to 93 x 110 x 93 texels (x, y, z)``."""
-    request = str(getattr(meta, "brick_request", "") or "")
+    request = _request_of(meta)
     n = len(meta.bricks)
     if request in ("native", "auto"):
         ts = [texels_zyx(meta, b) for b in meta.bricks]
