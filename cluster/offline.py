@@ -19,6 +19,7 @@ pipeline, so it lives above them).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -64,30 +65,32 @@ class OfflineRenderer:
             else:
                 with open_prepared(prepared_path) as pf:
                     self.meta = pf.meta
-                    for i in range(self.meta.workers):
-                        r = node.create_renderer(pf.brick(i), self.meta, backend, self.ctx)
-                        self.renderers.append(r)
+                    self.renderers = self._create(pf.meta, pf.brick)
         except Exception:
             self.release()
             raise
 
     def set_time(self, t: int) -> None:
         """Render step ``t`` of the series from now on (its bricks replace the held ones)."""
-        fresh: list[Any] = []
-        try:
-            with open_prepared_series(self.path) as ps:
-                t = ps.check_step(t)
-                for k in range(ps.meta.workers):
-                    brick = ps.brick(k, t)
-                    fresh.append(node.create_renderer(brick, ps.meta, self.backend, self.ctx))
-                meta = ps.meta
-        except Exception:
-            for r in fresh:
-                r.release()
-            raise
+        with open_prepared_series(self.path) as ps:
+            t = ps.check_step(t)
+            fresh = self._create(ps.meta, lambda k: ps.brick(k, t))
+            meta = ps.meta
         for r in self.renderers:
             r.release()
         self.renderers, self.meta, self.time = fresh, meta, t
+
+    def _create(self, meta: Any, brick: Callable[[int], Any]) -> list[Any]:
+        """One renderer per brick ``brick(k)`` of ``meta`` (none left held on failure)."""
+        made: list[Any] = []
+        try:
+            for k in range(meta.workers):
+                made.append(node.create_renderer(brick(k), meta, self.backend, self.ctx))
+        except Exception:
+            for r in made:
+                r.release()
+            raise
+        return made
 
     def render_pass(self, style: Any, view: Any, quality: Any) -> tuple[np.ndarray, Any]:
         """One pass at ``quality``: composited premultiplied RGBA and the frame's palettes.
