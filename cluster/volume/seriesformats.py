@@ -24,6 +24,13 @@ from .readers import HDF5_CACHE_BYTES, _spacing
 from .series import VolumeSeries, check_times, default_times
 from .types import FORMAT_NAME
 
+
+def spaced_times(steps: int, dt: float) -> np.ndarray:
+    """0, dt, 2 dt, ... where the format's time step ``dt`` is positive, else 0, 1, 2, ..."""
+    times = default_times(steps)
+    return times * dt if np.isfinite(dt) and dt > 0 else times
+
+
 # --------------------------------------------------------------------------- HDF5
 
 
@@ -146,7 +153,7 @@ def nifti_series(path: Path) -> VolumeSeries | None:
     zooms = img.header.get_zooms()
     spacing = formats._positive([float(zooms[axes[a]]) for a in (2, 1, 0)], str(path))
     dt = float(zooms[3]) if len(zooms) > 3 else 0.0
-    times = default_times(steps) * dt if np.isfinite(dt) and dt > 0 else default_times(steps)
+    times = spaced_times(steps, dt)
     grid = tuple(shape[axes[a]] for a in (2, 1, 0))
 
     def read(i: int) -> np.ndarray:
@@ -222,12 +229,11 @@ def zarr_series(path: Path, dataset: str | None, level: int | None) -> VolumeSer
     order = [spatial.index(a) for a in "zyx"]
     shape = tuple(int(node.shape[axes.index(a)]) for a in "zyx")
     spacing: Any = (1.0, 1.0, 1.0)
-    times = default_times(steps)
+    dt = 0.0
     if scale is not None:
         spacing = [scale[axes.index(a)] for a in "zyx"]
         dt = float(scale[axes.index("t")])
-        if np.isfinite(dt) and dt > 0:
-            times = times * dt
+    times = spaced_times(steps, dt)
     t_at = axes.index("t")
 
     def read(i: int) -> np.ndarray:
@@ -298,7 +304,7 @@ def tiff_series(path: Path) -> VolumeSeries | None:
     frame = shape[1:]
     per_frame = int(np.prod(frame[:-2]))
     grid = (shape[axes.index("Z")], shape[-2], shape[-1])
-    times = default_times(steps) * dt if np.isfinite(dt) and dt > 0 else default_times(steps)
+    times = spaced_times(steps, dt)
 
     def read(i: int) -> np.ndarray:
         with tifffile.TiffFile(str(path)) as f:
