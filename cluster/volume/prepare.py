@@ -23,7 +23,7 @@ from cluster.errors import UserError
 
 from .bricksize import MAX_BRICK as MAX_BRICK
 from .bricksize import MIN_BRICK as MIN_BRICK
-from .bricksize import BrickSize, BrickSpec, brick_texels, texels_zyx
+from .bricksize import BrickSize, BrickSpec, brick_texels, requested, texels_zyx
 from .codebook import NO_GRADIENT, direction_index, directions
 from .kdtree import World, kd_split, world_box
 from .quantize import fine_histogram, lloyd_max, mse, uniform_levels, value_range
@@ -175,6 +175,7 @@ def meta_from_stats(
     tree, boxes = kd_split(shape, world.spacing_zyx, workers)
     extents = [[h - lo for lo, h in zip(vlo, vhi, strict=True)] for vlo, vhi in boxes]
     texels = brick_texels(brick, extents)
+    spec = requested(brick)  # N as a plain int; native and auto with their budget
     bricks = []
     for i, (vlo, vhi) in enumerate(boxes):
         lo, hi = world_box(world, vlo, vhi)
@@ -217,12 +218,10 @@ def meta_from_stats(
         name=volume.name,
         source=volume.source,
         dataset=volume.dataset,
-        brick_request=brick.request if isinstance(brick, BrickSize) else str(int(brick)),
+        brick_request=spec.request if isinstance(spec, BrickSize) else str(int(spec)),
         # The budget shapes the bricks only for native and auto: a file of --brick N
         # does not depend on it (and equals the one prepare(volume, P, N) writes).
-        memory_per_worker=brick.memory
-        if isinstance(brick, BrickSize) and brick.fixed is None
-        else 0,
+        memory_per_worker=spec.memory if isinstance(spec, BrickSize) else 0,
     )
 
 
