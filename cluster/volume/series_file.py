@@ -21,6 +21,7 @@ import numpy as np
 from cluster.errors import UserError
 
 from .fileformat import (
+    _BRICK_VOLUMES,
     SERIES_FORMAT_VERSION,
     SERIES_KIND,
     PreparedFile,
@@ -34,7 +35,6 @@ from .types import Brick, VolumeMeta
 SERIES_COMPRESSION: str | None = "gzip"
 SERIES_COMPRESSION_LEVEL: int | None = 1
 SERIES_CHUNK_ROWS = 32
-_FIELDS = ("scalar", "direction", "magnitude")
 _BLOCKS = ("block_min", "block_max")
 _GEOMETRY = ("origin_xyz", "step_xyz", "lo_xyz", "hi_xyz")
 
@@ -58,7 +58,7 @@ class Layout:
 
 def _create(fh: Any, brick: Brick, steps: int, layout: Layout) -> None:
     group = fh.create_group(f"bricks/{brick.index}")
-    for key in _FIELDS:
+    for key in _BRICK_VOLUMES:
         shape = getattr(brick, key).shape
         chunks = (1, min(shape[0], layout.chunk_rows), *shape[1:])
         opts: dict[str, Any] = {"compression": layout.compression}
@@ -77,7 +77,7 @@ def _put(fh: Any, t: int, brick: Brick) -> None:
     for key in _GEOMETRY:
         if not np.array_equal(group.attrs[key], np.asarray(getattr(brick, key), np.float64)):
             raise RuntimeError(f"brick {brick.index} of step {t}: {key} differs from step 0")
-    for key in (*_FIELDS, *_BLOCKS):
+    for key in (*_BRICK_VOLUMES, *_BLOCKS):
         group[key][t] = getattr(brick, key)
 
 
