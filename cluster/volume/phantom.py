@@ -106,16 +106,22 @@ def _primitives() -> list[tuple[float, tuple[np.ndarray, np.ndarray, SdFn]]]:
     ]
 
 
+def _grid(n: int) -> tuple[np.ndarray, np.float32, int]:
+    """Voxel centres in [-1, 1] along an axis of ``n``, the edge falloff width in
+    those units, and the z slices of one slab (about 4 M voxels)."""
+    coords = ((np.arange(n, dtype=np.float32) + 0.5) * (2.0 / n) - 1.0).astype(np.float32)
+    width = np.float32(FALLOFF_VOXELS * 2.0 / n)
+    return coords, width, max(1, min(n, (1 << 22) // (n * n)))
+
+
 def phantom(n: int = DEFAULT_SIZE, progress: bool = False) -> np.ndarray:
     """The (n, n, n) uint16 phantom, generated slab by slab in float32."""
     if n < 2:
         raise ValueError(f"phantom size must be >= 2, got {n}")
     from tqdm import tqdm
 
-    coords = ((np.arange(n, dtype=np.float32) + 0.5) * (2.0 / n) - 1.0).astype(np.float32)
-    width = np.float32(FALLOFF_VOXELS * 2.0 / n)
+    coords, width, slab = _grid(n)
     out = np.empty((n, n, n), dtype=np.uint16)
-    slab = max(1, min(n, (1 << 22) // (n * n)))
     prims = _primitives()
     margin = width
     bar = tqdm(total=n, desc="phantom", unit="slice", disable=not progress, leave=False)
@@ -179,13 +185,11 @@ def series_step(n: int, index: int, steps: int) -> np.ndarray:
     """
     if n < 2 or steps < 1 or not 0 <= index < steps:
         raise ValueError(f"series step {index} of {steps} at size {n} does not exist")
-    coords = ((np.arange(n, dtype=np.float32) + 0.5) * (2.0 / n) - 1.0).astype(np.float32)
-    width = np.float32(FALLOFF_VOXELS * 2.0 / n)
+    coords, width, slab = _grid(n)
     out = np.empty((n, n, n), dtype=np.uint16)
     blobs = series_blobs(index, steps)
     x = coords[None, None, :]
     y = coords[None, :, None]
-    slab = max(1, min(n, (1 << 22) // (n * n)))
     for z0 in range(0, n, slab):
         z = coords[z0 : z0 + slab, None, None]
         v = np.zeros((len(z), n, n), dtype=np.float32)
