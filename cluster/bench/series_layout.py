@@ -84,12 +84,11 @@ def layouts(
     The candidates take turns, one read each per round (the machine's noise falls
     on all alike); each read is of a brick and step not read just before.
     """
+    series = open_series(source)
+    assert series is not None
+    steps = series.steps
     paths = {}
-    steps = 0
     for i, (name, layout) in enumerate(CANDIDATES.items()):
-        series = open_series(source)
-        assert series is not None
-        steps = series.steps
         paths[name] = folder / f"{i}.h5"
         prepare_series(series, paths[name], workers, brick, progress=False, layout=layout)
     opened = {name: open_prepared_series(p) for name, p in paths.items()}
