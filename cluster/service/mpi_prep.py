@@ -339,8 +339,11 @@ def prepare_for_service(
         check_params(workers, brick)
         # Inputs read whole stay with resolve (one process), not one copy per rank;
         # so do time series (resolve refuses them with one line).
-        series = partial_kind(volume_arg) and open_series(volume_arg, dataset) is not None
-        if partial_kind(volume_arg) and not is_prepared(volume_arg) and not series:
+        if (
+            partial_kind(volume_arg)
+            and not is_prepared(volume_arg)
+            and open_series(volume_arg, dataset) is None
+        ):
             if report is not None:
                 report(None, f"checking the cache for {volume_arg}")
             target = cache_path(volume_arg, workers, brick, dataset)
