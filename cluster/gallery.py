@@ -79,6 +79,8 @@ def render_volume(name: str, source: str, view_patch: dict, out: Path, ctx) -> l
             rgb = to_rgb8(image, pal.background)
             Image.fromarray(rgb).save(out / f"{name}_{preset}.png", optimize=True)
             images.append((preset, rgb))
+        if name == FOREHEAD[0]:
+            _forehead(offline, view, out)
     return images
 
 
@@ -92,18 +94,24 @@ def render_forehead(
     cropped, enlarged by nearest neighbour and labelled. Returns the labels and
     the unenlarged 8-bit crops.
     """
-    name, preset, (r0, r1), (c0, c1), zoom = FOREHEAD
     path = resolve(source, 1, brick or aligned_brick(source), progress=False)
     view = View.from_dict({"size": [size, size], **view_patch})
-    rows = slice(round(r0 * size), round(r1 * size))
-    cols = slice(round(c0 * size), round(c1 * size))
-    crops = []
     with OfflineRenderer(path, ctx) as offline:
-        style = presets.get(preset, offline.meta)
-        for mode in CLASSIFICATIONS:
-            image, pal = offline.render(dataclasses.replace(style, classification=mode), view)
-            label = f"{mode} (default)" if mode == DEFAULT_CLASSIFICATION else mode
-            crops.append((label, to_rgb8(image, pal.background)[rows, cols]))
+        return _forehead(offline, view, out)
+
+
+def _forehead(offline: OfflineRenderer, view: View, out: Path) -> list[tuple[str, np.ndarray]]:
+    """:func:`render_forehead` with the volume's renderer open and the view made."""
+    name, preset, (r0, r1), (c0, c1), zoom = FOREHEAD
+    w, h = view.size[0], view.size[1]
+    rows = slice(round(r0 * h), round(r1 * h))
+    cols = slice(round(c0 * w), round(c1 * w))
+    crops = []
+    style = presets.get(preset, offline.meta)
+    for mode in CLASSIFICATIONS:
+        image, pal = offline.render(dataclasses.replace(style, classification=mode), view)
+        label = f"{mode} (default)" if mode == DEFAULT_CLASSIFICATION else mode
+        crops.append((label, to_rgb8(image, pal.background)[rows, cols]))
     tiles = [
         _labelled(np.repeat(np.repeat(crop, zoom, 0), zoom, 1), f"{label}, {preset}, {zoom}x")
         for label, crop in crops
@@ -389,7 +397,6 @@ def main(argv: list[str] | None = None) -> int:
             images = render_volume(name, source, view_patch, args.out, ctx)
             print(f"gallery: {name}: {len(images)} presets", file=sys.stderr)
             if name == FOREHEAD[0]:
-                render_forehead(source, view_patch, args.out, ctx)
                 print(f"gallery: forehead_{name}.png", file=sys.stderr)
             if name in FIGURE8 and not montage_done:
                 row = np.concatenate([_label(rgb, p) for p, rgb in images], axis=1)
