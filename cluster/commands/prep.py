@@ -13,8 +13,8 @@ from cluster.volume.bricksize import (
     brick_size,
     describe_bricks,
     report_prepared,
+    report_written,
     requested,
-    resample_line,
     split_texels,
 )
 from cluster.volume.prepare import check_params
@@ -119,7 +119,4 @@ def report_series(path: str) -> None:
     """Prep's last lines for a series (stderr): the resampling, then what was written."""
     with open_prepared_series(path) as ps:
         meta, steps = ps.meta, ps.steps
-    line = resample_line(meta)
-    if line is not None:
-        print(line, file=sys.stderr)
-    print(f"wrote {path} ({steps} steps, {describe_bricks(meta)})", file=sys.stderr)
+    report_written(path, meta, f"{steps} steps, {describe_bricks(meta)}")

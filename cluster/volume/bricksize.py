@@ -265,7 +265,12 @@ def report_prepared(path: str, note: str = "") -> None:
     """Prep's last lines (stderr): the resampling when there is any, then what was written."""
     with open_prepared(path) as pf:
         meta = pf.meta
+    report_written(path, meta, f"{describe_bricks(meta)}{note}")
+
+
+def report_written(path: str, meta: Any, what: str) -> None:
+    """The resampling of the bricks when there is any, then ``wrote PATH (WHAT)`` (stderr)."""
     line = resample_line(meta)
     if line is not None:
         print(line, file=sys.stderr)
-    print(f"wrote {path} ({describe_bricks(meta)}{note})", file=sys.stderr)
+    print(f"wrote {path} ({what})", file=sys.stderr)
