@@ -57,6 +57,17 @@ def check_times(values: Any, steps: int, field: str) -> np.ndarray:
     return times
 
 
+def step_index(index: Any, steps: int, source: Any) -> int:
+    """``index`` as one of ``steps`` step indices; UserError naming ``source`` otherwise."""
+    if isinstance(index, bool) or not isinstance(index, int | np.integer):
+        raise UserError(f"'{source}': a time index must be an integer, got {index!r}")
+    if not 0 <= int(index) < steps:
+        raise UserError(
+            f"'{source}': time index {int(index)} is outside the series (steps 0 .. {steps - 1})"
+        )
+    return int(index)
+
+
 def uniform_step(times: np.ndarray) -> float | None:
     """The time between steps when it is the same throughout (within 1e-9 relative), else None."""
     if len(times) < 2:
@@ -121,14 +132,7 @@ class VolumeSeries:
 
     def step(self, index: int) -> Volume:
         """Read step ``index`` (``(z, y, x)`` in memory), checked against the series' grid."""
-        if isinstance(index, bool) or not isinstance(index, int | np.integer):
-            raise UserError(f"'{self.source}': a time index must be an integer, got {index!r}")
-        index = int(index)
-        if not 0 <= index < self.steps:
-            raise UserError(
-                f"'{self.source}': time index {index} is outside the series "
-                f"(steps 0 .. {self.steps - 1})"
-            )
+        index = step_index(index, self.steps, self.source)
         where = self.where(index)
         try:
             got = self.reader(index)

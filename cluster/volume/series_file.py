@@ -28,6 +28,7 @@ from .fileformat import (
     _write_meta,
     held_hdf5,
 )
+from .series import step_index
 from .types import Brick, VolumeMeta
 
 #: Per-step brick texels: the filter and the texel rows per chunk (one step per
@@ -162,14 +163,7 @@ class PreparedSeries:
 
     def check_step(self, t: int) -> int:
         """``t`` as a step index; UserError when it is not one of the series'."""
-        if isinstance(t, bool) or not isinstance(t, int | np.integer):
-            raise UserError(f"'{self.path}': a time index must be an integer, got {t!r}")
-        if not 0 <= int(t) < self.steps:
-            raise UserError(
-                f"'{self.path}': time index {int(t)} is outside the series "
-                f"(steps 0 .. {self.steps - 1})"
-            )
-        return int(t)
+        return step_index(t, self.steps, self.path)
 
     def brick(self, k: int, t: int) -> Brick:
         """Read brick ``k`` of step ``t`` only (a :class:`Brick` as a 3-D file gives)."""
