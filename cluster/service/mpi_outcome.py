@@ -19,7 +19,7 @@ from mpi4py import MPI
 
 from cluster.compositing.waiting import Backoff
 from cluster.errors import UserError
-from cluster.service.mpi import bcast_command, poll_object, send_object
+from cluster.service.mpi import bcast_command, collect_objects, poll_object, send_object
 
 TAG_ASK = 42  # 0 -> rank: the item wanted next, or -(exit status): stop
 
@@ -65,6 +65,25 @@ def decide(comm: MPI.Comm, parts: list[tuple[Any, str | None]], merge: Callable)
             raise UserError(message["error"])
         raise RankFailed(message["error"])
     return message["value"]
+
+
+def agree(
+    comm: MPI.Comm, compute: Callable[[], Any], merge: Callable, tag: int, name_root: bool = True
+) -> Any:
+    """Each rank's ``compute()`` sent to rank 0 on ``tag`` and :func:`decide`-d there; every
+    rank gets the merged value or stops. A failure reads ``rank R: ...``; rank 0's own
+    without the prefix where ``name_root`` is false."""
+    rank, size = comm.Get_rank(), comm.Get_size()
+    try:
+        local, error = compute(), None
+    except Exception as exc:  # reported by rank 0, then every rank stops
+        why = describe_failure(exc)
+        local, error = None, f"rank {rank}: {why}" if rank or name_root else why
+    if rank != 0:
+        send_object(comm, (local, error), 0, tag)
+        return decide(comm, [], merge)
+    got = collect_objects(comm, list(range(1, size)), tag)
+    return decide(comm, [(local, error)] + [got[r] for r in range(1, size)], merge)
 
 
 def wait_ask(comm: MPI.Comm) -> int:

@@ -44,11 +44,11 @@ from cluster.service.mpi import (
 from cluster.service.mpi_outcome import (
     TAG_ASK,
     RankFailed,
-    decide,
     describe_failure,
     root_writes,
     wait_ask,
 )
+from cluster.service.mpi_outcome import agree as agree_parts
 from cluster.volume.bricksize import BrickSpec, report_prepared
 from cluster.volume.cache import cache_path, lock, used
 from cluster.volume.cachefiles import evict, max_bytes
@@ -121,16 +121,7 @@ def _statistics(
             tick(counted[0], total)
 
     def agree(compute: Any, merge: Any) -> Any:
-        """Each rank's ``compute()`` merged on rank 0; every rank gets the outcome (or stops)."""
-        try:
-            local, error = compute(), None
-        except Exception as exc:  # reported by rank 0, then every rank stops
-            local, error = None, f"rank {rank}: {describe_failure(exc)}"
-        if rank != 0:
-            send_object(comm, (local, error), 0, TAG_STATS)
-            return decide(comm, [], merge)
-        got = collect_objects(comm, list(range(1, size)), TAG_STATS)
-        return decide(comm, [(local, error)] + [got[r] for r in range(1, size)], merge)
+        return agree_parts(comm, compute, merge, TAG_STATS)
 
     def merged(parts: list[SlabStats]) -> SlabStats:
         total = SlabStats()

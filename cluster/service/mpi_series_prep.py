@@ -27,7 +27,6 @@ from mpi4py import MPI
 
 from cluster.errors import UserError, check_writable
 from cluster.service.mpi import (
-    collect_objects,
     receive_large,
     send_large,
     send_object,
@@ -35,7 +34,7 @@ from cluster.service.mpi import (
 from cluster.service.mpi_outcome import (
     TAG_ASK,
     RankFailed,
-    decide,
+    agree,
     describe_failure,
     root_writes,
     wait_ask,
@@ -64,19 +63,7 @@ TAG_BRICK = 53  # rank -> 0: (Brick | None, step value range | None, error | Non
 
 def _agree(comm: MPI.Comm, compute: Any, merge: Any) -> Any:
     """Each rank's ``compute()`` merged on rank 0; every rank gets the outcome (or stops)."""
-    rank, size = comm.Get_rank(), comm.Get_size()
-    try:
-        local, error = compute(), None
-    except Exception as exc:
-        local, error = (
-            None,
-            f"rank {rank}: {describe_failure(exc)}" if rank else describe_failure(exc),
-        )
-    if rank != 0:
-        send_object(comm, (local, error), 0, TAG_PARTS)
-        return decide(comm, [], merge)
-    got = collect_objects(comm, list(range(1, size)), TAG_PARTS)
-    return decide(comm, [(local, error)] + [got[r] for r in range(1, size)], merge)
+    return agree(comm, compute, merge, TAG_PARTS, name_root=False)
 
 
 def _merged(parts: list[list[tuple[int, SlabStats]]]) -> SlabStats:
