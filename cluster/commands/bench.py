@@ -26,6 +26,7 @@ SUITES = [
     "soak",
     "network",
     "quality",
+    "series",
 ]
 #: Suites run only by name, not by ``all`` (``gpu`` is meant for a GPU machine: bench/gpu.sh).
 EXTRA_SUITES = ["gpu"]
