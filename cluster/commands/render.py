@@ -19,7 +19,8 @@ also ``out.gif``), or one movie for ``-o out.mp4`` / ``.webm`` / ``.gif``.
 
 ``npr-cluster render SERIES.h5 --time T`` renders step T of a prepared time
 series, ``--time A:B`` every step A..B to a movie or one PNG per step
-(cluster/commands/render_time.py).
+(cluster/commands/render_time.py); ``--animation`` on a series shows the
+step its keys' view ``time`` gives, frame by frame.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import numpy as np
 from cluster.commands.prep import add_brick_arguments, brick_request
 from cluster.commands.render_time import (
     check_combination,
+    check_time_keys,
     parse_time,
     save_gif,
     save_png,
@@ -46,7 +48,7 @@ from cluster.commands.render_time import (
 )
 from cluster.commands.serve import PREPARED_NOTE
 from cluster.errors import UserError, check_writable
-from cluster.movies.keyframes import load_animation
+from cluster.movies.keyframes import parse_animation, read_animation, time_keys
 from cluster.movies.writer import MOVIE_SUFFIXES, MovieWriter, check_fps, check_movie_path
 from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8  # the one float -> 8-bit step (served frames too)
@@ -174,6 +176,8 @@ def run(args: argparse.Namespace) -> int:
     if args.orbit and args.animation:
         raise UserError("--orbit and --animation cannot be combined")
     check_combination(spec, args)
+    animation = read_animation(args.animation) if args.animation else None
+    keyed = time_keys(*animation) if animation is not None else {}
     steps = spec is not None and spec.is_range
     many = bool(args.orbit or args.animation or steps)
     if args.gif and not many:
@@ -190,16 +194,21 @@ def run(args: argparse.Namespace) -> int:
         view = view.patch({"size": [w, h]})
     if movie:
         check_movie_path(out, (view.size[0], view.size[1]))
-    series = series_input(args.volume, spec, args.workers)
+    series = series_input(args.volume, spec, args.workers, animation is not None)
+    if animation is not None:
+        check_time_keys(keyed, animation[1], args.volume, series)
+    times: list[int] = []  # a series' steps (an animation without --time: the view's)
     if series is None:
-        path, times = resolve(args.volume, workers, brick, progress=not args.quiet), []
+        path = resolve(args.volume, workers, brick, progress=not args.quiet)
+    elif spec is None:
+        path, times = series, [int(getattr(view, "time", 0))]
     else:
-        assert spec is not None
         path, times = series, step_list(spec, series)
 
     t0 = time.perf_counter()
     backend = getattr(args, "backend", "auto")
-    with OfflineRenderer(path, backend=backend, time=times[0] if times else None) as offline:
+    first = keyed.get(0, times[0]) if times else None  # the first frame's step
+    with OfflineRenderer(path, backend=backend, time=first) as offline:
         if session is None:
             style = load_style(style_arg, offline.meta)
         else:
@@ -207,11 +216,13 @@ def run(args: argparse.Namespace) -> int:
         bricks = offline.meta.workers
         if steps:
             count = write_steps(offline, times, view, style, out, movie, args.gif, fps, args.quiet)
-        elif movie:
-            count = _write_movie(offline, _frames(args, view, style, fps), out, fps, args.quiet)
         else:
-            frames = _frames(args, view, style, fps)
-            count = _write_pngs(offline, frames, out, many, args.gif, fps)
+            base = times[0] if times else None
+            frames = _frames(args, view, style, fps, animation, base)
+            if movie:
+                count = _write_movie(offline, frames, out, fps, args.quiet)
+            else:
+                count = _write_pngs(offline, frames, out, many, args.gif, fps)
     if not args.quiet:
         dt = time.perf_counter() - t0
         what = f"{count} frames to {out}" if many else str(out)
@@ -247,19 +258,39 @@ def _session_style(args: argparse.Namespace, session: Session, meta: Any) -> Any
     return session.style
 
 
-def _frames(args: argparse.Namespace, view: Any, style: Any, fps: float) -> list[tuple[Any, Any]]:
-    """The (view, style) of every frame (validated before any rendering)."""
-    if args.animation:
-        return list(load_animation(args.animation, view, style).frames(fps))
+def _frames(
+    args: argparse.Namespace,
+    view: Any,
+    style: Any,
+    fps: float,
+    animation: tuple[Any, str] | None,
+    step: int | None,
+) -> list[tuple[Any, Any, int | None]]:
+    """The (view, style, series step) of every frame, validated before any rendering.
+
+    ``step``: a series' base step (None for a 3-D volume: every frame's step is None).
+    """
+    if animation is not None:
+        anim = parse_animation(animation[0], view, style, animation[1], step)
+        frames = list(anim.frames(fps))
+        steps = anim.steps(fps) if step is not None else [None] * len(frames)
+        return [(v, s, t) for (v, s), t in zip(frames, steps, strict=True)]
     views = list(orbit_views(view, args.orbit)) if args.orbit else [view]
-    return [(v, style) for v in views]
+    return [(v, style, step) for v in views]
+
+
+def _render(offline: Any, view: Any, style: Any, step: int | None) -> np.ndarray:
+    """One frame's still as 8-bit RGB; a series' bricks change only when the step does."""
+    if step is not None and offline.time != step:
+        offline.set_time(step)
+    image, pal = offline.render(style, view)
+    return to_rgb8(image, pal.background)
 
 
 def _write_pngs(offline: Any, frames: list, out: Path, many: bool, gif: bool, fps: float) -> int:
     rgbs = []
-    for i, (v, style) in enumerate(frames):
-        image, pal = offline.render(style, v)
-        rgb = to_rgb8(image, pal.background)
+    for i, (v, style, step) in enumerate(frames):
+        rgb = _render(offline, v, style, step)
         save_png(rgb, out if not many else out.with_name(f"{out.stem}_{i:03d}{out.suffix}"))
         rgbs.append(rgb)
     if gif:
@@ -271,7 +302,6 @@ def _write_movie(offline: Any, frames: list, out: Path, fps: float, quiet: bool)
     from tqdm import tqdm
 
     with MovieWriter(out, fps) as writer:
-        for v, style in tqdm(frames, desc=f"render {out.name}", unit="frame", disable=quiet):
-            image, pal = offline.render(style, v)
-            writer.append(to_rgb8(image, pal.background))
+        for v, style, step in tqdm(frames, desc=f"render {out.name}", unit="frame", disable=quiet):
+            writer.append(_render(offline, v, style, step))
     return writer.frames

@@ -6,6 +6,12 @@ step); ``--time A:B`` renders every step from ``A`` to ``B``, both included
 or to ``out_TTT.png`` per step (``TTT`` the step index). SERIES is a prepared
 series file (``npr-cluster prep SERIES -o SERIES.h5``); a raw series input is
 refused with that command.
+
+``--animation A.json`` on a series keys the step beside the camera (a key's
+view ``time``, cluster/movies/keyframes.py): each frame shows the step its
+time gives, rounded to the nearest; keys without ``time`` show ``--time T``,
+else the view's step (0). Time keys on a 3-D volume or outside the series are
+refused before anything renders.
 """
 
 from __future__ import annotations
@@ -52,12 +58,14 @@ def parse_time(text: str) -> TimeSpec:
     return TimeSpec(first, last, bool(colon), text)
 
 
-def series_input(volume: str, spec: TimeSpec | None, workers: int | None) -> Path | None:
+def series_input(
+    volume: str, spec: TimeSpec | None, workers: int | None, animated: bool = False
+) -> Path | None:
     """The prepared series file to render, or None for a 3-D input (``spec`` None).
 
     UserError: ``--time`` on a 3-D input, a raw series input (it needs prep
-    first), a prepared series without ``--time``, or ``--workers`` other than
-    the series' bricks.
+    first), a prepared series without ``--time`` (and not ``animated``: an
+    animation keys its steps), or ``--workers`` other than the series' bricks.
     """
     raw = open_series(volume)
     if raw is not None:
@@ -76,10 +84,10 @@ def series_input(volume: str, spec: TimeSpec | None, workers: int | None) -> Pat
         return None
     with open_prepared_series(path) as ps:
         steps, bricks = ps.steps, ps.meta.workers
-    if spec is None:
+    if spec is None and not animated:
         raise UserError(
             f"'{volume}' is a prepared time series of {steps} steps (0 .. {steps - 1}): "
-            "give --time T or --time A:B"
+            "give --time T or --time A:B (or an --animation keying 'time')"
         )
     if workers is not None and workers != bricks:
         raise UserError(
@@ -102,6 +110,26 @@ def step_list(spec: TimeSpec, path: Path) -> list[int]:
                 f"(steps 0 .. {steps - 1})"
             )
     return list(range(first, last + 1))
+
+
+def check_time_keys(keyed: dict[int, int], where: str, volume: str, series: Path | None) -> None:
+    """Time keys (key index -> step) fit the input: a series' steps, none on a 3-D volume."""
+    if not keyed:
+        return
+    i, t = next(iter(keyed.items()))
+    if series is None:
+        raise UserError(
+            f"{where}: key {i}: view 'time' {t} keys a step, but '{volume}' is one 3-D "
+            "volume, not a prepared time series"
+        )
+    with open_prepared_series(series) as ps:
+        steps = ps.steps
+    for i, t in keyed.items():
+        if t >= steps:
+            raise UserError(
+                f"{where}: key {i}: view 'time' {t} is outside the series '{series}' "
+                f"(steps 0 .. {steps - 1})"
+            )
 
 
 def check_combination(spec: TimeSpec | None, args: argparse.Namespace) -> None:

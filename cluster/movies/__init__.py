@@ -1,9 +1,11 @@
 """Movies: encode frames to .mp4 / .webm / .gif (imageio, extra ``[movies]``) and
-interpolate keyframe animations (camera by rotation about the centre).
+interpolate keyframe animations (camera by rotation about the centre, a time
+series' step beside it).
 
 ::
 
     keyframes.load_animation(A.json) -> Animation -> frames(view, style, fps) -> (View, Style)
+                                                  -> steps(fps) -> the step of each frame
     writer.MovieWriter(path, fps)    -> .append(rgb8) ... -> file (format from the extension)
 """
 

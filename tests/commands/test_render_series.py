@@ -1,10 +1,12 @@
 """``npr-cluster render SERIES.h5 --time T|A:B``: a step of a prepared series renders as a
 3-D prepared file of that step with the series' shared tables; a range writes every
-step; bad ``--time`` values are one line and exit 2."""
+step; an animation's view ``time`` keys show the keyed step per frame; bad ``--time``
+values and time keys are one line and exit 2."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from PIL import Image
 
 from cluster.cli import main
 from cluster.movies.writer import read_movie
+from cluster.offline import OfflineRenderer
 from cluster.volume import open_series
 from cluster.volume.fileformat import write_bricks
 from cluster.volume.prepare import build_meta, iter_bricks
@@ -37,6 +40,13 @@ def series_file(tmp_path_factory):
     argv = ["prep", SOURCE, "-o", str(out), "--workers", str(WORKERS), "--brick", str(BRICK)]
     assert main([*argv, "--quiet"]) == 0
     return out
+
+
+@pytest.fixture(scope="module")
+def singles(series_file, tmp_path_factory):
+    """``render --time t`` of every step."""
+    where = tmp_path_factory.mktemp("singles")
+    return [_render(series_file, where, f"one{t}.png", "--time", str(t)) for t in range(4)]
 
 
 def _render(volume, tmp_path, name, *extra):
@@ -66,8 +76,7 @@ def test_step_renders_as_a_3d_file_of_that_step(series_file, tmp_path, t):
     assert np.abs(mine - theirs).max() <= 1
 
 
-def test_steps_differ_and_a_range_writes_each_step(series_file, tmp_path):
-    singles = [_render(series_file, tmp_path, f"one{t}.png", "--time", str(t)) for t in range(4)]
+def test_steps_differ_and_a_range_writes_each_step(series_file, singles, tmp_path):
     assert np.abs(singles[0] - singles[3]).mean() > 1.0, "the blobs move between steps"
     assert np.abs(singles[1] - singles[2]).mean() > 1.0
     out = tmp_path / "run.png"
@@ -128,3 +137,73 @@ def test_time_on_the_wrong_input_exits_2_with_one_line(
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1 and needle in err, err
+
+
+def _animation(tmp_path, keys):
+    path = tmp_path / "a.json"
+    path.write_text(json.dumps(keys))
+    return str(path)
+
+
+def test_animation_time_keys_show_the_keyed_step_per_frame(
+    series_file, singles, tmp_path, monkeypatch
+):
+    loads = []
+    set_time = OfflineRenderer.set_time
+
+    def counted(self, t):
+        loads.append(t)
+        set_time(self, t)
+
+    monkeypatch.setattr(OfflineRenderer, "set_time", counted)
+    # Key 0 shows --time 1; key 1 keys step 3 one second later. At 4 fps the
+    # steps are 1, 1.5, 2, 2.5, 3, rounded to the nearest, halves up.
+    keys = [{"t": 0}, {"t": 1, "view": {"time": 3}}]
+    out = tmp_path / "anim.png"
+    argv = ["render", str(series_file), "--animation", _animation(tmp_path, keys), "--fps", "4"]
+    assert main([*argv, "--time", "1", "-o", str(out), *ARGS]) == 0
+    for i, t in enumerate([1, 2, 2, 3, 3]):
+        frame = np.asarray(Image.open(tmp_path / f"anim_{i:03d}.png")).astype(np.int16)
+        np.testing.assert_array_equal(frame, singles[t], err_msg=f"frame {i} shows step {t}")
+    assert not (tmp_path / "anim_005.png").exists()
+    assert loads == [1, 2, 3], "the bricks load only when the step changes"
+
+
+@pytest.mark.parametrize(("extra", "step"), [([], 0), (["--time", "2"], 2)])
+def test_animation_without_time_keys_shows_the_base_step(
+    series_file, singles, tmp_path, extra, step
+):
+    movie = tmp_path / "still.mp4"
+    keys = [{"t": 0}, {"t": 0.5}]
+    argv = ["render", str(series_file), "--animation", _animation(tmp_path, keys), "--fps", "4"]
+    assert main([*argv, *extra, "-o", str(movie), *ARGS]) == 0
+    frames = read_movie(movie).astype(np.int16)
+    assert frames.shape == (3, 64, 64, 3)
+    for frame in frames:
+        errors = [np.abs(frame - s).mean() for s in singles]
+        assert int(np.argmin(errors)) == step and errors[step] < 3.0, errors
+
+
+@pytest.mark.parametrize(
+    ("volume", "keys", "needle"),
+    [
+        (None, [{"t": 0}, {"t": 1, "view": {"time": 4}}], "key 1: view 'time' 4 is outside"),
+        (None, [{"t": 0, "view": {"time": 1.5}}], "key 0: view 'time' must be a step index"),
+        (None, [{"t": 0, "view": {"time": -1}}], "key 0: view 'time' must be a step index"),
+        (None, [{"t": 0, "time": 2}], "key 0: unknown field 'time' (a key's step goes in"),
+        ("builtin:phantom@16", [{"t": 0, "view": {"time": 0}}], "key 0: view 'time' 0 keys"),
+    ],
+)
+def test_bad_time_keys_exit_2_with_one_line(series_file, tmp_path, capsys, volume, keys, needle):
+    volume = str(series_file) if volume is None else volume
+    anim = _animation(tmp_path, keys)
+    argv = ["render", volume, "--animation", anim, "-o", str(tmp_path / "x.png"), *ARGS]
+    code = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and needle in err and "a.json" in err, err
+    if "outside" in needle:
+        assert "steps 0 .. 3" in err, err
+    if "phantom" in volume:
+        assert "one 3-D volume, not a prepared time series" in err, err
+    assert not list(tmp_path.glob("x*"))

@@ -13,7 +13,7 @@ import pytest
 from cluster.cli import main
 from cluster.errors import UserError
 from cluster.movies import read_movie
-from cluster.movies.keyframes import parse_animation, slerp_view
+from cluster.movies.keyframes import parse_animation, slerp_view, time_keys
 from cluster.style import Style, View
 
 VOLUME = ["builtin:phantom@24", "--brick", "26", "--quiet"]
@@ -88,6 +88,42 @@ def test_keys_patch_and_interpolate_numbers_and_colours():
 def test_bad_animations_name_the_key(doc, needle):
     with pytest.raises(UserError, match=needle):
         parse_animation(doc, View(), Style())
+
+
+def test_time_keys_interpolate_and_round_to_the_nearest_step():
+    doc = [
+        {"t": 0, "view": {"eye": [0.0, 0.0, 3.0]}},  # the base step (2)
+        {"t": 1, "view": {"time": 4}},
+        {"t": 2, "view": {"eye": [3.0, 0.0, 0.0]}},  # keeps key 1's step
+        {"t": 3, "view": {"time": 1.0}},  # integer-valued: a step
+    ]
+    anim = parse_animation(doc, View(), Style(), time=2)
+    assert anim.keys_time and [k.step for k in anim.keys] == [2, 4, 4, 1]
+    # 2 -> 4 over a second at 4 fps: 2, 2.5, 3, 3.5, 4; halves round up.
+    assert anim.steps(4)[:5] == [2, 3, 3, 4, 4]
+    assert anim.steps(4)[5:9] == [4, 4, 4, 4]
+    # 4 -> 1 backwards: 3.25, 2.5, 1.75, then key 3's 1.
+    assert anim.steps(4)[9:] == [3, 3, 2, 1]
+    # The step is no camera field: the eye still turns between keys 1 and 2.
+    assert anim.at(1.5)[0]["eye"] != anim.at(1.0)[0]["eye"]
+    assert "time" not in anim.at(1.5)[0]
+
+
+def test_without_time_keys_every_frame_shows_the_base_step():
+    anim = parse_animation([{"t": 0}, {"t": 1, "view": {"ortho_height": 2.0}}], View(), Style())
+    assert not anim.keys_time and anim.steps(2) == [0, 0, 0]
+    assert parse_animation([{"t": 0}, {"t": 1}], View(), Style(), time=3).steps(2) == [3, 3, 3]
+
+
+@pytest.mark.parametrize("value", [-1, 1.5, "2", True, None, math.inf], ids=lambda v: repr(v))
+def test_bad_time_keys_name_the_key_and_field(value):
+    doc = [{"t": 0}, {"t": 1, "view": {"time": value}}]
+    needle = r"key 1: view 'time' must be a step index \(an integer >= 0\)"
+    with pytest.raises(UserError, match=needle):
+        parse_animation(doc, View(), Style())
+    with pytest.raises(UserError, match=needle):
+        time_keys(doc)
+    assert time_keys([{"t": 0}, {"t": 1, "view": {"time": 3}}]) == {1: 3}
 
 
 # ------------------------------------------------------------ encoded movies (GL)
