@@ -13,7 +13,7 @@ from cluster.commands.prep import add_brick_arguments
 from cluster.compositing import STRATEGIES
 from cluster.host.policy import DEFAULT_FPS
 from cluster.protocol.messages import DEFAULT_BIND
-from cluster.service.options import BACKENDS, ServeOptions
+from cluster.service.options import BACKENDS, DEFAULT_PREFETCH, ServeOptions
 
 NAME = "serve"
 HELP = "run the rendering service (start under mpiexec -n P+1; rank 0 is the host)"
@@ -25,7 +25,11 @@ PREPARED_NOTE = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("volume", help="input volume, prepared file, or builtin:phantom[@N]")
+    p.add_argument(
+        "volume",
+        help="input volume or time series, prepared file, builtin:phantom[@N] or "
+        "builtin:series@N:T",
+    )
     p.add_argument("--bind", default=DEFAULT_BIND, help=f"ZeroMQ endpoint (default {DEFAULT_BIND})")
     p.add_argument("--strategy", default="binary-swap", choices=list(STRATEGIES))
     p.add_argument("--log", metavar="FILE", help="append one JSON line per frame to FILE")
@@ -54,6 +58,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="auto",
         choices=BACKENDS,
         help="brick renderer: gl, cpu (numba) or auto (cpu where GL is software; default)",
+    )
+    p.add_argument(
+        "--prefetch",
+        type=int,
+        default=DEFAULT_PREFETCH,
+        metavar="N",
+        help=f"steps of a time series each worker holds ahead of the one shown, read "
+        f"in the background while it renders (default {DEFAULT_PREFETCH})",
     )
     p.add_argument(
         "--frame-timeout",

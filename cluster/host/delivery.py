@@ -65,6 +65,7 @@ class Delivery:
             "host_time": time.time(),
             "fps": self.window.fps(),
             "stats": breakdown,
+            "step": int(frame.snapshot.view.get("time", 0)),
         }
         if encoding == "jpeg":
             header["quality"] = quality

@@ -35,7 +35,9 @@ from cluster.host.frames import CachedFrame, FrameRequest, Progress
 from cluster.host.front import Front
 from cluster.host.outbox import Outbox, Peer, Subscription
 from cluster.host.overrides import Overrides
+from cluster.host.player import Player
 from cluster.host.policy import FULL_DRAFT, Policy
+from cluster.host.replies import hello_fields, stats_fields
 from cluster.host.state import Snapshot, State, StateError
 from cluster.host.stats import FrameLog, FrameWindow, aggregate
 from cluster.host.workers import (
@@ -47,10 +49,8 @@ from cluster.host.workers import (
 )
 from cluster.protocol import messages as P
 from cluster.protocol.pixels import to_rgb8
-from cluster.protocol.quality import MAX_SPACING, RATIOS, Quality
-from cluster.protocol.startup import ready_fields
+from cluster.protocol.quality import Quality
 from cluster.style.refinement import Refinement, still_pass
-from cluster.version import __version__
 
 __all__ = ["CachedFrame", "HostService", "WorkerFailure", "WorkerStartError"]
 
@@ -101,6 +101,7 @@ class HostService:
         self.last_update: tuple[int, bytes, Any] | None = None  # (version, identity, t)
         self.stop_reason: str | None = None
         self.started = time.time()
+        self.player = Player(state, workers, str(info.get("name") or "the volume"))
 
     @property
     def peers(self) -> OrderedDict[bytes, Peer]:
@@ -157,8 +158,12 @@ class HostService:
     # ------------------------------------------------------------ one step
 
     def step(self) -> None:
-        plan = self._plan(time.monotonic())
-        timeout = IDLE_POLL_S
+        now = time.monotonic()
+        if self.player.tick(now):  # a time series' next step: an update like any other
+            self.last_update = (self.state.version, b"", None)
+            self.policy.updated(now)
+        plan = self._plan(now)
+        timeout = min(IDLE_POLL_S, self.player.timeout(now) or IDLE_POLL_S)
         if isinstance(plan, float):
             timeout = min(timeout, plan)  # the idle gap ends then
         elif plan is not None or self.overrides.waiting:
@@ -244,33 +249,23 @@ class HostService:
             )
         elif kind == P.STATS:
             self._reply(peer, P.make_reply(P.STATS, req.id, **self.stats()))
+        elif kind == P.PLAY:
+            try:
+                self._reply(peer, P.make_reply(P.OK, req.id, **self.player.request(req)))
+            except P.ProtocolError as exc:
+                self._reply(peer, P.make_error(req.id, exc.code, exc.message, exc.field))
 
     def _hello(self, req: P.ClientRequest) -> list[bytes]:
-        return P.make_reply(
-            P.HELLO,
-            req.id,
-            protocol=P.PROTOCOL_VERSION,
-            server=f"npr-cluster {__version__}",
-            workers=self.workers.count,
-            strategy=self.strategy,
-            volume=self.info,
-            view=self.state.view.to_dict(),
-            style=self.state.style.to_dict(),
-            version=self.state.version,
-            encodings=list(P.ENCODINGS),
-            render={
-                "ratios": list(RATIOS),
-                "max_spacing": MAX_SPACING,
-                "interactive_fps": self.policy.fps,
-            },
-            **ready_fields(),
-        )
+        return P.make_reply(P.HELLO, req.id, **hello_fields(self))
 
     def _update(self, peer: Peer, req: P.ClientRequest) -> None:
         try:
             if req.type == P.SET_VIEW:
+                step = self.state.view.time
                 doc = self.state.set_view(req.body["view"], req.body["patch"])
                 extra = {"view": doc}
+                if doc["time"] != step:
+                    self.player.seeked()
             else:
                 doc = self.state.set_style(req.body["style"], req.body["patch"])
                 extra = {"style": doc}
@@ -283,29 +278,7 @@ class HostService:
         self._reply(peer, P.make_reply(P.OK, req.id, version=self.state.version, **extra))
 
     def stats(self) -> dict[str, Any]:
-        subs = sum(1 for p in self.peers.values() if p.subscription is not None)
-        return {
-            **ready_fields(),
-            "fps": self.window.fps(),
-            "frames": self.window.count,
-            "dropped": self.delivery.dropped,
-            "dropped_replies": self.outbox.dropped_replies,
-            "evicted_subscribers": self.outbox.evicted_subscribers,
-            "internal_errors": self.internal_errors,
-            "queued_bytes": self.outbox.queued_bytes,
-            "version": self.state.version,
-            "subscribers": subs,
-            "clients": len(self.peers),
-            "workers": self.workers.count,
-            "strategy": self.strategy,
-            "last": self.window.last,
-            "mean": self.window.mean(),
-            "uptime": time.time() - self.started,
-            "render": None
-            if self.latest is None
-            else P.render_info(self.latest.quality, self.latest.size),
-            "policy": self.policy.stats(self.state.view.width * self.state.view.height),
-        }
+        return stats_fields(self)
 
     # ------------------------------------------------------------ frames
 
@@ -400,6 +373,8 @@ class HostService:
             "style_version": snap.style_version,
             "view": snap.view,
         }
+        if self.player.series:
+            command["window"] = self.player.window()
         if snap.style_version != self._sent_style_version:
             # Workers keep the last style; send it only when it changed, so a
             # frame command is one small broadcast.
@@ -414,6 +389,7 @@ class HostService:
         if self.watchdog is not None:
             self.watchdog.frame_started()
         rendered = self.workers.render(command)
+        self.player.rendered(rendered)
         if "style" in command:
             self._sent_style_version = command["style_version"]
         if self.watchdog is not None:

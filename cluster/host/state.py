@@ -36,10 +36,15 @@ class Snapshot:
 class State:
     """Last writer wins; ``version`` counts accepted updates."""
 
-    def __init__(self, style: Style, view: View, meta: Any = None) -> None:
+    def __init__(self, style: Style, view: View, meta: Any = None, steps: int = 1) -> None:
+        if steps < 1:
+            raise ValueError(f"steps must be at least 1, got {steps}")
+        self.steps = steps  # of the series served (1: a 3-D volume)
         self.style = style
         self.view = view
         self.meta = meta
+        if view.time >= steps:
+            self.view = view = View.from_dict({**view.to_dict(), "time": 0})
         self.version = 0
         self.style_version = 0
         self._view_dict = view.to_dict()
@@ -65,11 +70,19 @@ class State:
     def _view(self, doc: Any, patch: bool) -> View:
         """The view ``doc`` makes (a merge patch over the current one when ``patch``)."""
         try:
-            return self.view.patch(doc) if patch else View.from_dict(doc)
+            view = self.view.patch(doc) if patch else View.from_dict(doc)
         except UserError as exc:
             raise StateError("view", str(exc)) from None
         except (TypeError, ValueError) as exc:
             raise StateError("view", f"view rejected: {exc}") from None
+        if view.time >= self.steps:
+            what = (
+                "a 3-D volume has only step 0"
+                if self.steps == 1
+                else (f"the series has steps 0..{self.steps - 1}")
+            )
+            raise StateError("view", f"time must be a step index, got {view.time}: {what}")
+        return view
 
     def _style(self, doc: Any, patch: bool) -> Style:
         """The style ``doc`` makes: a document, a merge patch or ``"preset:NAME"``."""

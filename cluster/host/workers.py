@@ -12,7 +12,10 @@ for a failure outside a frame, shut them down. Two implementations:
 
 A frame command is an open dict: ``cmd``, ``seq``, ``version``,
 ``style_version``, ``view`` and (only when it changed) ``style``; a host may
-add entries (workers ignore the ones they do not know).
+add entries (workers ignore the ones they do not know). Serving a time
+series, the view's ``time`` is the step every worker renders, ``window`` the
+steps to prefetch next (cluster/host/playback.py), and each report's
+``held`` the steps that worker holds after the frame.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ Progress = Callable[[dict[int, str]], None]
 # Commands (the "cmd" field of a broadcast).
 CMD_FRAME = "frame"
 CMD_SHUTDOWN = "shutdown"
+CMD_HOLD = "hold"
 
 
 class WorkerFailure(Exception):
@@ -55,6 +59,17 @@ class Rendered:
     @property
     def errors(self) -> list[str]:
         return [str(r["error"]) for _, r in sorted(self.reports.items()) if r.get("error")]
+
+    @property
+    def held(self) -> set[int]:
+        """The steps every worker reported holding (empty unless serving a series)."""
+        return held_by_all(self.reports.values())
+
+
+def held_by_all(reports: Any) -> set[int]:
+    """The steps named in every report's ``held`` (empty when any report lacks it)."""
+    sets = [set(r.get("held") or ()) for r in reports]
+    return set.intersection(*sets) if sets else set()
 
 
 class Workers(Protocol):
@@ -83,6 +98,13 @@ class Workers(Protocol):
 
         A worker that fails while rendering reports its error (``Rendered.errors``)
         rather than raising, so the caller decides what a failure means.
+        """
+        ...
+
+    def hold(self, window: list[int]) -> set[int]:
+        """Ask every worker to prefetch ``window`` (steps, in order); the steps all hold now.
+
+        Only while serving a time series; cheap (no frame is rendered).
         """
         ...
 

@@ -43,6 +43,7 @@ from cluster.protocol.errors import (  # noqa: F401
     ProtocolError,
     quote,
 )
+from cluster.protocol.playback import PLAY, play_request
 from cluster.protocol.quality import AUTO, Quality, render_request
 
 PROTOCOL_VERSION = 1
@@ -68,11 +69,11 @@ FRAME = "frame"
 SUBSCRIBE = "subscribe"
 UNSUBSCRIBE = "unsubscribe"
 STATS = "stats"
-REQUEST_TYPES = (HELLO, SET_VIEW, SET_STYLE, FRAME, SUBSCRIBE, UNSUBSCRIBE, STATS)
+REQUEST_TYPES = (HELLO, SET_VIEW, SET_STYLE, FRAME, SUBSCRIBE, UNSUBSCRIBE, STATS, PLAY)
 
 # Reply types (host -> client). ``hello``, ``frame`` and ``stats`` answer the
 # request of the same name; ``ok`` answers set_view / set_style / subscribe /
-# unsubscribe; ``error`` answers anything that failed (or, with ``id`` None,
+# unsubscribe / play; ``error`` answers anything that failed (or, with ``id`` None,
 # announces a service failure to every connected client).
 OK = "ok"
 ERROR = "error"
@@ -335,6 +336,8 @@ def parse_request(frames: list[bytes]) -> ClientRequest:
     elif kind == SUBSCRIBE:
         body = _encoding_fields(header)
         body.update(_draft_encoding_fields(header, body))
+    elif kind == PLAY:
+        body = play_request(header)
     return ClientRequest(type=kind, id=rid, t=t, body=body)
 
 

@@ -48,7 +48,8 @@ from cluster.service.options import ServeOptions, check_options, volume_info
 from cluster.service.worker_rank import run_worker
 from cluster.style import load_style, load_view
 from cluster.style.session import VolumeId
-from cluster.volume import open_prepared, resolve
+from cluster.volume import open_prepared, open_prepared_series, resolve
+from cluster.volume.cache import resolve_series
 from cluster.volume.cachefiles import in_use
 
 
@@ -66,9 +67,16 @@ def open_front(opts: ServeOptions, workers: int) -> StartupResponder:
 def prepare_host(opts: ServeOptions, workers: int, status: StartupStatus) -> dict[str, Any]:
     """Everything rank 0 does before the workers start; raises UserError."""
     brick = opts.brick_spec()
-    path = str(resolve(opts.volume, workers, brick, progress=False, report=status.preparing))
-    with open_prepared(path) as prepared:
-        meta = prepared.meta
+    times = None  # a time series' times (docs/contract.md#time-series)
+    series = resolve_series(opts.volume, workers, brick, progress=False, report=status.preparing)
+    if series is not None:
+        path = str(series)
+        with open_prepared_series(path) as ps:
+            meta, times = ps.meta, [float(t) for t in ps.times]
+    else:
+        path = str(resolve(opts.volume, workers, brick, progress=False, report=status.preparing))
+        with open_prepared(path) as prepared:
+            meta = prepared.meta
     if meta.workers != workers:
         raise UserError(
             f"prepared file {path} has {meta.workers} bricks but {workers} workers are running"
@@ -76,7 +84,7 @@ def prepare_host(opts: ServeOptions, workers: int, status: StartupStatus) -> dic
     style = load_style(opts.style, meta)
     view = load_view(opts.view)
     if opts.state:
-        served = VolumeId.of(volume_info(meta, opts.volume))
+        served = VolumeId.of(volume_info(meta, opts.volume, times))
         restored = persist.restore(opts.state, _warn, served, (view, style))
         if restored is not None:
             view, style = restored
@@ -85,7 +93,7 @@ def prepare_host(opts: ServeOptions, workers: int, status: StartupStatus) -> dic
         log = FrameLog(opts.log)
     except OSError as exc:
         raise UserError(f"cannot open --log {opts.log!r}: {exc.strerror}") from None
-    return {"path": path, "meta": meta, "style": style, "view": view, "log": log}
+    return {"path": path, "meta": meta, "style": style, "view": view, "log": log, "times": times}
 
 
 def _warn(message: str) -> None:
@@ -115,7 +123,9 @@ def serve(opts: ServeOptions) -> int:
     if "error" in got:
         return 2
     comm = world.Split(0, rank)
-    return run_worker(world, comm, got["path"], opts.strategy, got.get("host"), opts.backend)
+    return run_worker(
+        world, comm, got["path"], opts.strategy, got.get("host"), opts.backend, opts.prefetch
+    )
 
 
 def _serve_host(world: Any, opts: ServeOptions, workers: int) -> int:
@@ -155,8 +165,9 @@ def _serve_host(world: Any, opts: ServeOptions, workers: int) -> int:
 def run_host(world: Any, opts: ServeOptions, setup: dict[str, Any], workers: int) -> int:
     """Rank 0 after the set-up: wait for the workers, serve, shut down."""
     front, log, responder = setup["front"], setup["log"], setup["responder"]
-    state = State(setup["style"], setup["view"], setup["meta"])
-    info = volume_info(setup["meta"], opts.volume)
+    times = setup["times"]
+    state = State(setup["style"], setup["view"], setup["meta"], steps=len(times or [0]))
+    info = volume_info(setup["meta"], opts.volume, times)
     persist_fn = None
     if opts.state:
         state_path, served = opts.state, VolumeId.of(info)

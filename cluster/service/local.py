@@ -45,9 +45,12 @@ def phantom_meta() -> Any:
 class LocalService:
     """``HostService`` + ``SyntheticWorkers`` on ``endpoint``; a context manager.
 
-    ``endpoint`` is the bound address, ``service`` the host, ``workers`` its
-    synthetic workers (``workers.error = ...`` makes the service fail as if a
-    worker had died). ``view`` and ``style`` read the host's current state.
+    ``steps`` > 1 serves a pretend time series of that many steps (times
+    0, 0.5, 1, ...; ``load_s``: the pretend read of one step; the sketch's
+    ball grows a little with the step). ``endpoint`` is the bound address,
+    ``service`` the host, ``workers`` its synthetic workers (``workers.error =
+    ...`` makes the service fail as if a worker had died). ``view`` and
+    ``style`` read the host's current state.
     """
 
     def __init__(
@@ -58,13 +61,15 @@ class LocalService:
         view: View | None = None,
         style: Style | None = None,
         policy: Policy | None = None,
+        steps: int = 1,
+        load_s: float = 0.0,
     ) -> None:
         meta = phantom_meta()
         self.front = Front(endpoint)
         self.endpoint = self.front.address
-        self.workers = SyntheticWorkers(WORKERS, draw, delay_s=delay_s)
-        state = State(style or Style(), view or View(size=(128, 128)), meta)
-        info = volume_info(meta, VOLUME)
+        self.workers = SyntheticWorkers(WORKERS, draw, delay_s=delay_s, load_s=load_s)
+        state = State(style or Style(), view or View(size=(128, 128)), meta, steps=steps)
+        info = volume_info(meta, VOLUME, None if steps == 1 else [0.5 * t for t in range(steps)])
         self.service = HostService(
             self.workers, self.front, state, info, "binary-swap", FrameLog(None), policy=policy
         )

@@ -17,13 +17,14 @@ from mpi4py import MPI
 from mpi4py.util import pkl5
 
 from cluster.compositing.waiting import MIN_SLEEP_S, Backoff
-from cluster.host.workers import CMD_FRAME, CMD_SHUTDOWN  # noqa: F401 - the worker loop's
+from cluster.host.workers import CMD_FRAME, CMD_HOLD, CMD_SHUTDOWN  # noqa: F401 - the worker loop's
 
 # Point-to-point tags (host <-> workers).
 TAG_READY = 11  # worker -> host once its brick is loaded (or failed to load)
 TAG_REPORT = 12  # worker -> host after each frame: stage times, error or None
 TAG_ERROR = 13  # worker -> host: an unexpected failure outside a frame's render
 TAG_STAGE = 14  # worker -> host while starting: {"rank", "stage": loading | compiling}
+TAG_HELD = 15  # worker -> host after a hold command: {"rank", "held": [steps]}
 
 #: Back-off cap of the host <-> worker waits (seconds; the first sleep is
 #: compositing's MIN_SLEEP_S). After IDLE_RELAX_S of waiting for a command the

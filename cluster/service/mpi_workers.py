@@ -10,11 +10,13 @@ from mpi4py import MPI
 
 from cluster.compositing import gather
 from cluster.host.workers import (
+    CMD_HOLD,
     CMD_SHUTDOWN,
     Progress,
     Rendered,
     WorkerFailure,
     WorkerStartError,
+    held_by_all,
 )
 from cluster.service import mpi
 
@@ -76,6 +78,11 @@ class MPIWorkers:
         if full.shape[:2] != image.full_shape:
             full = image.to_full()
         return Rendered(full, reports)
+
+    def hold(self, window: list[int]) -> set[int]:
+        mpi.bcast_command(self.world, {"cmd": CMD_HOLD, "window": list(window)})
+        got = mpi.collect_objects(self.world, self.ranks, mpi.TAG_HELD, timeout=REPORT_TIMEOUT_S)
+        return held_by_all(got.values())
 
     def poll_error(self) -> str | None:
         ok, obj, source = mpi.poll_object(self.world, MPI.ANY_SOURCE, mpi.TAG_ERROR)

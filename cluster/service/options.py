@@ -21,6 +21,9 @@ from cluster.volume.bricksize import DEFAULT_MEMORY, BrickSpec, brick_size, requ
 #: Brick renderers a worker can use (``cluster.node.BACKENDS``; not imported
 #: here: rank 0 never loads GL).
 BACKENDS = ("auto", "gl", "cpu")
+#: Steps of a time series each worker holds ahead of the one shown (--prefetch).
+DEFAULT_PREFETCH = 4
+MAX_PREFETCH = 64
 
 
 @dataclass
@@ -39,6 +42,7 @@ class ServeOptions:
     interactive_fps: float = DEFAULT_FPS
     backend: str = "auto"
     memory_per_worker: str = DEFAULT_MEMORY
+    prefetch: int = DEFAULT_PREFETCH
 
     @classmethod
     def from_namespace(cls, ns: Any) -> ServeOptions:
@@ -49,8 +53,12 @@ class ServeOptions:
         return requested(brick_size(self.brick, str(self.memory_per_worker)))
 
 
-def volume_info(meta: Any, name: str) -> dict[str, Any]:
-    """The ``volume`` map of the hello reply (plain lists and numbers)."""
+def volume_info(meta: Any, name: str, times: Any = None) -> dict[str, Any]:
+    """The ``volume`` map of the hello reply (plain lists and numbers).
+
+    ``times``: a time series' physical time per step (``steps`` and ``times``
+    in the map; a 3-D volume has one step at time 0).
+    """
 
     def plain(value: Any) -> Any:
         if hasattr(value, "tolist"):
@@ -83,6 +91,8 @@ def volume_info(meta: Any, name: str) -> dict[str, Any]:
     info["source"] = str(Path(name).resolve()) if Path(name).exists() else name
     if "histogram" in info and "dtype" in info:
         info["id"] = volume_id(info)
+    times = [0.0] if times is None else [float(t) for t in times]
+    info["steps"], info["times"] = len(times), times
     return info
 
 
@@ -93,6 +103,11 @@ def check_options(opts: ServeOptions) -> None:
         raise UserError(f"--strategy must be one of {', '.join(STRATEGIES)}, got {opts.strategy!r}")
     if opts.backend not in BACKENDS:
         raise UserError(f"--backend must be one of {', '.join(BACKENDS)}, got {opts.backend!r}")
+    if not isinstance(opts.prefetch, int) or not 1 <= opts.prefetch <= MAX_PREFETCH:
+        raise UserError(
+            f"--prefetch must be a whole number of steps in [1, {MAX_PREFETCH}], "
+            f"got {opts.prefetch!r}"
+        )
     if opts.frame_timeout is not None and not opts.frame_timeout > 0:
         raise UserError(f"--frame-timeout must be a positive number, got {opts.frame_timeout}")
     if not 0 <= opts.interactive_fps <= MAX_FPS:  # also refuses nan

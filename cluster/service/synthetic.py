@@ -47,7 +47,7 @@ def sketch(view: View, style: Style, command: dict[str, Any] | None = None) -> n
     img = np.zeros((h, w, 4), np.float32)
     light = np.asarray(style.light, np.float64)
     light /= np.linalg.norm(light)
-    balls = [(np.zeros(3), 0.35)]
+    balls = [(np.zeros(3), 0.35 + 0.01 * (view.time % 8))]  # a series' step shows
     balls += [(np.array([0.3 * i - 0.15, -0.3, 0.2]), 0.12) for i in range(1, len(style.sets))]
     for k, (centre, r) in enumerate(balls):
         rs = style.sets[min(k, len(style.sets) - 1)]
@@ -95,6 +95,12 @@ class SyntheticWorkers:
     of the shutdown (None until then). ``times``, when given, is the fixed
     per-worker report (stage -> seconds), so a test can check the host's
     aggregation; otherwise every worker reports the measured ``render`` time.
+
+    Serving a time series (commands with a ``window``), they hold steps as the
+    MPI workers do, with a pretend loader: each step takes ``load_s`` seconds
+    (plus ``slow_steps[step]``) after the one before it, in window order, and
+    at most ``prefetch`` steps ahead are held; a frame of a step not yet held
+    waits for it.
     """
 
     def __init__(
@@ -103,6 +109,8 @@ class SyntheticWorkers:
         draw: Draw = sketch,
         delay_s: float = 0.0,
         times: list[dict[str, float]] | None = None,
+        load_s: float = 0.0,
+        prefetch: int = 4,
     ) -> None:
         if count < 1:
             raise ValueError(f"count must be at least 1, got {count}")
@@ -118,6 +126,11 @@ class SyntheticWorkers:
         self.shutdown_status: int | None = None
         self._style: Style | None = None
         self._style_version: Any = None
+        self.load_s = load_s
+        self.prefetch = prefetch
+        self.slow_steps: dict[int, float] = {}
+        self._ready: dict[int, float] = {}  # step -> when the pretend loader has it
+        self._loaded_until = 0.0
 
     @property
     def count(self) -> int:
@@ -132,12 +145,39 @@ class SyntheticWorkers:
             progress({rank: "ready" for rank in ranks})
         return {rank: me for rank in ranks}
 
+    def _load(self, step: int, now: float) -> float:
+        """When the pretend loader holds ``step`` (queued after the ones before it)."""
+        if step not in self._ready:
+            start = max(now, self._loaded_until)
+            self._loaded_until = start + self.load_s + self.slow_steps.get(step, 0.0)
+            self._ready[step] = self._loaded_until
+        return self._ready[step]
+
+    def _window(self, current: int | None, window: list[int]) -> set[int]:
+        now = time.monotonic()
+        keep = window[: self.prefetch]
+        for step in keep:
+            self._load(step, now)
+        for step in list(self._ready):
+            if step not in keep and step != current:
+                del self._ready[step]
+        return {s for s, t in self._ready.items() if t <= now}
+
+    def hold(self, window: list[int]) -> set[int]:
+        current = self.commands[-1]["view"].get("time", 0) if self.commands else None
+        return self._window(current, list(window))
+
     def render(self, command: dict[str, Any]) -> Rendered:
         if command.get("cmd") != CMD_FRAME:
             raise ValueError(f"not a frame command: {command.get('cmd')!r}")
         self.commands.append(command)
         t0 = time.perf_counter()
         view = View.from_dict(command["view"])
+        held = None
+        if "window" in command:  # a time series: the step is read before it is drawn
+            ready = self._load(view.time, time.monotonic())
+            time.sleep(max(0.0, ready - time.monotonic()))
+            held = sorted(self._window(view.time, list(command["window"])))
         if "quality" in command:  # a draft is drawn on its reduced grid, as worker_rank.py does
             ratio = Quality(**command["quality"]).ratio
             view = dataclasses.replace(view, size=reduced_size(view.width, view.height, ratio))
@@ -162,6 +202,8 @@ class SyntheticWorkers:
             times = dict(self.times[rank - 1]) if self.times else {"render": elapsed}
             message = f"worker rank {rank}: {error}" if error and rank in failing else None
             reports[rank] = {"rank": rank, "seq": command["seq"], "times": times, "error": message}
+            if held is not None:
+                reports[rank].update(held=held, step=view.time)
         return Rendered(image, reports)
 
     def poll_error(self) -> str | None:

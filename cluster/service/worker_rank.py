@@ -12,6 +12,12 @@ pass_index, passes; absent = an unjittered still) says how to sample it: a
 draft renders, composites and gathers on its reduced grid, so it sends
 ``ratio^2`` of a still's bytes.
 
+Serving a time series, a worker holds its brick of a few steps
+(:class:`cluster.service.steps.StepWindow`): each frame renders the step of
+its view's ``time`` (swapped into the renderer when it changes), the
+command's ``window`` is read ahead in a thread, and every report says which
+steps are held. A ``hold`` command only moves the window and answers that.
+
 A failure while rendering does not stall the others: the worker composites an
 empty image instead (so every collective completes), then reports the error
 to the host, which tells the clients and shuts the job down. A failure
@@ -37,8 +43,10 @@ from cluster.node import create_renderer
 from cluster.protocol.quality import Quality
 from cluster.service.mpi import (
     CMD_FRAME,
+    CMD_HOLD,
     CMD_SHUTDOWN,
     TAG_ERROR,
+    TAG_HELD,
     TAG_READY,
     TAG_REPORT,
     TAG_STAGE,
@@ -46,9 +54,10 @@ from cluster.service.mpi import (
     send_object,
     wait_request,
 )
+from cluster.service.steps import DEFAULT_PREFETCH, StepWindow, slow_steps
 from cluster.style import Camera, Style, View
 from cluster.style.sampling import frame_inputs, reduced_size
-from cluster.volume import open_prepared
+from cluster.volume import is_prepared_series, open_prepared
 
 #: Failure injection for tests: the worker of world rank NPR_CLUSTER_FAIL_RANK
 #: (default 1) raises while rendering frame number NPR_CLUSTER_FAIL_AFTER + 1.
@@ -108,11 +117,16 @@ def _fail_after() -> tuple[int | None, int]:
     return (int(raw) if raw else None), rank
 
 
-def _load_brick(path: str, index: int) -> tuple[Any, Any]:
-    """``(meta, brick)``; a damaged file raises a UserError naming file and brick."""
+def _load_brick(path: str, index: int, prefetch: int) -> tuple[Any, Any, StepWindow | None]:
+    """``(meta, brick, window)``: a time series' window (step 0 loaded) or None.
 
+    A damaged file raises a UserError naming file and brick.
+    """
+    if is_prepared_series(path):
+        window = StepWindow(path, index, prefetch, slow_steps())
+        return window.meta, window.get(0), window
     with open_prepared(path) as prepared:
-        return prepared.meta, prepared.brick(index)
+        return prepared.meta, prepared.brick(index), None
 
 
 def run_worker(
@@ -122,20 +136,22 @@ def run_worker(
     strategy: str,
     host: tuple[str, int] | None = None,
     backend: str = "auto",
+    prefetch: int = DEFAULT_PREFETCH,
 ) -> int:
     """Serve frames until the host broadcasts shutdown; returns the exit status.
 
     ``host`` is the host's ``(host name, pid)``, for the liveness check;
-    ``backend`` the brick renderer (``cluster.node.BACKENDS``).
+    ``backend`` the brick renderer (``cluster.node.BACKENDS``); ``prefetch``
+    the steps of a time series held ahead.
     """
 
     rank = world.Get_rank()
     signals = _Signals(host)
-    renderer = None
+    renderer = window = None
     me = {"rank": rank, "host": socket.gethostname(), "pid": os.getpid()}
     try:
         send_object(world, {"stage": "loading"}, 0, TAG_STAGE)
-        meta, brick = _load_brick(path, rank - 1)
+        meta, brick, window = _load_brick(path, rank - 1, prefetch)
         send_object(world, {"stage": "compiling"}, 0, TAG_STAGE)
         renderer = create_renderer(brick, meta, backend)
     except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
@@ -147,7 +163,7 @@ def run_worker(
 
     try:
         with renderer:
-            return _loop(world, workers, renderer, meta, strategy, signals)
+            return _loop(world, workers, renderer, meta, strategy, signals, window)
     except SystemExit:
         raise
     except BaseException as exc:  # noqa: BLE001 - the collectives are broken now
@@ -181,6 +197,7 @@ def _loop(
     meta: Any,
     strategy: str,
     signals: _Signals,
+    window: StepWindow | None = None,
 ) -> int:
 
     rank = world.Get_rank()
@@ -188,10 +205,17 @@ def _loop(
     rendered = 0
     style_key: Any = None
     style: Style | None = None
+    shown = 0  # the step the renderer holds (a time series)
     while True:
         cmd = bcast_command(world, None, 0, idle=signals.check)
         if cmd.get("cmd") == CMD_SHUTDOWN:
             return int(cmd.get("status", 0))
+        if cmd.get("cmd") == CMD_HOLD:
+            if window is not None:
+                window.want(list(cmd.get("window", [])), shown)
+            held = window.held() if window is not None else []
+            send_object(world, {"rank": rank, "held": held}, 0, TAG_HELD)
+            continue
         if cmd.get("cmd") != CMD_FRAME:
             continue
         times: dict[str, Any] = {}
@@ -207,6 +231,13 @@ def _loop(
                 style_key = cmd["style_version"]
             if style is None or cmd["style_version"] != style_key:
                 raise RuntimeError(f"no style for style version {cmd['style_version']}")
+            if window is not None:
+                if view.time != shown:
+                    t_step = time.perf_counter()
+                    renderer.swap_brick(window.get(view.time))
+                    shown = view.time
+                    times["step_swap"] = time.perf_counter() - t_step
+                window.want(list(cmd.get("window", [])), shown)
             palettes, camera = frame_inputs(style, view, meta, quality)
             t1 = time.perf_counter()
             if fail_after is not None and rank == fail_rank and rendered >= fail_after:
@@ -240,4 +271,6 @@ def _loop(
             gstats.get("gather_bytes_sent", 0)
         )
         report = {"rank": rank, "seq": cmd["seq"], "times": times, "error": error}
+        if window is not None:
+            report.update(step=shown, held=window.held())
         send_object(world, report, 0, TAG_REPORT)

@@ -21,6 +21,8 @@ MAX_IMAGE_SIDE = 4096
 COORD_BOUND = 1000.0  # world-space coordinates of eye/center are within +-this
 MAX_CLIP_PLANES = 6
 CLIP_BOUND = 1e6  # |nx|, |ny|, |nz| and |d| of a clip plane are within this
+#: Largest step index a view may name (the series' own count is checked by the host).
+MAX_TIME_STEP = 1 << 20
 
 
 class ViewError(UserError):
@@ -53,11 +55,23 @@ class View:
     size: tuple[int, int] = (512, 512)
     #: Planes ``(nx, ny, nz, d)``, world space: samples with ``n . p <= d`` are kept.
     clip: tuple[tuple[float, float, float, float], ...] = ()
+    #: The step of a time series this view shows (docs/contract.md#time-series); 0 for 3-D.
+    time: int = 0
 
     @classmethod
     def from_dict(cls, d: Any) -> View:
         V = ViewError
-        names = ["eye", "center", "up", "projection", "ortho_height", "fov_y", "size", "clip"]
+        names = [
+            "eye",
+            "center",
+            "up",
+            "projection",
+            "ortho_height",
+            "fov_y",
+            "size",
+            "clip",
+            "time",
+        ]
         d = ck.mapping(d, "", V, names)
         base = cls()
         eye = ck.vector(d.get("eye", base.eye), "eye", V, 3, -COORD_BOUND, COORD_BOUND)
@@ -87,7 +101,8 @@ class View:
                 f"got up {ck.show(list(up))}"
             )
         clip = _clip_planes(d.get("clip", base.clip))
-        args = (eye, center, up, projection, ortho_height, fov_y, size, clip)
+        time = ck.integer(d.get("time", base.time), "time", V, 0, MAX_TIME_STEP)
+        args = (eye, center, up, projection, ortho_height, fov_y, size, clip, time)
         return cls(*args)  # type: ignore[arg-type]
 
     @classmethod

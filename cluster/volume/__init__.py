@@ -31,7 +31,7 @@ from .prepare import prepare
 from .quantize import lloyd_max
 from .readers import load
 from .series import VolumeSeries
-from .series_file import PreparedSeries, open_prepared_series
+from .series_file import PreparedSeries, is_prepared_series, open_prepared_series
 from .series_prep import prepare_series
 from .seriesreaders import load_volume, open_series
 from .stream import prepare_file
@@ -58,6 +58,7 @@ __all__ = [
     "load_volume",
     "open_prepared",
     "open_prepared_series",
+    "is_prepared_series",
     "open_series",
     "prepare",
     "prepare_file",

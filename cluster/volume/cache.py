@@ -27,7 +27,9 @@ from .fileformat import is_prepared, open_prepared
 from .prepare import check_params
 from .readers import canonical_builtin, is_builtin, load, sidecar_path
 from .series import not_supported
-from .seriesreaders import open_series
+from .series_file import is_prepared_series, open_prepared_series
+from .series_prep import prepare_series
+from .seriesreaders import open_series, parse_series_builtin
 from .stream import prepare_file
 from .types import FORMAT_VERSION
 
@@ -53,6 +55,14 @@ def _content_hash(path: Path) -> str:
     return h.hexdigest()
 
 
+def _canonical(name: str) -> str:
+    """A built-in's one spelling: ``builtin:phantom@N`` or ``builtin:series@N:T``."""
+    if name.startswith("builtin:series"):
+        size, steps = parse_series_builtin(name)
+        return f"builtin:series@{size}:{steps}"
+    return canonical_builtin(name)
+
+
 def _brick_key(brick: BrickSpec) -> str:
     """``256`` for ``N`` (with or without a budget), ``native;memory=2147483648``."""
     spec = requested(brick)
@@ -71,7 +81,7 @@ def cache_key(
 ) -> str:
     """Hex key of one (input, parameters) pair."""
     if is_builtin(volume_arg):
-        ident = "builtin:" + canonical_builtin(str(volume_arg))
+        ident = "builtin:" + _canonical(str(volume_arg))
     else:
         path = Path(volume_arg)
         if not path.exists():
@@ -86,7 +96,7 @@ def cache_path(
     volume_arg: str | Path, workers: int, brick: BrickSpec, dataset: str | None = None
 ) -> Path:
     if is_builtin(volume_arg):
-        stem = canonical_builtin(str(volume_arg)).replace("builtin:", "").replace("@", "-")
+        stem = _canonical(str(volume_arg)).replace("builtin:", "").replace("@", "-")
     else:
         stem = Path(volume_arg).stem
     stem = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:40]
@@ -94,7 +104,16 @@ def cache_path(
     return cache_dir() / f"{stem}-w{workers}-b{_brick_name(brick)}-{key}.h5"
 
 
-__all__ = ["cache_dir", "cache_key", "cache_path", "lock", "resolve", "used", "valid"]
+__all__ = [
+    "cache_dir",
+    "cache_key",
+    "cache_path",
+    "lock",
+    "resolve",
+    "resolve_series",
+    "used",
+    "valid",
+]
 
 
 def valid(path: Path, workers: int) -> bool:
@@ -168,3 +187,59 @@ def used(target: Path, workers: int) -> bool:
         touch(target)
         return True
     return False
+
+
+def _valid_series(path: Path, workers: int) -> bool:
+    try:
+        with open_prepared_series(path) as ps:
+            return ps.meta.workers == workers
+    except UserError:
+        return False
+
+
+def resolve_series(
+    volume_arg: str | Path,
+    workers: int,
+    brick: BrickSpec = 256,
+    progress: bool = True,
+    dataset: str | None = None,
+    report: Callable[[float | None, str], None] | None = None,
+) -> Path | None:
+    """A prepared series with ``workers`` bricks for a time-series input; None for any other.
+
+    A prepared series is returned as is (its brick count must be ``workers``);
+    a series input (built-in, 4-D file, folder) is prepared into the cache
+    once, as :func:`resolve` does for a 3-D volume. UserError for a prepared
+    series of another brick count, or a glob (prepare it with ``prep``).
+    """
+    if not is_builtin(volume_arg) and Path(volume_arg).is_file() and is_prepared(volume_arg):
+        if not is_prepared_series(volume_arg):
+            return None
+        with open_prepared_series(volume_arg) as ps:
+            have = ps.meta.workers
+        if have != workers:
+            raise UserError(
+                f"prepared series '{volume_arg}' has {have} bricks but {workers} workers were "
+                f"asked for (npr-cluster prep SOURCE -o FILE --workers {workers} prepares it again)"
+            )
+        return Path(volume_arg)
+    series = open_series(volume_arg, dataset)
+    if series is None:
+        return None
+    if not is_builtin(volume_arg) and not Path(volume_arg).exists():
+        raise UserError(
+            f"'{volume_arg}' is a pattern of {series.steps} step files: prepare it first "
+            f"(npr-cluster prep '{volume_arg}' -o SERIES.h5 --workers {workers})"
+        )
+    check_params(workers, brick)
+    target = cache_path(volume_arg, workers, brick, dataset)
+    if target.is_file() and _valid_series(target, workers):
+        touch(target)
+        return target
+    with lock(target):
+        if not (target.is_file() and _valid_series(target, workers)):
+            if report is not None:
+                report(None, f"preparing the {series.steps} steps of {volume_arg}")
+            prepare_series(series, target, workers, brick, progress, report)
+    evict(max_bytes(), keep=[target])
+    return target

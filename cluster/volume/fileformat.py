@@ -350,7 +350,7 @@ def kind_mismatch(path: Path, kind: str, attrs: Any) -> str:
         return (
             f"'{path}' is a prepared time series of {int(attrs.get('steps', 0))} steps, "
             "not one 3-D volume; read it with cluster.volume.open_prepared_series "
-            "(render FILE --time T renders a step; serving a time series is not supported yet)"
+            "(render FILE --time T renders a step, serve FILE plays it)"
         )
     if not kind:
         return f"'{path}' is a prepared 3-D volume, not a time series; read it with open_prepared"

@@ -190,8 +190,7 @@ def check_step(
 def not_supported(series: VolumeSeries) -> str:
     """The one line for code that takes one 3-D volume and was given a series."""
     return (
-        f"'{series.source}' is a time series of {series.steps} steps; "
-        "serving a time series is not supported yet "
-        "(npr-cluster prep prepares one, render --time renders its steps; "
-        "or give one 3-D step)"
+        f"'{series.source}' is a time series of {series.steps} steps, and this takes one "
+        "3-D volume (npr-cluster prep prepares a series, serve plays it, render --time "
+        "renders its steps; or give one 3-D step)"
     )

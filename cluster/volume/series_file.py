@@ -11,6 +11,7 @@ read alone. A reader of the 3-D layout refuses the file (its version), and
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -134,6 +135,37 @@ def write_series(
     return path
 
 
+def read_step(dset: Any, t: int) -> np.ndarray:
+    """Step ``t`` of a ``(steps, ...)`` uint8 dataset, as ``dset[t]`` gives.
+
+    Chunks of one step that are stored plain or with gzip alone are read raw
+    and inflated with zlib, which lets other threads run meanwhile (HDF5's own
+    filter pipeline holds Python's lock throughout): a worker prefetching
+    the next step in a thread keeps rendering the current one. Any other
+    layout reads through HDF5.
+    """
+    chunks = dset.chunks
+    plain = dset.compression in (None, "gzip") and not (dset.shuffle or dset.fletcher32)
+    if chunks is None or chunks[0] != 1 or not plain or dset.scaleoffset is not None:
+        return np.asarray(dset[t])
+    shape = dset.shape[1:]
+    out = np.empty(shape, dset.dtype)
+    rows = chunks[1]
+    per_chunk = int(np.prod(chunks[1:])) * dset.dtype.itemsize
+    for r0 in range(0, shape[0], rows):
+        offset = (t, r0) + (0,) * (len(shape) - 1)
+        mask, raw = dset.id.read_direct_chunk(offset)
+        if mask != 0:  # a filter was skipped for this chunk: let HDF5 read it
+            return np.asarray(dset[t])
+        data = zlib.decompress(raw) if dset.compression == "gzip" else raw
+        if len(data) != per_chunk:
+            raise OSError(f"chunk at {offset} holds {len(data)} bytes, expected {per_chunk}")
+        block = np.frombuffer(data, dset.dtype).reshape(chunks[1:])
+        r1 = min(r0 + rows, shape[0])
+        out[r0:r1] = block[(slice(0, r1 - r0), *(slice(0, n) for n in shape[1:]))]
+    return out
+
+
 class _SeriesHead(PreparedFile):
     """The shared meta of a series file (the 3-D reader's checks, for the series layout)."""
 
@@ -174,17 +206,17 @@ class PreparedSeries:
             g = self._head._fh[f"bricks/{k}"]
             return Brick(
                 index=int(k),
-                scalar=g["scalar"][t],
-                direction=g["direction"][t],
-                magnitude=g["magnitude"][t],
+                scalar=read_step(g["scalar"], t),
+                direction=read_step(g["direction"], t),
+                magnitude=read_step(g["magnitude"], t),
                 origin_xyz=np.asarray(g.attrs["origin_xyz"]),
                 step_xyz=np.asarray(g.attrs["step_xyz"]),
                 lo_xyz=np.asarray(g.attrs["lo_xyz"]),
                 hi_xyz=np.asarray(g.attrs["hi_xyz"]),
-                block_min=g["block_min"][t],
-                block_max=g["block_max"][t],
+                block_min=read_step(g["block_min"], t),
+                block_max=read_step(g["block_max"], t),
             )
-        except (OSError, KeyError, ValueError, TypeError) as exc:
+        except (OSError, KeyError, ValueError, TypeError, zlib.error) as exc:
             raise UserError(
                 f"prepared series '{self.path}' is damaged: cannot read brick {k} "
                 f"of step {t}: {exc}"

@@ -23,6 +23,7 @@ import numpy as np
 
 from cluster.errors import check_writable
 
+from .bricksize import BrickSpec
 from .kdtree import World
 from .prepare import MAGNITUDE_SAMPLES, check_params, iter_bricks, meta_from_stats
 from .series import VolumeSeries
@@ -112,7 +113,9 @@ def finish_series(
     return finish_stats(grid_volume(series), world, merged, vrange)
 
 
-def series_meta(series: VolumeSeries, workers: int, brick: int, sample: list[int]) -> VolumeMeta:
+def series_meta(
+    series: VolumeSeries, workers: int, brick: BrickSpec, sample: list[int]
+) -> VolumeMeta:
     """The meta every step shares (statistics over ``sample``; no step held after)."""
     check_params(workers, brick)
     vrange, q, scale = series_stats(series, sample)
@@ -140,7 +143,7 @@ def prepare_series(
     series: VolumeSeries,
     path: str | Path,
     workers: int,
-    brick: int = 256,
+    brick: BrickSpec = 256,
     progress: bool = True,
     report: Report | None = None,
     layout: Layout | None = None,

@@ -289,7 +289,7 @@ def test_prep_of_a_series_writes_a_prepared_series(tmp_path, capsys):
 
 def test_resolve_and_load_volume_refuse_a_series(tmp_path):
     for src in _sources(tmp_path):
-        with pytest.raises(UserError, match="time series of 3 steps; .*not supported yet"):
+        with pytest.raises(UserError, match="time series of 3 steps, and this takes one 3-D"):
             resolve(src, 1, 8, progress=False)
         with pytest.raises(UserError, match="time series of 3 steps"):
             load_volume(src)
@@ -331,15 +331,3 @@ def test_prep_under_mpiexec_a_bad_step_is_one_line_and_nothing_left(tmp_path):
     assert len(lines) == 1 and "rank 1: step 1 (" in lines[0] and "NaN" in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.suffix == ".tmp"]
-
-
-def test_serve_refuses_a_series_on_every_rank(tmp_path):
-    if not MPIEXEC.exists():
-        need("mpi", f"no mpiexec beside {sys.executable}")
-    base = [str(MPIEXEC), "-launcher", "fork", "-n", "2", sys.executable, "-m", "cluster.cli"]
-    for src in _sources(tmp_path)[:2]:
-        cmd = [*base, "serve", src, "--bind", "tcp://127.0.0.1:0"]
-        r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
-        assert r.returncode == 2, (src, r.stdout, r.stderr)
-        assert "is a time series of 3 steps" in r.stderr and "not supported yet" in r.stderr
-        assert "Traceback" not in r.stderr

@@ -186,11 +186,14 @@ class BrickFrames:
     stats: dict[str, Any]
     _released: bool
     _empty: EmptyDistance
+    _meta: VolumeMeta
+    _shape: tuple[int, ...]
     #: (the TFs' visible indices as bytes, occupancy, walk box) of the last frame.
     _occupancy: tuple[bytes, np.ndarray, Box | None] | None = None
 
     def _setup_frames(self, brick: Brick, meta: VolumeMeta, block: int) -> None:
         """The brick's skipping blocks (``block`` texels a side) and owned box."""
+        self._meta, self._shape = meta, tuple(brick.scalar.shape)
         self.block = block
         if block == 8:
             self.block_min = np.ascontiguousarray(brick.block_min, np.uint8)
@@ -200,6 +203,28 @@ class BrickFrames:
         self._empty = EmptyDistance()
         self.bounds = BrickBounds.of(brick, meta)
         self.lo, self.hi = self.bounds.lo, self.bounds.hi
+
+    def swap_brick(self, brick: Brick) -> None:
+        """Render ``brick`` from now on: the same brick of another step of a time series.
+
+        Its geometry must be the held brick's (every step of a series has the
+        same split); the voxels and skipping blocks are replaced, nothing is rebuilt.
+        """
+        if self._released:
+            raise RuntimeError(f"{type(self).__name__}.swap_brick() after release()")
+        bounds = BrickBounds.of(brick, self._meta)
+        same = tuple(brick.scalar.shape) == self._shape and all(
+            np.array_equal(getattr(bounds, k), getattr(self.bounds, k))
+            for k in ("origin", "step", "own_lo", "own_hi")
+        )
+        if not same:
+            raise ValueError(f"brick {brick.index} differs in geometry from the held brick")
+        self._setup_frames(brick, self._meta, self.block)
+        self._occupancy = None
+        self._swap_voxels(brick)
+
+    def _swap_voxels(self, brick: Brick) -> None:
+        raise NotImplementedError
 
     def _count_upload(self, voxel_bytes: int) -> None:
         """Count the brick's one upload: its voxels and block summaries."""

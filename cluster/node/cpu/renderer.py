@@ -226,6 +226,16 @@ class CpuBrickRenderer(BrickFrames):
         times = {"last_readback_s": 0.0, "last_kernel_s": kernel_s}
         return self._image(camera, rect, data, t0, sent, **times)
 
+    def _swap_voxels(self, brick: Any) -> None:
+        self._vox = kernels.pack_voxels(
+            np.ascontiguousarray(brick.scalar, np.uint8),
+            np.ascontiguousarray(brick.direction, np.uint8),
+            np.ascontiguousarray(brick.magnitude, np.uint8),
+        )
+        self._dist = np.zeros(self.block_min.shape, np.uint8)
+        self._boxes = np.zeros((0, 6), np.float64)
+        self._count_upload(self._vox.nbytes)
+
     def release(self) -> None:
         """Drop the voxels; idempotent."""
         if self._released:

@@ -214,6 +214,20 @@ class BrickRenderer(BrickFrames):
             self._interp_tex = texs
         return self._interp_tex
 
+    def _swap_voxels(self, brick: Brick) -> None:
+        voxels = packing.pack_voxels(brick)
+        self._vox.write(voxels.tobytes(), alignment=1)
+        self._count_upload(voxels.nbytes)
+        directions = np.asarray(self._meta.directions)
+        if self._interp_tex is None:
+            self._pending = (brick, directions)
+            return
+        scalar, grad = packing.pack_interpolated_voxels(brick, directions)
+        self._interp_tex[0].write(scalar.tobytes(), alignment=1)
+        self._interp_tex[1].write(grad.tobytes(), alignment=1)
+        self.stats["voxel_bytes_uploaded"] += scalar.nbytes + grad.nbytes
+        self.stats["bytes_uploaded_total"] += scalar.nbytes + grad.nbytes
+
     # -- per frame -----------------------------------------------------------
 
     def _upload_palettes(self, table: np.ndarray) -> int:
