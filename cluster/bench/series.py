@@ -7,7 +7,9 @@ prepared with ``npr-cluster prep SOURCE --workers 2`` into a scratch folder
 - **Bytes per step**: the per-step brick datasets' stored (compressed) bytes
   over the steps, beside the whole file's.
 - **Read + decode**: each worker's brick of every step in turn, read and
-  decoded alone (steps per second; the slower brick is the read rate). The
+  decoded alone through the worker's own loader
+  (:class:`cluster.service.steps.StepWindow`, nothing prefetched; steps per
+  second; the slower brick is the read rate). The
   file was just written, so its pages are in the OS cache: this is the
   decompression and copy a worker pays per step, not a cold disk.
 - **Render, the step held still**: one brick's CPU renderer (the threads a
@@ -15,7 +17,20 @@ prepared with ``npr-cluster prep SOURCE --workers 2`` into a scratch folder
   interactive policy's chooser (``cluster.host.policy.LevelChooser``, at
   ``serve``'s default interactive rate) picks from the frames' own times;
   frames per second after the chooser has settled. Each frame builds its
-  palettes as a worker does.
+  palettes as a worker does. Reported beside the served figures, not barred.
+- **Served** (:mod:`cluster.bench.series_play`), one service per prefetch
+  depth in :data:`PREFETCH`: the served draft rate with playback paused and
+  the step held still, the playback rate of the whole series in steps mode,
+  the order of the steps shown, style-edit latency while playing, peak RSS
+  of each worker.
+
+The render rate the playback bar compares with is the **served** one with
+playback paused, not the bare renderer's: the same host, compositing,
+encoding and client as playback, so the bar asks only whether reading the
+next steps hides behind rendering the current one. Bars (each prefetch run):
+playback >= 0.8 x min(read rate, served held rate); every step shown in
+order; playback >= 8 steps/s with drafts at 512^2; style-edit latency p50
+<= 150 ms.
 """
 
 from __future__ import annotations
@@ -28,15 +43,18 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from cluster.bench import series_play
 from cluster.bench.report import Headline, pyplot, save_figure, spread
 from cluster.bench.series_layout import brick_bytes
 from cluster.host.policy import DEFAULT_FPS, LevelChooser, draft
 from cluster.node import create_renderer
 from cluster.service.launch import fair_threads
+from cluster.service.steps import StepWindow
 from cluster.style import View, presets
 from cluster.style.sampling import frame_inputs
 from cluster.volume import open_prepared_series
-from cluster.volume.series_file import PreparedSeries
 
 SOURCE = "builtin:series@256:64"
 QUICK_SOURCE = "builtin:series@32:6"
@@ -46,6 +64,14 @@ STYLE = "depth-cue"
 #: Frames the bare renderer renders, and the first of them left out (the chooser settles).
 RENDER_FRAMES, QUICK_RENDER_FRAMES = 60, 8
 SETTLE_FRAMES = 4
+#: Steps held ahead per worker (``serve --prefetch N``): one service each.
+PREFETCH = (1, 4)
+#: Playback rate asked for (the most a client may ask: the service sets the
+#: pace) and the rate of the eye patches that keep the held step drafting.
+RATE = 240.0
+HELD_RATE = 120.0
+HELD_S, QUICK_HELD_S = 4.0, 1.0
+EDITS, QUICK_EDITS = 20, 3
 #: Bars.
 BAR_OVERLAP = 0.8
 BAR_STEPS_PER_S = 8.0
@@ -57,9 +83,11 @@ def view_document(image: int) -> dict[str, Any]:
     return {"eye": [0, 0.6, 2.9], "center": [0, 0, 0], "up": [0, 1, 0], "size": [image, image]}
 
 
-def load_step(series: PreparedSeries, k: int, t: int) -> Any:
-    """Brick ``k`` of step ``t``, read and decoded into what a renderer takes."""
-    return series.brick(k, t)
+def load_step(window: StepWindow, t: int) -> Any:
+    """The window's brick of step ``t``, read and decoded now, as a worker reads it
+    (the window lets every other step go first)."""
+    window.want([], shown=t)
+    return window.get(t)
 
 
 def prepare(source: str, folder: Path, quick: bool) -> dict[str, Any]:
@@ -91,12 +119,17 @@ def read_rates(path: Path) -> dict[str, Any]:
     """Each brick of every step in order, read and decoded alone; steps/s per brick."""
     per_brick: list[dict[str, Any]] = []
     with open_prepared_series(path) as ps:
-        for k in range(ps.meta.workers):
-            times = []
-            for t in range(ps.steps):
+        workers, steps = ps.meta.workers, ps.steps
+    for k in range(workers):
+        window = StepWindow(str(path), k, prefetch=1)
+        times = []
+        try:
+            for t in range(steps):
                 t0 = time.perf_counter()
-                load_step(ps, k, t)
+                load_step(window, t)
                 times.append(time.perf_counter() - t0)
+        finally:
+            window.close()
             per_brick.append(
                 {
                     "brick": k,
@@ -110,9 +143,12 @@ def read_rates(path: Path) -> dict[str, Any]:
 
 def render_rate(path: Path, image: int, frames: int) -> dict[str, Any]:
     """Drafts of one step's brick 0 at the policy's level; frames/s once it settles."""
-    with open_prepared_series(path) as ps:
-        meta = ps.meta
-        brick = load_step(ps, 0, ps.steps // 2)
+    window = StepWindow(str(path), 0, prefetch=1)
+    try:
+        meta = window.meta
+        brick = load_step(window, window.steps // 2)
+    finally:
+        window.close()
     threads = fair_threads(WORKERS)
     renderer = create_renderer(brick, meta, "cpu", threads=threads)
     style = presets.get(STYLE, meta)
@@ -156,6 +192,22 @@ def run(quick: bool = False, source: str | None = None) -> dict[str, Any]:
         path = prep.pop("path")
         reading = read_rates(path)
         rendering = render_rate(path, image, QUICK_RENDER_FRAMES if quick else RENDER_FRAMES)
+        runs = [
+            series_play.served(
+                path,
+                WORKERS,
+                fair_threads(WORKERS),
+                prefetch,
+                view_document(image),
+                f"preset:{STYLE}",
+                prep["steps"],
+                RATE,
+                HELD_RATE,
+                QUICK_HELD_S if quick else HELD_S,
+                QUICK_EDITS if quick else EDITS,
+            )
+            for prefetch in PREFETCH
+        ]
     return {
         "source": source,
         "workers": WORKERS,
@@ -166,7 +218,68 @@ def run(quick: bool = False, source: str | None = None) -> dict[str, Any]:
         "prep": prep,
         "read": reading,
         "render": rendering,
+        "served": runs,
     }
+
+
+def _texels(prep: dict[str, Any]) -> int:
+    """Texels of the largest brick (a worker's decoded step is 3 bytes a texel)."""
+    return max(int(np.prod(t)) for t in prep["brick_texels"])
+
+
+def _served_headlines(results: dict[str, Any], where: str) -> list[Headline]:
+    read = results["read"]["steps_per_s"]
+    step_mb = 3 * _texels(results["prep"]) / 1e6
+    heads = []
+    for run in results["served"]:
+        n, play, edits = run["prefetch"], run["playback"], run["edits"]
+        held = run["held"]["frames_per_s"]
+        floor = BAR_OVERLAP * min(read, held)
+        rate = play["steps_per_s"]
+        at = f"prefetch {n}, {where}"
+        wrong = play["out_of_order"] + play["missing"]
+        waited = (play["stats_playback"] or {}).get("waited", "?")
+        heads += [
+            Headline(
+                name=f"playback, steps mode, drafts at {results['image']}^2, {at}",
+                value=rate,
+                unit="steps/s",
+                baseline="min(read, served held)",
+                baseline_value=min(read, held),
+                bar=f">= {BAR_OVERLAP:g} x min ({floor:.1f}) and >= {BAR_STEPS_PER_S:g}",
+                passed=rate >= floor and rate >= BAR_STEPS_PER_S,
+                note=f"served held {held:.1f} frames/s, read {read:.1f} steps/s; "
+                f"host waited for {waited} steps",
+            ),
+            Headline(
+                name=f"steps shown in order of a {play['steps']}-step play, {at}",
+                value=len(play["shown"]),
+                unit="steps",
+                baseline="steps",
+                baseline_value=play["steps"],
+                bar="every step, in order",
+                passed=play["in_order"],
+                note=f"out of order {play['out_of_order']}, missing {play['missing']}"
+                if wrong
+                else "",
+            ),
+            Headline(
+                name=f"style edit to its first frame while playing, p50, {at}",
+                value=edits["p50_s"] * 1e3,
+                unit="ms",
+                bar=f"<= {BAR_EDIT_P50_S * 1e3:g} ms",
+                passed=edits["p50_s"] <= BAR_EDIT_P50_S,
+                note=f"p95 {edits['p95_s'] * 1e3:.0f} ms over {edits['edits']} edits",
+            ),
+            Headline(
+                name=f"peak worker RSS, {at}",
+                value=max(run["worker_peak_rss_bytes"]) / 1e6,
+                unit="MB",
+                baseline="one decoded step of the brick",
+                baseline_value=step_mb,
+            ),
+        ]
+    return heads
 
 
 def headlines(results: dict[str, Any]) -> list[Headline]:
@@ -192,21 +305,40 @@ def headlines(results: dict[str, Any]) -> list[Headline]:
             name=f"render of one brick, step held still, policy's drafts at {size}, {where}",
             value=render["frames_per_s"],
             unit="frames/s",
-            note=f"CPU backend, {render['threads']} thread(s)",
+            note=f"CPU backend, {render['threads']} thread(s); bare renderer, not barred",
         ),
+        *_served_headlines(results, where),
     ]
 
 
 def plot(results: dict[str, Any], out_dir: Path) -> list[Path]:
     plt = pyplot()
-    names = ["read + decode", "render (held)"]
+    runs = results["served"]
+    fig, (ax, mem) = plt.subplots(1, 2, figsize=(10, 4), width_ratios=[2, 1])
+    names = ["read +\ndecode", "render\n(bare)"]
     values = [results["read"]["steps_per_s"], results["render"]["frames_per_s"]]
-    fig, ax = plt.subplots(figsize=(6.5, 4))
-    ax.bar(names, values, color=["tab:gray", "tab:blue"])
-    ax.axhline(BAR_STEPS_PER_S, color="k", linestyle="--", label=f"{BAR_STEPS_PER_S:g} steps/s")
+    colours = ["tab:gray", "tab:gray"]
+    for run in runs:
+        names += [
+            f"served held\nprefetch {run['prefetch']}",
+            f"playback\nprefetch {run['prefetch']}",
+        ]
+        values += [run["held"]["frames_per_s"], run["playback"]["steps_per_s"]]
+        colours += ["tab:blue", "tab:orange"]
+    ax.bar(names, values, color=colours)
+    ax.axhline(BAR_STEPS_PER_S, color="k", linestyle="--", label=f"bar {BAR_STEPS_PER_S:g} steps/s")
     ax.set_ylabel("steps (frames) per second")
     ax.set_title(f"{results['source']}, P={results['workers']}, {results['image']}^2")
+    ax.tick_params(axis="x", labelsize=8)
     ax.legend()
+    prefetch = [run["prefetch"] for run in runs]
+    for w in range(results["workers"]):
+        rss = [run["worker_peak_rss_bytes"][w] / 1e6 for run in runs]
+        mem.plot(prefetch, rss, marker="o", label=f"worker {w + 1}")
+    mem.set_xlabel("steps prefetched per worker")
+    mem.set_ylabel("peak RSS (MB)")
+    mem.set_xticks(prefetch)
+    mem.legend()
     fig.tight_layout()
     path = out_dir / "series.png"
     save_figure(fig, path)
