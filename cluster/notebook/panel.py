@@ -1,11 +1,13 @@
 """A small ipywidgets panel for a :class:`~cluster.notebook.Viewer`: a preset, the
 first rendering set's silhouette width, tone keys and toon bands, depth cueing and the
-classification (docs/contract.md#classification)."""
+classification (docs/contract.md#classification); below them, for a time series, the
+time bar (:mod:`cluster.notebook.timebar`)."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from cluster.notebook.timebar import TimeBar
 from cluster.style import presets
 from cluster.style.document import (
     CLASSIFICATIONS,
@@ -84,4 +86,7 @@ def make_panel(viewer: Any) -> Any:
     bands.observe(on_bands, names="value")
     depth.observe(on_depth, names="value")
     classification.observe(on_classification, names="value")
-    return w.HBox([viewer, w.VBox([preset, width, cool, warm, depth, classification, bands])])
+    controls = [preset, width, cool, warm, depth, classification, bands]
+    if viewer.steps > 1:
+        controls.append(TimeBar(viewer).box)
+    return w.HBox([viewer, w.VBox(controls)])
