@@ -11,6 +11,7 @@ showing a service's frames, with the web page's pointer navigation.
     viewer                      # drag orbits, shift-drag pans, wheel zooms
     viewer.style = {"depth_cue": {"enabled": False}}   # merge patch of the shared style
     frame = viewer.snapshot()   # (H, W, 3) uint8
+    viewer.play(rate=12)        # a time series: pause(), seek(step), viewer.step
 """
 
 from cluster.notebook.viewer import Viewer

@@ -15,8 +15,9 @@ drags, view updates are posted without waiting, so the host sends drafts;
 when it stops, the refined passes follow and the final still stays on screen.
 The camera maths is :mod:`cluster.style.navigation`, the web page's twin.
 A series' playback state is the host's (``playback`` in hello); the receiver
-asks for it again when the frames say it may have changed (a still while
-playing: the host stopped; a new step while paused: someone started).
+asks for it again when the frames say it may have changed (a final still:
+the host stopped, or another client changed it; a new step while paused:
+someone started).
 """
 
 from __future__ import annotations
@@ -290,7 +291,7 @@ class Viewer(RemoteFrameBuffer):
         """After a frame (receiver thread): refresh the playback state if it may have
         changed, then tell the ``on_step`` callbacks if anything did."""
         playing = bool(self._playback.get("playing"))
-        ask = self.steps > 1 and (frame.quality.is_final if playing else moved)
+        ask = self.steps > 1 and (frame.quality.is_final or (moved and not playing))
         if ask:
             asked = time.monotonic()
             stream.timeout = timeout
@@ -305,14 +306,20 @@ class Viewer(RemoteFrameBuffer):
 
     def _notify(self) -> None:
         """Run the ``on_step`` callbacks on the kernel's loop (here, outside a kernel)."""
+        if not self._on_step:
+            return
+        if self._loop is not None and not self._loop.is_closed():
+            self._loop.call_soon_threadsafe(self._run_on_step)
+        else:
+            self._run_on_step()
+
+    def _run_on_step(self) -> None:
+        # The state when they run, not when they were asked for: a queued call is never stale.
         with self._lock:
             version = None if self._frame is None else int(self._frame.header["version"])
             args = (self.step, version, dict(self._playback))
         for callback in list(self._on_step):
-            if self._loop is not None and not self._loop.is_closed():
-                self._loop.call_soon_threadsafe(callback, *args)
-            else:
-                callback(*args)
+            callback(*args)
 
     def on_step(self, callback: StepCallback) -> None:
         """Call ``callback(step, version, playback)`` when the step on screen or the

@@ -4,6 +4,8 @@ host loop serving a pretend 12-step series (LocalService, synthetic workers)."""
 
 from __future__ import annotations
 
+import asyncio
+import threading
 from types import SimpleNamespace
 
 import pytest
@@ -125,11 +127,13 @@ def test_the_time_bar_drives_the_host(series):
     bar.loop.value = False
     assert player.loop is False and not player.playing
 
+    labels: list[str] = []
+    bar.play.observe(lambda change: labels.append(change["new"]), names="description")
     bar.play.value = True  # plays from step 5 at 33 steps/s without loop
-    assert player.playing and bar.play.description == "Pause"
     # At the end the host stops; the button follows the host by itself.
     assert wait_until(lambda: bar.play.value is False, 10), bar.play.value
-    assert bar.play.description == "Play" and not player.playing
+    assert labels == ["Pause", "Play"] and not player.playing
+    assert local.service.player.state_map()["shown"] == STEPS - 5  # steps 5..11, at 33/s
     assert wait_until(lambda: bar.slider.value == STEPS - 1, 10), bar.slider.value
     assert bar.label.value == f"step 11 / 11 · t = {TIMES[-1]:g}"
 
@@ -142,11 +146,38 @@ def test_the_time_bar_follows_another_client(series):
         other.request("play", playing=True, rate=25.0, loop=True)
         assert wait_until(lambda: bar.play.value is True and bar.rate.value == 25.0, 10)
         assert wait_until(lambda: bar.slider.value >= 2, 10), bar.slider.value
-    bar.play.value = False  # the bar pauses what another client started
-    assert not local.service.player.playback.playing
+        bar.play.value = False  # the bar pauses what another client started
+        assert not local.service.player.playback.playing
+        # A change while paused (no new step) shows with the next final still.
+        other.request("play", playing=False, loop=False, rate=7.0)
+        other.patch_style({"depth_cue": {"enabled": False}})
+        assert wait_until(lambda: bar.loop.value is False and bar.rate.value == 7.0, 10)
+        assert bar.play.value is False
 
 
 def test_step_label():
     assert step_label(None, TIMES) == "step - / 11"
     assert step_label(3, TIMES) == "step 3 / 11 · t = 1.5"
     assert step_label(0, [0.0]) == "step 0 / 0 · t = 0"
+
+
+def test_in_a_kernel_the_callbacks_run_on_its_loop():
+    # A kernel runs cells inside its asyncio loop; widgets are touched there only.
+    async def session(local: LocalService) -> tuple[set[int], int]:
+        viewer = Viewer(local.endpoint, size=None)
+        threads: set[int] = set()
+        viewer.on_step(lambda step, version, playback: threads.add(threading.get_ident()))
+        try:
+            viewer.play(rate=60.0, loop=False)
+            for _ in range(400):
+                if viewer.step == STEPS - 1 and threads:
+                    break
+                await asyncio.sleep(0.025)
+            return threads, viewer.step
+        finally:
+            viewer.close()
+
+    with LocalService(steps=STEPS, view=View(size=(16, 12))) as local:
+        threads, step = asyncio.run(session(local))
+    assert step == STEPS - 1
+    assert threads == {threading.get_ident()}
