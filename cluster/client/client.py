@@ -222,6 +222,46 @@ class Client:
     def stats(self) -> dict[str, Any]:
         return self.request(P.STATS)  # type: ignore[return-value]
 
+    # ------------------------------------------------------------ a time series
+
+    def play(
+        self,
+        playing: bool = True,
+        rate: float | None = None,
+        mode: str | None = None,
+        loop: bool | None = None,
+        steps: tuple[int, int] | list[int] | None = None,
+    ) -> dict[str, Any]:
+        """Start (or, ``playing=False``, pause) playback of a time series; the
+        host's ``playback`` map (docs/protocol.md#play).
+
+        ``rate`` in steps per second, ``mode`` ``"steps"`` (every step in
+        order) or ``"realtime"`` (skips late steps), ``loop``, ``steps`` the
+        range ``(A, B)`` inclusive; None keeps the host's current value. A bad
+        value, or a 3-D volume, raises :class:`ClientError` (``code``
+        ``bad_value``, ``field`` the field).
+        """
+        body: dict[str, Any] = {"playing": playing}
+        for name, value in (("rate", rate), ("mode", mode), ("loop", loop)):
+            if value is not None:
+                body[name] = value
+        if steps is not None:
+            body["steps"] = list(steps)
+        reply: dict[str, Any] = self.request(P.PLAY, **body)  # type: ignore[assignment]
+        return reply["playback"]
+
+    def pause(self) -> dict[str, Any]:
+        """Pause playback (the still of the current step refines); the ``playback`` map."""
+        return self.play(False)
+
+    def seek(self, step: int, t: float | None = None) -> dict[str, Any]:
+        """Show step ``step`` (a view patch of ``time``); the reply's view.
+
+        A step outside the series raises :class:`ClientError` (``bad_view``).
+        While playing, playback goes on from ``step``.
+        """
+        return self.patch_view({"time": step}, t=t)["view"]
+
     def wait_ready(
         self,
         timeout_s: float | None = None,

@@ -1,4 +1,4 @@
-"""``npr-cluster client snapshot|orbit|record``: the thin client on the command line."""
+"""``npr-cluster client snapshot|orbit|record|play``: the thin client on the command line."""
 
 from __future__ import annotations
 
@@ -10,6 +10,13 @@ from typing import Any
 from cluster import security
 from cluster.client import Client, ClientError
 from cluster.client.orbit import format_table, orbit
+from cluster.client.play import (
+    check_rate,
+    format_progress,
+    format_summary,
+    parse_steps,
+    play_series,
+)
 from cluster.errors import UserError, check_writable
 from cluster.movies.record import record
 from cluster.movies.writer import MovieWriter, check_fps, check_movie_path
@@ -17,7 +24,10 @@ from cluster.protocol.messages import DEFAULT_BIND
 from cluster.protocol.quality import quality_of
 
 NAME = "client"
-HELP = "talk to a running service: save a snapshot, orbit N frames and print fps, record a movie"
+HELP = (
+    "talk to a running service: save a snapshot, orbit N frames and print fps, record a movie, "
+    "play a time series and print steps per second"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -56,6 +66,33 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     r.add_argument("--fps", type=float, default=10.0, help="movie frame rate (default 10)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    y = sub.add_parser(
+        "play",
+        parents=[common],
+        help="play a time series' steps A..B, print steps per second and any skipped steps",
+    )
+    y.add_argument(
+        "--steps",
+        default=":",
+        help="steps A:B to play, both included (A: to the last, :B from the first; "
+        "default the whole series)",
+    )
+    y.add_argument("--rate", type=float, default=10.0, help="steps per second (default 10)")
+    y.add_argument(
+        "--mode",
+        default="steps",
+        choices=["steps", "realtime"],
+        help="steps: every step in order, waiting for late data; realtime: keep the rate, "
+        "skipping late steps",
+    )
+    y.add_argument(
+        "--loop", action="store_true", help="play A..B over and over until --seconds or Ctrl-C"
+    )
+    y.add_argument(
+        "--seconds", type=float, default=None, help="stop after S seconds (default: the range once)"
+    )
+    y.add_argument("--json", action="store_true", help="print one JSON object instead of a line")
+    y.add_argument("--quiet", action="store_true", help="no progress line each second")
 
 
 def _read_json(path: str, what: str) -> Any:
@@ -68,6 +105,8 @@ def _read_json(path: str, what: str) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.client_command == "play":  # bad options fail before connecting
+        _check_play(args)
     if args.client_command == "snapshot":  # bad paths fail before connecting
         check_writable(args.output, "-o")
         if args.style and not args.style.startswith("preset:"):
@@ -83,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
                 return _snapshot(client, args)
             if args.client_command == "record":
                 return _record(client, args)
+            if args.client_command == "play":
+                return _play(client, args)
             return _orbit(client, args)
     except ClientError as exc:
         raise UserError(f"client: {exc}") from None
@@ -142,3 +183,35 @@ def _record(client: Any, args: argparse.Namespace) -> int:
         raise UserError(f"no final still came from {args.connect} in {seconds:g} s")
     print(f"{args.output}: {count} stills at {fps:g} fps", file=sys.stderr)
     return 0
+
+
+def _check_play(args: argparse.Namespace) -> None:
+    try:
+        args.play_range = parse_steps(args.steps)
+        check_rate(args.rate)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    if args.seconds is not None and not 0 < args.seconds <= 24 * 3600:
+        raise UserError(f"--seconds must be in (0, 86400], got {args.seconds:g}")
+
+
+def _play(client: Any, args: argparse.Namespace) -> int:
+    import sys
+
+    def progress(result: dict[str, Any]) -> None:
+        print(format_progress(result), file=sys.stderr, flush=True)
+
+    first, last = args.play_range
+    result = play_series(
+        client,
+        first,
+        last,
+        rate=args.rate,
+        mode=args.mode,
+        loop=args.loop,
+        seconds=args.seconds,
+        progress=None if args.quiet else progress,
+    )
+    print(json.dumps(result) if args.json else format_summary(result), flush=True)
+    # Ctrl-C is how a loop ends; a single pass cut short did not play its range.
+    return 130 if result["stopped"] == "interrupted" and not args.loop else 0
