@@ -166,4 +166,5 @@ class Delivery:
             "bytes": {f"{k[0]}": len(v) for k, v in frame.encoded.items()},
             "render": P.render_info(frame.quality, frame.size),
             "stats": breakdown,
+            "step": int(frame.snapshot.view.get("time", 0)),
         }

@@ -125,6 +125,8 @@ class Playback:
         out: list[int] = []
         if self.mode == REALTIME:
             start = max(self._position + 1, self._position_at(now))
+            if not self.loop:  # past the end: the last step is still to come
+                start = min(start, max(self._position + 1, self.last - self._anchor[1]))
             for position in range(start, start + WINDOW):
                 at = self._realtime_step(position)
                 if at is None or at in out:
@@ -159,24 +161,25 @@ class Playback:
             return None
         return max(0.0, self._due - now)
 
-    def next_step(self, current: int, now: float, held: Iterable[int]) -> int | None:
+    def next_step(
+        self, current: int, now: float, held: Iterable[int], late: bool = True
+    ) -> int | None:
         """The step to show now (None: keep showing ``current``); ends playback at the end.
 
-        ``held``: the steps every worker holds.
+        ``held``: the steps every worker holds. ``late``: a step due and not held
+        counts as waited for (False while ``held`` may be out of date).
         """
         if not self.playing or now < self._due:
             return None
         held = set(held)
         if self.mode == REALTIME:
-            return self._next_realtime(current, now, held)
+            return self._next_realtime(current, now, held, late)
         step = self.after(current)
         if step is None:
             self.playing = False  # the end: the still refines
             return None
         if step not in held:
-            if not self._waiting:
-                self._waiting = True
-                self.waited += 1
+            self._late(late)
             return None
         # A late step restarts the clock rather than bursting to catch up.
         self._due = now + 1.0 / self.rate if self._waiting else self._due + 1.0 / self.rate
@@ -185,7 +188,12 @@ class Playback:
         self._advanced(now)
         return step
 
-    def _next_realtime(self, current: int, now: float, held: set[int]) -> int | None:
+    def _late(self, late: bool) -> None:
+        if late and not self._waiting:
+            self._waiting = True
+            self.waited += 1
+
+    def _next_realtime(self, current: int, now: float, held: set[int], late: bool) -> int | None:
         target = self._position_at(now)
         if self._realtime_step(target) is None:  # past the end without loop
             target = self.last - self._anchor[1]
@@ -200,9 +208,7 @@ class Playback:
                 best = position
                 break
         if best is None:
-            if not self._waiting:
-                self._waiting = True
-                self.waited += 1
+            self._late(late)
             return None
         for position in range(self._position + 1, best):
             step = self._realtime_step(position)

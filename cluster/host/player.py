@@ -37,6 +37,10 @@ class Player:
         return self.state.steps > 1
 
     @property
+    def playing(self) -> bool:
+        return self.playback.playing
+
+    @property
     def step(self) -> int:
         return self.state.view.time
 
@@ -74,9 +78,9 @@ class Player:
         due = playback.due_in(now)
         if due is None or due > 0:
             return False
-        step = playback.next_step(self.step, now, self.held)
+        step = playback.next_step(self.step, now, self.held, late=False)
         if step is None and playback.playing and now - self._asked >= HOLD_POLL_S:
-            # Late data: ask the workers what they hold now (no frame is rendered).
+            # Not held when they last said: ask them now (no frame is rendered).
             self._asked = now
             self.held = self.workers.hold(self.window())
             step = playback.next_step(self.step, now, self.held)

@@ -316,6 +316,8 @@ class HostService:
         if not self.outbox.subscribers():
             return None
         prog = self._current()
+        if prog.drafted and self.player.playing:
+            return None  # while a series plays its steps are drafts; a pause refines
         step = self.policy.next(prog.drafted, prog.passes_done, prog.passes, prog.pixels, now)
         if isinstance(step, Quality):
             return prog, step
