@@ -117,7 +117,10 @@ def test_plot_draws_one_bar_per_configuration(tmp_path):
 @pytest.mark.gl
 @pytest.mark.slow
 def test_quick_run_records_frames_of_every_configuration(tmp_path):
-    results = render.run(quick=True, frames=3)
+    # 64^2 frames, not the quick run's 256^2: what is checked is which
+    # configurations are timed and what each records, at any frame size.
+    results = render.run(quick=True, frames=3, size=64)
+    assert results["size"] == 64
     labels = [label for label, _, _ in render_report.configurations(results)]
     # GL and the CPU backend (numba is a dependency) always; VTK's two mappers
     # where the optional ``peer`` extra is installed.
