@@ -86,9 +86,10 @@ class Playback:
         if body.get("loop") is not None:
             self.loop = bool(body["loop"])
         seek = None
-        if not self.first <= current <= self.last:
-            seek = current = self.first
         started = body["playing"] and not self.playing
+        at_end = started and current == self.last and not self.loop
+        if not self.first <= current <= self.last or at_end:  # (a play at the end replays)
+            seek = current = self.first
         self.playing = bool(body["playing"])
         if self.playing and (started or body.get("rate") is not None or body.get("mode")):
             self._restart(current, now, fresh=started)
@@ -186,6 +187,8 @@ class Playback:
         self._due = max(self._due, now)
         self._waiting = False
         self._advanced(now)
+        if self.after(step) is None:
+            self.playing = False  # the last step is shown: the still refines
         return step
 
     def _late(self, late: bool) -> None:
@@ -200,27 +203,32 @@ class Playback:
             if self._position >= target:
                 self.playing = False
                 return None
-        # The furthest step up to the target that every worker holds.
+        # The furthest step up to the target that every worker holds, other than
+        # the one shown, at most one lap back (a loop late by laps skips each step once).
+        lap = self.last - self.first + 1
+        low = max(self._position, target - lap) if self.loop else self._position
         best = None
-        for position in range(target, self._position, -1):
+        for position in range(target, low, -1):
             step = self._realtime_step(position)
-            if step is not None and step in held:
+            if step is not None and step != current and step in held:
                 best = position
                 break
         if best is None:
             self._late(late)
             return None
-        for position in range(self._position + 1, best):
+        for position in range(low + 1, best):
             step = self._realtime_step(position)
-            if step is not None:
+            if step is not None and step != current:
                 self.skipped += 1
                 self.skipped_steps.append(step)
         self._position = best
         self._due = self._anchor[0] + (best + 1) / self.rate
         self._waiting = False
         self._advanced(now)
-        step = self._realtime_step(best)
-        return step
+        shown = self._realtime_step(best)
+        if not self.loop and shown == self.last:
+            self.playing = False  # the last step is shown: the still refines
+        return shown
 
     def _advanced(self, now: float) -> None:
         self.shown += 1

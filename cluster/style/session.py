@@ -10,6 +10,7 @@ volume is noticed; :func:`fit` says what of it applies there. Immutable,
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -22,11 +23,10 @@ from cluster.errors import UserError
 from cluster.style import _check as ck
 from cluster.style.document import Style
 from cluster.style.json_docs import read_json, write_json
-from cluster.style.view import View
+from cluster.style.view import MAX_TIME_STEP, View
 
 FORMAT = "npr-cluster-session"
 VERSION = 1
-MAX_TIME_STEP = 1_000_000_000
 MAX_NAME_CHARS = 4096
 
 
@@ -138,13 +138,13 @@ class VolumeId:
 
 @dataclass(frozen=True)
 class Session:
-    """Style + view (+ a reserved time step) of one picture, and the volume it is for."""
+    """Style + view (its ``time``: the step of a time series) of one picture, and its volume."""
 
     view: View = field(default_factory=View)
     style: Style = field(default_factory=Style)
     volume: VolumeId | None = None
-    #: The time step of a time series; reserved: no time series exist yet, and
-    #: every renderer ignores it. Absent (None) or an integer >= 0.
+    #: The step of a time series as the document gave it (None: not given); the
+    #: view's ``time`` is the same step, which is what renderers read.
     time: int | None = None
 
     @classmethod
@@ -177,6 +177,12 @@ class Session:
         time = None
         if d.get("time") is not None:
             time = ck.integer(d["time"], "time", E, 0, MAX_TIME_STEP)
+            given = isinstance(d.get("view"), Mapping) and "time" in d["view"]
+            if given and view.time != time:
+                raise SessionError(
+                    f"time {time} differs from view.time {view.time} (give one, or the same step)"
+                )
+            view = dataclasses.replace(view, time=time)
         return cls(view, style, volume, time)
 
     @classmethod

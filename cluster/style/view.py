@@ -22,7 +22,7 @@ COORD_BOUND = 1000.0  # world-space coordinates of eye/center are within +-this
 MAX_CLIP_PLANES = 6
 CLIP_BOUND = 1e6  # |nx|, |ny|, |nz| and |d| of a clip plane are within this
 #: Largest step index a view may name (the series' own count is checked by the host).
-MAX_TIME_STEP = 1 << 20
+MAX_TIME_STEP = 1_000_000_000
 
 
 class ViewError(UserError):

@@ -153,3 +153,29 @@ def test_bad_play_fields_name_the_field(fields, field):
     with pytest.raises(ProtocolError) as info:
         play_request(fields)
     assert info.value.field == field and info.value.code == "bad_value"
+
+
+def test_realtime_late_by_laps_skips_each_step_once_and_never_shows_the_current_as_new():
+    pb = Playback(12)
+    pb.request(play_request({"playing": True, "rate": 20, "mode": "realtime", "loop": True,
+                             "steps": [2, 9]}), 4, 0.0)  # fmt: skip
+    # 0.41 s at 20 steps/s is past a whole lap of 8; only step 4 (shown) is held
+    assert pb.next_step(4, 0.41, {4}) is None and pb.shown == 1
+    assert pb.next_step(4, 0.42, {4, 6}) == 6
+    assert len(pb.skipped_steps) == len(set(pb.skipped_steps)) <= 8
+
+
+def test_the_last_step_ends_playing_at_once():
+    for mode in ("steps", "realtime"):
+        pb = Playback(3)
+        _play(pb, rate=10, mode=mode, loop=False)
+        assert pb.next_step(0, 0.1, ALL) == 1 and pb.playing
+        assert pb.next_step(1, 0.2, ALL) == 2
+        assert not pb.playing, mode
+
+
+def test_play_at_the_last_step_without_loop_starts_over():
+    pb = Playback(4)
+    assert _play(pb, current=3, loop=False) == 0
+    pb = Playback(4)
+    assert _play(pb, current=3, loop=True) is None  # a loop goes on to the first step

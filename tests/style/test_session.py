@@ -17,7 +17,7 @@ from cluster.style.session import FORMAT, Session, SessionError, VolumeId, fit, 
 
 def test_round_trip_and_defaults(tmp_path):
     meta = phantom_meta()
-    view = View(eye=(1.0, 2.0, 2.5), size=(40, 30), clip=((1.0, 0.0, 0.0, 0.1),))
+    view = View(eye=(1.0, 2.0, 2.5), size=(40, 30), clip=((1.0, 0.0, 0.0, 0.1),), time=3)
     style = Style.from_dict({"passes": 2, "background": [0.2, 0.3, 0.4]})
     session = Session(view, style, VolumeId.of(meta), time=3)
     doc = session.to_dict()
@@ -26,6 +26,9 @@ def test_round_trip_and_defaults(tmp_path):
     assert Session.from_dict(doc) == session
     session.to_json(tmp_path / "s.json")
     assert Session.from_json(tmp_path / "s.json") == session
+    # the document's time is the view's step (a session giving only one of them)
+    only = Session.from_dict({"format": FORMAT, "version": 1, "time": 4})
+    assert only.view.time == 4 and only.time == 4
     bare = Session.from_dict({"format": FORMAT, "version": 1})
     assert bare == Session() and "volume" not in bare.to_dict() and "time" not in bare.to_dict()
 
@@ -38,6 +41,7 @@ def test_round_trip_and_defaults(tmp_path):
         ({"extra": 1}, "unknown field extra"),
         ({"time": -1}, "time must be in [0, "),
         ({"time": 1.5}, "time must be an integer"),
+        ({"time": 2, "view": {"time": 1}}, "time 2 differs from view.time 1"),
         ({"view": {"size": [5000, 10]}}, "view: size[0] must be in [1, 4096], got 5000"),
         ({"style": {"sets": [{"silhouette": {"width": 1.7}}]}}, "style: sets[0].silhouette.width"),
         ({"volume": {"name": "x"}}, "volume.id is missing"),
