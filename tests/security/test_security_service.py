@@ -68,7 +68,7 @@ def test_no_key_or_unlisted_key_gets_nothing(keyed):
     with Client(svc.address, timeout=30, keys=security.load_client(root / "k")) as listed:
         before = listed.stats()
         for keys in (None, unlisted, wrong_server):
-            with Client(svc.address, timeout=1.5, keys=keys) as c:
+            with Client(svc.address, timeout=0.5, keys=keys) as c:
                 with pytest.raises(ClientTimeout, match="CURVE") as info:
                     c.frame("raw")
             # The message names the likely cause beside "is the service running".
@@ -103,7 +103,7 @@ def test_client_cli_key_options(keyed, tmp_path):
     for i, (extra, rc) in enumerate(cases):
         out = tmp_path / f"s{i}.png"
         r = subprocess.run(
-            [*cli, *extra, "--timeout", "3" if rc else "30", "-o", str(out)],
+            [*cli, *extra, "--timeout", "1" if rc else "30", "-o", str(out)],
             cwd=ROOT,
             capture_output=True,
             text=True,
@@ -112,7 +112,7 @@ def test_client_cli_key_options(keyed, tmp_path):
         assert r.returncode == rc, (extra, r.stdout, r.stderr)
         assert out.is_file() == (rc == 0)
         if rc:
-            assert "within 3 s" in r.stderr and "Traceback" not in r.stderr
+            assert "within 1 s" in r.stderr and "Traceback" not in r.stderr
     r = subprocess.run(
         [*cli, "--key", str(tmp_path / "missing"), "-o", str(tmp_path / "x.png")],
         cwd=ROOT,
