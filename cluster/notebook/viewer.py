@@ -6,33 +6,27 @@
       stream client (thread) -- subscribe --> newest StreamFrame -> request_draw (kernel loop)
       command client (kernel) -- set_view / set_style (posted while dragging) --> host
       browser pointer / wheel events -> handle_event -> cluster.style.navigation
-    play / pause / seek (a time series) -- play / set_view {time} --> host
-      frames' ``step`` header --> viewer.step, on_step callbacks (the time bar)
+    play / pause / seek (a time series: cluster.notebook.series) --> host
 
 Two clients, because a ZeroMQ socket belongs to one thread: the stream's lives
 in the receiver thread, the commands' in the kernel's. While the pointer
 drags, view updates are posted without waiting, so the host sends drafts;
 when it stops, the refined passes follow and the final still stays on screen.
 The camera maths is :mod:`cluster.style.navigation`, the web page's twin.
-A series' playback state is the host's (``playback`` in hello); the receiver
-asks for it again when the frames say it may have changed (a final still:
-the host stopped, or another client changed it; a new step while paused:
-someone started).
 """
 
 from __future__ import annotations
 
 import asyncio
-import operator
 import threading
 import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from cluster.errors import UserError
 from cluster.notebook.panel import make_panel
+from cluster.notebook.series import SeriesControls
 from cluster.notebook.startup import placeholder
 
 try:
@@ -49,11 +43,8 @@ from cluster.style import merge_patch, navigation
 #: Seconds the receiver waits per frame before it looks at its stop flag.
 POLL_S = 0.25
 
-#: ``on_step`` callbacks: ``(step, version, playback)`` of the frame on screen.
-StepCallback = Callable[[int | None, int | None, dict[str, Any]], None]
 
-
-class Viewer(RemoteFrameBuffer):
+class Viewer(RemoteFrameBuffer, SeriesControls):
     """The newest frame of a subscription; drag orbits, shift-drag pans, wheel zooms.
 
     ``source`` is an address (``tcp://host:port``) or a :class:`Client` (its
@@ -87,11 +78,7 @@ class Viewer(RemoteFrameBuffer):
         self._image: np.ndarray | None = None
         self._changed = threading.Condition(self._lock)
         self._drag: dict[str, Any] | None = None
-        #: Steps of the volume (1: a 3-D volume) and each step's physical time.
-        self.steps, self.times = 1, [0.0]
-        self._playback: dict[str, Any] = {}
-        self._playback_asked = 0.0
-        self._on_step: list[StepCallback] = []
+        self._no_series()
         #: Frames received so far by quality ("draft", "still"); the last one's header.
         self.counts = {"draft": 0, "still": 0}
         # A starting service answers at once; until it is ready the widget shows
@@ -273,116 +260,6 @@ class Viewer(RemoteFrameBuffer):
         sets[index] = merge_patch(sets[index], patch)
         self.client.set_style({"sets": sets}, patch=True)
 
-    # ------------------------------------------------------------ time series
-
-    def _series(self, hello: dict[str, Any], asked: float) -> None:
-        volume = hello.get("volume") or {}
-        self.steps = int(volume.get("steps", 1))
-        self.times = [float(t) for t in volume.get("times") or [0.0] * self.steps]
-        self._keep_playback(hello.get("playback"), asked)
-
-    def _keep_playback(self, playback: dict[str, Any] | None, asked: float) -> None:
-        """Keep the host's playback map unless a later-asked one is kept already."""
-        with self._lock:
-            if playback is not None and asked >= self._playback_asked:
-                self._playback, self._playback_asked = dict(playback), asked
-
-    def _follow(self, stream: Client, frame: StreamFrame, moved: bool, timeout: float) -> None:
-        """After a frame (receiver thread): refresh the playback state if it may have
-        changed, then tell the ``on_step`` callbacks if anything did."""
-        playing = bool(self._playback.get("playing"))
-        ask = self.steps > 1 and (frame.quality.is_final or (moved and not playing))
-        if ask:
-            asked = time.monotonic()
-            stream.timeout = timeout
-            try:
-                self._keep_playback(stream.hello().get("playback"), asked)
-            except ClientTimeout:
-                ask = False  # asked again at the next such frame
-            finally:
-                stream.timeout = POLL_S
-        if moved or ask:
-            self._notify()
-
-    def _notify(self) -> None:
-        """Run the ``on_step`` callbacks on the kernel's loop (here, outside a kernel)."""
-        if not self._on_step:
-            return
-        if self._loop is not None and not self._loop.is_closed():
-            self._loop.call_soon_threadsafe(self._run_on_step)
-        else:
-            self._run_on_step()
-
-    def _run_on_step(self) -> None:
-        # The state when they run, not when they were asked for: a queued call is never stale.
-        with self._lock:
-            version = None if self._frame is None else int(self._frame.header["version"])
-            args = (self.step, version, dict(self._playback))
-        for callback in list(self._on_step):
-            callback(*args)
-
-    def on_step(self, callback: StepCallback) -> None:
-        """Call ``callback(step, version, playback)`` when the step on screen or the
-        playback state changes: the frame's step and state version (None before a
-        frame) and the host's playback map as last heard."""
-        self._on_step.append(callback)
-
-    @property
-    def step(self) -> int | None:
-        """The step of the series the frame on screen shows (None before a frame)."""
-        frame = self._frame
-        return None if frame is None else int(frame.header.get("step", 0))
-
-    @property
-    def playback(self) -> dict[str, Any]:
-        """The host's playback state (read from the host): ``playing``, ``rate``,
-        ``mode``, ``loop``, ``steps`` [A, B], ``step``, ``shown``, ``skipped``, ..."""
-        asked = time.monotonic()
-        playback = self._shared()["playback"]
-        self._keep_playback(playback, asked)
-        return dict(playback)
-
-    def play(
-        self,
-        rate: float | None = None,
-        loop: bool | None = None,
-        mode: str | None = None,
-        steps: tuple[int, int] | list[int] | None = None,
-    ) -> dict[str, Any]:
-        """Play the series: ``rate`` steps per second, ``loop`` at the range's end,
-        ``mode`` ``"steps"`` (every step, in order) or ``"realtime"`` (skips late
-        steps), ``steps`` the range [A, B]; None keeps the host's value. Returns
-        the playback state; a 3-D volume or a bad value raises ClientError."""
-        return self._play(True, rate=rate, loop=loop, mode=mode, steps=steps)
-
-    def pause(self) -> dict[str, Any]:
-        """Stop at the step shown (the host refines its still); the playback state."""
-        return self._play(False)
-
-    def set_playback(self, **fields: Any) -> dict[str, Any]:
-        """Change ``rate``, ``loop``, ``mode`` or ``steps`` and keep playing or paused."""
-        return self._play(None, **fields)
-
-    def _play(self, playing: bool | None, **fields: Any) -> dict[str, Any]:
-        body = {k: v for k, v in fields.items() if v is not None}
-        if "steps" in body:
-            body["steps"] = [operator.index(v) for v in body["steps"]]
-        if playing is None:
-            playing = bool(self._playback.get("playing"))
-        asked = time.monotonic()
-        reply = self.client.request("play", playing=playing, **body)
-        assert isinstance(reply, dict)
-        self._keep_playback(reply["playback"], asked)
-        self._notify()
-        return dict(reply["playback"])
-
-    def seek(self, step: int) -> int:
-        """Show step ``step`` (the view's ``time``; playing goes on from it); the
-        state version that shows it (its frames carry ``step``)."""
-        reply = self.client.set_view({"time": operator.index(step)}, patch=True)
-        self._view = reply["view"]
-        return int(reply["version"])
-
     # ------------------------------------------------------------ pointer
 
     def _pixels_per_css(self) -> float:
@@ -416,8 +293,13 @@ class Viewer(RemoteFrameBuffer):
             self._post_view()
 
     def _post_view(self) -> None:
-        """Post without waiting (a drag: the host coalesces, sends drafts meanwhile)."""
-        self.client.post("set_view", view=self._view, patch=False)
+        """Post without waiting (a drag: the host coalesces, sends drafts meanwhile).
+
+        The camera only: the step is playback's or the time bar's, and a drag
+        during playback must not pull it back to the one this view was read at.
+        """
+        camera = {k: v for k, v in self._view.items() if k != "time"}
+        self.client.post("set_view", view=camera, patch=True)
 
     # ------------------------------------------------------------ panel, lifetime
 

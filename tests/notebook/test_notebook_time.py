@@ -38,9 +38,9 @@ def _bar(viewer: Viewer) -> SimpleNamespace:
     """The time bar's widgets, found as a page's user sees them: below the panel's seven."""
     controls = viewer.panel().children[1].children
     assert len(controls) == 8
-    (slider, play), (rate, loop) = (box.children for box in controls[7].children[:2])
+    (slider, play), (rate, loop, mode) = (box.children for box in controls[7].children[:2])
     return SimpleNamespace(
-        slider=slider, play=play, rate=rate, loop=loop, label=controls[7].children[2]
+        slider=slider, play=play, rate=rate, loop=loop, mode=mode, label=controls[7].children[2]
     )
 
 
@@ -114,13 +114,17 @@ def test_the_time_bar_drives_the_host(series):
     bar = _bar(viewer)
     player = local.service.player.playback
     assert (bar.slider.min, bar.slider.max, bar.slider.value) == (0, STEPS - 1, 0)
-    assert bar.slider.continuous_update is False  # a seek on release
+    assert bar.slider.continuous_update is True  # seeks while it moves (the host coalesces)
     assert bar.label.value == "step 0 / 11 · t = 0"
     assert bar.play.value is False and bar.play.description == "Play"
 
     bar.slider.value = 5  # seeks: the host shows step 5, the label follows the frame
-    assert local.view.time == 5
     assert wait_until(lambda: viewer.step == 5 and bar.label.value == "step 5 / 11 · t = 2.5", 10)
+    assert local.view.time == 5 and bar.slider.value == 5
+
+    bar.mode.value = "realtime"  # reaches the host; still paused
+    assert player.mode == "realtime" and not player.playing
+    bar.mode.value = "steps"
 
     bar.rate.value = 33.0  # reaches the host; still paused
     assert player.rate == 33.0 and not player.playing
@@ -181,3 +185,39 @@ def test_in_a_kernel_the_callbacks_run_on_its_loop():
         threads, step = asyncio.run(session(local))
     assert step == STEPS - 1
     assert threads == {threading.get_ident()}
+
+
+def test_dragging_the_slider_seeks_and_stays_where_it_is_put(series):
+    local, viewer = series
+    viewer.wait()
+    bar = _bar(viewer)
+    drafts = viewer.counts["draft"]
+    for step in [*range(1, 10), 8, 9, 10, 9]:  # a drag, as the browser sends its values
+        bar.slider.value = step
+    moved: list[int] = []
+    bar.slider.observe(lambda change: moved.append(change["new"]), names="value")
+    assert wait_until(lambda: viewer.step == 9 and viewer.frame_quality.is_final, 10)
+    # Frames of the steps passed over never pulled the slider back while it waited for 9.
+    assert moved == [] and bar.slider.value == 9 and local.view.time == 9
+    assert bar.label.value == "step 9 / 11 · t = 4.5"
+    assert viewer.counts["draft"] > drafts  # drafts while it moved, then the still
+    # A drag of the camera while playing leaves the step to playback (the viewer's
+    # own copy of the view is at step 0, outside the range played).
+    viewer.play(rate=30.0, loop=True, steps=(2, 11))
+    seen: list[int | None] = []
+    viewer.on_step(lambda step, version, playback: seen.append(step))
+    _send(viewer, type="pointer_down", x=0, y=0, button=1, modifiers=[])
+    for x in range(1, 16):
+        _send(viewer, type="pointer_move", x=x, y=0, button=1, modifiers=[])
+        frames = sum(viewer.counts.values())
+        assert wait_until(lambda n=frames: sum(viewer.counts.values()) > n, 10)
+    _send(viewer, type="pointer_up", x=16, y=0, button=1, modifiers=[])
+    viewer.pause()
+    assert local.view.eye != [0.0, 0.0, 3.0]  # the drag orbited
+    assert seen and all(2 <= s <= 11 for s in seen), seen
+    assert len(set(seen)) > 2, seen  # playing went on through the drag
+
+
+def _send(viewer, **event):
+    # The path a browser event takes: jupyter_rfb's message handler, then handle_event.
+    viewer._rfb_handle_msg(viewer, dict(event), [])
