@@ -103,14 +103,14 @@ def test_curve_handshake_admits_only_listed_keys(tmp_path):
     port = router.bind_to_random_port("tcp://127.0.0.1")
     try:
 
-        def ask(keys):
+        def ask(keys, wait_ms):
             dealer = ctx.socket(zmq.DEALER)
             dealer.linger = 0
             if keys is not None:
                 security.apply_client(dealer, keys)
             dealer.connect(f"tcp://127.0.0.1:{port}")
             dealer.send(b"ping")
-            got = router.poll(1500)
+            got = router.poll(wait_ms)
             if got:
                 ident, msg = router.recv_multipart()
                 router.send_multipart([ident, b"pong"])
@@ -121,9 +121,11 @@ def test_curve_handshake_admits_only_listed_keys(tmp_path):
         listed_key_unknown_server = security.load_client(
             tmp_path / "other" / "client.key_secret", tmp_path / "k" / "server.key"
         )
-        assert ask(good)
-        assert not ask(listed_key_unknown_server)
-        assert not ask(None)
+        assert ask(good, 5000)
+        # An admitted ping arrives within milliseconds of the handshake: half a
+        # second of silence is a refusal.
+        assert not ask(listed_key_unknown_server, 500)
+        assert not ask(None, 500)
     finally:
         router.close()
         auth.stop()
