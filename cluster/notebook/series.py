@@ -133,22 +133,27 @@ class SeriesControls:
         """Stop at the step shown (the host refines its still); the playback state."""
         return self._play(False)
 
-    def set_playback(self, **fields: Any) -> dict[str, Any]:
-        """Change ``rate``, ``loop``, ``mode`` or ``steps`` and keep playing or paused."""
-        return self._play(None, **fields)
+    def set_playback(
+        self,
+        rate: float | None = None,
+        loop: bool | None = None,
+        mode: str | None = None,
+        steps: tuple[int, int] | list[int] | None = None,
+    ) -> dict[str, Any]:
+        """:meth:`play`'s fields, keeping the series playing or paused as it is."""
+        return self._play(None, rate=rate, loop=loop, mode=mode, steps=steps)
 
     def _play(self, playing: bool | None, **fields: Any) -> dict[str, Any]:
-        body = {k: v for k, v in fields.items() if v is not None}
-        if "steps" in body:
-            body["steps"] = [operator.index(v) for v in body["steps"]]
+        steps = fields.pop("steps", None)
+        if steps is not None:
+            fields["steps"] = [operator.index(v) for v in steps]
         if playing is None:
             playing = bool(self._playback.get("playing"))
         asked = time.monotonic()
-        reply = self.client.request("play", playing=playing, **body)
-        assert isinstance(reply, dict)
-        self._keep_playback(reply["playback"], asked)
+        playback = self.client.play(playing, **fields)
+        self._keep_playback(playback, asked)
         self._notify()
-        return dict(reply["playback"])
+        return dict(playback)
 
     def seek(self, step: int, wait: bool = True) -> int | None:
         """Show step ``step`` (the view's ``time``; playing goes on from it); the

@@ -104,6 +104,11 @@ def test_seek_and_its_errors(series):
     with pytest.raises(ClientError) as error:
         viewer.play(rate=0)
     assert error.value.field == "rate" and not local.service.player.playback.playing
+    with pytest.raises(ClientError) as error:
+        viewer.set_playback(steps=(3, STEPS))
+    assert error.value.field == "steps" and local.service.player.playback.last == STEPS - 1
+    assert viewer.set_playback(steps=(3, 8))["steps"] == [3, 8]
+    assert not local.service.player.playback.playing  # paused as it was
     with pytest.raises(TypeError):
         viewer.seek(2.5)  # type: ignore[arg-type]
 
@@ -147,13 +152,13 @@ def test_the_time_bar_follows_another_client(series):
     viewer.wait()
     bar = _bar(viewer)
     with Client(local.endpoint) as other:
-        other.request("play", playing=True, rate=25.0, loop=True)
+        other.play(rate=25.0, loop=True)
         assert wait_until(lambda: bar.play.value is True and bar.rate.value == 25.0, 10)
         assert wait_until(lambda: bar.slider.value >= 2, 10), bar.slider.value
         bar.play.value = False  # the bar pauses what another client started
         assert not local.service.player.playback.playing
         # A change while paused (no new step) shows with the next final still.
-        other.request("play", playing=False, loop=False, rate=7.0)
+        other.play(False, loop=False, rate=7.0)
         other.patch_style({"depth_cue": {"enabled": False}})
         assert wait_until(lambda: bar.loop.value is False and bar.rate.value == 7.0, 10)
         assert bar.play.value is False
