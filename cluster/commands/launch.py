@@ -35,7 +35,7 @@ from cluster.protocol.messages import DEFAULT_BIND
 from cluster.security import load_client
 from cluster.service.job import OwnerPipe, stop_group
 from cluster.service.launch import GRACE_S, hostfile_options, serve_flags, service_command
-from cluster.service.options import BACKENDS, ServeOptions
+from cluster.service.options import BACKENDS, DEFAULT_PREFETCH, ServeOptions
 
 NAME = "launch"
 HELP = "start mpiexec with the service (rank 0 host + P workers), optionally the web gateway"
@@ -63,6 +63,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frame-timeout", type=float, metavar="S", help="see serve --frame-timeout")
     p.add_argument(
         "--backend", default="auto", choices=BACKENDS, help="see serve --backend (default auto)"
+    )
+    p.add_argument(
+        "--prefetch",
+        type=int,
+        default=DEFAULT_PREFETCH,
+        metavar="N",
+        help=f"see serve --prefetch (default {DEFAULT_PREFETCH})",
     )
     p.add_argument(
         "--detach",

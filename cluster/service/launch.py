@@ -15,7 +15,7 @@ from typing import Any
 
 from cluster.errors import UserError
 from cluster.service.job import find_mpiexec, serve_command
-from cluster.service.options import check_options
+from cluster.service.options import DEFAULT_PREFETCH, check_options
 from cluster.volume.bricksize import DEFAULT_MEMORY
 
 
@@ -65,6 +65,9 @@ def serve_flags(opts: Any) -> list[str]:
     memory = str(getattr(opts, "memory_per_worker", DEFAULT_MEMORY))
     if memory != DEFAULT_MEMORY:
         cmd += ["--memory-per-worker", memory]
+    prefetch = getattr(opts, "prefetch", DEFAULT_PREFETCH)
+    if prefetch != DEFAULT_PREFETCH:
+        cmd += ["--prefetch", str(prefetch)]
     if opts.insecure:
         cmd.append("--insecure")
     return cmd

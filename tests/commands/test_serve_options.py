@@ -31,6 +31,8 @@ def cache(tmp_path, monkeypatch):
         ({"interactive_fps": 1000.0}, "--interactive-fps must be in"),
         ({"state": "/no/such/folder/state.json"}, "--state folder"),
         ({"backend": "vulkan"}, "--backend must be one of auto, gl, cpu"),
+        ({"prefetch": 0}, r"--prefetch must be a whole number of steps in \[1, 64\], got 0"),
+        ({"prefetch": 65}, "--prefetch must be"),
     ],
 )
 def test_serve_validates_before_preparing(cache, change, message):
@@ -71,6 +73,17 @@ def test_launch_passes_the_backend_on():
         opts = serve_options(parser.parse_args(["launch", *argv]))
         assert opts[opts.index("--backend") + 1] == want
         assert parser.parse_args(["serve", "v", "--backend", want]).backend == want
+
+
+def test_launch_passes_the_prefetch_on():
+    from cluster import cli
+    from cluster.commands.launch import serve_options
+
+    parser = cli.build_parser()
+    assert "--prefetch" not in serve_options(parser.parse_args(["launch", "--workers", "1"]))
+    opts = serve_options(parser.parse_args(["launch", "--workers", "1", "--prefetch", "1"]))
+    assert opts[opts.index("--prefetch") + 1] == "1"
+    assert parser.parse_args(["serve", "v", "--prefetch", "8"]).prefetch == 8
 
 
 def test_launch_rejects_a_bad_style_before_starting_mpiexec(capsys, cache, monkeypatch):
