@@ -52,7 +52,10 @@ class SeriesControls:
     def _series(self, hello: dict[str, Any], asked: float) -> None:
         volume = hello.get("volume") or {}
         self.steps = int(volume.get("steps", 1))
-        self.times = [float(t) for t in volume.get("times") or [0.0] * self.steps]
+        times = volume.get("times")
+        if not isinstance(times, list) or len(times) != self.steps:
+            times = list(range(self.steps))  # no physical times: the step indices
+        self.times = [float(t) for t in times]
         self._keep_playback(hello.get("playback"), asked)
 
     def _keep_playback(self, playback: dict[str, Any] | None, asked: float) -> None:
