@@ -277,9 +277,19 @@ def _served_headlines(results: dict[str, Any], where: str) -> list[Headline]:
                 unit="MB",
                 baseline="one decoded step of the brick",
                 baseline_value=step_mb,
+                note=_rss_note(results["served"][0], run),
             ),
         ]
     return heads
+
+
+def _rss_note(first: dict[str, Any], run: dict[str, Any]) -> str:
+    """The peak's growth per further step prefetched, against the first run's."""
+    more = run["prefetch"] - first["prefetch"]
+    if more <= 0:
+        return ""
+    grown = max(run["worker_peak_rss_bytes"]) - max(first["worker_peak_rss_bytes"])
+    return f"{grown / more / 1e6:+.1f} MB per step prefetched beyond {first['prefetch']}"
 
 
 def headlines(results: dict[str, Any]) -> list[Headline]:
@@ -327,10 +337,15 @@ def plot(results: dict[str, Any], out_dir: Path) -> list[Path]:
         colours += ["tab:blue", "tab:orange"]
     ax.bar(names, values, color=colours)
     ax.axhline(BAR_STEPS_PER_S, color="k", linestyle="--", label=f"bar {BAR_STEPS_PER_S:g} steps/s")
+    floor = BAR_OVERLAP * min(
+        [results["read"]["steps_per_s"], *(r["held"]["frames_per_s"] for r in runs)]
+    )
+    ax.axhline(floor, color="k", linestyle=":", label=f"bar {BAR_OVERLAP:g} x min(read, held)")
     ax.set_ylabel("steps (frames) per second")
     ax.set_title(f"{results['source']}, P={results['workers']}, {results['image']}^2")
     ax.tick_params(axis="x", labelsize=8)
-    ax.legend()
+    ax.set_ylim(0, 1.3 * max(values))  # room for the legend above the bars
+    ax.legend(fontsize=8)
     prefetch = [run["prefetch"] for run in runs]
     for w in range(results["workers"]):
         rss = [run["worker_peak_rss_bytes"][w] / 1e6 for run in runs]

@@ -13,7 +13,8 @@ web page is (stills at JPEG 90, drafts at JPEG 50):
   and read frames until the last step shows. Steps per second = steps
   advanced over the time from ``play`` to the first frame of the last step;
   the steps the frames show, in arrival order, name any step out of order or
-  missing; the ``stats`` playback map after it.
+  missing; each frame's slowest-rank stage times (``step_swap``: the new
+  step's voxels into the renderer); the ``stats`` playback map after it.
 - **Style edits**: playback looping, ``edits`` ``set_style`` patches (a
   silhouette width each), each after a different pause; the latency of an
   edit is the arrival of the first frame whose state version is the edit's
@@ -38,6 +39,8 @@ from cluster.summary import percentile
 PLAY = "play"
 STILL_QUALITY, DRAFT_QUALITY = 90, 50
 START_TIMEOUT_S = 600.0
+#: The stages of each played frame kept (seconds, the slowest rank's).
+STAGES = ("step_swap", "palette", "render", "compose", "host_gather", "total")
 #: A turn small enough to leave every frame's work as it was.
 JITTER_RAD = 1e-3
 
@@ -117,7 +120,10 @@ def playback(client: Client, steps: int, rate: float) -> dict[str, Any]:
         frame = client.next_stream_frame()
         step = int(frame.header["step"])
         arrived = time.perf_counter() - t0
-        frames.append({"t": arrived, "step": step, "quality": frame.quality.label()})
+        stages = {k: v["max"] for k, v in frame.header.get("stats", {}).items() if k in STAGES}
+        frames.append(
+            {"t": arrived, "step": step, "quality": frame.quality.label(), "stages": stages}
+        )
         shown.append(step)
         if step >= last:
             break
