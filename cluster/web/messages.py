@@ -11,13 +11,14 @@ Page -> gateway messages are JSON text::
     {"type": "session", "session": {...}, "origin": "file s.json"}   # load a session
     {"type": "capture", "id": k, "view": {...}, "style": {...}}     # a PNG still of them
     {"type": "thumbnails", "size": 96}      # a picture of each preset (cluster.web.thumbnails)
+    {"type": "play", "playing": true, "rate": 10, "mode": "steps", "loop": true, "steps": [0, 9]}
 
 Every input may carry ``n``, the page's counter of its inputs; frames echo the
 newest ``n`` they include as ``input_n``, and a batch of inputs that yields no
 frame (e.g. a rejected style) is answered by ``{"type": "done", "input_n": n}``.
 
 Gateway -> page: JSON ``hello`` / ``state`` / ``style`` / ``view`` / ``error`` /
-``status`` / ``done`` messages, and binary frames (:func:`pack_frame`): a
+``status`` / ``done`` / ``playback`` messages, and binary frames (:func:`pack_frame`): a
 little-endian uint32 header length, that many bytes of JSON header, then the
 image file (JPEG).
 
@@ -31,6 +32,8 @@ import math
 import struct
 from typing import Any
 
+from cluster.protocol.errors import ProtocolError
+from cluster.protocol.playback import PLAY, play_request
 from cluster.web import thumbnails
 
 #: Largest page message accepted (a style document is a few KiB).
@@ -45,6 +48,7 @@ PAGE_TYPES = (
     "session",
     "capture",
     "thumbnails",
+    PLAY,
 )
 
 
@@ -52,13 +56,21 @@ class PageError(Exception):
     """A page message that the gateway cannot use; reported back to the page.
 
     ``request`` is what the page's error line says was refused; ``input_n`` the
-    refused input's number, when the page waits for an answer to it.
+    refused input's number, when the page waits for an answer to it; ``field``
+    the field at fault, when one is.
     """
 
-    def __init__(self, message: str, request: str = "message", input_n: int | None = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        request: str = "message",
+        input_n: int | None = None,
+        field: str | None = None,
+    ) -> None:
         super().__init__(message)
         self.request = request
         self.input_n = input_n
+        self.field = field
 
 
 def timestamp(msg: dict[str, Any]) -> float | None:
@@ -83,6 +95,21 @@ def thumbnail_size(size: Any) -> int:
     if isinstance(size, bool) or not isinstance(size, int) or not lo <= size <= hi:
         raise PageError(f"thumbnail size must be an integer in [{lo}, {hi}], got {size!r:.40}")
     return size
+
+
+def play_fields(msg: dict[str, Any]) -> dict[str, Any]:
+    """The host ``play`` request's fields of a page ``play`` message (only those it gave).
+
+    Checked by the protocol's own validator, so the page hears of a bad value
+    before the host does; :class:`PageError` names the field.
+    """
+    try:
+        body = play_request(msg)
+    except ProtocolError as exc:
+        raise PageError(exc.message, PLAY, field=exc.field) from None
+    if body["steps"] is not None:
+        body["steps"] = list(body["steps"])
+    return {k: v for k, v in body.items() if v is not None}
 
 
 def parse_page_message(text: str) -> dict[str, Any]:
@@ -113,11 +140,27 @@ def parse_page_message(text: str) -> dict[str, Any]:
         raise PageError("a 'latency' message needs a list field 'samples'")
     if kind == "session" and not isinstance(msg.get("session"), dict):
         raise PageError("a 'session' message needs an object field 'session'", "session")
+    if kind == PLAY:
+        msg["play"] = play_fields(msg)
     if kind == "capture":
         for key in ("view", "style"):
             if not isinstance(msg.get(key), dict):
                 raise PageError(f"a 'capture' message needs an object field '{key}'", "capture")
     return msg
+
+
+def page_hello(
+    hello: dict[str, Any], presets: list[str], full: int, draft: int | str
+) -> dict[str, Any]:
+    """The page's ``hello``: the host's volume, view, style, playback ... and the qualities."""
+    fields = ("server", "workers", "strategy", "version")
+    out: dict[str, Any] = {"type": "hello", **{k: hello.get(k) for k in fields}}
+    for key in ("volume", "view", "style"):
+        out[key] = hello.get(key, {})
+    out["playback"] = hello.get("playback")
+    out["presets"] = presets
+    out["quality"] = {"full": full, "draft": draft}
+    return out
 
 
 def pack_frame(header: dict[str, Any], pixels: bytes) -> bytes:

@@ -20,7 +20,9 @@ not produce (seen in a frame, in a reply that skipped a number, or in a
 ``stats`` poll while the page is idle) means another client changed the
 state. The session then asks the host for ``hello`` and sends the page
 ``{"type": "state", "view", "style", "version"}``; the subscription brings
-the frames of that version.
+the frames of that version. A version in which only the view's ``time``
+moved (a time series playing, a seek) needs no ``state``: each frame's
+``step`` says what it shows (:mod:`cluster.web.playback`).
 """
 
 from __future__ import annotations
@@ -39,8 +41,9 @@ from cluster.style.session import VolumeId
 from cluster.web.frames import InputLedger, JpegSettings, quality_fields
 from cluster.web.hostlink import HostError, HostLink
 from cluster.web.inputs import PendingInputs, StyleOp
-from cluster.web.messages import PageError, pack_frame, parse_page_message
+from cluster.web.messages import PageError, pack_frame, page_hello, parse_page_message
 from cluster.web.metrics import Metrics
+from cluster.web.playback import PagePlayback, only_time_moved
 from cluster.web.sessions import PageCaptures, session_input
 from cluster.web.startup import wait_until_ready
 from cluster.web.thumbnails import PageThumbnails, ThumbnailCache
@@ -101,6 +104,8 @@ class Session:
         self._still_n: Any = None  # a page 'still' waiting for the final still
         self._final_version: int | None = None  # version of the last final still sent
         self._volume: VolumeId | None = None  # the served volume (sessions are fitted to it)
+        self._seen: tuple[Any, Any] = (None, None)  # the host's view and style the page has
+        self._player = PagePlayback(link, self.send_json, self._host_lock, self._note_version)
         self._captures = PageCaptures(link, self.send_json, self.send_bytes)
         self._thumbs = PageThumbnails(link, self.send_json, thumbnails or ThumbnailCache(), presets)
 
@@ -151,21 +156,10 @@ class Session:
             return
         if hello is None:
             return
-        await self.send_json(
-            {
-                "type": "hello",
-                "server": hello.get("server"),
-                "workers": hello.get("workers"),
-                "strategy": hello.get("strategy"),
-                "volume": hello.get("volume", {}),
-                "view": hello.get("view", {}),
-                "style": hello.get("style", {}),
-                "version": hello.get("version"),
-                "presets": self.presets,
-                "quality": {"full": self.jpeg.full, "draft": self.jpeg.draft},
-            }
-        )
+        await self.send_json(page_hello(hello, self.presets, self.jpeg.full, self.jpeg.draft))
         self._known_version = _version(hello)
+        self._seen = (hello.get("view"), hello.get("style"))
+        self._player.seen(hello.get("playback"))
         with contextlib.suppress(KeyError, TypeError, ValueError):
             self._volume = VolumeId.of(hello.get("volume") or {})
         # Subscribed at the page's first inputs (it sends its size and a 'still'
@@ -180,6 +174,7 @@ class Session:
         finally:
             await self._captures.close()
             await self._thumbs.close()
+            await self._player.close()
             for task in tasks:
                 task.cancel()
             for task in tasks:
@@ -194,7 +189,7 @@ class Session:
                     if msg["type"] == "session":
                         msg = {**msg, **session_input(msg, self._volume)}
                 except PageError as exc:
-                    await self.send_error(str(exc), exc.request, "bad_message")
+                    await self.send_error(str(exc), exc.request, "bad_message", exc.field)
                     if exc.input_n is not None:  # answered: refused whole, nothing applied
                         await self.send_json({"type": "done", "input_n": exc.input_n})
                     continue
@@ -219,6 +214,9 @@ class Session:
             return
         if kind == "capture":
             self._captures.start(msg)
+            return
+        if kind == "play":
+            self._player.start(msg)
             return
         self.metrics.inputs += 1
         if self._pending.add(msg):
@@ -343,6 +341,7 @@ class Session:
                     if not self._stale:
                         reply, _ = await self.link.request(protocol.STATS)
                         self._note_version(_version(reply), own=False)
+                        await self._player.observe(reply.get("playback"))
                     if self._stale:
                         await self._refresh_page()
                 except HostError as exc:
@@ -359,6 +358,11 @@ class Session:
         self._stale = False
         version = _version(hello)
         self._known_version = version
+        view, style = hello.get("view"), hello.get("style")
+        await self._player.observe(hello.get("playback"))
+        if only_time_moved(self._seen, view, style):
+            return  # playback's step (or a seek): the frames say which step they show
+        self._seen = (view, style)
         await self.send_json(
             {
                 "type": "state",
@@ -381,6 +385,7 @@ class Session:
             )
             return False
         self._note_version(_version(reply), own=True)
+        self._seen = (self._seen[0], reply.get("style"))
         await self.send_json(
             {
                 "type": "style",
@@ -400,6 +405,7 @@ class Session:
             await self.send_error(exc.message, "view", exc.code, exc.field)
             return False
         self._note_version(_version(reply), own=True)
+        self._seen = (reply.get("view"), self._seen[1])
         await self.send_json(
             {"type": "view", "view": reply.get("view"), "version": reply.get("version")}
         )
@@ -420,6 +426,7 @@ class Session:
             "seq": self._sent_seq,
             "host_seq": header.get("seq"),
             "version": header.get("version"),
+            "step": header.get("step", 0),
             "width": header.get("width"),
             "height": header.get("height"),
             "encoding": header.get("encoding"),
