@@ -30,8 +30,8 @@ export class Connection {
     return Boolean(this.ws && this.ws.readyState === WebSocket.OPEN);
   }
 
-  /** Send one message; inputs (not acks, latency reports, captures or thumbnail
-   * requests, which the gateway answers apart) get the next input number. */
+  /** Send one message; inputs (not acks, latency reports, captures, thumbnail
+   * requests or plays, which the gateway answers apart) get the next input number. */
   send(msg) {
     if (!this.open) {
       // Acks and latency reports belong to the old connection: drop quietly.
@@ -40,7 +40,7 @@ export class Connection {
       }
       return false;
     }
-    if (!["ack", "latency", "capture", "thumbnails"].includes(msg.type)) {
+    if (!["ack", "latency", "capture", "thumbnails", "play"].includes(msg.type)) {
       this.inputN += 1;
       msg.n = this.inputN;
       this.hooks.sentN = this.inputN;

@@ -27,8 +27,9 @@ const $ = (id) => document.getElementById(id);
 
 export class FrameView {
   /** onHandled(n): the page's inputs up to n are on screen; pointerBusy(): a
-   * pointer is held (recorded with each frame's quality for the tests). */
-  constructor({ canvas, hooks, status, conn, onHandled, pointerBusy }) {
+   * pointer is held (recorded with each frame's quality for the tests);
+   * onShown(header): a frame is on screen (its `step`, for the time bar). */
+  constructor({ canvas, hooks, status, conn, onHandled, pointerBusy, onShown = () => {} }) {
     this.canvas = canvas;
     this.ctx2d = canvas.getContext("2d");
     this.hooks = hooks;
@@ -36,6 +37,7 @@ export class FrameView {
     this.conn = conn;
     this.onHandled = onHandled;
     this.pointerBusy = pointerBusy;
+    this.onShown = onShown;
     this.decoding = false;
     this.waiting = null; // newest frame that arrived while decoding
     this.shownVersion = -Infinity; // state version of the frame on screen (this connection)
@@ -106,6 +108,7 @@ export class FrameView {
       hooks.frameCount += 1;
       hooks.lastFrameHash = fnv1a(image);
       hooks.lastFrame = header;
+      this.onShown(header);
       this.shownVersion = header.version;
       hooks.stateVersion = Math.max(hooks.stateVersion ?? 0, header.version ?? 0);
       if (header.draft) hooks.drafts += 1;

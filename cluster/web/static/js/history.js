@@ -6,7 +6,8 @@
 // the entry it is at: a drag, a slider move or a loaded file is one step.
 // Undo and redo load an earlier or later entry as a session (the gateway
 // applies it whole); the render size is not part of the history (it follows
-// the window), so an undo keeps the current one. A new edit after an undo
+// the window), nor is a time series' step (playback moves it), so an undo
+// keeps the current ones. A new edit after an undo
 // drops the entries after it. Ctrl+Z undoes, Ctrl+Shift+Z and Ctrl+Y redo
 // (Cmd on a Mac), except in a text field, whose own undo they are.
 
@@ -28,6 +29,7 @@ export function canonical(value) {
 function entryOf(parts) {
   const view = { ...parts.view };
   delete view.size;
+  delete view.time;
   return { view, style: parts.style, key: canonical({ view, style: parts.style }) };
 }
 

@@ -51,12 +51,19 @@ export class Inputs {
     this.hooks.handledN = n;
   }
 
-  /** Send the page's whole view (`state.view`). */
+  /** Send the page's whole view (`state.view`). Of a time series, every field but
+   * `time`, as a merge patch: playback moves the step, and a drag must not seek. */
   sendView(draft) {
     const view = this.state.view;
     this.hooks.view = view;
     this.clip.setView(view);
-    this.conn.send({ type: "view", view, t: performance.now(), draft });
+    if ((this.hooks.hello?.volume?.steps ?? 1) > 1) {
+      const rest = { ...view };
+      delete rest.time;
+      this.conn.send({ type: "view", view: rest, patch: true, t: performance.now(), draft });
+    } else {
+      this.conn.send({ type: "view", view, t: performance.now(), draft });
+    }
     if (draft) this.scheduleStill();
   }
 

@@ -13,6 +13,7 @@
 //   session.js     session documents: save, load, the "copy link" fragment
 //   history.js     undo / redo over the page's sessions; capture.js  PNG captures
 //   panels.js, clip.js  the style and clip panels; status.js the status line
+//   timebar.js     a time series' slider, play / pause, rate, loop, mode, step readout
 //
 // The page's documents live in `state` (below): the view it shows, its first
 // view, and the style and view the host last accepted. Inputs are sent as
@@ -37,6 +38,7 @@ import { SessionFiles, makeSession } from "./session.js";
 import { Shortcuts } from "./shortcuts.js";
 import { Status } from "./status.js";
 import { StyleFiles } from "./stylefiles.js";
+import { TimeBar } from "./timebar.js";
 import { clone } from "./util.js";
 
 const params = new URLSearchParams(location.search);
@@ -62,6 +64,7 @@ const clip = new ClipPanel({
 });
 const inputs = new Inputs({ state, hooks, conn, clip });
 const nav = new Navigation({ canvas, state, inputs, clip });
+const timebar = new TimeBar({ hooks, conn, inputs, state });
 const files = new StyleFiles({ state, status, inputs });
 const presetMenu = new PresetMenu({ conn, inputs, hooks });
 // The render size follows the image's box (debounced), unless the URL fixes it.
@@ -104,6 +107,7 @@ const frames = new FrameView({
   conn,
   onHandled: (n) => inputs.markHandled(n),
   pointerBusy: () => others.pointerHeld || nav.dragging,
+  onShown: (header) => timebar.shown(header),
 });
 
 const history = new History({
@@ -111,7 +115,8 @@ const history = new History({
   current: () => (state.view && state.accepted ? { view: state.view, style: state.accepted } : null),
   settled: () =>
     hooks.connected && !others.pointerHeld && !nav.dragging && !inputs.stillPending && !inputs.unanswered && !files.reading && !sessions.reading,
-  apply: ({ view, style }) => loadSession(makeSession(hooks.hello?.volume, { ...view, size: state.view.size }, style), "undo"),
+  apply: ({ view, style }) =>
+    loadSession(makeSession(hooks.hello?.volume, { ...view, size: state.view.size, time: state.view.time }, style), "undo"),
 });
 /** What the buttons and keys do (shortcuts map keys to these). */
 const actions = {
@@ -194,6 +199,9 @@ function onJson(msg) {
     case "thumbnail":
       presetMenu.receive(msg);
       break;
+    case "playback":
+      timebar.onPlayback(msg.playback, msg.reply === true);
+      break;
     case "done":
       inputs.markHandled(msg.input_n);
       break;
@@ -209,6 +217,7 @@ function onJson(msg) {
       // A refused session changed nothing; a refused capture is forgotten.
       if (msg.request === "session") history.applied();
       if (msg.request === "capture") capture.failed(msg);
+      if (msg.request === "play") timebar.refused();
       if (msg.fatal) {
         status.progress(null);
         status.setConn("closed");
@@ -246,6 +255,10 @@ function onHello(msg) {
   panels.setStyle(msg.style);
   clip.setVolume(msg.volume);
   clip.setView(view, true);
+  timebar.setVolume(msg.volume, msg.playback, view);
+  // Space plays and pauses a series; elsewhere the help lists it as not available.
+  if (timebar.series) actions.togglePlay = () => timebar.toggle();
+  else delete actions.togglePlay;
   files.setPresets(msg.presets);
   presetMenu.setPresets(msg.presets);
   status.info(`${msg.server || "host"} · ${msg.workers ?? "?"} workers · ${msg.strategy || ""}`);

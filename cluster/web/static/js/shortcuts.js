@@ -14,6 +14,7 @@ export const SHORTCUTS = [
   { keys: ["r"], label: "r", what: "reset the view (the first camera; keeps the render size)", action: "resetView" },
   { keys: ["s"], label: "s", what: "hide or show the panels", action: "toggleSidebar" },
   { keys: ["c"], label: "c", what: "capture a PNG (the full-quality still, at the capture size)", action: "capture" },
+  { keys: [" "], label: "Space", what: "play or pause a time series", action: "togglePlay" },
   { keys: ["ctrl+z"], label: "Ctrl+Z", what: "undo", action: "undo" },
   { keys: ["ctrl+shift+z", "ctrl+y"], label: "Ctrl+Shift+Z, Ctrl+Y", what: "redo", action: "redo" },
   { keys: ["?"], label: "?", what: "this help", action: "help" },
@@ -37,6 +38,13 @@ export function keyName(ev) {
   if (ev.altKey) mods.push("alt");
   if (ev.shiftKey && key.length === 1) mods.push("shift");
   return [...mods, key].join("+");
+}
+
+/** Space presses a focused button, ticks a box, opens a menu: the control's, not ours. */
+function activates(target) {
+  if (!target || !target.tagName) return false;
+  if (["BUTTON", "SUMMARY", "SELECT"].includes(target.tagName)) return true;
+  return target.tagName === "INPUT" && /^(checkbox|radio|button|submit|reset|file|color)$/.test(target.type);
 }
 
 function typing(target) {
@@ -78,6 +86,7 @@ export class Shortcuts {
     if (!shortcut) return;
     const plain = !name.includes("+") && name !== "escape";
     if (typing(ev.target) && (plain || name.startsWith("ctrl+"))) return; // the field's own keys
+    if (name === " " && activates(ev.target)) return;
     if (name === "escape" && !this.helpOpen) return;
     const action = this.actions[shortcut.action];
     if (typeof action !== "function") return;
