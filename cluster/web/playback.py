@@ -68,6 +68,7 @@ class PagePlayback:
         self.note_version = note_version  # the session's: (version, own=...)
         self._tasks: set[asyncio.Task[None]] = set()
         self._sent: dict[str, Any] | None = None  # controls of the last playback sent
+        self.steps = 1  # of the served volume (1: a 3-D volume)
 
     def start(self, msg: dict[str, Any]) -> None:
         """Send one checked page ``play`` message to the host; the reply goes to the page."""
@@ -82,9 +83,11 @@ class PagePlayback:
             with contextlib.suppress(asyncio.CancelledError):
                 await task
 
-    def seen(self, playback: Any) -> None:
-        """The page has this playback state already (it came with the hello)."""
-        self._sent = controls(playback)
+    def seen(self, hello: dict[str, Any]) -> None:
+        """The page has the hello's playback state already; the volume's step count."""
+        self._sent = controls(hello.get("playback"))
+        steps = (hello.get("volume") or {}).get("steps")
+        self.steps = steps if isinstance(steps, int) and steps >= 1 else 1
 
     async def observe(self, playback: Any) -> None:
         """The host's playback state now (a ``stats`` reply): tell the page if it changed."""

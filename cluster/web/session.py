@@ -159,7 +159,7 @@ class Session:
         await self.send_json(page_hello(hello, self.presets, self.jpeg.full, self.jpeg.draft))
         self._known_version = _version(hello)
         self._seen = (hello.get("view"), hello.get("style"))
-        self._player.seen(hello.get("playback"))
+        self._player.seen(hello)
         with contextlib.suppress(KeyError, TypeError, ValueError):
             self._volume = VolumeId.of(hello.get("volume") or {})
         # Subscribed at the page's first inputs (it sends its size and a 'still'
@@ -187,7 +187,7 @@ class Session:
                 try:
                     msg = parse_page_message(raw.data)
                     if msg["type"] == "session":
-                        msg = {**msg, **session_input(msg, self._volume)}
+                        msg = {**msg, **session_input(msg, self._volume, self._player.steps)}
                 except PageError as exc:
                     await self.send_error(str(exc), exc.request, "bad_message", exc.field)
                     if exc.input_n is not None:  # answered: refused whole, nothing applied

@@ -37,12 +37,13 @@ from cluster.web.messages import PageError, input_number, pack_frame
 CAPTURE_TIMEOUT_S = 600.0
 
 
-def session_input(msg: dict[str, Any], volume: VolumeId | None) -> dict[str, Any]:
+def session_input(msg: dict[str, Any], volume: VolumeId | None, steps: int = 1) -> dict[str, Any]:
     """A page ``session`` message as the inputs it stands for; :class:`PageError` if invalid.
 
     The result has ``view`` (a whole document, or ``{"size": ...}`` as a patch
     when the camera and clip planes do not fit), ``view_patch``, ``style`` (a
-    whole document) and ``note`` (what was left out, or "").
+    whole document) and ``note`` (what was left out, or ""). A view's time
+    step that the served volume (``steps`` steps) lacks becomes step 0.
     """
     origin = str(msg.get("origin") or "session")[:200]
     try:
@@ -50,11 +51,16 @@ def session_input(msg: dict[str, Any], volume: VolumeId | None) -> dict[str, Any
     except SessionError as exc:
         raise PageError(f"{origin}: {exc}; nothing loaded", "session", input_number(msg)) from None
     fitted = fit(session, volume, View(size=session.view.size), session.style)
+    notes = [fitted.note] if fitted.note else []
     if fitted.view is session.view:
         view, patch = session.view.to_dict(), False
+        if view["time"] >= steps:
+            last = "a 3-D volume has only step 0" if steps == 1 else f"steps 0..{steps - 1}"
+            notes.append(f"its step {view['time']} is not in this volume ({last}): showing step 0")
+            view["time"] = 0
     else:  # keep the shown camera and clip planes: only the size is the session's
         view, patch = {"size": list(session.view.size)}, True
-    note = f"{origin}: {fitted.note}" if fitted.note else ""
+    note = f"{origin}: {'; '.join(notes)}" if notes else ""
     return {"view": view, "view_patch": patch, "style": session.style.to_dict(), "note": note}
 
 

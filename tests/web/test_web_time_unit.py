@@ -13,9 +13,12 @@ import aiohttp
 import pytest
 
 from cluster.service.local import LocalService
+from cluster.style import View
+from cluster.style.session import Session
 from cluster.web import BackgroundGateway, GatewayConfig
 from cluster.web.messages import PageError, page_hello, parse_page_message
 from cluster.web.playback import controls, only_time_moved, without_time
+from cluster.web.sessions import session_input
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -167,3 +170,16 @@ def test_play_on_a_series_answers_with_the_playback_and_frames_carry_the_step():
         assert pb["step"] == 2  # outside the range: seeks to its first step
         assert host.view.time == 2
         assert all("step" in m for m in got if m["type"] == "frame")
+
+
+def test_a_session_of_a_step_the_volume_lacks_loads_step_0_and_says_so():
+    doc = Session(view=View(time=5)).to_dict()
+    out = session_input({"type": "session", "session": doc, "origin": "file s.json"}, None, 4)
+    assert out["view"]["time"] == 0 and out["view_patch"] is False
+    assert (
+        out["note"] == "file s.json: its step 5 is not in this volume (steps 0..3): showing step 0"
+    )
+    out = session_input({"type": "session", "session": doc}, None, 1)
+    assert out["view"]["time"] == 0 and "a 3-D volume has only step 0" in out["note"]
+    kept = session_input({"type": "session", "session": doc}, None, 6)
+    assert kept["view"]["time"] == 5 and kept["note"] == ""
