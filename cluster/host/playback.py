@@ -52,6 +52,7 @@ class Playback:
         self.skipped = 0
         self.skipped_steps: deque[int] = deque(maxlen=SKIPPED_KEPT)
         self.waited = 0
+        self.bad: set[int] = set()  # steps some worker cannot read: passed over, as skipped
         self._anchor = (0.0, 0)  # realtime: (monotonic time, step) where position 0 is
         self._position = 0  # realtime: positions advanced since the anchor
         self._due = 0.0  # monotonic time of the next advance
@@ -133,13 +134,14 @@ class Playback:
                 if at is None or at in out:
                     break
                 out.append(at)
-            return [s for s in out if s != current]
+            return [s for s in out if s != current and s not in self.bad]
         step: int | None = current
-        while len(out) < WINDOW:
+        for _ in range(self.count):  # at most one lap
             step = self.after(step) if step is not None else None
-            if step is None or step == current or step in out:
+            if step is None or step == current or step in out or len(out) == WINDOW:
                 break
-            out.append(step)
+            if step not in self.bad:
+                out.append(step)
         return out
 
     def _position_at(self, now: float) -> int:
@@ -176,12 +178,18 @@ class Playback:
         if self.mode == REALTIME:
             return self._next_realtime(current, now, held, late)
         step = self.after(current)
-        if step is None:
-            self.playing = False  # the end: the still refines
+        passed: list[int] = []  # unreadable steps on the way, skipped once the next one is shown
+        while step is not None and step in self.bad and len(passed) < self.count:
+            passed.append(step)
+            step = self.after(step)
+        if step is None or step == current:
+            self.playing = False  # the end (or nothing else readable): the still refines
             return None
         if step not in held:
             self._late(late)
             return None
+        self.skipped += len(passed)
+        self.skipped_steps.extend(passed)
         # A late step restarts the clock rather than bursting to catch up.
         self._due = now + 1.0 / self.rate if self._waiting else self._due + 1.0 / self.rate
         self._due = max(self._due, now)
@@ -210,7 +218,7 @@ class Playback:
         best = None
         for position in range(target, low, -1):
             step = self._realtime_step(position)
-            if step is not None and step != current and step in held:
+            if step is not None and step != current and step in held and step not in self.bad:
                 best = position
                 break
         if best is None:

@@ -11,6 +11,7 @@ per step; a frame command gets :meth:`window`, its reports go to
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 from cluster.host.playback import Playback
@@ -25,11 +26,20 @@ HOLD_POLL_S = 0.005
 class Player:
     """Playback of ``state``'s series over ``workers``."""
 
-    def __init__(self, state: State, workers: Workers, source: str = "the volume") -> None:
+    def __init__(
+        self,
+        state: State,
+        workers: Workers,
+        source: str = "the volume",
+        warn: Callable[[str], None] | None = None,
+    ) -> None:
+        self.warn = warn or (lambda text: None)  # hears each step found unreadable
         self.state = state
         self.workers = workers
         self.playback = Playback(state.steps, source)
         self.held: set[int] = set()  # steps every worker holds (their last word)
+        self.bad: dict[int, str] = {}  # steps some worker cannot read, and why
+        self.last_good = state.view.time  # the last step every worker rendered
         self._asked = 0.0
 
     @property
@@ -52,7 +62,7 @@ class Player:
         if seek is not None:
             self.state.set_view({"time": seek}, patch=True)
         if self.playback.playing and not playing:  # the first steps are read from now on
-            self.held = self.workers.hold(self.window())
+            self._learn(*self.workers.hold(self.window()))
         return {"version": self.state.version, "playback": self.state_map(now)}
 
     def seeked(self) -> None:
@@ -65,7 +75,22 @@ class Player:
 
     def rendered(self, rendered: Rendered) -> None:
         if self.series:
-            self.held = rendered.held
+            self._learn(rendered.held, rendered.failed)
+            if rendered.step_error is None:
+                self.last_good = self.step
+
+    def _learn(self, held: set[int], failed: dict[int, str]) -> None:
+        for step, why in sorted(failed.items()):
+            if step not in self.bad:
+                self.warn(f"step {step} of the series cannot be read, skipped: {why}")
+        self.bad.update(failed)
+        self.playback.bad = set(self.bad)
+        self.held = held - self.playback.bad
+
+    def unreadable(self, step: int, message: str) -> None:
+        """A frame of ``step`` found it unreadable: show the last good step instead."""
+        self._learn(self.held, {step: message})
+        self.state.set_view({"time": self.last_good}, patch=True)
 
     def timeout(self, now: float) -> float | None:
         """How long the host may wait before :meth:`tick` has work (None: no limit)."""
@@ -82,7 +107,7 @@ class Player:
         if step is None and playback.playing and now - self._asked >= HOLD_POLL_S:
             # Not held when they last said: ask them now (no frame is rendered).
             self._asked = now
-            self.held = self.workers.hold(self.window())
+            self._learn(*self.workers.hold(self.window()))
             step = playback.next_step(self.step, now, self.held)
         if step is None:
             return False
@@ -90,4 +115,6 @@ class Player:
         return True
 
     def state_map(self, now: float | None = None) -> dict[str, Any]:
-        return self.playback.state(self.step, time.monotonic() if now is None else now)
+        state = self.playback.state(self.step, time.monotonic() if now is None else now)
+        state["unreadable"] = {str(k): v for k, v in sorted(self.bad.items())}
+        return state

@@ -43,6 +43,7 @@ from cluster.host.stats import FrameLog, FrameWindow, aggregate
 from cluster.host.workers import (
     CMD_FRAME,
     Rendered,
+    UnreadableStep,
     WorkerFailure,
     Workers,
     WorkerStartError,
@@ -101,7 +102,7 @@ class HostService:
         self.last_update: tuple[int, bytes, Any] | None = None  # (version, identity, t)
         self.stop_reason: str | None = None
         self.started = time.time()
-        self.player = Player(state, workers, str(info.get("name") or "the volume"))
+        self.player = Player(state, workers, str(info.get("name") or "the volume"), self._warn)
 
     @property
     def peers(self) -> OrderedDict[bytes, Peer]:
@@ -265,13 +266,19 @@ class HostService:
                 doc = self.state.set_view(req.body["view"], req.body["patch"])
                 extra = {"view": doc}
                 if doc["time"] != step:
+                    why = self.player.bad.get(doc["time"])
+                    if why is not None:  # a step known unreadable: the view goes back
+                        self.state.set_view({"time": step}, patch=True)
+                        message = f"time {doc['time']}: that step cannot be read ({why})"
+                        self._reply(peer, P.make_error(req.id, P.E_BAD_VIEW, message, "time"))
+                        return
                     self.player.seeked()
             else:
                 doc = self.state.set_style(req.body["style"], req.body["patch"])
                 extra = {"style": doc}
         except StateError as exc:
             code = P.E_BAD_VIEW if exc.what == "view" else P.E_BAD_STYLE
-            self._reply(peer, P.make_error(req.id, code, str(exc), exc.what))
+            self._reply(peer, P.make_error(req.id, code, str(exc), exc.field))
             return
         self.last_update = (self.state.version, peer.identity, req.t)
         self.policy.updated(time.monotonic())
@@ -343,7 +350,11 @@ class HostService:
             breakdown = dict(self.latest.breakdown) if self.latest is not None else {}
             self.latest = prog.still_from_draft(self.seq, quality, breakdown)
         else:
-            self.latest = self.render(prog.snapshot, quality, prog.refinement)
+            try:
+                self.latest = self.render(prog.snapshot, quality, prog.refinement)
+            except UnreadableStep as exc:  # the frame is void; an earlier step is shown
+                self._unreadable(exc)
+                return
         t1 = time.perf_counter()
         if quality.kind == P.DRAFT:
             prog.drafted = True
@@ -362,6 +373,15 @@ class HostService:
             self.latest.logged = True
             record = self.delivery.record(self.latest, self.last_send_s)
             self.log.write({**record, "workers": self.workers.count, "strategy": self.strategy})
+
+    def _warn(self, text: str) -> None:
+        print(f"npr-cluster serve: warning: {text}", file=sys.stderr, flush=True)
+        self.log.write({"event": "warning", "time": time.time(), "message": text})
+
+    def _unreadable(self, exc: UnreadableStep) -> None:
+        self.player.unreadable(exc.step, exc.message)
+        self.last_update = (self.state.version, b"", None)
+        self.policy.updated(time.monotonic())
 
     def _answer_stills(self) -> None:
         self.frame_requests = self.delivery.answer_stills(self.frame_requests, self.final)
@@ -399,6 +419,8 @@ class HostService:
         errors = rendered.errors
         if errors:
             raise WorkerFailure("; ".join(errors))
+        if rendered.step_error is not None:
+            raise UnreadableStep(*rendered.step_error)
         return rendered
 
     def render(

@@ -15,11 +15,13 @@ from cluster.style import Style, View, load_style
 
 
 class StateError(UserError):
-    """An update was rejected; ``what`` is ``"view"`` or ``"style"``."""
+    """An update was rejected; ``what`` is ``"view"`` or ``"style"``, ``field`` the field
+    named in the error reply (``what`` unless one field is to blame, e.g. ``time``)."""
 
-    def __init__(self, what: str, message: str) -> None:
+    def __init__(self, what: str, message: str, field: str | None = None) -> None:
         super().__init__(message)
         self.what = what
+        self.field = field or what
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,7 @@ class State:
                 if self.steps == 1
                 else (f"the series has steps 0..{self.steps - 1}")
             )
-            raise StateError("view", f"time must be a step index, got {view.time}: {what}")
+            raise StateError("view", f"time must be a step index, got {view.time}: {what}", "time")
         return view
 
     def _style(self, doc: Any, patch: bool) -> Style:

@@ -15,7 +15,9 @@ A frame command is an open dict: ``cmd``, ``seq``, ``version``,
 add entries (workers ignore the ones they do not know). Serving a time
 series, the view's ``time`` is the step every worker renders, ``window`` the
 steps to prefetch next (cluster/host/playback.py), and each report's
-``held`` the steps that worker holds after the frame.
+``held`` the steps that worker holds after the frame (``failed``: those it
+could not read; ``step_error``: it could not read this frame's step, and
+rendered nothing).
 """
 
 from __future__ import annotations
@@ -43,6 +45,14 @@ class WorkerStartError(WorkerFailure):
     """Workers could not load their bricks because of bad input (exit status 2)."""
 
 
+class UnreadableStep(Exception):
+    """A step of the time series could not be read by some worker; the frame is void."""
+
+    def __init__(self, step: int, message: str) -> None:
+        super().__init__(message)
+        self.step, self.message = step, message
+
+
 @dataclass
 class Rendered:
     """One frame from the workers, before any conversion to 8 bits.
@@ -64,6 +74,28 @@ class Rendered:
     def held(self) -> set[int]:
         """The steps every worker reported holding (empty unless serving a series)."""
         return held_by_all(self.reports.values())
+
+    @property
+    def failed(self) -> dict[int, str]:
+        """Steps some worker could not read, and why (reports' ``failed``)."""
+        return failed_by_any(self.reports.values())
+
+    @property
+    def step_error(self) -> tuple[int, str] | None:
+        """``(step, message)`` when a worker could not read this frame's step."""
+        for _, r in sorted(self.reports.items()):
+            if r.get("step_error"):
+                return int(r.get("step", -1)), str(r["step_error"])
+        return None
+
+
+def failed_by_any(reports: Any) -> dict[int, str]:
+    """Every report's ``failed`` steps (step -> why), merged."""
+    out: dict[int, str] = {}
+    for r in reports:
+        for step, why in (r.get("failed") or {}).items():
+            out.setdefault(int(step), str(why))
+    return out
 
 
 def held_by_all(reports: Any) -> set[int]:
@@ -101,10 +133,11 @@ class Workers(Protocol):
         """
         ...
 
-    def hold(self, window: list[int]) -> set[int]:
-        """Ask every worker to prefetch ``window`` (steps, in order); the steps all hold now.
+    def hold(self, window: list[int]) -> tuple[set[int], dict[int, str]]:
+        """Ask every worker to prefetch ``window`` (steps, in order).
 
-        Only while serving a time series; cheap (no frame is rendered).
+        The steps all of them hold now, and those some could not read (step ->
+        why). Only while serving a time series; cheap (no frame is rendered).
         """
         ...
 

@@ -16,6 +16,7 @@ from cluster.host.workers import (
     Rendered,
     WorkerFailure,
     WorkerStartError,
+    failed_by_any,
     held_by_all,
 )
 from cluster.service import mpi
@@ -79,10 +80,10 @@ class MPIWorkers:
             full = image.to_full()
         return Rendered(full, reports)
 
-    def hold(self, window: list[int]) -> set[int]:
+    def hold(self, window: list[int]) -> tuple[set[int], dict[int, str]]:
         mpi.bcast_command(self.world, {"cmd": CMD_HOLD, "window": list(window)})
         got = mpi.collect_objects(self.world, self.ranks, mpi.TAG_HELD, timeout=REPORT_TIMEOUT_S)
-        return held_by_all(got.values())
+        return held_by_all(got.values()), failed_by_any(got.values())
 
     def poll_error(self) -> str | None:
         ok, obj, source = mpi.poll_object(self.world, MPI.ANY_SOURCE, mpi.TAG_ERROR)

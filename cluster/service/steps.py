@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from cluster.errors import UserError
@@ -43,8 +44,20 @@ def slow_steps(text: str | None = None) -> dict[int, float]:
     return out
 
 
+class UnreadableStep(UserError):
+    """A step of the series could not be read (a damaged file): that step only."""
+
+    def __init__(self, step: int, message: str) -> None:
+        super().__init__(message)
+        self.step = step
+
+
 class StepWindow:
-    """Brick ``index`` of the prepared series at ``path``, a window of steps at a time."""
+    """Brick ``index`` of the prepared series at ``path``, a window of steps at a time.
+
+    :meth:`get` gives what the reader made of the step: the brick as read, or
+    ``prepare(brick)`` once :attr:`prepare` is set.
+    """
 
     def __init__(
         self,
@@ -64,10 +77,13 @@ class StepWindow:
         self._wanted: list[int] = []
         self._shown: int | None = None
         self._reading: int | None = None
-        self._failed: dict[int, UserError] = {}  # steps whose read failed, and why
+        self._failed: dict[int, str] = {}  # steps whose read failed, and why
         self._closed = False
         self.read_s = 0.0  # seconds spent reading, all steps
         self.reads = 0
+        #: Made of each brick read from then on, in the reader thread (the renderer's
+        #: prepare_step: what a swap would do); None keeps the bricks as read.
+        self.prepare: Callable[[Any], Any] | None = None
         self._thread = threading.Thread(target=self._run, name="step-reader", daemon=True)
         self._thread.start()
 
@@ -93,6 +109,11 @@ class StepWindow:
         with self._cond:
             return sorted(self._held)
 
+    def failed(self) -> dict[int, str]:
+        """The steps whose read failed, and why (they are never held)."""
+        with self._cond:
+            return dict(self._failed)
+
     def get(self, t: int) -> Any:
         """Brick ``index`` of step ``t``: held, being read (waited for), or read now."""
         t = self._series.check_step(t)
@@ -101,10 +122,15 @@ class StepWindow:
             while self._reading == t:
                 self._cond.wait(0.05)
             if t in self._failed:
-                raise self._failed[t]
+                raise UnreadableStep(t, self._failed[t])
             if t in self._held:
                 return self._held[t]
-        brick = self._read(t)
+        try:
+            brick = self._read(t)
+        except UserError as exc:
+            with self._cond:
+                self._failed[t] = str(exc)
+            raise UnreadableStep(t, str(exc)) from None
         with self._cond:
             self._held[t] = brick
         return brick
@@ -124,9 +150,11 @@ class StepWindow:
             time.sleep(delay)
         t0 = time.perf_counter()
         brick = self._series.brick(self.index, t)
+        prepare = self.prepare
+        item = brick if prepare is None else prepare(brick)
         self.read_s += time.perf_counter() - t0
         self.reads += 1
-        return brick
+        return item
 
     def _next(self) -> int | None:
         for t in self._wanted:
@@ -148,7 +176,7 @@ class StepWindow:
             except UserError as exc:  # never held; a frame of that step reports it
                 with self._cond:
                     if t is not None:
-                        self._failed[t] = exc
+                        self._failed[t] = str(exc)
                     self._reading = None
                     self._cond.notify_all()
                 continue

@@ -129,6 +129,7 @@ class SyntheticWorkers:
         self.load_s = load_s
         self.prefetch = prefetch
         self.slow_steps: dict[int, float] = {}
+        self.bad_steps: dict[int, str] = {}  # steps the pretend loader cannot read
         self._ready: dict[int, float] = {}  # step -> when the pretend loader has it
         self._loaded_until = 0.0
 
@@ -163,9 +164,13 @@ class SyntheticWorkers:
                 del self._ready[step]
         return {s for s, t in self._ready.items() if t <= now}
 
-    def hold(self, window: list[int]) -> set[int]:
+    def _failed(self, window: list[int]) -> dict[int, str]:
+        return {s: m for s, m in self.bad_steps.items() if s in window[: self.prefetch]}
+
+    def hold(self, window: list[int]) -> tuple[set[int], dict[int, str]]:
         current = self.commands[-1]["view"].get("time", 0) if self.commands else None
-        return self._window(current, list(window))
+        held = self._window(current, list(window)) - set(self.bad_steps)
+        return held, self._failed(list(window))
 
     def render(self, command: dict[str, Any]) -> Rendered:
         if command.get("cmd") != CMD_FRAME:
@@ -177,7 +182,8 @@ class SyntheticWorkers:
         if "window" in command:  # a time series: the step is read before it is drawn
             ready = self._load(view.time, time.monotonic())
             time.sleep(max(0.0, ready - time.monotonic()))
-            held = sorted(self._window(view.time, list(command["window"])))
+            window = list(command["window"])
+            held = sorted(self._window(view.time, window) - set(self.bad_steps))
         if "quality" in command:  # a draft is drawn on its reduced grid, as worker_rank.py does
             ratio = Quality(**command["quality"]).ratio
             view = dataclasses.replace(view, size=reduced_size(view.width, view.height, ratio))
@@ -203,7 +209,10 @@ class SyntheticWorkers:
             message = f"worker rank {rank}: {error}" if error and rank in failing else None
             reports[rank] = {"rank": rank, "seq": command["seq"], "times": times, "error": message}
             if held is not None:
-                reports[rank].update(held=held, step=view.time)
+                failed = self._failed(window)
+                reports[rank].update(held=held, step=view.time, failed=failed)
+                if view.time in self.bad_steps:
+                    reports[rank]["step_error"] = self.bad_steps[view.time]
         return Rendered(image, reports)
 
     def poll_error(self) -> str | None:

@@ -54,7 +54,7 @@ from cluster.service.mpi import (
     send_object,
     wait_request,
 )
-from cluster.service.steps import DEFAULT_PREFETCH, StepWindow, slow_steps
+from cluster.service.steps import DEFAULT_PREFETCH, StepWindow, UnreadableStep, slow_steps
 from cluster.style import Camera, Style, View
 from cluster.style.sampling import frame_inputs, reduced_size
 from cluster.volume import is_prepared_series, open_prepared
@@ -154,6 +154,8 @@ def run_worker(
         meta, brick, window = _load_brick(path, rank - 1, prefetch)
         send_object(world, {"stage": "compiling"}, 0, TAG_STAGE)
         renderer = create_renderer(brick, meta, backend)
+        if window is not None:  # the next steps are read and packed ahead, in a thread
+            window.prepare = renderer.prepare_step
     except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
         user = isinstance(exc, UserError)
         error = str(exc) if user else _short(exc)
@@ -214,7 +216,8 @@ def _loop(
             if window is not None:
                 window.want(list(cmd.get("window", [])), shown)
             held = window.held() if window is not None else []
-            send_object(world, {"rank": rank, "held": held}, 0, TAG_HELD)
+            failed = window.failed() if window is not None else {}
+            send_object(world, {"rank": rank, "held": held, "failed": failed}, 0, TAG_HELD)
             continue
         if cmd.get("cmd") != CMD_FRAME:
             continue
@@ -224,6 +227,7 @@ def _loop(
         quality = Quality(**cmd.get("quality", {}))
         camera = None
         image = None
+        step_error = None
         try:
             t0 = time.perf_counter()
             if "style" in cmd:  # sent only when it changed
@@ -251,6 +255,10 @@ def _loop(
             times["readback"] = readback
             times["upload_bytes"] = float(renderer.stats.get("last_frame_bytes", 0))
             rendered += 1
+        except UnreadableStep as exc:  # this step only: the host shows another
+            step_error = str(exc)
+            w, h = reduced_size(view.width, view.height, quality.ratio)
+            image = SparseImage.empty((h, w))
         except Exception as exc:  # noqa: BLE001 - reported; collectives go on
             error = f"worker rank {rank}: {_short(exc)}"
             traceback.print_exc(file=sys.stderr)
@@ -272,5 +280,7 @@ def _loop(
         )
         report = {"rank": rank, "seq": cmd["seq"], "times": times, "error": error}
         if window is not None:
-            report.update(step=shown, held=window.held())
+            report.update(step=shown, held=window.held(), failed=window.failed())
+            if step_error is not None:
+                report["step_error"] = step_error
         send_object(world, report, 0, TAG_REPORT)

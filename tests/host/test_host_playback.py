@@ -126,3 +126,31 @@ def test_a_3d_volume_refuses_play_and_frames_say_step_0():
         assert info.value.field == "playing"
         _, header = client.frame("raw")
         assert header["step"] == 0 and not client.stats()["playback"]["playing"]
+
+
+def test_an_unreadable_step_is_skipped_the_service_goes_on_and_says_why(local):
+    local.workers.bad_steps[6] = "prepared series 'x.h5' is damaged: cannot read brick 0 of step 6"
+    with Client(local.endpoint) as client:
+        client.subscribe("raw")
+        client.request("play", playing=True, rate=40, loop=False)
+        frames, playback = _until(client, lambda f, p: not p["playing"])
+        shown = [f.header["step"] for f in frames]
+        assert 6 not in shown and shown[-1] == STEPS - 1 and shown == sorted(shown)
+        assert 6 in playback["skipped_steps"] and "damaged" in playback["unreadable"]["6"]
+        # a seek to it is refused, naming the field; the view stays where it was
+        with pytest.raises(ClientError, match="time 6: that step cannot be read") as info:
+            client.patch_view({"time": 6})
+        assert info.value.field == "time" and client.hello()["view"]["time"] == STEPS - 1
+
+
+def test_a_step_found_unreadable_by_a_frame_goes_back_to_the_last_good_one(local):
+    local.workers.bad_steps[3] = "cannot read brick 1 of step 3"
+    local.workers.prefetch = 0  # nothing read ahead: the frame of step 3 finds it
+    with Client(local.endpoint) as client:
+        client.subscribe("raw")
+        client.patch_view({"time": 2})
+        _until(client, lambda f, p: f.header["step"] == 2 and f.quality.final)
+        client.patch_view({"time": 3})  # accepted: nobody knew yet
+        frames, _ = _until(client, lambda f, p: "3" in p["unreadable"] and f.quality.final)
+        assert all(f.header["step"] != 3 for f in frames)
+        assert client.hello()["view"]["time"] == 2 and client.stats()["internal_errors"] == 0

@@ -114,7 +114,7 @@ def test_a_step_outside_the_series_is_refused_and_the_state_kept(served):
     before = client.hello()
     with pytest.raises(Exception, match="time must be a step index, got 9") as info:
         client.patch_view({"time": 9})
-    assert getattr(info.value, "field", None) == "view"
+    assert getattr(info.value, "field", None) == "time"
     after = client.hello()
     assert after["view"] == before["view"] and after["version"] == before["version"]
 
@@ -209,3 +209,53 @@ def test_no_played_frame_mixes_steps(played):
                 assert diff <= 1, f"a frame of step {step} ({render}) differs by {diff}"
                 checked.add(step)
     assert len(checked) >= 3, checked
+
+
+def test_a_damaged_step_is_skipped_and_the_service_keeps_serving(source, npr_cache, tmp_path):
+    """One step's bricks damaged on disk: playing passes over it; a seek to it is refused."""
+    import shutil
+
+    damaged = tmp_path / "damaged.h5"
+    shutil.copy(resolve_series(source, 1, BRICK, progress=False), damaged)
+    with h5py.File(damaged, "r+") as fh:
+        dset = fh["bricks/0/scalar"]
+        dset.id.write_direct_chunk((3, 0, 0, 0), b"not a gzip stream")
+    svc = _serve(1, str(damaged))
+    try:
+        with Client(svc.wait_ready(), timeout=60) as client:
+            client.patch_view({**VIEW, "time": 2})
+            client.frame("raw")
+            client.subscribe("raw")
+            client.request("play", playing=True, rate=10, loop=False)
+            deadline, steps = time.monotonic() + 30, []
+            while time.monotonic() < deadline:
+                frame = client.next_stream_frame()
+                steps.append(frame.header["step"])
+                playback = client.stats()["playback"]
+                if not playback["playing"] and frame.quality.final and steps[-1] == STEPS - 1:
+                    break
+            assert 3 not in steps and steps[-1] == STEPS - 1, steps
+            assert "damaged" in playback["unreadable"]["3"] and 3 in playback["skipped_steps"]
+            with pytest.raises(Exception, match="time 3: that step cannot be read"):
+                client.patch_view({"time": 3})
+            assert client.hello()["view"]["time"] == STEPS - 1
+    finally:
+        rc = svc.stop()
+        assert rc == 0, f"service exited {rc}:\n{svc.output}"
+    warned = [x for x in svc.output.splitlines() if "step 3 of the series cannot be read" in x]
+    assert len(warned) == 1 and warned[0].startswith("npr-cluster serve: warning:"), svc.output
+
+
+def test_serving_a_series_with_an_unreadable_step_file_is_one_line_exit_2(tmp_path, npr_cache):
+    folder = tmp_path / "steps"
+    folder.mkdir()
+    for t in range(3):
+        with h5py.File(folder / f"step_{t:03d}.h5", "w") as fh:
+            fh["data"] = np.full((8, 8, 8), float(t), np.float32)
+    (folder / "step_001.h5").write_bytes(b"garbage")
+    svc = _serve(1, str(folder))
+    rc = svc.wait(120)
+    assert rc == 2, svc.output
+    lines = [x for x in svc.output.splitlines() if x.startswith("npr-cluster:")]
+    assert len(lines) == 1 and "step 1 (" in lines[0] and "step_001.h5" in lines[0], svc.output
+    assert "Traceback" not in svc.output

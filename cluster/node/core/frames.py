@@ -167,6 +167,25 @@ class BrickBounds:
         return lo, hi
 
 
+@dataclass(frozen=True)
+class PreparedStep:
+    """A brick of another step, made ready for a renderer's :meth:`BrickFrames.swap_brick`."""
+
+    brick: Brick
+    blocks: tuple[np.ndarray, np.ndarray]  # min, max per skipping block
+    packed: Any  # the voxels as the renderer holds them
+
+
+def block_ranges(brick: Brick, block: int) -> tuple[np.ndarray, np.ndarray]:
+    """Min and max of ``brick`` per ``block``-texel skipping block (prep stores them at 8)."""
+    if block == 8:
+        return (
+            np.ascontiguousarray(brick.block_min, np.uint8),
+            np.ascontiguousarray(brick.block_max, np.uint8),
+        )
+    return block_range(brick.scalar, block)
+
+
 class BrickFrames:
     """The frame set-up and bookkeeping shared by the GL and CPU brick renderers.
 
@@ -191,27 +210,41 @@ class BrickFrames:
     #: (the TFs' visible indices as bytes, occupancy, walk box) of the last frame.
     _occupancy: tuple[bytes, np.ndarray, Box | None] | None = None
 
-    def _setup_frames(self, brick: Brick, meta: VolumeMeta, block: int) -> None:
-        """The brick's skipping blocks (``block`` texels a side) and owned box."""
+    def _setup_frames(
+        self,
+        brick: Brick,
+        meta: VolumeMeta,
+        block: int,
+        blocks: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """The brick's skipping blocks (``block`` texels a side; ``blocks`` when
+        already summarised) and owned box."""
         self._meta, self._shape = meta, tuple(brick.scalar.shape)
         self.block = block
-        if block == 8:
-            self.block_min = np.ascontiguousarray(brick.block_min, np.uint8)
-            self.block_max = np.ascontiguousarray(brick.block_max, np.uint8)
-        else:
-            self.block_min, self.block_max = block_range(brick.scalar, block)
+        self.block_min, self.block_max = blocks or block_ranges(brick, block)
         self._empty = EmptyDistance()
         self.bounds = BrickBounds.of(brick, meta)
         self.lo, self.hi = self.bounds.lo, self.bounds.hi
 
-    def swap_brick(self, brick: Brick) -> None:
+    def prepare_step(self, brick: Brick) -> PreparedStep:
+        """What :meth:`swap_brick` needs of ``brick``, computed here (any thread).
+
+        The voxels packed for this renderer and the skipping blocks: the costly
+        part of a swap, which a worker's step reader does ahead of time.
+        """
+        return PreparedStep(brick, block_ranges(brick, self.block), self._pack(brick))
+
+    def swap_brick(self, brick: Brick | PreparedStep) -> None:
         """Render ``brick`` from now on: the same brick of another step of a time series.
 
         Its geometry must be the held brick's (every step of a series has the
-        same split); the voxels and skipping blocks are replaced, nothing is rebuilt.
+        same split); the voxels and skipping blocks are replaced, nothing is
+        rebuilt. A :class:`PreparedStep` (:meth:`prepare_step`) swaps in at once.
         """
         if self._released:
             raise RuntimeError(f"{type(self).__name__}.swap_brick() after release()")
+        step = brick if isinstance(brick, PreparedStep) else self.prepare_step(brick)
+        brick = step.brick
         bounds = BrickBounds.of(brick, self._meta)
         same = tuple(brick.scalar.shape) == self._shape and all(
             np.array_equal(getattr(bounds, k), getattr(self.bounds, k))
@@ -219,11 +252,14 @@ class BrickFrames:
         )
         if not same:
             raise ValueError(f"brick {brick.index} differs in geometry from the held brick")
-        self._setup_frames(brick, self._meta, self.block)
+        self._setup_frames(brick, self._meta, self.block, step.blocks)
         self._occupancy = None
-        self._swap_voxels(brick)
+        self._swap_voxels(brick, step.packed)
 
-    def _swap_voxels(self, brick: Brick) -> None:
+    def _pack(self, brick: Brick) -> Any:
+        raise NotImplementedError
+
+    def _swap_voxels(self, brick: Brick, packed: Any) -> None:
         raise NotImplementedError
 
     def _count_upload(self, voxel_bytes: int) -> None:

@@ -7,6 +7,9 @@
                                              threads, each through ray.shade_ray
     pack_voxels(scalar, direction, magnitude) -> uint32 per voxel (once per brick)
 
+All three let go of Python's lock while they run (``nogil``): a worker's step
+reader thread (cluster/service/steps.py) packs the next step while this one renders.
+
 numba caches each compiled kernel beside its module and checks only that
 module's file: a kernel here holds the compiled :mod:`~cluster.node.cpu.ray`,
 :mod:`~cluster.node.cpu.simd` and :mod:`~cluster.node.cpu.layout` code and
@@ -57,7 +60,7 @@ def _jitter(px: int, py: int, seed: int) -> float:
     return j / 16777216.0
 
 
-@njit(cache=True, fastmath=FASTMATH, parallel=True)
+@njit(cache=True, fastmath=FASTMATH, parallel=True, nogil=True)
 def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds, itp):
     """Cast every ray of the rectangle ``ipar[I_RECT:I_RECT+4]`` into ``out`` (h, w, 4).
 
@@ -145,7 +148,7 @@ def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip
     counts[row, 4] = c4
 
 
-@njit(cache=True, fastmath=FASTMATH, parallel=True)
+@njit(cache=True, fastmath=FASTMATH, parallel=True, nogil=True)
 def depth_bounds(bounds, boxes, geo, ipar):
     """Per pixel of the rectangle, ``[min, max]`` of ``dot(p, forward)`` over the boxes it sees.
 
@@ -229,7 +232,7 @@ def _project_box(hulls, j, boxes, geo, ipar):
         hulls[j, 5] = min(int(math.ceil(min(sy1, 1e9))) + 1 - y0r, h - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def pack_voxels(scalar, direction, magnitude):
     """``scalar | direction << 8 | magnitude << 16`` per voxel, uint32 ``(z, y, x)``."""
     out = np.empty(scalar.shape, np.uint32)

@@ -18,6 +18,7 @@ its cores, so each rank should get its share.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from typing import Any
@@ -30,6 +31,7 @@ from cluster.node.core.frames import (
     SKIP_BLOCK,
     STOP_ALPHA,
     BrickFrames,
+    PreparedStep,
     check_block,
     clip_planes,
     frame_stats,
@@ -116,11 +118,7 @@ class CpuBrickRenderer(BrickFrames):
         self.threads = min(threads or default_threads(), max_threads())
         self._released = False
         self._setup_frames(brick, meta, block)
-        self._vox = kernels.pack_voxels(
-            np.ascontiguousarray(brick.scalar, np.uint8),
-            np.ascontiguousarray(brick.direction, np.uint8),
-            np.ascontiguousarray(brick.magnitude, np.uint8),
-        )
+        self._vox = self._pack(brick)
         self._dist = np.zeros(self.block_min.shape, np.uint8)
         self._boxes = np.zeros((0, 6), np.float64)
         nz, ny, nx = self._vox.shape
@@ -226,12 +224,22 @@ class CpuBrickRenderer(BrickFrames):
         times = {"last_readback_s": 0.0, "last_kernel_s": kernel_s}
         return self._image(camera, rect, data, t0, sent, **times)
 
-    def _swap_voxels(self, brick: Any) -> None:
-        self._vox = kernels.pack_voxels(
+    def prepare_step(self, brick: Any) -> PreparedStep:
+        """As :meth:`BrickFrames.prepare_step`; the step keeps no texels but the packed ones."""
+        step = super().prepare_step(brick)
+        none = np.broadcast_to(np.uint8(0), brick.scalar.shape)  # the shape, no memory
+        light = dataclasses.replace(brick, scalar=none, direction=none, magnitude=none)
+        return dataclasses.replace(step, brick=light)
+
+    def _pack(self, brick: Any) -> np.ndarray:
+        return kernels.pack_voxels(
             np.ascontiguousarray(brick.scalar, np.uint8),
             np.ascontiguousarray(brick.direction, np.uint8),
             np.ascontiguousarray(brick.magnitude, np.uint8),
         )
+
+    def _swap_voxels(self, brick: Any, packed: np.ndarray) -> None:
+        self._vox = packed
         self._dist = np.zeros(self.block_min.shape, np.uint8)
         self._boxes = np.zeros((0, 6), np.float64)
         self._count_upload(self._vox.nbytes)

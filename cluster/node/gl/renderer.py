@@ -214,8 +214,11 @@ class BrickRenderer(BrickFrames):
             self._interp_tex = texs
         return self._interp_tex
 
-    def _swap_voxels(self, brick: Brick) -> None:
-        voxels = packing.pack_voxels(brick)
+    def _pack(self, brick: Brick) -> np.ndarray:
+        return packing.pack_voxels(brick)
+
+    def _swap_voxels(self, brick: Brick, packed: np.ndarray) -> None:
+        voxels = packed
         self._vox.write(voxels.tobytes(), alignment=1)
         self._count_upload(voxels.nbytes)
         directions = np.asarray(self._meta.directions)
