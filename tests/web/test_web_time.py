@@ -6,6 +6,8 @@ host (docs/web.md, "Time")."""
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from test_web_browser import (
     CHROMIUM,
@@ -200,3 +202,34 @@ def test_another_clients_play_shows_on_the_page(page, series):
     assert page.page.evaluate("__npr.external") == 0
     wait_js(page, "__npr.historyTaken()")
     assert page.page.evaluate("__npr.history.length") == history
+
+
+def test_a_session_keeps_the_step_shown_but_not_the_play_state(page, series, tmp_path):
+    pause(page, series)
+    page.set_range("time-slider", 3)
+    page.settle()
+    with page.page.expect_download() as download:
+        page.page.locator("[data-testid=save-session]").click()
+    path = tmp_path / "session.json"
+    download.value.save_as(path)
+    doc = json.loads(path.read_text())
+    assert doc["time"] == doc["view"]["time"] == 3
+    assert not {"playing", "rate", "loop", "mode", "playback"} & set(doc)
+    page.set_range("time-slider", 8)
+    page.settle()
+    load = page.page.locator("[data-testid=load-session]")
+    load.set_input_files(
+        files=[{"name": "s.json", "mimeType": "application/json", "buffer": path.read_bytes()}]
+    )
+    wait_js(page, "__npr.lastFrame.step === 3 && __npr.idle()")
+    assert series.host.view.time == 3 and readout(page).startswith("step 3 / 11")
+    # A step this series lacks: the rest loads at step 0, and the error line says so.
+    doc["time"] = doc["view"]["time"] = 14
+    load.set_input_files(
+        files=[
+            {"name": "far.json", "mimeType": "application/json", "buffer": json.dumps(doc).encode()}
+        ]
+    )
+    wait_js(page, "__npr.lastFrame.step === 0 && __npr.idle()")
+    assert "its step 14 is not in this volume (steps 0..11): showing step 0" in page.error_text()
+    assert playback(series)["playing"] is False

@@ -26,13 +26,15 @@ export function volumeOf(volume) {
   return out;
 }
 
-/** A session document of these parts (no `time`: there are no time series yet). */
+/** A session document of these parts; of a time series, `time` says its step
+ * (the view's `time`, the step on screen) at the top as well. */
 export function makeSession(volume, view, style) {
   const doc = { format: FORMAT, version: VERSION };
   const vol = volumeOf(volume);
   if (vol) doc.volume = vol;
   doc.view = clone(view);
   doc.style = clone(style);
+  if ((volume?.steps ?? 1) > 1 && Number.isInteger(view.time)) doc.time = view.time;
   return doc;
 }
 
