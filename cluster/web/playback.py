@@ -9,12 +9,18 @@ state version in order. Its ``ok`` reply goes to the page as ``{"type":
 with ``request`` ``play`` and the host's ``field``.
 
 Playback moves the view's ``time`` by itself (each step is a new state
-version that no page produced). :func:`only_time_moved` tells the session
-that such a version needs no ``state`` message: each frame's ``step`` header
-already says what the page shows. :meth:`PagePlayback.observe` sends the page
-the playback state whenever the host's differs from the one it was last sent
-(another client's play or pause, the end of a series played without loop),
-from the session's ``stats`` polls.
+version that no page produced). :meth:`PagePlayback.advanced` recognises a
+pushed frame one version on at the next step of the playback the page was
+last sent (another client's update in that one version would have had to
+move the time to exactly that step), so the session needs no ``hello`` for
+it; any other version asks the host, and
+:func:`only_time_moved` tells the session that one where only the time
+moved (a realtime skip, another client's seek) needs no ``state`` message
+either: each frame's ``step`` header already says what the page shows.
+:meth:`PagePlayback.observe` sends the page the playback state whenever the
+host's differs from the one it was last sent (another client's play or
+pause, the end of a series played without loop), from the session's
+``stats`` polls and hellos.
 """
 
 from __future__ import annotations
@@ -69,6 +75,7 @@ class PagePlayback:
         self._tasks: set[asyncio.Task[None]] = set()
         self._sent: dict[str, Any] | None = None  # controls of the last playback sent
         self.steps = 1  # of the served volume (1: a 3-D volume)
+        self._step: Any = None  # the step of the newest state version seen
 
     def start(self, msg: dict[str, Any]) -> None:
         """Send one checked page ``play`` message to the host; the reply goes to the page."""
@@ -88,6 +95,26 @@ class PagePlayback:
         self._sent = controls(hello.get("playback"))
         steps = (hello.get("volume") or {}).get("steps")
         self.steps = steps if isinstance(steps, int) and steps >= 1 else 1
+        self._step = (hello.get("view") or {}).get("time")
+
+    def advanced(self, header: dict[str, Any], known: int | None) -> bool:
+        """True for a pushed frame of version ``known + 1`` at playback's next step.
+
+        An advance is one version that moves the time to the step after the
+        one shown, in the range and loop of the playback state last sent;
+        another client's update would have kept the step or moved it elsewhere.
+        """
+        step, version, last = header.get("step"), header.get("version"), self._step
+        if isinstance(version, int) and (known is None or version >= known):
+            self._step = step
+        state = self._sent
+        if not state or not state["playing"] or known is None or version != known + 1:
+            return False
+        first, end = state["steps"] or (0, self.steps - 1)
+        if not isinstance(last, int):
+            return False
+        after = last + 1 if first <= last < end else (first if state["loop"] else None)
+        return step == after
 
     async def observe(self, playback: Any) -> None:
         """The host's playback state now (a ``stats`` reply): tell the page if it changed."""

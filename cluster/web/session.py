@@ -293,8 +293,8 @@ class Session:
             header, pixels = item
             # Under the host lock: the versions of the inputs applied so far are recorded.
             async with self._host_lock:
-                version = _version(header)
-                self._note_version(version, own=False)
+                version = _version(header)  # playback's next step: accounted for, no hello
+                self._note_version(version, own=self._player.advanced(header, self._known_version))
                 n, t = self._ledger.take(version) if version is not None else (None, None)
                 fields = quality_fields(header)
                 if (

@@ -12,12 +12,13 @@ import struct
 import aiohttp
 import pytest
 
+from cluster.client import Client
 from cluster.service.local import LocalService
 from cluster.style import View
 from cluster.style.session import Session
 from cluster.web import BackgroundGateway, GatewayConfig
 from cluster.web.messages import PageError, page_hello, parse_page_message
-from cluster.web.playback import controls, only_time_moved, without_time
+from cluster.web.playback import PagePlayback, controls, only_time_moved, without_time
 from cluster.web.sessions import session_input
 
 pytestmark = pytest.mark.timeout(60)
@@ -183,3 +184,54 @@ def test_a_session_of_a_step_the_volume_lacks_loads_step_0_and_says_so():
     assert out["view"]["time"] == 0 and "a 3-D volume has only step 0" in out["note"]
     kept = session_input({"type": "session", "session": doc}, None, 6)
     assert kept["view"]["time"] == 5 and kept["note"] == ""
+
+
+def test_advanced_is_one_version_on_at_the_next_step_of_the_playback():
+    player = PagePlayback(None, None, None, None)  # type: ignore[arg-type]
+    hello = {"volume": {"steps": 6}, "view": {"time": 3}}
+    state = {"playing": True, "rate": 10.0, "mode": "steps", "loop": True, "steps": [2, 4]}
+    player.seen({**hello, "playback": state})
+
+    def frame(version, step):
+        return {"version": version, "step": step}
+
+    assert player.advanced(frame(8, 4), 7)  # 3 -> 4
+    assert player.advanced(frame(9, 2), 8)  # 4 -> 2: the loop wraps to the range's first
+    assert not player.advanced(frame(11, 3), 9)  # two versions on: ask the host
+    assert not player.advanced(frame(12, 3), 11)  # the same step: someone else's update
+    assert not player.advanced(frame(13, 1), 12)  # elsewhere: a seek
+    assert not player.advanced(frame(10, 2), 12)  # an older version moves nothing
+    assert player.advanced(frame(13, 2), 12)  # 1 is outside [2, 4]: the next is 2
+    player.seen({**hello, "playback": {**state, "loop": False}})
+    assert player.advanced(frame(2, 4), 1)
+    assert not player.advanced(frame(3, 2), 2)  # the end without loop: no next step
+    player.seen({**hello, "playback": {**state, "playing": False}})
+    assert not player.advanced(frame(2, 4), 1)  # paused: every version asks
+
+
+def test_another_clients_style_reaches_a_page_while_the_series_plays():
+    host, gateway = _gateway(8)
+    with host, gateway as gw:
+
+        async def go():
+            url = f"ws://127.0.0.1:{gw.port}/ws?token={TOKEN}"
+            async with aiohttp.ClientSession() as s, s.ws_connect(url) as ws:
+                steps, states = [], []
+                await ws.send_str(json.dumps({"type": "still"}))
+                await ws.send_str(play(playing=True, rate=40))
+                while len(set(steps)) < 4 or not states:
+                    msg = await asyncio.wait_for(ws.receive(), 10)
+                    if msg.type == aiohttp.WSMsgType.BINARY:
+                        (n,) = struct.unpack("<I", msg.data[:4])
+                        head = json.loads(msg.data[4 : 4 + n])
+                        steps.append(head["step"])
+                        await ws.send_str(json.dumps({"type": "ack", "seq": head["seq"]}))
+                        if len(set(steps)) == 3:
+                            with Client(host.endpoint) as c:
+                                c.patch_style({"background": [0.25, 0.5, 0.75]})
+                    elif json.loads(msg.data)["type"] == "state":
+                        states.append(json.loads(msg.data))
+                return states
+
+        (state,) = asyncio.run(asyncio.wait_for(go(), 30))
+        assert state["style"]["background"] == [0.25, 0.5, 0.75]
