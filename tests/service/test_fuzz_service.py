@@ -29,7 +29,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from testkit.fuzz import KINDS, rand_message
-from testkit.services import feature_style, running
+from testkit.services import feature_style
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -41,9 +41,9 @@ VALID_UPDATE_KIND = KINDS - 1
 
 
 @pytest.fixture(scope="module")
-def service():
-    with running(2, VOLUME, 16) as svc:
-        yield svc
+def service(p2_service):
+    """The folder's P = 2 service (conftest.py); the fuzz sets its own style and view."""
+    return p2_service
 
 
 def predict(frames: list[bytes]):

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from testkit import wait_until
-from testkit.services import feature_style, running
+from testkit.services import feature_style
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -27,10 +27,11 @@ RSS_BOUND_BYTES = 12 << 20
 
 
 @pytest.fixture(scope="module")
-def service():
-    with running(2, VOLUME, 16) as svc:
-        with_client(svc, lambda c: c.set_style(feature_style(c.hello()["volume"]["value_range"])))
-        yield svc
+def service(p2_service):
+    """The folder's P = 2 service (conftest.py) with this module's style."""
+    svc = p2_service
+    with_client(svc, lambda c: c.set_style(feature_style(c.hello()["volume"]["value_range"])))
+    return svc
 
 
 def with_client(svc, fn, timeout=60.0):
@@ -76,6 +77,7 @@ def test_subscriber_that_never_reads_cannot_stall_others(service):
             base = c.set_view({"eye": [0.5, 0.8, 3.0], "size": [256, 256]})["view"]
             stalled.send_multipart(P.make_request(P.SUBSCRIBE, 1, encoding="raw"))
             assert wait_until(lambda: c.stats()["subscribers"] == 1, 10)
+            dropped0 = c.stats()["dropped"]  # the service is shared: count this test's drops
             for i in range(30):  # warm-up: the stalled peer's buffers fill
                 c.patch_view({"eye": orbit_eye(base, 0.02 * i)})
                 c.frame("raw")
@@ -92,9 +94,9 @@ def test_subscriber_that_never_reads_cannot_stall_others(service):
         ctx.term()
     print(
         f"stalled subscriber: host RSS {rss0 / 1e6:.1f} -> {rss1 / 1e6:.1f} MB, "
-        f"dropped {stats['dropped']} frames"
+        f"dropped {stats['dropped'] - dropped0} frames"
     )
-    assert stats["dropped"] >= 60, stats["dropped"]
+    assert stats["dropped"] - dropped0 >= 60, (stats["dropped"], dropped0)
     assert stats["queued_bytes"] < 4 * 256 * 256 * 3
     assert rss1 - rss0 < RSS_BOUND_BYTES
 

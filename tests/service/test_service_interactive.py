@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from testkit.services import feature_style, render_offline, running
+from testkit.services import feature_style, render_offline
 
 pytestmark = [pytest.mark.mpi, pytest.mark.gl, pytest.mark.slow, pytest.mark.timeout(300)]
 
@@ -27,18 +27,19 @@ VIEW = {"eye": [1.7, 1.2, 2.1], "size": list(SIZE)}
 
 
 @pytest.fixture(scope="module")
-def served(npr_cache):
+def served(p2_service):
+    """The folder's service (conftest.py: this VOLUME, BRICK and WORKERS, --interactive-fps 15)."""
     from cluster.client import Client
     from cluster.volume import resolve
 
-    with running(WORKERS, VOLUME, BRICK, extra=["--interactive-fps", "15"]) as svc:
-        path = resolve(VOLUME, WORKERS, BRICK, progress=False)
-        with Client(svc.address, timeout=60) as client:
-            hello = client.hello()
-            style = feature_style(hello["volume"]["value_range"])
-            style["passes"] = 3
-            client.set_style(style)
-            yield {"client": client, "path": path, "style": client.hello()["style"], "svc": svc}
+    svc = p2_service
+    path = resolve(VOLUME, WORKERS, BRICK, progress=False)
+    with Client(svc.address, timeout=60) as client:
+        hello = client.hello()
+        style = feature_style(hello["volume"]["value_range"])
+        style["passes"] = 3
+        client.set_style(style)
+        yield {"client": client, "path": path, "style": client.hello()["style"], "svc": svc}
 
 
 def reference_draft(path, view_doc, style_doc, quality):
