@@ -81,15 +81,29 @@ def renderer_modules(modules: list[str]) -> list[str]:
     return [m for m in modules if any(m == f or m.startswith(f + ".") for f in FORBIDDEN)]
 
 
+@pytest.fixture(scope="module")
+def prep_records(tmp_path_factory):
+    """``records(ranks)``: the records of one ``prep --workers 2`` (the default 256^3
+    bricks) alone or under ``mpiexec -n ranks``, run once for both checks below."""
+    done: dict[int, list[dict]] = {}
+
+    def records(ranks: int) -> list[dict]:
+        if ranks not in done:
+            done[ranks] = probe(tmp_path_factory.mktemp(f"prep-{ranks}"), ranks, "--workers", "2")
+        return done[ranks]
+
+    return records
+
+
 @pytest.mark.parametrize("ranks", [0, 2])
-def test_prep_imports_no_renderer(tmp_path, ranks):
-    for record in probe(tmp_path, ranks, "--workers", "2", "--brick", "64"):
+def test_prep_imports_no_renderer(prep_records, ranks):
+    for record in prep_records(ranks):
         assert "cluster.volume.fileformat" in record["modules"]  # the probe saw the prep
         assert renderer_modules(record["modules"]) == []
 
 
 @pytest.mark.parametrize("ranks", [0, 2])
-def test_prep_peak_memory_per_rank(tmp_path, ranks):
+def test_prep_peak_memory_per_rank(prep_records, ranks):
     # The default brick (256^3); rank 0 of two writes its brick and then the other's.
-    for record in probe(tmp_path, ranks, "--workers", "2"):
+    for record in prep_records(ranks):
         assert record["peak_mb"] <= PEAK_MB, record["peak_mb"]
