@@ -387,6 +387,9 @@ def test_another_clients_style_reaches_the_page_as_state_and_a_frame(gateway, mo
         return stats()
 
     monkeypatch.setattr(gateway.host.service, "stats", counted_stats)
+    # The page's session polls every 0.1 s instead of every second: the same
+    # polls are waited for, ten times sooner.
+    monkeypatch.setattr(cluster.web.session, "POLL_S", 0.1)
 
     async def go():
         origin = f"http://127.0.0.1:{gateway.port}"
