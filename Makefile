@@ -18,11 +18,12 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # Debian packages the tests use (Chromium for the browser tests, shellcheck
-# for deploy scripts, EGL + Mesa llvmpipe for headless GL). Installed with
-# apt-get when missing and we are root.
+# for deploy scripts, Slurm and munge for deploy/slurm.sh on a local
+# controller, EGL + Mesa llvmpipe for headless GL). Installed with apt-get
+# when missing and we are root.
 GL_DEBS := libegl1 libegl-mesa0 libgl1-mesa-dri
 debian-deps:
-	@bash tools/debian-deps.sh chromium shellcheck nodejs $(GL_DEBS)
+	@bash tools/debian-deps.sh chromium shellcheck nodejs slurm-wlm munge $(GL_DEBS)
 
 gl-deps:
 	@bash tools/debian-deps.sh $(GL_DEBS)

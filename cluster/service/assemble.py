@@ -105,6 +105,13 @@ def serve(opts: ServeOptions) -> int:
     world = MPI.COMM_WORLD
     rank, size = world.Get_rank(), world.Get_size()
     if size < 2:
+        tasks = os.environ.get("SLURM_STEP_NUM_TASKS", "")
+        if tasks.isdigit() and int(tasks) > 1:
+            # srun's MPI plugin "none": every task is an MPI world of its own.
+            raise UserError(
+                f"srun started {tasks} tasks but MPI sees 1: srun needs --mpi=pmi2 "
+                "(or SLURM_MPI_TYPE=pmi2) for this MPI; deploy/slurm.sh passes it"
+            )
         raise UserError(
             "serve needs at least 2 MPI ranks (rank 0 = host, 1..P = workers): "
             "run it as mpiexec -n P+1 npr-cluster serve ..., or use npr-cluster launch"
