@@ -189,9 +189,10 @@ def test_worker_failure_reaches_clients_and_stops(host):
         c.hello()
         host.workers.error = "worker rank 2: RuntimeError: boom"
         with pytest.raises(ClientError) as info:
-            c.stats()
-            time.sleep(1)
-            c.stats()
+            deadline = time.monotonic() + 5
+            while time.monotonic() < deadline:  # until the host has seen the failure
+                c.stats()
+                time.sleep(0.02)
         assert info.value.code == P.E_WORKER and "boom" in str(info.value)
     assert exit_status(host) == 1 and host.workers.shutdown_status == 1
 
