@@ -1,4 +1,5 @@
-"""``npr-cluster prep INPUT -o OUT.h5 --workers P [--brick 256|native|auto] [--dataset NAME]``."""
+"""``npr-cluster prep INPUT -o OUT.h5 --workers P [--bricks L] [--brick 256|native|auto]
+[--dataset NAME]``."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import argparse
 import os
 import sys
 
-from cluster.errors import check_writable
+from cluster.errors import UserError, check_writable
 from cluster.volume.bricksize import (
     DEFAULT_MEMORY,
     BrickSpec,
@@ -31,7 +32,17 @@ HELP = "prepare a volume (HDF5, NRRD, raw+JSON, NIfTI, TIFF, zarr, DICOM, builti
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="INPUT", help="volume file or builtin:phantom[@N]")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.h5", help="prepared file")
-    parser.add_argument("--workers", type=int, required=True, metavar="P", help="bricks (>= 1)")
+    parser.add_argument(
+        "--workers", type=int, required=True, metavar="P", help="workers to serve it (>= 1)"
+    )
+    parser.add_argument(
+        "--bricks",
+        type=int,
+        default=None,
+        metavar="L",
+        help="k-d leaves (default: P; L >= P): serve then gives each worker the bricks of "
+        "one subtree (docs/compositing.md#bricks-per-worker)",
+    )
     add_brick_arguments(parser)
     add_source_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -76,6 +87,26 @@ def add_source_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def bricks_of(workers: int, bricks: int | None) -> int:
+    """The brick count ``--bricks`` asks for (default ``--workers``); UserError below it."""
+    if bricks is None:
+        return workers
+    if bricks < workers:
+        raise UserError(
+            f"--bricks {bricks} is fewer than --workers {workers}: every worker needs a brick"
+        )
+    return bricks
+
+
+def refuse_series(args: argparse.Namespace) -> None:
+    """``--bricks`` above ``--workers`` is for a 3-D volume (UserError for a time series)."""
+    if open_series(args.input, args.dataset, args.level) is not None:
+        raise UserError(
+            f"--bricks {args.workers} with --workers {args.split_for}: a time series is "
+            "served with one brick per worker (leave --bricks out)"
+        )
+
+
 def under_mpiexec() -> bool:
     """True when started by mpiexec with more than one rank (MPICH / Open MPI variables)."""
     for name in ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE"):
@@ -88,6 +119,10 @@ def under_mpiexec() -> bool:
 def run(args: argparse.Namespace) -> int:
     args.brick = brick_size(args.brick, args.memory_per_worker)
     check_params(args.workers, args.brick)
+    # Several bricks per worker: B leaves, the tree cut for P workers (kdtree.kd_split).
+    args.split_for, args.workers = args.workers, bricks_of(args.workers, args.bricks)
+    if args.workers > args.split_for:
+        refuse_series(args)
     if under_mpiexec():
         # deferred: cluster.service.mpi_prep imports mpi4py, which initialises
         # MPI; only a prep started under mpiexec may do that.
@@ -108,8 +143,12 @@ def run(args: argparse.Namespace) -> int:
     )
     if progress and not reads_partially(volume):
         print(f"{args.input}: this format is read whole (no partial reads)", file=sys.stderr)
-    split_texels(args.brick, volume.shape_zyx, volume.spacing_zyx, args.workers)  # fits?
-    path = prepare_file(volume, args.output, args.workers, args.brick, progress)
+    split_texels(  # fits?
+        args.brick, volume.shape_zyx, volume.spacing_zyx, args.workers, args.split_for
+    )
+    path = prepare_file(
+        volume, args.output, args.workers, args.brick, progress, split_for=args.split_for
+    )
     if progress:
         report_prepared(str(path))
     return 0

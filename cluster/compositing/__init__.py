@@ -22,7 +22,7 @@ See docs/compositing.md.
 
 from cluster.compositing.collect import gather
 from cluster.compositing.compose import STRATEGIES, compose
-from cluster.compositing.order import visibility_order
+from cluster.compositing.order import Assignment, assign_bricks, visibility_order
 from cluster.compositing.piece import Piece
 from cluster.compositing.regions import split_rect
 from cluster.compositing.serial import composite_serial
@@ -31,10 +31,12 @@ from cluster.compositing.waiting import wait_all
 
 __all__ = [
     "EMPTY_RECT",
+    "Assignment",
     "STRATEGIES",
     "Piece",
     "Rect",
     "SparseImage",
+    "assign_bricks",
     "compose",
     "composite_serial",
     "gather",

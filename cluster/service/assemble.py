@@ -77,9 +77,10 @@ def prepare_host(opts: ServeOptions, workers: int, status: StartupStatus) -> dic
         path = str(resolve(opts.volume, workers, brick, progress=False, report=status.preparing))
         with open_prepared(path) as prepared:
             meta = prepared.meta
-    if meta.workers != workers:
+    if meta.workers < workers:  # more bricks than workers: a subtree each
         raise UserError(
-            f"prepared file {path} has {meta.workers} bricks but {workers} workers are running"
+            f"prepared file {path} has {meta.workers} bricks, fewer than the "
+            f"{workers} workers running"
         )
     style = load_style(opts.style, meta)
     view = load_view(opts.view)

@@ -93,6 +93,7 @@ def _statistics(
     brick: BrickSpec,
     progress: bool,
     report: Report | None,
+    split_for: int | None = None,
 ) -> Any:
     """Every rank's share of the statistics, merged on rank 0; the meta on every rank."""
     from tqdm import tqdm
@@ -141,7 +142,7 @@ def _statistics(
 
     def finish(parts: list[SlabStats]) -> Any:
         vr, q, scale = finish_stats(volume, world, merged(parts), vrange)
-        return meta_from_stats(volume, workers, brick, vr, q, scale)
+        return meta_from_stats(volume, workers, brick, vr, q, scale, split_for)
 
     meta = agree(lambda: count_pass(volume, mine, world, vrange, step), finish)
     bar.close()
@@ -236,8 +237,11 @@ def prepare_parallel(
     skip_root: bool = False,
     opener: Callable[[], Any] | None = None,
     report: Report | None = None,
+    split_for: int | None = None,
 ) -> Path | None:
     """Prepare ``input_arg`` into ``output`` with every rank of ``comm``; rank 0 returns the path.
+
+    ``workers`` bricks, the k-d tree cut for ``split_for`` workers (default: one each).
 
     Raises :class:`UserError` on rank 0 (the one line to print) and
     :class:`RankFailed` on the others when any rank fails. ``skip_root``: rank 0
@@ -274,7 +278,7 @@ def prepare_parallel(
         raise RankFailed(verdict["error"])
 
     volume = guarded(opened["volume"])
-    meta = _statistics(comm, volume, workers, brick, progress, report)
+    meta = _statistics(comm, volume, workers, brick, progress, report, split_for)
     if rank == 0:
         return _write_bricks(comm, volume, meta, Path(output), progress, skip_root, report)
     _serve_bricks(comm, volume, meta, skip_root)
@@ -384,6 +388,7 @@ def main_prep(args: Any) -> int:
             dataset=args.dataset,
             level=args.level,
             progress=progress,
+            split_for=args.split_for,
         )
     except RankFailed as exc:
         return exc.exit_code  # rank 0 prints the cause

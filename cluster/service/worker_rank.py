@@ -1,6 +1,8 @@
-"""The worker loop (ranks 1..P): one brick, render, compose, gather, report.
+"""The worker loop (ranks 1..P): its bricks, render, compose, gather, report.
 
-Each worker opens only its own brick of the prepared file, builds palettes
+Each worker opens only its own bricks of the prepared file (one, or the
+leaves of one k-d subtree, composited locally first:
+cluster/service/worker_bricks.py), builds palettes
 from the validated view and style the host broadcasts, renders with the brick
 renderer :func:`cluster.node.create_renderer` picks for ``backend`` (GL, or
 the numba caster where GL is a software rasteriser), composites among the workers'
@@ -39,7 +41,6 @@ from mpi4py import MPI
 from cluster.compositing import SparseImage, compose, gather, visibility_order
 from cluster.errors import UserError
 from cluster.host.liveness import process_alive
-from cluster.node import create_renderer
 from cluster.protocol.quality import Quality
 from cluster.service.mpi import (
     CMD_FRAME,
@@ -54,10 +55,10 @@ from cluster.service.mpi import (
     send_object,
     wait_request,
 )
-from cluster.service.steps import DEFAULT_PREFETCH, StepWindow, UnreadableStep, slow_steps
+from cluster.service.steps import DEFAULT_PREFETCH, StepWindow, UnreadableStep
+from cluster.service.worker_bricks import create_renderers, load_bricks
 from cluster.style import Camera, Style, View
 from cluster.style.sampling import frame_inputs, reduced_size
-from cluster.volume import is_prepared_series, open_prepared
 
 #: Failure injection for tests: the worker of world rank NPR_CLUSTER_FAIL_RANK
 #: (default 1) raises while rendering frame number NPR_CLUSTER_FAIL_AFTER + 1.
@@ -117,18 +118,6 @@ def _fail_after() -> tuple[int | None, int]:
     return (int(raw) if raw else None), rank
 
 
-def _load_brick(path: str, index: int, prefetch: int) -> tuple[Any, Any, StepWindow | None]:
-    """``(meta, brick, window)``: a time series' window (step 0 loaded) or None.
-
-    A damaged file raises a UserError naming file and brick.
-    """
-    if is_prepared_series(path):
-        window = StepWindow(path, index, prefetch, slow_steps())
-        return window.meta, window.get(0), window
-    with open_prepared(path) as prepared:
-        return prepared.meta, prepared.brick(index), None
-
-
 def run_worker(
     world: MPI.Comm,
     workers: MPI.Comm,
@@ -151,9 +140,11 @@ def run_worker(
     me = {"rank": rank, "host": socket.gethostname(), "pid": os.getpid()}
     try:
         send_object(world, {"stage": "loading"}, 0, TAG_STAGE)
-        meta, brick, window = _load_brick(path, rank - 1, prefetch)
+        meta, bricks, subtree, order_tree, window = load_bricks(
+            path, rank - 1, workers.Get_size(), prefetch
+        )
         send_object(world, {"stage": "compiling"}, 0, TAG_STAGE)
-        renderer = create_renderer(brick, meta, backend)
+        renderer = create_renderers(bricks, subtree, meta, backend)
         if window is not None:  # the next steps are read and packed ahead, in a thread
             window.prepare = renderer.prepare_step
     except BaseException as exc:  # noqa: BLE001 - reported to the host, which exits
@@ -165,7 +156,7 @@ def run_worker(
 
     try:
         with renderer:
-            return _loop(world, workers, renderer, meta, strategy, signals, window)
+            return _loop(world, workers, renderer, meta, order_tree, strategy, signals, window)
     except SystemExit:
         raise
     except BaseException as exc:  # noqa: BLE001 - the collectives are broken now
@@ -197,10 +188,12 @@ def _loop(
     workers: MPI.Comm,
     renderer: Any,
     meta: Any,
+    order_tree: Any,
     strategy: str,
     signals: _Signals,
     window: StepWindow | None = None,
 ) -> int:
+    """Frames until shutdown; ``order_tree`` orders the workers (their subtrees)."""
 
     rank = world.Get_rank()
     fail_after, fail_rank = _fail_after()
@@ -266,7 +259,7 @@ def _loop(
             image = SparseImage.empty((h, w))
         if camera is None:  # the same order on every rank, whatever failed here
             camera = Camera.from_view(view)
-        order = visibility_order(meta.tree, camera)
+        order = visibility_order(order_tree, camera)
         cstats: dict[str, Any] = {}
         piece = compose(workers, image, order, strategy, cstats)
         gstats: dict[str, Any] = {}

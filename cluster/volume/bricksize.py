@@ -250,13 +250,20 @@ def describe_bricks(meta: Any) -> str:
 
 
 def split_texels(
-    spec: BrickSpec, shape_zyx: Sequence[int], spacing_zyx: Sequence[float], workers: int
+    spec: BrickSpec,
+    shape_zyx: Sequence[int],
+    spacing_zyx: Sequence[float],
+    workers: int,
+    split_for: int | None = None,
 ) -> list[Texels]:
-    """Each brick's texels for the k-d split of a grid (refuses what the budget cannot hold)."""
+    """Each brick's texels for the k-d split of a grid (refuses what the budget cannot hold).
+
+    ``workers`` bricks, the tree cut for ``split_for`` workers (kd_split)."""
     _, boxes = kd_split(
         (int(shape_zyx[0]), int(shape_zyx[1]), int(shape_zyx[2])),
         (float(spacing_zyx[0]), float(spacing_zyx[1]), float(spacing_zyx[2])),
         workers,
+        split_for,
     )
     return brick_texels(spec, [[h - lo for lo, h in zip(a, b, strict=True)] for a, b in boxes])
 

@@ -134,8 +134,9 @@ def resolve(
 ) -> Path:
     """A prepared file for ``volume_arg`` with ``workers`` bricks.
 
-    A prepared file is returned as is when its worker count matches; otherwise
-    its original input is prepared again for the brick request the file was
+    A prepared file is returned as is when it has at least ``workers`` bricks
+    (each worker then holds one k-d subtree's bricks); with fewer, its
+    original input is prepared again for the brick request the file was
     made for (native stays native; ``brick`` is not used), when that input is
     still known (a built-in or an existing file), else UserError. Any other
     input is prepared into the cache (once; later calls return the cached
@@ -155,7 +156,7 @@ def resolve(
         if is_prepared(path):
             with open_prepared(path) as pf:
                 meta = pf.meta
-            if meta.workers == workers:
+            if meta.workers >= workers:  # several bricks per worker: as is
                 return path
             source = meta.source
             if is_builtin(source) or (source and Path(source).exists()):
@@ -218,9 +219,11 @@ def resolve_series(
         with open_prepared_series(volume_arg) as ps:
             have = ps.meta.workers
         if have != workers:
+            several = ": a series is served with one brick per worker" if have > workers else ""
             raise UserError(
                 f"prepared series '{volume_arg}' has {have} bricks but {workers} workers were "
-                f"asked for (npr-cluster prep SOURCE -o FILE --workers {workers} prepares it again)"
+                f"asked for{several} (npr-cluster prep SOURCE -o FILE --workers {workers} "
+                "prepares it again)"
             )
         return Path(volume_arg)
     series = open_series(volume_arg, dataset)

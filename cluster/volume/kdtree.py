@@ -1,11 +1,17 @@
-"""World transform and the k-d split of a volume into one brick per worker.
+"""World transform and the k-d split of a volume into bricks (the tree's leaves).
 
-Split rule (documented in docs/format.md): a node holding P > 1 workers is cut
-across its longest *physical* axis (ties: x before y before z; an axis needs at
-least 2 voxels to be cut); the lower side gets ``floor(P / 2)`` workers and the
-upper side the rest, and the cut falls on the voxel boundary nearest to
-``lo + n * floor(P/2) / P``. Bricks are numbered in depth-first order, lower
-side first, so brick i is worker rank i + 1.
+Split rule (documented in docs/format.md): a node holding ``b > 1`` bricks is
+cut across its longest *physical* axis (ties: x before y before z; an axis
+needs at least 2 voxels to be cut). The tree is cut for ``P`` workers
+(``P <= b`` at the root; ``P = b`` unless ``prep --bricks`` asks for more
+leaves): a node of ``p > 1`` workers gives its lower side ``floor(p / 2)`` of
+them and ``round(b * floor(p / 2) / p)`` of its bricks (at least one per
+worker on each side); a node of one worker halves its bricks, the lower side
+getting ``floor(b / 2)``. The cut falls on the voxel boundary nearest to
+``lo + n * b_lower / b``. With one brick per worker that is ``floor(P / 2)``
+workers below the cut at ``lo + n * floor(P/2) / P``. Bricks are numbered in
+depth-first order, lower side first, so with one brick per worker brick i is
+worker rank i + 1 (several per worker: cluster.compositing.assign_bricks).
 """
 
 from __future__ import annotations
@@ -68,17 +74,37 @@ class World:
         )
 
 
+def _lower_share(bricks: int, workers: int) -> tuple[int, int]:
+    """``(bricks, workers)`` of a node's lower side (module docstring)."""
+    if workers == 1:
+        return bricks // 2, 1
+    left_p = workers // 2
+    left_b = int(np.floor(bricks * left_p / workers + 0.5))
+    return min(max(left_b, left_p), bricks - (workers - left_p)), left_p
+
+
 def kd_split(
-    shape_zyx: tuple[int, int, int], spacing_zyx: tuple[float, float, float], workers: int
+    shape_zyx: tuple[int, int, int],
+    spacing_zyx: tuple[float, float, float],
+    workers: int,
+    split_for: int | None = None,
 ) -> tuple[dict[str, Any], list[tuple[tuple[int, int, int], tuple[int, int, int]]]]:
-    """Split into ``workers`` bricks; returns the tree and each brick's voxel range (zyx)."""
+    """Split into ``workers`` bricks; returns the tree and each brick's voxel range (zyx).
+
+    ``split_for``: the worker count the tree is cut for (default: ``workers``,
+    one brick each; at most ``workers``), so that each of them holds one
+    subtree of about ``workers / split_for`` bricks.
+    """
     if workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
+    plan = workers if split_for is None else split_for
+    if not 1 <= plan <= workers:
+        raise UserError(f"--bricks {workers} is fewer than --workers {plan}")
     world = World(tuple(shape_zyx), tuple(spacing_zyx))  # type: ignore[arg-type]
     boxes: list[tuple[tuple[int, int, int], tuple[int, int, int]]] = []
 
-    def split(lo: list[int], hi: list[int], p: int) -> dict[str, Any]:
-        if p == 1:
+    def split(lo: list[int], hi: list[int], b: int, p: int) -> dict[str, Any]:
+        if b == 1:
             boxes.append((tuple(lo), tuple(hi)))  # type: ignore[arg-type]
             return {"brick": len(boxes) - 1}
         n_xyz = [hi[2 - a] - lo[2 - a] for a in range(3)]
@@ -91,19 +117,19 @@ def kd_split(
             )
         axis = order[0]
         zyx = 2 - axis
-        left_p = p // 2
+        left_b, left_p = _lower_share(b, p)
         n = n_xyz[axis]
-        cut = lo[zyx] + int(np.floor(n * left_p / p + 0.5))
+        cut = lo[zyx] + int(np.floor(n * left_b / b + 0.5))
         cut = min(max(cut, lo[zyx] + 1), hi[zyx] - 1)
         hi_left = list(hi)
         hi_left[zyx] = cut
         lo_right = list(lo)
         lo_right[zyx] = cut
-        left = split(lo, hi_left, left_p)
-        right = split(lo_right, hi, p - left_p)
+        left = split(lo, hi_left, left_b, left_p)
+        right = split(lo_right, hi, b - left_b, p - left_p if p > 1 else 1)
         return {"axis": axis, "pos": world.boundary(axis, cut), "left": left, "right": right}
 
-    tree = split([0, 0, 0], list(shape_zyx), workers)
+    tree = split([0, 0, 0], list(shape_zyx), workers, plan)
     return tree, boxes
 
 

@@ -164,15 +164,18 @@ def meta_from_stats(
     vrange: tuple[float, float],
     q: dict[str, Any],
     scale: float,
+    split_for: int | None = None,
 ) -> VolumeMeta:
     """The meta from the whole-volume statistics (``volume.data`` is not read).
 
     ``brick``: texels per axis, or a :class:`BrickSize` (each brick's texels in
-    its record's ``texels_zyx``, see cluster.volume.bricksize).
+    its record's ``texels_zyx``, see cluster.volume.bricksize). ``workers``
+    bricks, the k-d tree cut for ``split_for`` workers (default: one brick each;
+    cluster.volume.kdtree).
     """
     shape = volume.shape_zyx
     world = World(shape, tuple(float(s) for s in volume.spacing_zyx))  # type: ignore[arg-type]
-    tree, boxes = kd_split(shape, world.spacing_zyx, workers)
+    tree, boxes = kd_split(shape, world.spacing_zyx, workers, split_for)
     extents = [[h - lo for lo, h in zip(vlo, vhi, strict=True)] for vlo, vhi in boxes]
     texels = brick_texels(brick, extents)
     spec = requested(brick)  # N as a plain int; native and auto with their budget

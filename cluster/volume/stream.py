@@ -280,10 +280,11 @@ def stream_meta(
     brick: BrickSpec,
     progress: bool = False,
     tick: Tick | None = None,
+    split_for: int | None = None,
 ) -> VolumeMeta:
     """:func:`cluster.volume.prepare.build_meta`, reading one slab at a time.
 
-    ``tick(done, total)`` after each slab read.
+    ``tick(done, total)`` after each slab read; ``split_for``: meta_from_stats'.
     """
     from tqdm import tqdm
 
@@ -315,7 +316,7 @@ def stream_meta(
     merged = count_pass(volume, slabs, world, vrange, step)
     bar.close()
     vrange, q, scale = finish_stats(volume, world, merged, vrange)
-    return meta_from_stats(volume, workers, brick, vrange, q, scale)
+    return meta_from_stats(volume, workers, brick, vrange, q, scale, split_for)
 
 
 #: Share of a preparation's progress given to the statistics (the bricks get the rest).
@@ -344,15 +345,18 @@ def prepare_stream(
     brick: BrickSpec = 256,
     progress: bool = True,
     report: Report | None = None,
+    split_for: int | None = None,
 ) -> Path:
     """Prepare ``volume`` into ``path`` out of core (same bytes as the in-memory prep).
 
-    ``report(fraction, message)`` hears the progress (statistics, then bricks).
+    ``report(fraction, message)`` hears the progress (statistics, then bricks);
+    ``workers`` bricks, the k-d tree cut for ``split_for`` workers (default:
+    one brick each).
     """
     check_writable(path)
     volume = guarded(volume)
     stats_tick, bricks_tick = phase_ticks(report)
-    meta = stream_meta(volume, workers, brick, progress, stats_tick)
+    meta = stream_meta(volume, workers, brick, progress, stats_tick, split_for)
     bricks = iter_bricks(volume, meta, progress, slab_texels=STREAM_SLAB_TEXELS, tick=bricks_tick)
     return write_bricks(path, meta, bricks)
 
@@ -364,10 +368,11 @@ def prepare_file(
     brick: BrickSpec = 256,
     progress: bool = True,
     report: Report | None = None,
+    split_for: int | None = None,
 ) -> Path:
     """Prepare ``volume`` straight into ``path``, holding one brick in memory at a time.
 
     Out of core when ``volume.data`` is on disk (``load(..., lazy=True)``): see
     :func:`prepare_stream` (the same bytes either way).
     """
-    return prepare_stream(volume, path, workers, brick, progress, report)
+    return prepare_stream(volume, path, workers, brick, progress, report, split_for)
