@@ -1,8 +1,8 @@
 """Time series: reading, rendering and playing a 64-step series on P = 2 workers, 512^2.
 
 One run on ``builtin:series@256:64`` (quick: ``builtin:series@32:6`` at 64^2),
-prepared with ``npr-cluster prep SOURCE --workers 2`` into a scratch folder
-(quick: ``--brick native``):
+prepared with ``npr-cluster prep SOURCE --workers 2 --brick native`` (full
+resolution: each worker's brick is its half of the grid) into a scratch folder:
 
 - **Bytes per step**: the per-step brick datasets' stored (compressed) bytes
   over the steps, beside the whole file's.
@@ -94,7 +94,7 @@ def prepare(source: str, folder: Path, quick: bool) -> dict[str, Any]:
     """``npr-cluster prep SOURCE --workers P`` into ``folder``; its time and sizes."""
     path = folder / "series.h5"
     cmd = [sys.executable, "-m", "cluster.cli", "prep", source, "--workers", str(WORKERS)]
-    cmd += ["-o", str(path), "--quiet", *(["--brick", "native"] if quick else [])]
+    cmd += ["-o", str(path), "--quiet", "--brick", "native"]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     seconds = time.perf_counter() - t0

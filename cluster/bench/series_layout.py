@@ -7,8 +7,9 @@ prints two tables (the numbers of docs/format.md, "Prepared time series"):
   shared Lloyd-Max table against the step's own table, and the share of
   |grad| samples above the shared magnitude scale (clipped to byte 255)
   against the 0.1 % a step's own scale clips by design;
-- per layout candidate (h5py's built-in filters: none, lzf, gzip level 1; one
-  step per chunk, whole bricks or 32-row chunks): bytes per step on disk and
+- per layout candidate (h5py's built-in filters: none, lzf, gzip level 1,
+  and hdf5plugin's Blosc with LZ4; one step per chunk, whole bricks or
+  32-row chunks): bytes per step on disk and
   the time to read and decode one step of one brick (best of several reads).
 """
 
@@ -24,7 +25,7 @@ import numpy as np
 from cluster.volume.kdtree import World
 from cluster.volume.quantize import mse
 from cluster.volume.series import VolumeSeries
-from cluster.volume.series_file import Layout, open_prepared_series
+from cluster.volume.series_file import BLOSC_LZ4, Layout, open_prepared_series
 from cluster.volume.series_prep import prepare_series, sample_steps, series_stats
 from cluster.volume.seriesreaders import open_series
 from cluster.volume.stream import count_pass, finish_stats, slab_ranges
@@ -35,6 +36,7 @@ CANDIDATES = {
     "lzf, 32 rows": Layout("lzf", 32),
     "gzip 1, whole brick": Layout("gzip", 1 << 30, 1),
     "gzip 1, 32 rows": Layout("gzip", 32, 1),
+    "blosc lz4 5, 32 rows": Layout(BLOSC_LZ4, 32, 5),
 }
 
 

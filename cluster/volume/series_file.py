@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import h5py
+import hdf5plugin  # registers the Blosc filter with HDF5 (reading and writing)
 import numpy as np
 
 from cluster.errors import UserError
@@ -34,8 +36,9 @@ from .types import Brick, VolumeMeta
 
 #: Per-step brick texels: the filter and the texel rows per chunk (one step per
 #: chunk); chosen by measurement (docs/format.md, "Prepared time series").
-SERIES_COMPRESSION: str | None = "gzip"
-SERIES_COMPRESSION_LEVEL: int | None = 1
+BLOSC_LZ4 = "blosc-lz4"
+SERIES_COMPRESSION: str | None = BLOSC_LZ4
+SERIES_COMPRESSION_LEVEL: int | None = 5
 SERIES_CHUNK_ROWS = 32
 _BLOCKS = ("block_min", "block_max")
 _GEOMETRY = ("origin_xyz", "step_xyz", "lo_xyz", "hi_xyz")
@@ -55,7 +58,18 @@ class Layout:
 
     compression: str | None = SERIES_COMPRESSION
     chunk_rows: int = SERIES_CHUNK_ROWS
-    level: int | None = SERIES_COMPRESSION_LEVEL  # gzip's level (other filters: unused)
+    level: int | None = SERIES_COMPRESSION_LEVEL  # gzip's and Blosc's level
+
+    def filter_options(self) -> dict[str, Any]:
+        """The ``create_dataset`` keywords of this compression."""
+        if self.compression == BLOSC_LZ4:  # Blosc's LZ4, no shuffle (bytes: nothing to shuffle)
+            level = 5 if self.level is None else self.level
+            blosc = hdf5plugin.Blosc(cname="lz4", clevel=level, shuffle=hdf5plugin.Blosc.NOSHUFFLE)
+            return dict(blosc)
+        opts: dict[str, Any] = {"compression": self.compression}
+        if self.compression == "gzip" and self.level is not None:
+            opts["compression_opts"] = self.level
+        return opts
 
 
 def _create(fh: Any, brick: Brick, steps: int, layout: Layout) -> None:
@@ -63,9 +77,7 @@ def _create(fh: Any, brick: Brick, steps: int, layout: Layout) -> None:
     for key in _BRICK_VOLUMES:
         shape = getattr(brick, key).shape
         chunks = (1, min(shape[0], layout.chunk_rows), *shape[1:])
-        opts: dict[str, Any] = {"compression": layout.compression}
-        if layout.compression == "gzip" and layout.level is not None:
-            opts["compression_opts"] = layout.level
+        opts = layout.filter_options()
         group.create_dataset(key, (steps, *shape), np.uint8, chunks=chunks, **opts)
     for key in _BLOCKS:
         shape = getattr(brick, key).shape
@@ -135,6 +147,10 @@ def write_series(
     return path
 
 
+def _nfilters(dset: Any) -> int:
+    return int(dset.id.get_create_plist().get_nfilters())
+
+
 def read_step(dset: Any, t: int) -> np.ndarray:
     """Step ``t`` of a ``(steps, ...)`` uint8 dataset, as ``dset[t]`` gives.
 
@@ -145,8 +161,9 @@ def read_step(dset: Any, t: int) -> np.ndarray:
     layout reads through HDF5.
     """
     chunks = dset.chunks
-    plain = dset.compression in (None, "gzip") and not (dset.shuffle or dset.fletcher32)
-    if chunks is None or chunks[0] != 1 or not plain or dset.scaleoffset is not None:
+    filters = [dset.id.get_create_plist().get_filter(i)[0] for i in range(_nfilters(dset))]
+    gzip = filters == [h5py.h5z.FILTER_DEFLATE]
+    if chunks is None or chunks[0] != 1 or not (gzip or not filters):
         return np.asarray(dset[t])
     shape = dset.shape[1:]
     out = np.empty(shape, dset.dtype)
@@ -157,7 +174,7 @@ def read_step(dset: Any, t: int) -> np.ndarray:
         mask, raw = dset.id.read_direct_chunk(offset)
         if mask != 0:  # a filter was skipped for this chunk: let HDF5 read it
             return np.asarray(dset[t])
-        data = zlib.decompress(raw) if dset.compression == "gzip" else raw
+        data = zlib.decompress(raw) if gzip else raw
         if len(data) != per_chunk:
             raise OSError(f"chunk at {offset} holds {len(data)} bytes, expected {per_chunk}")
         block = np.frombuffer(data, dset.dtype).reshape(chunks[1:])

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import h5py
+import hdf5plugin
 import numpy as np
 import pytest
 
@@ -20,8 +21,9 @@ from cluster.volume import open_prepared, open_series, resolve
 from cluster.volume.fileformat import SERIES_KIND, write_bricks
 from cluster.volume.prepare import build_meta, iter_bricks
 from cluster.volume.series import VolumeSeries, default_times
-from cluster.volume.series_file import Layout, open_prepared_series
+from cluster.volume.series_file import BLOSC_LZ4, Layout, open_prepared_series
 from cluster.volume.series_prep import prepare_series, sample_steps
+from cluster.volume.seriesreaders import builtin_series
 from cluster.volume.types import FORMAT_VERSION
 from testkit import need
 
@@ -70,7 +72,12 @@ def test_prep_writes_one_file_for_the_whole_series(tmp_path):
         assert int(fh.attrs["format_version"]) != FORMAT_VERSION  # a 3-D reader refuses it
         scalar = fh["bricks/0/scalar"]
         assert scalar.shape == (12, 16, 16, 16) and scalar.chunks == (1, 16, 16, 16)
-        assert scalar.compression == "gzip" and scalar.compression_opts == 1
+        # Blosc's LZ4 (docs/format.md, "Compression, measured")
+        assert fh.attrs["compression"] == BLOSC_LZ4
+        filters = scalar.id.get_create_plist()
+        assert [filters.get_filter(i)[0] for i in range(filters.get_nfilters())] == [
+            hdf5plugin.BLOSC_ID
+        ]
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
@@ -278,3 +285,20 @@ def test_info_describes_a_prepared_series(tmp_path, capsys):
     assert main(["info", str(out)]) == 0
     text = capsys.readouterr().out
     assert "prepared time series of 12 steps" in text and "steps             12" in text
+
+
+@pytest.mark.parametrize(
+    "layout",
+    [Layout(None, 8), Layout("gzip", 8, 1), Layout("lzf", 8), Layout(BLOSC_LZ4, 8, 5)],
+    ids=["none", "gzip", "lzf", "blosc-lz4"],
+)
+def test_every_layout_reads_back_the_same_bricks(tmp_path, layout):
+    series = builtin_series("builtin:series@20:3")
+    ref = prepare_series(series, tmp_path / "ref.h5", 2, 16, progress=False)
+    out = prepare_series(series, tmp_path / "out.h5", 2, 16, progress=False, layout=layout)
+    with open_prepared_series(ref) as a, open_prepared_series(out) as b:
+        for t in range(3):
+            for k in range(2):
+                x, y = a.brick(k, t), b.brick(k, t)
+                for key in ("scalar", "direction", "magnitude", "block_min", "block_max"):
+                    np.testing.assert_array_equal(getattr(x, key), getattr(y, key))
