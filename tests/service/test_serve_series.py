@@ -66,16 +66,33 @@ def _serve(workers, source, log=None, env=None):
     return Service(workers, source, BRICK, log=log, env=env)
 
 
-@pytest.fixture(scope="module", params=[1, 2, 3, 4], ids=lambda p: f"P{p}")
-def served(request, source, npr_cache):
-    svc = _serve(request.param, source)
+def on_workers(*counts):
+    """Run a test against the services of these worker counts (one per count, module-wide)."""
+    return pytest.mark.parametrize("served", counts, indirect=True, ids=lambda p: f"P{p}")
+
+
+@pytest.fixture(scope="module")
+def served(request, source, npr_cache, tmp_path_factory):
+    """The service of P = request.param workers, its frame log, a client, the prepared path.
+
+    Reading step SLOW_STEP is slow (only the playing tests read it).
+    """
+    log = tmp_path_factory.mktemp(f"served-P{request.param}") / "frames.jsonl"
+    env = {"NPR_CLUSTER_SLOW_STEPS": f"{SLOW_STEP}:{SLOW_S}"}
+    svc = _serve(request.param, source, log=log, env=env)
     try:
         address = svc.wait_ready()
         path = resolve_series(source, request.param, BRICK, progress=False)
         with Client(address, timeout=60) as client:
             hello = client.hello()
             client.set_style(feature_style(hello["volume"]["value_range"]))
-            yield {"svc": svc, "client": client, "path": path, "hello": client.hello()}
+            yield {
+                "svc": svc,
+                "client": client,
+                "path": path,
+                "hello": client.hello(),
+                "log": log,
+            }
     finally:
         rc = svc.stop()
         assert rc == 0, f"service exited {rc}:\n{svc.output}"
@@ -87,6 +104,7 @@ def _offline_still(path, t, view, style):
     return to_rgb8(image, pal.background)
 
 
+@on_workers(1, 2, 3, 4)
 def test_hello_describes_the_series(served):
     volume = served["hello"]["volume"]
     assert volume["steps"] == STEPS and volume["times"] == [float(t) for t in range(STEPS)]
@@ -94,6 +112,7 @@ def test_hello_describes_the_series(served):
     assert served["hello"]["view"]["time"] == 0
 
 
+@on_workers(1, 2, 3, 4)
 def test_a_step_refines_to_render_time_of_that_step(served):
     client, style = served["client"], served["hello"]["style"]
     stills = []
@@ -109,6 +128,7 @@ def test_a_step_refines_to_render_time_of_that_step(served):
     assert np.abs(stills[0].astype(int) - stills[1].astype(int)).max() > 20
 
 
+@on_workers(1, 2, 3, 4)
 def test_a_step_outside_the_series_is_refused_and_the_state_kept(served):
     client = served["client"]
     before = client.hello()
@@ -133,44 +153,35 @@ def _pass(offline, style, view, render):
 
 
 @pytest.fixture(scope="module")
-def played(source, npr_cache, tmp_path_factory):
-    """P = 2 with a slow read of one step: a steps-mode play, then a realtime one."""
-    log = tmp_path_factory.mktemp("played") / "frames.jsonl"
-    env = {"NPR_CLUSTER_SLOW_STEPS": f"{SLOW_STEP}:{SLOW_S}"}
-    svc = _serve(2, source, log=log, env=env)
-    try:
-        address = svc.wait_ready()
-        path = resolve_series(source, 2, BRICK, progress=False)
-        with Client(address, timeout=60) as client:
-            client.set_style(feature_style(client.hello()["volume"]["value_range"]))
-            client.patch_view(VIEW)
-            client.frame("raw")  # the first still, before playing
-            client.subscribe("raw")
-            runs = {}
-            for mode in ("steps", "realtime"):
-                client.patch_view({"time": 0})
-                client.frame("raw")
-                seen = len(log.read_text().splitlines())
-                reply = client.request("play", playing=True, rate=8, mode=mode, loop=False)
-                assert reply["playback"]["playing"] is True
-                frames = []
-                deadline = time.monotonic() + 60
-                while time.monotonic() < deadline:
-                    frames.append(client.next_stream_frame())
-                    playback = client.stats()["playback"]
-                    if not playback["playing"] and frames[-1].header["step"] == STEPS - 1:
-                        if frames[-1].quality.final:
-                            break
-                records = [json.loads(x) for x in log.read_text().splitlines()[seen:]]
-                runs[mode] = {"frames": frames, "stats": playback, "log": records}
-            client.unsubscribe()
-            style = client.hello()["style"]
-            yield {"runs": runs, "path": path, "style": style}
-    finally:
-        rc = svc.stop()
-        assert rc == 0, f"service exited {rc}:\n{svc.output}"
+def played(served):
+    """The P = 2 service (a slow read of one step): a steps-mode play, then a realtime one."""
+    log, client, path = served["log"], served["client"], served["path"]
+    client.patch_view(VIEW)
+    client.frame("raw")  # the first still, before playing
+    client.subscribe("raw")
+    runs = {}
+    for mode in ("steps", "realtime"):
+        client.patch_view({"time": 0})
+        client.frame("raw")
+        seen = len(log.read_text().splitlines())
+        reply = client.request("play", playing=True, rate=8, mode=mode, loop=False)
+        assert reply["playback"]["playing"] is True
+        frames = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            frames.append(client.next_stream_frame())
+            playback = client.stats()["playback"]
+            if not playback["playing"] and frames[-1].header["step"] == STEPS - 1:
+                if frames[-1].quality.final:
+                    break
+        records = [json.loads(x) for x in log.read_text().splitlines()[seen:]]
+        runs[mode] = {"frames": frames, "stats": playback, "log": records}
+    client.unsubscribe()
+    style = client.hello()["style"]
+    return {"runs": runs, "path": path, "style": style}
 
 
+@on_workers(2)
 def test_steps_mode_shows_every_step_in_order_and_waits_for_a_slow_one(played):
     run = played["runs"]["steps"]
     logged = [r["step"] for r in run["log"] if "step" in r]
@@ -181,6 +192,7 @@ def test_steps_mode_shows_every_step_in_order_and_waits_for_a_slow_one(played):
     assert not run["stats"]["playing"]
 
 
+@on_workers(2)
 def test_realtime_mode_skips_the_slow_step_and_says_so(played):
     run = played["runs"]["realtime"]
     logged = [r["step"] for r in run["log"] if "step" in r]
@@ -189,6 +201,7 @@ def test_realtime_mode_skips_the_slow_step_and_says_so(played):
     assert logged[-1] == STEPS - 1
 
 
+@on_workers(2)
 def test_no_played_frame_mixes_steps(played):
     """Every pushed frame equals the offline pass of its own step at its own sampling."""
     checked = set()
