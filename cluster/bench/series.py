@@ -246,10 +246,17 @@ def _served_headlines(results: dict[str, Any], where: str) -> list[Headline]:
                 unit="steps/s",
                 baseline="min(read, served held)",
                 baseline_value=min(read, held),
-                bar=f">= {BAR_OVERLAP:g} x min ({floor:.1f}) and >= {BAR_STEPS_PER_S:g}",
-                passed=rate >= floor and rate >= BAR_STEPS_PER_S,
+                bar=f">= {BAR_OVERLAP:g} x min ({floor:.1f})",
+                passed=rate >= floor,
                 note=f"served held {held:.1f} frames/s, read {read:.1f} steps/s; "
                 f"host waited for {waited} steps",
+            ),
+            Headline(
+                name=f"playback rate, steps mode, drafts at {results['image']}^2, {at}",
+                value=rate,
+                unit="steps/s",
+                bar=f">= {BAR_STEPS_PER_S:g}",
+                passed=rate >= BAR_STEPS_PER_S,
             ),
             Headline(
                 name=f"steps shown in order of a {play['steps']}-step play, {at}",

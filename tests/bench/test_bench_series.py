@@ -112,8 +112,8 @@ def test_quick_suite_serves_plays_and_writes_json_plot_and_rows(tmp_path):
         )
         assert len(run["worker_peak_rss_bytes"]) == 2 and min(run["worker_peak_rss_bytes"]) > 0
     heads = doc["headlines"]
-    assert len(heads) == 3 + 4 * len(series.PREFETCH)
-    assert sum(h["bar"] != "" for h in heads) == 3 * len(series.PREFETCH)
+    assert len(heads) == 3 + 5 * len(series.PREFETCH)
+    assert sum(h["bar"] != "" for h in heads) == 4 * len(series.PREFETCH)
     assert (tmp_path / "series.png").stat().st_size > 1000
     readme = (tmp_path / "README.md").read_text().splitlines()
     assert len([row for row in readme if row.startswith("| series |")]) == len(heads)
