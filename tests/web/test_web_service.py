@@ -13,9 +13,12 @@ from pathlib import Path
 
 import pytest
 from test_web_browser import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
     SIL_WIDTH,
     PageDriver,
     check_status_draft_while_dragging_still_at_rest,
+    need_browser,
     open_page,
     wait_until,
 )
@@ -55,12 +58,15 @@ def gateway(service):
 
 
 @pytest.fixture(scope="module")
-def page(browser, gateway):
-    driver = open_page(browser, f"{gateway}&size={SIZE}")
-    driver.wait_frame(timeout_s=120)
-    driver.settle(timeout_s=120)
-    yield driver
-    driver.page.close()
+def page(gateway):
+    sync_playwright = need_browser()
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        driver = open_page(browser, f"{gateway}&size={SIZE}")
+        driver.wait_frame(timeout_s=120)
+        driver.settle(timeout_s=120)
+        yield driver
+        browser.close()
 
 
 def base(url: str) -> str:

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_web_browser import PageDriver
+from test_web_browser import CHROMIUM, CHROMIUM_ARGS, PageDriver, need_browser
 
 from cluster.service.job import STARTING, ServiceJob
 from cluster.service.launch import concrete_bind
@@ -30,21 +30,23 @@ TOKEN = "startup-test-token"
 BUSY = "['preparing', 'loading', 'compiling'].includes"
 
 
-def test_the_page_shows_the_start_up_then_the_first_frame(browser, tmp_path):
+def test_the_page_shows_the_start_up_then_the_first_frame(tmp_path):
     if not MPIEXEC.is_file():
         need("mpi", "no mpiexec beside this Python")
+    sync_playwright = need_browser()
     cache = tmp_path / "cache"  # empty: the service must prepare the volume
     address = concrete_bind("tcp://127.0.0.1:0")
     cfg = GatewayConfig(connect=address, port=0, token=TOKEN)
-    with BackgroundGateway(cfg) as gw:
-        page = browser.new_page(viewport={"width": 1280, "height": 900})  # blank until the URL
-        driver = PageDriver(page)
+    with sync_playwright() as p, BackgroundGateway(cfg) as gw:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
         svc = ServiceJob(
             "builtin:phantom@96", 2, "--brick", "32", bind=address, threads=1,
             env={"NPR_CLUSTER_CACHE": str(cache)},
         )  # fmt: skip
         try:
             svc.wait_for(STARTING, 60)
+            page = browser.new_page(viewport={"width": 1280, "height": 900})
+            driver = PageDriver(page)
             t0 = time.monotonic()
             page.goto(gw.url + "&size=128x128")
             page.wait_for_function(
@@ -68,7 +70,7 @@ def test_the_page_shows_the_start_up_then_the_first_frame(browser, tmp_path):
             states = page.evaluate("__npr.progressStates")
             print(f"first frame {time.monotonic() - t0:.1f} s after load; states shown {states}")
         finally:
-            page.close()
+            browser.close()
             rc = svc.stop()
     assert rc == 0, svc.tail()
     assert [e.what.split(" ")[0] for e in entries(cache)] == ["builtin:phantom@96"]

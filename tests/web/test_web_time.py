@@ -9,7 +9,14 @@ from __future__ import annotations
 import json
 
 import pytest
-from test_web_browser import PageDriver, open_page, wait_until
+from test_web_browser import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    PageDriver,
+    need_browser,
+    open_page,
+    wait_until,
+)
 
 from cluster.client import Client
 from cluster.service.local import LocalService
@@ -19,6 +26,15 @@ TOKEN = "time-test-token"
 STEPS = 12
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_playwright = need_browser()
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield b
+        b.close()
 
 
 def _gateway(steps: int):
