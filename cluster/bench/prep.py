@@ -51,7 +51,8 @@ def run(
     result["loadavg_before"] = list(load_before)
     result["loadavg_after"] = list(os.getloadavg())
     if out_of_core:
-        result["out_of_core"] = prep_ooc.run(quick=quick, workers=workers)
+        # (quick: 2 workers, so the smoke run starts 3 ranks rather than 9)
+        result["out_of_core"] = prep_ooc.run(quick=quick, workers=2 if quick else workers)
     return result
 
 
