@@ -116,10 +116,12 @@ __all__ = [
 ]
 
 
-def valid(path: Path, workers: int) -> bool:
+def valid(path: Path, workers: int, series: bool = False) -> bool:
+    """Whether ``path`` opens as a prepared file (``series``: a prepared series) of
+    ``workers`` bricks."""
     try:
-        with open_prepared(path) as pf:
-            return pf.meta.workers == workers
+        with (open_prepared_series if series else open_prepared)(path) as pf:
+            return bool(pf.meta.workers == workers)
     except UserError:
         return False
 
@@ -190,14 +192,6 @@ def used(target: Path, workers: int) -> bool:
     return False
 
 
-def _valid_series(path: Path, workers: int) -> bool:
-    try:
-        with open_prepared_series(path) as ps:
-            return ps.meta.workers == workers
-    except UserError:
-        return False
-
-
 def resolve_series(
     volume_arg: str | Path,
     workers: int,
@@ -236,11 +230,11 @@ def resolve_series(
         )
     check_params(workers, brick)
     target = cache_path(volume_arg, workers, brick, dataset)
-    if target.is_file() and _valid_series(target, workers):
+    if target.is_file() and valid(target, workers, series=True):
         touch(target)
         return target
     with lock(target):
-        if not (target.is_file() and _valid_series(target, workers)):
+        if not (target.is_file() and valid(target, workers, series=True)):
             if report is not None:
                 report(None, f"preparing the {series.steps} steps of {volume_arg}")
             prepare_series(series, target, workers, brick, progress, report)

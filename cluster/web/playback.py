@@ -26,12 +26,12 @@ pause, the end of a series played without loop), from the session's
 from __future__ import annotations
 
 import asyncio
-import contextlib
 from collections.abc import Awaitable, Callable
 from typing import Any
 
 from cluster.protocol.playback import PLAY
 from cluster.web.hostlink import HostError, HostLink
+from cluster.web.tasks import PageTasks
 
 #: The fields of the host's playback map that the page's controls show
 #: (the counters change with every step and are left to ``stats``).
@@ -72,23 +72,17 @@ class PagePlayback:
         self.send_json = send_json
         self.lock = lock
         self.note_version = note_version  # the session's: (version, own=...)
-        self._tasks: set[asyncio.Task[None]] = set()
+        self._tasks = PageTasks()
         self._sent: dict[str, Any] | None = None  # controls of the last playback sent
         self.steps = 1  # of the served volume (1: a 3-D volume)
         self._step: Any = None  # the step of the newest state version seen
 
     def start(self, msg: dict[str, Any]) -> None:
         """Send one checked page ``play`` message to the host; the reply goes to the page."""
-        task = asyncio.get_running_loop().create_task(self._run(msg["play"]))
-        self._tasks.add(task)
-        task.add_done_callback(self._tasks.discard)
+        self._tasks.start(self._run(msg["play"]))
 
     async def close(self) -> None:
-        for task in list(self._tasks):
-            task.cancel()
-        for task in list(self._tasks):
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+        await self._tasks.close()
 
     def seen(self, hello: dict[str, Any]) -> None:
         """The page has the hello's playback state already; the volume's step count."""

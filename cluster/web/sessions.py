@@ -21,8 +21,6 @@ Captures run beside the page's inputs, never through the coalescing queue.
 
 from __future__ import annotations
 
-import asyncio
-import contextlib
 from collections.abc import Awaitable, Callable
 from typing import Any
 
@@ -32,6 +30,7 @@ from cluster.style.view import View
 from cluster.web.frames import quality_fields
 from cluster.web.hostlink import HostError, HostLink
 from cluster.web.messages import PageError, input_number, pack_frame
+from cluster.web.tasks import PageTasks
 
 #: Longest wait for a capture (all its passes at up to 4096 x 4096).
 CAPTURE_TIMEOUT_S = 600.0
@@ -76,20 +75,14 @@ class PageCaptures:
         self.link = link
         self.send_json = send_json
         self.send_bytes = send_bytes
-        self._tasks: set[asyncio.Task[None]] = set()
+        self._tasks = PageTasks()
         self.done = 0  # captures sent to the page
 
     def start(self, msg: dict[str, Any]) -> None:
-        task = asyncio.get_running_loop().create_task(self._run(msg))
-        self._tasks.add(task)
-        task.add_done_callback(self._tasks.discard)
+        self._tasks.start(self._run(msg))
 
     async def close(self) -> None:
-        for task in list(self._tasks):
-            task.cancel()
-        for task in list(self._tasks):
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+        await self._tasks.close()
 
     async def _run(self, msg: dict[str, Any]) -> None:
         cid = msg.get("id")

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import asyncio
 import base64
-import contextlib
 import json
 from collections import OrderedDict
 from collections.abc import Awaitable, Callable
@@ -30,6 +29,7 @@ from typing import Any
 from cluster.protocol import messages as protocol
 from cluster.web.hostlink import HostError, HostLink
 from cluster.web.metrics import Metrics
+from cluster.web.tasks import PageTasks
 
 #: Side of a thumbnail the page gets unless it asks for another (CSS pixels x 2).
 DEFAULT_SIZE = 96
@@ -91,19 +91,13 @@ class PageThumbnails:
         self.send_json = send_json
         self.cache = cache
         self.presets = presets
-        self._tasks: set[asyncio.Task[None]] = set()
+        self._tasks = PageTasks()
 
     def start(self, msg: dict[str, Any]) -> None:
-        task = asyncio.get_running_loop().create_task(self._run(int(msg["size"])))
-        self._tasks.add(task)
-        task.add_done_callback(self._tasks.discard)
+        self._tasks.start(self._run(int(msg["size"])))
 
     async def close(self) -> None:
-        for task in list(self._tasks):
-            task.cancel()
-        for task in list(self._tasks):
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+        await self._tasks.close()
 
     async def _run(self, size: int) -> None:
         try:
