@@ -52,7 +52,8 @@ class Playback:
         self.skipped = 0
         self.skipped_steps: deque[int] = deque(maxlen=SKIPPED_KEPT)
         self.waited = 0
-        self.bad: set[int] = set()  # steps some worker cannot read: passed over, as skipped
+        #: Steps some worker cannot read, and why: passed over, counted as skipped.
+        self.bad: dict[int, str] = {}
         self._anchor = (0.0, 0)  # realtime: (monotonic time, step) where position 0 is
         self._position = 0  # realtime: positions advanced since the anchor
         self._due = 0.0  # monotonic time of the next advance
@@ -104,9 +105,6 @@ class Playback:
         self._anchor, self._position = (now, current), 0
         self._due = now + 1.0 / self.rate
         self._waiting = False
-
-    def stop(self) -> None:
-        self.playing = False
 
     # ------------------------------------------------------------ order
 
@@ -270,5 +268,6 @@ class Playback:
             "skipped": self.skipped,
             "skipped_steps": list(self.skipped_steps),
             "waited": self.waited,
+            "unreadable": {str(k): v for k, v in sorted(self.bad.items())},
             "steps_per_s": self.steps_per_s(now),
         }

@@ -37,14 +37,19 @@ class Player:
         self.state = state
         self.workers = workers
         self.playback = Playback(state.steps, source)
+        state.unreadable = self.playback.bad  # a seek to one of them is refused
         self.held: set[int] = set()  # steps every worker holds (their last word)
-        self.bad: dict[int, str] = {}  # steps some worker cannot read, and why
         self.last_good = state.view.time  # the last step every worker rendered
         self._asked = 0.0
 
     @property
     def series(self) -> bool:
         return self.state.steps > 1
+
+    @property
+    def bad(self) -> dict[int, str]:
+        """Steps some worker cannot read, and why."""
+        return self.playback.bad
 
     @property
     def playing(self) -> bool:
@@ -84,8 +89,7 @@ class Player:
             if step not in self.bad:
                 self.warn(f"step {step} of the series cannot be read, skipped: {why}")
         self.bad.update(failed)
-        self.playback.bad = set(self.bad)
-        self.held = held - self.playback.bad
+        self.held = held - self.bad.keys()
 
     def unreadable(self, step: int, message: str) -> None:
         """A frame of ``step`` found it unreadable: show the last good step instead."""
@@ -95,7 +99,7 @@ class Player:
     def timeout(self, now: float) -> float | None:
         """How long the host may wait before :meth:`tick` has work (None: no limit)."""
         due = self.playback.due_in(now)
-        return None if due is None else max(due, 0.0 if due else HOLD_POLL_S)
+        return None if due is None else (due or HOLD_POLL_S)
 
     def tick(self, now: float) -> bool:
         """Advance if a step is due and held; True when the view's time moved."""
@@ -115,6 +119,4 @@ class Player:
         return True
 
     def state_map(self, now: float | None = None) -> dict[str, Any]:
-        state = self.playback.state(self.step, time.monotonic() if now is None else now)
-        state["unreadable"] = {str(k): v for k, v in sorted(self.bad.items())}
-        return state
+        return self.playback.state(self.step, time.monotonic() if now is None else now)

@@ -266,12 +266,6 @@ class HostService:
                 doc = self.state.set_view(req.body["view"], req.body["patch"])
                 extra = {"view": doc}
                 if doc["time"] != step:
-                    why = self.player.bad.get(doc["time"])
-                    if why is not None:  # a step known unreadable: the view goes back
-                        self.state.set_view({"time": step}, patch=True)
-                        message = f"time {doc['time']}: that step cannot be read ({why})"
-                        self._reply(peer, P.make_error(req.id, P.E_BAD_VIEW, message, "time"))
-                        return
                     self.player.seeked()
             else:
                 doc = self.state.set_style(req.body["style"], req.body["patch"])

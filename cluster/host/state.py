@@ -7,6 +7,7 @@ workers (who only ever get :meth:`State.snapshot`) never see invalid state.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +43,8 @@ class State:
         if steps < 1:
             raise ValueError(f"steps must be at least 1, got {steps}")
         self.steps = steps  # of the series served (1: a 3-D volume)
+        #: Steps a view may not move to (a time series' unreadable ones), and why.
+        self.unreadable: Mapping[int, str] = {}
         self.style = style
         self.view = view
         self.meta = meta
@@ -84,6 +87,9 @@ class State:
                 else (f"the series has steps 0..{self.steps - 1}")
             )
             raise StateError("view", f"time must be a step index, got {view.time}: {what}", "time")
+        why = self.unreadable.get(view.time)
+        if why is not None and view.time != self.view.time:
+            raise StateError("view", f"time {view.time}: that step cannot be read ({why})", "time")
         return view
 
     def _style(self, doc: Any, patch: bool) -> Style:

@@ -79,8 +79,6 @@ class StepWindow:
         self._reading: int | None = None
         self._failed: dict[int, str] = {}  # steps whose read failed, and why
         self._closed = False
-        self.read_s = 0.0  # seconds spent reading, all steps
-        self.reads = 0
         #: Made of each brick read from then on, in the reader thread (the renderer's
         #: prepare_step: what a swap would do); None keeps the bricks as read.
         self.prepare: Callable[[Any], Any] | None = None
@@ -125,13 +123,10 @@ class StepWindow:
                 raise UnreadableStep(t, self._failed[t])
             if t in self._held:
                 return self._held[t]
-        try:
-            brick = self._read(t)
-        except UserError as exc:
-            with self._cond:
-                self._failed[t] = str(exc)
-            raise UnreadableStep(t, str(exc)) from None
+        brick = self._fetch(t)
         with self._cond:
+            if brick is None:
+                raise UnreadableStep(t, self._failed[t])
             self._held[t] = brick
         return brick
 
@@ -144,17 +139,19 @@ class StepWindow:
 
     # ------------------------------------------------------------ reader thread
 
-    def _read(self, t: int) -> Any:
+    def _fetch(self, t: int) -> Any | None:
+        """Step ``t`` read (and prepared); None when it cannot be read (the reason is kept)."""
         delay = self.slow.get(t, 0.0)
         if delay:
             time.sleep(delay)
-        t0 = time.perf_counter()
-        brick = self._series.brick(self.index, t)
+        try:
+            brick = self._series.brick(self.index, t)
+        except UserError as exc:
+            with self._cond:
+                self._failed[t] = str(exc)
+            return None
         prepare = self.prepare
-        item = brick if prepare is None else prepare(brick)
-        self.read_s += time.perf_counter() - t0
-        self.reads += 1
-        return item
+        return brick if prepare is None else prepare(brick)
 
     def _next(self) -> int | None:
         for t in self._wanted:
@@ -165,23 +162,14 @@ class StepWindow:
     def _run(self) -> None:
         while True:
             with self._cond:
-                while not self._closed and self._next() is None:
+                while not self._closed and (t := self._next()) is None:
                     self._cond.wait()
-                if self._closed:
+                if self._closed or t is None:
                     return
-                t = self._next()
                 self._reading = t
-            try:
-                brick = self._read(t) if t is not None else None
-            except UserError as exc:  # never held; a frame of that step reports it
-                with self._cond:
-                    if t is not None:
-                        self._failed[t] = str(exc)
-                    self._reading = None
-                    self._cond.notify_all()
-                continue
+            brick = self._fetch(t)  # an unreadable one is never held; its frame says why
             with self._cond:
                 self._reading = None
-                if t is not None and (t in self._wanted or t == self._shown):
+                if brick is not None and (t in self._wanted or t == self._shown):
                     self._held[t] = brick
                 self._cond.notify_all()

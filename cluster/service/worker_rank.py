@@ -183,6 +183,13 @@ def _wait_shutdown(world: MPI.Comm, signals: _Signals) -> int:
             return int(cmd.get("status", 1)) or 1
 
 
+def _holding(window: StepWindow | None) -> dict[str, Any]:
+    """What a report says of the worker's steps: ``held`` and ``failed`` (step -> why)."""
+    if window is None:
+        return {"held": [], "failed": {}}
+    return {"held": window.held(), "failed": window.failed()}
+
+
 def _loop(
     world: MPI.Comm,
     workers: MPI.Comm,
@@ -208,9 +215,7 @@ def _loop(
         if cmd.get("cmd") == CMD_HOLD:
             if window is not None:
                 window.want(list(cmd.get("window", [])), shown)
-            held = window.held() if window is not None else []
-            failed = window.failed() if window is not None else {}
-            send_object(world, {"rank": rank, "held": held, "failed": failed}, 0, TAG_HELD)
+            send_object(world, {"rank": rank, **_holding(window)}, 0, TAG_HELD)
             continue
         if cmd.get("cmd") != CMD_FRAME:
             continue
@@ -249,12 +254,11 @@ def _loop(
             times["upload_bytes"] = float(renderer.stats.get("last_frame_bytes", 0))
             rendered += 1
         except UnreadableStep as exc:  # this step only: the host shows another
-            step_error = str(exc)
-            w, h = reduced_size(view.width, view.height, quality.ratio)
-            image = SparseImage.empty((h, w))
+            step_error, image = str(exc), None
         except Exception as exc:  # noqa: BLE001 - reported; collectives go on
-            error = f"worker rank {rank}: {_short(exc)}"
+            error, image = f"worker rank {rank}: {_short(exc)}", None
             traceback.print_exc(file=sys.stderr)
+        if image is None:  # nothing of this worker's in the frame; compositing goes on
             w, h = reduced_size(view.width, view.height, quality.ratio)
             image = SparseImage.empty((h, w))
         if camera is None:  # the same order on every rank, whatever failed here
@@ -273,7 +277,7 @@ def _loop(
         )
         report = {"rank": rank, "seq": cmd["seq"], "times": times, "error": error}
         if window is not None:
-            report.update(step=shown, held=window.held(), failed=window.failed())
+            report.update(step=shown, **_holding(window))
             if step_error is not None:
                 report["step_error"] = step_error
         send_object(world, report, 0, TAG_REPORT)

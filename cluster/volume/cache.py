@@ -184,9 +184,10 @@ def resolve(
     return target
 
 
-def used(target: Path, workers: int) -> bool:
-    """Whether ``target`` is a valid cache file for ``workers``; if so, mark it used now."""
-    if target.is_file() and valid(target, workers):
+def used(target: Path, workers: int, series: bool = False) -> bool:
+    """Whether ``target`` is a valid cache file (``series``: of a prepared series) for
+    ``workers``; if so, mark it used now."""
+    if target.is_file() and valid(target, workers, series):
         touch(target)
         return True
     return False
@@ -230,11 +231,10 @@ def resolve_series(
         )
     check_params(workers, brick)
     target = cache_path(volume_arg, workers, brick, dataset)
-    if target.is_file() and valid(target, workers, series=True):
-        touch(target)
+    if used(target, workers, series=True):
         return target
     with lock(target):
-        if not (target.is_file() and valid(target, workers, series=True)):
+        if not used(target, workers, series=True):
             if report is not None:
                 report(None, f"preparing the {series.steps} steps of {volume_arg}")
             prepare_series(series, target, workers, brick, progress, report)

@@ -147,10 +147,6 @@ def write_series(
     return path
 
 
-def _nfilters(dset: Any) -> int:
-    return int(dset.id.get_create_plist().get_nfilters())
-
-
 def read_step(dset: Any, t: int) -> np.ndarray:
     """Step ``t`` of a ``(steps, ...)`` uint8 dataset, as ``dset[t]`` gives.
 
@@ -161,11 +157,13 @@ def read_step(dset: Any, t: int) -> np.ndarray:
     layout reads through HDF5.
     """
     chunks = dset.chunks
-    filters = [dset.id.get_create_plist().get_filter(i)[0] for i in range(_nfilters(dset))]
+    plist = dset.id.get_create_plist()
+    filters = [plist.get_filter(i)[0] for i in range(plist.get_nfilters())]
     gzip = filters == [h5py.h5z.FILTER_DEFLATE]
-    if chunks is None or chunks[0] != 1 or not (gzip or not filters):
-        return np.asarray(dset[t])
     shape = dset.shape[1:]
+    whole_rows = chunks is not None and chunks[0] == 1 and tuple(chunks[2:]) == shape[1:]
+    if not whole_rows or not (gzip or not filters):
+        return np.asarray(dset[t])
     out = np.empty(shape, dset.dtype)
     rows = chunks[1]
     per_chunk = int(np.prod(chunks[1:])) * dset.dtype.itemsize
@@ -179,7 +177,7 @@ def read_step(dset: Any, t: int) -> np.ndarray:
             raise OSError(f"chunk at {offset} holds {len(data)} bytes, expected {per_chunk}")
         block = np.frombuffer(data, dset.dtype).reshape(chunks[1:])
         r1 = min(r0 + rows, shape[0])
-        out[r0:r1] = block[(slice(0, r1 - r0), *(slice(0, n) for n in shape[1:]))]
+        out[r0:r1] = block[: r1 - r0]
     return out
 
 
