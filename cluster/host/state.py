@@ -13,6 +13,7 @@ from typing import Any
 
 from cluster.errors import UserError
 from cluster.style import Style, View, load_style
+from cluster.volume.series import step_index
 
 
 class StateError(UserError):
@@ -80,13 +81,13 @@ class State:
             raise StateError("view", str(exc)) from None
         except (TypeError, ValueError) as exc:
             raise StateError("view", f"view rejected: {exc}") from None
-        if view.time >= self.steps:
-            what = (
-                "a 3-D volume has only step 0"
-                if self.steps == 1
-                else (f"the series has steps 0..{self.steps - 1}")
-            )
-            raise StateError("view", f"time must be a step index, got {view.time}: {what}", "time")
+        if self.steps == 1 and view.time:
+            message = f"time must be 0 (a 3-D volume has only step 0), got {view.time}"
+            raise StateError("view", message, "time")
+        try:
+            step_index(view.time, self.steps, getattr(self.meta, "name", None) or "the series")
+        except UserError as exc:
+            raise StateError("view", str(exc), "time") from None
         why = self.unreadable.get(view.time)
         if why is not None and view.time != self.view.time:
             raise StateError("view", f"time {view.time}: that step cannot be read ({why})", "time")

@@ -98,7 +98,8 @@ def test_bad_requests_while_playing_are_refused_and_play_goes_on(local):
             with pytest.raises(ClientError) as info:
                 client.request("play", **fields)
             assert info.value.field == field
-        with pytest.raises(ClientError, match="the series has steps 0..11"):
+        outside = r"time index 12 is outside the series \(steps 0 \.\. 11\)"
+        with pytest.raises(ClientError, match=outside):
             client.patch_view({"time": STEPS})
         playback = client.stats()["playback"]
         assert playback["playing"] and playback["rate"] == 20 and playback["mode"] == "steps"

@@ -132,7 +132,7 @@ def test_a_step_refines_to_render_time_of_that_step(served):
 def test_a_step_outside_the_series_is_refused_and_the_state_kept(served):
     client = served["client"]
     before = client.hello()
-    with pytest.raises(Exception, match="time must be a step index, got 9") as info:
+    with pytest.raises(Exception, match="time index 9 is outside the series") as info:
         client.patch_view({"time": 9})
     assert getattr(info.value, "field", None) == "time"
     after = client.hello()
