@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from cluster.bench import DATA
+from cluster.bench import DATA, render_styles
 from cluster.bench.render_report import headlines, plot
 from cluster.bench.vtk_peer import vtk_session
 from cluster.node import BrickRenderer, choose_backend, create_context
@@ -70,7 +70,8 @@ def _orbit(frames: int, size: int, radius: float = 3.0) -> list[Any]:
     return views
 
 
-def _styles(meta: Any) -> dict[str, Any]:
+def _base_doc(meta: Any) -> dict[str, Any]:
+    """The one-set document with every feature on (without a classification)."""
     doc = presets.document("tone-silhouette", meta)
     full = dict(doc["sets"][0])
     full["specular"] = {"enabled": True, "strength": 0.4, "shininess": 24}
@@ -84,7 +85,12 @@ def _styles(meta: Any) -> dict[str, Any]:
         "axis": [0, 1, 0],
         "points": [[0, 1, 1, 1, 0.5], [1, 1, 1, 1, 1]],
     }
-    base = {"depth_cue": {"enabled": True}, "sets": [full]}
+    return {"depth_cue": {"enabled": True}, "sets": [full]}
+
+
+def _styles(meta: Any) -> dict[str, Any]:
+    base = _base_doc(meta)
+    full = base["sets"][0]
     pts = [p for p in full["transfer"]["points"]]
     lo = float(pts[0][0])
     # A faint set below the shell threshold (the inside of the bunny and its table).
@@ -141,6 +147,19 @@ def _time_in_turn(
     out = {k: _summary(walls[k], cpus[k]) for k in jobs}
     out.update({k: _summary(walls[k]) for k in peers})
     return out
+
+
+def _time_features(stack: ExitStack, brick: Any, meta: Any, views: list[Any]) -> dict[str, Any]:
+    """Each style feature's CPU frame beside the base frame, in turns
+    (:mod:`cluster.bench.render_styles`), in the default classification."""
+    styles = render_styles.styles(_base_doc(meta), meta, Style().classification)
+    jobs = {}
+    for key, style in styles.items():
+        cpu = stack.enter_context(CpuBrickRenderer(brick, meta))
+        _time_npr(cpu, style, views[:1], meta)  # warm-up: compile, occupancy
+        jobs[key] = (cpu, style)
+    timed = _time_in_turn(jobs, views, meta)
+    return {"classification": Style().classification, **render_styles.ratios(timed)}
 
 
 def _summary(walls: list[float], cpus: list[float] | None = None) -> dict[str, Any]:
@@ -239,6 +258,8 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
                     jobs[f"{tag}_{suffix}"] = (cpu, styles[style_key])
         peers = {"vtk_fixed": vtk_mappers["fixed"].render} if vtk_mappers else {}
         timed = _time_in_turn(jobs, views, meta, peers)
+        if "cpu_threads" in results:
+            results["styles"] = _time_features(stack, brick, meta, views)
     if "vtk_fixed" in timed:
         results["vtk"]["fixed"] = timed.pop("vtk_fixed")
     results.update(timed)

@@ -117,6 +117,7 @@ def headlines(results: dict) -> list[Headline]:
             passed=results["palettes_8sets_ms"] < 1.0,
         )
     )
+    heads += _styles(results.get("styles", {}))
     if fixed:
         heads.append(
             Headline(
@@ -129,6 +130,28 @@ def headlines(results: dict) -> list[Headline]:
             )
         )
     return heads
+
+
+def _styles(styles: dict[str, Any]) -> list[Headline]:
+    """One row per style feature: its frame over the same frame without it (CPU backend)."""
+    rows = []
+    for key, rec in styles.items():
+        if not isinstance(rec, dict):
+            continue
+        rows.append(
+            Headline(
+                f"style feature: {rec['label']} / without",
+                round(rec["ratio"], 3),
+                "x",
+                "the same frame without it",
+                round(rec["base_median_s"], 3),
+                f"<= {rec['bar']}x",
+                passed=bool(rec["passed"]),
+                note=f"CPU backend, {styles.get('classification', '')}; "
+                f"{rec['median_s']:.3f} s with it ({key})",
+            )
+        )
+    return rows
 
 
 def _interpolated(

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 
 import numpy as np
 import pytest
 from PIL import Image
 
-from cluster.bench import render, render_report
+from cluster.bench import render, render_report, render_styles
+from cluster.volume import open_prepared, resolve
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -136,6 +138,36 @@ def test_quick_run_records_frames_of_every_configuration(tmp_path):
         assert rec["min_s"] == min(rec["frame_s"]) and rec["max_s"] == max(rec["frame_s"])
         assert rec["min_s"] <= rec["median_s"] <= rec["max_s"]
     assert render_report.plot(results, tmp_path)[0].stat().st_size > 1000
+    # Every style feature timed beside the base frame, in the same turns.
+    styles = results["styles"]
+    assert set(styles) == {"classification", *render_styles.FEATURES}
+    for key, rec in styles.items():
+        if key != "classification":
+            assert rec["ratio"] == rec["median_s"] / rec["base_median_s"] > 0
+
+
+def test_style_feature_rows_judge_their_own_bars():
+    results = synthetic(vtk=True, cpu=True)
+    timed = {"base": render._summary([0.1, 0.1, 0.1])}
+    timed["toon_bands"] = render._summary([0.104, 0.104, 0.104])  # 1.04x: within 1.05x
+    results["styles"] = {"classification": "corners", **render_styles.ratios(timed)}
+    heads = {h.name: h for h in render_report.headlines(results)}
+    row = heads[f"style feature: {render_styles.FEATURES['toon_bands'].label} / without"]
+    assert row.value == 1.04 and row.baseline_value == 0.1 and row.passed is True
+    timed["toon_bands"] = render._summary([0.11, 0.11, 0.11])  # 1.1x: over 1.05x
+    results["styles"] = {"classification": "corners", **render_styles.ratios(timed)}
+    heads = {h.name: h for h in render_report.headlines(results)}
+    assert heads[row.name].passed is False
+
+
+def test_style_features_turn_on_without_changing_the_base():
+    with open_prepared(resolve("builtin:phantom@32", 1, 32, progress=False)) as pf:
+        meta = pf.meta
+    base = render._base_doc(meta)
+    kept = copy.deepcopy(base)
+    for key, style in render_styles.styles(base, meta, "corners").items():
+        assert (style == render_styles.styles(base, meta, "corners")["base"]) == (key == "base")
+    assert base == kept
 
 
 def test_interpolated_rows_judge_their_own_bars():

@@ -1,0 +1,70 @@
+"""The style features' cost: each frame with one feature on, beside the same frame without it.
+
+Part of the ``render`` suite (docs/style.md; the bars are the style issue's):
+one 256^3 brick, 512^2, the CPU backend, the one-set style of
+:mod:`cluster.bench.render` (``base``) against ``base`` with one feature
+turned on, the two taking turns view by view so load from elsewhere falls on
+both alike. Each feature is one entry of :data:`FEATURES`: a function from
+the base style document (a dict, never changed in place) and the volume's
+meta to the document with the feature on, and its bar (the ratio of median
+frame times it must stay below).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from cluster.style import Style
+
+
+@dataclass(frozen=True)
+class Feature:
+    """A style feature's switch and its bar (with-feature / without, medians)."""
+
+    label: str
+    turn_on: Callable[[dict[str, Any], Any], dict[str, Any]]
+    bar: float
+
+
+def _toon_bands(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
+    out = copy.deepcopy(doc)
+    for s in out["sets"]:
+        s.setdefault("tone", {}).update(bands=4, band_smooth=0.2)
+    return out
+
+
+#: Every feature timed against the base frame, in the order the report lists them.
+FEATURES: dict[str, Feature] = {
+    "toon_bands": Feature("toon bands (4, smoothed 0.2)", _toon_bands, 1.05),
+}
+
+
+def styles(base: dict[str, Any], meta: Any, classification: str) -> dict[str, Style]:
+    """``base`` and each feature's document as styles, all of one classification."""
+    out = {"base": Style.from_dict(dict(base, classification=classification))}
+    for key, feature in FEATURES.items():
+        doc = feature.turn_on(base, meta)
+        out[key] = Style.from_dict(dict(doc, classification=classification))
+    return out
+
+
+def ratios(timed: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Each feature's median frame time over the base's, with its bar and verdict."""
+    base = timed["base"]["median_s"]
+    out = {}
+    for key, feature in FEATURES.items():
+        if key not in timed:
+            continue
+        ratio = timed[key]["median_s"] / base
+        out[key] = {
+            "label": feature.label,
+            "median_s": timed[key]["median_s"],
+            "base_median_s": base,
+            "ratio": ratio,
+            "bar": feature.bar,
+            "passed": ratio <= feature.bar,
+        }
+    return out
