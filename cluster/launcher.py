@@ -94,6 +94,7 @@ def launch(
 
     ``options`` are the other ``npr-cluster launch`` flags by name
     (``brick=64`` or ``"native"`` / ``"auto"`` with ``memory_per_worker="512M"``,
+    ``bricks=8`` for several bricks per worker,
     ``strategy="direct-send"``, ``interactive_fps=0``,
     ``keys="DIR"``, ``state="FILE"``, ``log="FILE"``, ``frame_timeout=S``,
     ``insecure=True``, ``backend="cpu"``); the web gateway is not offered (run ``npr-cluster

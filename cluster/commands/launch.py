@@ -27,7 +27,7 @@ from typing import Any
 
 from cluster.client import Client, ClientError, ClientTimeout
 from cluster.commands.prep import add_brick_arguments
-from cluster.commands.serve import PREPARED_NOTE
+from cluster.commands.serve import PREPARED_NOTE, add_bricks_argument
 from cluster.compositing import STRATEGIES
 from cluster.errors import UserError
 from cluster.host.policy import DEFAULT_FPS
@@ -54,6 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--strategy", default="binary-swap", choices=list(STRATEGIES))
     add_brick_arguments(p, PREPARED_NOTE)
+    add_bricks_argument(p)
     p.add_argument("--log", metavar="FILE", help="per-frame JSON lines (passed to serve)")
     p.add_argument("--style", help="initial style: S.json or preset:NAME")
     p.add_argument("--view", help="initial view: V.json")

@@ -11,6 +11,7 @@ from cluster.errors import UserError, check_writable
 from cluster.volume.bricksize import (
     DEFAULT_MEMORY,
     BrickSpec,
+    brick_count,
     brick_size,
     describe_bricks,
     report_prepared,
@@ -89,13 +90,7 @@ def add_source_arguments(parser: argparse.ArgumentParser) -> None:
 
 def bricks_of(workers: int, bricks: int | None) -> int:
     """The brick count ``--bricks`` asks for (default ``--workers``); UserError below it."""
-    if bricks is None:
-        return workers
-    if bricks < workers:
-        raise UserError(
-            f"--bricks {bricks} is fewer than --workers {workers}: every worker needs a brick"
-        )
-    return bricks
+    return brick_count(workers, bricks)
 
 
 def refuse_series(args: argparse.Namespace) -> None:

@@ -34,6 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--strategy", default="binary-swap", choices=list(STRATEGIES))
     p.add_argument("--log", metavar="FILE", help="append one JSON line per frame to FILE")
     add_brick_arguments(p, PREPARED_NOTE)
+    add_bricks_argument(p)
     p.add_argument("--style", help="initial style: S.json or preset:NAME")
     p.add_argument("--view", help="initial view: V.json")
     p.add_argument("--keys", metavar="DIR", help="CURVE key folder (npr-cluster keys generate)")
@@ -73,6 +74,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="S",
         help="abort the job when one frame takes longer than S seconds (default 120)",
+    )
+
+
+def add_bricks_argument(p: argparse.ArgumentParser) -> None:
+    """``--bricks L`` of serve and launch (prep's own says the same for a prepared file)."""
+    p.add_argument(
+        "--bricks",
+        type=int,
+        default=None,
+        metavar="L",
+        help="k-d leaves to prepare the input into (default: one per worker; L >= P): "
+        "each worker holds the bricks of one subtree (docs/compositing.md#bricks-per-worker); "
+        "a prepared file of another brick count is prepared again from its input",
     )
 
 

@@ -51,12 +51,14 @@ from cluster.style.session import VolumeId
 from cluster.volume import open_prepared, open_prepared_series, resolve
 from cluster.volume.cache import resolve_series
 from cluster.volume.cachefiles import in_use
+from cluster.volume.joint import joint_histogram
 
 
 def open_front(opts: ServeOptions, workers: int) -> StartupResponder:
     """Rank 0's first step: check the options, bind the front, answer it with the
     start-up status from a thread of its own; raises UserError."""
     check_options(opts)
+    opts.brick_count(workers)
     keys = security.load_server(opts.keys) if opts.keys else None
     security.check_bind(opts.bind, keys, opts.insecure)
     front = Front(opts.bind, keys=keys)
@@ -66,17 +68,25 @@ def open_front(opts: ServeOptions, workers: int) -> StartupResponder:
 
 def prepare_host(opts: ServeOptions, workers: int, status: StartupStatus) -> dict[str, Any]:
     """Everything rank 0 does before the workers start; raises UserError."""
-    brick = opts.brick_spec()
+    brick, bricks = opts.brick_spec(), opts.brick_count(workers)
     times = None  # a time series' times (docs/contract.md#time-series)
-    series = resolve_series(opts.volume, workers, brick, progress=False, report=status.preparing)
+    report = status.preparing
+    series = resolve_series(opts.volume, workers, brick, False, report=report, bricks=bricks)
     if series is not None:
         path = str(series)
         with open_prepared_series(path) as ps:
             meta, times = ps.meta, [float(t) for t in ps.times]
     else:
-        path = str(resolve(opts.volume, workers, brick, progress=False, report=status.preparing))
+        path = str(resolve(opts.volume, workers, brick, False, report=report, bricks=bricks))
         with open_prepared(path) as prepared:
             meta = prepared.meta
+            if meta.histogram2d is None:  # prepared without it: counted from the bricks
+                joint_histogram(prepared)
+                print(
+                    f"npr-cluster serve: {path} stores no 2-D histogram; counted it from "
+                    "its bricks (npr-cluster prep stores it in the file)",
+                    flush=True,
+                )
     if meta.workers < workers:  # more bricks than workers: a subtree each
         raise UserError(
             f"prepared file {path} has {meta.workers} bricks, fewer than the "
@@ -149,7 +159,10 @@ def _serve_host(world: Any, opts: ServeOptions, workers: int) -> int:
     try:
         try:
             brick = opts.brick_spec()  # checked by open_front
-            prepare_for_service(world, opts.volume, workers, brick, report=status.preparing)
+            bricks = opts.brick_count(workers)
+            prepare_for_service(
+                world, opts.volume, workers, brick, report=status.preparing, bricks=bricks
+            )
             setup = prepare_host(opts, workers, status)
             host = (socket.gethostname(), os.getpid())
             mpi.bcast_command(world, {"path": setup["path"], "host": host})

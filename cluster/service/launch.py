@@ -65,6 +65,9 @@ def serve_flags(opts: Any) -> list[str]:
     memory = str(getattr(opts, "memory_per_worker", DEFAULT_MEMORY))
     if memory != DEFAULT_MEMORY:
         cmd += ["--memory-per-worker", memory]
+    bricks = getattr(opts, "bricks", None)
+    if bricks is not None:
+        cmd += ["--bricks", str(bricks)]
     prefetch = getattr(opts, "prefetch", DEFAULT_PREFETCH)
     if prefetch != DEFAULT_PREFETCH:
         cmd += ["--prefetch", str(prefetch)]
@@ -85,6 +88,7 @@ def service_command(
     if workers < 1:
         raise UserError(f"--workers must be at least 1, got {workers}")
     check_options(opts)
+    opts.brick_count(workers)
     found = find_mpiexec(mpiexec)
     bind = concrete_bind(opts.bind)
     env = dict(os.environ)

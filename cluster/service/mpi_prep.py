@@ -49,7 +49,7 @@ from cluster.service.mpi_outcome import (
     wait_ask,
 )
 from cluster.service.mpi_outcome import agree as agree_parts
-from cluster.volume.bricksize import BrickSpec, report_prepared
+from cluster.volume.bricksize import BrickSpec, brick_count, report_prepared
 from cluster.volume.cache import cache_path, lock, used
 from cluster.volume.cachefiles import evict, max_bytes
 from cluster.volume.fileformat import is_prepared, write_bricks
@@ -292,8 +292,12 @@ def prepare_for_service(
     brick: BrickSpec | None,
     dataset: str | None = None,
     report: Report | None = None,
+    bricks: int | None = None,
 ) -> None:
     """Collective, before the service starts: prepare an unprepared input into the cache.
+
+    ``bricks`` (rank 0's; ``serve --bricks``): the k-d leaves, the tree cut for
+    ``workers``.
 
     Rank 0 looks up the cache file (same key as :func:`cluster.volume.resolve`);
     when it is missing, every rank prepares (:func:`prepare_parallel`, workers
@@ -307,31 +311,34 @@ def prepare_for_service(
     others were given work, and they wait for the host's next word.
     """
 
-    def prepare(target: str | Path, brick: BrickSpec) -> None:
+    def prepare(target: str | Path, brick: BrickSpec, leaves: int) -> None:
         # every rank makes the same call; rank 0 writes, the others compute bricks
         prepare_parallel(
             volume_arg,
             target,
-            workers,
+            leaves,
             brick,
             dataset=dataset,
             progress=False,
             comm=comm,
             skip_root=True,
             report=report,
+            split_for=workers,
         )
 
     rank = comm.Get_rank()
     if rank != 0:
         plan = bcast_command(comm, {})
         if plan.get("target"):
-            prepare(plan["target"], plan["brick"])
+            prepare(plan["target"], plan["brick"], plan["bricks"])
         return
     target = None
     if brick is None:
         raise ValueError("rank 0 needs the brick request")
+    leaves = workers
     try:
         check_params(workers, brick)
+        leaves = brick_count(workers, bricks)
         # Inputs read whole stay with resolve (one process), not one copy per rank;
         # so do time series (resolve refuses them with one line).
         if (
@@ -341,24 +348,25 @@ def prepare_for_service(
         ):
             if report is not None:
                 report(None, f"checking the cache for {volume_arg}")
-            target = cache_path(volume_arg, workers, brick, dataset)
+            target = cache_path(volume_arg, workers, brick, dataset, bricks)
     except UserError:
         target = None  # resolve reports it
-    if target is None or used(target, workers):
+    if target is None or used(target, leaves):
         bcast_command(comm, {})
         return
     with contextlib.ExitStack() as held:
         try:
             held.enter_context(lock(target))  # an unwritable cache folder: UserError
-            fresh = used(target, workers)
+            fresh = used(target, leaves)
         except BaseException:
             bcast_command(comm, {})
             raise
-        bcast_command(comm, {} if fresh else {"target": str(target), "brick": brick})
+        plan = {"target": str(target), "brick": brick, "bricks": leaves}
+        bcast_command(comm, {} if fresh else plan)
         if fresh:
             return
         try:
-            prepare(target, brick)
+            prepare(target, brick, leaves)
         except Exception as exc:
             raise PreparationFailed(describe_failure(exc)) from exc
     evict(max_bytes(), keep=[target])

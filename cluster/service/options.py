@@ -16,7 +16,14 @@ from cluster.errors import UserError, check_writable
 from cluster.host.policy import DEFAULT_FPS, MAX_FPS
 from cluster.style import check_style_arg, load_view
 from cluster.style.session import volume_id
-from cluster.volume.bricksize import DEFAULT_MEMORY, BrickSpec, brick_size, requested
+from cluster.volume.joint import compact
+from cluster.volume.bricksize import (
+    DEFAULT_MEMORY,
+    BrickSpec,
+    brick_count,
+    brick_size,
+    requested,
+)
 
 #: Brick renderers a worker can use (``cluster.node.BACKENDS``; not imported
 #: here: rank 0 never loads GL).
@@ -43,6 +50,7 @@ class ServeOptions:
     backend: str = "auto"
     memory_per_worker: str = DEFAULT_MEMORY
     prefetch: int = DEFAULT_PREFETCH
+    bricks: int | None = None
 
     @classmethod
     def from_namespace(cls, ns: Any) -> ServeOptions:
@@ -51,6 +59,14 @@ class ServeOptions:
     def brick_spec(self) -> BrickSpec:
         """``--brick`` with ``--memory-per-worker``, checked (``N`` as a plain int); UserError."""
         return requested(brick_size(self.brick, str(self.memory_per_worker)))
+
+    def brick_count(self, workers: int) -> int | None:
+        """``--bricks`` checked against ``workers`` (None: one brick per worker); UserError."""
+        if self.bricks is None:
+            return None
+        if not isinstance(self.bricks, int) or isinstance(self.bricks, bool):
+            raise UserError(f"--bricks must be a whole number of bricks, got {self.bricks!r}")
+        return brick_count(workers, self.bricks)
 
 
 def volume_info(meta: Any, name: str, times: Any = None) -> dict[str, Any]:
@@ -86,6 +102,8 @@ def volume_info(meta: Any, name: str, times: Any = None) -> dict[str, Any]:
             info[key] = plain(getattr(meta, key))
     if hasattr(meta, "dtype"):
         info["dtype"] = str(meta.dtype)
+    if getattr(meta, "histogram2d", None) is not None:  # docs/protocol.md#hello
+        info["histogram2d"] = compact(meta.histogram2d)
     # What a session document records of the volume (cluster/style/session.py):
     # its fingerprint, and where serve found it (absolute, for render --session).
     info["source"] = str(Path(name).resolve()) if Path(name).exists() else name

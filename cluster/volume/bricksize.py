@@ -249,6 +249,17 @@ def describe_bricks(meta: Any) -> str:
     return f"{n} bricks of {int(meta.brick)}^3"
 
 
+def brick_count(workers: int, bricks: int | None) -> int:
+    """The k-d leaves ``--bricks`` asks for (default ``--workers``); UserError below it."""
+    if bricks is None:
+        return workers
+    if bricks < workers:
+        raise UserError(
+            f"--bricks {bricks} is fewer than --workers {workers}: every worker needs a brick"
+        )
+    return bricks
+
+
 def split_texels(
     spec: BrickSpec,
     shape_zyx: Sequence[int],

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from cluster.errors import UserError
 
-from .bricksize import BrickSize, BrickSpec, requested, spec_of
+from .bricksize import BrickSize, BrickSpec, brick_count, requested, spec_of
 from .cachefiles import cache_dir, evict, lock, max_bytes, touch
 from .fileformat import is_prepared, open_prepared
 from .prepare import check_params
@@ -77,9 +77,13 @@ def _brick_name(brick: BrickSpec) -> str:
 
 
 def cache_key(
-    volume_arg: str | Path, workers: int, brick: BrickSpec, dataset: str | None = None
+    volume_arg: str | Path,
+    workers: int,
+    brick: BrickSpec,
+    dataset: str | None = None,
+    bricks: int | None = None,
 ) -> str:
-    """Hex key of one (input, parameters) pair."""
+    """Hex key of one (input, parameters) pair (``bricks``: leaves, when not one per worker)."""
     if is_builtin(volume_arg):
         ident = "builtin:" + _canonical(str(volume_arg))
     else:
@@ -89,19 +93,26 @@ def cache_key(
         ident = "sha256:" + _content_hash(path)
     brick_key = _brick_key(brick)
     text = f"{ident}|dataset={dataset or ''}|workers={workers}|brick={brick_key}|v{FORMAT_VERSION}"
+    if bricks is not None and bricks != workers:
+        text += f"|bricks={bricks}"
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
 def cache_path(
-    volume_arg: str | Path, workers: int, brick: BrickSpec, dataset: str | None = None
+    volume_arg: str | Path,
+    workers: int,
+    brick: BrickSpec,
+    dataset: str | None = None,
+    bricks: int | None = None,
 ) -> Path:
     if is_builtin(volume_arg):
         stem = _canonical(str(volume_arg)).replace("builtin:", "").replace("@", "-")
     else:
         stem = Path(volume_arg).stem
     stem = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:40]
-    key = cache_key(volume_arg, workers, brick, dataset)
-    return cache_dir() / f"{stem}-w{workers}-b{_brick_name(brick)}-{key}.h5"
+    key = cache_key(volume_arg, workers, brick, dataset, bricks)
+    leaves = f"x{bricks}" if bricks is not None and bricks != workers else ""
+    return cache_dir() / f"{stem}-w{workers}{leaves}-b{_brick_name(brick)}-{key}.h5"
 
 
 __all__ = [
@@ -133,8 +144,9 @@ def resolve(
     progress: bool = True,
     dataset: str | None = None,
     report: Callable[[float | None, str], None] | None = None,
+    bricks: int | None = None,
 ) -> Path:
-    """A prepared file for ``volume_arg`` with ``workers`` bricks.
+    """A prepared file for ``volume_arg`` with ``workers`` bricks (``bricks``: that many).
 
     A prepared file is returned as is when it has at least ``workers`` bricks
     (each worker then holds one k-d subtree's bricks); with fewer, its
@@ -145,9 +157,12 @@ def resolve(
     file). ``brick``: ``N`` (an int, or a :class:`BrickSize` of ``N``: the same
     file) or a native / auto :class:`BrickSize` with its budget.
     ``report(fraction, message)`` hears how a preparation goes. A time series
-    is refused (UserError).
+    is refused (UserError). ``bricks`` (``serve --bricks``, at least ``workers``):
+    the k-d leaves, the tree cut for ``workers``; a prepared file of another
+    count is prepared again from its input.
     """
     check_params(workers, brick)
+    leaves = brick_count(workers, bricks)
     series = open_series(volume_arg, dataset)
     if series is not None:
         raise UserError(not_supported(series))
@@ -158,28 +173,31 @@ def resolve(
         if is_prepared(path):
             with open_prepared(path) as pf:
                 meta = pf.meta
-            if meta.workers >= workers:  # several bricks per worker: as is
-                return path
+            if meta.workers == leaves or (bricks is None and meta.workers >= workers):
+                return path  # several bricks per worker: as is
             source = meta.source
             if is_builtin(source) or (source and Path(source).exists()):
-                return resolve(source, workers, spec_of(meta), progress, meta.dataset, report)
+                spec = spec_of(meta)
+                return resolve(source, workers, spec, progress, meta.dataset, report, bricks)
+            asked = f"--bricks {bricks}" if bricks is not None else f"{workers} workers"
             raise UserError(
-                f"prepared file '{path}' has {meta.workers} bricks but {workers} workers were "
-                f"asked for, and its input '{source}' is not available to prepare it again"
+                f"prepared file '{path}' has {meta.workers} bricks but {asked} "
+                f"{'was' if bricks is not None else 'were'} asked for, and its input "
+                f"'{source}' is not available to prepare it again"
             )
     if report is not None:
         report(None, f"checking the cache for {volume_arg}")
-    target = cache_path(volume_arg, workers, brick, dataset)
-    if used(target, workers):  # files appear whole (renamed into place): no lock needed
+    target = cache_path(volume_arg, workers, brick, dataset, bricks)
+    if used(target, leaves):  # files appear whole (renamed into place): no lock needed
         return target
     with lock(target):
-        if used(target, workers):
+        if used(target, leaves):
             return target
         if report is not None:
             verb = "generating" if is_builtin(volume_arg) else "reading"
             report(None, f"{verb} {volume_arg}")
         volume = load(volume_arg, dataset=dataset, progress=progress, lazy=True)
-        prepare_file(volume, target, workers, requested(brick), progress, report)
+        prepare_file(volume, target, leaves, requested(brick), progress, report, split_for=workers)
     evict(max_bytes(), keep=[target])
     return target
 
@@ -200,17 +218,28 @@ def resolve_series(
     progress: bool = True,
     dataset: str | None = None,
     report: Callable[[float | None, str], None] | None = None,
+    bricks: int | None = None,
 ) -> Path | None:
     """A prepared series with ``workers`` bricks for a time-series input; None for any other.
 
     A prepared series is returned as is (its brick count must be ``workers``);
     a series input (built-in, 4-D file, folder) is prepared into the cache
     once, as :func:`resolve` does for a 3-D volume. UserError for a prepared
-    series of another brick count, or a glob (prepare it with ``prep``).
+    series of another brick count, ``bricks`` above ``workers``, or a glob
+    (prepare it with ``prep``).
     """
+
+    def one_each() -> None:
+        if brick_count(workers, bricks) > workers:
+            raise UserError(
+                f"--bricks {bricks} with {workers} workers: a time series is served with "
+                "one brick per worker (leave --bricks out)"
+            )
+
     if not is_builtin(volume_arg) and Path(volume_arg).is_file() and is_prepared(volume_arg):
         if not is_prepared_series(volume_arg):
             return None
+        one_each()
         with open_prepared_series(volume_arg) as ps:
             have = ps.meta.workers
         if have != workers:
@@ -224,6 +253,7 @@ def resolve_series(
     series = open_series(volume_arg, dataset)
     if series is None:
         return None
+    one_each()
     if not is_builtin(volume_arg) and not Path(volume_arg).exists():
         raise UserError(
             f"'{volume_arg}' is a pattern of {series.steps} step files: prepare it first "
