@@ -89,6 +89,7 @@ def describe(target: str, dataset: str | None = None, level: int | None = None) 
             "mse_lloyd_max": m.mse_lloyd_max,
             "mse_uniform": m.mse_uniform,
             "magnitude_scale": m.magnitude_scale,
+            "histogram2d": m.histogram2d is not None,
             "codebook_size": int(len(m.directions)),
             "codebook_mean_error_deg": mean_err,
             "codebook_max_error_deg": max_err,
@@ -153,6 +154,14 @@ def _series_text(rec: dict[str, Any]) -> str:
     )
 
 
+def _joint_text(rec: dict[str, Any]) -> str:
+    if rec["histogram2d"]:
+        return "stored (256 scalar indices x 256 magnitude bytes)"
+    if "steps" in rec:
+        return "none (a time series has none)"
+    return "not stored (serve counts it from the bricks; npr-cluster prep stores it)"
+
+
 def _text(rec: dict[str, Any]) -> str:
     if rec["kind"] == "series":
         return _series_text(rec)
@@ -182,6 +191,7 @@ def _text(rec: dict[str, Any]) -> str:
             f"  codebook error    mean {rec['codebook_mean_error_deg']:.2f} deg, "
             f"max {rec['codebook_max_error_deg']:.2f} deg ({rec['codebook_size']} directions)",
             f"  magnitude scale   {rec['magnitude_scale']:.6g}",
+            f"  2-D histogram     {_joint_text(rec)}",
         ]
         if rec["resampled"] is not None:
             lines.append(f"  {rec['resampled']}")

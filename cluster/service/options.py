@@ -16,7 +16,6 @@ from cluster.errors import UserError, check_writable
 from cluster.host.policy import DEFAULT_FPS, MAX_FPS
 from cluster.style import check_style_arg, load_view
 from cluster.style.session import volume_id
-from cluster.volume.joint import compact
 from cluster.volume.bricksize import (
     DEFAULT_MEMORY,
     BrickSpec,
@@ -24,6 +23,7 @@ from cluster.volume.bricksize import (
     brick_size,
     requested,
 )
+from cluster.volume.joint import compact
 
 #: Brick renderers a worker can use (``cluster.node.BACKENDS``; not imported
 #: here: rank 0 never loads GL).

@@ -21,6 +21,8 @@ if TYPE_CHECKING:
     import h5py
 
 from .h5files import HeldWrites, Padded
+from .joint import DATASET as JOINT_DATASET
+from .joint import JOINT_BINS, of_brick
 from .types import FORMAT_NAME, FORMAT_VERSION, Brick, Prepared, VolumeMeta
 
 COMPRESSION = "lzf"
@@ -112,13 +114,17 @@ def write_bricks(path: str | Path, meta: VolumeMeta, bricks: Iterable[Brick]) ->
         _write_meta(fh, meta)
         target.check()
         count = 0
+        joint = np.zeros((JOINT_BINS, JOINT_BINS), dtype=np.int64)
         for brick in bricks:
             _write_brick(fh, brick)
+            joint += of_brick(brick)
             del brick  # before the next one is computed
             target.check()
             count += 1
         if count != len(meta.bricks):
             raise RuntimeError(f"wrote {count} bricks, meta lists {len(meta.bricks)}")
+        fh["meta"].create_dataset(JOINT_DATASET, data=joint, compression=COMPRESSION)
+        target.check()
     return path
 
 
@@ -270,6 +276,7 @@ class PreparedFile:
                 f"this program reads {self.VERSION}; prepare it again"
             )
         arrays = {k: self._fh["meta"][k][()] for k in _META_ARRAYS}
+        joint = self._fh["meta"].get(JOINT_DATASET)  # absent: prepared without it
         dataset = str(a["dataset"]) or None
 
         def t(key: str, kind: type = float) -> tuple[Any, ...]:
@@ -303,6 +310,7 @@ class PreparedFile:
             name=str(a["name"]),
             source=str(a["source"]),
             dataset=dataset,
+            histogram2d=None if joint is None else np.asarray(joint[()], dtype=np.int64),
         )
 
     def brick(self, i: int) -> Brick:

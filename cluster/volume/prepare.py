@@ -25,6 +25,7 @@ from .bricksize import MAX_BRICK as MAX_BRICK
 from .bricksize import MIN_BRICK as MIN_BRICK
 from .bricksize import BrickSize, BrickSpec, brick_texels, requested, texels_zyx
 from .codebook import NO_GRADIENT, direction_index, directions
+from .joint import joint_histogram
 from .kdtree import World, kd_split, world_box
 from .quantize import fine_histogram, lloyd_max, mse, uniform_levels, value_range
 from .resample import block_summary, brick_taps, resample_fields, texel_geometry
@@ -323,4 +324,6 @@ def prepare(
 ) -> Prepared:
     """Prepare a volume in memory: meta plus every brick (see :func:`prepare_file` for big ones)."""
     meta = build_meta(volume, workers, brick, progress)
-    return Prepared(meta, list(iter_bricks(volume, meta, progress)))
+    prepared = Prepared(meta, list(iter_bricks(volume, meta, progress)))
+    joint_histogram(prepared)  # meta.histogram2d, as the file stores it
+    return prepared

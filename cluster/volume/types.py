@@ -73,6 +73,9 @@ class VolumeMeta:
     """``prep --brick`` as asked: ``native``, ``auto`` or ``N`` ("": not stated)."""
     memory_per_worker: int = 0
     """``prep --memory-per-worker`` in bytes (0: not stated)."""
+    histogram2d: np.ndarray | None = None
+    """(256, 256) texels per (scalar index, magnitude byte) (cluster.volume.joint;
+    None: not read or not stored)."""
 
 
 @dataclass

@@ -10,7 +10,14 @@ import numpy as np
 from cluster.volume.fileformat import open_prepared
 from cluster.volume.kdtree import kd_split
 
-META_ARRAYS = ("levels", "thresholds", "histogram", "histogram_edges", "index_histogram")
+META_ARRAYS = (
+    "levels",
+    "thresholds",
+    "histogram",
+    "histogram_edges",
+    "index_histogram",
+    "histogram2d",
+)
 META_VALUES = ("value_range", "magnitude_scale", "mse_lloyd_max", "mse_uniform", "tree", "bricks")
 BRICK_FIELDS = ("scalar", "direction", "magnitude", "block_min", "block_max")
 BRICK_GEOMETRY = ("origin_xyz", "step_xyz", "lo_xyz", "hi_xyz")
