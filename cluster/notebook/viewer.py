@@ -28,6 +28,7 @@ from cluster.errors import UserError
 from cluster.notebook.panel import make_panel
 from cluster.notebook.series import SeriesControls
 from cluster.notebook.startup import placeholder
+from cluster.notebook.transfer2d import Transfer2DControls
 
 try:
     from jupyter_rfb import RemoteFrameBuffer
@@ -44,7 +45,7 @@ from cluster.style import merge_patch, navigation
 POLL_S = 0.25
 
 
-class Viewer(RemoteFrameBuffer, SeriesControls):
+class Viewer(RemoteFrameBuffer, SeriesControls, Transfer2DControls):
     """The newest frame of a subscription; drag orbits, shift-drag pans, wheel zooms.
 
     ``source`` is an address (``tcp://host:port``) or a :class:`Client` (its
@@ -56,6 +57,8 @@ class Viewer(RemoteFrameBuffer, SeriesControls):
     ``encoding`` applies to stills (``png``: exact), drafts travel as JPEG.
     A time series (``steps`` > 1, physical ``times``) plays with :meth:`play`,
     :meth:`pause` and :meth:`seek`; :attr:`step` is the step on screen.
+    A set's 2-D transfer function: :meth:`set_primitives`, over the volume's
+    :meth:`histogram2d` (cluster.notebook.transfer2d).
     """
 
     def __init__(

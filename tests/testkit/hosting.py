@@ -15,15 +15,19 @@ from cluster.host.stats import FrameLog
 
 
 @contextlib.contextmanager
-def running_host(workers: Any, state: State, policy: Policy | None = None) -> Iterator[Any]:
+def running_host(
+    workers: Any, state: State, policy: Policy | None = None, info: dict | None = None
+) -> Iterator[Any]:
     """``HostService`` over ``workers`` on a loopback front, its loop in a thread.
 
+    ``info``: the hello's volume map (default ``{"name": "fake"}``).
     Yields the service with ``address`` (the front's) and ``result`` (``"rc"``:
     what ``run`` returned, once it has). Leaving stops the loop and closes the front.
     """
     front = Front("tcp://127.0.0.1:0")
+    info = info or {"name": "fake"}
     svc: Any = HostService(
-        workers, front, state, {"name": "fake"}, "binary-swap", FrameLog(None), policy=policy
+        workers, front, state, info, "binary-swap", FrameLog(None), policy=policy
     )
     svc.wait_ready()
     result: dict = {}
