@@ -27,6 +27,7 @@ SUITES = [
     "network",
     "quality",
     "series",
+    "scale",
 ]
 #: Suites run only by name, not by ``all`` (``gpu`` is meant for a GPU machine: bench/gpu.sh).
 EXTRA_SUITES = ["gpu"]
