@@ -38,7 +38,7 @@ from cluster.bench.scale_parts import describe, prep_footprint, prep_native, ser
 from cluster.volume import resolve
 from cluster.volume.bricksize import DEFAULT_MEMORY, brick_size, requested
 
-FULL = {
+FULL: dict[str, Any] = {
     "volume": "builtin:phantom@512",
     "fixed_brick": 256,
     "image": 512,
@@ -51,7 +51,7 @@ FULL = {
     "ps": (1, 2),
     "warmup": True,
 }
-QUICK = {
+QUICK: dict[str, Any] = {
     "volume": "builtin:phantom@32",
     "fixed_brick": 16,
     "image": 64,
