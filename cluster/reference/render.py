@@ -22,6 +22,7 @@ from cluster.style.camera import Camera
 from cluster.style.opacity import correct_opacity
 from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes, silhouette_curve
 from cluster.style.sampling import jitter_image
+from cluster.style.spheres import lookup
 from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
 
 _EPS = 1e-9
@@ -125,6 +126,9 @@ def classify_interpolated(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[st
     ndl, ndv, ndh = (n @ np.asarray(pal.lights, dtype=np.float64).T).T
     k = pal.count
     tone = _lerp_rows(pal.tone_nl, np.clip((ndl + 1.0) * 127.5, 0.0, 255.0))
+    for i in np.flatnonzero(pal.sphere_on):  # a lit sphere at (n . right, n . up)
+        ex, ey = (n @ np.asarray(pal.sphere_axes, dtype=np.float64).T).T
+        tone[i] = lookup(np.asarray(pal.sphere[i], dtype=np.float64), ex, ey)
     tone = np.where(lit[None, :, None], tone, pal.tone[:, 255][:, None, :])
     width, fade, opacity = (pal.sil_params[:, i].astype(np.float64)[:, None] for i in range(3))
     sil = np.where(lit[None, :], silhouette_curve(np.abs(ndv)[None, :], width, fade, opacity), 0.0)

@@ -17,9 +17,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
-from cluster.errors import UserError
 from cluster.style import _check as ck
+from cluster.style.errors import StyleError as StyleError
 from cluster.style.json_docs import merge_patch, plain, read_json, write_json
+from cluster.style.spheres import LitSphere
 
 MAX_SETS = 8
 #: How a sample is classified (docs/contract.md#classification): ``corners`` applies
@@ -33,10 +34,6 @@ DEFAULT_CLASSIFICATION = "corners"
 #: chosen by measurement (docs/performance.md, "Refinement passes").
 MAX_PASSES = 64
 DEFAULT_PASSES = 3
-
-
-class StyleError(UserError):
-    """A style document (or patch) is invalid; the message names the field."""
 
 
 # --------------------------------------------------------------------- style
@@ -269,6 +266,7 @@ class RenderSet:
     specular: Specular = field(default_factory=Specular)
     gradient: Gradient = field(default_factory=Gradient)
     position: Position = field(default_factory=Position)
+    lit_sphere: LitSphere = field(default_factory=LitSphere)
 
     # Each part class has ``parse(d, path)`` and a no-argument default.
     _PARTS: ClassVar[dict[str, Any]] = {
@@ -278,6 +276,7 @@ class RenderSet:
         "specular": Specular,
         "gradient": Gradient,
         "position": Position,
+        "lit_sphere": LitSphere,
     }
 
     @staticmethod

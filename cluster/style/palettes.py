@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from cluster.style import spheres
 from cluster.style.camera import Camera
 from cluster.style.document import RenderSet, Style, Transfer
 from cluster.style.view import View
@@ -71,6 +72,11 @@ class Palettes:
     spec_color: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
     lights: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
     normals: np.ndarray = field(default_factory=lambda: np.zeros((256, 3), np.float32))
+    #: Lit spheres (docs/contract.md#lit-sphere): per set on? (K,), its table
+    #: (K, SIZE, SIZE, 3), and the camera's world right and up (2, 3).
+    sphere_on: np.ndarray = field(default_factory=lambda: np.zeros(1, np.float32))
+    sphere: np.ndarray = field(default_factory=lambda: np.zeros((1, 1, 1, 3), np.float32))
+    sphere_axes: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32)[:2])
 
     @property
     def count(self) -> int:
@@ -285,6 +291,10 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
                 a = cam.to_world(a)
             axis[i] = a / np.sqrt(a @ a)
 
+    sphere_on, sphere = spheres.sphere_tables(sets)
+    if sphere_on.any():  # they replace Tone and Spec (docs/contract.md#lit-sphere)
+        spheres.replace_tone(tone, spec, strength, sphere_on, sphere, normals, cam)
+
     dc = style.depth_cue
     f32 = np.float32
     return Palettes(
@@ -314,6 +324,9 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
         spec_color=sp_color.astype(f32),
         lights=np.stack([light, v, h]).astype(f32),
         normals=table,
+        sphere_on=sphere_on,
+        sphere=sphere,
+        sphere_axes=np.stack([cam.right, cam.up]).astype(f32),
     )
 
 

@@ -12,10 +12,11 @@ when ``ipar[I_INTERP]`` is set. Per sample, shared by every set:
   of the 8 neighbours blended (one 4-wide multiply-add each; lane 3 blends
   the magnitude byte), one normalisation, ``n . L``, ``|n . V|``, ``n . H``.
 
-Then per set: tone read at ``(n . L + 1) * 127.5``, G1/G2 at the blended
-magnitude, the silhouette and the highlight in closed form (the power by an
-inlined log2 / exp2: a library call would spill every live register), Pos and
-the two passes as in the corners classification.
+Then per set: tone read at ``(n . L + 1) * 127.5`` (or, for a set with a lit
+sphere, its table at the normal's eye-space ``(x, y)``: :mod:`~cluster.node.cpu.sphere`),
+G1/G2 at the blended magnitude, the silhouette and the highlight in
+closed form (the power by an inlined log2 / exp2: a library call would
+spill every live register), Pos and the two passes as in the corners classification.
 
 The tables come in as addresses (``arr.ctypes.data``), not arrays: numba
 counts references to an array handed to an inlined function with a loop in
@@ -42,6 +43,7 @@ from cluster.node.cpu.layout import (
     T_SIL_OPACITY,
     T_SPEC,
     T_SPEC_RGB,
+    T_SPHERE,
     T_UNLIT_RGB,
     T_WIDTH,
 )
@@ -54,6 +56,7 @@ from cluster.node.cpu.simd import (
     ld_u8,
     lerp4,
 )
+from cluster.node.cpu.sphere import sphere_at
 from cluster.node.cpu.units import corr, depth_cue_at, pos_rgba_at
 from cluster.style.palettes import MIN_NORMAL_LENGTH
 
@@ -111,7 +114,8 @@ def highlight(ndh, strength, shininess):
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _normal(v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7, itp):
-    """The blended normal's (lit?, n . L, |n . V|, n . H) and the blended magnitude byte."""
+    """The blended normal's (lit?, n . L, |n . V|, n . H), the blended magnitude byte
+    and the unit normal itself (0 when not lit)."""
     z32 = np.float32(0.0)
     a = (z32, z32, z32, z32)
     nb = itp + 4 * IT_NORMALS  # the codebook's rows, by address
@@ -127,14 +131,14 @@ def _normal(v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7, itp)
     gx, gy, gz, mag = a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]
     length2 = gx * gx + gy * gy + gz * gz
     if not length2 >= _MIN_LENGTH2:
-        return False, z32, z32, z32, mag
+        return False, z32, z32, z32, mag, z32, z32, z32
     inv = np.float32(1.0) / np.sqrt(length2)
     gx, gy, gz = gx * inv, gy * inv, gz * inv
     lb = IT_LIGHTS
     ndl = gx * ld_f32(itp, lb) + gy * ld_f32(itp, lb + 1) + gz * ld_f32(itp, lb + 2)
     ndv = gx * ld_f32(itp, lb + 4) + gy * ld_f32(itp, lb + 5) + gz * ld_f32(itp, lb + 6)
     ndh = gx * ld_f32(itp, lb + 8) + gy * ld_f32(itp, lb + 9) + gz * ld_f32(itp, lb + 10)
-    return True, ndl, abs(ndv), ndh, mag
+    return True, ndl, abs(ndv), ndh, mag, gx, gy, gz
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -171,7 +175,7 @@ def shade_sample(
     z32 = np.float32(0.0)
     have = lit = False
     dr = dg = db = z32
-    andv = ndh = z32
+    andv = ndh = nx = ny = nz = z32
     ti = mi = 0
     tf = mf = z32
     for k in range(nsets - 1, -1, -1):
@@ -183,14 +187,17 @@ def shade_sample(
         if not have:
             have = True
             dr, dg, db = depth_cue_at(geo, depth_on, px, py, pz)
-            lit, ndl, andv, ndh, mag = _normal(
+            lit, ndl, andv, ndh, mag, nx, ny, nz = _normal(
                 v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7, itp
             )
             ti, tf = _entry(min(max((ndl + one) * np.float32(127.5), z32), np.float32(255.0)))
             mi, mf = _entry(min(max(mag, z32), np.float32(255.0)))
         b = sets_base + k * IT_SET_COLS
         if lit:
-            tr, tg, tb, _pad = lerp4(pal, (k * 256 + ti) * COLS + C_TONE_NL, tf)
+            if ld_f32(itp, b + T_SPHERE) > z32:  # a lit sphere instead of the tone
+                tr, tg, tb = sphere_at(itp, sets_base + nsets * IT_SET_COLS, k, nx, ny, nz)
+            else:
+                tr, tg, tb, _pad = lerp4(pal, (k * 256 + ti) * COLS + C_TONE_NL, tf)
             ramp = one - (andv - ld_f32(itp, b + T_WIDTH)) * ld_f32(itp, b + T_INV_FADE)
             sil = ld_f32(itp, b + T_SIL_OPACITY) * min(max(ramp, z32), one)
             hl = highlight(ndh, ld_f32(itp, b + T_SPEC), ld_f32(itp, b + T_SHININESS))

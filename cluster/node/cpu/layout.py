@@ -61,6 +61,12 @@ IT_SET_COLS = 16
 #: tone of a sample with no normal (Tone(0)).
 T_WIDTH, T_INV_FADE, T_SIL_OPACITY, T_SPEC, T_SHININESS = 0, 1, 2, 3, 4
 T_SPEC_RGB, T_UNLIT_RGB = 5, 8
+#: 1 where the set has a lit sphere (docs/contract.md#lit-sphere): its tone is read
+#: from the sphere block that follows the per-set lines instead of tone_nl.
+T_SPHERE = 11
+#: The sphere block: the camera's world right and up, each padded to 4, then
+#: (from ``IT_SPHERE_TEXELS`` on) per set SIZE x SIZE texels of rgb, pad (row 0 on top).
+IT_SPHERE_TEXELS = 8
 #: Columns of ``pal`` in the interpolated mode.
 C_ISTEP, C_TONE_NL, C_TONE_STEP = 4, 8, 12
 #: ``1 / fade`` standing in for a zero fade (a step at the width), finite for fastmath.

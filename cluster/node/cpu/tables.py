@@ -138,8 +138,21 @@ def interpolated_tables(pal: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     sets[:, L.T_SPEC_RGB : L.T_SPEC_RGB + 3] = pal.spec_color
     # no normal: lit as direction 255 is (Tone(0))
     sets[:, L.T_UNLIT_RGB : L.T_UNLIT_RGB + 3] = np.asarray(pal.tone, np.float32)[:, 255]
+    sets[:, L.T_SPHERE] = np.asarray(pal.sphere_on, np.float32)
     itp[L.IT_G + k * 1024 :] = sets.reshape(-1)
+    if np.any(pal.sphere_on):
+        itp = np.concatenate([itp, _sphere_block(pal)])
     return table, range_alpha_bits(tf), itp
+
+
+def _sphere_block(pal: Any) -> np.ndarray:
+    """The lit spheres' part of ``itp`` (layout: ``IT_SPHERE_TEXELS``)."""
+    head = np.zeros((2, 4), np.float32)
+    head[:, :3] = pal.sphere_axes
+    tables = np.asarray(pal.sphere, np.float32)
+    texels = np.zeros((*tables.shape[:3], 4), np.float32)
+    texels[..., :3] = tables
+    return np.concatenate([head.reshape(-1), texels.reshape(-1)])
 
 
 def super_boxes(occupied: np.ndarray, bounds: BrickBounds, block: int) -> np.ndarray:

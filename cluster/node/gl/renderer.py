@@ -32,7 +32,7 @@ from cluster.node.core.frames import (
     clip_planes,
     frame_stats,
 )
-from cluster.node.gl import packing, shaders
+from cluster.node.gl import packing, shaders, spheres
 from cluster.node.gl.context import create_context
 from cluster.style.camera import Camera
 from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes
@@ -86,6 +86,7 @@ class BrickRenderer(BrickFrames):
         self._pal_rows = 0
         self._ubos: list[moderngl.Buffer] = []
         self._interp_tex: tuple[moderngl.Texture3D, moderngl.Texture3D] | None = None
+        self._spheres = spheres.SphereTexture(self.ctx)
         self.stats: dict[str, Any] = frame_stats()
         try:
             self._setup(brick, meta)
@@ -97,7 +98,7 @@ class BrickRenderer(BrickFrames):
 
     def _setup(self, brick: Brick, meta: VolumeMeta) -> None:
         ctx = self.ctx
-        self._programs: dict[tuple[int, int, bool], tuple[Any, moderngl.VertexArray]] = {}
+        self._programs: dict[tuple[int, int, bool, bool], tuple[Any, moderngl.VertexArray]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
         self._objects.append(self._vbo)
@@ -123,6 +124,7 @@ class BrickRenderer(BrickFrames):
             "u_occ": 1,
             "u_scal": 3,
             "u_grad": 4,
+            "u_sphere": spheres.UNIT,
             "u_texdim": (nx, ny, nz),
             "u_inv_texdim": (1.0 / nx, 1.0 / ny, 1.0 / nz),
             "u_nblocks": (bx, by, bz),
@@ -139,7 +141,9 @@ class BrickRenderer(BrickFrames):
             self._static["u_pal"] = 2
         self._use_program(1)  # build the common one-set program now: fail early
 
-    def _use_program(self, nsets: int, clip: int = 0, interpolated: bool = False) -> None:
+    def _use_program(
+        self, nsets: int, clip: int = 0, interpolated: bool = False, sphere: bool = False
+    ) -> None:
         """Select (building on first use) the program for ``nsets`` sets, ``clip``
         planes and the classification (``interpolated`` or corners).
 
@@ -148,7 +152,7 @@ class BrickRenderer(BrickFrames):
         frame without clip planes runs no clip code (a loop over a uniform
         count cost ~20% on llvmpipe even at 0 planes; unrolled, ~3% per plane).
         """
-        key = (nsets, clip, interpolated)
+        key = (nsets, clip, interpolated, sphere)
         if key not in self._programs:
             defines = {"NSETS": str(nsets)}
             if clip:
@@ -156,6 +160,8 @@ class BrickRenderer(BrickFrames):
             if interpolated:
                 defines["INTERPOLATED"] = "1"
                 defines["MIN_NORMAL_LENGTH"] = repr(float(MIN_NORMAL_LENGTH))
+            if sphere:  # lit spheres (cluster/node/gl/spheres.py)
+                defines |= {"SPHERES": "1", "SPHERE_SIZE": str(spheres.SIZE)}
             if self.palette_mode == "ubo":
                 defines["PALETTE_UBO"] = "1"
             elif self.palette_mode == "ssbo":
@@ -308,7 +314,8 @@ class BrickRenderer(BrickFrames):
         clip = clip_planes(camera)
         if len(clip) > MAX_CLIP:
             raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
-        self._use_program(k, clip=len(clip), interpolated=interp)
+        sphere = spheres.wanted(palettes)
+        self._use_program(k, clip=len(clip), interpolated=interp, sphere=sphere)
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
@@ -340,6 +347,9 @@ class BrickRenderer(BrickFrames):
                 "u_spec_params": np.ascontiguousarray(palettes.spec_params, np.float32),
                 "u_spec_color": np.ascontiguousarray(palettes.spec_color, np.float32),
             }
+        if sphere:
+            uniforms |= spheres.uniforms(palettes)
+            pal_bytes += self._spheres.upload(palettes)
         uni_bytes = sum(self._set(name, value) for name, value in uniforms.items())
 
         fbo = self._fbo_for(w, h)
@@ -384,6 +394,7 @@ class BrickRenderer(BrickFrames):
             getattr(self, "_fbo_tex", None),
             self._pal_tex,
             *self._ubos,
+            self._spheres.tex,
             *self._objects,
         ]:
             if obj is not None:

@@ -24,6 +24,10 @@ float blended_scalar(vec3 tc) {
     return clamp(textureLod(u_scal, (tc + 0.5) * u_inv_texdim, 0.0).r, 0.0, 255.0);
 }
 
+#ifdef SPHERES
+#include "sphere.glsl"
+#endif
+
 // A table entry read at fractional entry x in [0, 255]: lower entry and weight.
 void frac_entry(float x, out int i0, out float f) {
     i0 = min(int(x), 254);

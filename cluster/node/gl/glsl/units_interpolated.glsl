@@ -5,6 +5,9 @@
 vec4 tf = mix(SETPAL_K(ROW_TF, s0), SETPAL_K(ROW_TF, s0 + 1), sf);
 vec2 g = mix(SETPAL_K(ROW_GRAD, m0).rg, SETPAL_K(ROW_GRAD, m0 + 1).rg, mf);
 vec3 tone = mix(SETPAL_K(ROW_TONE_SIL, l0).rgb, SETPAL_K(ROW_TONE_SIL, l0 + 1).rgb, lf);
+#ifdef SPHERES
+if (u_sphere_on[SET_K] > 0.5) tone = sphere_at(SET_K, nrm);  // a lit sphere instead
+#endif
 // Sil: opacity up to width, linear to 0 at width + fade (a hard edge at fade 0).
 vec3 sil_p = u_sil_params[SET_K];
 float ramp = sil_p.y > 0.0 ? clamp(1.0 - (andv - sil_p.x) / sil_p.y, 0.0, 1.0) : 0.0;
