@@ -46,6 +46,7 @@ import numpy as np
 
 from cluster.reference.exact_classify import _exact_tf, _lights, curve
 from cluster.reference.exact_grid import Grid
+from cluster.style import spheres
 from cluster.style.camera import Camera
 from cluster.style.opacity import correct_opacity
 from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes, build_palettes, silhouette_curve
@@ -195,6 +196,8 @@ def shade(
         sp = rs.specular
         lobe = np.power(np.maximum(ndh, 0.0), sp.shininess) * lit
         spec = (sp.strength * sp.enabled * lobe)[:, None] * np.asarray(sp.color, float)
+        if rs.lit_sphere.enabled:  # instead of Tone and Spec (docs/contract.md#lit-sphere)
+            tone, spec = spheres.shade_normals(rs.lit_sphere, n, lit, cam), 0.0 * spec
         ux = np.clip((p @ pal.pos_axis[k].astype(np.float64) + r) / (2 * r), 0.0, 1.0) * 255.0
         i0 = np.minimum(np.floor(ux).astype(np.int64), 254)
         fp = (ux - i0)[:, None]
@@ -292,7 +295,7 @@ def march(  # noqa: PLR0913
         return colour.reshape(cam.height, cam.width, 4)
     if compiled is None:
         compiled = compiled_available()
-    if compiled:
+    if compiled and not np.any(pal.sphere_on):  # lit spheres: the numpy loop only
         out = _compiled(grid, field, style, pal, cam, meta, eps)
         return out.reshape(cam.height, cam.width, 4)
     fwd, ds = cam.forward, pal.ds

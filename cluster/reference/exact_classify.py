@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from cluster.reference.exact_grid import Grid, Sources
+from cluster.style import spheres
 from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes, silhouette_curve
 
@@ -140,6 +141,9 @@ def _dir_units(  # noqa: PLR0913
             sp = rs.specular
             lit = np.where(live & (ndh > 1e-3), ndh, 0.0)  # no denormals: the lobe is < 1e-24
             spec[i] = (sp.strength * lit**sp.shininess)[:, None] * np.asarray(sp.color, float)
+        if rs.lit_sphere.enabled:  # instead of Tone and Spec (docs/contract.md#lit-sphere)
+            tone[i] = spheres.shade_normals(rs.lit_sphere, normal, live, cam)
+            spec[i] = 0.0
     return {"tone": tone, "sil": sil, "spec": spec}
 
 

@@ -265,3 +265,13 @@ def replace_tone(
         tone[k, n:] = lookup(table, 0.0, 0.0)
         spec[k] = 0.0
         strength[k] = 0.0
+
+
+def shade_normals(
+    sphere: LitSphere, normals: np.ndarray, lit: np.ndarray, camera: Any
+) -> np.ndarray:
+    """The sphere colour ``(S, 3)`` at unit ``normals`` ``(S, 3)``; where not ``lit``, at the
+    disc's centre (the references' statement of the model)."""
+    x = np.where(lit, normals @ np.asarray(camera.right, np.float64), 0.0)
+    y = np.where(lit, normals @ np.asarray(camera.up, np.float64), 0.0)
+    return lookup(sphere.table(), x, y)

@@ -28,6 +28,9 @@ from cluster.compositing import composite_serial, visibility_order
 from cluster.host.state import State, StateError
 from cluster.node.cpu import CpuBrickRenderer
 from cluster.reference import render_brick
+from cluster.reference.continuous import render_continuous
+from cluster.reference.exact import render_exact
+from cluster.reference.exact_grid import Sources, input_grid
 from cluster.style import Camera, Style, StyleError, View, build_palettes, spheres
 from cluster.volume import Volume, prepare
 from testkit.scenes import blob_volume, gl_frame, kd_split, prepared
@@ -78,7 +81,7 @@ def ball():
     r = np.sqrt(x * x + y * y + z * z)
     data = np.rint(255.0 / (1.0 + np.exp((r - RADIUS) / 1.5))).astype(np.uint8)
     prep = prepare(Volume(data, (1.0, 1.0, 1.0), "ball", "test"), 1, N + 2, progress=False)
-    return SimpleNamespace(meta=prep.meta, brick=prep.bricks[0])
+    return SimpleNamespace(meta=prep.meta, brick=prep.bricks[0], data=data)
 
 
 def style_of(classification, image, enabled=True):
@@ -94,7 +97,22 @@ def test_a_ball_reproduces_the_sphere_image(backend, ball, png_path, classificat
     v = View.from_dict(VIEW)
     cam = Camera.from_view(v)
     pal = build_palettes(style_of(classification, png_path), v, ball.meta, cam)
-    img = np.asarray(backend(ball.brick, ball.meta, pal, cam), np.float64)
+    check_ball(np.asarray(backend(ball.brick, ball.meta, pal, cam), np.float64), cam)
+
+
+@pytest.mark.parametrize("model", ["exact", "continuous"])
+def test_the_float64_references_reproduce_the_sphere_image(ball, png_path, model):
+    v = View.from_dict(VIEW)
+    grid = input_grid(ball.data, (1.0, 1.0, 1.0))
+    style = style_of("corners", png_path)
+    if model == "exact":
+        img, _ = render_exact(grid, style, v, ball.meta, Sources())
+    else:
+        img, _ = render_continuous(grid, style, v, ball.meta, eps=0.0)
+    check_ball(img, Camera.from_view(v))
+
+
+def check_ball(img, cam):
     origins, _ = cam.rays()
     r_world = RADIUS / N
     sx = (origins @ cam.right).reshape(SIZE, SIZE) / r_world
