@@ -57,7 +57,8 @@ const state = {
 const canvas = document.getElementById("view");
 const status = new Status(hooks);
 const conn = new Connection({ url: wsUrl, hooks, status, onJson, onFrame, onClose: () => frames.dropWaiting() });
-const panels = new StylePanels({ onEdit: (style, final) => inputs.sendStyle(style, !final) });
+// An edit is the whole style, or a merge patch of it (`patch`: the 2-D transfer's sets).
+const panels = new StylePanels({ onEdit: (style, final, patch) => inputs.sendStyle(patch ?? style, !final, Boolean(patch)) });
 const clip = new ClipPanel({
   onEdit: (planes, final) => state.view && inputs.sendViewPatch({ clip: planes }, !final),
   onError: (message) => status.showError(message, { request: "clip" }),

@@ -7,6 +7,7 @@
 // or, after a rejection, with the last accepted one.
 
 import { PointEditor, histogramPainter } from "./pointeditor.js";
+import { Tf2dPanel } from "./tf2d.js";
 import { bandColours, celKeys, isCel, smoothKeys } from "./tone.js";
 import { clamp, clone, hexToRgb, rgbToHex, round } from "./util.js";
 
@@ -63,6 +64,7 @@ export class StylePanels {
   setVolume(volume) {
     this.volume = volume || {};
     this._syncTfRange();
+    if (this.style) this.tf2d.refresh();
   }
 
   /** Replace the working style; `force` also overwrites the control being
@@ -147,6 +149,15 @@ export class StylePanels {
     });
     $("tf-space").addEventListener("change", (ev) => this._convertSpace(ev.target.value));
     this._pointColour("tf-color", () => this.tf);
+    // 2-D transfer function: its edits go out as a patch of the sets (tf2d.js).
+    this.tf2d = new Tf2dPanel({
+      set: () => this.set,
+      volume: () => this.volume,
+      onEdit: (final) => {
+        this._renderSetList();
+        this.onEdit(clone(this.style), final, { sets: clone(this.style.sets) });
+      },
+    });
 
     // Tone.
     this.tone = new PointEditor($("tone"), {
@@ -472,6 +483,7 @@ export class StylePanels {
     if (t.space === space) return;
     const conv = space === "index" ? (x) => this._valueToIndex(x) : (x) => this._indexToValue(x);
     t.points = t.points.map((p) => [round(conv(p[0]), 4), ...p.slice(1)]);
+    this.tf2d.convert(conv);
     for (let i = 1; i < t.points.length; i++) t.points[i][0] = Math.max(t.points[i][0], t.points[i - 1][0]);
     t.space = space;
     this._refresh();
@@ -504,6 +516,7 @@ export class StylePanels {
     this._syncTfRange();
     this.tf.setPoints(s.transfer.points);
     this._syncPointColour(this.tf, "tf-color");
+    this.tf2d.refresh();
     this.tone.setPoints(s.tone.keys);
     $("tone-cel").checked = isCel(s.tone.keys);
     this._syncPointColour(this.tone, "tone-color");
