@@ -27,6 +27,7 @@ import numpy as np
 
 from cluster import node
 from cluster.compositing import composite_serial, visibility_order
+from cluster.style.halo import frame_with_halo
 from cluster.style.refinement import Refinement
 from cluster.style.sampling import frame_inputs
 from cluster.volume import open_prepared, open_prepared_series
@@ -95,12 +96,15 @@ class OfflineRenderer:
     def render_pass(self, style: Any, view: Any, quality: Any) -> tuple[np.ndarray, Any]:
         """One pass at ``quality``: composited premultiplied RGBA and the frame's palettes.
 
-        The image is ``(H, W, 4)`` float32 at the frame's grid (reduced for a draft).
+        The image is ``(H, W, 4)`` float32 at the frame's grid (reduced for a draft),
+        with the style's halo (:func:`cluster.style.halo.frame_with_halo`) when on.
         """
         pal, cam = frame_inputs(style, view, self.meta, quality)
         images = [r.render(pal, cam, seed=quality.seed) for r in self.renderers]
         order = visibility_order(self.meta.tree, cam)
-        return composite_serial(images, order).to_full(), pal
+        frame = composite_serial(images, order)
+        image = frame.to_full()
+        return frame_with_halo(image, frame.depth_full(), style, pal.radius, view.width), pal
 
     def render(self, style: Any, view: Any) -> tuple[np.ndarray, Any]:
         """The refined still (mean of ``style.passes`` jittered passes) and its palettes.

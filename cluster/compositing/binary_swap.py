@@ -80,7 +80,7 @@ def compose_binary_swap(
         keep = parts[digit]
         tag = TAG_SWAP + 2 * round_no
         inboxes = {
-            j: MpiReceives(comm, members[j], tag, keep[2] * keep[3])
+            j: MpiReceives(comm, members[j], tag, keep[2] * keep[3], image.has_depth)
             for j in range(radix)
             if j != digit
         }

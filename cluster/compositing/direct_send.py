@@ -34,7 +34,9 @@ def compose_direct_send(
     mine = image.bounding()
 
     others = [q for q in range(size) if q != rank]
-    inboxes = {q: MpiReceives(comm, q, TAG_DIRECT, own[2] * own[3]) for q in others}
+    inboxes = {
+        q: MpiReceives(comm, q, TAG_DIRECT, own[2] * own[3], image.has_depth) for q in others
+    }
     outbox = MpiSends(comm)
     for q in others:
         outbox.send(mine.crop(tiles[q]).bounding(), q, TAG_DIRECT)

@@ -38,7 +38,9 @@ def compose_gather(
         stats["rounds"].append(time.perf_counter() - t0)
         return Piece.nothing(full)
     inboxes = {
-        q: MpiReceives(comm, q, TAG_GATHER, width * height) for q in range(size) if q != ROOT
+        q: MpiReceives(comm, q, TAG_GATHER, width * height, image.has_depth)
+        for q in range(size)
+        if q != ROOT
     }
     wait_all([r for box in inboxes.values() for r in box.requests])
     images: dict[int, SparseImage] = {ROOT: mine}

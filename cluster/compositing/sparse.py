@@ -5,6 +5,10 @@ non-zero pixels; everything outside ``rect`` is transparent black
 (premultiplied ``(0, 0, 0, 0)``). Rectangles are ``(x0, y0, w, h)`` in pixels,
 x to the right, y down (row 0 = top). The empty rectangle is always written
 ``(0, 0, 0, 0)``.
+
+A frame with depth (docs/compositing.md#depth) also carries ``depth``, one
+float32 per pixel of ``rect`` (``inf``: no hit; outside ``rect`` every pixel
+is ``inf``); ``over`` keeps the nearer of the two (``min``).
 """
 
 from __future__ import annotations
@@ -73,12 +77,14 @@ class SparseImage:
 
     ``data`` is ``(h, w, 4)`` float32 for ``rect = (x0, y0, w, h)``; it may be
     a view of a larger array (``crop`` returns views), so treat it as
-    read-only unless you made it.
+    read-only unless you made it. ``depth``: None (the frame has none) or
+    ``(h, w)`` float32, the pixels' depth (``inf``: none).
     """
 
     full_shape: tuple[int, int]
     rect: Rect
     data: np.ndarray
+    depth: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         full = _check_shape(self.full_shape)
@@ -104,22 +110,28 @@ class SparseImage:
         object.__setattr__(self, "full_shape", full)
         object.__setattr__(self, "rect", rect)
         object.__setattr__(self, "data", data)
+        if self.depth is not None:
+            depth = np.asarray(self.depth, np.float32)
+            if depth.shape != data.shape[:2]:
+                raise ValueError(f"depth shape must be {data.shape[:2]}, got {depth.shape}")
+            object.__setattr__(self, "depth", depth)
 
     # -- construction ---------------------------------------------------------
 
     @classmethod
-    def empty(cls, full_shape: tuple[int, int]) -> SparseImage:
-        """A frame with no pixels at all."""
-        return cls(full_shape, EMPTY_RECT, np.zeros((0, 0, 4), np.float32))
+    def empty(cls, full_shape: tuple[int, int], depth: bool = False) -> SparseImage:
+        """A frame with no pixels at all (``depth``: of a frame with depth)."""
+        none = np.zeros((0, 0), np.float32) if depth else None
+        return cls(full_shape, EMPTY_RECT, np.zeros((0, 0, 4), np.float32), none)
 
     @classmethod
-    def from_full(cls, array: np.ndarray) -> SparseImage:
-        """Wrap a whole ``(H, W, 4)`` frame (no copy when already float32)."""
+    def from_full(cls, array: np.ndarray, depth: np.ndarray | None = None) -> SparseImage:
+        """Wrap a whole ``(H, W, 4)`` frame (no copy when already float32), and its depth."""
         array = np.asarray(array)
         if array.ndim != 3 or array.shape[2] != 4:
             raise ValueError(f"a full image must be (H, W, 4), got shape {array.shape}")
         h, w = array.shape[:2]
-        return cls((h, w), (0, 0, w, h), array)
+        return cls((h, w), (0, 0, w, h), array, depth)
 
     # -- queries --------------------------------------------------------------
 
@@ -128,8 +140,12 @@ class SparseImage:
         return self.rect == EMPTY_RECT
 
     @property
+    def has_depth(self) -> bool:
+        return self.depth is not None
+
+    @property
     def nbytes(self) -> int:
-        return int(self.data.nbytes)
+        return int(self.data.nbytes) + (0 if self.depth is None else int(self.depth.nbytes))
 
     def to_full(self) -> np.ndarray:
         """A new ``(H, W, 4)`` float32 frame with zeros outside ``rect``."""
@@ -139,6 +155,16 @@ class SparseImage:
             out[y0 : y0 + h, x0 : x0 + w] = self.data
         return out
 
+    def depth_full(self) -> np.ndarray | None:
+        """A new ``(H, W)`` float32 depth, ``inf`` outside ``rect``; None without depth."""
+        if self.depth is None:
+            return None
+        out = np.full(self.full_shape, np.inf, np.float32)
+        if not self.is_empty:
+            x0, y0, w, h = self.rect
+            out[y0 : y0 + h, x0 : x0 + w] = self.depth
+        return out
+
     # -- reshaping ------------------------------------------------------------
 
     def crop(self, rect: Rect) -> SparseImage:
@@ -146,11 +172,12 @@ class SparseImage:
         rx, ry, rw, rh = (int(v) for v in rect)
         inter = rect_intersection(self.rect, (rx, ry, rw, rh))
         if rect_is_empty(inter):
-            return SparseImage.empty(self.full_shape)
+            return SparseImage.empty(self.full_shape, self.has_depth)
         x0, y0, w, h = inter
         dx = x0 - self.rect[0]
         dy = y0 - self.rect[1]
-        return SparseImage(self.full_shape, inter, self.data[dy : dy + h, dx : dx + w])
+        depth = None if self.depth is None else self.depth[dy : dy + h, dx : dx + w]
+        return SparseImage(self.full_shape, inter, self.data[dy : dy + h, dx : dx + w], depth)
 
     def bounding(self, threshold: float = 0.0) -> SparseImage:
         """Shrink ``rect`` to the pixels with any channel above ``threshold``.
@@ -158,6 +185,7 @@ class SparseImage:
         With ``threshold = 0`` (the default) a pixel stays when any channel
         is non-zero, so nothing is lost: premultiplied colour can be
         non-zero at zero alpha, so every channel is looked at, not only alpha.
+        (A pixel with a depth has alpha above 0, so no depth is lost either.)
         """
         if self.is_empty:
             return self
@@ -168,7 +196,7 @@ class SparseImage:
         )
         rows = np.flatnonzero(mask.any(axis=1))
         if rows.size == 0:
-            return SparseImage.empty(self.full_shape)
+            return SparseImage.empty(self.full_shape, self.has_depth)
         cols = np.flatnonzero(mask.any(axis=0))
         x0, y0 = self.rect[0], self.rect[1]
         sub = (
@@ -186,9 +214,14 @@ class SparseImage:
 
 
 def over(front: SparseImage, back: SparseImage) -> SparseImage:
-    """Premultiplied ``front + (1 - front.a) * back`` over the union of rects."""
+    """Premultiplied ``front + (1 - front.a) * back`` over the union of rects.
+
+    With depth (both images must agree on having it): the nearer, ``min``.
+    """
     if front.full_shape != back.full_shape:
         raise ValueError(f"over: frames differ, front {front.full_shape} vs back {back.full_shape}")
+    if front.has_depth != back.has_depth:
+        raise ValueError("over: one image has a depth and the other none (a halo on some ranks?)")
     if front.is_empty:
         return back
     if back.is_empty:
@@ -198,7 +231,10 @@ def over(front: SparseImage, back: SparseImage) -> SparseImage:
         out = 1.0 - fd[..., 3:4]
         out = out * back.data
         out += fd
-        return SparseImage(front.full_shape, front.rect, out)
+        depth = None
+        if front.depth is not None and back.depth is not None:
+            depth = np.minimum(front.depth, back.depth)
+        return SparseImage(front.full_shape, front.rect, out, depth)
     union = rect_union(front.rect, back.rect)
     ux, uy, uw, uh = union
     out = np.zeros((uh, uw, 4), np.float32)
@@ -209,4 +245,18 @@ def over(front: SparseImage, back: SparseImage) -> SparseImage:
     fd = front.data
     dst *= 1.0 - fd[..., 3:4]
     dst += fd
-    return SparseImage(front.full_shape, union, out)
+    return SparseImage(front.full_shape, union, out, _union_depth(front, back, union))
+
+
+def _union_depth(front: SparseImage, back: SparseImage, union: Rect) -> np.ndarray | None:
+    """The nearer depth of two images over ``union`` (``inf`` where neither has a pixel)."""
+    if front.depth is None or back.depth is None:
+        return None
+    ux, uy, uw, uh = union
+    out = np.full((uh, uw), np.inf, np.float32)
+    bx, by, bw, bh = back.rect
+    out[by - uy : by - uy + bh, bx - ux : bx - ux + bw] = back.depth
+    fx, fy, fw, fh = front.rect
+    dst = out[fy - uy : fy - uy + fh, fx - ux : fx - ux + fw]
+    np.minimum(dst, front.depth, out=dst)
+    return out

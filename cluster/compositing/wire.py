@@ -6,7 +6,10 @@ One image travels as two messages with consecutive tags:
   means "nothing here" and ``H = W = -1`` means "no image at all" (the host's
   empty slot in :func:`~cluster.compositing.collect.gather`);
 - ``tag + 1``: the ``h * w * 4`` float32 pixels, row-major, always sent (zero
-  length when empty) so the receiver can post both receives at once.
+  length when empty) so the receiver can post both receives at once; a frame
+  with depth appends the ``h * w`` float32 depths to the same message (``c = 5``
+  floats a pixel). Whether a frame has depth is the frame's style (its halo),
+  which every rank knows, so the header does not say it.
 
 The receiver sizes the pixel buffer by the most it can get (the region it
 owns), so no probe or extra round trip is needed. Only buffer-based
@@ -52,6 +55,8 @@ class MpiSends:
         header = header_of(image)
         if image is None or image.is_empty:
             data = np.zeros(0, np.float32)
+        elif image.depth is not None:
+            data = np.concatenate([image.data.reshape(-1), image.depth.reshape(-1)])
         else:
             data = np.ascontiguousarray(image.data)
         self.requests.append(self.comm.Isend(header, dest=dest, tag=tag))
@@ -68,24 +73,29 @@ class MpiReceives:
     sized for the most the sender may send. With ``max_pixels=None`` only
     the header is posted; call :meth:`post_pixels` once it has arrived to
     post a receive of exactly the announced size (for a receiver that cannot
-    bound the size in advance, such as the host).
+    bound the size in advance, such as the host). ``depth``: the frame has
+    depth (5 floats a pixel).
     """
 
-    def __init__(self, comm: Any, source: int, tag: int, max_pixels: int | None) -> None:
+    def __init__(
+        self, comm: Any, source: int, tag: int, max_pixels: int | None, depth: bool = False
+    ) -> None:
         self.comm = comm
         self.source = source
         self.tag = tag
+        self.depth = depth
+        self.channels = 5 if depth else 4
         self.header = np.zeros(HEADER_LEN, np.int64)
         self.requests = [comm.Irecv(self.header, source=source, tag=tag)]
         self.buffer = np.empty(0, np.float32)
         if max_pixels is not None:
-            self.buffer = np.empty(max(int(max_pixels), 0) * 4, np.float32)
+            self.buffer = np.empty(max(int(max_pixels), 0) * self.channels, np.float32)
             self.requests.append(comm.Irecv(self.buffer, source=source, tag=tag + 1))
 
     def post_pixels(self) -> Any:
         """Post the pixel receive sized by the arrived header; returns its request."""
         w, h = int(self.header[4]), int(self.header[5])
-        self.buffer = np.empty(max(w, 0) * max(h, 0) * 4, np.float32)
+        self.buffer = np.empty(max(w, 0) * max(h, 0) * self.channels, np.float32)
         request = self.comm.Irecv(self.buffer, source=self.source, tag=self.tag + 1)
         self.requests.append(request)
         return request
@@ -105,6 +115,7 @@ class MpiReceives:
                 f"{full_shape[1]}x{full_shape[0]}: all ranks must render the same frame size"
             )
         if w == 0 or h == 0:
-            return SparseImage.empty((H, W))
+            return SparseImage.empty((H, W), self.depth)
         data = self.buffer[: h * w * 4].reshape(h, w, 4)
-        return SparseImage((H, W), (x0, y0, w, h), data)
+        depth = self.buffer[h * w * 4 : h * w * 5].reshape(h, w) if self.depth else None
+        return SparseImage((H, W), (x0, y0, w, h), data, depth)

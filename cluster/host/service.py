@@ -51,6 +51,7 @@ from cluster.host.workers import (
 from cluster.protocol import messages as P
 from cluster.protocol.pixels import to_rgb8
 from cluster.protocol.quality import Quality
+from cluster.style.halo import frame_with_halo
 from cluster.style.refinement import Refinement, still_pass
 
 __all__ = ["CachedFrame", "HostService", "WorkerFailure", "WorkerStartError"]
@@ -432,10 +433,16 @@ class HostService:
         rendered = self.render_command(command)
         t1 = time.perf_counter()
         image = rendered.image
+        if rendered.depth is not None:  # the halo, on each pass before the mean
+            radius = float(self.state.meta.radius)
+            image = frame_with_halo(image, rendered.depth, snap.style, radius, snap.view["size"][0])
+        t2 = time.perf_counter()
         if quality.kind == P.STILL and refinement is not None:
             image = refinement.add(image)
         rgb = to_rgb8(image, snap.background)
         host = {"total": time.perf_counter() - t0, "host_gather": t1 - t0}
+        if rendered.depth is not None:
+            host["halo"] = t2 - t1
         host["send"] = self.last_send_s
         breakdown = aggregate((r["times"] for r in rendered.reports.values()), host)
         self.window.add(breakdown)

@@ -65,6 +65,8 @@ class Rendered:
 
     image: np.ndarray
     reports: dict[int, dict[str, Any]] = field(default_factory=dict)
+    #: ``(H, W)`` float32 depth of a frame whose style has a halo (``inf``: no hit).
+    depth: np.ndarray | None = None
 
     @property
     def errors(self) -> list[str]:

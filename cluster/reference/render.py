@@ -234,9 +234,11 @@ def render_brick(
         t0, t1 = _clip_interval(o, d, clip)
         some = t0 <= t1
         if not some.any():
+            none = np.full((h, w), np.inf, np.float32) if palettes.hit_alpha > 0 else None
             return SparseImage(
-                full_shape=(h, w), rect=(0, 0, w, h), data=np.zeros((h, w, 4), np.float32)
-            )
+                full_shape=(h, w), rect=(0, 0, w, h), data=np.zeros((h, w, 4), np.float32),
+                depth=none,
+            )  # fmt: skip
         with np.errstate(invalid="ignore"):
             n_lo = ((o_f + t0 * d_f) / ds - jit)[some].min()
             n_hi = ((o_f + t1 * d_f) / ds - jit)[some].max()
@@ -246,6 +248,8 @@ def render_brick(
             n_last = min(n_last, math.ceil(n_hi) + 1)
     colour = np.zeros((len(o), 4))
     trans = np.ones(len(o))
+    # Depth (cluster.style.halo): dot(p, forward) of the first sample above hit_alpha.
+    hit_depth = np.full(len(o), np.inf)
     chunk = max(1, max_samples // max(1, len(o)))
     for n0 in range(n_first, n_last + 1, chunk):
         planes = np.arange(n0, min(n0 + chunk, n_last + 1))
@@ -264,5 +268,10 @@ def render_brick(
         weight = (trans[:, None] * before)[..., None]
         colour += (weight * rgba).sum(axis=1)
         trans = trans * before[:, -1] * (1 - a[:, -1])
+        if palettes.hit_alpha > 0:
+            plane_depth = (planes[None, :] + jit[:, None]) * ds
+            hits = np.where(a > palettes.hit_alpha, plane_depth, np.inf).min(axis=1)
+            hit_depth = np.minimum(hit_depth, hits)
     data = colour.reshape(h, w, 4).astype(np.float32)
-    return SparseImage(full_shape=(h, w), rect=(0, 0, w, h), data=data)
+    depth = hit_depth.reshape(h, w).astype(np.float32) if palettes.hit_alpha > 0 else None
+    return SparseImage(full_shape=(h, w), rect=(0, 0, w, h), data=data, depth=depth)

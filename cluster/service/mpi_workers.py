@@ -20,6 +20,7 @@ from cluster.host.workers import (
     held_by_all,
 )
 from cluster.service import mpi
+from cluster.style.halo import halo_of
 
 #: Longest wait for the workers' per-frame reports after the gather.
 REPORT_TIMEOUT_S = 30.0
@@ -31,6 +32,7 @@ class MPIWorkers:
     def __init__(self, world: MPI.Comm) -> None:
         self.world = world
         self.ranks = list(range(1, world.Get_size()))
+        self._depth = False  # the last style's halo is on: its frames carry a depth
 
     @property
     def count(self) -> int:
@@ -70,7 +72,9 @@ class MPIWorkers:
 
     def render(self, command: dict[str, Any]) -> Rendered:
         mpi.bcast_command(self.world, command)
-        image = gather(self.world, None, 0)
+        if "style" in command:  # sent only when it changed: a halo's frames have depth
+            self._depth = halo_of(command["style"]).enabled
+        image = gather(self.world, None, 0, depth=self._depth)
         reports = mpi.collect_objects(
             self.world, self.ranks, mpi.TAG_REPORT, timeout=REPORT_TIMEOUT_S
         )
@@ -78,7 +82,7 @@ class MPIWorkers:
         full = image.data if image.rect[:2] == (0, 0) and not image.is_empty else image.to_full()
         if full.shape[:2] != image.full_shape:
             full = image.to_full()
-        return Rendered(full, reports)
+        return Rendered(full, reports, image.depth_full())
 
     def hold(self, window: list[int]) -> tuple[set[int], dict[int, str]]:
         mpi.bcast_command(self.world, {"cmd": CMD_HOLD, "window": list(window)})

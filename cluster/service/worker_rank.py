@@ -260,7 +260,7 @@ def _loop(
             traceback.print_exc(file=sys.stderr)
         if image is None:  # nothing of this worker's in the frame; compositing goes on
             w, h = reduced_size(view.width, view.height, quality.ratio)
-            image = SparseImage.empty((h, w))
+            image = SparseImage.empty((h, w), style is not None and style.halo.enabled)
         if camera is None:  # the same order on every rank, whatever failed here
             camera = Camera.from_view(view)
         order = visibility_order(order_tree, camera)

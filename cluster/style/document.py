@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 
 from cluster.style import _check as ck
 from cluster.style.errors import StyleError as StyleError
+from cluster.style.halo import Halo
 from cluster.style.json_docs import merge_patch, plain, read_json, write_json
 from cluster.style.spheres import LitSphere
 
@@ -323,11 +324,12 @@ class Style:
     sets: tuple[RenderSet, ...] = (RenderSet(),)
     passes: int = DEFAULT_PASSES
     classification: str = DEFAULT_CLASSIFICATION
+    halo: Halo = field(default_factory=Halo)  # frame-wide (cluster.style.halo)
 
     @classmethod
     def from_dict(cls, d: Any) -> Style:
         names = ["background", "light", "sampling", "depth_cue", "sets", "passes", "classification"]
-        d = ck.mapping(d, "", E, names)
+        d = ck.mapping(d, "", E, [*names, "halo"])
         base = cls()
         background = ck.colour(d.get("background", base.background), "background", E)
         light = base.light
@@ -343,7 +345,8 @@ class Style:
         classification = ck.choice(
             d.get("classification", base.classification), "classification", E, CLASSIFICATIONS
         )
-        return cls(background, light, sampling, depth, sets, passes, classification)
+        halo = Halo.parse(d["halo"], "halo", E) if "halo" in d else Halo()
+        return cls(background, light, sampling, depth, sets, passes, classification, halo)
 
     @classmethod
     def from_json(cls, path: str | Path) -> Style:

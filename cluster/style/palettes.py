@@ -72,6 +72,9 @@ class Palettes:
     spec_color: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
     lights: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
     normals: np.ndarray = field(default_factory=lambda: np.zeros((256, 3), np.float32))
+    #: Depth per pixel (cluster.style.halo): the opacity a sample must pass to be the
+    #: pixel's depth; 0: no depth.
+    hit_alpha: float = 0.0
     #: Lit spheres (docs/contract.md#lit-sphere): per set on? (K,), its table
     #: (K, SIZE, SIZE, 3), and the camera's world right and up (2, 3).
     sphere_on: np.ndarray = field(default_factory=lambda: np.zeros(1, np.float32))
@@ -324,6 +327,7 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
         spec_color=sp_color.astype(f32),
         lights=np.stack([light, v, h]).astype(f32),
         normals=table,
+        hit_alpha=style.halo.hit_alpha,
         sphere_on=sphere_on,
         sphere=sphere,
         sphere_axes=np.stack([cam.right, cam.up]).astype(f32),

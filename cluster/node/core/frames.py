@@ -314,11 +314,19 @@ class BrickFrames:
         s["frames"] += 1
         s["last_render_s"] = time.perf_counter() - t0
         shape = (int(camera.height), int(camera.width))
+        if data.shape[-1] == 5:  # RGBA and the depth (cluster.style.halo)
+            depth = np.ascontiguousarray(data[..., 4])
+            return SparseImage(shape, rect, np.ascontiguousarray(data[..., :4]), depth)
         return SparseImage(full_shape=shape, rect=rect, data=data)
 
-    def _empty_frame(self, camera: Any, t0: float, **seconds: float) -> SparseImage:
-        """A frame in which the brick shows nothing: an empty rectangle, no work counted."""
-        empty = np.zeros((0, 0, 4), np.float32)
+    def _empty_frame(
+        self, camera: Any, t0: float, depth: bool = False, **seconds: float
+    ) -> SparseImage:
+        """A frame in which the brick shows nothing: an empty rectangle, no work counted.
+
+        ``depth``: of a frame with depth (cluster.style.halo).
+        """
+        empty = np.zeros((0, 0, 5 if depth else 4), np.float32)
         return self._image(camera, (0, 0, 0, 0), empty, t0, **seconds)
 
     def release(self) -> None:

@@ -22,7 +22,9 @@ G_ORIGIN, G_INV_STEP, G_STEP, G_OWN_LO, G_OWN_HI, G_WALK_LO, G_WALK_HI = 0, 3, 6
 G_EYE, G_FWD, G_RIGHT, G_UP, G_VIEW = 21, 24, 27, 30, 33
 G_NEAR, G_FAR = 36, 39
 G_HALF_X, G_HALF_Y, G_W, G_H, G_DS, G_CORR, G_RADIUS, G_STOP = 42, 43, 44, 45, 46, 47, 48, 49
-N_GEO = 50
+#: Depth (cluster.style.halo): the opacity a sample must pass to be the pixel's depth.
+G_HIT = 50
+N_GEO = 51
 # Integer parameters (``ipar``), by offset.
 I_DIM, I_NB, I_SHIFT, I_HI_INCL, I_PERSP, I_RECT, I_SEED, I_DEPTH = 0, 3, 6, 7, 10, 11, 15, 16
 #: Threads of the call (numba.get_num_threads() inside a kernel would stop numba caching it).

@@ -39,6 +39,7 @@ from cluster.node.cpu.layout import (
     G_OWN_LO,
     G_RADIUS,
     G_STEP,
+    G_HIT,
     G_STOP,
     G_VIEW,
     G_WALK_HI,
@@ -143,6 +144,7 @@ def _march(
     e = geo[G_CORR]
     r = geo[G_RADIUS]
     stop = geo[G_STOP]
+    hit_a, found, first = geo[G_HIT], False, 0  # the depth (cluster.style.halo)
     persp = ipar[I_PERSP] != 0
     mx, my, mz = dx != 0.0, dy != 0.0, dz != 0.0
     ix = 1.0 / dx if mx else 0.0
@@ -326,6 +328,7 @@ def _march(
         v5 = ld(vox, i + oz1 + ox1)
         v6 = ld(vox, i + oz1 + oy1)
         v7 = ld(vox, i + oz1 + oy1 + ox1)
+        aa0 = aa
         if interp:
             ar, ag, ab, aa, hit = shade_sample(
                 v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
@@ -415,6 +418,8 @@ def _march(
                 ag += m * a1 * cg * tg * dg * pg
                 ab += m * a1 * cb * tb * db * pb
                 aa += m * a1
+        if not found and aa - aa0 > hit_a * (np.float32(1.0) - aa0):
+            found, first = True, n  # the sample's own opacity is above hit_a
         n += 1
         if aa > stop:
             break
@@ -422,4 +427,6 @@ def _march(
     out[row, col, 1] = ag
     out[row, col, 2] = ab
     out[row, col, 3] = aa
+    if out.shape[2] > 4:  # the depth: dot(p, forward) of that sample (none: 3e38)
+        out[row, col, 4] = (first + jit) * ds if found else 3.0e38
     return steps, jumps, reads, shaded

@@ -155,7 +155,8 @@ class CpuBrickRenderer(BrickFrames):
         W, H = int(camera.width), int(camera.height)
         x0, y0, w, h = rect
         if walk is None or w == 0 or h == 0:
-            return self._empty_frame(camera, t0, last_readback_s=0.0, last_kernel_s=0.0)
+            times0 = {"last_readback_s": 0.0, "last_kernel_s": 0.0}
+            return self._empty_frame(camera, t0, depth=palettes.hit_alpha > 0, **times0)
 
         table, pos, any_alpha, setv, itp, depth_on = pack_tables(palettes)
         occ_bytes = 0
@@ -184,6 +185,7 @@ class CpuBrickRenderer(BrickFrames):
         g[L.G_DS] = float(palettes.ds)
         g[L.G_CORR] = float(palettes.corr_exponent)
         g[L.G_RADIUS] = float(palettes.radius)
+        g[L.G_HIT] = float(palettes.hit_alpha)
         ip[L.I_PERSP] = int(camera.projection == "perspective")
         ip[L.I_RECT : L.I_RECT + 4] = rect
         ip[L.I_SEED] = int(seed)
@@ -191,7 +193,9 @@ class CpuBrickRenderer(BrickFrames):
         ip[L.I_THREADS] = self.threads
         ip[L.I_INTERP] = int(bool(palettes.interpolated))
 
-        data = np.zeros((h, w, 4), np.float32)
+        # (a fifth channel: the depth, cluster.style.halo; inf where no ray is cast)
+        data = np.zeros((h, w, 5 if palettes.hit_alpha > 0 else 4), np.float32)
+        data[..., 4:] = np.inf
         counts = np.zeros((h, len(COUNT_NAMES)), np.int64)
         depth = np.empty((h, w, 2), np.float64)
         t_k = time.perf_counter()
@@ -217,6 +221,8 @@ class CpuBrickRenderer(BrickFrames):
         finally:
             numba.set_num_threads(previous)
         kernel_s = time.perf_counter() - t_k
+        if data.shape[2] > 4:  # the kernel's "no hit" (finite, for fastmath): inf
+            data[..., 4][data[..., 4] >= 1e38] = np.inf
         self.stats["last_counts"] = dict(zip(COUNT_NAMES, counts.sum(axis=0).tolist(), strict=True))
         pal_bytes = table.nbytes + pos.nbytes + any_alpha.nbytes + setv.nbytes + itp.nbytes
         sent = (pal_bytes, occ_bytes, 0)

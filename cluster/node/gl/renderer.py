@@ -23,6 +23,7 @@ import moderngl
 import numpy as np
 
 from cluster.compositing.sparse import SparseImage
+from cluster.errors import UserError
 from cluster.node.core.errors import RendererError
 from cluster.node.core.frames import (
     SKIP_BLOCK,
@@ -288,6 +289,8 @@ class BrickRenderer(BrickFrames):
         ``seed`` selects the frame's lattice jitter (:mod:`cluster.style.sampling`;
         0: none); every brick of one frame must get the same seed.
         """
+        if palettes.hit_alpha > 0:  # (the shader writes no depth)
+            raise UserError("halo.enabled: the GL backend gives no depth; use --backend cpu")
         t0 = time.perf_counter()
         occ, walk, rect = self._begin(palettes, camera, seed)
         W, H = int(camera.width), int(camera.height)
