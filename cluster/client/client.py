@@ -222,6 +222,14 @@ class Client:
     def stats(self) -> dict[str, Any]:
         return self.request(P.STATS)  # type: ignore[return-value]
 
+    def upload_sphere(self, png: bytes) -> str:
+        """Upload a square PNG for a lit sphere; the name to put in ``sets[k].lit_sphere.image``.
+
+        A bad image raises :class:`ClientError` (``bad_value``, field ``png``).
+        """
+        reply: dict[str, Any] = self.request(P.UPLOAD_SPHERE, png=bytes(png))  # type: ignore[assignment]
+        return str(reply["image"])
+
     # ------------------------------------------------------------ a time series
 
     def play(

@@ -1,4 +1,6 @@
-"""The host's two state reports: the ``hello`` reply and the ``stats`` reply (docs/protocol.md).
+"""The host's replies made of fields: ``hello``, ``stats``, and ``ok`` to play or upload_sphere.
+
+See docs/protocol.md.
 
 Functions of a running :class:`~cluster.host.service.HostService` (passed in,
 not imported: the service calls them).
@@ -10,8 +12,11 @@ import time
 from typing import Any
 
 from cluster.protocol import messages as P
+from cluster.protocol.errors import E_BAD_VALUE, ProtocolError
 from cluster.protocol.quality import MAX_SPACING, RATIOS
 from cluster.protocol.startup import ready_fields
+from cluster.style.errors import StyleError
+from cluster.style.spheres import register_upload
 from cluster.version import __version__
 
 
@@ -62,3 +67,19 @@ def stats_fields(host: Any) -> dict[str, Any]:
         "policy": host.policy.stats(host.state.view.width * host.state.view.height),
         "playback": host.player.state_map(),
     }
+
+
+def side_fields(host: Any, req: P.ClientRequest) -> dict[str, Any]:
+    """The fields of the ``ok`` reply to a ``play`` or an ``upload_sphere`` request.
+
+    Raises :class:`ProtocolError` for a refused one; neither changes the
+    style or the view. An upload's PNG is decoded and kept (its name in
+    ``image``, for ``sets[k].lit_sphere.image``; docs/protocol.md#upload_sphere).
+    """
+    if req.type == P.UPLOAD_SPHERE:
+        try:
+            return {"image": register_upload(req.body["png"])}
+        except StyleError as exc:
+            raise ProtocolError(E_BAD_VALUE, str(exc), "png") from None
+    fields: dict[str, Any] = host.player.request(req)
+    return fields

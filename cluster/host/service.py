@@ -37,7 +37,7 @@ from cluster.host.outbox import Outbox, Peer, Subscription
 from cluster.host.overrides import Overrides
 from cluster.host.player import Player
 from cluster.host.policy import FULL_DRAFT, Policy
-from cluster.host.replies import hello_fields, stats_fields
+from cluster.host.replies import hello_fields, side_fields, stats_fields
 from cluster.host.state import Snapshot, State, StateError
 from cluster.host.stats import FrameLog, FrameWindow, aggregate
 from cluster.host.workers import (
@@ -251,9 +251,9 @@ class HostService:
             )
         elif kind == P.STATS:
             self._reply(peer, P.make_reply(P.STATS, req.id, **self.stats()))
-        elif kind == P.PLAY:
+        elif kind in (P.PLAY, P.UPLOAD_SPHERE):
             try:
-                self._reply(peer, P.make_reply(P.OK, req.id, **self.player.request(req)))
+                self._reply(peer, P.make_reply(P.OK, req.id, **side_fields(self, req)))
             except P.ProtocolError as exc:
                 self._reply(peer, P.make_error(req.id, exc.code, exc.message, exc.field))
 

@@ -45,6 +45,7 @@ from cluster.protocol.errors import (  # noqa: F401
 )
 from cluster.protocol.playback import PLAY, play_request
 from cluster.protocol.quality import AUTO, Quality, render_request
+from cluster.protocol.uploads import UPLOAD_SPHERE, upload_request
 
 PROTOCOL_VERSION = 1
 DEFAULT_BIND = "tcp://127.0.0.1:5555"
@@ -69,12 +70,14 @@ FRAME = "frame"
 SUBSCRIBE = "subscribe"
 UNSUBSCRIBE = "unsubscribe"
 STATS = "stats"
-REQUEST_TYPES = (HELLO, SET_VIEW, SET_STYLE, FRAME, SUBSCRIBE, UNSUBSCRIBE, STATS, PLAY)
+REQUEST_TYPES = (
+    HELLO, SET_VIEW, SET_STYLE, FRAME, SUBSCRIBE, UNSUBSCRIBE, STATS, PLAY, UPLOAD_SPHERE
+)  # fmt: skip
 
 # Reply types (host -> client). ``hello``, ``frame`` and ``stats`` answer the
 # request of the same name; ``ok`` answers set_view / set_style / subscribe /
-# unsubscribe / play; ``error`` answers anything that failed (or, with ``id`` None,
-# announces a service failure to every connected client).
+# unsubscribe / play / upload_sphere; ``error`` answers anything that failed
+# (or, with ``id`` None, announces a service failure to every connected client).
 OK = "ok"
 ERROR = "error"
 REPLY_TYPES = (HELLO, OK, FRAME, STATS, ERROR)
@@ -338,6 +341,8 @@ def parse_request(frames: list[bytes]) -> ClientRequest:
         body.update(_draft_encoding_fields(header, body))
     elif kind == PLAY:
         body = play_request(header)
+    elif kind == UPLOAD_SPHERE:
+        body = upload_request(header)
     return ClientRequest(type=kind, id=rid, t=t, body=body)
 
 
