@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from cluster.cli import main
-from cluster.service.options import volume_info
+from cluster.host.startup import StartupStatus
+from cluster.service.assemble import prepare_host
+from cluster.service.options import ServeOptions, volume_info
 from cluster.volume import open_prepared, prepare_file
 from cluster.volume.bricksize import DEFAULT_MEMORY, brick_size
 from cluster.volume.joint import compact, decode, joint_histogram
@@ -60,6 +62,12 @@ def test_a_file_without_it_is_counted_from_its_bricks(files, tmp_path, capsys):
         assert pf.meta.histogram2d is counted
         assert np.array_equal(counted, new.meta.histogram2d)
         assert volume_info(pf.meta, str(old))["histogram2d"] == compact(counted)
+    # serve counts it on start, says so in one line, and its hello carries it.
+    opts = ServeOptions(volume=str(old), bind="tcp://127.0.0.1:0", brick="native")
+    setup = prepare_host(opts, 3, StartupStatus(say=lambda line: None))
+    printed = capsys.readouterr().out
+    assert printed.count("stores no 2-D histogram; counted it from its bricks") == 1
+    assert np.array_equal(setup["meta"].histogram2d, counted)
 
 
 def test_compact_form_is_log_scaled_bytes_by_gradient_rows():
