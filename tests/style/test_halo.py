@@ -18,6 +18,7 @@ import pytest
 
 from cluster.cli import main
 from cluster.host.state import State, StateError
+from cluster.node import BrickRenderer
 from cluster.node.cpu import CpuBrickRenderer
 from cluster.reference import render_brick
 from cluster.style import Camera, Style, StyleError, View, build_palettes
@@ -153,3 +154,29 @@ def test_bad_halo_is_refused_by_the_host_state_kept():
         assert f"halo.{next(iter(halo))}" in str(info.value)
     assert (s.version, s.style_version) == (v, sv)
     assert s.snapshot().style["halo"]["width"] == 3
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("classification", ["corners", "interpolated"])
+def test_gl_depth_equals_the_reference(request, scene, classification):
+    ctx = request.getfixturevalue("gl")  # skips (testkit.need) without headless GL
+    style = style_of(classification)
+    v = View.from_dict(VIEW)
+    cam = Camera.from_view(v)
+    pal = build_palettes(style, v, scene.meta, cam)
+    with BrickRenderer(scene.brick, scene.meta, ctx=ctx) as r:
+        image = r.render(pal, cam)
+    _, ref = draw("reference", scene, style)
+    depth = image.depth_full()
+    assert depth is not None and np.isfinite(depth).all()
+    # (the shader's sample plane in float32: the same plane, to float32's rounding)
+    assert np.abs(depth - ref).max() <= 1e-6
+    rgba = image.to_full()
+    out = apply_halo(rgba, depth, scene.meta.radius, style.halo)
+    ref_rgba, _ = draw("reference", scene, style)
+    want = apply_halo(ref_rgba, ref, scene.meta.radius, style.halo)
+    assert np.abs(out - want).max() <= 2 / 255
+    off = Style.from_dict({**style.to_dict(), "halo": OFF})
+    with BrickRenderer(scene.brick, scene.meta, ctx=ctx) as r:
+        plain = r.render(build_palettes(off, v, scene.meta, cam), cam)
+    assert plain.depth is None and np.array_equal(plain.to_full(), rgba)

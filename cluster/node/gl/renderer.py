@@ -23,7 +23,6 @@ import moderngl
 import numpy as np
 
 from cluster.compositing.sparse import SparseImage
-from cluster.errors import UserError
 from cluster.node.core.errors import RendererError
 from cluster.node.core.frames import (
     SKIP_BLOCK,
@@ -33,7 +32,7 @@ from cluster.node.core.frames import (
     clip_planes,
     frame_stats,
 )
-from cluster.node.gl import packing, shaders, spheres
+from cluster.node.gl import depth, packing, shaders, spheres
 from cluster.node.gl.context import create_context
 from cluster.style.camera import Camera
 from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes
@@ -88,6 +87,7 @@ class BrickRenderer(BrickFrames):
         self._ubos: list[moderngl.Buffer] = []
         self._interp_tex: tuple[moderngl.Texture3D, moderngl.Texture3D] | None = None
         self._spheres = spheres.SphereTexture(self.ctx)
+        self._depth = depth.DepthTarget(self.ctx)  # frames with a halo (cluster.style.halo)
         self.stats: dict[str, Any] = frame_stats()
         try:
             self._setup(brick, meta)
@@ -289,14 +289,12 @@ class BrickRenderer(BrickFrames):
         ``seed`` selects the frame's lattice jitter (:mod:`cluster.style.sampling`;
         0: none); every brick of one frame must get the same seed.
         """
-        if palettes.hit_alpha > 0:  # (the shader writes no depth)
-            raise UserError("halo.enabled: the GL backend gives no depth; use --backend cpu")
         t0 = time.perf_counter()
         occ, walk, rect = self._begin(palettes, camera, seed)
         W, H = int(camera.width), int(camera.height)
         x0, y0, w, h = rect
         if walk is None or w == 0 or h == 0:
-            return self._empty_frame(camera, t0, last_readback_s=0.0)
+            return self._empty_frame(camera, t0, palettes.hit_alpha > 0, last_readback_s=0.0)
 
         interp = bool(palettes.interpolated)
         if interp:
@@ -322,6 +320,7 @@ class BrickRenderer(BrickFrames):
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
+            "u_hit_alpha": float(palettes.hit_alpha),
             "u_right": tuple(map(float, camera.right)),
             "u_up": tuple(map(float, camera.up)),
             "u_perspective": int(persp),
@@ -355,7 +354,8 @@ class BrickRenderer(BrickFrames):
             pal_bytes += self._spheres.upload(palettes)
         uni_bytes = sum(self._set(name, value) for name, value in uniforms.items())
 
-        fbo = self._fbo_for(w, h)
+        with_depth = palettes.hit_alpha > 0
+        fbo = self._depth.fbo_for(w, h) if with_depth else self._fbo_for(w, h)
         fbo.use()
         fbo.viewport = (0, 0, w, h)
         self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
@@ -382,6 +382,8 @@ class BrickRenderer(BrickFrames):
         # framebuffer" after creating one, which is an error once ours is gone.
         self._default_fbo.use()
         data = np.frombuffer(raw, np.float32).reshape(h, w, 4)[::-1].copy()
+        if with_depth:
+            data = self._depth.with_depth(data, w, h)
         sent = (pal_bytes, occ_bytes, uni_bytes)
         return self._image(camera, rect, data, t0, sent, last_readback_s=readback_s)
 
@@ -398,6 +400,9 @@ class BrickRenderer(BrickFrames):
             self._pal_tex,
             *self._ubos,
             self._spheres.tex,
+            self._depth.fbo,
+            self._depth.color,
+            self._depth.depth,
             *self._objects,
         ]:
             if obj is not None:

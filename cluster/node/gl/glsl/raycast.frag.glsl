@@ -49,7 +49,11 @@ uniform vec3 u_sil_color[NSETS];
 uniform vec3 u_pos_axis[NSETS];
 uniform float u_stop_alpha;
 
-out vec4 frag;
+layout(location = 0) out vec4 frag;
+// The depth (cluster/node/gl/depth.py; a second attachment only when the frame has
+// one): dot(p, forward) of the first sample whose own opacity is above u_hit_alpha.
+layout(location = 1) out float frag_depth;
+uniform float u_hit_alpha;
 
 #include "palettes.glsl"
 #include "jitter.glsl"
@@ -109,6 +113,7 @@ void main() {
     }
 #endif
     frag = vec4(0.0);
+    frag_depth = 3.0e38;  // no hit
     if (!(span.x <= span.y)) return;
 
     float of = dot(o, u_forward);
@@ -119,6 +124,7 @@ void main() {
     int n_end = int(floor((of + span.y * df) / u_ds - jit)) + 1;
     ivec3 bmax = u_texdim - 1;
     vec4 acc = vec4(0.0);
+    bool hit = false;
 
     // Two nested loops keep SIMD lanes together on llvmpipe: the inner one
     // (cheap: block skips, 8 texel reads) runs until every lane has found its
@@ -223,7 +229,12 @@ void main() {
         float z = clamp((dot(p, u_view_dir) + u_radius) / (2.0 * u_radius), 0.0, 1.0);
         vec3 dcue = mix(u_depth_near, u_depth_far, z);
         // Layers of one sample, front first: P2_K, P1_K, ..., P2_1, P1_1.
+        float a_before = acc.a;
 #include "shade_sets.glsl"
+        if (!hit && acc.a - a_before > u_hit_alpha * (1.0 - a_before)) {
+            hit = true;  // the sample's own opacity, 1 - prod(1 - a_layer), is above it
+            frag_depth = (float(n) + jit) * u_ds;
+        }
         n++;
         if (acc.a > u_stop_alpha) break;
     }
