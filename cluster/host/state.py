@@ -13,6 +13,7 @@ from typing import Any
 
 from cluster.errors import UserError
 from cluster.style import Style, View, load_style
+from cluster.style.transfer2d import check_volume
 from cluster.volume.series import step_index
 
 
@@ -98,7 +99,9 @@ class State:
         try:
             if isinstance(doc, str):
                 return load_style(doc, self.meta)
-            return self.style.patch(doc) if patch else Style.from_dict(doc)
+            style = self.style.patch(doc) if patch else Style.from_dict(doc)
+            check_volume(style, self.meta)  # (2-D transfer functions within its range)
+            return style
         except UserError as exc:
             raise StateError("style", str(exc)) from None
         except (TypeError, ValueError) as exc:

@@ -22,6 +22,7 @@ from cluster.style.camera import Camera
 from cluster.style.opacity import correct_opacity
 from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes, silhouette_curve
 from cluster.style.sampling import jitter_image
+from cluster.style.transfer2d import mag_entry, mag_position
 from cluster.style.spheres import lookup
 from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
 
@@ -86,7 +87,10 @@ def classify(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray
         s = brick.scalar[zyx]
         d = brick.direction[zyx]
         m = brick.magnitude[zyx]
-        out["tf"] += w[None, :, None] * pal.tf[:, s]
+        if pal.tf2d is None:
+            out["tf"] += w[None, :, None] * pal.tf[:, s]
+        else:  # the 2-D TF at (index, the magnitude byte's row)
+            out["tf"] += w[None, :, None] * pal.tf2d[:, s, mag_entry(m)]
         out["tone"] += w[None, :, None] * pal.tone[:, d]
         out["sil"] += w[None, :] * pal.sil[:, d]
         out["spec"] += w[None, :, None] * pal.spec[:, d]
@@ -101,6 +105,20 @@ def _lerp_rows(table: np.ndarray, x: np.ndarray) -> np.ndarray:
     f = x - i0
     f = f.reshape((1, -1) + (1,) * (table.ndim - 2))
     return np.asarray(table[:, i0] * (1.0 - f) + table[:, i0 + 1] * f)
+
+
+def _bilinear(tf2d: np.ndarray, s: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """The 2-D TF ``(K, 256, M, 4)`` read bilinearly at index ``s`` and magnitude byte ``m``."""
+    rows = tf2d.shape[2]
+    y = np.clip(mag_position(m), 0.0, rows - 1.0)
+    j0 = np.minimum(np.floor(y).astype(np.int64), rows - 2)
+    fy = (y - j0)[None, :, None]
+    i0 = np.minimum(np.floor(s).astype(np.int64), 254)
+    fx = (s - i0)[None, :, None]
+    t = tf2d.astype(np.float64)
+    top = t[:, i0, j0] * (1.0 - fx) + t[:, i0 + 1, j0] * fx
+    bottom = t[:, i0, j0 + 1] * (1.0 - fx) + t[:, i0 + 1, j0 + 1] * fx
+    return np.asarray(top * (1.0 - fy) + bottom * fy)
 
 
 def classify_interpolated(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray]:
@@ -137,7 +155,7 @@ def classify_interpolated(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[st
     spec = highlight[:, :, None] * pal.spec_color[:, None, :]
     assert tone.shape[0] == k
     return {
-        "tf": _lerp_rows(pal.tf, s_bar),
+        "tf": _lerp_rows(pal.tf, s_bar) if pal.tf2d is None else _bilinear(pal.tf2d, s_bar, m_bar),
         "tone": tone,
         "sil": sil,
         "spec": spec,

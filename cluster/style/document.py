@@ -21,6 +21,7 @@ from cluster.style import _check as ck
 from cluster.style.errors import StyleError as StyleError
 from cluster.style.halo import Halo
 from cluster.style.json_docs import merge_patch, plain, read_json, write_json
+from cluster.style.transfer2d import Primitive, parse_primitives
 from cluster.style.spheres import LitSphere
 
 MAX_SETS = 8
@@ -52,28 +53,40 @@ DEFAULT_TF_POINTS: tuple[tuple[float, ...], ...] = (
 )
 
 
+_CLEAR: tuple[tuple[float, ...], ...] = ((0.0, 0.0, 0.0, 0.0, 0.0),)
+
+
 @dataclass(frozen=True)
 class Transfer:
     """``TF_k``: RGBA over data values (``space="value"``) or indices 0..255."""
 
     space: str = "index"
     points: tuple[tuple[float, ...], ...] = DEFAULT_TF_POINTS
+    #: A 2-D transfer function over (value, gradient magnitude) that replaces
+    #: ``points`` when not empty (:mod:`cluster.style.transfer2d`).
+    primitives: tuple[Primitive, ...] = ()
 
     @staticmethod
     def parse(d: Any, path: str) -> Transfer:
-        d = ck.mapping(d, path, E, ["space", "points"])
+        d = ck.mapping(d, path, E, ["space", "points", "primitives"])
         space = None
         if "space" in d:
             space = ck.choice(d["space"], ck.child(path, "space"), E, ["value", "index"])
-        if "points" not in d:
+        raw = d.get("primitives")
+        two_d = raw is not None and raw != []
+        if "points" not in d and not two_d:
             if space == "value":
                 ck.fail(E, f"{ck.child(path, 'points')} is required when space is 'value'")
             return Transfer()
         space = space or "value"
+        prims = parse_primitives(raw, ck.child(path, "primitives"), E, space)
+        if "points" not in d:
+            # (points are ignored beside primitives; one transparent point stands in)
+            return Transfer(space, DEFAULT_TF_POINTS if space == "index" else _CLEAR, prims)
         x_range = (0.0, 255.0) if space == "index" else None
         note = "" if space == "value" else "(index space, 0..255)"
         pts = ck.control_points(d["points"], ck.child(path, "points"), E, 5, x_range, (0, 1), note)
-        return Transfer(space, pts)
+        return Transfer(space, pts, prims)
 
 
 DEFAULT_TONE_KEYS = ((-1.0, 0.25, 0.3, 0.6), (1.0, 1.0, 0.85, 0.5))

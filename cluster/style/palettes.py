@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from cluster.style import spheres
+from cluster.style import spheres, transfer2d
 from cluster.style.camera import Camera
 from cluster.style.document import RenderSet, Style, Transfer
 from cluster.style.view import View
@@ -72,6 +72,11 @@ class Palettes:
     spec_color: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
     lights: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
     normals: np.ndarray = field(default_factory=lambda: np.zeros((256, 3), np.float32))
+    #: (K, 256, MAG_ENTRIES, 4) when some set has a 2-D transfer function
+    #: (docs/contract.md#2-d-transfer-functions): every set's TF over (index,
+    #: magnitude row); ``tf`` then holds each entry's maximum over the rows
+    #: (what empty-space skipping reads). None: every set's TF is ``tf``.
+    tf2d: np.ndarray | None = None
     #: Depth per pixel (cluster.style.halo): the opacity a sample must pass to be the
     #: pixel's depth; 0: no depth.
     hit_alpha: float = 0.0
@@ -243,6 +248,11 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
         (rs.transfer, rs.gradient, rs.position.enabled, rs.position.points) for rs in sets
     )
     tf, g1, g2, pos = _static_tables(parts, levels.tobytes())
+    tf2d = None
+    if any(rs.transfer.primitives for rs in sets):
+        tf, tf2d = transfer2d.tables(
+            tuple(rs.transfer for rs in sets), tf.tobytes(), levels.tobytes()
+        )
 
     light = cam.to_world(_unit(style.light))
     v = cam.eye_direction()
@@ -327,6 +337,7 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
         spec_color=sp_color.astype(f32),
         lights=np.stack([light, v, h]).astype(f32),
         normals=table,
+        tf2d=tf2d,
         hit_alpha=style.halo.hit_alpha,
         sphere_on=sphere_on,
         sphere=sphere,

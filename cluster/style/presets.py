@@ -24,6 +24,7 @@ import numpy as np
 
 from cluster.style.document import Style, StyleError
 from cluster.style.thresholds import otsu3
+from cluster.style.transfer2d import check_volume
 from cluster.style.view import View
 
 SHELL_COLOUR = (0.93, 0.76, 0.62)
@@ -175,7 +176,9 @@ def load_style(arg: str | Path | None, meta: Any) -> Style:
     text = str(arg)
     if text.startswith("preset:"):
         return get(text[len("preset:") :], meta)
-    return Style.from_json(text)
+    style = Style.from_json(text)
+    check_volume(style, meta)  # (2-D transfer functions within the volume's range)
+    return style
 
 
 def check_style_arg(arg: str | Path | None) -> None:

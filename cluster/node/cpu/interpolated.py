@@ -46,6 +46,7 @@ from cluster.node.cpu.layout import (
     T_SPHERE,
     T_UNLIT_RGB,
     T_WIDTH,
+    TF2D_ROWS,
 )
 from cluster.node.cpu.simd import (
     float_bits,
@@ -144,14 +145,15 @@ def _normal(v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7, itp)
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def shade_sample(
     v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
-    ar, ag, ab, aa, nsets, pal, pos, anya, setv, geo, itp,
+    ar, ag, ab, aa, nsets, pal, pos, anya, setv, geo, itp, tf2,
 ):  # fmt: skip
     """``(ar, ag, ab, aa)`` with one sample's layers composited under them, and
     whether its 8 neighbours' index range let it be shaded (1) or skipped (0).
 
     ``v*``: the neighbours' packed voxels, ``w*`` the fractions of the sample
     in its cell, ``p*`` its world position; ``pal`` ... ``itp``: the tables'
-    addresses (``nsets`` sets).
+    addresses (``nsets`` sets); ``tf2``: the 2-D TF's table (0: none), read
+    bilinearly at the blended index and magnitude.
     """
     s0, s1, s2, s3 = v0 & 255, v1 & 255, v2 & 255, v3 & 255
     s4, s5, s6, s7 = v4 & 255, v5 & 255, v6 & 255, v7 & 255
@@ -171,6 +173,20 @@ def shade_sample(
         (w4 * f32(s4) + w5 * f32(s5)) + (w6 * f32(s6) + w7 * f32(s7))
     )
     si, sf = _entry(min(max(s, np.float32(0.0)), np.float32(255.0)))
+    tj = 0
+    tfy = np.float32(0.0)
+    if tf2 != 0:
+        mb = (
+            (w0 * f32((v0 >> 16) & 255) + w1 * f32((v1 >> 16) & 255))
+            + (w2 * f32((v2 >> 16) & 255) + w3 * f32((v3 >> 16) & 255))
+        ) + (
+            (w4 * f32((v4 >> 16) & 255) + w5 * f32((v5 >> 16) & 255))
+            + (w6 * f32((v6 >> 16) & 255) + w7 * f32((v7 >> 16) & 255))
+        )
+        top = f32(TF2D_ROWS - 1)
+        y = min(max(mb * f32((TF2D_ROWS - 1) / 255.0), f32(0.0)), top)
+        tj = min(int(y), TF2D_ROWS - 2)
+        tfy = y - f32(tj)
     sets_base = IT_G + nsets * 256 * 4
     z32 = np.float32(0.0)
     have = lit = False
@@ -181,7 +197,15 @@ def shade_sample(
     for k in range(nsets - 1, -1, -1):
         if (sets >> k) & 1 == 0:
             continue  # no alpha anywhere in the neighbours' index range
-        cr, cg, cb, ca = lerp4(pal, (k * 256 + si) * COLS, sf)
+        if tf2 != 0:
+            r0 = ((k * 256 + si) * TF2D_ROWS + tj) * 4
+            r1 = r0 + TF2D_ROWS * 4
+            c = fma4((z32, z32, z32, z32), (one - sf) * (one - tfy), tf2, r0)
+            c = fma4(c, (one - sf) * tfy, tf2, r0 + 4)
+            c = fma4(c, sf * (one - tfy), tf2, r1)
+            cr, cg, cb, ca = fma4(c, sf * tfy, tf2, r1 + 4)
+        else:
+            cr, cg, cb, ca = lerp4(pal, (k * 256 + si) * COLS, sf)
         if ca <= z32:
             continue  # every layer of this set is transparent here
         if not have:

@@ -133,7 +133,7 @@ def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip
         else:
             k0, k1, k2, k3 = shade_ray(
                 out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-                vox, dist, pal, pos, anya, setv, geo, ipar, clip,
+                vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
             )  # fmt: skip
         c0 += k0
         c1 += k1

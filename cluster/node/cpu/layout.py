@@ -10,6 +10,8 @@ after changing one, clear the kernels' numba cache (see
 
 from __future__ import annotations
 
+from cluster.style.transfer2d import MAG_ENTRIES
+
 #: No NaN/Inf/signed-zero care; reciprocals, fast library calls and fused
 #: multiply-adds (``contract``: 10-30 % of the shading) allowed. No
 #: ``reassoc``: every brick runs the same instructions on the same ray and
@@ -31,7 +33,12 @@ I_DIM, I_NB, I_SHIFT, I_HI_INCL, I_PERSP, I_RECT, I_SEED, I_DEPTH = 0, 3, 6, 7, 
 I_THREADS = 17
 #: The classification (docs/contract.md#classification): 0 corners, 1 interpolated.
 I_INTERP = 18
-N_IPAR = 19
+#: The 2-D transfer function (docs/contract.md#2-d-transfer-functions): 0 none, else
+#: 1 + the offset in ``itp`` of its table, float32 rgba per (set, index, magnitude row).
+I_TF2D = 19
+N_IPAR = 20
+#: Magnitude rows of the 2-D table per (set, index).
+TF2D_ROWS = MAG_ENTRIES
 #: Palette columns per set and index (``pal``), one 64-byte line per (set, index), in
 #: three vector-aligned groups by the index that selects them: TF rgba (scalar) |
 #: tone rgb, sil, spec rgb, pad (direction) | G1, G2, pad, pad (magnitude). A

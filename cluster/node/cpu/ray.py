@@ -50,11 +50,13 @@ from cluster.node.cpu.layout import (
     I_NB,
     I_PERSP,
     I_SHIFT,
+    I_TF2D,
     POS_COLS,
     S_AXIS,
     S_POS,
     S_POS_ON,
     S_SIL,
+    TF2D_ROWS,
 )
 from cluster.node.cpu.simd import fma4, fma8, ld
 from cluster.node.cpu.units import corr as _corr
@@ -66,6 +68,14 @@ def _corner(pal, base, v, w, accd, accm):
     accd = fma8(accd, w, pal, base + ((v >> 8) & 255) * COLS + C_DIR)
     accm = fma4(accm, w, pal, base + ((v >> 16) & 255) * COLS + C_MAG)
     return accd, accm
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _tf2_entry(v):
+    """Voxel ``v``'s entry of the 2-D TF table: its index, its magnitude byte's nearest row
+    (:func:`cluster.style.transfer2d.mag_entry`), as a float offset."""
+    row = (((v >> 16) & 255) * (TF2D_ROWS - 1) + 127) // 255
+    return ((v & 255) * TF2D_ROWS + row) * 4
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -105,9 +115,11 @@ def _lattice(of, t, df, inv_ds, jit):
 @njit(cache=True, fastmath=FASTMATH)
 def shade_ray(
     out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-    vox, dist, pal, pos, anya, setv, geo, ipar, clip,
+    vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
 ):  # fmt: skip
     """Composite one ray's owned samples into ``out[row, col]``, classified at the corners.
+
+    ``itp`` holds the 2-D transfer function's table when ``ipar[I_TF2D]`` says so.
 
     ``[d_lo, d_hi]`` bounds ``dot(p, forward)`` of the occupied space on this
     ray (:func:`cluster.node.cpu.kernels.depth_bounds`). Returns the ray's work
@@ -116,7 +128,7 @@ def shade_ray(
     """
     return _march(
         out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-        vox, dist, pal, pos, anya, setv, geo, ipar, clip, pal.reshape(-1), False,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False,
     )  # fmt: skip
 
 
@@ -225,6 +237,8 @@ def _march(
     # (the interpolated sample reads the tables by address: see its module)
     a_pal, a_pos, a_anya = pal.ctypes.data, pos.ctypes.data, anya.ctypes.data
     a_setv, a_geo, a_itp = setv.ctypes.data, geo.ctypes.data, itp.ctypes.data
+    # the 2-D TF's rows by address (0: none)
+    a_tf2 = a_itp + 4 * (ipar[I_TF2D] - 1) if ipar[I_TF2D] > 0 else 0
     z32 = np.float32(0.0)
     ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0
@@ -332,7 +346,7 @@ def _march(
         if interp:
             ar, ag, ab, aa, hit = shade_sample(
                 v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
-                ar, ag, ab, aa, nsets, a_pal, a_pos, a_anya, a_setv, a_geo, a_itp,
+                ar, ag, ab, aa, nsets, a_pal, a_pos, a_anya, a_setv, a_geo, a_itp, a_tf2,
             )  # fmt: skip
             shaded += hit
         else:
@@ -368,14 +382,26 @@ def _march(
                     continue  # no alpha at any corner: every layer of this set is clear
                 base = k * 256 * COLS
                 acct = (z32, z32, z32, z32)
-                acct = fma4(acct, w0, pal, base + (v0 & 255) * COLS)
-                acct = fma4(acct, w1, pal, base + (v1 & 255) * COLS)
-                acct = fma4(acct, w2, pal, base + (v2 & 255) * COLS)
-                acct = fma4(acct, w3, pal, base + (v3 & 255) * COLS)
-                acct = fma4(acct, w4, pal, base + (v4 & 255) * COLS)
-                acct = fma4(acct, w5, pal, base + (v5 & 255) * COLS)
-                acct = fma4(acct, w6, pal, base + (v6 & 255) * COLS)
-                acct = fma4(acct, w7, pal, base + (v7 & 255) * COLS)
+                if a_tf2 != 0:
+                    # 2-D TF: each corner's (index, magnitude row)
+                    tb = a_tf2 + k * (256 * TF2D_ROWS * 16)
+                    acct = fma4(acct, w0, tb, _tf2_entry(v0))
+                    acct = fma4(acct, w1, tb, _tf2_entry(v1))
+                    acct = fma4(acct, w2, tb, _tf2_entry(v2))
+                    acct = fma4(acct, w3, tb, _tf2_entry(v3))
+                    acct = fma4(acct, w4, tb, _tf2_entry(v4))
+                    acct = fma4(acct, w5, tb, _tf2_entry(v5))
+                    acct = fma4(acct, w6, tb, _tf2_entry(v6))
+                    acct = fma4(acct, w7, tb, _tf2_entry(v7))
+                else:
+                    acct = fma4(acct, w0, pal, base + (v0 & 255) * COLS)
+                    acct = fma4(acct, w1, pal, base + (v1 & 255) * COLS)
+                    acct = fma4(acct, w2, pal, base + (v2 & 255) * COLS)
+                    acct = fma4(acct, w3, pal, base + (v3 & 255) * COLS)
+                    acct = fma4(acct, w4, pal, base + (v4 & 255) * COLS)
+                    acct = fma4(acct, w5, pal, base + (v5 & 255) * COLS)
+                    acct = fma4(acct, w6, pal, base + (v6 & 255) * COLS)
+                    acct = fma4(acct, w7, pal, base + (v7 & 255) * COLS)
                 cr, cg, cb, ca = acct
                 if ca <= z32:
                     continue  # every layer of this set is transparent here

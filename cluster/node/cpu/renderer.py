@@ -38,7 +38,7 @@ from cluster.node.core.frames import (
 )
 from cluster.node.cpu import kernels
 from cluster.node.cpu import layout as L
-from cluster.node.cpu.tables import pack_tables, super_boxes
+from cluster.node.cpu.tables import pack_tables, super_boxes, tf2d_offset
 
 COUNT_NAMES = ("steps", "jumps", "texel_reads", "shaded", "rays_walked")
 """Per-frame work counts in ``stats["last_counts"]`` (summed over rays)."""
@@ -192,6 +192,7 @@ class CpuBrickRenderer(BrickFrames):
         ip[L.I_DEPTH] = int(depth_on)
         ip[L.I_THREADS] = self.threads
         ip[L.I_INTERP] = int(bool(palettes.interpolated))
+        ip[L.I_TF2D] = tf2d_offset(palettes, itp)
 
         # (a fifth channel: the depth, cluster.style.halo; inf where no ray is cast)
         data = np.zeros((h, w, 5 if palettes.hit_alpha > 0 else 4), np.float32)

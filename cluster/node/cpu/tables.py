@@ -34,7 +34,9 @@ def pack_tables(pal: Any) -> Tables:
     ``any_alpha`` is ``(256,)`` uint8, bit ``k`` set where set ``k``'s TF alpha
     is above 0 (a sample skips the sets none of its 8 corners can show).
     In the interpolated classification ``pal``, ``any_alpha`` and ``itp`` are
-    :func:`interpolated_tables`'s; otherwise ``itp`` is empty.
+    :func:`interpolated_tables`'s; otherwise ``itp`` is empty. A 2-D transfer
+    function's table (``Palettes.tf2d``) follows at the end of ``itp``
+    (:func:`tf2d_offset`).
     """
     tf = np.asarray(pal.tf, np.float32)
     k = tf.shape[0]
@@ -55,7 +57,16 @@ def pack_tables(pal: Any) -> Tables:
     setv[:, L.S_POS : L.S_POS + 4] = entries[:, 0]
     setv[:, L.S_SIL : L.S_SIL + 3] = np.asarray(pal.sil_color, np.float64).reshape(k, 3)
     depth_on = bool(np.any(np.asarray(pal.depth_near) != np.asarray(pal.depth_far)))
+    if pal.tf2d is not None:
+        itp = np.concatenate([itp, np.asarray(pal.tf2d, np.float32).reshape(-1)])
     return table, pos, any_alpha, setv, itp, depth_on
+
+
+def tf2d_offset(pal: Any, itp: np.ndarray) -> int:
+    """``ipar[I_TF2D]``: 0 without a 2-D TF, else 1 + where its table starts in ``itp``."""
+    if pal.tf2d is None:
+        return 0
+    return 1 + int(itp.size) - int(np.size(pal.tf2d))
 
 
 def _corner_tables(pal: Any) -> np.ndarray:

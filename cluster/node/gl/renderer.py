@@ -32,7 +32,7 @@ from cluster.node.core.frames import (
     clip_planes,
     frame_stats,
 )
-from cluster.node.gl import depth, packing, shaders, spheres
+from cluster.node.gl import depth, packing, shaders, spheres, transfer2d
 from cluster.node.gl.context import create_context
 from cluster.style.camera import Camera
 from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes
@@ -87,6 +87,7 @@ class BrickRenderer(BrickFrames):
         self._ubos: list[moderngl.Buffer] = []
         self._interp_tex: tuple[moderngl.Texture3D, moderngl.Texture3D] | None = None
         self._spheres = spheres.SphereTexture(self.ctx)
+        self._tf2d = transfer2d.Tf2dTexture(self.ctx)
         self._depth = depth.DepthTarget(self.ctx)  # frames with a halo (cluster.style.halo)
         self.stats: dict[str, Any] = frame_stats()
         try:
@@ -126,6 +127,7 @@ class BrickRenderer(BrickFrames):
             "u_scal": 3,
             "u_grad": 4,
             "u_sphere": spheres.UNIT,
+            "u_tf2d": transfer2d.UNIT,
             "u_texdim": (nx, ny, nz),
             "u_inv_texdim": (1.0 / nx, 1.0 / ny, 1.0 / nz),
             "u_nblocks": (bx, by, bz),
@@ -143,7 +145,12 @@ class BrickRenderer(BrickFrames):
         self._use_program(1)  # build the common one-set program now: fail early
 
     def _use_program(
-        self, nsets: int, clip: int = 0, interpolated: bool = False, sphere: bool = False
+        self,
+        nsets: int,
+        clip: int = 0,
+        interpolated: bool = False,
+        sphere: bool = False,
+        tf2d: bool = False,
     ) -> None:
         """Select (building on first use) the program for ``nsets`` sets, ``clip``
         planes and the classification (``interpolated`` or corners).
@@ -153,7 +160,7 @@ class BrickRenderer(BrickFrames):
         frame without clip planes runs no clip code (a loop over a uniform
         count cost ~20% on llvmpipe even at 0 planes; unrolled, ~3% per plane).
         """
-        key = (nsets, clip, interpolated, sphere)
+        key = (nsets, clip, interpolated, sphere, tf2d)
         if key not in self._programs:
             defines = {"NSETS": str(nsets)}
             if clip:
@@ -163,6 +170,8 @@ class BrickRenderer(BrickFrames):
                 defines["MIN_NORMAL_LENGTH"] = repr(float(MIN_NORMAL_LENGTH))
             if sphere:  # lit spheres (cluster/node/gl/spheres.py)
                 defines |= {"SPHERES": "1", "SPHERE_SIZE": str(spheres.SIZE)}
+            if tf2d:  # 2-D transfer functions (cluster/node/gl/transfer2d.py)
+                defines |= {"TF2D": "1", "TF2D_ROWS": str(transfer2d.ROWS)}
             if self.palette_mode == "ubo":
                 defines["PALETTE_UBO"] = "1"
             elif self.palette_mode == "ssbo":
@@ -316,7 +325,8 @@ class BrickRenderer(BrickFrames):
         if len(clip) > MAX_CLIP:
             raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
         sphere = spheres.wanted(palettes)
-        self._use_program(k, clip=len(clip), interpolated=interp, sphere=sphere)
+        two_d = transfer2d.wanted(palettes)
+        self._use_program(k, clip=len(clip), interpolated=interp, sphere=sphere, tf2d=two_d)
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
@@ -352,6 +362,8 @@ class BrickRenderer(BrickFrames):
         if sphere:
             uniforms |= spheres.uniforms(palettes)
             pal_bytes += self._spheres.upload(palettes)
+        if two_d:
+            pal_bytes += self._tf2d.upload(palettes)
         uni_bytes = sum(self._set(name, value) for name, value in uniforms.items())
 
         with_depth = palettes.hit_alpha > 0
@@ -400,6 +412,7 @@ class BrickRenderer(BrickFrames):
             self._pal_tex,
             *self._ubos,
             self._spheres.tex,
+            self._tf2d.tex,
             self._depth.fbo,
             self._depth.color,
             self._depth.depth,

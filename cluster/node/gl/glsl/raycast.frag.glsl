@@ -56,6 +56,12 @@ layout(location = 1) out float frag_depth;
 uniform float u_hit_alpha;
 
 #include "palettes.glsl"
+#ifdef TF2D
+// 2-D transfer functions (cluster/node/gl/transfer2d.py): set SET_K's TF at scalar
+// index s and magnitude row j (TF2D_ROWS rows per set, #defined with TF2D).
+uniform sampler2D u_tf2d;
+#define TF2D_AT(s, j) texelFetch(u_tf2d, ivec2((s), SET_K * TF2D_ROWS + (j)), 0)
+#endif
 #include "jitter.glsl"
 #ifdef INTERPOLATED
 #include "interpolated.glsl"

@@ -12,7 +12,12 @@
     vec3 sp = vec3(0.0);
     vec2 g = vec2(0.0);
     for (int c = 0; c < 8; c++) {
+#ifdef TF2D
+        // each corner's (index, its magnitude byte's nearest row)
+        tf += wt[c] * TF2D_AT(vi[c].x, (vi[c].z * (TF2D_ROWS - 1) + 127) / 255);
+#else
         tf += wt[c] * SETPAL_K(ROW_TF, vi[c].x);
+#endif
         ts += wt[c] * SETPAL_K(ROW_TONE_SIL, vi[c].y);
         sp += wt[c] * SETPAL_K(ROW_SPEC, vi[c].y).rgb;
         g += wt[c] * SETPAL_K(ROW_GRAD, vi[c].z).rg;

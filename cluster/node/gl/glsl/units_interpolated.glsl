@@ -2,7 +2,15 @@
 // from the sample's blended index (s0, sf), magnitude (m0, mf), lighting
 // (lit, l0, lf, andv, ndh) that raycast.frag.glsl computed once for all sets.
 // Same outputs as the corners blend: tf, ts (tone rgb, sil a), sp, g (G1, G2).
+#ifdef TF2D
+// the 2-D TF, bilinear at the blended index and magnitude
+float tf_y = clamp((float(m0) + mf) * (float(TF2D_ROWS - 1) / 255.0), 0.0, float(TF2D_ROWS - 1));
+int tf_j = min(int(tf_y), TF2D_ROWS - 2);
+vec4 tf = mix(mix(TF2D_AT(s0, tf_j), TF2D_AT(s0 + 1, tf_j), sf),
+              mix(TF2D_AT(s0, tf_j + 1), TF2D_AT(s0 + 1, tf_j + 1), sf), tf_y - float(tf_j));
+#else
 vec4 tf = mix(SETPAL_K(ROW_TF, s0), SETPAL_K(ROW_TF, s0 + 1), sf);
+#endif
 vec2 g = mix(SETPAL_K(ROW_GRAD, m0).rg, SETPAL_K(ROW_GRAD, m0 + 1).rg, mf);
 vec3 tone = mix(SETPAL_K(ROW_TONE_SIL, l0).rgb, SETPAL_K(ROW_TONE_SIL, l0 + 1).rgb, lf);
 #ifdef SPHERES
