@@ -156,9 +156,10 @@ def _series_text(rec: dict[str, Any]) -> str:
 
 def _joint_text(rec: dict[str, Any]) -> str:
     if rec["histogram2d"]:
-        return "stored (256 scalar indices x 256 magnitude bytes)"
+        every = " over every step" if "steps" in rec else ""
+        return f"stored (256 scalar indices x 256 magnitude bytes{every})"
     if "steps" in rec:
-        return "none (a time series has none)"
+        return "not stored (npr-cluster prep stores it)"
     return "not stored (serve counts it from the bricks; npr-cluster prep stores it)"
 
 

@@ -61,7 +61,8 @@ class Transfer2DControls:
         info = volume.get("histogram2d")
         if info is None:
             raise UserError(
-                "the service sends no 2-D histogram for this volume (a time series has none)"
+                "the service sends no 2-D histogram for this volume (a time series "
+                "prepared without one; npr-cluster prep stores it)"
             )
         return {
             "log": decode(info),

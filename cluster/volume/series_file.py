@@ -31,6 +31,8 @@ from .fileformat import (
     _write_meta,
     held_hdf5,
 )
+from .joint import DATASET as JOINT_DATASET
+from .joint import JOINT_BINS, of_brick
 from .series import step_index
 from .types import Brick, VolumeMeta
 
@@ -125,6 +127,7 @@ def write_series(
         ranges = series.create_dataset("value_range", (count, 2), np.float64)
         target.check()
         done = 0
+        joint = np.zeros((JOINT_BINS, JOINT_BINS), dtype=np.int64)  # over every step
         for t, step in enumerate(steps):
             if t >= count:
                 raise RuntimeError(f"more steps than the {count} times given")
@@ -134,6 +137,7 @@ def write_series(
                 if t == 0:
                     _create(fh, brick, count, layout)
                 _put(fh, t, brick)
+                joint += of_brick(brick)
                 del brick  # before the next one is computed
                 target.check()
                 written += 1
@@ -144,6 +148,8 @@ def write_series(
             done += 1
         if done != count:
             raise RuntimeError(f"wrote {done} steps, {count} times given")
+        fh["meta"].create_dataset(JOINT_DATASET, data=joint, compression="lzf")
+        target.check()
     return path
 
 

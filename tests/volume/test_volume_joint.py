@@ -12,9 +12,15 @@ from cluster.cli import main
 from cluster.host.startup import StartupStatus
 from cluster.service.assemble import prepare_host
 from cluster.service.options import ServeOptions, volume_info
-from cluster.volume import open_prepared, prepare_file
+from cluster.volume import (
+    open_prepared,
+    open_prepared_series,
+    open_series,
+    prepare_file,
+    prepare_series,
+)
 from cluster.volume.bricksize import DEFAULT_MEMORY, brick_size
-from cluster.volume.joint import compact, decode, joint_histogram
+from cluster.volume.joint import brick_joint, compact, decode, joint_histogram
 from cluster.volume.readers import load
 from testkit.volumes import volume
 
@@ -92,3 +98,17 @@ def test_compact_form_is_log_scaled_bytes_by_gradient_rows():
     )  # all 255
     with pytest.raises(ValueError, match="histogram2d.log holds 3 bytes"):
         decode({**info, "log": "AAAA"})
+
+
+def test_a_series_counts_every_step_and_its_hello_carries_it(tmp_path, capsys):
+    out = prepare_series(open_series("builtin:series@12:3"), tmp_path / "s.h5", 2, 8, False)
+    with open_prepared_series(out) as ps:
+        want = sum(brick_joint(ps.brick(k, t).scalar, ps.brick(k, t).magnitude)
+                   for k in range(2) for t in range(3))  # fmt: skip
+        assert np.array_equal(ps.meta.histogram2d, want) and want.sum() == 3 * 2 * 6**3
+        assert volume_info(ps.meta, str(out), ps.times)["histogram2d"] == compact(want)
+    assert main(["info", str(out)]) == 0
+    assert (
+        "2-D histogram     stored (256 scalar indices x 256 magnitude bytes over every step)"
+        in (capsys.readouterr().out)
+    )
