@@ -53,6 +53,7 @@ from cluster.node.backend import numba_available
 from cluster.node.cpu import CpuBrickRenderer
 from cluster.node.gl.context import describe
 from cluster.style import Camera, Style, View, build_palettes, presets
+from cluster.style.halo import frame_with_halo
 from cluster.volume import open_prepared, resolve
 
 #: The suite's entry points (``npr-cluster bench render``).
@@ -147,6 +148,26 @@ def _time_in_turn(
     out = {k: _summary(walls[k], cpus[k]) for k in jobs}
     out.update({k: _summary(walls[k]) for k in peers})
     return out
+
+
+def halo_ms(cpu: Any, style: Style, views: list[Any], meta: Any, repeats: int = 20) -> float:
+    """Median milliseconds of the halo pass (cluster.style.halo) on a composited frame.
+
+    The frame (the style with the halo on, RGBA and depth) is rendered once on
+    the CPU backend; the pass is what the host runs after the gather, on the
+    whole frame, whatever the worker count.
+    """
+    style = style.patch({"halo": {"enabled": True}})
+    view = views[0]
+    cam = Camera.from_view(view)
+    image = cpu.render(build_palettes(style, view, meta, cam), cam)
+    rgba, depth = image.to_full(), image.depth_full()
+    t = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        frame_with_halo(rgba, depth, style, meta.radius, view.width)
+        t.append(time.perf_counter() - t0)
+    return float(np.median(t) * 1e3)
 
 
 def _time_features(stack: ExitStack, brick: Any, meta: Any, views: list[Any]) -> dict[str, Any]:
@@ -260,6 +281,8 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
         timed = _time_in_turn(jobs, views, meta, peers)
         if "cpu_threads" in results:
             results["styles"] = _time_features(stack, brick, meta, views)
+            cpu = stack.enter_context(CpuBrickRenderer(brick, meta))
+            results["halo_ms"] = halo_ms(cpu, styles["one"], views, meta)
     if "vtk_fixed" in timed:
         results["vtk"]["fixed"] = timed.pop("vtk_fixed")
     results.update(timed)

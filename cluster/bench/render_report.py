@@ -118,6 +118,17 @@ def headlines(results: dict) -> list[Headline]:
         )
     )
     heads += _styles(results.get("styles", {}))
+    if "halo_ms" in results:
+        heads.append(
+            Headline(
+                "depth halo pass after the gather",
+                round(results["halo_ms"], 2),
+                "ms",
+                bar="<= 10 ms",
+                passed=results["halo_ms"] <= 10.0,
+                note="host, whole frame, any P",
+            )
+        )
     if fixed:
         heads.append(
             Headline(

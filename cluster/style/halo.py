@@ -122,22 +122,47 @@ def quantised_depth(depth: np.ndarray, radius: float) -> np.ndarray:
     return q
 
 
-def halo_opacity(depth: np.ndarray, radius: float, halo: Halo, scale: float = 1.0) -> np.ndarray:
-    """The halo layer's opacity per pixel, ``(H, W)`` float32 (0 where nothing darkens).
+def _opacity_part(
+    depth: np.ndarray, radius: float, halo: Halo, scale: float
+) -> tuple[int, int, np.ndarray] | None:
+    """The halo's opacity over the part of the frame where it can be above 0.
 
     ``behind = z - mean(z)`` over the window: above 0 where the pixel lies
     behind what is near it on screen; the opacity is ``strength * min(1,
-    behind / depth_scale)``.
+    behind / depth_scale)``. Beyond ``w`` pixels of every hit, ``z`` is 1
+    all over the window: the part is the hits' bounding box grown by ``w``
+    (whose edge rows and columns are then all 1 unless they are the frame's
+    own, so repeating them gives the whole frame's sums). Returns ``(y0, x0,
+    opacity)``, or None when no pixel has a depth.
     """
-    q = quantised_depth(depth, radius)
     r = band_width(halo, scale)
+    hit = np.isfinite(depth)
+    rows = np.flatnonzero(hit.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(hit.any(axis=0))
+    h, w = depth.shape
+    y0, y1 = max(int(rows[0]) - r, 0), min(int(rows[-1]) + 1 + r, h)
+    x0, x1 = max(int(cols[0]) - r, 0), min(int(cols[-1]) + 1 + r, w)
+    q = quantised_depth(depth[y0:y1, x0:x1], radius)
     n = (2 * r + 1) ** 2
-    behind = q * np.int32(n) - _window_sums(q, r)  # n * LEVELS * (z - mean), exactly
+    behind = _window_sums(q, r)
+    np.subtract(q * np.int32(n), behind, out=behind)  # n * LEVELS * (z - mean), exactly
     np.maximum(behind, 0, out=behind)
-    a = behind.astype(np.float32) * np.float32(1.0 / (n * LEVELS * halo.depth_scale))
-    np.minimum(a, 1.0, out=a)
-    a *= np.float32(halo.strength)
-    return a
+    a = behind.astype(np.float32)
+    a *= np.float32(halo.strength / (n * LEVELS * halo.depth_scale))
+    np.minimum(a, np.float32(halo.strength), out=a)
+    return y0, x0, a
+
+
+def halo_opacity(depth: np.ndarray, radius: float, halo: Halo, scale: float = 1.0) -> np.ndarray:
+    """The halo layer's opacity per pixel, ``(H, W)`` float32 (0 where nothing darkens)."""
+    out = np.zeros(depth.shape, np.float32)
+    part = _opacity_part(depth, radius, halo, scale)
+    if part is not None:
+        y0, x0, a = part
+        out[y0 : y0 + a.shape[0], x0 : x0 + a.shape[1]] = a
+    return out
 
 
 def apply_halo(
@@ -152,18 +177,19 @@ def apply_halo(
     out = np.array(rgba, np.float32)
     if depth.shape != out.shape[:2]:
         raise ValueError(f"halo: depth is {depth.shape}, the frame {out.shape[:2]}")
-    a = halo_opacity(depth, radius, halo, scale)
-    rows = np.flatnonzero(a.any(axis=1))
-    if rows.size == 0:
+    part = _opacity_part(depth, radius, halo, scale)
+    if part is None:
         return out
-    cols = np.flatnonzero(a.any(axis=0))
-    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-    part = a[y0:y1, x0:x1, None]
-    layer = np.array([*halo.color, 1.0], np.float32)
-    region = out[y0:y1, x0:x1]
-    step = region - layer  # rgba + a * (layer - rgba), with one temporary
-    step *= part
-    region -= step
+    y0, x0, a = part
+    region = out[y0 : y0 + a.shape[0], x0 : x0 + a.shape[1]]
+    keep = np.float32(1.0) - a
+    # rgba (1 - a) + a [color, 1], a channel at a time (numpy's loops then run
+    # along the rows, not over a pixel's 4 channels)
+    for c, value in enumerate((*halo.color, 1.0)):
+        channel = region[..., c]
+        channel *= keep
+        if value:
+            channel += a * np.float32(value)
     return out
 
 
