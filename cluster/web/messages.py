@@ -12,6 +12,7 @@ Page -> gateway messages are JSON text::
     {"type": "capture", "id": k, "view": {...}, "style": {...}}     # a PNG still of them
     {"type": "thumbnails", "size": 96}      # a picture of each preset (cluster.web.thumbnails)
     {"type": "play", "playing": true, "rate": 10, "mode": "steps", "loop": true, "steps": [0, 9]}
+    {"type": "sphere", "id": k, "png": "<base64>"}  # a lit sphere's PNG (cluster.web.spheres)
 
 Every input may carry ``n``, the page's counter of its inputs; frames echo the
 newest ``n`` they include as ``input_n``, and a batch of inputs that yields no
@@ -34,7 +35,7 @@ from typing import Any
 
 from cluster.protocol.errors import ProtocolError
 from cluster.protocol.playback import PLAY, play_request
-from cluster.web import thumbnails
+from cluster.web import spheres, thumbnails
 
 #: Largest page message accepted (a style document is a few KiB).
 MAX_PAGE_MESSAGE = 256 * 1024
@@ -49,6 +50,7 @@ PAGE_TYPES = (
     "capture",
     "thumbnails",
     PLAY,
+    spheres.REQUEST,
 )
 
 
@@ -142,6 +144,11 @@ def parse_page_message(text: str) -> dict[str, Any]:
         raise PageError("a 'session' message needs an object field 'session'", "session")
     if kind == PLAY:
         msg["play"] = play_fields(msg)
+    if kind == spheres.REQUEST:
+        try:
+            msg["png_bytes"] = spheres.png_bytes(msg)
+        except ValueError as exc:
+            raise PageError(str(exc), spheres.REQUEST, field="png") from None
     if kind == "capture":
         for key in ("view", "style"):
             if not isinstance(msg.get(key), dict):

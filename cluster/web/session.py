@@ -45,6 +45,7 @@ from cluster.web.messages import PageError, pack_frame, page_hello, parse_page_m
 from cluster.web.metrics import Metrics
 from cluster.web.playback import PagePlayback, only_time_moved
 from cluster.web.sessions import PageCaptures, session_input
+from cluster.web.spheres import PageSpheres
 from cluster.web.startup import wait_until_ready
 from cluster.web.thumbnails import PageThumbnails, ThumbnailCache
 
@@ -108,6 +109,9 @@ class Session:
         self._player = PagePlayback(link, self.send_json, self._host_lock, self._note_version)
         self._captures = PageCaptures(link, self.send_json, self.send_bytes)
         self._thumbs = PageThumbnails(link, self.send_json, thumbnails or ThumbnailCache(), presets)
+        # Page messages with work of their own beside the inputs, by type.
+        self._helpers: dict[str, Any] = {"thumbnails": self._thumbs, "capture": self._captures}
+        self._helpers |= {"play": self._player, "sphere": PageSpheres(link, self.send_json)}
 
     # ------------------------------------------------------------ sending
     async def send_json(self, msg: dict[str, Any]) -> None:
@@ -172,9 +176,8 @@ class Session:
         try:
             await self._read_page()
         finally:
-            await self._captures.close()
-            await self._thumbs.close()
-            await self._player.close()
+            for helper in self._helpers.values():
+                await helper.close()
             for task in tasks:
                 task.cancel()
             for task in tasks:
@@ -209,14 +212,8 @@ class Session:
         if kind == "latency":
             self.metrics.add_latency(msg["samples"])
             return
-        if kind == "thumbnails":
-            self._thumbs.start(msg)
-            return
-        if kind == "capture":
-            self._captures.start(msg)
-            return
-        if kind == "play":
-            self._player.start(msg)
+        if kind in self._helpers:
+            self._helpers[kind].start(msg)
             return
         self.metrics.inputs += 1
         if self._pending.add(msg):

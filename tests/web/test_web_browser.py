@@ -6,12 +6,14 @@ the helpers below."""
 
 from __future__ import annotations
 
+import io
 import json
 import time
 from pathlib import Path
 from typing import Any
 
 import pytest
+from PIL import Image
 
 from cluster.client import Client
 from cluster.service.local import LocalService, phantom_meta
@@ -420,6 +422,35 @@ def test_tone_bands_slider_sets_bands_and_1_means_off(page, fake_gateway):
     page.page.locator("[data-testid=tone-bands]").fill("1")
     page.settle()
     assert fake_gateway.host.style.sets[0].tone.bands == 0
+
+
+def _png(w: int, h: int) -> bytes:
+    out = io.BytesIO()
+    Image.new("RGB", (w, h), (200, 120, 40)).save(out, format="PNG")
+    return out.getvalue()
+
+
+def test_sphere_picker_built_ins_and_uploads_reach_the_host(page, fake_gateway):
+    page.settle()
+    sphere = lambda: fake_gateway.host.style.sets[0].lit_sphere  # noqa: E731
+    page.page.select_option("[data-testid=sphere-image]", "metal")
+    page.page.locator("[data-testid=sphere-enabled]").check()
+    page.settle()
+    assert (sphere().enabled, sphere().image) == (True, "metal")
+    files = [{"name": "s.png", "mimeType": "image/png", "buffer": _png(48, 48)}]
+    page.page.set_input_files("[data-testid=sphere-file]", files=files)
+    wait_until(lambda: sphere().image, lambda image: image.startswith("upload:"))
+    page.settle()
+    assert sphere().enabled and sphere().pixels is not None
+    assert page.page.locator("[data-testid=sphere-image]").input_value() == sphere().image
+    kept = fake_gateway.host.style
+    files = [{"name": "wide.png", "mimeType": "image/png", "buffer": _png(64, 32)}]
+    page.page.set_input_files("[data-testid=sphere-file]", files=files)
+    wait_until(page.error_text, lambda text: "not square" in text)
+    assert fake_gateway.host.style == kept
+    page.page.locator("[data-testid=sphere-enabled]").uncheck()
+    page.settle()
+    assert not sphere().enabled
 
 
 def test_preset_menu_and_preset_json_upload_change_the_style(page, fake_gateway):

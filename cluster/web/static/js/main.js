@@ -59,6 +59,7 @@ const status = new Status(hooks);
 const conn = new Connection({ url: wsUrl, hooks, status, onJson, onFrame, onClose: () => frames.dropWaiting() });
 // An edit is the whole style, or a merge patch of it (`patch`: the 2-D transfer's sets).
 const panels = new StylePanels({ onEdit: (style, final, patch) => inputs.sendStyle(patch ?? style, !final, Boolean(patch)) });
+panels.sphere.send = (msg) => conn.send(msg); // sphere uploads (sphere.js)
 const clip = new ClipPanel({
   onEdit: (planes, final) => state.view && inputs.sendViewPatch({ clip: planes }, !final),
   onError: (message) => status.showError(message, { request: "clip" }),
@@ -197,6 +198,9 @@ function onJson(msg) {
       }
       if (msg.note) status.showError(msg.note, { request: "session", code: "another_volume" });
       break;
+    case "sphere":
+      panels.sphere.receive(msg);
+      break;
     case "thumbnail":
       presetMenu.receive(msg);
       break;
@@ -219,6 +223,7 @@ function onJson(msg) {
       if (msg.request === "session") history.applied();
       if (msg.request === "capture") capture.failed(msg);
       if (msg.request === "play") timebar.refused();
+      if (msg.request === "sphere") panels.sphere.failed(msg);
       if (msg.fatal) {
         status.progress(null);
         status.setConn("closed");

@@ -7,6 +7,7 @@
 // or, after a rejection, with the last accepted one.
 
 import { PointEditor, histogramPainter } from "./pointeditor.js";
+import { SpherePicker } from "./sphere.js";
 import { Tf2dPanel } from "./tf2d.js";
 import { bandColours, celKeys, isCel, smoothKeys } from "./tone.js";
 import { clamp, clone, hexToRgb, rgbToHex, round } from "./util.js";
@@ -193,6 +194,8 @@ export class StylePanels {
     this._range("spec-strength", () => this.set.specular.strength, (v) => (this.set.specular.strength = v));
     this._range("spec-shininess", () => this.set.specular.shininess, (v) => (this.set.specular.shininess = v));
     this._colour("spec-color", () => this.set.specular.color, (v) => (this.set.specular.color = v));
+    // Lit sphere: a picker of its own (sphere.js); main.js gives it the connection.
+    this.sphere = new SpherePicker(this);
 
     // Gradient-magnitude maps.
     this._check("grad-enabled", () => this.set.gradient.enabled, (v) => (this.set.gradient.enabled = v));
@@ -517,6 +520,7 @@ export class StylePanels {
     this.tf.setPoints(s.transfer.points);
     this._syncPointColour(this.tf, "tf-color");
     this.tf2d.refresh();
+    this.sphere.refresh();
     this.tone.setPoints(s.tone.keys);
     $("tone-cel").checked = isCel(s.tone.keys);
     this._syncPointColour(this.tone, "tone-color");
