@@ -48,7 +48,9 @@ def _settled(page) -> None:
 
 def _drag(page, x0: float, y0: float, x1: float, y1: float) -> None:
     """A pointer drag on the 2-D editor between fractions of its box."""
-    box = page.page.locator("[data-testid=tf2d-editor]").bounding_box()
+    canvas = page.page.locator("[data-testid=tf2d-editor]")
+    canvas.scroll_into_view_if_needed()
+    box = canvas.bounding_box()
     at = lambda fx, fy: (box["x"] + fx * box["width"], box["y"] + fy * box["height"])  # noqa: E731
     page.page.mouse.move(*at(x0, y0))
     page.page.mouse.down()
@@ -127,6 +129,22 @@ def test_primitives_edited_over_the_histogram_reach_the_host_and_undo(page, arti
     wait_until(lambda: len(page.host.style.sets[0].transfer.primitives), lambda n: n == 2)
     page.settle()
     assert _prims(page)[1]["opacity"] == 0.3
+
+    # Value space: the primitives move to the levels and stay in [levels[0], levels[255]].
+    levels = page.page.evaluate("__npr.hello.volume.levels")
+    before = _prims(page)[0]["value"]
+    page.page.select_option("[data-testid=tf-space]", "value")
+    _settled(page)
+    rect = _prims(page)[0]
+    after = rect["value"]
+    assert after == [levels[int(np.floor(v + 0.5))] for v in before]
+    lo, hi = levels[0], levels[-1]
+    x = (6 + ((after[0] + after[1]) / 2 - lo) / (hi - lo) * 408) / 420
+    y = _frac(0, rect["gradient"][1] - 0.03)[1]  # above the triangle
+    _drag(page, x, y, 0.0, y)  # past the left end
+    _settled(page)
+    assert page.host.style.sets[0].transfer.primitives[0].value[0] == lo
+    assert not page.error_text()
 
     # Unticking 2-D: the set's 1-D transfer again, on the host too.
     loc("[data-testid=tf2d-enabled]").uncheck()

@@ -78,6 +78,13 @@ export class Tf2dEditor {
   _digits() {
     return this.xRange[1] - this.xRange[0] > 100 ? 2 : 4;
   }
+  /** A value rounded for the document, and still inside the axis (the host checks it). */
+  _x(v) {
+    return clamp(round(v, this._digits()), this.xRange[0], this.xRange[1]);
+  }
+  static _g(g) {
+    return clamp(round(g, 4), 0, 1);
+  }
   /** The corners (rectangle) or vertices (triangle) as [v, g] points. */
   static corners(p) {
     if (p.shape === "triangle") return p.vertices.map((q) => [q[0], q[1]]);
@@ -115,7 +122,6 @@ export class Tf2dEditor {
   _reshape(p, corner, v, g, start) {
     const [lo, hi] = this.xRange;
     const dv = MIN_SPAN * (hi - lo);
-    const d = this._digits();
     if (p.shape === "rectangle") {
       // The opposite corner stays where it was when the drag began.
       const fixed = Tf2dEditor.corners(start)[(corner + 2) % 4];
@@ -123,12 +129,12 @@ export class Tf2dEditor {
       let [g0, g1] = [Math.min(fixed[1], g), Math.max(fixed[1], g)];
       if (v1 - v0 < dv) [v0, v1] = v < fixed[0] ? [fixed[0] - dv, fixed[0]] : [fixed[0], fixed[0] + dv];
       if (g1 - g0 < MIN_SPAN) [g0, g1] = g < fixed[1] ? [fixed[1] - MIN_SPAN, fixed[1]] : [fixed[1], fixed[1] + MIN_SPAN];
-      p.value = [round(clamp(v0, lo, hi), d), round(clamp(v1, lo, hi), d)];
-      p.gradient = [round(clamp(g0, 0, 1), 4), round(clamp(g1, 0, 1), 4)];
+      p.value = [this._x(v0), this._x(v1)];
+      p.gradient = [Tf2dEditor._g(g0), Tf2dEditor._g(g1)];
       return;
     }
     const verts = p.vertices.map((q) => [q[0], q[1]]);
-    verts[corner] = [round(v, d), round(g, 4)];
+    verts[corner] = [this._x(v), Tf2dEditor._g(g)];
     const [a, b, c] = verts;
     const area = Math.abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])) / 2;
     if (area > 0.5 * MIN_SPAN * MIN_SPAN * (hi - lo)) p.vertices = verts; // else keep the last good one
@@ -140,12 +146,11 @@ export class Tf2dEditor {
     const gs = pts.map((q) => q[1]);
     dv = clamp(dv, lo - Math.min(...vs), hi - Math.max(...vs));
     dg = clamp(dg, -Math.min(...gs), 1 - Math.max(...gs));
-    const d = this._digits();
     if (p.shape === "rectangle") {
-      p.value = start.value.map((x) => round(x + dv, d));
-      p.gradient = start.gradient.map((x) => round(x + dg, 4));
+      p.value = start.value.map((x) => this._x(x + dv));
+      p.gradient = start.gradient.map((x) => Tf2dEditor._g(x + dg));
     } else {
-      p.vertices = start.vertices.map((q) => [round(q[0] + dv, d), round(q[1] + dg, 4)]);
+      p.vertices = start.vertices.map((q) => [this._x(q[0] + dv), Tf2dEditor._g(q[1] + dg)]);
     }
   }
 
@@ -329,7 +334,7 @@ export class Tf2dPanel {
   convert(conv) {
     const t = this.set().transfer;
     if (!t.primitives) return;
-    const d = (xs) => xs.map((x) => round(conv(x), 4));
+    const d = (xs) => xs.map((x) => conv(x)); // a level or an index: inside the new axis
     for (const p of t.primitives) {
       if (p.shape === "rectangle") p.value = d(p.value).sort((a, b) => a - b);
       else p.vertices = p.vertices.map((q) => [d([q[0]])[0], q[1]]);
