@@ -1,6 +1,6 @@
 """A small ipywidgets panel for a :class:`~cluster.notebook.Viewer`: a preset, the
-first rendering set's silhouette width, tone keys and toon bands, depth cueing and the
-classification (docs/contract.md#classification); below them, for a time series, the
+first rendering set's silhouette width, tone keys, toon bands and lit sphere, depth cueing
+and the classification (docs/contract.md#classification); below them, for a time series, the
 time bar (:mod:`cluster.notebook.timebar`)."""
 
 from __future__ import annotations
@@ -15,6 +15,9 @@ from cluster.style.document import (
     MAX_BANDS,
     MIN_BANDS,
 )
+from cluster.style.spheres import BUILTINS
+
+NO_SPHERE = "(off)"
 
 
 def _hex(rgb: list[float]) -> str:
@@ -51,6 +54,13 @@ def make_panel(viewer: Any) -> Any:
         description="bands (0 off)",
         continuous_update=False,
     )
+    lit = first.get("lit_sphere") or {}
+    own = [] if lit.get("image", "clay") in BUILTINS else [lit["image"]]
+    sphere = w.Dropdown(
+        options=[NO_SPHERE, *BUILTINS, *own],
+        value=lit["image"] if lit.get("enabled") else NO_SPHERE,
+        description="lit sphere",
+    )
     depth = w.Checkbox(value=bool(style["depth_cue"]["enabled"]), description="depth cue")
     classification = w.Dropdown(
         options=list(CLASSIFICATIONS),
@@ -73,6 +83,11 @@ def make_panel(viewer: Any) -> Any:
         k = int(change["new"])
         viewer.patch_set(0, {"tone": {"enabled": True, "bands": k if k >= MIN_BANDS else 0}})
 
+    def on_sphere(change: dict) -> None:
+        on = change["new"] != NO_SPHERE
+        patch = {"enabled": on, **({"image": change["new"]} if on else {})}
+        viewer.patch_set(0, {"lit_sphere": patch})
+
     def on_depth(change: dict) -> None:
         viewer.style = {"depth_cue": {"enabled": bool(change["new"])}}
 
@@ -84,9 +99,10 @@ def make_panel(viewer: Any) -> Any:
     cool.observe(on_tone, names="value")
     warm.observe(on_tone, names="value")
     bands.observe(on_bands, names="value")
+    sphere.observe(on_sphere, names="value")
     depth.observe(on_depth, names="value")
     classification.observe(on_classification, names="value")
-    controls = [preset, width, cool, warm, depth, classification, bands]
+    controls = [preset, width, cool, warm, depth, classification, bands, sphere]
     if viewer.steps > 1:
         controls.append(TimeBar(viewer).box)
     return w.HBox([viewer, w.VBox(controls)])

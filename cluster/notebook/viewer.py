@@ -263,6 +263,14 @@ class Viewer(RemoteFrameBuffer, SeriesControls, Transfer2DControls):
         sets[index] = merge_patch(sets[index], patch)
         self.client.set_style({"sets": sets}, patch=True)
 
+    def upload_sphere(self, png: bytes, index: int | None = None) -> str:
+        """Upload a square PNG's bytes for a lit sphere (docs/protocol.md#upload_sphere);
+        the name for ``lit_sphere.image``. With ``index``, set ``index`` is shaded by it."""
+        name = self.client.upload_sphere(png)
+        if index is not None:
+            self.patch_set(index, {"lit_sphere": {"enabled": True, "image": name}})
+        return name
+
     # ------------------------------------------------------------ pointer
 
     def _pixels_per_css(self) -> float:

@@ -5,10 +5,12 @@ page's camera maths), drafts while dragging, shared style/view, the panel."""
 from __future__ import annotations
 
 import contextlib
+import io
 import threading
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from cluster.client import Client
 from cluster.host.service import HostService
@@ -134,6 +136,15 @@ def test_viewer_from_a_client_and_the_panel():
             assert v.style["sets"][0]["tone"]["bands"] == 3
             controls[6].value = 1
             assert v.style["sets"][0]["tone"]["bands"] == 0
+            controls[7].value = "metal"  # a built-in lit sphere on set 0; "(off)" off
+            lit = v.style["sets"][0]["lit_sphere"]
+            assert lit == {"enabled": True, "image": "metal", "pixels": None}
+            controls[7].value = "(off)"
+            assert v.style["sets"][0]["lit_sphere"]["enabled"] is False
+            png = io.BytesIO()
+            Image.new("RGB", (16, 16), (9, 99, 199)).save(png, format="PNG")
+            name = v.upload_sphere(png.getvalue(), 0)
+            assert v.style["sets"][0]["lit_sphere"]["image"] == name
             v.wait()
         finally:
             v.close()
