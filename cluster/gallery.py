@@ -129,6 +129,8 @@ FEATURE_BRICK = 128
 FEATURE_SIZE = 160
 FEATURE_VIEW = {"eye": [1.2, 1.4, 2.4], "ortho_height": 1.0}
 LABEL_BAND = 16
+#: The halo strip's coloured band.
+BLUE = [0.1, 0.15, 0.45]
 #: A close-up of the ellipsoid's upper left rim (the classification strip).
 CLOSE_UP = {"ortho_height": 0.3, "center": [-0.12, 0.14, 0.05]}
 
@@ -249,6 +251,17 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
                     _patched(grey, tone={"bands": k, "band_smooth": sm}),
                 )
                 for k, sm in ((3, 0.0), (6, 0.0), (3, 0.5))
+            ),
+        ],
+        "halo": [
+            ("halo off", base),
+            *(
+                (label, _patched(base, {"halo": {"enabled": True, **halo}}))
+                for label, halo in (
+                    ("width 3", {"width": 3}),
+                    ("width 8", {"width": 8}),
+                    ("width 8, strength 1, blue", {"width": 8, "strength": 1.0, "color": BLUE}),
+                )
             ),
         ],
         "silhouette-width": [
