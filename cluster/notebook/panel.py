@@ -1,6 +1,6 @@
 """A small ipywidgets panel for a :class:`~cluster.notebook.Viewer`: a preset, the
-first rendering set's silhouette width, tone keys, toon bands and lit sphere, depth cueing
-and the classification (docs/contract.md#classification); below them, for a time series, the
+first rendering set's silhouette width, tone keys, toon bands and lit sphere, depth cueing,
+depth halos and the classification (docs/contract.md#classification); below them, for a time series, the
 time bar (:mod:`cluster.notebook.timebar`)."""
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from cluster.style.document import (
     MAX_BANDS,
     MIN_BANDS,
 )
+from cluster.style.halo import MAX_WIDTH
 from cluster.style.spheres import BUILTINS
 
 NO_SPHERE = "(off)"
@@ -62,6 +63,14 @@ def make_panel(viewer: Any) -> Any:
         description="lit sphere",
     )
     depth = w.Checkbox(value=bool(style["depth_cue"]["enabled"]), description="depth cue")
+    halo_doc = style.get("halo") or {}
+    halo = w.IntSlider(
+        value=halo_doc.get("width", 0) if halo_doc.get("enabled") else 0,
+        min=0,
+        max=MAX_WIDTH,
+        description="halo (0 off)",
+        continuous_update=False,
+    )
     classification = w.Dropdown(
         options=list(CLASSIFICATIONS),
         value=style.get("classification", DEFAULT_CLASSIFICATION),
@@ -91,6 +100,10 @@ def make_panel(viewer: Any) -> Any:
     def on_depth(change: dict) -> None:
         viewer.style = {"depth_cue": {"enabled": bool(change["new"])}}
 
+    def on_halo(change: dict) -> None:  # the band's width in pixels; 0: off
+        width = int(change["new"])
+        viewer.style = {"halo": {"enabled": True, "width": width} if width else {"enabled": False}}
+
     def on_classification(change: dict) -> None:
         viewer.style = {"classification": change["new"]}
 
@@ -102,7 +115,8 @@ def make_panel(viewer: Any) -> Any:
     sphere.observe(on_sphere, names="value")
     depth.observe(on_depth, names="value")
     classification.observe(on_classification, names="value")
-    controls = [preset, width, cool, warm, depth, classification, bands, sphere]
+    halo.observe(on_halo, names="value")
+    controls = [preset, width, cool, warm, depth, classification, bands, sphere, halo]
     if viewer.steps > 1:
         controls.append(TimeBar(viewer).box)
     return w.HBox([viewer, w.VBox(controls)])

@@ -35,12 +35,12 @@ def series():
 
 
 def _bar(viewer: Viewer) -> SimpleNamespace:
-    """The time bar's widgets, found as a page's user sees them: below the panel's eight."""
+    """The time bar's widgets, found as a page's user sees them: below the panel's nine."""
     controls = viewer.panel().children[1].children
-    assert len(controls) == 9
-    (slider, play), (rate, loop, mode) = (box.children for box in controls[8].children[:2])
+    assert len(controls) == 10
+    (slider, play), (rate, loop, mode) = (box.children for box in controls[9].children[:2])
     return SimpleNamespace(
-        slider=slider, play=play, rate=rate, loop=loop, mode=mode, label=controls[8].children[2]
+        slider=slider, play=play, rate=rate, loop=loop, mode=mode, label=controls[9].children[2]
     )
 
 
@@ -49,7 +49,7 @@ def test_a_3d_volume_has_no_time_controls():
         viewer = Viewer(local.endpoint, size=None)
         try:
             assert viewer.steps == 1 and viewer.times == [0.0]
-            assert len(viewer.panel().children[1].children) == 8
+            assert len(viewer.panel().children[1].children) == 9
             assert viewer.wait() is not None and viewer.step == 0
             with pytest.raises(ClientError, match="not a time series") as error:
                 viewer.play()

@@ -141,6 +141,10 @@ def test_viewer_from_a_client_and_the_panel():
             assert lit == {"enabled": True, "image": "metal", "pixels": None}
             controls[7].value = "(off)"
             assert v.style["sets"][0]["lit_sphere"]["enabled"] is False
+            controls[8].value = 5  # depth halos, 5 pixels wide; 0 off
+            assert v.style["halo"]["enabled"] is True and v.style["halo"]["width"] == 5
+            controls[8].value = 0
+            assert v.style["halo"]["enabled"] is False and v.style["halo"]["width"] == 5
             png = io.BytesIO()
             Image.new("RGB", (16, 16), (9, 99, 199)).save(png, format="PNG")
             name = v.upload_sphere(png.getvalue(), 0)

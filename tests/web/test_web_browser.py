@@ -424,6 +424,21 @@ def test_tone_bands_slider_sets_bands_and_1_means_off(page, fake_gateway):
     assert fake_gateway.host.style.sets[0].tone.bands == 0
 
 
+def test_halo_controls_set_the_frame_wide_halo(page, fake_gateway):
+    page.settle()
+    page.page.locator("[data-testid=halo-enabled]").check()
+    page.settle()
+    page.page.locator("[data-testid=halo-width]").fill("9")
+    page.settle()
+    page.page.locator("[data-testid=halo-strength]").fill("0.8")
+    page.settle()
+    halo = fake_gateway.host.style.halo
+    assert (halo.enabled, halo.width, halo.strength) == (True, 9, 0.8)
+    page.page.locator("[data-testid=halo-enabled]").uncheck()
+    page.settle()
+    assert not fake_gateway.host.style.halo.enabled
+
+
 def _png(w: int, h: int) -> bytes:
     out = io.BytesIO()
     Image.new("RGB", (w, h), (200, 120, 40)).save(out, format="PNG")

@@ -117,6 +117,12 @@ export class StylePanels {
     this._check("depth-enabled", () => this.style.depth_cue.enabled, (v) => (this.style.depth_cue.enabled = v));
     this._colour("depth-near", () => this.style.depth_cue.near, (v) => (this.style.depth_cue.near = v));
     this._colour("depth-far", () => this.style.depth_cue.far, (v) => (this.style.depth_cue.far = v));
+    // Depth halos (frame-wide; docs/style.md#depth-halos); the host's style always has them.
+    const halo = () => (this.style.halo ??= { enabled: false, width: 6, strength: 0.6, color: [0, 0, 0] });
+    this._check("halo-enabled", () => halo().enabled, (v) => (halo().enabled = v));
+    this._range("halo-width", () => halo().width, (v) => (halo().width = v));
+    this._range("halo-strength", () => halo().strength, (v) => (halo().strength = v));
+    this._colour("halo-color", () => halo().color, (v) => (halo().color = v));
 
     // Sets.
     $("set-add").addEventListener("click", () => this.addSet());
