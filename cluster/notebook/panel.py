@@ -1,7 +1,7 @@
 """A small ipywidgets panel for a :class:`~cluster.notebook.Viewer`: a preset, the
 first rendering set's silhouette width, tone keys, toon bands and lit sphere, depth cueing,
-depth halos and the classification (docs/contract.md#classification); below them, for a time series, the
-time bar (:mod:`cluster.notebook.timebar`)."""
+depth halos and the classification (docs/contract.md#classification); below them, for a
+time series, the time bar (:mod:`cluster.notebook.timebar`)."""
 
 from __future__ import annotations
 
