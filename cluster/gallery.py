@@ -32,6 +32,7 @@ from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8
 from cluster.style import Style, View, merge_patch, presets
 from cluster.style.document import CLASSIFICATIONS, DEFAULT_CLASSIFICATION
+from cluster.style.spheres import BUILTINS
 from cluster.volume import load, resolve
 from cluster.volume.prepare import MAX_BRICK, MIN_BRICK
 
@@ -263,6 +264,10 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
                     ("width 8, strength 1, blue", {"width": 8, "strength": 1.0, "color": BLUE}),
                 )
             ),
+        ],
+        "lit-sphere": [
+            (f"lit sphere {name}", _patched(base, lit_sphere={"enabled": True, "image": name}))
+            for name in BUILTINS
         ],
         "silhouette-width": [
             ("silhouette off", _patched(base, silhouette={"enabled": False})),
