@@ -36,9 +36,18 @@ def _toon_bands(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
     return out
 
 
+def _lit_sphere(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
+    """Every set shaded by the built-in "metal" sphere instead of its tone and highlight."""
+    out = copy.deepcopy(doc)
+    for s in out["sets"]:
+        s["lit_sphere"] = {"enabled": True, "image": "metal"}
+    return out
+
+
 #: Every feature timed against the base frame, in the order the report lists them.
 FEATURES: dict[str, Feature] = {
     "toon_bands": Feature("toon bands (4, smoothed 0.2)", _toon_bands, 1.05),
+    "lit_sphere": Feature("lit sphere (built-in metal)", _lit_sphere, 1.1),
 }
 
 
