@@ -100,7 +100,8 @@ class BrickRenderer(BrickFrames):
 
     def _setup(self, brick: Brick, meta: VolumeMeta) -> None:
         ctx = self.ctx
-        self._programs: dict[tuple[int, int, bool, bool], tuple[Any, moderngl.VertexArray]] = {}
+        # (sets, clip planes, interpolated, lit spheres, 2-D TF) -> (program, vao)
+        self._programs: dict[tuple[int, int, bool, bool, bool], tuple[Any, Any]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
         self._objects.append(self._vbo)
