@@ -1,0 +1,151 @@
+"""Drafts from level 0 against drafts from pre-filtered coarser levels: error and cost.
+
+The question a level-of-detail pyramid answers on CPU nodes: a draft samples
+at ``spacing`` times the still's step on a ``ratio`` grid; sampling level 0
+that sparsely aliases, a pre-filtered coarser level does not. This builds the
+coarser levels of one brick in memory as the pyramid would (the float volume
+pre-filtered with a Gaussian of ``sigma * 2^(k-1)`` voxels, ``sigma`` 1 unless
+given, then resampled into
+``ceil(n / 2^k) + 2`` texels per axis over the same world box, ghosts
+included, and quantised with level 0's Lloyd-Max table, codebook and
+magnitude scale: ``prepare.meta_from_stats`` with level 0's statistics), and
+renders each draft of the host's ladder twice: from level 0 and from level
+``k``, with level 0's palettes (the same opacity per unit length). Every
+draft, scaled up bicubically to the view's size, is compared with the
+refined still from level 0 (RMSE and 99th percentile of |difference| in
+8-bit levels), and timed (the two taking turns, view by view).
+
+``python -m cluster.bench.draft_levels [--size 512] [--image 512] [--views 3]``
+prints a JSON record (one process, the CPU backend, one brick: P = 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from typing import Any
+
+import numpy as np
+
+from cluster import node
+from cluster.bench.draft_quality import error, upscale
+from cluster.bench.report import spread
+from cluster.bench.served import orbit_views
+from cluster.offline import OfflineRenderer
+from cluster.protocol.pixels import to_rgb8
+from cluster.protocol.quality import Quality
+from cluster.style import View, presets
+from cluster.volume import resolve
+from cluster.volume.bricksize import DEFAULT_MEMORY, brick_size, requested
+from cluster.volume.prepare import iter_bricks, meta_from_stats
+from cluster.volume.readers import load
+from cluster.volume.types import Volume
+
+#: (ratio, spacing) of the drafts compared: the host's ladder levels with spacing >= 2.
+DRAFTS = ((1.0, 2.0), (0.5, 2.0), (0.25, 2.0), (0.125, 2.0), (0.125, 4.0))
+PRESET = "tone-silhouette"
+
+
+def coarse_level(volume: Volume, meta0: Any, k: int, sigma: float = 1.0) -> tuple[Any, Any]:
+    """Level ``k`` of a one-brick file: its meta (level 0's table) and its brick."""
+    from scipy.ndimage import gaussian_filter  # (a bench-only dependency)
+
+    data = gaussian_filter(
+        volume.data.astype(np.float32), sigma=sigma * 2.0 ** (k - 1), mode="nearest"
+    )
+    blurred = Volume(data, volume.spacing_zyx, volume.name, volume.source)
+    interior = max(math.ceil(n / 2**k) for n in volume.shape_zyx)
+    q = {
+        key: getattr(meta0, key)
+        for key in (
+            "levels",
+            "thresholds",
+            "histogram",
+            "histogram_edges",
+            "index_histogram",
+            "mse_lloyd_max",
+            "mse_uniform",
+        )
+    }
+    meta = meta_from_stats(blurred, 1, interior + 2, meta0.value_range, q, meta0.magnitude_scale)
+    brick = next(iter_bricks(blurred, meta))
+    return meta, brick
+
+
+def run(
+    size: int = 512,
+    image: int = 512,
+    views: int = 3,
+    levels: tuple[int, ...] = (1, 2),
+    sigma: float = 1.0,
+) -> dict:
+    load_before = os.getloadavg()
+    path = resolve(f"builtin:phantom@{size}", 1, requested(brick_size("native", DEFAULT_MEMORY)),
+                   progress=False)  # fmt: skip
+    volume = load(f"builtin:phantom@{size}")
+    off = OfflineRenderer(path, backend="cpu")
+    level0 = list(off.renderers)
+    coarse = {}
+    t = time.perf_counter()
+    for k in levels:
+        meta_k, brick_k = coarse_level(volume, off.meta, k, sigma)
+        coarse[k] = node.create_renderer(brick_k, meta_k, "cpu")
+    build_s = time.perf_counter() - t
+    del volume
+    style = presets.get(PRESET, off.meta)
+    rows: dict[str, dict[str, Any]] = {}
+    for view_doc in orbit_views(views, image):
+        view = View.from_dict(view_doc)
+        off.renderers = level0
+        still_img, pal = off.render(style, view)
+        still = to_rgb8(still_img, pal.background)
+        for ratio, spacing in DRAFTS:
+            quality = Quality("draft", ratio=ratio, spacing=spacing, seed=1)
+            finest = int(math.log2(spacing / ratio))
+            for k in (0, *[k for k in levels if k <= finest]):
+                off.renderers = level0 if k == 0 else [coarse[k]]
+                t = time.perf_counter()
+                draft, _ = off.render_pass(style, view, quality)
+                dt = time.perf_counter() - t
+                err = error(upscale(to_rgb8(draft, pal.background), (image, image)), still)
+                row = rows.setdefault(
+                    f"{ratio:g}/{spacing:g}/L{k}", {"s": [], "rmse": [], "p99": []}
+                )
+                row["s"].append(dt)
+                row["rmse"].append(err["rmse"])
+                row["p99"].append(err["p99"])
+    off.renderers = level0
+    off.release()
+    for r in coarse.values():
+        r.release()
+    return {
+        "size": size,
+        "image": image,
+        "views": views,
+        "preset": PRESET,
+        "sigma": sigma,
+        "levels_built_s": build_s,
+        "loadavg_before": list(load_before),
+        "loadavg_after": list(os.getloadavg()),
+        "drafts": {
+            key: {"frame_s": spread(r["s"]), "rmse": spread(r["rmse"]), "p99": spread(r["p99"])}
+            for key, r in rows.items()
+        },
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--image", type=int, default=512)
+    ap.add_argument("--views", type=int, default=3)
+    ap.add_argument("--sigma", type=float, default=1.0, help="pre-filter width factor")
+    args = ap.parse_args(argv)
+    print(json.dumps(run(args.size, args.image, args.views, sigma=args.sigma), indent=1))
+
+
+if __name__ == "__main__":
+    main()
