@@ -50,7 +50,20 @@ def style_of(classification="corners", **halo):
     return Style.from_dict({**doc, "halo": {"enabled": True, "strength": 1.0, **halo}})
 
 
+_drawn: dict = {}
+
+
 def draw(renderer, scene, style):
+    """``(rgba, depth)`` of the scene, drawn once per renderer, classification and
+    depth threshold (the halo's width, strength and colour change nothing a
+    renderer draws, only what the host does after)."""
+    key = (renderer, style.classification, style.halo.enabled, style.halo.threshold)
+    if key not in _drawn:
+        _drawn[key] = _draw(renderer, scene, style)
+    return _drawn[key]
+
+
+def _draw(renderer, scene, style):
     v = View.from_dict(VIEW)
     cam = Camera.from_view(v)
     pal = build_palettes(style, v, scene.meta, cam)
