@@ -93,7 +93,12 @@ LEVELS = 4095
 
 
 def _window_sums(q: np.ndarray, r: int) -> np.ndarray:
-    """Sum of ``q`` (int32) over the ``(2 r + 1)^2`` window of each pixel, edges repeated."""
+    """Sum of ``q`` (int32) over the ``(2 r + 1)^2`` window of each pixel, edges repeated.
+
+    Running sums along each axis, then differences. On a very wide frame the
+    running sums may wrap around in int32; the differences are still exact
+    (modulo 2^32 arithmetic), since every window's sum fits.
+    """
     h, w = q.shape
     c = np.empty((h + 2 * r + 1, w), np.int32)
     c[0] = 0
