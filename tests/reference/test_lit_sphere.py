@@ -9,9 +9,10 @@ to the 2/255 of the renderers and the 240-direction codebook's error (the
 image is flat in both zones, which are wider than that error). Both
 classifications, on the numpy reference, the CPU backend and GL; GL and the
 CPU backend against the reference within 2/255 on a soft blob with every
-unit on; split == unsplit (P = 1..4); a built-in image resampled from a
-larger PNG; bad images name the field (document, CLI exit 2, host refusal
-with its state kept, bad uploads).
+unit on (the CPU backend in a jittered draft too); split == unsplit
+(P = 1..4); the built-ins generated, and a 256-pixel PNG resampled close to
+the same sphere drawn at 64; bad images name the field (document, CLI exit
+2, host refusal with its state kept, bad uploads).
 """
 
 from __future__ import annotations
@@ -27,11 +28,13 @@ from cluster.cli import main
 from cluster.compositing import composite_serial, visibility_order
 from cluster.host.state import State, StateError
 from cluster.node.cpu import CpuBrickRenderer
+from cluster.protocol.quality import Quality
 from cluster.reference import render_brick
 from cluster.reference.continuous import render_continuous
 from cluster.reference.exact import render_exact
 from cluster.reference.exact_grid import Sources, input_grid
 from cluster.style import Camera, Style, StyleError, View, build_palettes, spheres
+from cluster.style.sampling import frame_inputs
 from cluster.volume import Volume, prepare
 from testkit.scenes import blob_volume, gl_frame, kd_split, prepared
 
@@ -211,6 +214,17 @@ def test_cpu_matches_reference_and_split_equals_unsplit(blob, classification, na
         parts = [_cpu(b, blob.meta, pal, cam) for b in bricks]
         split = composite_serial(parts, visibility_order(tree, cam)).to_full()
         assert np.abs(split - got).max() <= 1e-4, f"{workers} bricks"
+
+
+@pytest.mark.parametrize("classification", ["corners", "interpolated"])
+def test_a_jittered_draft_matches_reference(blob, classification):
+    quality = Quality(kind="draft", ratio=0.5, spacing=2.0, seed=3)
+    style = soft_style(classification)
+    pal, cam = frame_inputs(style, View.from_dict(VIEWS["oblique"]), blob.meta, quality)
+    want = render_brick(blob.bricks[0], blob.meta, pal, cam, seed=3).to_full()
+    with CpuBrickRenderer(blob.bricks[0], blob.meta) as r:
+        got = r.render(pal, cam, seed=3).to_full()
+    assert want[..., 3].max() > 0.2 and np.abs(got - want).max() <= TOL
 
 
 @pytest.mark.gl
