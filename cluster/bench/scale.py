@@ -21,7 +21,7 @@ taking turns so the shared machine's noise falls on all alike:
   rank's peak RSS.
 
 ``run(quick=True)``: a 32^3 phantom at 16^3 and native bricks, 64^2 frames,
-2 s drags, a 48^3 volume on 2 workers, a 32^3 prep footprint.
+1 s drags, a 48^3 volume on 2 workers, a 32^3 prep footprint.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ QUICK: dict[str, Any] = {
     "fixed_brick": 16,
     "image": 64,
     "frames": 2,
-    "drag_s": 2.0,
+    "drag_s": 1.0,
     "big_n": 48,
     "big_workers": 2,
     "big_frames": 1,
