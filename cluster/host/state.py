@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cluster.errors import UserError
-from cluster.style import Style, View, load_style
+from cluster.style import Style, View, contours, load_style
 from cluster.style.transfer2d import check_volume
 from cluster.volume.series import step_index
 
@@ -101,6 +101,7 @@ class State:
                 return load_style(doc, self.meta)
             style = self.style.patch(doc) if patch else Style.from_dict(doc)
             check_volume(style, self.meta)  # (2-D transfer functions within its range)
+            contours.check_volume(style, self.meta)  # (curvature contours need curvatures)
             return style
         except UserError as exc:
             raise StateError("style", str(exc)) from None

@@ -18,12 +18,13 @@ from collections.abc import Iterator
 import numpy as np
 
 from cluster.compositing import SparseImage
+from cluster.reference import contours
 from cluster.style.camera import Camera
 from cluster.style.opacity import correct_opacity
 from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes, silhouette_curve
 from cluster.style.sampling import jitter_image
-from cluster.style.transfer2d import mag_entry, mag_position
 from cluster.style.spheres import lookup
+from cluster.style.transfer2d import mag_entry, mag_position
 from cluster.volume.types import OUTER_FACE_EPS, Brick, VolumeMeta
 
 _EPS = 1e-9
@@ -92,7 +93,7 @@ def classify(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[str, np.ndarray
         else:  # the 2-D TF at (index, the magnitude byte's row)
             out["tf"] += w[None, :, None] * pal.tf2d[:, s, mag_entry(m)]
         out["tone"] += w[None, :, None] * pal.tone[:, d]
-        out["sil"] += w[None, :] * pal.sil[:, d]
+        out["sil"] += w[None, :] * contours.sil_at(brick, pal, d, zyx, p)
         out["spec"] += w[None, :, None] * pal.spec[:, d]
         out["g1"] += w[None, :] * pal.g1[:, m]
         out["g2"] += w[None, :] * pal.g2[:, m]
@@ -150,6 +151,7 @@ def classify_interpolated(brick: Brick, pal: Palettes, p: np.ndarray) -> dict[st
     tone = np.where(lit[None, :, None], tone, pal.tone[:, 255][:, None, :])
     width, fade, opacity = (pal.sil_params[:, i].astype(np.float64)[:, None] for i in range(3))
     sil = np.where(lit[None, :], silhouette_curve(np.abs(ndv)[None, :], width, fade, opacity), 0.0)
+    sil = contours.interpolated(brick, pal, p, np.abs(ndv), lit, sil, _corners)
     strength, shininess = (pal.spec_params[:, i].astype(np.float64)[:, None] for i in range(2))
     highlight = np.where(lit[None, :], strength * np.maximum(ndh, 0.0)[None, :] ** shininess, 0.0)
     spec = highlight[:, :, None] * pal.spec_color[:, None, :]

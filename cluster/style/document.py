@@ -21,8 +21,8 @@ from cluster.style import _check as ck
 from cluster.style.errors import StyleError as StyleError
 from cluster.style.halo import Halo
 from cluster.style.json_docs import merge_patch, plain, read_json, write_json
-from cluster.style.transfer2d import Primitive, parse_primitives
 from cluster.style.spheres import LitSphere
+from cluster.style.transfer2d import Primitive, parse_primitives
 
 MAX_SETS = 8
 #: How a sample is classified (docs/contract.md#classification): ``corners`` applies
@@ -165,26 +165,43 @@ def banded(
 
 @dataclass(frozen=True)
 class Silhouette:
-    """``Sil_k(|N.V|)`` = opacity up to ``width``, linear fade to 0 over ``fade``."""
+    """``Sil_k(|N.V|)`` = opacity up to ``width``, linear fade to 0 over ``fade``.
+
+    ``thickness`` T (pixels; None = off) draws curvature-controlled contours
+    instead: the width at each sample follows the normal curvature along the
+    view, so lines are T pixels wide on screen, and ``fade`` is read in pixels
+    (docs/contract.md#curvature-contours).
+    """
 
     enabled: bool = True
     width: float = 0.2
     fade: float = 0.2
     opacity: float = 1.0
     color: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    thickness: float | None = None
 
     @staticmethod
     def parse(d: Any, path: str) -> Silhouette:
-        d = ck.mapping(d, path, E, ["enabled", "width", "fade", "opacity", "color"])
+        keys = ["enabled", "width", "fade", "opacity", "color", "thickness"]
+        d = ck.mapping(d, path, E, keys)
         base = Silhouette()
         c = ck.child
+        raw = d.get("thickness")
+        thickness = None
+        if raw is not None:
+            thickness = ck.number(raw, c(path, "thickness"), E, 0, MAX_THICKNESS, lo_open=True)
         return Silhouette(
             enabled=ck.boolean(d.get("enabled", base.enabled), c(path, "enabled"), E),
             width=ck.number(d.get("width", base.width), c(path, "width"), E, 0, 1),
             fade=ck.number(d.get("fade", base.fade), c(path, "fade"), E, 0, 1),
             opacity=ck.number(d.get("opacity", base.opacity), c(path, "opacity"), E, 0, 1),
             color=ck.colour(d.get("color", base.color), c(path, "color"), E),
+            thickness=thickness,
         )
+
+
+#: The largest contour thickness, in pixels.
+MAX_THICKNESS = 64.0
 
 
 @dataclass(frozen=True)

@@ -72,19 +72,26 @@ class Palettes:
     spec_color: np.ndarray = field(default_factory=lambda: np.zeros((1, 3), np.float32))
     lights: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
     normals: np.ndarray = field(default_factory=lambda: np.zeros((256, 3), np.float32))
-    #: (K, 256, MAG_ENTRIES, 4) when some set has a 2-D transfer function
-    #: (docs/contract.md#2-d-transfer-functions): every set's TF over (index,
-    #: magnitude row); ``tf`` then holds each entry's maximum over the rows
-    #: (what empty-space skipping reads). None: every set's TF is ``tf``.
-    tf2d: np.ndarray | None = None
-    #: Depth per pixel (cluster.style.halo): the opacity a sample must pass to be the
-    #: pixel's depth; 0: no depth.
-    hit_alpha: float = 0.0
+    #: Curvature contours (docs/contract.md#curvature-contours): per set the
+    #: thickness in pixels (0: the plain silhouette), and ``(a, b)``: a pixel's
+    #: world size at ``p`` is ``a + b * dot(p, view_dir)``; ``dref`` the unit
+    #: of the stored curvatures (cluster.volume.curvature).
+    sil_thickness: np.ndarray = field(default_factory=lambda: np.zeros(1, np.float32))
+    pixel_world: np.ndarray = field(default_factory=lambda: np.zeros(2, np.float64))
+    dref: float = 1.0
     #: Lit spheres (docs/contract.md#lit-sphere): per set on? (K,), its table
     #: (K, SIZE, SIZE, 3), and the camera's world right and up (2, 3).
     sphere_on: np.ndarray = field(default_factory=lambda: np.zeros(1, np.float32))
     sphere: np.ndarray = field(default_factory=lambda: np.zeros((1, 1, 1, 3), np.float32))
     sphere_axes: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32)[:2])
+    #: Depth per pixel (cluster.style.halo): the opacity a sample must pass to be the
+    #: pixel's depth; 0: no depth.
+    hit_alpha: float = 0.0
+    #: (K, 256, MAG_ENTRIES, 4) when some set has a 2-D transfer function
+    #: (docs/contract.md#2-d-transfer-functions): every set's TF over (index,
+    #: magnitude row); ``tf`` then holds each entry's maximum over the rows
+    #: (what empty-space skipping reads). None: every set's TF is ``tf``.
+    tf2d: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -337,12 +344,25 @@ def build_palettes(style: Style, view: View, meta: Any, camera: Camera | None = 
         spec_color=sp_color.astype(f32),
         lights=np.stack([light, v, h]).astype(f32),
         normals=table,
-        tf2d=tf2d,
-        hit_alpha=style.halo.hit_alpha,
+        sil_thickness=np.array(
+            [(rs.silhouette.thickness or 0.0) * rs.silhouette.enabled for rs in sets], dtype=f32
+        ),
+        pixel_world=pixel_world(cam),
+        dref=float(meta.dref),
         sphere_on=sphere_on,
         sphere=sphere,
         sphere_axes=np.stack([cam.right, cam.up]).astype(f32),
+        hit_alpha=style.halo.hit_alpha,
+        tf2d=tf2d,
     )
+
+
+def pixel_world(cam: Camera) -> np.ndarray:
+    """``(a, b)``: one pixel's world size at ``p`` is ``a + b * dot(p, forward)``."""
+    per = 2.0 * cam.half_extent()[1] / cam.height
+    if cam.projection == "orthographic":
+        return np.array([per, 0.0])
+    return np.array([-float(cam.eye @ cam.forward) * per, per])
 
 
 #: Stands in when every set is disabled: renders nothing.

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from cluster.style import contours
 from cluster.style.document import Style, StyleError
 from cluster.style.thresholds import otsu3
 from cluster.style.transfer2d import check_volume
@@ -178,6 +179,7 @@ def load_style(arg: str | Path | None, meta: Any) -> Style:
         return get(text[len("preset:") :], meta)
     style = Style.from_json(text)
     check_volume(style, meta)  # (2-D transfer functions within the volume's range)
+    contours.check_volume(style, meta)  # (curvature contours need curvatures)
     return style
 
 

@@ -81,6 +81,8 @@ def _write_meta(fh: h5py.File, meta: VolumeMeta) -> None:
         fh.attrs["brick_request"] = str(meta.brick_request)
     if meta.memory_per_worker:
         fh.attrs["memory_per_worker"] = int(meta.memory_per_worker)
+    if meta.curvature:
+        fh.attrs["curvature"] = True
     fh.attrs["tree"] = json.dumps(meta.tree)
     fh.attrs["bricks"] = json.dumps(meta.bricks)
     group = fh.create_group("meta")
@@ -94,6 +96,10 @@ def _write_brick(fh: h5py.File, brick: Brick) -> None:
     chunks = (min(bz, 32), by, bx)
     for key in _BRICK_VOLUMES:
         group.create_dataset(key, data=getattr(brick, key), chunks=chunks, compression=COMPRESSION)
+    if brick.curvature is not None:
+        group.create_dataset(
+            "curvature", data=brick.curvature, chunks=chunks + (3,), compression=COMPRESSION
+        )
     group.create_dataset("block_min", data=brick.block_min)
     group.create_dataset("block_max", data=brick.block_max)
     for key in ("origin_xyz", "step_xyz", "lo_xyz", "hi_xyz"):
@@ -301,6 +307,7 @@ class PreparedFile:
             brick=int(a["brick"]),
             brick_request=str(a.get("brick_request", "")),
             memory_per_worker=int(a.get("memory_per_worker", 0)),
+            curvature=bool(a.get("curvature", False)),
             tree=json.loads(a["tree"]),
             bricks=json.loads(a["bricks"]),
             thresholds=arrays["thresholds"],
@@ -330,6 +337,7 @@ class PreparedFile:
                 hi_xyz=np.asarray(g.attrs["hi_xyz"]),
                 block_min=g["block_min"][()],
                 block_max=g["block_max"][()],
+                curvature=g["curvature"][()] if "curvature" in g else None,
             )
         except (OSError, KeyError, ValueError, TypeError) as exc:
             # h5py reports bad compressed chunks or missing objects this way.

@@ -25,6 +25,7 @@ from .bricksize import MAX_BRICK as MAX_BRICK
 from .bricksize import MIN_BRICK as MIN_BRICK
 from .bricksize import BrickSize, BrickSpec, brick_texels, requested, texels_zyx
 from .codebook import NO_GRADIENT, direction_index, directions
+from .curvature import brick_curvature
 from .joint import joint_histogram
 from .kdtree import World, kd_split, world_box
 from .quantize import fine_histogram, lloyd_max, mse, uniform_levels, value_range
@@ -267,6 +268,10 @@ def _compute_brick(
         s, d, m = quantise_texels(f, g, thresholds, meta.magnitude_scale)
         scalar[t0:t1], direction[t0:t1], magnitude[t0:t1] = s, d, m
         slab_done()
+    curv = None
+    if meta.curvature:  # a second pass over the same rows (cluster.volume.curvature)
+        unit = meta.dref / meta.scale
+        curv = brick_curvature(volume.data, meta.spacing_zyx, taps, shape, magnitude, unit, rows)
     bmin, bmax = block_summary(scalar)
     origin, step = texel_geometry(lo, hi, shape[::-1])
     return Brick(
@@ -280,6 +285,7 @@ def _compute_brick(
         hi_xyz=hi,
         block_min=bmin,
         block_max=bmax,
+        curvature=curv,
     )
 
 
@@ -320,10 +326,18 @@ def iter_bricks(
 
 
 def prepare(
-    volume: Volume, workers: int, brick: BrickSpec = 256, progress: bool = True
+    volume: Volume,
+    workers: int,
+    brick: BrickSpec = 256,
+    progress: bool = True,
+    curvature: bool = False,
 ) -> Prepared:
-    """Prepare a volume in memory: meta plus every brick (see :func:`prepare_file` for big ones)."""
+    """Prepare a volume in memory: meta plus every brick (see :func:`prepare_file` for big ones).
+
+    ``curvature``: every brick also holds per-texel curvatures (cluster.volume.curvature).
+    """
     meta = build_meta(volume, workers, brick, progress)
+    meta.curvature = bool(curvature)
     prepared = Prepared(meta, list(iter_bricks(volume, meta, progress)))
     joint_histogram(prepared)  # meta.histogram2d, as the file stores it
     return prepared

@@ -76,6 +76,8 @@ class VolumeMeta:
     histogram2d: np.ndarray | None = None
     """(256, 256) texels per (scalar index, magnitude byte) (cluster.volume.joint;
     None: not read or not stored)."""
+    curvature: bool = False
+    """Every brick holds per-texel curvatures (``prep --curvature``; cluster.volume.curvature)."""
 
 
 @dataclass
@@ -92,6 +94,9 @@ class Brick:
     hi_xyz: np.ndarray
     block_min: np.ndarray
     block_max: np.ndarray
+    curvature: np.ndarray | None = None
+    """(Bz, By, Bx, 3) uint8 principal curvatures and direction per texel
+    (cluster.volume.curvature; None: prepared without them)."""
 
 
 @dataclass

@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from cluster.node.cpu.contours import contour, thickness
 from cluster.node.cpu.layout import (
     C_TONE_NL,
     COLS,
@@ -145,7 +146,7 @@ def _normal(v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7, itp)
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def shade_sample(
     v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
-    ar, ag, ab, aa, nsets, pal, pos, anya, setv, geo, itp, tf2,
+    ar, ag, ab, aa, nsets, pal, pos, anya, setv, geo, itp, tf2, kv, ctab,
 ):  # fmt: skip
     """``(ar, ag, ab, aa)`` with one sample's layers composited under them, and
     whether its 8 neighbours' index range let it be shaded (1) or skipped (0).
@@ -224,6 +225,8 @@ def shade_sample(
                 tr, tg, tb, _pad = lerp4(pal, (k * 256 + ti) * COLS + C_TONE_NL, tf)
             ramp = one - (andv - ld_f32(itp, b + T_WIDTH)) * ld_f32(itp, b + T_INV_FADE)
             sil = ld_f32(itp, b + T_SIL_OPACITY) * min(max(ramp, z32), one)
+            if ctab != 0 and thickness(ctab, k) > z32:  # curvature contours, ``kv`` blended
+                sil = contour(ctab, k, andv, kv, px, py, pz)
             hl = highlight(ndh, ld_f32(itp, b + T_SPEC), ld_f32(itp, b + T_SHININESS))
             sr = hl * ld_f32(itp, b + T_SPEC_RGB)
             sg = hl * ld_f32(itp, b + T_SPEC_RGB + 1)

@@ -37,6 +37,10 @@ I_INTERP = 18
 #: 1 + the offset in ``itp`` of its table, float32 rgba per (set, index, magnitude row).
 I_TF2D = 19
 N_IPAR = 20
+#: Curvature contours (cluster.node.cpu.contours): the address of the brick's
+#: curvature texels (0: none drawn this frame) and of the frame's contour table.
+I_CURV, I_CTAB = N_IPAR, N_IPAR + 1
+N_IPAR += 2
 #: Magnitude rows of the 2-D table per (set, index).
 TF2D_ROWS = MAG_ENTRIES
 #: Palette columns per set and index (``pal``), one 64-byte line per (set, index), in

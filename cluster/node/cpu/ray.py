@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
+from cluster.node.cpu.contours import blended_kv, corners_sil, thickness
 from cluster.node.cpu.interpolated import shade_sample
 from cluster.node.cpu.layout import (
     C_DIR,
@@ -44,6 +45,8 @@ from cluster.node.cpu.layout import (
     G_VIEW,
     G_WALK_HI,
     G_WALK_LO,
+    I_CTAB,
+    I_CURV,
     I_DEPTH,
     I_DIM,
     I_HI_INCL,
@@ -239,6 +242,7 @@ def _march(
     a_setv, a_geo, a_itp = setv.ctypes.data, geo.ctypes.data, itp.ctypes.data
     # the 2-D TF's rows by address (0: none)
     a_tf2 = a_itp + 4 * (ipar[I_TF2D] - 1) if ipar[I_TF2D] > 0 else 0
+    a_curv, a_ctab = ipar[I_CURV], ipar[I_CTAB]  # curvature contours (0: none)
     z32 = np.float32(0.0)
     ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0
@@ -344,9 +348,15 @@ def _march(
         v7 = ld(vox, i + oz1 + oy1 + ox1)
         aa0 = aa
         if interp:
+            kv = np.float32(0.0)
+            if a_curv != 0:
+                kv = blended_kv(
+                    a_curv, a_ctab, i, ox1, oy1, oz1, v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz
+                )
             ar, ag, ab, aa, hit = shade_sample(
                 v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
                 ar, ag, ab, aa, nsets, a_pal, a_pos, a_anya, a_setv, a_geo, a_itp, a_tf2,
+                kv, a_ctab,
             )  # fmt: skip
             shaded += hit
         else:
@@ -416,6 +426,11 @@ def _march(
                 accd, accm = _corner(pal, base, v6, w6, accd, accm)
                 accd, accm = _corner(pal, base, v7, w7, accd, accm)
                 tr, tg, tb, sil, sr, sg, sb, _pad = accd
+                if a_curv != 0 and thickness(a_ctab, k) > z32:
+                    sil = corners_sil(
+                        a_curv, a_ctab, k, i, ox1, oy1, oz1, v0, v1, v2, v3, v4, v5, v6, v7,
+                        w0, w1, w2, w3, w4, w5, w6, w7, px, py, pz,
+                    )  # fmt: skip
                 g1, g2, _pad1, _pad2 = accm
                 if setv[k, S_POS_ON] != 0.0:
                     # Pos(u): linear between the 256 entries at u = i / 255, clamped.

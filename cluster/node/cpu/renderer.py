@@ -38,6 +38,7 @@ from cluster.node.core.frames import (
 )
 from cluster.node.cpu import kernels
 from cluster.node.cpu import layout as L
+from cluster.node.cpu.contours import contour_inputs, curvature_texels
 from cluster.node.cpu.tables import pack_tables, super_boxes, tf2d_offset
 
 COUNT_NAMES = ("steps", "jumps", "texel_reads", "shaded", "rays_walked")
@@ -119,6 +120,7 @@ class CpuBrickRenderer(BrickFrames):
         self._released = False
         self._setup_frames(brick, meta, block)
         self._vox = self._pack(brick)
+        self._curv = curvature_texels(brick)
         self._dist = np.zeros(self.block_min.shape, np.uint8)
         self._boxes = np.zeros((0, 6), np.float64)
         nz, ny, nx = self._vox.shape
@@ -193,6 +195,7 @@ class CpuBrickRenderer(BrickFrames):
         ip[L.I_THREADS] = self.threads
         ip[L.I_INTERP] = int(bool(palettes.interpolated))
         ip[L.I_TF2D] = tf2d_offset(palettes, itp)
+        ctab = contour_inputs(palettes, self._curv, ip)  # (held through the kernel call)
 
         # (a fifth channel: the depth, cluster.style.halo; inf where no ray is cast)
         data = np.zeros((h, w, 5 if palettes.hit_alpha > 0 else 4), np.float32)
@@ -221,6 +224,7 @@ class CpuBrickRenderer(BrickFrames):
             )
         finally:
             numba.set_num_threads(previous)
+            del ctab
         kernel_s = time.perf_counter() - t_k
         if data.shape[2] > 4:  # the kernel's "no hit" (finite, for fastmath): inf
             data[..., 4][data[..., 4] >= 1e38] = np.inf

@@ -1,0 +1,192 @@
+"""Curvature-controlled contours in the CPU kernels (docs/contract.md#curvature-contours).
+
+Inlined into the ray walk (:mod:`cluster.node.cpu.ray`) and the interpolated
+sample (:mod:`cluster.node.cpu.interpolated`) when ``ipar[I_CURV]`` holds the
+address of the brick's curvature texels (``(Bz, By, Bx, 3)`` uint8: kappa1,
+kappa2, e1 index; cluster.volume.curvature) and some set has a thickness.
+The per-frame table (``ipar[I_CTAB]``, float32, :func:`contour_table`):
+
+- ``CT_DEC``: the curvature of each byte over ``dref`` (world units);
+- ``CT_NDV``: ``N_j . V`` of the codebook's directions (0 for ``j >= 240``),
+  for a texel's normal and its principal direction alike;
+- ``CT_PIX``: ``a, b`` and the view direction: a pixel's world size at ``p``
+  is ``a + b * dot(p, f)``;
+- ``CT_SETS``: per set its thickness (pixels, 0: plain), fade (pixels), opacity.
+
+The numpy statement of the same is :mod:`cluster.reference.contours`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from cluster.node.cpu.layout import FASTMATH, I_CTAB, I_CURV
+from cluster.node.cpu.simd import ld_f32, ld_u8
+from cluster.volume.curvature import decode_table
+
+CT_DEC, CT_NDV, CT_PIX, CT_SETS = 0, 256, 512, 520
+SET_COLS = 4
+MAX_SETS = 8
+N_CTAB = CT_SETS + SET_COLS * MAX_SETS
+_MIN_SIN2 = np.float32(1e-6)
+
+
+def contour_table(palettes: object) -> np.ndarray:
+    """The per-frame float32 table (module docstring) of ``palettes``."""
+    pal = palettes
+    t = np.zeros(N_CTAB, np.float32)
+    t[CT_DEC : CT_DEC + 256] = decode_table() / float(pal.dref)  # type: ignore[attr-defined]
+    normals = np.asarray(pal.normals, np.float64)  # type: ignore[attr-defined]
+    t[CT_NDV : CT_NDV + 256] = normals @ np.asarray(pal.lights[1], np.float64)  # type: ignore[attr-defined]
+    t[CT_PIX : CT_PIX + 2] = pal.pixel_world  # type: ignore[attr-defined]
+    t[CT_PIX + 2 : CT_PIX + 5] = pal.view_dir  # type: ignore[attr-defined]
+    thick = np.asarray(pal.sil_thickness, np.float32)  # type: ignore[attr-defined]
+    params = np.asarray(pal.sil_params, np.float32)  # type: ignore[attr-defined]
+    for k in range(len(thick)):
+        row = CT_SETS + SET_COLS * k
+        t[row : row + 3] = (thick[k], params[k, 1], params[k, 2])
+    return t
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def texel_kv(curv, ctab, idx, d):
+    """The normal curvature along V of texel ``idx`` (direction index ``d``), world units."""
+    k1 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx))
+    k2 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx + 1))
+    ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
+    ndv = ld_f32(ctab, CT_NDV + d)
+    s2 = max(np.float32(1.0) - ndv * ndv, _MIN_SIN2)
+    ratio = min(max(ev * ev / s2, np.float32(0.0)), np.float32(1.0))
+    return k2 + (k1 - k2) * ratio
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _width(x, scale):
+    tau = min(max(x * scale, np.float32(0.0)), np.float32(1.0))
+    return np.sqrt(tau * (np.float32(2.0) - tau))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def thickness(ctab, k):
+    """Set ``k``'s contour thickness in pixels (0: the plain silhouette)."""
+    return ld_f32(ctab, CT_SETS + SET_COLS * k)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def contour(ctab, k, andv, kv, px, py, pz):
+    """Set ``k``'s silhouette at ``|n . V|`` ``andv``, curvature ``kv``, position ``p``."""
+    pix = ld_f32(ctab, CT_PIX) + ld_f32(ctab, CT_PIX + 1) * np.float32(
+        px * ld_f32(ctab, CT_PIX + 2)
+        + py * ld_f32(ctab, CT_PIX + 3)
+        + pz * ld_f32(ctab, CT_PIX + 4)
+    )
+    scale = pix * abs(kv)
+    row = CT_SETS + SET_COLS * k
+    th = ld_f32(ctab, row)
+    w = _width(th, scale)
+    wf = _width(th + ld_f32(ctab, row + 1), scale)
+    op = ld_f32(ctab, row + 2)
+    if andv <= w:
+        return op
+    if wf > w:
+        return op * min(max((wf - andv) / (wf - w), np.float32(0.0)), np.float32(1.0))
+    return np.float32(0.0)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _corner_sil(curv, ctab, k, idx, v, px, py, pz):
+    d = (v >> 8) & 255
+    if d >= 240:
+        return np.float32(0.0)
+    andv = abs(ld_f32(ctab, CT_NDV + d))
+    return contour(ctab, k, andv, texel_kv(curv, ctab, idx, d), px, py, pz)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def corners_sil(
+    curv, ctab, k, i, ox1, oy1, oz1, v0, v1, v2, v3, v4, v5, v6, v7,
+    w0, w1, w2, w3, w4, w5, w6, w7, px, py, pz,
+):  # fmt: skip
+    """The ``corners`` silhouette of set ``k``: each neighbour's contour, blended."""
+    s = w0 * _corner_sil(curv, ctab, k, i, v0, px, py, pz)
+    s += w1 * _corner_sil(curv, ctab, k, i + ox1, v1, px, py, pz)
+    s += w2 * _corner_sil(curv, ctab, k, i + oy1, v2, px, py, pz)
+    s += w3 * _corner_sil(curv, ctab, k, i + oy1 + ox1, v3, px, py, pz)
+    s += w4 * _corner_sil(curv, ctab, k, i + oz1, v4, px, py, pz)
+    s += w5 * _corner_sil(curv, ctab, k, i + oz1 + ox1, v5, px, py, pz)
+    s += w6 * _corner_sil(curv, ctab, k, i + oz1 + oy1, v6, px, py, pz)
+    s += w7 * _corner_sil(curv, ctab, k, i + oz1 + oy1 + ox1, v7, px, py, pz)
+    return s
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _kv_term(curv, ctab, idx, v, w):
+    wm = w * np.float32((v >> 16) & 255)
+    return wm * texel_kv(curv, ctab, idx, (v >> 8) & 255), wm
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def blended_kv(
+    curv, ctab, i, ox1, oy1, oz1, v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz,
+):  # fmt: skip
+    """The ``interpolated`` curvature: the neighbours' ``kv`` weighted by ``w_c m_c``."""
+    one = np.float32(1.0)
+    fx, fy, fz = np.float32(wx), np.float32(wy), np.float32(wz)
+    ux, uy, uz = one - fx, one - fy, one - fz
+    num = den = np.float32(0.0)
+    a, b = _kv_term(curv, ctab, i, v0, ux * uy * uz)
+    num += a
+    den += b
+    a, b = _kv_term(curv, ctab, i + ox1, v1, fx * uy * uz)
+    num += a
+    den += b
+    a, b = _kv_term(curv, ctab, i + oy1, v2, ux * fy * uz)
+    num += a
+    den += b
+    a, b = _kv_term(curv, ctab, i + oy1 + ox1, v3, fx * fy * uz)
+    num += a
+    den += b
+    a, b = _kv_term(curv, ctab, i + oz1, v4, ux * uy * fz)
+    num += a
+    den += b
+    a, b = _kv_term(curv, ctab, i + oz1 + ox1, v5, fx * uy * fz)
+    num += a
+    den += b
+    a, b = _kv_term(curv, ctab, i + oz1 + oy1, v6, ux * fy * fz)
+    num += a
+    den += b
+    a, b = _kv_term(curv, ctab, i + oz1 + oy1 + ox1, v7, fx * fy * fz)
+    num += a
+    den += b
+    if den > np.float32(0.0):
+        return num / den
+    return np.float32(0.0)
+
+
+def curvature_texels(brick: object) -> np.ndarray | None:
+    """The brick's curvature texels, C-contiguous (None: prepared without them)."""
+    curv = getattr(brick, "curvature", None)
+    return None if curv is None else np.ascontiguousarray(curv, np.uint8)
+
+
+def contour_inputs(
+    palettes: object, curv: np.ndarray | None, ipar: np.ndarray
+) -> np.ndarray | None:
+    """Set ``ipar``'s contour slots for a frame; the table to hold while the kernel runs."""
+    ipar[I_CURV] = ipar[I_CTAB] = 0
+    if not np.any(np.asarray(palettes.sil_thickness) > 0):  # type: ignore[attr-defined]
+        return None
+    if curv is None:
+        raise ValueError(MISSING)
+    table = contour_table(palettes)
+    ipar[I_CURV] = curv.ctypes.data
+    ipar[I_CTAB] = table.ctypes.data
+    return table
+
+
+#: A renderer asked for contours on a brick prepared without curvatures.
+MISSING = (
+    "silhouette.thickness needs curvatures, and this volume was prepared without them; "
+    "prepare it again with npr-cluster prep INPUT -o OUT --curvature"
+)
