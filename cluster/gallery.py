@@ -151,6 +151,24 @@ def _scaled_tf(points: list[list[float]], factor: float) -> list[list[float]]:
     return [[v, r, g, b, min(1.0, a * factor)] for v, r, g, b, a in points]
 
 
+def _transfer_2d_panels(base: dict, c: Any, meta: Any) -> list[Panel]:
+    """The 2-D TF strip: over the dense parts' values, a rectangle at low gradient
+    magnitude (the inside of each part), one at high (its boundaries), both."""
+    span = [c.t_dense - c.ramp, float(meta.levels[-1])]
+    low = {"shape": "rectangle", "value": span, "gradient": [0, 0.1], "color": [0.45, 0.55, 0.9]}
+    high = {**low, "gradient": [0.2, 1], "color": [1, 0.8, 0.55], "opacity": c.a_dense}
+
+    def two_d(*prims: dict) -> dict:
+        return _patched(base, transfer={"space": "value", "primitives": list(prims)})
+
+    return [
+        ("1-D: dense parts", base),
+        ("2-D: low |grad|", two_d({**low, "opacity": c.a_dense})),
+        ("2-D: high |grad|", two_d(high)),
+        ("2-D: both, low faint", two_d({**low, "opacity": 0.3 * c.a_dense}, high)),
+    ]
+
+
 def feature_panels(meta: Any) -> dict[str, list[Panel]]:
     """Per field group, the labelled style documents of its strip.
 
@@ -218,6 +236,7 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
             (f"from {c.t_shell:.0f}: + shell", preset),
             (f"band {band - c.ramp:.0f}..{band + c.ramp:.0f}", _patched(base, transfer=bounded)),
         ],
+        "transfer-2d": _transfer_2d_panels(base, c, meta),
         "tone": [
             ("tone off", _patched(base, tone={"enabled": False})),
             ("smooth (default keys)", base),

@@ -44,9 +44,42 @@ def _lit_sphere(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
     return out
 
 
+def _transfer_2d(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
+    """A rectangle pair over the base TF's visible values: the boundary (high gradient
+    magnitude) opaque and warm, the material inside it (low) fainter."""
+    out = copy.deepcopy(doc)
+    levels = meta.levels
+    for s in out["sets"]:
+        tr = s.get("transfer", {})
+        pts = tr.get("points", [])
+        shown = [p[0] for p in pts if p[4] > 0]
+        lo = max(min(shown), float(levels[0])) if shown else float(levels[0])
+        a = max((p[4] for p in pts), default=0.5)
+        span = [lo, float(levels[-1])]
+        s["transfer"] = {
+            "space": "value",
+            "primitives": [
+                {"shape": "rectangle", "value": span, "gradient": [0, 0.3],
+                 "color": [0.5, 0.6, 0.9], "opacity": 0.3 * a},
+                {"shape": "rectangle", "value": span, "gradient": [0.3, 1],
+                 "color": [1, 0.85, 0.7], "opacity": a},
+            ],
+        }  # fmt: skip
+    return out
+
+
+def _lit_sphere(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
+    """Every set shaded by the built-in "metal" sphere instead of its tone and highlight."""
+    out = copy.deepcopy(doc)
+    for s in out["sets"]:
+        s["lit_sphere"] = {"enabled": True, "image": "metal"}
+    return out
+
+
 #: Every feature timed against the base frame, in the order the report lists them.
 FEATURES: dict[str, Feature] = {
     "toon_bands": Feature("toon bands (4, smoothed 0.2)", _toon_bands, 1.05),
+    "transfer_2d": Feature("2-D transfer function (2 rectangles)", _transfer_2d, 1.15),
     "lit_sphere": Feature("lit sphere (built-in metal)", _lit_sphere, 1.1),
 }
 

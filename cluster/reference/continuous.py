@@ -13,7 +13,8 @@ and classified once per sample, each unit evaluated on its own curve::
     n    = g / |g|  where |g| >= MIN_NORMAL_LENGTH, else no normal (Tone(0), Sil = Spec = 0)
 
     TF_k      the set's TF at f (space "value") or at the fractional Lloyd-Max index
-              of f (space "index"), as :func:`~cluster.reference.exact_classify._exact_tf`
+              of f (space "index"), as :func:`~cluster.reference.exact_classify._exact_tf`;
+              a 2-D TF there and at m (its primitives evaluated exactly; numpy loop)
     G1_k, G2_k  the gradient curves at m
     Tone_k    the tone keys at n . L
     Sil_k     opacity where |n . V| <= width, linear to 0 at width + fade
@@ -50,6 +51,7 @@ from cluster.style import spheres
 from cluster.style.camera import Camera
 from cluster.style.opacity import correct_opacity
 from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes, build_palettes, silhouette_curve
+from cluster.style.transfer2d import value_spans
 from cluster.volume.types import OUTER_FACE_EPS
 
 #: Rays stop once their transmittance falls below this (an error of at most 1e-4).
@@ -81,6 +83,8 @@ def _support(style: Any, meta: Any) -> list[tuple[float, float]]:
         spans = [(-np.inf, x[0])] if a[0] > 0 else []
         spans += [(x[i], x[i + 1]) for i in range(len(x) - 1) if a[i] > 0 or a[i + 1] > 0]
         spans += [(x[-1], np.inf)] if a[-1] > 0 else []
+        if rs.transfer.primitives:  # a 2-D TF: where its primitives lie
+            spans = value_spans(rs.transfer.primitives)
         if rs.transfer.space == "index":  # index <= 0 is every value below levels[0], alike
             spans = [
                 (
@@ -172,7 +176,7 @@ def shade(
     drawn, f, g, m = _trilinear(field, grid, p)
     p = p[drawn]
     sets = style.enabled_sets
-    tf = np.stack([_exact_tf(rs, f, meta) for rs in sets])  # (K, S, 4)
+    tf = np.stack([_exact_tf(rs, f, meta, mag=m) for rs in sets])  # (K, S, 4)
     live = np.flatnonzero((tf[..., 3] > 0).any(axis=0))
     if not len(live):
         return rgba
@@ -295,7 +299,8 @@ def march(  # noqa: PLR0913
         return colour.reshape(cam.height, cam.width, 4)
     if compiled is None:
         compiled = compiled_available()
-    if compiled and not np.any(pal.sphere_on):  # lit spheres: the numpy loop only
+    if compiled and not np.any(pal.sphere_on) and pal.tf2d is None:
+        # (lit spheres and 2-D transfer functions: the numpy loop only)
         out = _compiled(grid, field, style, pal, cam, meta, eps)
         return out.reshape(cam.height, cam.width, 4)
     fwd, ds = cam.forward, pal.ds

@@ -26,6 +26,7 @@ from cluster.reference.exact_grid import Grid, Sources
 from cluster.style import spheres
 from cluster.style.camera import Camera
 from cluster.style.palettes import Palettes, silhouette_curve
+from cluster.style.transfer2d import evaluate_at, mag_entry
 
 _UNITS = (("tf", 4), ("tone", 3), ("sil", 1), ("spec", 3), ("g1", 1), ("g2", 1))
 
@@ -47,12 +48,25 @@ def curve(points: Any, x: np.ndarray, channels: slice = slice(1, None)) -> np.nd
 
 
 def _exact_tf(
-    rs: Any, value: np.ndarray, meta: Any, channels: slice = slice(1, None)
+    rs: Any, value: np.ndarray, meta: Any, channels: slice = slice(1, None), mag: Any = None
 ) -> np.ndarray:
+    """The set's TF at ``value`` (data units); a 2-D TF also at ``mag``, the normalised
+    gradient magnitude (docs/contract.md#2-d-transfer-functions)."""
     x = value
     if rs.transfer.space == "index":  # a fractional index between the levels
         x = np.interp(value, np.asarray(meta.levels, float), np.arange(256.0))
+    if rs.transfer.primitives:
+        rgba = evaluate_at(rs.transfer.primitives, x, mag)
+        stop = None if channels.stop is None else channels.stop - 1
+        return rgba[:, channels.start - 1 : stop]
     return curve(rs.transfer.points, x, channels)
+
+
+def exact_magnitude(g: np.ndarray, meta: Any) -> np.ndarray:
+    """The normalised gradient magnitude ``min(|grad| / magnitude_scale, 1)`` of ``g`` (N, 3)."""
+    length = np.sqrt(np.einsum("ij,ij->i", g, g))
+    m: np.ndarray = np.clip(length / float(meta.magnitude_scale), 0.0, 1.0)
+    return m
 
 
 def octahedral(normals: np.ndarray, bits: int = 8) -> np.ndarray:
@@ -76,12 +90,25 @@ def octahedral(normals: np.ndarray, bits: int = 8) -> np.ndarray:
     return unit
 
 
-def _tf_units(
-    v: np.ndarray, s_idx: np.ndarray, style: Any, pal: Palettes, meta: Any, on: bool
+def _tf_units(  # noqa: PLR0913
+    v: np.ndarray,
+    s_idx: np.ndarray,
+    style: Any,
+    pal: Palettes,
+    meta: Any,
+    on: bool,
+    grads: Callable[[], np.ndarray],
+    mbyte: np.ndarray,
 ) -> dict[str, np.ndarray]:
+    """TF per voxel; a 2-D TF (``Palettes.tf2d``) reads the voxel's magnitude too: its
+    byte's row of the table, or the exact magnitude (the TF evaluated exactly)."""
     if on or not style.enabled_sets:
+        if pal.tf2d is not None:
+            return {"tf": pal.tf2d[:, s_idx, mag_entry(mbyte)]}
         return {"tf": pal.tf[:, s_idx]}
-    return {"tf": np.stack([_exact_tf(rs, v, meta) for rs in style.enabled_sets])}
+    sets = style.enabled_sets
+    mag = exact_magnitude(grads(), meta) if any(rs.transfer.primitives for rs in sets) else None
+    return {"tf": np.stack([_exact_tf(rs, v, meta, mag=mag) for rs in sets])}
 
 
 def _g_units(
@@ -193,8 +220,12 @@ def classify_grid(
     if ("crop", skey) not in cache:
         # The union of both TF variants' visible voxels, so every variant shares one crop.
         alpha = np.any(pal.tf[:, full[0], 3] > 0, axis=0)
+        mag = None
+        if any(rs.transfer.primitives for rs in style.enabled_sets):
+            mag = exact_magnitude(grid.gradient.reshape(-1, 3), meta)
         for rs in style.enabled_sets:
-            alpha |= (_exact_tf(rs, v.ravel(), meta, slice(4, 5))[:, 0] > 0).reshape(v.shape)
+            a = _exact_tf(rs, v.ravel(), meta, slice(4, 5), mag)[:, 0]
+            alpha |= (a > 0).reshape(v.shape)
         cache["crop", skey] = _bounds(alpha) if alpha.any() else None
     bounds = cache["crop", skey]
     if bounds is None:
@@ -214,7 +245,7 @@ def classify_grid(
     view_key = (tuple(cam.forward), tuple(cam.up), tuple(cam.eye), cam.projection)
     groups: dict[tuple[Any, ...], Callable[[], dict[str, np.ndarray]]] = {
         ("tf", src.scalars): lambda: _tf_units(
-            v[crop].ravel(), part(0), style, pal, meta, src.scalars
+            v[crop].ravel(), part(0), style, pal, meta, src.scalars, grads, part(2)
         ),
         ("g", src.magnitude): lambda: _g_units(grads(), part(2), style, pal, meta, src.magnitude),
         ("dir", src.codebook, codebook if src.codebook else "", view_key): lambda: _dir_units(

@@ -155,6 +155,16 @@ def check_volume(style: Any, meta: Any) -> None:
                 )
 
 
+def value_spans(primitives: tuple[Primitive, ...]) -> list[tuple[float, float]]:
+    """Closed value intervals (the transfer's space) outside which the 2-D TF is clear."""
+    out = []
+    for p in primitives:
+        if p.opacity > 0:
+            xs = p.value if isinstance(p, Rectangle) else tuple(v[0] for v in p.vertices)
+            out.append((float(min(xs)), float(max(xs))))
+    return out
+
+
 def mag_axis() -> np.ndarray:
     """``g_j`` of each table row: ``j / (MAG_ENTRIES - 1)``."""
     return np.arange(MAG_ENTRIES, dtype=np.float64) / (MAG_ENTRIES - 1)
@@ -170,9 +180,8 @@ def mag_position(m: Any) -> Any:
     return np.asarray(m, np.float64) * ((MAG_ENTRIES - 1) / 255.0)
 
 
-def _inside(p: Primitive, x: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """``(len(x), len(g))`` bool: the closed primitive holds ``(x_i, g_j)``."""
-    xx, gg = x[:, None], g[None, :]
+def _inside(p: Primitive, xx: np.ndarray, gg: np.ndarray) -> np.ndarray:
+    """Bool, ``xx`` and ``gg`` broadcast: the closed primitive holds ``(xx, gg)``."""
     if isinstance(p, Rectangle):
         return np.asarray(
             (xx >= p.value[0]) & (xx <= p.value[1]) & (gg >= p.gradient[0]) & (gg <= p.gradient[1])
@@ -196,16 +205,23 @@ def evaluate(primitives: tuple[Primitive, ...], x: np.ndarray, g: np.ndarray) ->
     """
     x = np.asarray(x, np.float64)
     g = np.asarray(g, np.float64)
-    rgb = np.zeros((len(x), len(g), 3))
-    alpha = np.zeros((len(x), len(g)))
-    flat = np.zeros((len(x), len(g), 3))
+    return evaluate_at(primitives, x[:, None], g[None, :])
+
+
+def evaluate_at(primitives: tuple[Primitive, ...], x: Any, g: Any) -> np.ndarray:
+    """:func:`evaluate` at the points ``(x, g)`` (arrays that broadcast): RGBA ``(..., 4)``."""
+    x, g = np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(g, np.float64))
+    rgb = np.zeros((*x.shape, 3))
+    alpha = np.zeros(x.shape)
+    flat = np.zeros((*x.shape, 3))
     for p in primitives:
         hit = _inside(p, x, g)
         a = p.opacity * hit
-        rgb = np.asarray(p.color)[None, None, :] * a[..., None] + rgb * (1.0 - a[..., None])
+        colour = np.asarray(p.color, np.float64)
+        rgb = colour * a[..., None] + rgb * (1.0 - a[..., None])
         alpha = a + alpha * (1.0 - a)
-        flat = np.where(hit[..., None], np.asarray(p.color)[None, None, :], flat)
-    out = np.zeros((len(x), len(g), 4))
+        flat = np.where(hit[..., None], colour, flat)
+    out = np.zeros((*x.shape, 4))
     shown = alpha > 0
     out[..., :3] = np.where(shown[..., None], rgb / np.where(shown, alpha, 1.0)[..., None], flat)
     out[..., 3] = alpha

@@ -58,7 +58,7 @@ def ball():
     r = np.sqrt(x * x + y * y + z * z)
     data = np.rint(255.0 / (1.0 + np.exp((r - RADIUS) / 1.5))).astype(np.uint8)
     prep = prepare(Volume(data, (1.0, 1.0, 1.0), "ball", "test"), 1, N + 2, progress=False)
-    return SimpleNamespace(meta=prep.meta, brick=prep.bricks[0])
+    return SimpleNamespace(meta=prep.meta, brick=prep.bricks[0], data=data)
 
 
 def style_of(classification, *primitives, **doc):
