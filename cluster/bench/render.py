@@ -206,7 +206,7 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
         frames, size = min(frames, 4), min(size, 256)
     else:
         volume, brick_n = str(source), 256
-    path = resolve(volume, 1, brick_n, progress=False)
+    path = resolve(volume, 1, brick_n, progress=False, curvature=True)  # (contours' entry)
     with open_prepared(path) as pf:
         meta, brick = pf.meta, pf.brick(0)
     styles = _styles(meta)

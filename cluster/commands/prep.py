@@ -46,6 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_brick_arguments(parser)
     add_source_arguments(parser)
+    parser.add_argument(
+        "--curvature",
+        action="store_true",
+        help="also store per-texel curvatures (3 bytes a texel), which silhouette.thickness "
+        "needs (docs/contract.md#curvature-contours); one process, not under mpiexec",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -118,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
     args.split_for, args.workers = args.workers, bricks_of(args.workers, args.bricks)
     if args.workers > args.split_for:
         refuse_series(args)
+    if args.curvature and (under_mpiexec() or open_series(args.input, args.dataset, args.level)):
+        raise UserError("--curvature prepares a 3-D volume in one process (no mpiexec, no series)")
     if under_mpiexec():
         # deferred: cluster.service.mpi_prep imports mpi4py, which initialises
         # MPI; only a prep started under mpiexec may do that.
@@ -142,7 +150,13 @@ def run(args: argparse.Namespace) -> int:
         args.brick, volume.shape_zyx, volume.spacing_zyx, args.workers, args.split_for
     )
     path = prepare_file(
-        volume, args.output, args.workers, args.brick, progress, split_for=args.split_for
+        volume,
+        args.output,
+        args.workers,
+        args.brick,
+        progress,
+        split_for=args.split_for,
+        curvature=args.curvature,
     )
     if progress:
         report_prepared(str(path))

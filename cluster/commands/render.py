@@ -53,6 +53,7 @@ from cluster.movies.writer import MOVIE_SUFFIXES, MovieWriter, check_fps, check_
 from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8  # the one float -> 8-bit step (served frames too)
 from cluster.style import check_style_arg, load_style, load_view
+from cluster.style.contours import draws_contours
 from cluster.style.session import Session, VolumeId, volume_id
 from cluster.volume import resolve
 from cluster.volume.prepare import check_params
@@ -199,7 +200,8 @@ def run(args: argparse.Namespace) -> int:
         check_time_keys(keyed, animation[1], args.volume, series)
     times: list[int] = []  # a series' steps (an animation without --time: the view's)
     if series is None:
-        path = resolve(args.volume, workers, brick, progress=not args.quiet)
+        contours = draws_contours(style_arg)  # (prepared with curvatures then)
+        path = resolve(args.volume, workers, brick, progress=not args.quiet, curvature=contours)
     elif spec is None:
         path, times = series, [int(getattr(view, "time", 0))]
     else:

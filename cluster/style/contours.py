@@ -11,14 +11,15 @@ import shlex
 from typing import Any
 
 from cluster.style import _check as ck
-from cluster.style.document import StyleError
+from cluster.style.document import Style, StyleError
 
 
 def prep_again(meta: Any) -> str:
     """The command that prepares ``meta``'s volume again with curvatures."""
-    source = str(getattr(meta, "source", "") or "INPUT")
-    name = str(getattr(meta, "name", "") or "volume")
-    return f"npr-cluster prep {shlex.quote(source)} -o {shlex.quote(name + '.h5')} --curvature"
+    source = shlex.quote(str(getattr(meta, "source", "") or "INPUT"))
+    workers = int(getattr(meta, "workers", 1))
+    brick = str(getattr(meta, "brick_request", "") or getattr(meta, "brick", 256))
+    return f"npr-cluster prep {source} -o OUT.h5 --workers {workers} --brick {brick} --curvature"
 
 
 def check_volume(style: Any, meta: Any) -> None:
@@ -38,3 +39,11 @@ def check_volume(style: Any, meta: Any) -> None:
                 f"{field} needs curvatures, and the volume was prepared without them; "
                 f"prepare it again: {prep_again(meta)}",
             )
+
+
+def draws_contours(arg: Any) -> bool:
+    """Whether a ``--style`` argument (a JSON path; presets draw none) has a thickness."""
+    if arg is None or str(arg).startswith("preset:"):
+        return False
+    style = Style.from_json(str(arg))
+    return any(rs.silhouette.thickness is not None for rs in style.sets)

@@ -82,8 +82,10 @@ def cache_key(
     brick: BrickSpec,
     dataset: str | None = None,
     bricks: int | None = None,
+    curvature: bool = False,
 ) -> str:
-    """Hex key of one (input, parameters) pair (``bricks``: leaves, when not one per worker)."""
+    """Hex key of one (input, parameters) pair (``bricks``: leaves, when not one per worker;
+    ``curvature``: prepared with per-texel curvatures)."""
     if is_builtin(volume_arg):
         ident = "builtin:" + _canonical(str(volume_arg))
     else:
@@ -95,6 +97,8 @@ def cache_key(
     text = f"{ident}|dataset={dataset or ''}|workers={workers}|brick={brick_key}|v{FORMAT_VERSION}"
     if bricks is not None and bricks != workers:
         text += f"|bricks={bricks}"
+    if curvature:
+        text += "|curvature"
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
@@ -104,14 +108,16 @@ def cache_path(
     brick: BrickSpec,
     dataset: str | None = None,
     bricks: int | None = None,
+    curvature: bool = False,
 ) -> Path:
     if is_builtin(volume_arg):
         stem = _canonical(str(volume_arg)).replace("builtin:", "").replace("@", "-")
     else:
         stem = Path(volume_arg).stem
     stem = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:40]
-    key = cache_key(volume_arg, workers, brick, dataset, bricks)
+    key = cache_key(volume_arg, workers, brick, dataset, bricks, curvature)
     leaves = f"x{bricks}" if bricks is not None and bricks != workers else ""
+    leaves += "-k" if curvature else ""
     return cache_dir() / f"{stem}-w{workers}{leaves}-b{_brick_name(brick)}-{key}.h5"
 
 
@@ -145,6 +151,7 @@ def resolve(
     dataset: str | None = None,
     report: Callable[[float | None, str], None] | None = None,
     bricks: int | None = None,
+    curvature: bool = False,
 ) -> Path:
     """A prepared file for ``volume_arg`` with ``workers`` bricks (``bricks``: that many).
 
@@ -159,7 +166,9 @@ def resolve(
     ``report(fraction, message)`` hears how a preparation goes. A time series
     is refused (UserError). ``bricks`` (``serve --bricks``, at least ``workers``):
     the k-d leaves, the tree cut for ``workers``; a prepared file of another
-    count is prepared again from its input.
+    count is prepared again from its input. ``curvature``: an input prepared into
+    the cache gets per-texel curvatures (a cache file of its own; a prepared file
+    is taken as it is).
     """
     check_params(workers, brick)
     leaves = brick_count(workers, bricks)
@@ -187,7 +196,7 @@ def resolve(
             )
     if report is not None:
         report(None, f"checking the cache for {volume_arg}")
-    target = cache_path(volume_arg, workers, brick, dataset, bricks)
+    target = cache_path(volume_arg, workers, brick, dataset, bricks, curvature)
     if used(target, leaves):  # files appear whole (renamed into place): no lock needed
         return target
     with lock(target):
@@ -197,7 +206,8 @@ def resolve(
             verb = "generating" if is_builtin(volume_arg) else "reading"
             report(None, f"{verb} {volume_arg}")
         volume = load(volume_arg, dataset=dataset, progress=progress, lazy=True)
-        prepare_file(volume, target, leaves, requested(brick), progress, report, split_for=workers)
+        spec = requested(brick)
+        prepare_file(volume, target, leaves, spec, progress, report, workers, curvature)
     evict(max_bytes(), keep=[target])
     return target
 

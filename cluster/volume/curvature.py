@@ -118,7 +118,7 @@ def principal(
     h = hess_xyz.astype(np.float64)
 
     def form(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return -np.einsum("...i,...ij,...j->...", a, h, b) / safe
+        return np.asarray(-np.einsum("...i,...ij,...j->...", a, h, b) / safe)
 
     m11, m22, m12 = form(t1, t1), form(t2, t2), form(t1, t2)
     mean = 0.5 * (m11 + m22)

@@ -346,6 +346,7 @@ def prepare_stream(
     progress: bool = True,
     report: Report | None = None,
     split_for: int | None = None,
+    curvature: bool = False,
 ) -> Path:
     """Prepare ``volume`` into ``path`` out of core (same bytes as the in-memory prep).
 
@@ -357,6 +358,7 @@ def prepare_stream(
     volume = guarded(volume)
     stats_tick, bricks_tick = phase_ticks(report)
     meta = stream_meta(volume, workers, brick, progress, stats_tick, split_for)
+    meta.curvature = bool(curvature)  # (cluster.volume.curvature)
     bricks = iter_bricks(volume, meta, progress, slab_texels=STREAM_SLAB_TEXELS, tick=bricks_tick)
     return write_bricks(path, meta, bricks)
 
@@ -369,10 +371,11 @@ def prepare_file(
     progress: bool = True,
     report: Report | None = None,
     split_for: int | None = None,
+    curvature: bool = False,
 ) -> Path:
     """Prepare ``volume`` straight into ``path``, holding one brick in memory at a time.
 
     Out of core when ``volume.data`` is on disk (``load(..., lazy=True)``): see
     :func:`prepare_stream` (the same bytes either way).
     """
-    return prepare_stream(volume, path, workers, brick, progress, report, split_for)
+    return prepare_stream(volume, path, workers, brick, progress, report, split_for, curvature)

@@ -23,6 +23,7 @@ import pytest
 from cluster.cli import main
 from cluster.compositing import composite_serial, visibility_order
 from cluster.host.state import State, StateError
+from cluster.node import BrickRenderer
 from cluster.node.cpu import CpuBrickRenderer
 from cluster.reference import render_brick
 from cluster.style import Camera, Style, StyleError, View, build_palettes
@@ -141,6 +142,20 @@ def test_cpu_matches_the_reference(shapes, name, classification):
     got = frame("cpu", shapes[name], st, SMALL)
     assert (want[..., :3] < 0.5).sum() > 20  # some line is drawn
     assert float(np.abs(got - want).max()) <= 2 / 255
+
+
+@pytest.mark.parametrize("classification", ["corners", "interpolated"])
+def test_gl_matches_the_reference(gl, shapes, classification):
+    view = View.from_dict({"eye": [0.4, 0.3, 3], "size": [48, 48], "ortho_height": 1.0})
+    for name in ("ball_3r", "cylinder"):
+        st = style_of(classification, thickness=2.0, fade=0.5)
+        want = frame("reference", shapes[name], st, view)
+        cam = Camera.from_view(view)
+        pal = build_palettes(st, view, shapes[name].meta, cam)
+        with BrickRenderer(shapes[name].brick, shapes[name].meta, ctx=gl) as r:
+            got = r.render(pal, cam).to_full()
+        assert (want[..., :3] < 0.5).sum() > 20
+        assert float(np.abs(got - want).max()) <= 2 / 255, name
 
 
 def test_a_volume_without_curvatures_is_refused():

@@ -18,6 +18,8 @@ The numpy statement of the same is :mod:`cluster.reference.contours`.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -32,17 +34,17 @@ N_CTAB = CT_SETS + SET_COLS * MAX_SETS
 _MIN_SIN2 = np.float32(1e-6)
 
 
-def contour_table(palettes: object) -> np.ndarray:
+def contour_table(palettes: Any) -> np.ndarray:
     """The per-frame float32 table (module docstring) of ``palettes``."""
     pal = palettes
     t = np.zeros(N_CTAB, np.float32)
-    t[CT_DEC : CT_DEC + 256] = decode_table() / float(pal.dref)  # type: ignore[attr-defined]
-    normals = np.asarray(pal.normals, np.float64)  # type: ignore[attr-defined]
-    t[CT_NDV : CT_NDV + 256] = normals @ np.asarray(pal.lights[1], np.float64)  # type: ignore[attr-defined]
-    t[CT_PIX : CT_PIX + 2] = pal.pixel_world  # type: ignore[attr-defined]
-    t[CT_PIX + 2 : CT_PIX + 5] = pal.view_dir  # type: ignore[attr-defined]
-    thick = np.asarray(pal.sil_thickness, np.float32)  # type: ignore[attr-defined]
-    params = np.asarray(pal.sil_params, np.float32)  # type: ignore[attr-defined]
+    t[CT_DEC : CT_DEC + 256] = decode_table() / float(pal.dref)
+    normals = np.asarray(pal.normals, np.float64)
+    t[CT_NDV : CT_NDV + 256] = normals @ np.asarray(pal.lights[1], np.float64)
+    t[CT_PIX : CT_PIX + 2] = pal.pixel_world
+    t[CT_PIX + 2 : CT_PIX + 5] = pal.view_dir
+    thick = np.asarray(pal.sil_thickness, np.float32)
+    params = np.asarray(pal.sil_params, np.float32)
     for k in range(len(thick)):
         row = CT_SETS + SET_COLS * k
         t[row : row + 3] = (thick[k], params[k, 1], params[k, 2])
@@ -164,18 +166,16 @@ def blended_kv(
     return np.float32(0.0)
 
 
-def curvature_texels(brick: object) -> np.ndarray | None:
+def curvature_texels(brick: Any) -> np.ndarray | None:
     """The brick's curvature texels, C-contiguous (None: prepared without them)."""
     curv = getattr(brick, "curvature", None)
     return None if curv is None else np.ascontiguousarray(curv, np.uint8)
 
 
-def contour_inputs(
-    palettes: object, curv: np.ndarray | None, ipar: np.ndarray
-) -> np.ndarray | None:
+def contour_inputs(palettes: Any, curv: np.ndarray | None, ipar: np.ndarray) -> np.ndarray | None:
     """Set ``ipar``'s contour slots for a frame; the table to hold while the kernel runs."""
     ipar[I_CURV] = ipar[I_CTAB] = 0
-    if not np.any(np.asarray(palettes.sil_thickness) > 0):  # type: ignore[attr-defined]
+    if not np.any(np.asarray(palettes.sil_thickness) > 0):
         return None
     if curv is None:
         raise ValueError(MISSING)

@@ -32,7 +32,7 @@ from cluster.node.core.frames import (
     clip_planes,
     frame_stats,
 )
-from cluster.node.gl import depth, packing, shaders, spheres, transfer2d
+from cluster.node.gl import contours, depth, packing, shaders, spheres, transfer2d
 from cluster.node.gl.context import create_context
 from cluster.style.camera import Camera
 from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes
@@ -87,8 +87,9 @@ class BrickRenderer(BrickFrames):
         self._ubos: list[moderngl.Buffer] = []
         self._interp_tex: tuple[moderngl.Texture3D, moderngl.Texture3D] | None = None
         self._spheres = spheres.SphereTexture(self.ctx)
-        self._tf2d = transfer2d.Tf2dTexture(self.ctx)
         self._depth = depth.DepthTarget(self.ctx)  # frames with a halo (cluster.style.halo)
+        self._tf2d = transfer2d.Tf2dTexture(self.ctx)
+        self._contours = contours.ContourTextures(self.ctx)
         self.stats: dict[str, Any] = frame_stats()
         try:
             self._setup(brick, meta)
@@ -101,7 +102,7 @@ class BrickRenderer(BrickFrames):
     def _setup(self, brick: Brick, meta: VolumeMeta) -> None:
         ctx = self.ctx
         # (sets, clip planes, interpolated, lit spheres, 2-D TF) -> (program, vao)
-        self._programs: dict[tuple[int, int, bool, bool, bool], tuple[Any, Any]] = {}
+        self._programs: dict[tuple[int, int, bool, bool, bool, bool], tuple[Any, Any]] = {}
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
         self._vbo = ctx.buffer(quad.tobytes())
         self._objects.append(self._vbo)
@@ -121,6 +122,7 @@ class BrickRenderer(BrickFrames):
         # Kept for the interpolated classification's textures, made on first use
         # (and let go then).
         self._pending: tuple[Brick, np.ndarray] | None = (brick, np.asarray(meta.directions))
+        self._contours.keep(brick)
 
         self._static = {
             "u_vox": 0,
@@ -152,6 +154,7 @@ class BrickRenderer(BrickFrames):
         interpolated: bool = False,
         sphere: bool = False,
         tf2d: bool = False,
+        contour: bool = False,
     ) -> None:
         """Select (building on first use) the program for ``nsets`` sets, ``clip``
         planes and the classification (``interpolated`` or corners).
@@ -161,7 +164,7 @@ class BrickRenderer(BrickFrames):
         frame without clip planes runs no clip code (a loop over a uniform
         count cost ~20% on llvmpipe even at 0 planes; unrolled, ~3% per plane).
         """
-        key = (nsets, clip, interpolated, sphere, tf2d)
+        key = (nsets, clip, interpolated, sphere, tf2d, contour)
         if key not in self._programs:
             defines = {"NSETS": str(nsets)}
             if clip:
@@ -173,6 +176,8 @@ class BrickRenderer(BrickFrames):
                 defines |= {"SPHERES": "1", "SPHERE_SIZE": str(spheres.SIZE)}
             if tf2d:  # 2-D transfer functions (cluster/node/gl/transfer2d.py)
                 defines |= {"TF2D": "1", "TF2D_ROWS": str(transfer2d.ROWS)}
+            if contour:  # curvature contours (cluster/node/gl/contours.py)
+                defines |= contours.DEFINES
             if self.palette_mode == "ubo":
                 defines["PALETTE_UBO"] = "1"
             elif self.palette_mode == "ssbo":
@@ -327,7 +332,10 @@ class BrickRenderer(BrickFrames):
             raise ValueError(f"at most {MAX_CLIP} clip planes, got {len(clip)}")
         sphere = spheres.wanted(palettes)
         two_d = transfer2d.wanted(palettes)
-        self._use_program(k, clip=len(clip), interpolated=interp, sphere=sphere, tf2d=two_d)
+        cont = contours.wanted(palettes)
+        self._use_program(
+            k, clip=len(clip), interpolated=interp, sphere=sphere, tf2d=two_d, contour=cont
+        )
         uniforms = {
             "u_eye": tuple(map(float, camera.eye)),
             "u_forward": tuple(map(float, camera.forward)),
@@ -365,6 +373,9 @@ class BrickRenderer(BrickFrames):
             pal_bytes += self._spheres.upload(palettes)
         if two_d:
             pal_bytes += self._tf2d.upload(palettes)
+        if cont:
+            uniforms |= contours.uniforms(palettes)
+            pal_bytes += self._contours.upload(palettes)
         uni_bytes = sum(self._set(name, value) for name, value in uniforms.items())
 
         with_depth = palettes.hit_alpha > 0
@@ -413,10 +424,11 @@ class BrickRenderer(BrickFrames):
             self._pal_tex,
             *self._ubos,
             self._spheres.tex,
-            self._tf2d.tex,
             self._depth.fbo,
             self._depth.color,
             self._depth.depth,
+            self._tf2d.tex,
+            *self._contours.objects(),
             *self._objects,
         ]:
             if obj is not None:

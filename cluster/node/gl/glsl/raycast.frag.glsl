@@ -66,6 +66,9 @@ uniform sampler2D u_tf2d;
 #ifdef INTERPOLATED
 #include "interpolated.glsl"
 #endif
+#ifdef CONTOURS
+#include "contours.glsl"
+#endif
 
 // The opacity correction: cluster/style/opacity.py's correct_opacity, in GLSL.
 float corr(float a) {
@@ -144,6 +147,9 @@ void main() {
 #else
         float wt[8];
         ivec3 vi[8];
+#ifdef CONTOURS
+        ivec3 at_c[8];  // the corners' texels (their curvatures)
+#endif
 #endif
         while (n <= n_end) {
             // p from n afresh: neighbouring bricks classify shared-face samples alike.
@@ -205,6 +211,9 @@ void main() {
                 vec3 ws = mix(vec3(1.0) - w, w, vec3(sel));
                 wt[c] = ws.x * ws.y * ws.z;
                 vi[c] = ivec3(texelFetch(u_vox, at, 0).rgb * 255.0 + 0.5);
+#ifdef CONTOURS
+                at_c[c] = at;
+#endif
                 any_a += wt[c] * ANYPAL(vi[c].x).a;
             }
             if (any_a > 0.0) {
@@ -230,6 +239,9 @@ void main() {
         frac_entry(s_bar, s0, sf);
         frac_entry(clamp(gm.w, 0.0, 255.0), m0, mf);
         frac_entry(clamp((ndl + 1.0) * 127.5, 0.0, 255.0), l0, lf);
+#ifdef CONTOURS
+        float kv = blended_kv(tc_found);
+#endif
 #endif
 
         float z = clamp((dot(p, u_view_dir) + u_radius) / (2.0 * u_radius), 0.0, 1.0);

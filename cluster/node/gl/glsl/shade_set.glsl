@@ -22,6 +22,13 @@
         sp += wt[c] * SETPAL_K(ROW_SPEC, vi[c].y).rgb;
         g += wt[c] * SETPAL_K(ROW_GRAD, vi[c].z).rg;
     }
+#ifdef CONTOURS
+    if (u_contour[SET_K].x > 0.0) {  // each corner's contour, blended
+        float cs = 0.0;
+        for (int c = 0; c < 8; c++) cs += wt[c] * corner_contour(SET_K, at_c[c], vi[c].y, p);
+        ts.a = cs;
+    }
+#endif
 #endif
     // Pos(u): linear between the 256 entries at u = i / 255, clamped.
     float u = (dot(p, u_pos_axis[SET_K]) + u_radius) / (2.0 * u_radius);

@@ -20,6 +20,9 @@ if (u_sphere_on[SET_K] > 0.5) tone = sphere_at(SET_K, nrm);  // a lit sphere ins
 vec3 sil_p = u_sil_params[SET_K];
 float ramp = sil_p.y > 0.0 ? clamp(1.0 - (andv - sil_p.x) / sil_p.y, 0.0, 1.0) : 0.0;
 float sil = sil_p.z * (andv <= sil_p.x ? 1.0 : ramp);
+#ifdef CONTOURS
+if (u_contour[SET_K].x > 0.0) sil = contour(SET_K, andv, kv, p);  // curvature contours
+#endif
 vec2 spec_p = u_spec_params[SET_K];
 vec3 sp_lit = spec_p.x * pow(max(ndh, 0.0), spec_p.y) * u_spec_color[SET_K];
 // No normal: lit as direction 255 (selects, so nothing computed there can leak).
