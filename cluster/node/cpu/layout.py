@@ -78,8 +78,10 @@ T_SPEC_RGB, T_UNLIT_RGB = 5, 8
 #: from the sphere block that follows the per-set lines instead of tone_nl.
 T_SPHERE = 11
 #: The sphere block: the camera's world right and up, each padded to 4, then
-#: (from ``IT_SPHERE_TEXELS`` on) per set SIZE x SIZE texels of rgb, pad (row 0 on top).
+#: (from ``IT_SPHERE_TEXELS`` on) per set SIZE x SIZE texels (row 0 on top) of
+#: ``SPHERE_COLS``: rgb, pad, the step to the next texel of the row, pad.
 IT_SPHERE_TEXELS = 8
+SPHERE_COLS = 8
 #: Columns of ``pal`` in the interpolated mode.
 C_ISTEP, C_TONE_NL, C_TONE_STEP = 4, 8, 12
 #: ``1 / fade`` standing in for a zero fade (a step at the width), finite for fastmath.

@@ -4,7 +4,9 @@
 for a set whose ``T_SPHERE`` column is set: the blended, normalised normal's
 eye-space ``(x, y)`` read bilinearly from the set's table in the sphere block
 of ``itp`` (:data:`~cluster.node.cpu.layout.IT_SPHERE_TEXELS`), as
-:func:`cluster.style.spheres.lookup` does.
+:func:`cluster.style.spheres.lookup` does. Each texel holds its step to the
+next one of its row, so a row is read at ``fx`` with one multiply-add
+(:func:`~cluster.node.cpu.simd.lerp4`) and the two rows are blended at ``fy``.
 """
 
 from __future__ import annotations
@@ -12,18 +14,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from cluster.node.cpu.layout import FASTMATH, IT_SPHERE_TEXELS
-from cluster.node.cpu.simd import ld_f32
+from cluster.node.cpu.layout import FASTMATH, IT_SPHERE_TEXELS, SPHERE_COLS
+from cluster.node.cpu.simd import ld_f32, lerp4
 from cluster.style.spheres import SIZE
 
-_S = np.float32(SIZE)
 _HALF = np.float32(0.5 * SIZE)
 _TOP = np.float32(SIZE - 1)
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _mix(a, b, f):
-    return a + f * (b - a)
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -38,21 +34,7 @@ def sphere_at(itp, sb, k, gx, gy, gz):
     i0 = min(int(cy), SIZE - 2)
     fx = cx - np.float32(j0)
     fy = cy - np.float32(i0)
-    t = sb + IT_SPHERE_TEXELS + ((k * SIZE + i0) * SIZE + j0) * 4
-    u = t + SIZE * 4  # the row below
-    r = _mix(
-        _mix(ld_f32(itp, t), ld_f32(itp, t + 4), fx),
-        _mix(ld_f32(itp, u), ld_f32(itp, u + 4), fx),
-        fy,
-    )
-    g = _mix(
-        _mix(ld_f32(itp, t + 1), ld_f32(itp, t + 5), fx),
-        _mix(ld_f32(itp, u + 1), ld_f32(itp, u + 5), fx),
-        fy,
-    )
-    b = _mix(
-        _mix(ld_f32(itp, t + 2), ld_f32(itp, t + 6), fx),
-        _mix(ld_f32(itp, u + 2), ld_f32(itp, u + 6), fx),
-        fy,
-    )
-    return r, g, b
+    t = sb + IT_SPHERE_TEXELS + ((k * SIZE + i0) * SIZE + j0) * SPHERE_COLS
+    r0, g0, b0, _p0 = lerp4(itp, t, fx)
+    r1, g1, b1, _p1 = lerp4(itp, t + SIZE * SPHERE_COLS, fx)  # the row below
+    return r0 + fy * (r1 - r0), g0 + fy * (g1 - g0), b0 + fy * (b1 - b0)

@@ -161,8 +161,9 @@ def _sphere_block(pal: Any) -> np.ndarray:
     head = np.zeros((2, 4), np.float32)
     head[:, :3] = pal.sphere_axes
     tables = np.asarray(pal.sphere, np.float32)
-    texels = np.zeros((*tables.shape[:3], 4), np.float32)
+    texels = np.zeros((*tables.shape[:3], L.SPHERE_COLS), np.float32)
     texels[..., :3] = tables
+    texels[:, :, :-1, 4:7] = tables[:, :, 1:] - tables[:, :, :-1]
     return np.concatenate([head.reshape(-1), texels.reshape(-1)])
 
 
