@@ -274,7 +274,7 @@ def _owned_samples(lo, hi, o, d, ds=0.01):
         np.zeros((1, 1, 4), np.float32), 0, 0, *o, *d, 0.0, -1e300, 1e300,
         np.zeros(9**3, np.uint32), np.zeros(27, np.uint8), np.zeros((1, 256, K.COLS), np.float32),
         np.zeros((1, 256, K.POS_COLS), np.float32), np.zeros(256, np.uint8),
-        np.zeros((1, K.N_SETV)), geo, ip, np.zeros((0, 4)),
+        np.zeros((1, K.N_SETV)), geo, ip, np.zeros((0, 4)), np.zeros(0, np.float32),
     )  # fmt: skip
     of, df = float(np.dot(o, d)), float(np.dot(d, d))
     exact = 0

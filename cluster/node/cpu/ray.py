@@ -33,6 +33,7 @@ from cluster.node.cpu.layout import (
     G_DS,
     G_FAR,
     G_FWD,
+    G_HIT,
     G_INV_STEP,
     G_NEAR,
     G_ORIGIN,
@@ -40,7 +41,6 @@ from cluster.node.cpu.layout import (
     G_OWN_LO,
     G_RADIUS,
     G_STEP,
-    G_HIT,
     G_STOP,
     G_VIEW,
     G_WALK_HI,
@@ -59,9 +59,10 @@ from cluster.node.cpu.layout import (
     S_POS,
     S_POS_ON,
     S_SIL,
-    TF2D_ROWS,
 )
 from cluster.node.cpu.simd import fma4, fma8, ld
+from cluster.node.cpu.tf2d import SET_BYTES as TF2D_SET_BYTES
+from cluster.node.cpu.tf2d import corners_tf
 from cluster.node.cpu.units import corr as _corr
 
 
@@ -71,14 +72,6 @@ def _corner(pal, base, v, w, accd, accm):
     accd = fma8(accd, w, pal, base + ((v >> 8) & 255) * COLS + C_DIR)
     accm = fma4(accm, w, pal, base + ((v >> 16) & 255) * COLS + C_MAG)
     return accd, accm
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _tf2_entry(v):
-    """Voxel ``v``'s entry of the 2-D TF table: its index, its magnitude byte's nearest row
-    (:func:`cluster.style.transfer2d.mag_entry`), as a float offset."""
-    row = (((v >> 16) & 255) * (TF2D_ROWS - 1) + 127) // 255
-    return ((v & 255) * TF2D_ROWS + row) * 4
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -120,9 +113,8 @@ def shade_ray(
     out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
     vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
 ):  # fmt: skip
-    """Composite one ray's owned samples into ``out[row, col]``, classified at the corners.
-
-    ``itp`` holds the 2-D transfer function's table when ``ipar[I_TF2D]`` says so.
+    """Composite one ray's owned samples into ``out[row, col]``, classified at the corners
+    (``itp``: the 2-D TF's table when ``ipar[I_TF2D]`` says so).
 
     ``[d_lo, d_hi]`` bounds ``dot(p, forward)`` of the occupied space on this
     ray (:func:`cluster.node.cpu.kernels.depth_bounds`). Returns the ray's work
@@ -392,17 +384,11 @@ def _march(
                     continue  # no alpha at any corner: every layer of this set is clear
                 base = k * 256 * COLS
                 acct = (z32, z32, z32, z32)
-                if a_tf2 != 0:
-                    # 2-D TF: each corner's (index, magnitude row)
-                    tb = a_tf2 + k * (256 * TF2D_ROWS * 16)
-                    acct = fma4(acct, w0, tb, _tf2_entry(v0))
-                    acct = fma4(acct, w1, tb, _tf2_entry(v1))
-                    acct = fma4(acct, w2, tb, _tf2_entry(v2))
-                    acct = fma4(acct, w3, tb, _tf2_entry(v3))
-                    acct = fma4(acct, w4, tb, _tf2_entry(v4))
-                    acct = fma4(acct, w5, tb, _tf2_entry(v5))
-                    acct = fma4(acct, w6, tb, _tf2_entry(v6))
-                    acct = fma4(acct, w7, tb, _tf2_entry(v7))
+                if a_tf2 != 0:  # 2-D TF: each corner's (index, magnitude row)
+                    tb = a_tf2 + k * TF2D_SET_BYTES
+                    acct = corners_tf(
+                        tb, v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7
+                    )
                 else:
                     acct = fma4(acct, w0, pal, base + (v0 & 255) * COLS)
                     acct = fma4(acct, w1, pal, base + (v1 & 255) * COLS)
