@@ -20,6 +20,7 @@ from cluster.volume.bricksize import (
     split_texels,
 )
 from cluster.volume.prepare import check_params
+from cluster.volume.pyramid import check_levels
 from cluster.volume.readers import reads_partially
 from cluster.volume.series_file import open_prepared_series
 from cluster.volume.series_prep import prepare_series
@@ -51,6 +52,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also store per-texel curvatures (3 bytes a texel), which silhouette.thickness "
         "needs (docs/contract.md#curvature-contours); one process, not under mpiexec",
+    )
+    parser.add_argument(
+        "--levels",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also store N coarser levels of every brick (1/2, 1/4, ... per axis, about +1/7 "
+        "of the bytes; the shortest side stays >= 8 voxels) for serve --draft-levels "
+        "(docs/format.md#level-of-detail-pyramid; default 0: none); one process, not under "
+        "mpiexec",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -126,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
         refuse_series(args)
     if args.curvature and (under_mpiexec() or open_series(args.input, args.dataset, args.level)):
         raise UserError("--curvature prepares a 3-D volume in one process (no mpiexec, no series)")
+    if args.levels and (under_mpiexec() or open_series(args.input, args.dataset, args.level)):
+        raise UserError("--levels prepares a 3-D volume in one process (no mpiexec, no series)")
     if under_mpiexec():
         # deferred: cluster.service.mpi_prep imports mpi4py, which initialises
         # MPI; only a prep started under mpiexec may do that.
@@ -149,6 +162,7 @@ def run(args: argparse.Namespace) -> int:
     split_texels(  # fits?
         args.brick, volume.shape_zyx, volume.spacing_zyx, args.workers, args.split_for
     )
+    check_levels(args.levels, volume.shape_zyx)  # above the floor? (before anything is written)
     path = prepare_file(
         volume,
         args.output,
@@ -157,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
         progress,
         split_for=args.split_for,
         curvature=args.curvature,
+        levels=args.levels,
     )
     if progress:
         report_prepared(str(path))

@@ -83,6 +83,8 @@ def _write_meta(fh: h5py.File, meta: VolumeMeta) -> None:
         fh.attrs["memory_per_worker"] = int(meta.memory_per_worker)
     if meta.curvature:
         fh.attrs["curvature"] = True
+    if meta.pyramid:
+        fh.attrs["pyramid_levels"] = int(meta.pyramid)
     fh.attrs["tree"] = json.dumps(meta.tree)
     fh.attrs["bricks"] = json.dumps(meta.bricks)
     group = fh.create_group("meta")
@@ -92,6 +94,13 @@ def _write_meta(fh: h5py.File, meta: VolumeMeta) -> None:
 
 def _write_brick(fh: h5py.File, brick: Brick) -> None:
     group = fh.create_group(f"bricks/{brick.index}")
+    _write_texels(group, brick)
+    for k, level in enumerate(brick.levels, 1):  # the pyramid (cluster.volume.pyramid)
+        _write_texels(group.create_group(f"levels/{k}"), level)
+
+
+def _write_texels(group: Any, brick: Brick) -> None:
+    """One level of a brick: its texel volumes, block summaries and geometry."""
     bz, by, bx = brick.scalar.shape
     chunks = (min(bz, 32), by, bx)
     for key in _BRICK_VOLUMES:
@@ -122,6 +131,10 @@ def write_bricks(path: str | Path, meta: VolumeMeta, bricks: Iterable[Brick]) ->
         count = 0
         joint = np.zeros((JOINT_BINS, JOINT_BINS), dtype=np.int64)
         for brick in bricks:
+            if len(brick.levels) != meta.pyramid:
+                raise RuntimeError(
+                    f"brick {brick.index}: {len(brick.levels)} levels, meta asks {meta.pyramid}"
+                )
             _write_brick(fh, brick)
             joint += of_brick(brick)
             del brick  # before the next one is computed
@@ -261,6 +274,7 @@ class PreparedFile:
             raise UserError(f"cannot read prepared file '{self.path}': {exc}") from None
         try:
             self.meta = self._read_meta()
+            self._check_pyramid()
         except UserError:
             self.close()
             raise
@@ -308,6 +322,7 @@ class PreparedFile:
             brick_request=str(a.get("brick_request", "")),
             memory_per_worker=int(a.get("memory_per_worker", 0)),
             curvature=bool(a.get("curvature", False)),
+            pyramid=int(a.get("pyramid_levels", 0)),
             tree=json.loads(a["tree"]),
             bricks=json.loads(a["bricks"]),
             thresholds=arrays["thresholds"],
@@ -320,12 +335,32 @@ class PreparedFile:
             histogram2d=None if joint is None else np.asarray(joint[()], dtype=np.int64),
         )
 
-    def brick(self, i: int) -> Brick:
-        """Read brick ``i`` only."""
+    def _check_pyramid(self) -> None:
+        """Every brick holds every level the root's ``pyramid_levels`` names (else UserError)."""
+        for i in range(len(self.meta.bricks)):
+            for k in range(1, self.meta.pyramid + 1):
+                if f"bricks/{i}/levels/{k}/scalar" not in self._fh:
+                    raise UserError(
+                        f"prepared file '{self.path}' is damaged: its pyramid has "
+                        f"{self.meta.pyramid} levels but brick {i} lacks level {k}; "
+                        "prepare it again"
+                    )
+
+    def brick(self, i: int, levels: bool = False) -> Brick:
+        """Read brick ``i`` only (with its coarser levels when ``levels`` and the file has them)."""
         if not 0 <= i < self.meta.workers:
             raise UserError(f"brick index must be in [0, {self.meta.workers - 1}], got {i}")
+        brick = self._texels(i, f"bricks/{i}")
+        if levels:
+            brick.levels = [
+                self._texels(i, f"bricks/{i}/levels/{k}") for k in range(1, self.meta.pyramid + 1)
+            ]
+        return brick
+
+    def _texels(self, i: int, where: str) -> Brick:
+        """Brick ``i`` at one level: the group ``where``."""
         try:
-            g = self._fh[f"bricks/{i}"]
+            g = self._fh[where]
             return Brick(
                 index=i,
                 scalar=g["scalar"][()],
@@ -341,8 +376,11 @@ class PreparedFile:
             )
         except (OSError, KeyError, ValueError, TypeError) as exc:
             # h5py reports bad compressed chunks or missing objects this way.
+            level = where.rsplit("/", 1)[-1] if "/levels/" in where else "0"
             raise UserError(
-                f"prepared file '{self.path}' is damaged: cannot read brick {i}: {exc}"
+                f"prepared file '{self.path}' is damaged: cannot read brick {i}"
+                + (f" level {level}" if level != "0" else "")
+                + f": {exc}"
             ) from None
 
     def close(self) -> None:

@@ -28,6 +28,7 @@ from .codebook import NO_GRADIENT, direction_index, directions
 from .curvature import brick_curvature
 from .joint import joint_histogram
 from .kdtree import World, kd_split, world_box
+from .pyramid import check_levels, coarser_levels
 from .quantize import fine_histogram, lloyd_max, mse, uniform_levels, value_range
 from .resample import block_summary, brick_taps, resample_fields, texel_geometry
 from .types import FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
@@ -289,6 +290,23 @@ def _compute_brick(
     )
 
 
+def _with_levels(
+    volume: Volume,
+    meta: VolumeMeta,
+    world: World,
+    info: dict[str, Any],
+    rows: int,
+    slab_done: Callable[[], None],
+    slab_texels: int,
+) -> Brick:
+    """Level 0 of a brick and, when the meta asks for a pyramid, its coarser levels."""
+    brick = _compute_brick(volume, meta, world, info, rows, slab_done)
+    if meta.pyramid:
+        index = int(info["index"])
+        brick.levels = coarser_levels(volume, meta, index, quantise_texels, slab_texels)
+    return brick
+
+
 def iter_bricks(
     volume: Volume,
     meta: VolumeMeta,
@@ -321,7 +339,7 @@ def iter_bricks(
     for info, r in zip(chosen, rows, strict=True):
         # Built in a function of its own: while this generator waits at the yield it
         # holds neither the brick nor a slab's temporaries (one brick in memory, not two).
-        yield _compute_brick(volume, meta, world, info, r, slab_done)
+        yield _with_levels(volume, meta, world, info, r, slab_done, slab_texels)
     bar.close()
 
 
@@ -331,13 +349,17 @@ def prepare(
     brick: BrickSpec = 256,
     progress: bool = True,
     curvature: bool = False,
+    levels: int = 0,
 ) -> Prepared:
     """Prepare a volume in memory: meta plus every brick (see :func:`prepare_file` for big ones).
 
-    ``curvature``: every brick also holds per-texel curvatures (cluster.volume.curvature).
+    ``curvature``: every brick also holds per-texel curvatures (cluster.volume.curvature);
+    ``levels``: and that many coarser levels (cluster.volume.pyramid).
     """
+    pyramid = check_levels(levels, volume.shape_zyx)
     meta = build_meta(volume, workers, brick, progress)
     meta.curvature = bool(curvature)
+    meta.pyramid = pyramid
     prepared = Prepared(meta, list(iter_bricks(volume, meta, progress)))
     joint_histogram(prepared)  # meta.histogram2d, as the file stores it
     return prepared

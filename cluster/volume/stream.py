@@ -35,6 +35,7 @@ from .prepare import (
     quantiser_counts,
     scale_from_magnitudes,
 )
+from .pyramid import check_levels
 from .quantize import FINE_BINS
 from .types import Volume, VolumeMeta
 
@@ -347,18 +348,21 @@ def prepare_stream(
     report: Report | None = None,
     split_for: int | None = None,
     curvature: bool = False,
+    levels: int = 0,
 ) -> Path:
     """Prepare ``volume`` into ``path`` out of core (same bytes as the in-memory prep).
 
     ``report(fraction, message)`` hears the progress (statistics, then bricks);
     ``workers`` bricks, the k-d tree cut for ``split_for`` workers (default:
-    one brick each).
+    one brick each); ``levels`` coarser levels per brick (cluster.volume.pyramid).
     """
     check_writable(path)
+    pyramid = check_levels(levels, volume.shape_zyx)
     volume = guarded(volume)
     stats_tick, bricks_tick = phase_ticks(report)
     meta = stream_meta(volume, workers, brick, progress, stats_tick, split_for)
     meta.curvature = bool(curvature)  # (cluster.volume.curvature)
+    meta.pyramid = pyramid
     bricks = iter_bricks(volume, meta, progress, slab_texels=STREAM_SLAB_TEXELS, tick=bricks_tick)
     return write_bricks(path, meta, bricks)
 
@@ -372,10 +376,13 @@ def prepare_file(
     report: Report | None = None,
     split_for: int | None = None,
     curvature: bool = False,
+    levels: int = 0,
 ) -> Path:
     """Prepare ``volume`` straight into ``path``, holding one brick in memory at a time.
 
     Out of core when ``volume.data`` is on disk (``load(..., lazy=True)``): see
     :func:`prepare_stream` (the same bytes either way).
     """
-    return prepare_stream(volume, path, workers, brick, progress, report, split_for, curvature)
+    return prepare_stream(
+        volume, path, workers, brick, progress, report, split_for, curvature, levels
+    )

@@ -78,6 +78,9 @@ class VolumeMeta:
     None: not read or not stored)."""
     curvature: bool = False
     """Every brick holds per-texel curvatures (``prep --curvature``; cluster.volume.curvature)."""
+    pyramid: int = 0
+    """Coarser levels every brick holds beside level 0 (``prep --levels``;
+    cluster.volume.pyramid; 0: none)."""
 
 
 @dataclass
@@ -97,6 +100,9 @@ class Brick:
     curvature: np.ndarray | None = None
     """(Bz, By, Bx, 3) uint8 principal curvatures and direction per texel
     (cluster.volume.curvature; None: prepared without them)."""
+    levels: list[Brick] = field(default_factory=list)
+    """Levels 1, 2, ... of this brick (cluster.volume.pyramid; empty: level 0 only, or
+    read without them)."""
 
 
 @dataclass
