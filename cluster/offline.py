@@ -27,6 +27,7 @@ import numpy as np
 
 from cluster import node
 from cluster.compositing import composite_serial, visibility_order
+from cluster.node.levels import LevelRenderer, choose_level
 from cluster.style.halo import frame_with_halo
 from cluster.style.refinement import Refinement
 from cluster.style.sampling import frame_inputs
@@ -39,6 +40,8 @@ class OfflineRenderer:
     ``backend`` picks the brick renderer (:func:`cluster.node.create_renderer`);
     GL renderers share one context (``ctx``, or one made here). ``time``: the
     step of a prepared series to render (``prepared_path`` names a series file).
+    ``draft_levels``: drafts sample the file's coarser levels where it has them
+    (cluster.node.levels; stills and refinement passes: level 0).
     """
 
     def __init__(
@@ -47,8 +50,10 @@ class OfflineRenderer:
         ctx: Any = None,
         backend: str = "auto",
         time: int | None = None,
+        draft_levels: bool = False,
     ) -> None:
         self._own_ctx = ctx is None
+        self.draft_levels = draft_levels
         self.ctx = ctx
         self.path, self.backend = prepared_path, backend
         self.time: int | None = None
@@ -66,7 +71,8 @@ class OfflineRenderer:
             else:
                 with open_prepared(prepared_path) as pf:
                     self.meta = pf.meta
-                    self.renderers = self._create(pf.meta, pf.brick)
+                    levels = draft_levels and pf.meta.pyramid > 0
+                    self.renderers = self._create(pf.meta, lambda k: pf.brick(k, levels))
         except Exception:
             self.release()
             raise
@@ -86,7 +92,11 @@ class OfflineRenderer:
         made: list[Any] = []
         try:
             for k in range(meta.workers):
-                made.append(node.create_renderer(brick(k), meta, self.backend, self.ctx))
+                b = brick(k)
+                if b.levels:
+                    made.append(LevelRenderer(b, meta, self.backend, self.ctx))
+                else:
+                    made.append(node.create_renderer(b, meta, self.backend, self.ctx))
         except Exception:
             for r in made:
                 r.release()
@@ -100,6 +110,8 @@ class OfflineRenderer:
         with the style's halo (:func:`cluster.style.halo.frame_with_halo`) when on.
         """
         pal, cam = frame_inputs(style, view, self.meta, quality)
+        for r in self.renderers:
+            choose_level(r, quality)
         images = [r.render(pal, cam, seed=quality.seed) for r in self.renderers]
         order = visibility_order(self.meta.tree, cam)
         frame = composite_serial(images, order)
