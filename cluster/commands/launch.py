@@ -72,6 +72,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help=f"see serve --prefetch (default {DEFAULT_PREFETCH})",
     )
+    p.add_argument("--draft-levels", action="store_true", help="see serve --draft-levels")
     p.add_argument(
         "--detach",
         action="store_true",

@@ -69,6 +69,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         f"in the background while it renders (default {DEFAULT_PREFETCH})",
     )
     p.add_argument(
+        "--draft-levels",
+        action="store_true",
+        help="drafts sample the coarser levels of a file prepared with prep --levels "
+        "(docs/contract.md#sampling; stills and refinement: level 0; default: level 0 always)",
+    )
+    p.add_argument(
         "--frame-timeout",
         type=float,
         default=None,

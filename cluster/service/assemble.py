@@ -142,7 +142,14 @@ def serve(opts: ServeOptions) -> int:
         return 2
     comm = world.Split(0, rank)
     return run_worker(
-        world, comm, got["path"], opts.strategy, got.get("host"), opts.backend, opts.prefetch
+        world,
+        comm,
+        got["path"],
+        opts.strategy,
+        got.get("host"),
+        opts.backend,
+        opts.prefetch,
+        opts.draft_levels,
     )
 
 

@@ -71,6 +71,8 @@ def serve_flags(opts: Any) -> list[str]:
     prefetch = getattr(opts, "prefetch", DEFAULT_PREFETCH)
     if prefetch != DEFAULT_PREFETCH:
         cmd += ["--prefetch", str(prefetch)]
+    if getattr(opts, "draft_levels", False):
+        cmd.append("--draft-levels")
     if opts.insecure:
         cmd.append("--insecure")
     return cmd

@@ -51,6 +51,7 @@ class ServeOptions:
     memory_per_worker: str = DEFAULT_MEMORY
     prefetch: int = DEFAULT_PREFETCH
     bricks: int | None = None
+    draft_levels: bool = False
 
     @classmethod
     def from_namespace(cls, ns: Any) -> ServeOptions:

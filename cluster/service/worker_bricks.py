@@ -19,6 +19,7 @@ from typing import Any
 from cluster import node
 from cluster.compositing import SparseImage, assign_bricks, composite_serial, visibility_order
 from cluster.errors import UserError
+from cluster.node.levels import LevelRenderer
 from cluster.service.steps import StepWindow, slow_steps
 from cluster.volume import is_prepared_series, open_prepared, open_prepared_series
 
@@ -62,9 +63,11 @@ class BrickSet:
 
 
 def load_bricks(
-    path: str, worker: int, workers: int, prefetch: int
+    path: str, worker: int, workers: int, prefetch: int, levels: bool = False
 ) -> tuple[Any, dict[int, Any], Mapping[str, Any], Mapping[str, Any], StepWindow | None]:
     """``(meta, {brick: Brick}, subtree, worker tree, window)`` of worker ``worker`` (0-based).
+
+    ``levels``: each brick with the coarser levels of the file's pyramid, if it has one.
 
     A time series holds one brick per worker (its window, step 0 loaded); a
     3-D file of ``B >= workers`` bricks gives this worker its subtree's
@@ -90,16 +93,17 @@ def load_bricks(
                 f"{workers} workers running"
             )
         plan = assign_bricks(meta.tree, workers)
-        bricks = {k: prepared.brick(k) for k in plan.bricks[worker]}
+        bricks = {k: prepared.brick(k, levels) for k in plan.bricks[worker]}
     return meta, bricks, plan.subtrees[worker], plan.tree, None
 
 
 def create_renderers(
     bricks: Mapping[int, Any], subtree: Mapping[str, Any], meta: Any, backend: str
 ) -> Any:
-    """The brick renderer of one brick, or a :class:`BrickSet` of several."""
+    """The brick renderer of one brick, or a :class:`BrickSet` of several (a brick read
+    with its levels: a :class:`~cluster.node.levels.LevelRenderer`)."""
     if len(bricks) == 1:
-        return node.create_renderer(next(iter(bricks.values())), meta, backend)
+        return _renderer(next(iter(bricks.values())), meta, backend, None)
     ctx = None
     if backend != "cpu":
         try:
@@ -110,7 +114,7 @@ def create_renderers(
     made: dict[int, Any] = {}
     try:
         for k, brick in bricks.items():
-            made[k] = node.create_renderer(brick, meta, backend, ctx)
+            made[k] = _renderer(brick, meta, backend, ctx)
     except BaseException:
         for r in made.values():
             r.release()
@@ -121,3 +125,9 @@ def create_renderers(
         ctx.release()  # "auto" chose the CPU renderer: the context is not used
         ctx = None
     return BrickSet(made, subtree, ctx)
+
+
+def _renderer(brick: Any, meta: Any, backend: str, ctx: Any) -> Any:
+    if brick.levels:
+        return LevelRenderer(brick, meta, backend, ctx)
+    return node.create_renderer(brick, meta, backend, ctx)

@@ -41,6 +41,7 @@ from mpi4py import MPI
 from cluster.compositing import SparseImage, compose, gather, visibility_order
 from cluster.errors import UserError
 from cluster.host.liveness import process_alive
+from cluster.node.levels import choose_level
 from cluster.protocol.quality import Quality
 from cluster.service.mpi import (
     CMD_FRAME,
@@ -126,12 +127,14 @@ def run_worker(
     host: tuple[str, int] | None = None,
     backend: str = "auto",
     prefetch: int = DEFAULT_PREFETCH,
+    draft_levels: bool = False,
 ) -> int:
     """Serve frames until the host broadcasts shutdown; returns the exit status.
 
     ``host`` is the host's ``(host name, pid)``, for the liveness check;
     ``backend`` the brick renderer (``cluster.node.BACKENDS``); ``prefetch``
-    the steps of a time series held ahead.
+    the steps of a time series held ahead; ``draft_levels``: drafts sample the
+    file's coarser levels where it has them (cluster.node.levels).
     """
 
     rank = world.Get_rank()
@@ -141,7 +144,7 @@ def run_worker(
     try:
         send_object(world, {"stage": "loading"}, 0, TAG_STAGE)
         meta, bricks, subtree, order_tree, window = load_bricks(
-            path, rank - 1, workers.Get_size(), prefetch
+            path, rank - 1, workers.Get_size(), prefetch, draft_levels
         )
         send_object(world, {"stage": "compiling"}, 0, TAG_STAGE)
         renderer = create_renderers(bricks, subtree, meta, backend)
@@ -244,6 +247,7 @@ def _loop(
             t1 = time.perf_counter()
             if fail_after is not None and rank == fail_rank and rendered >= fail_after:
                 raise InjectedFailure(f"injected failure after {fail_after} frames")
+            choose_level(renderer, quality)  # (a brick's pyramid, serve --draft-levels)
             image = renderer.render(palettes, camera, seed=quality.seed)
             t2 = time.perf_counter()
             times["palette"] = t1 - t0

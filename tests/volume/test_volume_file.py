@@ -41,7 +41,9 @@ def prepared():
 
 def test_dataclasses_carry_the_contract_fields():
     assert CONTRACT_META <= {f.name for f in dataclasses.fields(VolumeMeta)}
-    assert {f.name for f in dataclasses.fields(Brick)} == CONTRACT_BRICK
+    # beyond the contract: what a brick holds only when prepared with it (None / empty else)
+    optional = {"curvature", "levels"}
+    assert {f.name for f in dataclasses.fields(Brick)} == CONTRACT_BRICK | optional
 
 
 def test_meta_content(prepared):
