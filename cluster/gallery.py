@@ -27,6 +27,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from cluster.errors import UserError
+from cluster.gallery_contours import contour_panels
 from cluster.node import create_context
 from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8
@@ -284,6 +285,7 @@ def feature_panels(meta: Any) -> dict[str, list[Panel]]:
                 )
             ),
         ],
+        "contours": contour_panels(base),  # (cluster.gallery_contours)
         "lit-sphere": [
             (f"lit sphere {name}", _patched(base, lit_sphere={"enabled": True, "image": name}))
             for name in BUILTINS
@@ -375,7 +377,7 @@ def render_features(
 
     Returns, per group, the panels' labels and unlabelled 8-bit images.
     """
-    path = resolve(source, 1, brick, progress=False)
+    path = resolve(source, 1, brick, progress=False, curvature=True)  # (the contours strip)
     view = View.from_dict({"size": [size, size], **FEATURE_VIEW})
     done: dict[str, list[tuple[str, np.ndarray]]] = {}
     with OfflineRenderer(path, ctx) as offline:

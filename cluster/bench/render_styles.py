@@ -76,11 +76,20 @@ def _lit_sphere(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
     return out
 
 
+def _contours(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
+    """Every set's silhouette as curvature contours 2 pixels wide (the base's own fade)."""
+    out = copy.deepcopy(doc)
+    for s in out["sets"]:
+        s.setdefault("silhouette", {}).update(enabled=True, thickness=2.0)
+    return out
+
+
 #: Every feature timed against the base frame, in the order the report lists them.
 FEATURES: dict[str, Feature] = {
     "toon_bands": Feature("toon bands (4, smoothed 0.2)", _toon_bands, 1.05),
     "transfer_2d": Feature("2-D transfer function (2 rectangles)", _transfer_2d, 1.15),
     "lit_sphere": Feature("lit sphere (built-in metal)", _lit_sphere, 1.1),
+    "contours": Feature("curvature contours (2 pixels)", _contours, 1.5),
 }
 
 

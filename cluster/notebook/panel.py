@@ -1,7 +1,7 @@
 """A small ipywidgets panel for a :class:`~cluster.notebook.Viewer`: a preset, the
 first rendering set's silhouette width, tone keys, toon bands and lit sphere, depth cueing,
-depth halos and the classification (docs/contract.md#classification); below them, for a
-time series, the time bar (:mod:`cluster.notebook.timebar`)."""
+depth halos, the classification (docs/contract.md#classification) and curvature contours;
+below them, for a time series, the time bar (:mod:`cluster.notebook.timebar`)."""
 
 from __future__ import annotations
 
@@ -71,6 +71,14 @@ def make_panel(viewer: Any) -> Any:
         description="halo (0 off)",
         continuous_update=False,
     )
+    contour = w.FloatSlider(
+        value=first["silhouette"].get("thickness") or 0.0,
+        min=0.0,
+        max=16.0,
+        step=0.5,
+        description="contour px",
+        continuous_update=False,
+    )
     classification = w.Dropdown(
         options=list(CLASSIFICATIONS),
         value=style.get("classification", DEFAULT_CLASSIFICATION),
@@ -104,6 +112,10 @@ def make_panel(viewer: Any) -> Any:
         width = int(change["new"])
         viewer.style = {"halo": {"enabled": True, "width": width} if width else {"enabled": False}}
 
+    def on_contour(change: dict) -> None:  # curvature contours, pixels wide; 0: off
+        t = float(change["new"])
+        viewer.patch_set(0, {"silhouette": {"enabled": True, "thickness": t if t > 0 else None}})
+
     def on_classification(change: dict) -> None:
         viewer.style = {"classification": change["new"]}
 
@@ -116,7 +128,8 @@ def make_panel(viewer: Any) -> Any:
     depth.observe(on_depth, names="value")
     classification.observe(on_classification, names="value")
     halo.observe(on_halo, names="value")
-    controls = [preset, width, cool, warm, depth, classification, bands, sphere, halo]
+    contour.observe(on_contour, names="value")
+    controls = [preset, width, cool, warm, depth, classification, bands, sphere, halo, contour]
     if viewer.steps > 1:
         controls.append(TimeBar(viewer).box)
     return w.HBox([viewer, w.VBox(controls)])

@@ -64,45 +64,69 @@ def texel_kv(curv, ctab, idx, d):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _width(x, scale):
-    tau = min(max(x * scale, np.float32(0.0)), np.float32(1.0))
-    return np.sqrt(tau * (np.float32(2.0) - tau))
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
 def thickness(ctab, k):
     """Set ``k``'s contour thickness in pixels (0: the plain silhouette)."""
     return ld_f32(ctab, CT_SETS + SET_COLS * k)
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def contour(ctab, k, andv, kv, px, py, pz):
-    """Set ``k``'s silhouette at ``|n . V|`` ``andv``, curvature ``kv``, position ``p``."""
+def reach(ctab, k, px, py, pz):
+    """Set ``k``'s line and line-plus-fade widths at ``p`` in world units, and its opacity."""
     pix = ld_f32(ctab, CT_PIX) + ld_f32(ctab, CT_PIX + 1) * np.float32(
         px * ld_f32(ctab, CT_PIX + 2)
         + py * ld_f32(ctab, CT_PIX + 3)
         + pz * ld_f32(ctab, CT_PIX + 4)
     )
-    scale = pix * abs(kv)
     row = CT_SETS + SET_COLS * k
     th = ld_f32(ctab, row)
-    w = _width(th, scale)
-    wf = _width(th + ld_f32(ctab, row + 1), scale)
-    op = ld_f32(ctab, row + 2)
-    if andv <= w:
-        return op
-    if wf > w:
-        return op * min(max((wf - andv) / (wf - w), np.float32(0.0)), np.float32(1.0))
-    return np.float32(0.0)
+    return th * pix, (th + ld_f32(ctab, row + 1)) * pix, ld_f32(ctab, row + 2)
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _corner_sil(curv, ctab, k, idx, v, px, py, pz):
+def _curve(andv, akv, st, sf, op):
+    """The contour at ``|n . V|`` ``andv`` and ``|kv|`` ``akv``: compared squared, so
+    the square roots are taken only inside the fade."""
+    one, two = np.float32(1.0), np.float32(2.0)
+    a2 = andv * andv
+    tau = min(st * akv, one)
+    w2 = tau * (two - tau)
+    if a2 <= w2:
+        return op
+    tf = min(sf * akv, one)
+    wf2 = tf * (two - tf)
+    if a2 >= wf2:
+        return np.float32(0.0)
+    w, wf = np.sqrt(w2), np.sqrt(wf2)
+    return op * min(max((wf - andv) / (wf - w), np.float32(0.0)), one)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def contour(ctab, k, andv, kv, px, py, pz):
+    """Set ``k``'s silhouette at ``|n . V|`` ``andv``, curvature ``kv``, position ``p``."""
+    st, sf, op = reach(ctab, k, px, py, pz)
+    return _curve(andv, abs(kv), st, sf, op)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _corner_sil(curv, ctab, idx, v, st, sf, op):
     d = (v >> 8) & 255
     if d >= 240:
         return np.float32(0.0)
-    andv = abs(ld_f32(ctab, CT_NDV + d))
-    return contour(ctab, k, andv, texel_kv(curv, ctab, idx, d), px, py, pz)
+    ndv = ld_f32(ctab, CT_NDV + d)
+    andv = abs(ndv)
+    b1, b2 = ld_u8(curv, 3 * idx), ld_u8(curv, 3 * idx + 1)
+    k1 = ld_f32(ctab, CT_DEC + b1)
+    k2 = ld_f32(ctab, CT_DEC + b2)
+    # |kv| <= max(|k1|, |k2|): beyond the widest fade that allows, nothing to draw
+    tf = min(sf * max(abs(k1), abs(k2)), np.float32(1.0))
+    if andv * andv >= tf * (np.float32(2.0) - tf):
+        return np.float32(0.0)
+    kv = k1
+    if b1 != b2:
+        ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
+        s2 = max(np.float32(1.0) - ndv * ndv, _MIN_SIN2)
+        kv = k2 + (k1 - k2) * min(max(ev * ev / s2, np.float32(0.0)), np.float32(1.0))
+    return _curve(andv, abs(kv), st, sf, op)
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -111,14 +135,15 @@ def corners_sil(
     w0, w1, w2, w3, w4, w5, w6, w7, px, py, pz,
 ):  # fmt: skip
     """The ``corners`` silhouette of set ``k``: each neighbour's contour, blended."""
-    s = w0 * _corner_sil(curv, ctab, k, i, v0, px, py, pz)
-    s += w1 * _corner_sil(curv, ctab, k, i + ox1, v1, px, py, pz)
-    s += w2 * _corner_sil(curv, ctab, k, i + oy1, v2, px, py, pz)
-    s += w3 * _corner_sil(curv, ctab, k, i + oy1 + ox1, v3, px, py, pz)
-    s += w4 * _corner_sil(curv, ctab, k, i + oz1, v4, px, py, pz)
-    s += w5 * _corner_sil(curv, ctab, k, i + oz1 + ox1, v5, px, py, pz)
-    s += w6 * _corner_sil(curv, ctab, k, i + oz1 + oy1, v6, px, py, pz)
-    s += w7 * _corner_sil(curv, ctab, k, i + oz1 + oy1 + ox1, v7, px, py, pz)
+    st, sf, op = reach(ctab, k, px, py, pz)
+    s = w0 * _corner_sil(curv, ctab, i, v0, st, sf, op)
+    s += w1 * _corner_sil(curv, ctab, i + ox1, v1, st, sf, op)
+    s += w2 * _corner_sil(curv, ctab, i + oy1, v2, st, sf, op)
+    s += w3 * _corner_sil(curv, ctab, i + oy1 + ox1, v3, st, sf, op)
+    s += w4 * _corner_sil(curv, ctab, i + oz1, v4, st, sf, op)
+    s += w5 * _corner_sil(curv, ctab, i + oz1 + ox1, v5, st, sf, op)
+    s += w6 * _corner_sil(curv, ctab, i + oz1 + oy1, v6, st, sf, op)
+    s += w7 * _corner_sil(curv, ctab, i + oz1 + oy1 + ox1, v7, st, sf, op)
     return s
 
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from cluster.node.cpu.contours import contour, thickness
+from cluster.node.cpu.contours import blended_kv, contour, thickness
 from cluster.node.cpu.layout import (
     C_TONE_NL,
     COLS,
@@ -146,7 +146,7 @@ def _normal(v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7, itp)
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def shade_sample(
     v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
-    ar, ag, ab, aa, nsets, pal, pos, anya, setv, geo, itp, tf2, kv, ctab,
+    ar, ag, ab, aa, nsets, pal, pos, anya, setv, geo, itp, tf2, cont,
 ):  # fmt: skip
     """``(ar, ag, ab, aa)`` with one sample's layers composited under them, and
     whether its 8 neighbours' index range let it be shaded (1) or skipped (0).
@@ -154,8 +154,12 @@ def shade_sample(
     ``v*``: the neighbours' packed voxels, ``w*`` the fractions of the sample
     in its cell, ``p*`` its world position; ``pal`` ... ``itp``: the tables'
     addresses (``nsets`` sets); ``tf2``: the 2-D TF's table (0: none), read
-    bilinearly at the blended index and magnitude.
+    bilinearly at the blended index and magnitude; ``cont``: the curvature
+    contours' table and texels (0, 0: none), the first neighbour's texel and
+    the steps to the others (one tuple: a call of more than 30 arguments is
+    compiled as ``f(*args)``, which numba cannot inline).
     """
+    ctab, curv, ci, cx, cy, cz = cont
     s0, s1, s2, s3 = v0 & 255, v1 & 255, v2 & 255, v3 & 255
     s4, s5, s6, s7 = v4 & 255, v5 & 255, v6 & 255, v7 & 255
     lo = min(min(min(s0, s1), min(s2, s3)), min(min(s4, s5), min(s6, s7)))
@@ -192,7 +196,7 @@ def shade_sample(
     z32 = np.float32(0.0)
     have = lit = False
     dr = dg = db = z32
-    andv = ndh = nx = ny = nz = z32
+    andv = ndh = nx = ny = nz = kv = z32
     ti = mi = 0
     tf = mf = z32
     for k in range(nsets - 1, -1, -1):
@@ -217,6 +221,10 @@ def shade_sample(
             )
             ti, tf = _entry(min(max((ndl + one) * np.float32(127.5), z32), np.float32(255.0)))
             mi, mf = _entry(min(max(mag, z32), np.float32(255.0)))
+            if ctab != 0:  # curvature contours: the neighbours' kv, blended once
+                kv = blended_kv(
+                    curv, ctab, ci, cx, cy, cz, v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz
+                )
         b = sets_base + k * IT_SET_COLS
         if lit:
             if ld_f32(itp, b + T_SPHERE) > z32:  # a lit sphere instead of the tone
@@ -225,7 +233,7 @@ def shade_sample(
                 tr, tg, tb, _pad = lerp4(pal, (k * 256 + ti) * COLS + C_TONE_NL, tf)
             ramp = one - (andv - ld_f32(itp, b + T_WIDTH)) * ld_f32(itp, b + T_INV_FADE)
             sil = ld_f32(itp, b + T_SIL_OPACITY) * min(max(ramp, z32), one)
-            if ctab != 0 and thickness(ctab, k) > z32:  # curvature contours, ``kv`` blended
+            if ctab != 0 and thickness(ctab, k) > z32:  # curvature contours
                 sil = contour(ctab, k, andv, kv, px, py, pz)
             hl = highlight(ndh, ld_f32(itp, b + T_SPEC), ld_f32(itp, b + T_SHININESS))
             sr = hl * ld_f32(itp, b + T_SPEC_RGB)

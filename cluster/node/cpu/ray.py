@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from cluster.node.cpu.contours import blended_kv, corners_sil, thickness
+from cluster.node.cpu.contours import corners_sil, thickness
 from cluster.node.cpu.interpolated import shade_sample
 from cluster.node.cpu.layout import (
     C_DIR,
@@ -340,15 +340,10 @@ def _march(
         v7 = ld(vox, i + oz1 + oy1 + ox1)
         aa0 = aa
         if interp:
-            kv = np.float32(0.0)
-            if a_curv != 0:
-                kv = blended_kv(
-                    a_curv, a_ctab, i, ox1, oy1, oz1, v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz
-                )
             ar, ag, ab, aa, hit = shade_sample(
                 v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
                 ar, ag, ab, aa, nsets, a_pal, a_pos, a_anya, a_setv, a_geo, a_itp, a_tf2,
-                kv, a_ctab,
+                (a_ctab, a_curv, i, ox1, oy1, oz1),
             )  # fmt: skip
             shaded += hit
         else:

@@ -196,6 +196,8 @@ export class StylePanels {
       this._range(`sil-${f}`, () => this.set.silhouette[f], (v) => (this.set.silhouette[f] = v));
     }
     this._colour("sil-color", () => this.set.silhouette.color, (v) => (this.set.silhouette.color = v));
+    // Curvature contours: the slider's 0 is off (null in the document).
+    this._range("sil-thickness", () => this.set.silhouette.thickness ?? 0, (v) => (this.set.silhouette.thickness = v > 0 ? v : null));
     this._check("spec-enabled", () => this.set.specular.enabled, (v) => (this.set.specular.enabled = v));
     this._range("spec-strength", () => this.set.specular.strength, (v) => (this.set.specular.strength = v));
     this._range("spec-shininess", () => this.set.specular.shininess, (v) => (this.set.specular.shininess = v));

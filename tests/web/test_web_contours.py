@@ -1,0 +1,51 @@
+"""The curvature-contour slider in headless Chromium (Playwright) against the gateway
+and the real host loop with synthetic workers (cluster.service.local): the slider
+sets ``sets[0].silhouette.thickness`` at the host, 0 sets it back to null, and on
+a volume prepared without curvatures the host refuses it and keeps its style."""
+
+from __future__ import annotations
+
+import pytest
+from test_web_browser import CHROMIUM, CHROMIUM_ARGS, need_browser, open_page, wait_until
+
+from cluster.service.local import LocalService
+from cluster.web import BackgroundGateway, GatewayConfig
+
+TOKEN = "contours-test-token"
+
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
+
+
+@pytest.fixture(scope="module")
+def page():
+    sync_playwright = need_browser()
+    with LocalService(delay_s=0.01) as host:
+        cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
+        with BackgroundGateway(cfg) as gw, sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            driver = open_page(browser, gw.url + "&size=64x64")
+            driver.wait_frame()
+            driver.host = host
+            yield driver
+            browser.close()
+
+
+def _thickness(host):
+    return host.style.sets[0].silhouette.thickness
+
+
+def test_the_slider_sets_the_thickness_and_a_volume_without_curvatures_refuses_it(page):
+    meta = page.host.service.state.meta
+    meta.curvature = True  # as if prepared with --curvature
+    try:
+        page.set_range("sil-thickness", 2.5)
+        wait_until(lambda: _thickness(page.host), lambda t: t == 2.5)
+        page.set_range("sil-thickness", 0)
+        wait_until(lambda: _thickness(page.host), lambda t: t is None)
+    finally:
+        meta.curvature = False
+    version = page.host.service.state.style_version
+    page.set_range("sil-thickness", 3)
+    page.settle()
+    assert _thickness(page.host) is None
+    assert page.host.service.state.style_version == version
