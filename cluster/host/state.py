@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cluster.errors import UserError
-from cluster.style import Style, View, contours, load_style
+from cluster.style import Style, View, contours, load_style, spheres
 from cluster.style.transfer2d import check_volume
 from cluster.volume.series import step_index
 
@@ -99,7 +99,8 @@ class State:
         try:
             if isinstance(doc, str):
                 return load_style(doc, self.meta)
-            style = self.style.patch(doc) if patch else Style.from_dict(doc)
+            with spheres.files_refused():  # (a client cannot make the host open a path)
+                style = self.style.patch(doc) if patch else Style.from_dict(doc)
             check_volume(style, self.meta)  # (2-D transfer functions within its range)
             contours.check_volume(style, self.meta)  # (curvature contours need curvatures)
             return style

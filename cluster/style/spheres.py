@@ -5,7 +5,10 @@
     sets[k].lit_sphere.image --resolve--> SIZE x SIZE x 3 bytes (the sphere table)
         built-in name   generated here (clay, metal, toon, gooch)
         "upload:<id>"   an image the service took (register_upload)
-        anything else   a PNG file path (relative to the working directory)
+        anything else   a PNG file path (relative to the working directory);
+                        never read for a style that came over the network
+                        (:func:`files_refused`): there only built-ins,
+                        uploads and carried pixels resolve
 
 The host resolves the image once, when the style is set, and the document
 carries the table (``pixels``: the image it came from and the bytes in
@@ -20,10 +23,12 @@ object) reads the disc at its eye-space ``x = n . right``, ``y = n . up``:
 from __future__ import annotations
 
 import base64
+import contextlib
 import functools
 import hashlib
 import io
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,6 +50,8 @@ MAX_PNG_SIDE = 4096
 MAX_UPLOADS = 64
 _TABLE_BYTES = SIZE * SIZE * 3
 _UPLOADS: dict[str, bytes] = {}
+#: False while a style from a client is parsed: image paths are then refused.
+_READ_FILES: ContextVar[bool] = ContextVar("read_sphere_files", default=True)
 
 E = StyleError
 
@@ -84,6 +91,10 @@ class LitSphere:
             table = _UPLOADS.get(image)
             if table is None:
                 ck.fail(E, f"{where}: no uploaded sphere {image!r} (upload the PNG first)")
+        elif not _READ_FILES.get():
+            ck.fail(E, f"{where}: {image!r} is neither a built-in sphere ({', '.join(BUILTINS)}) "
+                    "nor an upload; the service reads no image file a client names: "
+                    "upload the PNG (upload_sphere) and use the name it replies with")  # fmt: skip
         else:
             try:
                 table = read_png(Path(image).read_bytes())
@@ -99,6 +110,17 @@ class LitSphere:
         """The sphere table, ``(SIZE, SIZE, 3)`` float64 in [0, 1] (read-only)."""
         rgb = self.pixels.rgb if self.pixels is not None else ""
         return _table(self.image, rgb)
+
+
+@contextlib.contextmanager
+def files_refused() -> Iterator[None]:
+    """Within it, a sphere ``image`` that names a file is an error instead of a read
+    (the host parses clients' styles so: a client cannot make it open a path)."""
+    token = _READ_FILES.set(False)
+    try:
+        yield
+    finally:
+        _READ_FILES.reset(token)
 
 
 def _decode(text: str) -> bytes:

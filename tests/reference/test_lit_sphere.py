@@ -304,6 +304,23 @@ def test_bad_images_are_refused_by_the_host_state_kept(tmp_path):
     assert s.snapshot().style["sets"][0]["lit_sphere"]["image"] == name
 
 
+def test_the_host_opens_no_image_file_a_client_names(tmp_path):
+    png = tmp_path / "good.png"
+    png.write_bytes(sphere_png(64))
+    doc = {"sets": [{"lit_sphere": {"enabled": True, "image": str(png)}}]}
+    assert Style.from_dict(doc).sets[0].lit_sphere.pixels is not None  # the CLI reads it
+    s = State(Style(), View())
+    v = s.version
+    with pytest.raises(StateError) as info:
+        s.set_style(doc, patch=True)
+    assert "sets[0].lit_sphere.image" in str(info.value) and "upload" in str(info.value)
+    assert s.version == v and not s.snapshot().style["sets"][0]["lit_sphere"]["enabled"]
+    # A style whose table the command line resolved keeps it through the host's patches.
+    resolved = State(Style.from_dict(doc), View())
+    resolved.set_style({"background": [0, 0, 0]}, patch=True)
+    assert resolved.style.sets[0].lit_sphere.pixels is not None
+
+
 def test_uploads_validate_and_name_their_content(tmp_path):
     a = spheres.register_upload(sphere_png(64))
     assert a == spheres.register_upload(sphere_png(64)) and a.startswith("upload:")
