@@ -3,12 +3,11 @@
 The question a level-of-detail pyramid answers on CPU nodes: a draft samples
 at ``spacing`` times the still's step on a ``ratio`` grid; sampling level 0
 that sparsely aliases, a pre-filtered coarser level does not. This builds the
-coarser levels of one brick in memory as the pyramid would (the float volume
-pre-filtered with a Gaussian of ``sigma * 2^(k-1)`` voxels, ``sigma`` 1 unless
-given, then resampled into
-``ceil(n / 2^k) + 2`` texels per axis over the same world box, ghosts
-included, and quantised with level 0's Lloyd-Max table, codebook and
-magnitude scale: ``prepare.meta_from_stats`` with level 0's statistics), and
+coarser levels of one brick in memory with prep's own level builder
+(cluster.volume.pyramid: the input pre-filtered with a Gaussian of
+``sigma * 2^(k-1)`` voxels, ``sigma`` the pyramid's 0.5 unless given,
+resampled on level ``k``'s lattice over the same world box, ghosts included,
+quantised with level 0's Lloyd-Max table, codebook and magnitude scale), and
 renders each draft of the host's ladder twice: from level 0 and from level
 ``k``, with level 0's palettes (the same opacity per unit length). Every
 draft, scaled up bicubically to the view's size, is compared with the
@@ -28,8 +27,6 @@ import os
 import time
 from typing import Any
 
-import numpy as np
-
 from cluster import node
 from cluster.bench.draft_quality import error, upscale
 from cluster.bench.report import spread
@@ -40,7 +37,8 @@ from cluster.protocol.quality import Quality
 from cluster.style import View, presets
 from cluster.volume import resolve
 from cluster.volume.bricksize import DEFAULT_MEMORY, brick_size, requested
-from cluster.volume.prepare import iter_bricks, meta_from_stats
+from cluster.volume.prepare import SLAB_TEXELS, quantise_texels
+from cluster.volume.pyramid import PREFILTER, level_brick_of, level_meta
 from cluster.volume.readers import load
 from cluster.volume.types import Volume
 
@@ -49,30 +47,10 @@ DRAFTS = ((1.0, 2.0), (0.5, 2.0), (0.25, 2.0), (0.125, 2.0), (0.125, 4.0))
 PRESET = "tone-silhouette"
 
 
-def coarse_level(volume: Volume, meta0: Any, k: int, sigma: float = 1.0) -> tuple[Any, Any]:
-    """Level ``k`` of a one-brick file: its meta (level 0's table) and its brick."""
-    from scipy.ndimage import gaussian_filter  # (a bench-only dependency)
-
-    data = gaussian_filter(
-        volume.data.astype(np.float32), sigma=sigma * 2.0 ** (k - 1), mode="nearest"
-    )
-    blurred = Volume(data, volume.spacing_zyx, volume.name, volume.source)
-    interior = max(math.ceil(n / 2**k) for n in volume.shape_zyx)
-    q = {
-        key: getattr(meta0, key)
-        for key in (
-            "levels",
-            "thresholds",
-            "histogram",
-            "histogram_edges",
-            "index_histogram",
-            "mse_lloyd_max",
-            "mse_uniform",
-        )
-    }
-    meta = meta_from_stats(blurred, 1, interior + 2, meta0.value_range, q, meta0.magnitude_scale)
-    brick = next(iter_bricks(blurred, meta))
-    return meta, brick
+def coarse_level(volume: Volume, meta0: Any, k: int, sigma: float = PREFILTER) -> tuple[Any, Any]:
+    """Level ``k`` of a one-brick file, as ``prep --levels`` builds it: its meta and brick."""
+    brick = level_brick_of(volume, meta0, 0, k, quantise_texels, SLAB_TEXELS, sigma)
+    return level_meta(meta0, k), brick
 
 
 def run(
@@ -80,7 +58,7 @@ def run(
     image: int = 512,
     views: int = 3,
     levels: tuple[int, ...] = (1, 2),
-    sigma: float = 1.0,
+    sigma: float = PREFILTER,
 ) -> dict:
     load_before = os.getloadavg()
     path = resolve(f"builtin:phantom@{size}", 1, requested(brick_size("native", DEFAULT_MEMORY)),
@@ -142,7 +120,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--image", type=int, default=512)
     ap.add_argument("--views", type=int, default=3)
-    ap.add_argument("--sigma", type=float, default=1.0, help="pre-filter width factor")
+    ap.add_argument(
+        "--sigma", type=float, default=PREFILTER, help="pre-filter width factor (at level 1)"
+    )
     args = ap.parse_args(argv)
     print(json.dumps(run(args.size, args.image, args.views, sigma=args.sigma), indent=1))
 

@@ -57,10 +57,11 @@ def check_levels(levels: Any, shape_zyx: tuple[int, ...]) -> int:
     most = max_levels(shape_zyx)
     if levels > most:
         side = min(int(n) for n in shape_zyx)
+        plural = "" if most == 1 else "s"
         raise UserError(
             f"--levels {levels}: a volume of {'x'.join(str(n) for n in shape_zyx[::-1])} "
-            f"voxels has at most {most} coarser level{'' if most == 1 else 's'} (the floor: its shortest side, {side} "
-            f"voxels, spans >= {FLOOR_VOXELS} voxels at every level)"
+            f"voxels has at most {most} coarser level{plural} (the floor: its shortest side, "
+            f"{side} voxels, spans >= {FLOOR_VOXELS} voxels at every level)"
         )
     return int(levels)
 
@@ -109,10 +110,13 @@ def level_meta(meta: VolumeMeta, k: int) -> VolumeMeta:
     return out
 
 
-def prefilter_sigma(meta: VolumeMeta, k: int) -> tuple[float, float, float]:
-    """The pre-filter's standard deviation of level ``k``, in input voxels along z, y, x."""
+def prefilter_sigma(
+    meta: VolumeMeta, k: int, prefilter: float = PREFILTER
+) -> tuple[float, float, float]:
+    """The pre-filter's standard deviation of level ``k``, in input voxels along z, y, x
+    (``prefilter``: at level 1, in level-0 texels)."""
     fx, fy, fz = resample_factors(meta)
-    base = PREFILTER * 2.0 ** (k - 1)
+    base = prefilter * 2.0 ** (k - 1)
     return (base * fz, base * fy, base * fx)
 
 
@@ -178,17 +182,23 @@ def coarser_levels(
 
 
 def level_brick_of(
-    volume: Volume, meta: VolumeMeta, index: int, k: int, quantise: Quantise, slab_texels: int
+    volume: Volume,
+    meta: VolumeMeta,
+    index: int,
+    k: int,
+    quantise: Quantise,
+    slab_texels: int,
+    prefilter: float = PREFILTER,
 ) -> Brick:
     """Level ``k`` of brick ``index``: the pre-filtered input resampled on the level's
     lattice (:func:`level_positions`), quantised with level 0's tables, a slab of about
-    ``slab_texels`` texels at a time."""
+    ``slab_texels`` texels at a time (``prefilter``: :func:`prefilter_sigma`'s)."""
     info = meta.bricks[index]
     world = World(meta.shape_zyx, meta.spacing_zyx)
     pos = level_positions(meta, info, k)
     taps = [axis_taps(world, a, pos[a]) for a in (2, 1, 0)]
     shape = (len(pos[2]), len(pos[1]), len(pos[0]))
-    blurred = Blurred(volume.data, prefilter_sigma(meta, k))
+    blurred = Blurred(volume.data, prefilter_sigma(meta, k, prefilter))
     thresholds = np.asarray(meta.thresholds, dtype=np.float32)
     scalar = np.empty(shape, np.uint8)
     direction = np.empty(shape, np.uint8)
