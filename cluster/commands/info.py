@@ -90,6 +90,7 @@ def describe(target: str, dataset: str | None = None, level: int | None = None) 
             "mse_uniform": m.mse_uniform,
             "magnitude_scale": m.magnitude_scale,
             "histogram2d": m.histogram2d is not None,
+            "pyramid_levels": int(m.pyramid),
             "codebook_size": int(len(m.directions)),
             "codebook_mean_error_deg": mean_err,
             "codebook_max_error_deg": max_err,
@@ -194,6 +195,12 @@ def _text(rec: dict[str, Any]) -> str:
             f"  magnitude scale   {rec['magnitude_scale']:.6g}",
             f"  2-D histogram     {_joint_text(rec)}",
         ]
+        if rec.get("pyramid_levels"):
+            n = rec["pyramid_levels"]
+            lines.append(
+                f"  pyramid           {n} coarser level{'' if n == 1 else 's'} "
+                "(drafts sample them under serve --draft-levels)"
+            )
         if rec["resampled"] is not None:
             lines.append(f"  {rec['resampled']}")
         lines.append("  bricks (voxel range z, y, x; [with ghosts]; texels z, y, x):")

@@ -120,6 +120,8 @@ def test_prep_levels_and_beyond_the_floor(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "--levels 3" in err and "at most 2" in err, err
     assert not out.exists() and list(tmp_path.iterdir()) == []
     assert main([*argv, "--levels", "2", "--brick", "native"]) == 0
+    assert main(["info", str(out)]) == 0
+    assert "pyramid           2 coarser levels" in capsys.readouterr().out
     with open_prepared(out) as pf:
         assert pf.meta.pyramid == 2
         brick = pf.brick(0, levels=True)
