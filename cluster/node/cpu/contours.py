@@ -9,6 +9,7 @@ The per-frame table (``ipar[I_CTAB]``, float32, :func:`contour_table`):
 - ``CT_DEC``: the curvature of each byte over ``dref`` (world units);
 - ``CT_NDV``: ``N_j . V`` of the codebook's directions (0 for ``j >= 240``),
   for a texel's normal and its principal direction alike;
+- ``CT_INV``: ``1 / max(1 - (N_j . V)^2, 1e-6)``;
 - ``CT_PIX``: ``a, b`` and the view direction: a pixel's world size at ``p``
   is ``a + b * dot(p, f)``;
 - ``CT_SETS``: per set its thickness (pixels, 0: plain), fade (pixels), opacity.
@@ -27,7 +28,7 @@ from cluster.node.cpu.layout import FASTMATH, I_CTAB, I_CURV
 from cluster.node.cpu.simd import ld_f32, ld_u8
 from cluster.volume.curvature import decode_table
 
-CT_DEC, CT_NDV, CT_PIX, CT_SETS = 0, 256, 512, 520
+CT_DEC, CT_NDV, CT_INV, CT_PIX, CT_SETS = 0, 256, 512, 768, 776
 SET_COLS = 4
 MAX_SETS = 8
 N_CTAB = CT_SETS + SET_COLS * MAX_SETS
@@ -40,7 +41,9 @@ def contour_table(palettes: Any) -> np.ndarray:
     t = np.zeros(N_CTAB, np.float32)
     t[CT_DEC : CT_DEC + 256] = decode_table() / float(pal.dref)
     normals = np.asarray(pal.normals, np.float64)
-    t[CT_NDV : CT_NDV + 256] = normals @ np.asarray(pal.lights[1], np.float64)
+    ndv = normals @ np.asarray(pal.lights[1], np.float64)
+    t[CT_NDV : CT_NDV + 256] = ndv
+    t[CT_INV : CT_INV + 256] = 1.0 / np.maximum(1.0 - ndv * ndv, float(_MIN_SIN2))
     t[CT_PIX : CT_PIX + 2] = pal.pixel_world
     t[CT_PIX + 2 : CT_PIX + 5] = pal.view_dir
     thick = np.asarray(pal.sil_thickness, np.float32)
@@ -57,9 +60,7 @@ def texel_kv(curv, ctab, idx, d):
     k1 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx))
     k2 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx + 1))
     ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
-    ndv = ld_f32(ctab, CT_NDV + d)
-    s2 = max(np.float32(1.0) - ndv * ndv, _MIN_SIN2)
-    ratio = min(max(ev * ev / s2, np.float32(0.0)), np.float32(1.0))
+    ratio = min(max(ev * ev * ld_f32(ctab, CT_INV + d), np.float32(0.0)), np.float32(1.0))
     return k2 + (k1 - k2) * ratio
 
 
@@ -124,8 +125,8 @@ def _corner_sil(curv, ctab, idx, v, st, sf, op):
     kv = k1
     if b1 != b2:
         ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
-        s2 = max(np.float32(1.0) - ndv * ndv, _MIN_SIN2)
-        kv = k2 + (k1 - k2) * min(max(ev * ev / s2, np.float32(0.0)), np.float32(1.0))
+        ratio = ev * ev * ld_f32(ctab, CT_INV + d)
+        kv = k2 + (k1 - k2) * min(max(ratio, np.float32(0.0)), np.float32(1.0))
     return _curve(andv, abs(kv), st, sf, op)
 
 
