@@ -4,7 +4,7 @@
 
     brick (+ brick.levels, read with PreparedFile.brick(i, levels=True))
         --create_renderer per level (level k under cluster.volume.pyramid.level_meta)-->
-    LevelRenderer.choose(quality) --draft_level(spacing)--> k (a still, a refinement pass: 0)
+    LevelRenderer.choose(quality) --draft_level(ratio, spacing)--> k (a still, a pass: 0)
     LevelRenderer.render(palettes, camera, seed) -> level k's SparseImage
 
 Every level's renderer samples the same world positions with the same
@@ -53,7 +53,8 @@ class LevelRenderer:
     def choose(self, quality: Any) -> int:
         """The level of the next frames at ``quality`` (docs/contract.md#sampling)."""
         draft = quality.kind == DRAFT
-        self.level = draft_level(float(quality.spacing), self.levels) if draft else 0
+        level = draft_level(float(quality.ratio), float(quality.spacing), self.levels)
+        self.level = level if draft else 0
         return self.level
 
     def render(self, palettes: Any, camera: Any, seed: int = 0) -> Any:

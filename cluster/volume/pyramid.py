@@ -233,13 +233,18 @@ def level_brick(brick: Brick, k: int) -> Brick:
     return brick.levels[k - 1]
 
 
-def draft_level(spacing: float, levels: int) -> int:
-    """The level a draft samples (docs/contract.md#sampling): the coarsest whose texels
-    (``2^k`` level-0 texels) are at most the draft's sample spacing, within ``levels``.
+def draft_level(ratio: float, spacing: float, levels: int) -> int:
+    """The level a draft samples (docs/contract.md#sampling), within ``levels``:
+    ``min(floor(log2 spacing), floor(log2(1 / ratio)) - 1)``, at least 0.
 
-    The draft's ray grid (its ratio) does not enter: it thins the screen, the
-    sample spacing the ray, and a level matches the spacing along the ray.
+    Along the ray, the coarsest level whose texels (``2^k`` level-0 texels)
+    are at most the sample spacing; across it, one level finer than the ray
+    grid's spacing (``1 / ratio`` pixels), so drafts at ratio 1 and 1/2 keep
+    level 0: there a pre-filtered level blurs what the draft still resolves
+    (docs/performance.md, "Level-of-detail pyramid").
     """
-    if levels <= 0 or spacing < 2.0:
+    if levels <= 0 or spacing < 2.0 or ratio > 0.25:
         return 0
-    return min(int(levels), int(math.floor(math.log2(spacing) + 1e-9)))
+    along = int(math.floor(math.log2(spacing) + 1e-9))
+    across = int(math.floor(math.log2(1.0 / ratio) + 1e-9)) - 1
+    return max(0, min(int(levels), along, across))

@@ -1,11 +1,11 @@
 """Drafts from the pyramid's levels (``prep --levels``, ``serve --draft-levels``).
 
-A :class:`LevelRenderer` draws a draft of sample spacing ``s`` at level
-``min(N, floor(log2 s))`` and a still at level 0; each level's frame on the
-CPU backend equals the numpy reference renderer on that level's brick
-within 2/255, the split bricks composite to the unsplit frame at every level
-(P = 1..4, prepared apart), and the offline pipeline's frames without
-``draft_levels`` are those of level 0 bit for bit.
+A :class:`LevelRenderer` draws a draft of ratio ``r`` and spacing ``s`` at
+level ``min(N, floor(log2 s), floor(log2(1 / r)) - 1)`` and a still at level
+0; each level's frame on the CPU backend equals the numpy reference renderer
+on that level's brick within 2/255, the split bricks composite to the
+unsplit frame at every level (P = 1..4, prepared apart), and the offline
+pipeline's frames without ``draft_levels`` are those of level 0 bit for bit.
 """
 
 from __future__ import annotations
@@ -36,11 +36,14 @@ SPLIT_TOL = 1e-4  # as the native split tests
 #: (quality, the level it draws at) with two coarser levels.
 QUALITIES = [
     (Quality("still"), 0),
-    (Quality("draft", ratio=1.0, spacing=1.5, seed=3), 0),
-    (Quality("draft", ratio=0.5, spacing=2.0, seed=1), 1),
-    (Quality("draft", ratio=0.5, spacing=3.0), 1),
-    (Quality("draft", ratio=0.25, spacing=4.0, seed=2), 2),
-    (Quality("draft", ratio=0.125, spacing=8.0), 2),
+    (Quality("still", seed=2, pass_index=2, passes=3), 0),
+    (Quality("draft", ratio=1.0, spacing=8.0, seed=3), 0),
+    (Quality("draft", ratio=0.5, spacing=2.0, seed=1), 0),
+    (Quality("draft", ratio=0.25, spacing=1.5), 0),
+    (Quality("draft", ratio=0.25, spacing=2.0, seed=1), 1),
+    (Quality("draft", ratio=0.25, spacing=8.0), 1),
+    (Quality("draft", ratio=0.125, spacing=3.0, seed=2), 1),
+    (Quality("draft", ratio=0.125, spacing=4.0, seed=1), 2),
 ]
 
 
@@ -54,28 +57,47 @@ def one(volume):
     return prepare(volume, 1, NATIVE, progress=False, levels=2)
 
 
+def test_the_level_of_each_quality(one):
+    with LevelRenderer(one.bricks[0], one.meta, "cpu") as lr:
+        assert lr.levels == 2
+        for quality, k in QUALITIES:
+            assert lr.choose(quality) == k, quality
+    with LevelRenderer(prepare(blob_volume(SHAPE, SPACING), 1, NATIVE, progress=False).bricks[0],
+                       one.meta, "cpu") as lr:  # fmt: skip
+        assert lr.levels == 0 and lr.choose(QUALITIES[-1][0]) == 0  # no pyramid: level 0
+
+
 @pytest.mark.parametrize("name", ["plain", "perspective_all"])
 def test_a_draft_at_level_k_equals_the_reference_on_level_k(one, name, artifacts):
     st, vw = CASES[name]
     brick, meta = one.bricks[0], one.meta
     with LevelRenderer(brick, meta, "cpu") as lr, CpuBrickRenderer(brick, meta) as plain:
-        for quality, k in QUALITIES:
-            assert lr.choose(quality) == k
+        for k, seed in ((0, 0), (1, 1), (2, 2)):
+            # full ratio, so every level draws the whole view (the level forced, not chosen)
+            quality = Quality("draft", ratio=1.0, spacing=float(2**k), seed=seed)
             pal, cam = frame_inputs(st, vw, meta, quality)
-            got = lr.render(pal, cam, seed=quality.seed).to_full()
-            want = render_brick(
-                level_brick(brick, k), level_meta(meta, k), pal, cam, seed=quality.seed
-            ).to_full()
+            lr.level = k
+            got = lr.render(pal, cam, seed=seed).to_full()
+            want = render_brick(level_brick(brick, k), level_meta(meta, k), pal, cam, seed=seed)
+            want = want.to_full()
             err = float(np.abs(got - want).max())
             if err > TOL:
-                save_diff(artifacts, f"pyramid_{name}_{k}_{quality.spacing:g}", got, want)
+                save_diff(artifacts, f"pyramid_{name}_{k}", got, want)
             assert want[..., 3].max() > 0.2, "the case must show something"
-            assert err <= TOL, f"{quality}: level {k} differs from the reference by {err:.4f}"
+            assert err <= TOL, f"level {k} differs from the reference by {err:.4f}"
+            same = plain.render(pal, cam, seed=seed).to_full()
             if k == 0:  # level 0: the plain renderer's frame, bit for bit
-                same = plain.render(pal, cam, seed=quality.seed).to_full()
                 np.testing.assert_array_equal(got, same)
             else:  # a coarser level draws another frame
-                assert not np.array_equal(got, plain.render(pal, cam, seed=quality.seed).to_full())
+                assert not np.array_equal(got, same)
+        for quality, k in QUALITIES:  # and each quality is drawn at its level
+            pal, cam = frame_inputs(st, vw, meta, quality)
+            lr.choose(quality)
+            got = lr.render(pal, cam, seed=quality.seed).to_full()
+            with CpuBrickRenderer(level_brick(brick, k), level_meta(meta, k)) as at_k:
+                np.testing.assert_array_equal(
+                    got, at_k.render(pal, cam, seed=quality.seed).to_full()
+                )
 
 
 @pytest.mark.parametrize("workers", [2, 3, 4])
@@ -88,7 +110,7 @@ def test_split_equals_unsplit_at_every_level(volume, one, workers):
     split = prepare(volume, workers, NATIVE, progress=False, levels=2)
     for k in (0, 1, 2):
         quality = Quality("draft", ratio=1.0, spacing=float(2**k)) if k else Quality("still")
-        pal, cam = frame_inputs(st, vw, one.meta, quality)
+        pal, cam = frame_inputs(st, vw, one.meta, quality)  # full ratio: the level forced
         frames = []
         for prep in (one, split):
             meta = level_meta(prep.meta, k)
@@ -97,7 +119,7 @@ def test_split_equals_unsplit_at_every_level(volume, one, workers):
             cpu = []
             for b in prep.bricks:
                 with LevelRenderer(b, prep.meta, "cpu") as lr:
-                    assert lr.choose(quality) == k
+                    lr.level = k
                     cpu.append(lr.render(pal, cam))
             frames.append(
                 (composite_serial(ref, order).to_full(), composite_serial(cpu, order).to_full())
@@ -111,7 +133,7 @@ def test_split_equals_unsplit_at_every_level(volume, one, workers):
 def test_offline_frames_use_the_levels_only_when_asked(one, tmp_path):
     st, vw = CASES["plain"]
     path = write_prepared(one, tmp_path / "p.h5")
-    draft = Quality("draft", ratio=0.5, spacing=2.0, seed=1)
+    draft = Quality("draft", ratio=0.25, spacing=2.0, seed=1)
     with (
         OfflineRenderer(path, backend="cpu") as plain,
         OfflineRenderer(path, backend="cpu", draft_levels=True) as levels,

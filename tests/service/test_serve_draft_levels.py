@@ -1,7 +1,7 @@
 """``serve --draft-levels`` on a file prepared with ``prep --levels 2`` (mpiexec, P = 2).
 
-Each draft arrives drawn at the level its sample spacing picks (spacing 2:
-level 1, spacing 4: level 2), equal to the numpy reference renderer on that
+Each draft arrives drawn at the level its ratio and spacing pick (1/4 and 2:
+level 1, 1/8 and 4: level 2), equal to the numpy reference renderer on that
 level's bricks at the reduced size within 2/255; a still is level 0's, equal
 to ``npr-cluster render`` of the file within 1/255 (the pyramid never reaches
 stills or refinement).
@@ -27,7 +27,7 @@ from testkit.services import feature_style, render_offline, running
 
 pytestmark = [pytest.mark.mpi, pytest.mark.slow, pytest.mark.timeout(300)]
 
-SIZE = (48, 40)
+SIZE = (96, 80)
 VIEW = {"eye": [1.7, 1.2, 2.1], "size": list(SIZE)}
 
 
@@ -36,7 +36,7 @@ def reference_draft(path, view_doc, style_doc, quality):
     with open_prepared(path) as pf:
         meta = pf.meta
         bricks = [pf.brick(i, levels=True) for i in range(meta.workers)]
-    k = draft_level(quality.spacing, meta.pyramid)
+    k = draft_level(quality.ratio, quality.spacing, meta.pyramid)
     pal, cam = frame_inputs(Style.from_dict(style_doc), View.from_dict(view_doc), meta, quality)
     images = [
         render_brick(level_brick(b, k), level_meta(meta, k), pal, cam, seed=quality.seed)
@@ -59,7 +59,7 @@ def test_drafts_sample_the_levels_and_stills_level_0(tmp_path, npr_cache):
         client.set_style(feature_style(hello["volume"]["value_range"]))
         style = client.hello()["style"]
         reply = client.set_view(VIEW)
-        for ratio, spacing, level in ((0.5, 2.0, 1), (0.25, 4.0, 2)):
+        for ratio, spacing, level in ((0.25, 2.0, 1), (0.125, 4.0, 2)):
             render = {"quality": "draft", "ratio": ratio, "spacing": spacing}
             image, header = client.request(P.FRAME, encoding="raw", render=render)
             quality = Quality("draft", ratio=ratio, spacing=spacing, seed=header["render"]["seed"])
