@@ -1,12 +1,11 @@
 """``python -m cluster.gallery docs/gallery`` (``make gallery``): example images.
 
-Renders the five presets (the Figure 8 sequence of Lum & Ma: plain, tone,
-tone-silhouette, depth-cue, illustration) on the built-in phantom and on each
-real volume found in ``../shared/data`` (missing ones are skipped), as small
-PNGs ``<volume>_<preset>.png``, plus ``figure8_<volume>.png``: a labelled
-montage of the sequence on a real CT, for the README, and
-``forehead_vhf_head_ct.png``: the VHF head's forehead in the ``tone`` still
-with each classification, side by side (docs/performance.md#classification).
+Renders every preset on the built-in phantom and on each real volume found in
+``../shared/data`` (missing ones are skipped), as PNGs ``<volume>_<preset>.png``,
+plus ``figure8_<volume>.png``: a labelled montage of the Figure 8 sequence of
+Lum & Ma on a real CT, for the README; ``presets_later.png``: the later styles'
+presets on three volumes; ``forehead_vhf_head_ct.png``: the VHF head's forehead
+in the ``tone`` still with each classification (docs/performance.md#classification).
 
 It also renders the feature strips for docs/style.md, ``feature_<group>.png``:
 per group of style fields (and the view's ``clip``), 2-4 labelled panels of
@@ -28,6 +27,7 @@ from PIL import Image, ImageDraw
 
 from cluster.errors import UserError
 from cluster.gallery_contours import contour_panels
+from cluster.gallery_montage import save_row
 from cluster.node import create_context
 from cluster.offline import OfflineRenderer
 from cluster.protocol.pixels import to_rgb8
@@ -49,14 +49,9 @@ VOLUMES: dict[str, tuple[str, dict[str, Any]]] = {
     "neghip_sim": ("neghip_sim.h5", {"eye": [1.6, 1.2, 2.2]}),
 }
 FIGURE8 = ("vhf_head_ct", "bunny_ct", "headsq_quarter_ct")
+LATER_PRESETS_ON = ("phantom", "bunny_ct", "carotid_mra")  # (presets_later.png)
 #: The forehead figure: volume, preset, crop (rows, columns as fractions of the frame), zoom.
 FOREHEAD = ("vhf_head_ct", "tone", (0.18, 0.48), (0.32, 0.68), 3)
-
-
-def _label(rgb: np.ndarray, text: str) -> np.ndarray:
-    im = Image.fromarray(rgb)
-    ImageDraw.Draw(im).text((6, 4), text, fill=(20, 20, 20))
-    return np.asarray(im)
 
 
 def aligned_brick(source: str) -> int:
@@ -416,6 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     ctx = create_context()
     montage_done = False
+    later: list[tuple[str, np.ndarray]] = []
     try:
         try:
             strips = render_features(args.out, ctx, groups=args.group)
@@ -437,10 +433,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"gallery: {name}: {len(images)} presets", file=sys.stderr)
             if name == FOREHEAD[0]:
                 print(f"gallery: forehead_{name}.png", file=sys.stderr)
+            if name in LATER_PRESETS_ON:
+                later += [(f"{p} ({name})", rgb) for p, rgb in images if p not in presets.figure8()]
             if name in FIGURE8 and not montage_done:
-                row = np.concatenate([_label(rgb, p) for p, rgb in images], axis=1)
-                Image.fromarray(row).save(args.out / f"figure8_{name}.png", optimize=True)
+                fig8 = [(p, rgb) for p, rgb in images if p in presets.figure8()]
+                save_row(fig8, args.out / f"figure8_{name}.png")
                 montage_done = True
+        if later:
+            save_row(later, args.out / "presets_later.png", SIZE // 2)
     finally:
         ctx.release()
     return 0

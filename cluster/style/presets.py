@@ -5,6 +5,11 @@ function only), ``tone`` (+ tone shading), ``tone-silhouette`` (+ silhouettes),
 ``depth-cue`` (+ colour depth cueing) and ``illustration`` (two sets: the
 dense inner parts tone-shaded with silhouettes, the outer shell more
 photorealistic with a view-dependent position fade so the inside shows).
+Two more show the later styles together: ``technical`` (a 2-D boundary
+table, curvature contours and depth halos) and ``cartoon`` (toon bands with
+contours). Their contours are curvature-controlled on a volume prepared with
+curvatures and plain n.v silhouettes otherwise, so every preset renders on
+every prepared volume.
 
 Thresholds come from the volume's quantised histogram (``meta.index_histogram``
 with ``meta.levels`` as values): three-class Otsu separates background,
@@ -144,6 +149,84 @@ def _illustration(c: Classes) -> dict[str, Any]:
     return {"depth_cue": {"enabled": True}, "sets": [inner, shell]}
 
 
+def _boundary_gradient(meta: Any, lo: int) -> float:
+    """A normalised gradient magnitude that separates boundaries from interiors among the
+    texels of scalar index ``lo`` and above: three times their median magnitude (the 2-D
+    histogram's; 0.1 without one), kept in [0.02, 0.5]."""
+    joint = getattr(meta, "histogram2d", None)
+    if joint is None:
+        return 0.1
+    counts = np.asarray(joint, dtype=np.float64)[lo:].sum(axis=0)
+    if counts.sum() <= 0:
+        return 0.1
+    median = float(np.searchsorted(np.cumsum(counts), 0.5 * counts.sum())) / 255.0
+    return float(np.clip(3.0 * median, 0.02, 0.5))
+
+
+def _contour(meta: Any, pixels: float) -> dict[str, Any]:
+    """A black line ``pixels`` wide where the volume has curvatures, else the plain one."""
+    if getattr(meta, "curvature", False):
+        return {**_SIL, "thickness": pixels, "fade": 0.5}
+    return _SIL
+
+
+def _technical(c: Classes, meta: Any) -> dict[str, Any]:
+    levels = np.asarray(meta.levels, dtype=np.float64)
+    lo_v, hi_v = float(levels[0]), float(levels[-1])
+    a = int(np.searchsorted(levels, c.t_shell))
+    g = _boundary_gradient(meta, min(a, 255))
+
+    def rect(v0: float, v1: float, g0: float, colour: tuple, opacity: float) -> dict[str, Any]:
+        v0, v1 = max(v0, lo_v), min(v1, hi_v)
+        if v1 <= v0:  # (nearly) constant volume: the whole value range
+            v0, v1 = lo_v, max(hi_v, lo_v + 1.0)
+        return {
+            "shape": "rectangle",
+            "value": [v0, v1],
+            "gradient": [g0, 1.0],
+            "color": list(colour),
+            "opacity": opacity,
+        }
+
+    top = max(c.top, c.t_dense + 2 * c.ramp)
+    boundary = {
+        "name": "boundaries",
+        "transfer": {
+            "space": "value",
+            "primitives": [
+                # The shell's boundaries faint and bluish, the dense parts' opaque.
+                rect(c.t_shell - c.ramp, c.t_dense - c.ramp, g, (0.72, 0.8, 0.92), c.a_shell),
+                rect(c.t_dense - c.ramp, top, 0.5 * g, DENSE_COLOUR, c.a_dense),
+            ],
+        },
+        "tone": {"enabled": True},
+        "silhouette": _contour(meta, 1.5),
+        "specular": _OFF,
+        "gradient": {"enabled": False},
+        "position": _OFF,
+    }
+    halo = {"enabled": True, "width": 6, "strength": 0.6}
+    return {"depth_cue": {"enabled": False}, "halo": halo, "sets": [boundary]}
+
+
+def _cartoon(c: Classes, meta: Any) -> dict[str, Any]:
+    warm = [[-1, 0.45, 0.35, 0.55], [0, 0.8, 0.6, 0.5], [1, 1.0, 0.95, 0.8]]
+    return {
+        "depth_cue": {"enabled": False},
+        "sets": [
+            {
+                "name": "cartoon",
+                "transfer": {"space": "value", "points": _tf_both(c)},
+                "tone": {"enabled": True, "keys": warm, "bands": 3, "band_smooth": 0.1},
+                "silhouette": _contour(meta, 2.0),
+                "specular": _OFF,
+                "gradient": {"enabled": True, "tone": [[0, 1], [1, 1]]},
+                "position": _OFF,
+            }
+        ],
+    }
+
+
 _PRESETS: dict[str, Callable[[Classes], dict[str, Any]]] = {
     "plain": lambda c: _one_set(c, False, False, False, "plain"),
     "tone": lambda c: _one_set(c, True, False, False, "tone"),
@@ -151,17 +234,29 @@ _PRESETS: dict[str, Callable[[Classes], dict[str, Any]]] = {
     "depth-cue": lambda c: _one_set(c, True, True, True, "depth-cue"),
     "illustration": _illustration,
 }
+#: The presets of the later styles, which also read the volume's meta.
+_META_PRESETS: dict[str, Callable[[Classes, Any], dict[str, Any]]] = {
+    "technical": _technical,
+    "cartoon": _cartoon,
+}
+
+
+def figure8() -> list[str]:
+    """The presets of the paper's Figure 8 sequence, in its order."""
+    return list(_PRESETS)
 
 
 def names() -> list[str]:
-    """Preset names, in the Figure 8 order."""
-    return list(_PRESETS)
+    """Preset names: the Figure 8 order, then the later styles."""
+    return [*_PRESETS, *_META_PRESETS]
 
 
 def document(name: str, meta: Any) -> dict[str, Any]:
     """The preset as a plain style dict (before validation)."""
+    if name in _META_PRESETS:
+        return _META_PRESETS[name](classify(meta), meta)
     if name not in _PRESETS:
-        raise StyleError(f"unknown preset {name!r} (choose from: {', '.join(_PRESETS)})")
+        raise StyleError(f"unknown preset {name!r} (choose from: {', '.join(names())})")
     return _PRESETS[name](classify(meta))
 
 
@@ -190,8 +285,8 @@ def check_style_arg(arg: str | Path | None) -> None:
     text = str(arg)
     if text.startswith("preset:"):
         name = text[len("preset:") :]
-        if name not in _PRESETS:
-            raise StyleError(f"unknown preset {name!r} (choose from: {', '.join(_PRESETS)})")
+        if name not in names():
+            raise StyleError(f"unknown preset {name!r} (choose from: {', '.join(names())})")
     else:
         Style.from_json(text)
 

@@ -86,8 +86,8 @@ def test_presets_on_a_phantom_histogram(name):
 
 def test_preset_sequence_adds_features_in_figure_8_order():
     meta = meta_from(phantom_like(), 40)
-    plain, tone, sil, depth, ill = (presets.get(n, meta) for n in presets.names())
-    assert presets.names() == ["plain", "tone", "tone-silhouette", "depth-cue", "illustration"]
+    plain, tone, sil, depth, ill = (presets.get(n, meta) for n in presets.names()[:5])
+    assert presets.names()[:5] == ["plain", "tone", "tone-silhouette", "depth-cue", "illustration"]
     s = plain.sets[0]
     assert not (s.tone.enabled or s.silhouette.enabled or s.specular.enabled)
     assert not plain.depth_cue.enabled and not s.position.enabled
@@ -110,6 +110,38 @@ def test_preset_sequence_adds_features_in_figure_8_order():
         assert alpha(k, 40) == 0 and alpha(k, 340) == 0
     # Position fade: the nearest material (u = 0) is more transparent than the farthest.
     assert pal.pos[1, 0, 3] < 0.2 < pal.pos[1, 255, 3]
+
+
+def test_later_style_presets_use_their_features_as_the_volume_allows():
+    assert presets.names()[5:] == ["technical", "cartoon"]
+    values = phantom_like()
+    meta = meta_from(values, 40)
+    # The 2-D histogram of index x magnitude byte, as prep stores it.
+    _, idx = _levels_and_indices(values)
+    grad = np.linalg.norm(np.gradient(values), axis=0)
+    mag = np.clip(grad / grad.max() * 255, 0, 255).astype(np.int64)
+    meta.histogram2d = np.bincount(idx.ravel() * 256 + mag.ravel(), minlength=65536).reshape(
+        256, 256
+    )
+    for curvature in (False, True):
+        meta.curvature = curvature
+        tech, cartoon = presets.get("technical", meta), presets.get("cartoon", meta)
+        (boundary,) = tech.sets
+        assert len(boundary.transfer.primitives) == 2 and tech.halo.enabled
+        # Boundaries: high gradient magnitudes only (the interiors' are near zero).
+        assert all(p.gradient[0] >= 0.02 for p in boundary.transfer.primitives)
+        assert cartoon.sets[0].tone.bands == 3
+        for s in (boundary, cartoon.sets[0]):
+            assert s.silhouette.enabled
+            assert (s.silhouette.thickness is not None) == curvature
+        check_preset_set(meta, tech)
+    # The boundary table shows a fraction of the texels its value ranges hold.
+    pal = build_palettes(presets.get("technical", meta), View(), meta)
+    rows = pal.tf2d.shape[2]
+    joint = meta.histogram2d.reshape(256, rows, 256 // rows).sum(axis=2)
+    shown = (joint * (pal.tf2d[0, :, :, 3] > 0)).sum()
+    in_range = (joint * (pal.tf[0, :, 3] > 0)[:, None]).sum()
+    assert 0 < shown < 0.6 * in_range
 
 
 def test_presets_on_a_constant_volume_do_not_fail():
