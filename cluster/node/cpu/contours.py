@@ -115,13 +115,14 @@ def _corner_sil(curv, ctab, idx, v, st, sf, op):
         return np.float32(0.0)
     ndv = ld_f32(ctab, CT_NDV + d)
     andv = abs(ndv)
+    # |kv| <= max(|k1|, |k2|), packed in the voxel's top byte: beyond the widest
+    # fade that allows, nothing to draw (and the curvature texel is not read)
+    tf = min(sf * ld_f32(ctab, CT_DEC + (v >> 24)), np.float32(1.0))
+    if andv * andv >= tf * (np.float32(2.0) - tf):
+        return np.float32(0.0)
     b1, b2 = ld_u8(curv, 3 * idx), ld_u8(curv, 3 * idx + 1)
     k1 = ld_f32(ctab, CT_DEC + b1)
     k2 = ld_f32(ctab, CT_DEC + b2)
-    # |kv| <= max(|k1|, |k2|): beyond the widest fade that allows, nothing to draw
-    tf = min(sf * max(abs(k1), abs(k2)), np.float32(1.0))
-    if andv * andv >= tf * (np.float32(2.0) - tf):
-        return np.float32(0.0)
     kv = k1
     if b1 != b2:
         ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
@@ -192,10 +193,18 @@ def blended_kv(
     return np.float32(0.0)
 
 
-def curvature_texels(brick: Any) -> np.ndarray | None:
-    """The brick's curvature texels, C-contiguous (None: prepared without them)."""
+def curvature_texels(brick: Any, vox: np.ndarray) -> np.ndarray | None:
+    """The brick's curvature texels, C-contiguous (None: prepared without them); the
+    packed voxels ``vox`` get each texel's ``max(|k1|, |k2|)`` byte in their top byte
+    (which nothing else reads), so a corner far from any line is passed over
+    without reading its curvature texel."""
     curv = getattr(brick, "curvature", None)
-    return None if curv is None else np.ascontiguousarray(curv, np.uint8)
+    if curv is None:
+        return None
+    curv = np.ascontiguousarray(curv, np.uint8)
+    dev = np.abs(curv[..., :2].astype(np.int16) - 128).max(axis=-1)
+    vox |= (128 + dev).astype(np.uint32) << np.uint32(24)
+    return curv
 
 
 def contour_inputs(palettes: Any, curv: np.ndarray | None, ipar: np.ndarray) -> np.ndarray | None:
