@@ -131,30 +131,37 @@ def test_contours_keep_their_width_where_plain_silhouettes_scale(shapes, classif
     assert contour["ball_3r"] / contour["ball_r"] == pytest.approx(1.0, abs=0.35)
 
 
-SMALL = View.from_dict({"size": [48, 48], "ortho_height": 1.0})
+SMALL = View.from_dict({"eye": [0.4, 0.3, 3], "size": [48, 48], "ortho_height": 1.0})
+_REFERENCE: dict[tuple[str, str], np.ndarray] = {}
+
+
+def small_reference(shapes, name: str, classification: str) -> np.ndarray:
+    """The reference frame of the backend comparisons (once per shape and classification)."""
+    key = (name, classification)
+    if key not in _REFERENCE:
+        st = style_of(classification, thickness=2.0, fade=0.5)
+        _REFERENCE[key] = frame("reference", shapes[name], st, SMALL)
+        assert (_REFERENCE[key][..., :3] < 0.5).sum() > 20  # some line is drawn
+    return _REFERENCE[key]
 
 
 @pytest.mark.parametrize("classification", ["corners", "interpolated"])
 @pytest.mark.parametrize("name", ["ball_3r", "cylinder"])
 def test_cpu_matches_the_reference(shapes, name, classification):
-    st = style_of(classification, thickness=2.0, fade=0.5)
-    want = frame("reference", shapes[name], st, SMALL)
-    got = frame("cpu", shapes[name], st, SMALL)
-    assert (want[..., :3] < 0.5).sum() > 20  # some line is drawn
+    want = small_reference(shapes, name, classification)
+    got = frame("cpu", shapes[name], style_of(classification, thickness=2.0, fade=0.5), SMALL)
     assert float(np.abs(got - want).max()) <= 2 / 255
 
 
 @pytest.mark.parametrize("classification", ["corners", "interpolated"])
 def test_gl_matches_the_reference(gl, shapes, classification):
-    view = View.from_dict({"eye": [0.4, 0.3, 3], "size": [48, 48], "ortho_height": 1.0})
+    cam = Camera.from_view(SMALL)
     for name in ("ball_3r", "cylinder"):
+        want = small_reference(shapes, name, classification)
         st = style_of(classification, thickness=2.0, fade=0.5)
-        want = frame("reference", shapes[name], st, view)
-        cam = Camera.from_view(view)
-        pal = build_palettes(st, view, shapes[name].meta, cam)
+        pal = build_palettes(st, SMALL, shapes[name].meta, cam)
         with BrickRenderer(shapes[name].brick, shapes[name].meta, ctx=gl) as r:
             got = r.render(pal, cam).to_full()
-        assert (want[..., :3] < 0.5).sum() > 20
         assert float(np.abs(got - want).max()) <= 2 / 255, name
 
 
@@ -236,6 +243,23 @@ def test_bad_thickness_names_the_field(value, message):
     with pytest.raises(StyleError, match=r"sets\[0\]\.silhouette\.thickness") as info:
         Style.from_dict(doc)
     assert message in str(info.value)
+
+
+def test_prep_with_curvatures_then_render_draws_contours(tmp_path, capsys):
+    style = tmp_path / "s.json"
+    style.write_text('{"sets": [{"silhouette": {"thickness": 2}}]}')
+    common = ["--workers", "1", "--brick", "16", "--quiet"]
+    plain, curved = tmp_path / "plain.h5", tmp_path / "curved.h5"
+    assert main(["prep", "builtin:phantom@24", "-o", str(plain), *common]) == 0
+    assert main(["prep", "builtin:phantom@24", "-o", str(curved), *common, "--curvature"]) == 0
+    render = ["render", "--style", str(style), "--backend", "cpu", "--size", "32x32", "--quiet"]
+    assert main([*render[:1], str(curved), "-o", str(tmp_path / "a.png"), *render[1:]]) == 0
+    assert (tmp_path / "a.png").is_file()
+    capsys.readouterr()
+    assert main([*render[:1], str(plain), "-o", str(tmp_path / "b.png"), *render[1:]]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "sets[0].silhouette.thickness" in err and "--curvature" in err, err
+    assert not (tmp_path / "b.png").exists()
 
 
 def test_bad_thickness_on_the_cli_exits_2(tmp_path, capsys):
