@@ -14,7 +14,7 @@ draft, scaled up bicubically to the view's size, is compared with the
 refined still from level 0 (RMSE and 99th percentile of |difference| in
 8-bit levels), and timed (the two taking turns, view by view).
 
-``python -m cluster.bench.draft_levels [--size 512] [--image 512] [--views 3]``
+``python -m cluster.bench.draft_levels [--size 512] [--image 512] [--views 3] [--memory 2G]``
 prints a JSON record (one process, the CPU backend, one brick: P = 1).
 """
 
@@ -59,9 +59,10 @@ def run(
     views: int = 3,
     levels: tuple[int, ...] = (1, 2),
     sigma: float = PREFILTER,
+    memory: str = DEFAULT_MEMORY,
 ) -> dict:
     load_before = os.getloadavg()
-    path = resolve(f"builtin:phantom@{size}", 1, requested(brick_size("native", DEFAULT_MEMORY)),
+    path = resolve(f"builtin:phantom@{size}", 1, requested(brick_size("native", memory)),
                    progress=False)  # fmt: skip
     volume = load(f"builtin:phantom@{size}")
     off = OfflineRenderer(path, backend="cpu")
@@ -105,6 +106,7 @@ def run(
         "views": views,
         "preset": PRESET,
         "sigma": sigma,
+        "memory": memory,
         "levels_built_s": build_s,
         "loadavg_before": list(load_before),
         "loadavg_after": list(os.getloadavg()),
@@ -123,8 +125,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--sigma", type=float, default=PREFILTER, help="pre-filter width factor (at level 1)"
     )
+    ap.add_argument(
+        "--memory", default=DEFAULT_MEMORY, help="the native brick's budget (1022^3: 8G)"
+    )
     args = ap.parse_args(argv)
-    print(json.dumps(run(args.size, args.image, args.views, sigma=args.sigma), indent=1))
+    record = run(args.size, args.image, args.views, sigma=args.sigma, memory=args.memory)
+    print(json.dumps(record, indent=1))
 
 
 if __name__ == "__main__":

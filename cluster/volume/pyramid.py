@@ -233,18 +233,28 @@ def level_brick(brick: Brick, k: int) -> Brick:
     return brick.levels[k - 1]
 
 
-def draft_level(ratio: float, spacing: float, levels: int) -> int:
-    """The level a draft samples (docs/contract.md#sampling), within ``levels``:
-    ``min(floor(log2 spacing), floor(log2(1 / ratio)) - 1)``, at least 0.
+#: Across the ray a level keeps at least this many texels per draft pixel.
+TEXELS_PER_PIXEL = 2.0
 
-    Along the ray, the coarsest level whose texels (``2^k`` level-0 texels)
-    are at most the sample spacing; across it, one level finer than the ray
-    grid's spacing (``1 / ratio`` pixels), so drafts at ratio 1 and 1/2 keep
-    level 0: there a pre-filtered level blurs what the draft still resolves
-    (docs/performance.md, "Level-of-detail pyramid").
+
+def texel_size(meta: VolumeMeta) -> float:
+    """World size of a level-0 texel: its largest side (the voxel for native bricks)."""
+    return float(np.max(level_pitch(meta, 0)))
+
+
+def draft_level(ds: float, footprint: float, texel: float, levels: int) -> int:
+    """The level a draft samples (docs/contract.md#sampling), within ``levels``: the
+    coarsest whose texels (``2^k texel``, world units) are at most the draft's sample
+    spacing ``ds`` along the ray and at most ``1 / TEXELS_PER_PIXEL`` of its pixel's
+    ``footprint`` across it (0 when level 1 is already too coarse).
+
+    Where the draft's pixels are finer than that (a ratio of 1 or 1/2 of a view
+    showing about a voxel a pixel), a pre-filtered level blurs what the draft
+    still resolves (docs/performance.md, "Level-of-detail pyramid").
     """
-    if levels <= 0 or spacing < 2.0 or ratio > 0.25:
+    if levels <= 0 or texel <= 0:
         return 0
-    along = int(math.floor(math.log2(spacing) + 1e-9))
-    across = int(math.floor(math.log2(1.0 / ratio) + 1e-9)) - 1
-    return max(0, min(int(levels), along, across))
+    limit = min(float(ds), float(footprint) / TEXELS_PER_PIXEL) / float(texel)
+    if limit <= 0:
+        return 0
+    return max(0, min(int(levels), int(math.floor(math.log2(limit) + 1e-9))))

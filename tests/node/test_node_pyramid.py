@@ -1,8 +1,8 @@
 """Drafts from the pyramid's levels (``prep --levels``, ``serve --draft-levels``).
 
-A :class:`LevelRenderer` draws a draft of ratio ``r`` and spacing ``s`` at
-level ``min(N, floor(log2 s), floor(log2(1 / r)) - 1)`` and a still at level
-0; each level's frame on the CPU backend equals the numpy reference renderer
+A :class:`LevelRenderer` draws a draft at the coarsest level whose texels are
+at most its sample spacing along the ray and half its pixel across it, and a
+still at level 0; each level's frame on the CPU backend equals the numpy reference renderer
 on that level's brick within 2/255, the split bricks composite to the
 unsplit frame at every level (P = 1..4, prepared apart), and the offline
 pipeline's frames without ``draft_levels`` are those of level 0 bit for bit.
@@ -10,21 +10,23 @@ pipeline's frames without ``draft_levels`` are those of level 0 bit for bit.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from test_node_render import ALL, CASES, TOL, one_set, style, view
 
 from cluster.compositing import composite_serial, visibility_order
 from cluster.node.cpu import CpuBrickRenderer
-from cluster.node.levels import LevelRenderer
+from cluster.node.levels import LevelRenderer, pixel_footprint
 from cluster.offline import OfflineRenderer
 from cluster.protocol.quality import Quality
 from cluster.reference import render_brick
-from cluster.style import Style
+from cluster.style import Camera, Style, View
 from cluster.style.sampling import frame_inputs
 from cluster.volume import prepare, write_prepared
 from cluster.volume.bricksize import BrickSize
-from cluster.volume.pyramid import level_brick, level_meta
+from cluster.volume.pyramid import draft_level, level_brick, level_meta, texel_size
 from testkit.scenes import blob_volume, save_diff
 
 pytestmark = pytest.mark.timeout(300)
@@ -33,7 +35,10 @@ NATIVE = BrickSize("native", 1 << 30)
 SHAPE = (35, 33, 37)
 SPACING = (1.3, 1.0, 0.8)
 SPLIT_TOL = 1e-4  # as the native split tests
-#: (quality, the level it draws at) with two coarser levels.
+#: A still pixel of VIEW covers one level-0 texel (a draft pixel 1 / ratio of them).
+PIXELS = 64
+#: (quality, the level it draws at on VIEW with two coarser levels): along the ray
+#: 2^k <= spacing (ds = spacing texels at sampling 1), across it 2^k <= 1 / (2 ratio).
 QUALITIES = [
     (Quality("still"), 0),
     (Quality("still", seed=2, pass_index=2, passes=3), 0),
@@ -44,7 +49,18 @@ QUALITIES = [
     (Quality("draft", ratio=0.25, spacing=8.0), 1),
     (Quality("draft", ratio=0.125, spacing=3.0, seed=2), 1),
     (Quality("draft", ratio=0.125, spacing=4.0, seed=1), 2),
+    (Quality("draft", ratio=0.125, spacing=8.0), 2),
 ]
+
+
+def texel_view(meta, projection="orthographic"):
+    """A PIXELS^2 view of the blob whose still pixel is one level-0 texel at the target."""
+    height = PIXELS * texel_size(meta)
+    doc = {"eye": [0.5, 0.6, 2.7], "size": [PIXELS, PIXELS], "ortho_height": height}
+    if projection == "perspective":
+        fov = 2 * math.degrees(math.atan(height / 2 / math.dist((0.5, 0.6, 2.7), (0, 0, 0))))
+        doc.update(projection="perspective", fov_y=fov)
+    return View.from_dict(doc)
 
 
 @pytest.fixture(scope="module")
@@ -57,14 +73,32 @@ def one(volume):
     return prepare(volume, 1, NATIVE, progress=False, levels=2)
 
 
-def test_the_level_of_each_quality(one):
+@pytest.mark.parametrize(
+    "ds, footprint, levels, k",
+    [(2, 4, 2, 1), (2, 3.9, 2, 0), (1.9, 100, 2, 0), (4, 8, 2, 2), (4, 7.9, 2, 1),
+     (8, 100, 2, 2), (8, 100, 5, 3), (8, 100, 0, 0), (0.5, 0.5, 2, 0)],
+)  # fmt: skip
+def test_the_rule(ds, footprint, levels, k):
+    assert draft_level(ds, footprint, 1.0, levels) == k
+    assert draft_level(ds * 0.01, footprint * 0.01, 0.01, levels) == k  # in any unit
+
+
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+def test_the_level_of_each_quality(one, projection):
+    st = style([one_set()], sampling=1.0)
+    vw = texel_view(one.meta, projection)
+    assert pixel_footprint(Camera.from_view(vw)) == pytest.approx(texel_size(one.meta))
     with LevelRenderer(one.bricks[0], one.meta, "cpu") as lr:
         assert lr.levels == 2
         for quality, k in QUALITIES:
-            assert lr.choose(quality) == k, quality
-    with LevelRenderer(prepare(blob_volume(SHAPE, SPACING), 1, NATIVE, progress=False).bricks[0],
-                       one.meta, "cpu") as lr:  # fmt: skip
-        assert lr.levels == 0 and lr.choose(QUALITIES[-1][0]) == 0  # no pyramid: level 0
+            lr.choose(quality)
+            pal, cam = frame_inputs(st, vw, one.meta, quality)
+            assert lr.level_of(pal, cam) == k, quality
+    plain = prepare(blob_volume(SHAPE, SPACING), 1, NATIVE, progress=False)
+    with LevelRenderer(plain.bricks[0], plain.meta, "cpu") as lr:  # no pyramid: level 0
+        lr.choose(QUALITIES[-1][0])
+        pal, cam = frame_inputs(st, vw, one.meta, QUALITIES[-1][0])
+        assert lr.levels == 0 and lr.level_of(pal, cam) == 0
 
 
 @pytest.mark.parametrize("name", ["plain", "perspective_all"])
@@ -76,8 +110,7 @@ def test_a_draft_at_level_k_equals_the_reference_on_level_k(one, name, artifacts
             # full ratio, so every level draws the whole view (the level forced, not chosen)
             quality = Quality("draft", ratio=1.0, spacing=float(2**k), seed=seed)
             pal, cam = frame_inputs(st, vw, meta, quality)
-            lr.level = k
-            got = lr.render(pal, cam, seed=seed).to_full()
+            got = lr.renderers[k].render(pal, cam, seed=seed).to_full()
             want = render_brick(level_brick(brick, k), level_meta(meta, k), pal, cam, seed=seed)
             want = want.to_full()
             err = float(np.abs(got - want).max())
@@ -90,10 +123,12 @@ def test_a_draft_at_level_k_equals_the_reference_on_level_k(one, name, artifacts
                 np.testing.assert_array_equal(got, same)
             else:  # a coarser level draws another frame
                 assert not np.array_equal(got, same)
+        st1, tv = style([one_set()], sampling=1.0), texel_view(meta)
         for quality, k in QUALITIES:  # and each quality is drawn at its level
-            pal, cam = frame_inputs(st, vw, meta, quality)
+            pal, cam = frame_inputs(st1, tv, meta, quality)
             lr.choose(quality)
             got = lr.render(pal, cam, seed=quality.seed).to_full()
+            assert lr.level == k
             with CpuBrickRenderer(level_brick(brick, k), level_meta(meta, k)) as at_k:
                 np.testing.assert_array_equal(
                     got, at_k.render(pal, cam, seed=quality.seed).to_full()
@@ -119,8 +154,7 @@ def test_split_equals_unsplit_at_every_level(volume, one, workers):
             cpu = []
             for b in prep.bricks:
                 with LevelRenderer(b, prep.meta, "cpu") as lr:
-                    lr.level = k
-                    cpu.append(lr.render(pal, cam))
+                    cpu.append(lr.renderers[k].render(pal, cam))
             frames.append(
                 (composite_serial(ref, order).to_full(), composite_serial(cpu, order).to_full())
             )
@@ -131,7 +165,7 @@ def test_split_equals_unsplit_at_every_level(volume, one, workers):
 
 
 def test_offline_frames_use_the_levels_only_when_asked(one, tmp_path):
-    st, vw = CASES["plain"]
+    st, vw = style([one_set()], sampling=1.0), texel_view(one.meta)
     path = write_prepared(one, tmp_path / "p.h5")
     draft = Quality("draft", ratio=0.25, spacing=2.0, seed=1)
     with (
@@ -142,7 +176,7 @@ def test_offline_frames_use_the_levels_only_when_asked(one, tmp_path):
         for quality in (Quality("still"), draft):
             a, _ = plain.render_pass(st, vw, quality)
             b, _ = levels.render_pass(st, vw, quality)
-            with CpuBrickRenderer(one.bricks[0], one.meta) as r:
+            with CpuBrickRenderer(one.bricks[0], one.meta) as r:  # (the draft: level 1)
                 pal, cam = frame_inputs(st, vw, one.meta, quality)
                 np.testing.assert_array_equal(a, r.render(pal, cam, seed=quality.seed).to_full())
             if quality.kind == "still":

@@ -1,7 +1,8 @@
 """``serve --draft-levels`` on a file prepared with ``prep --levels 2`` (mpiexec, P = 2).
 
-Each draft arrives drawn at the level its ratio and spacing pick (1/4 and 2:
-level 1, 1/8 and 4: level 2), equal to the numpy reference renderer on that
+Each draft arrives drawn at the level its sample spacing and pixel size pick
+(ratio 1/4, spacing 2: level 1; 1/8 and 4: level 2), equal to the numpy
+reference renderer on that
 level's bricks at the reduced size within 2/255; a still is level 0's, equal
 to ``npr-cluster render`` of the file within 1/255 (the pyramid never reaches
 stills or refinement).
@@ -15,6 +16,7 @@ import pytest
 from cluster.cli import main
 from cluster.client import Client
 from cluster.compositing import composite_serial, visibility_order
+from cluster.node.levels import pixel_footprint
 from cluster.protocol import messages as P
 from cluster.protocol.pixels import to_rgb8
 from cluster.protocol.quality import Quality
@@ -22,13 +24,14 @@ from cluster.reference import render_brick
 from cluster.style import Style, View
 from cluster.style.sampling import frame_inputs
 from cluster.volume import open_prepared
-from cluster.volume.pyramid import draft_level, level_brick, level_meta
+from cluster.volume.pyramid import draft_level, level_brick, level_meta, texel_size
 from testkit.services import feature_style, render_offline, running
 
 pytestmark = [pytest.mark.mpi, pytest.mark.slow, pytest.mark.timeout(300)]
 
 SIZE = (96, 80)
-VIEW = {"eye": [1.7, 1.2, 2.1], "size": list(SIZE)}
+#: A still pixel of 1.2 voxels of the 32^3 phantom (a draft pixel at 1/4: 4.8 of them).
+VIEW = {"eye": [1.7, 1.2, 2.1], "size": list(SIZE), "ortho_height": 3.0}
 
 
 def reference_draft(path, view_doc, style_doc, quality):
@@ -36,8 +39,8 @@ def reference_draft(path, view_doc, style_doc, quality):
     with open_prepared(path) as pf:
         meta = pf.meta
         bricks = [pf.brick(i, levels=True) for i in range(meta.workers)]
-    k = draft_level(quality.ratio, quality.spacing, meta.pyramid)
     pal, cam = frame_inputs(Style.from_dict(style_doc), View.from_dict(view_doc), meta, quality)
+    k = draft_level(pal.ds, pixel_footprint(cam), texel_size(meta), meta.pyramid)
     images = [
         render_brick(level_brick(b, k), level_meta(meta, k), pal, cam, seed=quality.seed)
         for b in bricks
