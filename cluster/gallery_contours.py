@@ -10,7 +10,7 @@ import copy
 from typing import Any
 
 
-def contour_panels(base: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+def contour_panels(base: dict[str, Any]) -> list[Any]:
     """The strip's labelled documents, each ``base`` with its first set's silhouette changed."""
 
     def with_silhouette(**fields: Any) -> dict[str, Any]:

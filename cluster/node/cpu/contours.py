@@ -132,11 +132,21 @@ def _corner_sil(curv, ctab, idx, v, st, sf, op):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def corners_sil(
-    curv, ctab, k, i, ox1, oy1, oz1, v0, v1, v2, v3, v4, v5, v6, v7,
-    w0, w1, w2, w3, w4, w5, w6, w7, px, py, pz,
-):  # fmt: skip
-    """The ``corners`` silhouette of set ``k``: each neighbour's contour, blended."""
+def addresses(ipar):
+    """The curvature texels' and the contour table's addresses (0, 0: no contours)."""
+    return ipar[I_CURV], ipar[I_CTAB]
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def corners_sil(cont, k, vs, ws, px, py, pz):
+    """The ``corners`` silhouette of set ``k``: each neighbour's contour, blended.
+
+    ``cont``: the table's and the texels' addresses, the first neighbour's texel
+    and the steps to the others; ``vs``, ``ws``: the 8 packed voxels and weights.
+    """
+    ctab, curv, i, ox1, oy1, oz1 = cont
+    v0, v1, v2, v3, v4, v5, v6, v7 = vs
+    w0, w1, w2, w3, w4, w5, w6, w7 = ws
     st, sf, op = reach(ctab, k, px, py, pz)
     s = w0 * _corner_sil(curv, ctab, i, v0, st, sf, op)
     s += w1 * _corner_sil(curv, ctab, i + ox1, v1, st, sf, op)

@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from cluster.node.cpu.contours import corners_sil, thickness
+from cluster.node.cpu.contours import addresses, corners_sil, thickness
 from cluster.node.cpu.interpolated import shade_sample
 from cluster.node.cpu.layout import (
     C_DIR,
@@ -45,8 +45,6 @@ from cluster.node.cpu.layout import (
     G_VIEW,
     G_WALK_HI,
     G_WALK_LO,
-    I_CTAB,
-    I_CURV,
     I_DEPTH,
     I_DIM,
     I_HI_INCL,
@@ -234,7 +232,7 @@ def _march(
     a_setv, a_geo, a_itp = setv.ctypes.data, geo.ctypes.data, itp.ctypes.data
     # the 2-D TF's rows by address (0: none)
     a_tf2 = a_itp + 4 * (ipar[I_TF2D] - 1) if ipar[I_TF2D] > 0 else 0
-    a_curv, a_ctab = ipar[I_CURV], ipar[I_CTAB]  # curvature contours (0: none)
+    a_curv, a_ctab = addresses(ipar)  # curvature contours (0: none)
     z32 = np.float32(0.0)
     ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0
@@ -330,6 +328,7 @@ def _march(
         ox1 = x1 - x0
         oy1 = (y1 - y0) * nx
         oz1 = (z1 - z0) * nxy
+        cont = (a_ctab, a_curv, i, ox1, oy1, oz1)
         v0 = ld(vox, i)
         v1 = ld(vox, i + ox1)
         v2 = ld(vox, i + oy1)
@@ -342,8 +341,7 @@ def _march(
         if interp:
             ar, ag, ab, aa, hit = shade_sample(
                 v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz, px, py, pz, depth_on, e,
-                ar, ag, ab, aa, nsets, a_pal, a_pos, a_anya, a_setv, a_geo, a_itp, a_tf2,
-                (a_ctab, a_curv, i, ox1, oy1, oz1),
+                ar, ag, ab, aa, nsets, a_pal, a_pos, a_anya, a_setv, a_geo, a_itp, a_tf2, cont,
             )  # fmt: skip
             shaded += hit
         else:
@@ -408,10 +406,8 @@ def _march(
                 accd, accm = _corner(pal, base, v7, w7, accd, accm)
                 tr, tg, tb, sil, sr, sg, sb, _pad = accd
                 if a_curv != 0 and thickness(a_ctab, k) > z32:
-                    sil = corners_sil(
-                        a_curv, a_ctab, k, i, ox1, oy1, oz1, v0, v1, v2, v3, v4, v5, v6, v7,
-                        w0, w1, w2, w3, w4, w5, w6, w7, px, py, pz,
-                    )  # fmt: skip
+                    vs, ws = (v0, v1, v2, v3, v4, v5, v6, v7), (w0, w1, w2, w3, w4, w5, w6, w7)
+                    sil = corners_sil(cont, k, vs, ws, px, py, pz)
                 g1, g2, _pad1, _pad2 = accm
                 if setv[k, S_POS_ON] != 0.0:
                     # Pos(u): linear between the 256 entries at u = i / 255, clamped.
