@@ -2,10 +2,11 @@
 
 A :class:`LevelRenderer` draws a draft at the coarsest level whose texels are
 at most its sample spacing along the ray and half its pixel across it, and a
-still at level 0; each level's frame on the CPU backend equals the numpy reference renderer
-on that level's brick within 2/255, the split bricks composite to the
-unsplit frame at every level (P = 1..4, prepared apart), and the offline
-pipeline's frames without ``draft_levels`` are those of level 0 bit for bit.
+still at level 0; each level's frame on the CPU and GL backends equals the
+numpy reference renderer on that level's brick within 2/255, the split bricks
+composite to the unsplit frame at every level (P = 1..4, prepared apart),
+and the offline pipeline's frames without ``draft_levels`` are those of
+level 0 bit for bit.
 """
 
 from __future__ import annotations
@@ -183,3 +184,20 @@ def test_offline_frames_use_the_levels_only_when_asked(one, tmp_path):
                 np.testing.assert_array_equal(a, b)
             else:
                 assert not np.array_equal(a, b)
+
+
+def test_gl_draws_each_quality_at_its_level(one, gl, artifacts):
+    st, vw = style([one_set(**ALL)], sampling=1.0), texel_view(one.meta)
+    brick, meta = one.bricks[0], one.meta
+    with LevelRenderer(brick, meta, "gl", gl) as lr:
+        for quality, k in QUALITIES:
+            pal, cam = frame_inputs(st, vw, meta, quality)
+            lr.choose(quality)
+            got = lr.render(pal, cam, seed=quality.seed).to_full()
+            assert lr.level == k
+            want = render_brick(level_brick(brick, k), level_meta(meta, k), pal, cam,
+                                seed=quality.seed).to_full()  # fmt: skip
+            err = float(np.abs(got - want).max())
+            if err > TOL:
+                save_diff(artifacts, f"pyramid_gl_{k}_{quality.ratio:g}", got, want)
+            assert err <= TOL, f"{quality}: GL level {k} differs by {err:.4f}"
