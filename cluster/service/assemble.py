@@ -87,6 +87,11 @@ def prepare_host(opts: ServeOptions, workers: int, status: StartupStatus) -> dic
                     "its bricks (npr-cluster prep stores it in the file)",
                     flush=True,
                 )
+    if opts.draft_levels and not meta.pyramid:
+        _warn(
+            f"--draft-levels: {path} has no coarser levels; drafts sample level 0 "
+            "(npr-cluster prep ... --levels N stores them)"
+        )
     if meta.workers < workers:  # more bricks than workers: a subtree each
         raise UserError(
             f"prepared file {path} has {meta.workers} bricks, fewer than the "

@@ -18,6 +18,9 @@ import pytest
 from scipy.ndimage import gaussian_filter
 
 from cluster.cli import main
+from cluster.host.startup import StartupStatus
+from cluster.service.assemble import prepare_host
+from cluster.service.options import ServeOptions
 from cluster.volume import open_prepared, prepare, write_prepared
 from cluster.volume.bricksize import BrickSize
 from cluster.volume.kdtree import World
@@ -126,3 +129,15 @@ def test_prep_levels_and_beyond_the_floor(tmp_path, capsys):
         assert pf.meta.pyramid == 2
         brick = pf.brick(0, levels=True)
     assert [lv.scalar.shape for lv in brick.levels] == [(18, 18, 10), (10, 10, 6)]
+
+
+def test_serve_says_when_a_file_has_no_levels_to_draft_from(volume, tmp_path, capsys):
+    with_levels = write_prepared(prepare(volume, 2, NATIVE, progress=False, levels=1),
+                                 tmp_path / "levels.h5")  # fmt: skip
+    without = write_prepared(prepare(volume, 2, NATIVE, progress=False), tmp_path / "plain.h5")
+    for path, warned in ((with_levels, False), (without, True)):
+        opts = ServeOptions(volume=str(path), bind="tcp://127.0.0.1:0", draft_levels=True)
+        setup = prepare_host(opts, 2, StartupStatus(say=lambda line: None))
+        assert setup["meta"].pyramid == (0 if warned else 1)
+        err = capsys.readouterr().err
+        assert ("--draft-levels" in err and "no coarser levels" in err) == warned, err
