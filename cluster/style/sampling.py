@@ -81,13 +81,17 @@ def frame_inputs(style: Style, view: View, meta: Any, quality: Quality) -> tuple
     the view's size at ``quality.ratio``, same visible extent), and its
     palettes sample at ``quality.spacing`` times the style's spacing with the
     opacity correction exponent scaled alike, so a draft's opacity per unit
-    length matches the still's.
+    length matches the still's; its pixel size for curvature contours is the
+    still's, so their lines keep their width on screen.
     """
     w, h = reduced_size(view.width, view.height, quality.ratio)
+    full_h = view.height
     if (w, h) != (view.width, view.height):
         view = dataclasses.replace(view, size=(w, h))
     camera = Camera.from_view(view)
     pal = build_palettes(style, view, meta, camera)
+    if h != full_h:
+        pal = dataclasses.replace(pal, pixel_world=pal.pixel_world * (h / full_h))
     if quality.spacing != 1.0:
         s = float(quality.spacing)
         pal = dataclasses.replace(pal, ds=pal.ds * s, corr_exponent=pal.corr_exponent * s)

@@ -25,8 +25,10 @@ from cluster.compositing import composite_serial, visibility_order
 from cluster.host.state import State, StateError
 from cluster.node import BrickRenderer
 from cluster.node.cpu import CpuBrickRenderer
+from cluster.protocol.quality import Quality
 from cluster.reference import render_brick
 from cluster.style import Camera, Style, StyleError, View, build_palettes
+from cluster.style.sampling import frame_inputs
 from cluster.volume import Volume, prepare
 from cluster.volume.bricksize import BrickSize
 from cluster.volume.curvature import decode_table
@@ -85,7 +87,7 @@ def frame(backend: str, shape, style: Style, view: View = VIEW) -> np.ndarray:
         return r.render(pal, cam).to_full()
 
 
-def band(img: np.ndarray, kind: str) -> tuple[float, float]:
+def band(img: np.ndarray, kind: str, size: int = SIZE) -> tuple[float, float]:
     """(band thickness, radius), in pixels, from the covered and the dark areas."""
     a = img[..., 3]
     lum = (img[..., :3] + (1.0 - a[..., None])).mean(axis=-1)  # over white
@@ -94,7 +96,7 @@ def band(img: np.ndarray, kind: str) -> tuple[float, float]:
     if kind == "ball":
         c, d = float(cover.sum()), float(dark.sum())
         return float(np.sqrt(c / np.pi) - np.sqrt((c - d) / np.pi)), float(np.sqrt(c / np.pi))
-    rows = slice(SIZE // 4, 3 * SIZE // 4)  # away from the volume's faces
+    rows = slice(size // 4, 3 * size // 4)  # away from the volume's faces
     return float(dark[rows].sum(axis=1).mean() / 2), float(cover[rows].sum(axis=1).mean() / 2)
 
 
@@ -285,3 +287,16 @@ def test_bad_thickness_at_the_host_keeps_its_state():
         s.set_style({"sets": [{"silhouette": {"thickness": -3}}]}, patch=True)
     assert (s.version, s.style_version) == (v, sv)
     assert s.snapshot().style["sets"][0]["silhouette"]["thickness"] == 2
+
+
+def test_a_draft_keeps_the_stills_line_width_on_screen(shapes):
+    ball = shapes["ball_3r"]
+    st = style_of("interpolated", thickness=T)
+    still, _ = frame_inputs(st, VIEW, ball.meta, Quality())
+    draft, cam = frame_inputs(st, VIEW, ball.meta, Quality(kind="draft", ratio=0.5, spacing=2))
+    assert cam.height == SIZE // 2
+    assert np.allclose(draft.pixel_world, still.pixel_world)
+    with CpuBrickRenderer(ball.brick, ball.meta) as r:
+        img = r.render(draft, cam).to_full()
+    # T still pixels are T / 2 draft pixels
+    assert abs(band(img, "ball", SIZE // 2)[0] - T / 2) <= 1.0
