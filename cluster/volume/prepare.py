@@ -28,7 +28,7 @@ from .codebook import NO_GRADIENT, direction_index, directions
 from .curvature import brick_curvature
 from .joint import joint_histogram
 from .kdtree import World, kd_split, world_box
-from .pyramid import check_levels, coarser_levels
+from .pyramid import check_levels, coarser_levels, level_slabs
 from .quantize import fine_histogram, lloyd_max, mse, uniform_levels, value_range
 from .resample import block_summary, brick_taps, resample_fields, texel_geometry
 from .types import FORMAT_VERSION, Brick, Prepared, Volume, VolumeMeta
@@ -303,7 +303,7 @@ def _with_levels(
     brick = _compute_brick(volume, meta, world, info, rows, slab_done)
     if meta.pyramid:
         index = int(info["index"])
-        brick.levels = coarser_levels(volume, meta, index, quantise_texels, slab_texels)
+        brick.levels = coarser_levels(volume, meta, index, quantise_texels, slab_texels, slab_done)
     return brick
 
 
@@ -327,6 +327,8 @@ def iter_bricks(
     shapes = [texels_zyx(meta, info) for info in chosen]
     rows = [max(1, slab_texels // (t[1] * t[2])) for t in shapes]
     nslabs = sum(-(-t[0] // r) for t, r in zip(shapes, rows, strict=True))
+    if meta.pyramid:  # and the coarser levels' slabs
+        nslabs += sum(level_slabs(meta, int(info["index"]), slab_texels) for info in chosen)
     bar = _bar(progress, nslabs, "bricks")
     done = [0]
 

@@ -172,13 +172,27 @@ Quantise = Callable[
 
 
 def coarser_levels(
-    volume: Volume, meta: VolumeMeta, index: int, quantise: Quantise, slab_texels: int
+    volume: Volume,
+    meta: VolumeMeta,
+    index: int,
+    quantise: Quantise,
+    slab_texels: int,
+    slab_done: Callable[[], None] | None = None,
 ) -> list[Brick]:
-    """Levels 1..``meta.pyramid`` of brick ``index``."""
+    """Levels 1..``meta.pyramid`` of brick ``index`` (``slab_done()`` after each slab)."""
     return [
-        level_brick_of(volume, meta, index, k, quantise, slab_texels)
+        level_brick_of(volume, meta, index, k, quantise, slab_texels, slab_done=slab_done)
         for k in range(1, int(meta.pyramid) + 1)
     ]
+
+
+def level_slabs(meta: VolumeMeta, index: int, slab_texels: int) -> int:
+    """Slabs :func:`coarser_levels` computes for brick ``index`` (for progress bars)."""
+    total = 0
+    for k in range(1, int(meta.pyramid) + 1):
+        x, y, z = level_positions(meta, meta.bricks[index], k)
+        total += -(-len(z) // max(1, slab_texels // (len(y) * len(x))))
+    return total
 
 
 def level_brick_of(
@@ -189,6 +203,7 @@ def level_brick_of(
     quantise: Quantise,
     slab_texels: int,
     prefilter: float = PREFILTER,
+    slab_done: Callable[[], None] | None = None,
 ) -> Brick:
     """Level ``k`` of brick ``index``: the pre-filtered input resampled on the level's
     lattice (:func:`level_positions`), quantised with level 0's tables, a slab of about
@@ -209,6 +224,8 @@ def level_brick_of(
         f, g = resample_fields(blurred, meta.spacing_zyx, taps, (t0, t1))  # type: ignore[arg-type]
         s, d, m = quantise(f, g, thresholds, meta.magnitude_scale)
         scalar[t0:t1], direction[t0:t1], magnitude[t0:t1] = s, d, m
+        if slab_done is not None:
+            slab_done()
     bmin, bmax = block_summary(scalar)
     return Brick(
         index=int(info["index"]),

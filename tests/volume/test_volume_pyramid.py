@@ -24,6 +24,7 @@ from cluster.service.options import ServeOptions
 from cluster.volume import open_prepared, prepare, write_prepared
 from cluster.volume.bricksize import BrickSize
 from cluster.volume.kdtree import World
+from cluster.volume.prepare import iter_bricks
 from cluster.volume.pyramid import TRUNCATE, level_pitch, prefilter_sigma
 from cluster.volume.resample import axis_taps, resample_fields
 from testkit.scenes import blob_volume
@@ -141,3 +142,16 @@ def test_serve_says_when_a_file_has_no_levels_to_draft_from(volume, tmp_path, ca
         assert setup["meta"].pyramid == (0 if warned else 1)
         err = capsys.readouterr().err
         assert ("--draft-levels" in err and "no coarser levels" in err) == warned, err
+
+
+def test_progress_counts_the_levels_slabs(volume, three):
+    ticks = []
+    bricks = list(
+        iter_bricks(volume, three.meta, slab_texels=256, tick=lambda d, t: ticks.append((d, t)))
+    )
+    assert [len(b.levels) for b in bricks] == [2, 2, 2]
+    total = ticks[-1][1]
+    assert ticks[-1][0] == total and [d for d, _ in ticks] == list(range(1, total + 1))
+    level0 = sum(-(-b.scalar.shape[0] // max(1, 256 // (b.scalar.shape[1] * b.scalar.shape[2])))
+                 for b in bricks)  # fmt: skip
+    assert total > level0
