@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from cluster.reference.exact_contours import exact_units
 from cluster.reference.exact_grid import Grid, Sources
 from cluster.style import spheres
 from cluster.style.camera import Camera
@@ -242,14 +243,21 @@ def classify_grid(
     def grads() -> np.ndarray:
         return grid.gradient[crop].reshape(-1, 3)
 
-    view_key = (tuple(cam.forward), tuple(cam.up), tuple(cam.eye), cam.projection)
+    # (with the pixel size: curvature contours depend on it)
+    view_key = (tuple(cam.forward), tuple(cam.up), tuple(cam.eye), cam.projection,
+                tuple(pal.pixel_world))  # fmt: skip
     groups: dict[tuple[Any, ...], Callable[[], dict[str, np.ndarray]]] = {
         ("tf", src.scalars): lambda: _tf_units(
             v[crop].ravel(), part(0), style, pal, meta, src.scalars, grads, part(2)
         ),
         ("g", src.magnitude): lambda: _g_units(grads(), part(2), style, pal, meta, src.magnitude),
-        ("dir", src.codebook, codebook if src.codebook else "", view_key): lambda: _dir_units(
-            grads(), part(2), part(1), style, pal, cam, src.codebook, codebook
+        ("dir", src.codebook, codebook if src.codebook else "", view_key): lambda: exact_units(
+            _dir_units(grads(), part(2), part(1), style, pal, cam, src.codebook, codebook),
+            grid,
+            crop,
+            style,
+            pal,
+            meta,
         ),
     }
     units: dict[str, Any] = {}

@@ -27,6 +27,8 @@ from cluster.node import BrickRenderer
 from cluster.node.cpu import CpuBrickRenderer
 from cluster.protocol.quality import Quality
 from cluster.reference import render_brick
+from cluster.reference.exact import render_exact
+from cluster.reference.exact_grid import Sources, input_grid
 from cluster.style import Camera, Style, StyleError, View, build_palettes
 from cluster.style.sampling import frame_inputs
 from cluster.volume import Volume, prepare
@@ -87,12 +89,14 @@ def frame(backend: str, shape, style: Style, view: View = VIEW) -> np.ndarray:
         return r.render(pal, cam).to_full()
 
 
-def band(img: np.ndarray, kind: str, size: int = SIZE) -> tuple[float, float]:
+def band(
+    img: np.ndarray, kind: str, size: int = SIZE, dark_below: float = 0.5
+) -> tuple[float, float]:
     """(band thickness, radius), in pixels, from the covered and the dark areas."""
     a = img[..., 3]
     lum = (img[..., :3] + (1.0 - a[..., None])).mean(axis=-1)  # over white
     cover = a > 0.5
-    dark = cover & (lum < 0.5)
+    dark = cover & (lum < dark_below)
     if kind == "ball":
         c, d = float(cover.sum()), float(dark.sum())
         return float(np.sqrt(c / np.pi) - np.sqrt((c - d) / np.pi)), float(np.sqrt(c / np.pi))
@@ -131,6 +135,22 @@ def test_contours_keep_their_width_where_plain_silhouettes_scale(shapes, classif
     ratio = plain["ball_3r"] / plain["ball_r"]
     assert ratio == pytest.approx(3.0, rel=0.15)
     assert contour["ball_3r"] / contour["ball_r"] == pytest.approx(1.0, abs=0.35)
+
+
+def test_the_exact_reference_draws_them_alike(shapes):
+    """Exact values, normals and curvatures at the input's voxels: its surfaces are
+    softer (the TF of each voxel's exact value, blended), so its lines are greyer
+    and "dark" is below 0.6 here."""
+    plain, contour = {}, {}
+    for name, shape in shapes.items():
+        vol = distance_volume(shape.kind, shape.r)
+        grid = input_grid(vol.data, vol.spacing_zyx)
+        for out, sil in ((plain, {}), (contour, {"thickness": T})):
+            st = style_of("interpolated", **sil)
+            img, _ = render_exact(grid, st, VIEW, shape.meta, Sources())
+            out[name], _ = band(np.asarray(img), shape.kind, dark_below=0.6)
+        assert abs(contour[name] - T) <= 1.0, (name, contour[name])
+    assert plain["ball_3r"] / plain["ball_r"] == pytest.approx(3.0, rel=0.15)
 
 
 SMALL = View.from_dict({"eye": [0.4, 0.3, 3], "size": [48, 48], "ortho_height": 1.0})
