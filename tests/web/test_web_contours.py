@@ -42,6 +42,7 @@ def test_the_slider_sets_the_thickness_and_a_volume_without_curvatures_refuses_i
         wait_until(lambda: _thickness(page.host), lambda t: t == 2.5)
         page.set_range("sil-thickness", 0)
         wait_until(lambda: _thickness(page.host), lambda t: t is None)
+        page.settle()  # (the slider's input and change both sent)
     finally:
         meta.curvature = False
     version = page.host.service.state.style_version
