@@ -36,14 +36,6 @@ def _toon_bands(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
     return out
 
 
-def _lit_sphere(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
-    """Every set shaded by the built-in "metal" sphere instead of its tone and highlight."""
-    out = copy.deepcopy(doc)
-    for s in out["sets"]:
-        s["lit_sphere"] = {"enabled": True, "image": "metal"}
-    return out
-
-
 def _transfer_2d(doc: dict[str, Any], meta: Any) -> dict[str, Any]:
     """A rectangle pair over the base TF's visible values: the boundary (high gradient
     magnitude) opaque and warm, the material inside it (low) fainter."""
