@@ -34,13 +34,20 @@ def series():
             viewer.close()
 
 
+def _time_bars(controls: tuple) -> list:
+    """The panel's controls that are a time bar: a box of (slider, play), (rate, loop,
+    mode) and a label."""
+    return [c for c in controls if len(getattr(c, "children", ())) == 3 and
+            [len(getattr(b, "children", ())) for b in c.children[:2]] == [2, 3]]  # fmt: skip
+
+
 def _bar(viewer: Viewer) -> SimpleNamespace:
-    """The time bar's widgets, found as a page's user sees them: below the panel's nine."""
+    """The time bar's widgets, found as a page's user sees them: below the panel's others."""
     controls = viewer.panel().children[1].children
-    assert len(controls) == 10
-    (slider, play), (rate, loop, mode) = (box.children for box in controls[9].children[:2])
+    assert _time_bars(controls) == [controls[-1]]
+    (slider, play), (rate, loop, mode) = (box.children for box in controls[-1].children[:2])
     return SimpleNamespace(
-        slider=slider, play=play, rate=rate, loop=loop, mode=mode, label=controls[9].children[2]
+        slider=slider, play=play, rate=rate, loop=loop, mode=mode, label=controls[-1].children[2]
     )
 
 
@@ -49,7 +56,7 @@ def test_a_3d_volume_has_no_time_controls():
         viewer = Viewer(local.endpoint, size=None)
         try:
             assert viewer.steps == 1 and viewer.times == [0.0]
-            assert len(viewer.panel().children[1].children) == 9
+            assert _time_bars(viewer.panel().children[1].children) == []
             assert viewer.wait() is not None and viewer.step == 0
             with pytest.raises(ClientError, match="not a time series") as error:
                 viewer.play()
