@@ -5,6 +5,8 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 WORKERS ?= 4
 PYTEST_ARGS ?=
+# Two pytest processes, each test file whole on one (docs/testing.md, "Running").
+TEST_PROCESSES ?= 2
 
 .PHONY: all venv debian-deps gl-deps demo test pictures bench lint format gallery clean
 
@@ -32,7 +34,7 @@ demo: venv gl-deps
 	$(BIN)/npr-cluster launch builtin:phantom --workers $(WORKERS) --web 8080 --style preset:tone-silhouette
 
 test: venv debian-deps
-	$(BIN)/python -m pytest -q -rs $(PYTEST_ARGS) tests
+	$(BIN)/python -m pytest -q -rs -n $(TEST_PROCESSES) --dist loadfile $(PYTEST_ARGS) tests
 
 # Rewrite the picture tests' reference PNGs (tests/pictures) from this
 # checkout's renders; look at `git diff --stat tests/pictures` before committing.
