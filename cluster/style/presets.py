@@ -176,7 +176,9 @@ def _technical(c: Classes, meta: Any) -> dict[str, Any]:
     a = int(np.searchsorted(levels, c.t_shell))
     g = _boundary_gradient(meta, min(a, 255))
 
-    def rect(v0: float, v1: float, g0: float, colour: tuple, opacity: float) -> dict[str, Any]:
+    def rect(
+        v0: float, v1: float, g0: float, colour: tuple[float, ...], opacity: float
+    ) -> dict[str, Any]:
         v0, v1 = max(v0, lo_v), min(v1, hi_v)
         if v1 <= v0:  # (nearly) constant volume: the whole value range
             v0, v1 = lo_v, max(hi_v, lo_v + 1.0)
