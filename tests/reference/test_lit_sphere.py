@@ -18,7 +18,6 @@ the same sphere drawn at 64; bad images name the field (document, CLI exit
 from __future__ import annotations
 
 import io
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -35,8 +34,7 @@ from cluster.reference.exact import render_exact
 from cluster.reference.exact_grid import Sources, input_grid
 from cluster.style import Camera, Style, StyleError, View, build_palettes, spheres
 from cluster.style.sampling import frame_inputs
-from cluster.volume import Volume, prepare
-from testkit.scenes import blob_volume, gl_frame, kd_split, prepared
+from testkit.scenes import blob_volume, gl_frame, kd_split, prepared, soft_ball
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -79,12 +77,7 @@ def png_path(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def ball():
-    c = (N - 1) / 2
-    z, y, x = np.meshgrid(*(np.arange(N) - c,) * 3, indexing="ij")
-    r = np.sqrt(x * x + y * y + z * z)
-    data = np.rint(255.0 / (1.0 + np.exp((r - RADIUS) / 1.5))).astype(np.uint8)
-    prep = prepare(Volume(data, (1.0, 1.0, 1.0), "ball", "test"), 1, N + 2, progress=False)
-    return SimpleNamespace(meta=prep.meta, brick=prep.bricks[0], data=data)
+    return soft_ball(N, RADIUS)
 
 
 def style_of(classification, image, enabled=True):

@@ -14,8 +14,6 @@ values name the field in the document, on the CLI (exit 2) and at the host
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 
@@ -23,7 +21,7 @@ from cluster.cli import main
 from cluster.host.state import State, StateError
 from cluster.style import Camera, Style, StyleError, View, build_palettes
 from cluster.style.document import banded
-from cluster.volume import Volume, prepare
+from testkit.scenes import soft_ball
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -44,12 +42,7 @@ INSIDE = 0.85  # of the radius: "away from the outline"
 
 @pytest.fixture(scope="module")
 def ball():
-    c = (N - 1) / 2
-    z, y, x = np.meshgrid(*(np.arange(N) - c,) * 3, indexing="ij")
-    r = np.sqrt(x * x + y * y + z * z)
-    data = np.rint(255.0 / (1.0 + np.exp((r - RADIUS) / 1.5))).astype(np.uint8)
-    prep = prepare(Volume(data, (1.0, 1.0, 1.0), "ball", "test"), 1, N + 2, progress=False)
-    return SimpleNamespace(meta=prep.meta, brick=prep.bricks[0])
+    return soft_ball(N, RADIUS)
 
 
 def style_of(classification, **tone):

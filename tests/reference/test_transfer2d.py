@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import re
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -31,8 +30,7 @@ from cluster.reference import render_brick
 from cluster.style import Camera, Style, StyleError, View, build_palettes
 from cluster.style.sampling import frame_inputs
 from cluster.style.transfer2d import MAG_ENTRIES, check_volume, evaluate, mag_entry
-from cluster.volume import Volume, prepare
-from testkit.scenes import kd_split
+from testkit.scenes import kd_split, soft_ball
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -53,12 +51,7 @@ TOL = 2 / 255
 
 @pytest.fixture(scope="module")
 def ball():
-    c = (N - 1) / 2
-    z, y, x = np.meshgrid(*(np.arange(N) - c,) * 3, indexing="ij")
-    r = np.sqrt(x * x + y * y + z * z)
-    data = np.rint(255.0 / (1.0 + np.exp((r - RADIUS) / 1.5))).astype(np.uint8)
-    prep = prepare(Volume(data, (1.0, 1.0, 1.0), "ball", "test"), 1, N + 2, progress=False)
-    return SimpleNamespace(meta=prep.meta, brick=prep.bricks[0], data=data)
+    return soft_ball(N, RADIUS)
 
 
 def style_of(classification, *primitives, **doc):

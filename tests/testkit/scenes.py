@@ -8,6 +8,7 @@ the CPU renderer there.
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -145,6 +146,18 @@ def kd_split(brick: Any, workers: int) -> tuple[list[Brick], dict]:
 
 def prepared(volume: Volume, workers: int = 1, brick: int = 16):
     return prepare(volume, workers, brick=brick, progress=False)
+
+
+def soft_ball(n: int, radius: float) -> SimpleNamespace:
+    """A ball of high values, radius ``radius`` voxels, in an ``n``^3 grid, its edge a
+    logistic of width 1.5 voxels; prepared as one native brick (``meta``, ``brick``)
+    beside its ``data``."""
+    c = (n - 1) / 2
+    z, y, x = np.meshgrid(*(np.arange(n) - c,) * 3, indexing="ij")
+    r = np.sqrt(x * x + y * y + z * z)
+    data = np.rint(255.0 / (1.0 + np.exp((r - radius) / 1.5))).astype(np.uint8)
+    prep = prepare(Volume(data, (1.0, 1.0, 1.0), "ball", "test"), 1, n + 2, progress=False)
+    return SimpleNamespace(meta=prep.meta, brick=prep.bricks[0], data=data)
 
 
 def save_diff(folder: Path, name: str, got: np.ndarray, want: np.ndarray) -> Path:
