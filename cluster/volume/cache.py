@@ -76,6 +76,11 @@ def _brick_name(brick: BrickSpec) -> str:
     return spec.request if isinstance(spec, BrickSize) else str(int(spec))
 
 
+def _other_leaves(workers: int, bricks: int | None) -> int | None:
+    """``bricks`` when it asks for other than one brick per worker (keyed, named), else None."""
+    return bricks if bricks is not None and bricks != workers else None
+
+
 def cache_key(
     volume_arg: str | Path,
     workers: int,
@@ -95,8 +100,8 @@ def cache_key(
         ident = "sha256:" + _content_hash(path)
     brick_key = _brick_key(brick)
     text = f"{ident}|dataset={dataset or ''}|workers={workers}|brick={brick_key}|v{FORMAT_VERSION}"
-    if bricks is not None and bricks != workers:
-        text += f"|bricks={bricks}"
+    if (leaves := _other_leaves(workers, bricks)) is not None:
+        text += f"|bricks={leaves}"
     if curvature:
         text += "|curvature"
     return hashlib.sha256(text.encode()).hexdigest()[:24]
@@ -116,8 +121,8 @@ def cache_path(
         stem = Path(volume_arg).stem
     stem = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:40]
     key = cache_key(volume_arg, workers, brick, dataset, bricks, curvature)
-    leaves = f"x{bricks}" if bricks is not None and bricks != workers else ""
-    leaves += "-k" if curvature else ""
+    other = _other_leaves(workers, bricks)
+    leaves = (f"x{other}" if other is not None else "") + ("-k" if curvature else "")
     return cache_dir() / f"{stem}-w{workers}{leaves}-b{_brick_name(brick)}-{key}.h5"
 
 
