@@ -15,6 +15,7 @@ import moderngl
 import numpy as np
 
 from cluster.node.cpu.contours import MISSING, contour_table
+from cluster.node.gl import textures
 from cluster.style.palettes import Palettes
 
 #: Texture units of ``u_curv`` and ``u_ctab``.
@@ -70,9 +71,7 @@ class ContourTextures:
             self.curv.filter = (moderngl.NEAREST, moderngl.NEAREST)
             sent += len(data)
         table = contour_table(pal)[:512].reshape(2, 256)
-        if self.table is None:
-            self.table = self.ctx.texture((256, 2), 1, dtype="f4")
-            self.table.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.table = textures.sized(self.ctx, self.table, (256, 2), 1)
         self.table.write(np.ascontiguousarray(table, np.float32).tobytes())
         self.curv.use(UNIT_CURV)
         self.table.use(UNIT_TABLE)

@@ -15,6 +15,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from cluster.node.gl import textures
 from cluster.style.palettes import Palettes
 from cluster.style.spheres import SIZE
 
@@ -53,10 +54,7 @@ class SphereTexture:
         """Write the frame's tables and bind them to :data:`UNIT`; returns bytes sent."""
         data = rows(pal)
         size = (SIZE, data.shape[0])
-        if self.tex is None or self.tex.size != size:
-            self.release()
-            self.tex = self.ctx.texture(size, 4, dtype="f4")
-            self.tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.tex = textures.sized(self.ctx, self.tex, size)
         self.tex.write(data.tobytes())
         self.tex.use(UNIT)
         return int(data.nbytes)

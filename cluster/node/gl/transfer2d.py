@@ -15,6 +15,7 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
+from cluster.node.gl import textures
 from cluster.style.palettes import Palettes
 from cluster.style.transfer2d import MAG_ENTRIES
 
@@ -48,10 +49,7 @@ class Tf2dTexture:
         if self.tex is None or pal.tf2d is not self._table:
             data = texels(pal)
             size = (256, data.shape[0])
-            if self.tex is None or self.tex.size != size:
-                self.release()
-                self.tex = self.ctx.texture(size, 4, dtype="f4")
-                self.tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.tex = textures.sized(self.ctx, self.tex, size)
             self.tex.write(data.tobytes())
             self._table = pal.tf2d  # (the palettes' tables are cached and read-only)
             sent = int(data.nbytes)
