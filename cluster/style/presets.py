@@ -253,12 +253,16 @@ def names() -> list[str]:
     return [*_PRESETS, *_META_PRESETS]
 
 
+def _check_name(name: str) -> None:
+    if name not in _PRESETS and name not in _META_PRESETS:
+        raise StyleError(f"unknown preset {name!r} (choose from: {', '.join(names())})")
+
+
 def document(name: str, meta: Any) -> dict[str, Any]:
     """The preset as a plain style dict (before validation)."""
+    _check_name(name)
     if name in _META_PRESETS:
         return _META_PRESETS[name](classify(meta), meta)
-    if name not in _PRESETS:
-        raise StyleError(f"unknown preset {name!r} (choose from: {', '.join(names())})")
     return _PRESETS[name](classify(meta))
 
 
@@ -286,9 +290,7 @@ def check_style_arg(arg: str | Path | None) -> None:
         return
     text = str(arg)
     if text.startswith("preset:"):
-        name = text[len("preset:") :]
-        if name not in names():
-            raise StyleError(f"unknown preset {name!r} (choose from: {', '.join(names())})")
+        _check_name(text[len("preset:") :])
     else:
         Style.from_json(text)
 
