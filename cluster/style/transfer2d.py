@@ -142,10 +142,8 @@ def check_volume(style: Any, meta: Any) -> None:
             continue
         for j, p in enumerate(tr.primitives):
             path = f"sets[{i}].transfer.primitives[{j}]"
-            if isinstance(p, Rectangle):
-                xs, field = p.value, ck.child(path, "value")
-            else:
-                xs, field = tuple(v[0] for v in p.vertices), ck.child(path, "vertices")
+            xs = _values(p)
+            field = ck.child(path, "value" if isinstance(p, Rectangle) else "vertices")
             if min(xs) < lo or max(xs) > hi:
                 shown = ck.show(list(xs))
                 ck.fail(
@@ -155,14 +153,15 @@ def check_volume(style: Any, meta: Any) -> None:
                 )
 
 
+def _values(p: Primitive) -> tuple[float, ...]:
+    """The primitive's coordinates on the value axis (a rectangle's ends, a triangle's vertices)."""
+    return p.value if isinstance(p, Rectangle) else tuple(v[0] for v in p.vertices)
+
+
 def value_spans(primitives: tuple[Primitive, ...]) -> list[tuple[float, float]]:
     """Closed value intervals (the transfer's space) outside which the 2-D TF is clear."""
-    out = []
-    for p in primitives:
-        if p.opacity > 0:
-            xs = p.value if isinstance(p, Rectangle) else tuple(v[0] for v in p.vertices)
-            out.append((float(min(xs)), float(max(xs))))
-    return out
+    spans = (_values(p) for p in primitives if p.opacity > 0)
+    return [(float(min(xs)), float(max(xs))) for xs in spans]
 
 
 def mag_axis() -> np.ndarray:
