@@ -9,7 +9,7 @@
 // colour components (or null). Drag moves a point, double-click on empty
 // space adds one, right-click removes one (never below `minPoints`).
 
-import { clamp, clone, lerpPoints, rgbToHex, round } from "./util.js";
+import { canvasPx, clamp, clone, lerpPoints, rgbToHex, round } from "./util.js";
 
 const HIT = 8; // pixels
 
@@ -79,13 +79,6 @@ export class PointEditor {
     const vy = clamp(1 - (y - pad.t) / (h - pad.t - pad.b), 0, 1) * this.yMax;
     return [vx, vy];
   }
-  _eventPx(ev) {
-    const r = this.canvas.getBoundingClientRect();
-    return [
-      ((ev.clientX - r.left) / r.width) * this.canvas.width,
-      ((ev.clientY - r.top) / r.height) * this.canvas.height,
-    ];
-  }
   _hit(px, py) {
     let best = -1;
     let bestD = HIT;
@@ -109,7 +102,7 @@ export class PointEditor {
     const c = this.canvas;
     c.addEventListener("pointerdown", (ev) => {
       if (ev.button !== 0) return;
-      const [px, py] = this._eventPx(ev);
+      const [px, py] = canvasPx(c, ev);
       const i = this._hit(px, py);
       if (i < 0) return;
       this.selected = i;
@@ -120,7 +113,7 @@ export class PointEditor {
     });
     c.addEventListener("pointermove", (ev) => {
       if (!this.dragging) return;
-      const [px, py] = this._eventPx(ev);
+      const [px, py] = canvasPx(c, ev);
       const [vx, vy] = this._fromPx(px, py);
       this.dragging[0] = round(vx, this._xDigits());
       if (this.yAt !== null) this.dragging[this.yAt] = round(vy, 4);
@@ -137,13 +130,13 @@ export class PointEditor {
     c.addEventListener("pointerup", end);
     c.addEventListener("pointercancel", end);
     c.addEventListener("dblclick", (ev) => {
-      const [px, py] = this._eventPx(ev);
+      const [px, py] = canvasPx(c, ev);
       if (this._hit(px, py) >= 0) return;
       this.addAt(...this._fromPx(px, py));
     });
     c.addEventListener("contextmenu", (ev) => {
       ev.preventDefault();
-      const [px, py] = this._eventPx(ev);
+      const [px, py] = canvasPx(c, ev);
       const i = this._hit(px, py);
       if (i >= 0) this.removeAt(i);
     });

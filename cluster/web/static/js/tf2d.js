@@ -10,7 +10,7 @@
 // colour and opacity controls edit the selected one. Removing the last one,
 // or unticking "2-D", returns the set to its 1-D transfer (`points`).
 
-import { clamp, clone, hexToRgb, rgbToHex, round } from "./util.js";
+import { canvasPx, clamp, clone, hexToRgb, rgbToHex, round } from "./util.js";
 
 const $ = (id) => document.getElementById(id);
 const HIT = 8; // pixels
@@ -70,10 +70,6 @@ export class Tf2dEditor {
     const [lo, hi] = this.xRange;
     const v = lo + clamp((x - PAD) / (w - 2 * PAD), 0, 1) * (hi - lo);
     return [v, clamp(1 - (y - PAD) / (h - 2 * PAD), 0, 1)];
-  }
-  _eventPx(ev) {
-    const r = this.canvas.getBoundingClientRect();
-    return [((ev.clientX - r.left) / r.width) * this.canvas.width, ((ev.clientY - r.top) / r.height) * this.canvas.height];
   }
   _digits() {
     return this.xRange[1] - this.xRange[0] > 100 ? 2 : 4;
@@ -158,7 +154,7 @@ export class Tf2dEditor {
     const c = this.canvas;
     c.addEventListener("pointerdown", (ev) => {
       if (ev.button !== 0) return;
-      const [px, py] = this._eventPx(ev);
+      const [px, py] = canvasPx(c, ev);
       const handle = this._hitHandle(px, py);
       const body = handle ? handle.index : this._hitBody(px, py);
       if (body < 0) return;
@@ -170,7 +166,7 @@ export class Tf2dEditor {
     });
     c.addEventListener("pointermove", (ev) => {
       if (!this.drag) return;
-      const [v, g] = this._fromPx(...this._eventPx(ev));
+      const [v, g] = this._fromPx(...canvasPx(c, ev));
       const p = this.prims[this.drag.index];
       if (this.drag.corner === null) this._move(p, this.drag.start, v - this.drag.at[0], g - this.drag.at[1]);
       else this._reshape(p, this.drag.corner, v, g, this.drag.start);

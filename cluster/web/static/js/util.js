@@ -61,3 +61,9 @@ export function lerpPoints(points, x, at, count) {
   }
   return last.slice(at, at + count);
 }
+
+/** Where a pointer event falls in a canvas's own pixels (the canvas may be shown scaled). */
+export function canvasPx(canvas, ev) {
+  const r = canvas.getBoundingClientRect();
+  return [((ev.clientX - r.left) / r.width) * canvas.width, ((ev.clientY - r.top) / r.height) * canvas.height];
+}
