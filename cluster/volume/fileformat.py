@@ -350,17 +350,15 @@ class PreparedFile:
         """Read brick ``i`` only (with its coarser levels when ``levels`` and the file has them)."""
         if not 0 <= i < self.meta.workers:
             raise UserError(f"brick index must be in [0, {self.meta.workers - 1}], got {i}")
-        brick = self._texels(i, f"bricks/{i}")
+        brick = self._texels(i)
         if levels:
-            brick.levels = [
-                self._texels(i, f"bricks/{i}/levels/{k}") for k in range(1, self.meta.pyramid + 1)
-            ]
+            brick.levels = [self._texels(i, k) for k in range(1, self.meta.pyramid + 1)]
         return brick
 
-    def _texels(self, i: int, where: str) -> Brick:
-        """Brick ``i`` at one level: the group ``where``."""
+    def _texels(self, i: int, level: int = 0) -> Brick:
+        """Brick ``i`` at one level of its pyramid (0: the brick itself)."""
         try:
-            g = self._fh[where]
+            g = self._fh[f"bricks/{i}/levels/{level}" if level else f"bricks/{i}"]
             return Brick(
                 index=i,
                 scalar=g["scalar"][()],
@@ -376,11 +374,9 @@ class PreparedFile:
             )
         except (OSError, KeyError, ValueError, TypeError) as exc:
             # h5py reports bad compressed chunks or missing objects this way.
-            level = where.rsplit("/", 1)[-1] if "/levels/" in where else "0"
+            at = f" level {level}" if level else ""
             raise UserError(
-                f"prepared file '{self.path}' is damaged: cannot read brick {i}"
-                + (f" level {level}" if level != "0" else "")
-                + f": {exc}"
+                f"prepared file '{self.path}' is damaged: cannot read brick {i}{at}: {exc}"
             ) from None
 
     def close(self) -> None:
