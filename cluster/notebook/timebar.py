@@ -20,6 +20,7 @@ until a frame of that step (or a later final still) is on screen.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 from cluster.protocol.playback import MAX_RATE, REALTIME, STEPS
@@ -81,9 +82,8 @@ class TimeBar:
         self._button()
         self.slider.observe(self._on_slider, names="value")
         self.play.observe(self._on_play, names="value")
-        self.rate.observe(self._on_rate, names="value")
-        self.loop.observe(self._on_loop, names="value")
-        self.mode.observe(self._on_mode, names="value")
+        for name, kind in (("rate", float), ("loop", bool), ("mode", str)):
+            getattr(self, name).observe(self._on_field(name, kind), names="value")
         viewer.on_step(self.follow)
 
     def _button(self) -> None:
@@ -107,17 +107,14 @@ class TimeBar:
         else:
             self.viewer.pause()
 
-    def _on_rate(self, change: dict) -> None:
-        if not self._following:
-            self.viewer.set_playback(rate=float(change["new"]))
+    def _on_field(self, name: str, kind: Callable[[Any], Any]) -> Callable[[dict], None]:
+        """The handler of the ``name`` control: the host's playback ``name`` follows it."""
 
-    def _on_loop(self, change: dict) -> None:
-        if not self._following:
-            self.viewer.set_playback(loop=bool(change["new"]))
+        def changed(change: dict) -> None:
+            if not self._following:
+                self.viewer.set_playback(**{name: kind(change["new"])})
 
-    def _on_mode(self, change: dict) -> None:
-        if not self._following:
-            self.viewer.set_playback(mode=change["new"])
+        return changed
 
     # ------------------------------------------------------------ the host's state
 
