@@ -105,11 +105,6 @@ def add_source_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def bricks_of(workers: int, bricks: int | None) -> int:
-    """The brick count ``--bricks`` asks for (default ``--workers``); UserError below it."""
-    return brick_count(workers, bricks)
-
-
 def refuse_series(args: argparse.Namespace) -> None:
     """``--bricks`` above ``--workers`` is for a 3-D volume (UserError for a time series)."""
     if open_series(args.input, args.dataset, args.level) is not None:
@@ -132,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
     args.brick = brick_size(args.brick, args.memory_per_worker)
     check_params(args.workers, args.brick)
     # Several bricks per worker: B leaves, the tree cut for P workers (kdtree.kd_split).
-    args.split_for, args.workers = args.workers, bricks_of(args.workers, args.bricks)
+    args.split_for, args.workers = args.workers, brick_count(args.workers, args.bricks)
     if args.workers > args.split_for:
         refuse_series(args)
     if args.curvature and (under_mpiexec() or open_series(args.input, args.dataset, args.level)):
