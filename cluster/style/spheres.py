@@ -279,8 +279,7 @@ def replace_tone(
     eye-space ``(x, y)`` (direction indices >= 240, "no gradient": the disc's centre),
     no highlight (``spec[k] = 0``, ``strength[k] = 0``)."""
     n = len(normals)
-    ex = normals @ np.asarray(camera.right, np.float64)
-    ey = normals @ np.asarray(camera.up, np.float64)
+    ex, ey = _eye_xy(normals, camera)
     for k in np.flatnonzero(on):
         table = tables[k].astype(np.float64)
         tone[k, :n] = lookup(table, ex, ey)
@@ -294,6 +293,13 @@ def shade_normals(
 ) -> np.ndarray:
     """The sphere colour ``(S, 3)`` at unit ``normals`` ``(S, 3)``; where not ``lit``, at the
     disc's centre (the references' statement of the model)."""
-    x = np.where(lit, normals @ np.asarray(camera.right, np.float64), 0.0)
-    y = np.where(lit, normals @ np.asarray(camera.up, np.float64), 0.0)
-    return lookup(sphere.table(), x, y)
+    x, y = _eye_xy(normals, camera)
+    return lookup(sphere.table(), np.where(lit, x, 0.0), np.where(lit, y, 0.0))
+
+
+def _eye_xy(normals: np.ndarray, camera: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The eye-space ``(x, y)`` of ``normals`` ``(..., 3)``: their dot products with the
+    camera's world right and up (where they read the disc)."""
+    x = normals @ np.asarray(camera.right, np.float64)
+    y = normals @ np.asarray(camera.up, np.float64)
+    return x, y
