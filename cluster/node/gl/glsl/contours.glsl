@@ -55,12 +55,10 @@ float blended_kv(vec3 tc) {
     float num = 0.0;
     float den = 0.0;
     for (int c = 0; c < 8; c++) {
-        ivec3 sel = ivec3(c & 1, (c >> 1) & 1, (c >> 2) & 1);
-        ivec3 at = ivec3(sel.x == 1 ? i1.x : i0.x, sel.y == 1 ? i1.y : i0.y,
-                         sel.z == 1 ? i1.z : i0.z);
-        vec3 ws = mix(vec3(1.0) - w, w, vec3(sel));
+        float wc;
+        ivec3 at = corner_texel(c, i0, i1, w, wc);
         ivec3 v = ivec3(texelFetch(u_vox, at, 0).rgb * 255.0 + 0.5);
-        float wm = ws.x * ws.y * ws.z * float(v.z);
+        float wm = wc * float(v.z);
         num += wm * texel_kv(at, v.y);
         den += wm;
     }

@@ -63,6 +63,14 @@ uniform sampler2D u_tf2d;
 #define TF2D_AT(s, j) texelFetch(u_tf2d, ivec2((s), SET_K * TF2D_ROWS + (j)), 0)
 #endif
 #include "jitter.glsl"
+// Neighbour c (0..7: bit 0 x, bit 1 y, bit 2 z) of the cell i0..i1, and its
+// trilinear weight at the cell fraction w.
+ivec3 corner_texel(int c, ivec3 i0, ivec3 i1, vec3 w, out float weight) {
+    ivec3 sel = ivec3(c & 1, (c >> 1) & 1, (c >> 2) & 1);
+    vec3 ws = mix(vec3(1.0) - w, w, vec3(sel));
+    weight = ws.x * ws.y * ws.z;
+    return ivec3(sel.x == 1 ? i1.x : i0.x, sel.y == 1 ? i1.y : i0.y, sel.z == 1 ? i1.z : i0.z);
+}
 #ifdef INTERPOLATED
 #include "interpolated.glsl"
 #endif
@@ -205,11 +213,7 @@ void main() {
             ivec3 i1 = min(i0 + 1, bmax);
             float any_a = 0.0;
             for (int c = 0; c < 8; c++) {
-                ivec3 sel = ivec3(c & 1, (c >> 1) & 1, (c >> 2) & 1);
-                ivec3 at = ivec3(sel.x == 1 ? i1.x : i0.x, sel.y == 1 ? i1.y : i0.y,
-                                 sel.z == 1 ? i1.z : i0.z);
-                vec3 ws = mix(vec3(1.0) - w, w, vec3(sel));
-                wt[c] = ws.x * ws.y * ws.z;
+                ivec3 at = corner_texel(c, i0, i1, w, wt[c]);
                 vi[c] = ivec3(texelFetch(u_vox, at, 0).rgb * 255.0 + 0.5);
 #ifdef CONTOURS
                 at_c[c] = at;
