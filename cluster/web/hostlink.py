@@ -37,6 +37,14 @@ class HostError(Exception):
         self.message = message
         self.field = field
 
+    def page_error(self, request: str, **fields: Any) -> dict[str, Any]:
+        """The page's ``error`` message for this refusal of its ``request``.
+
+        ``fields``: which one was refused (e.g. ``capture``), or another ``message``.
+        """
+        base = {"type": "error", "request": request, "code": self.code}
+        return {**base, "message": self.message, "field": self.field, **fields}
+
 
 class HostLink:
     """An async request/reply channel to the host over a DEALER socket."""

@@ -121,15 +121,7 @@ class PagePlayback:
             try:
                 reply, _ = await self.link.request(PLAY, **fields)
             except HostError as exc:
-                await self.send_json(
-                    {
-                        "type": "error",
-                        "request": PLAY,
-                        "code": exc.code,
-                        "message": exc.message,
-                        "field": exc.field,
-                    }
-                )
+                await self.send_json(exc.page_error(PLAY))
                 return
             version = reply.get("version")
             # Not counted as the page's own: a play that seeks is a version no input made.

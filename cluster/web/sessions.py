@@ -96,16 +96,7 @@ class PageCaptures:
                 _timeout=CAPTURE_TIMEOUT_S,
             )
         except HostError as exc:
-            await self.send_json(
-                {
-                    "type": "error",
-                    "request": "capture",
-                    "capture": cid,
-                    "code": exc.code,
-                    "message": exc.message,
-                    "field": exc.field,
-                }
-            )
+            await self.send_json(exc.page_error("capture", capture=cid))
             return
         out = {
             "capture": cid,

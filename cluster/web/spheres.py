@@ -59,8 +59,7 @@ class PageSpheres:
         try:
             reply, _ = await self.link.request(protocol.UPLOAD_SPHERE, png=msg["png_bytes"])
         except HostError as exc:
-            error = {"type": "error", "request": REQUEST, "id": rid, "code": exc.code}
-            await self.send_json({**error, "message": exc.message, "field": exc.field})
+            await self.send_json(exc.page_error(REQUEST, id=rid))
             return
         await self.send_json({"type": REQUEST, "id": rid, "image": reply["image"]})
 

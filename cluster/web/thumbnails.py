@@ -137,13 +137,5 @@ class PageThumbnails:
 
     async def _error(self, name: str | None, exc: HostError) -> None:
         what = f"thumbnail of preset {name!r}" if name else "thumbnails"
-        await self.send_json(
-            {
-                "type": "error",
-                "request": "thumbnail",
-                "preset": name,
-                "code": exc.code,
-                "message": f"{what}: {exc.message}",
-                "field": exc.field,
-            }
-        )
+        message = f"{what}: {exc.message}"
+        await self.send_json(exc.page_error("thumbnail", preset=name, message=message))
