@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -166,8 +167,6 @@ def _orbit(client: Any, args: argparse.Namespace) -> int:
 
 
 def _record(client: Any, args: argparse.Namespace) -> int:
-    import sys
-
     check_movie_path(args.output)
     fps = check_fps(args.fps)
     if args.frames is not None and args.frames < 1:
@@ -196,8 +195,6 @@ def _check_play(args: argparse.Namespace) -> None:
 
 
 def _play(client: Any, args: argparse.Namespace) -> int:
-    import sys
-
     def progress(result: dict[str, Any]) -> None:
         print(format_progress(result), file=sys.stderr, flush=True)
 
