@@ -152,15 +152,6 @@ def preset_style(name: str):
 
 
 @pytest.fixture(scope="module")
-def browser():
-    sync_playwright = need_browser()
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        yield b
-        b.close()
-
-
-@pytest.fixture(scope="module")
 def fake_gateway():
     with LocalService(delay_s=0.01) as host:
         cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)

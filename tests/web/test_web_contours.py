@@ -6,7 +6,7 @@ a volume prepared without curvatures the host refuses it and keeps its style."""
 from __future__ import annotations
 
 import pytest
-from test_web_browser import CHROMIUM, CHROMIUM_ARGS, need_browser, open_page, wait_until
+from test_web_browser import open_page, wait_until
 
 from cluster.service.local import LocalService
 from cluster.web import BackgroundGateway, GatewayConfig
@@ -17,17 +17,14 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
 
 
 @pytest.fixture(scope="module")
-def page():
-    sync_playwright = need_browser()
+def page(browser):
     with LocalService(delay_s=0.01) as host:
         cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
-        with BackgroundGateway(cfg) as gw, sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        with BackgroundGateway(cfg) as gw:
             driver = open_page(browser, gw.url + "&size=64x64")
             driver.wait_frame()
             driver.host = host
             yield driver
-            browser.close()
 
 
 def _thickness(host):

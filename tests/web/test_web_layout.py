@@ -7,7 +7,7 @@ image's box (docs/web.md, "The page")."""
 from __future__ import annotations
 
 import pytest
-from test_web_browser import CHROMIUM, CHROMIUM_ARGS, PageDriver, need_browser, wait_until
+from test_web_browser import PageDriver, wait_until
 
 from cluster.protocol.quality import draft_jpeg_quality
 from cluster.service.local import LocalService
@@ -18,15 +18,6 @@ TOKEN = "layout-test-token"
 WINDOW = {"width": 1440, "height": 900}
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    sync_playwright = need_browser()
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 from PIL import Image
-from test_web_browser import CHROMIUM, CHROMIUM_ARGS, TOKEN, PageDriver, need_browser
+from test_web_browser import TOKEN, PageDriver
 
 from cluster.cli import main as cli
 from cluster.client import Client
@@ -58,15 +58,6 @@ def gateway(offline):
         with BackgroundGateway(cfg) as gw:
             gw.host = host
             yield gw
-
-
-@pytest.fixture(scope="module")
-def browser():
-    sync_playwright = need_browser()
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        yield b
-        b.close()
 
 
 def open_page(browser: Any, url: str) -> tuple[Any, PageDriver]:

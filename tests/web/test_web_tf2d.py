@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_web_browser import CHROMIUM, CHROMIUM_ARGS, need_browser, open_page, wait_until
+from test_web_browser import open_page, wait_until
 
 from cluster.service.local import VOLUME, LocalService
 from cluster.volume import load, prepare
@@ -21,19 +21,16 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
 
 
 @pytest.fixture(scope="module")
-def page():
-    sync_playwright = need_browser()
+def page(browser):
     counts = prepare(load(VOLUME), 2, 16, progress=False).meta.histogram2d
     with LocalService(delay_s=0.01) as host:
         host.service.info["histogram2d"] = compact(counts)  # the hello's, as serve sends it
         cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
-        with BackgroundGateway(cfg) as gw, sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        with BackgroundGateway(cfg) as gw:
             driver = open_page(browser, gw.url + "&size=96x96")
             driver.wait_frame()
             driver.host = host
             yield driver
-            browser.close()
 
 
 def _prims(page) -> list[dict]:

@@ -10,10 +10,7 @@ import json
 
 import pytest
 from test_web_browser import (
-    CHROMIUM,
-    CHROMIUM_ARGS,
     PageDriver,
-    need_browser,
     open_page,
     wait_until,
 )
@@ -26,15 +23,6 @@ TOKEN = "time-test-token"
 STEPS = 12
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    sync_playwright = need_browser()
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        yield b
-        b.close()
 
 
 def _gateway(steps: int):
