@@ -17,10 +17,12 @@ NO_HIT = 1e38
 
 
 class DepthTarget:
-    """A framebuffer with RGBA and depth attachments, kept while its size holds."""
+    """A framebuffer with an RGBA attachment and (``with_depth``) the depth one, kept
+    while its size holds."""
 
-    def __init__(self, ctx: moderngl.Context) -> None:
+    def __init__(self, ctx: moderngl.Context, with_depth: bool = True) -> None:
         self.ctx = ctx
+        self.has_depth = with_depth
         self.fbo: moderngl.Framebuffer | None = None
         self.color: moderngl.Texture | None = None
         self.depth: moderngl.Texture | None = None
@@ -31,8 +33,9 @@ class DepthTarget:
             self.release()
             size = (max(w, self.size[0]), max(h, self.size[1]))
             self.color = self.ctx.texture(size, 4, dtype="f4")
-            self.depth = self.ctx.texture(size, 1, dtype="f4")
-            self.fbo = self.ctx.framebuffer(color_attachments=[self.color, self.depth])
+            self.depth = self.ctx.texture(size, 1, dtype="f4") if self.has_depth else None
+            attachments = [self.color] if self.depth is None else [self.color, self.depth]
+            self.fbo = self.ctx.framebuffer(color_attachments=attachments)
             self.size = size
         return self.fbo
 

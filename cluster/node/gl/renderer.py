@@ -79,9 +79,7 @@ class BrickRenderer(BrickFrames):
         self.palette_mode = palette_mode
         self._released = False
         self._objects: list[Any] = []
-        self._fbo: moderngl.Framebuffer | None = None
-        self._fbo_tex: moderngl.Texture | None = None
-        self._fbo_size = (0, 0)
+        self._target = depth.DepthTarget(self.ctx, with_depth=False)  # frames without
         self._pal_tex: Any = None
         self._pal_rows = 0
         self._ubos: list[moderngl.Buffer] = []
@@ -286,18 +284,6 @@ class BrickRenderer(BrickFrames):
             self._pal_tex.write(data)
         return len(data)
 
-    def _fbo_for(self, w: int, h: int) -> moderngl.Framebuffer:
-        if self._fbo is None or self._fbo_size[0] < w or self._fbo_size[1] < h:
-            if self._fbo is not None:
-                self._fbo.release()
-            if self._fbo_tex is not None:
-                self._fbo_tex.release()
-            size = (max(w, self._fbo_size[0]), max(h, self._fbo_size[1]))
-            self._fbo_tex = self.ctx.texture(size, 4, dtype="f4")
-            self._fbo = self.ctx.framebuffer(color_attachments=[self._fbo_tex])
-            self._fbo_size = size
-        return self._fbo
-
     def render(self, palettes: Palettes, camera: Camera, seed: int = 0) -> SparseImage:
         """The brick's premultiplied RGBA over its screen rectangle, as a SparseImage.
 
@@ -379,7 +365,7 @@ class BrickRenderer(BrickFrames):
         uni_bytes = sum(self._set(name, value) for name, value in uniforms.items())
 
         with_depth = palettes.hit_alpha > 0
-        fbo = self._depth.fbo_for(w, h) if with_depth else self._fbo_for(w, h)
+        fbo = (self._depth if with_depth else self._target).fbo_for(w, h)
         fbo.use()
         fbo.viewport = (0, 0, w, h)
         self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
@@ -419,8 +405,8 @@ class BrickRenderer(BrickFrames):
             return
         self._released = True
         for obj in [
-            self._fbo,
-            getattr(self, "_fbo_tex", None),
+            self._target.fbo,
+            self._target.color,
             self._pal_tex,
             *self._ubos,
             self._spheres.tex,
