@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from cluster.bench.report import Headline
-from cluster.bench.soak import ranks_of
+from cluster.bench.soak import peak_rss, ranks_of
 from cluster.client import Client
 from cluster.service.job import ServiceJob
 
@@ -149,14 +149,6 @@ def run(quick: bool = False, workers: int = 8, timeout: float = 7200.0) -> dict:
     return out
 
 
-def _peak_rss(pid: int) -> int:
-    """VmHWM: the process's peak resident set so far."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) * 1024
-    return 0
-
-
 def launch_unprepared(
     src: Path, cache: Path, workers: int, brick: int, timeout: float, frame: int | None = None
 ) -> dict:
@@ -174,7 +166,7 @@ def launch_unprepared(
                 client.set_view({"size": [frame, frame]}, patch=True)
             client.frame()
         first = time.perf_counter() - t
-        peaks = {rank: _peak_rss(pid) for rank, pid in ranks_of(svc.pid).items()}
+        peaks = {rank: peak_rss(pid) for rank, pid in ranks_of(svc.pid).items()}
     finally:
         if svc.proc.poll() is None:
             svc.stop()

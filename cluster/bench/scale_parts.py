@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from cluster.bench import latency
-from cluster.bench.prep_ooc import _peak_rss, measure
+from cluster.bench.prep_ooc import measure
 from cluster.bench.served import ServiceRun, measure_orbit, orbit_views
-from cluster.bench.soak import ranks_of
+from cluster.bench.soak import peak_rss, ranks_of
 from cluster.client import Client
 from cluster.compositing import assign_bricks
 from cluster.service.launch import fair_threads
@@ -78,7 +78,7 @@ def served(
                 drag = latency._drag(client, image, drag_s, RATE_HZ)
                 drag.pop("latency_s")  # the spread stays; the raw list is long
                 out["drag"] = drag
-        peaks = {rank: _peak_rss(pid) for rank, pid in ranks_of(svc.pid).items()}
+        peaks = {rank: peak_rss(pid) for rank, pid in ranks_of(svc.pid).items()}
     out["worker_peak_rss_bytes"] = [peaks.get(r, 0) for r in range(1, workers + 1)]
     out["host_peak_rss_bytes"] = peaks.get(0, 0)
     out["worker_brick_bytes"] = worker_brick_bytes(path, workers)

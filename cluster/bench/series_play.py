@@ -30,7 +30,7 @@ from typing import Any
 
 from cluster.bench.report import spread
 from cluster.bench.served import ServiceRun
-from cluster.bench.soak import ranks_of
+from cluster.bench.soak import peak_rss, ranks_of
 from cluster.client import Client, ClientTimeout
 from cluster.client.orbit import orbit_eye
 from cluster.protocol import messages as P
@@ -43,14 +43,6 @@ START_TIMEOUT_S = 600.0
 STAGES = ("step_swap", "palette", "render", "compose", "host_gather", "total")
 #: A turn small enough to leave every frame's work as it was.
 JITTER_RAD = 1e-3
-
-
-def peak_rss(pid: int) -> int:
-    """``VmHWM`` of a live process: its peak resident set so far, in bytes."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) * 1024
-    return 0
 
 
 def held(client: Client, seconds: float, rate: float) -> dict[str, Any]:

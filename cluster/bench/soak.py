@@ -67,11 +67,21 @@ def ranks_of(pid: int) -> dict[int, int]:
     return out
 
 
-def rss_bytes(pid: int) -> int:
+def _status_bytes(pid: int, field: str) -> int:
+    """A ``/proc/PID/status`` size (``VmRSS``, ``VmHWM``) in bytes; 0 when absent."""
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
+        if line.startswith(field + ":"):
             return int(line.split()[1]) * 1024
     return 0
+
+
+def rss_bytes(pid: int) -> int:
+    return _status_bytes(pid, "VmRSS")
+
+
+def peak_rss(pid: int) -> int:
+    """``VmHWM`` of a live process: its peak resident set so far, in bytes."""
+    return _status_bytes(pid, "VmHWM")
 
 
 def fd_count(pid: int) -> int:
