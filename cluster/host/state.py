@@ -12,8 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cluster.errors import UserError
-from cluster.style import Style, View, contours, load_style, spheres
-from cluster.style.transfer2d import check_volume
+from cluster.style import Style, View, check_fits_volume, load_style, spheres
 from cluster.volume.series import step_index
 
 
@@ -101,8 +100,7 @@ class State:
                 return load_style(doc, self.meta)
             with spheres.files_refused():  # (a client cannot make the host open a path)
                 style = self.style.patch(doc) if patch else Style.from_dict(doc)
-            check_volume(style, self.meta)  # (2-D transfer functions within its range)
-            contours.check_volume(style, self.meta)  # (curvature contours need curvatures)
+            check_fits_volume(style, self.meta)
             return style
         except UserError as exc:
             raise StateError("style", str(exc)) from None

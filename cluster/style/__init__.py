@@ -29,7 +29,7 @@ from cluster.style.document import (
 )
 from cluster.style.json_docs import merge_patch
 from cluster.style.palettes import Palettes, build_palettes, piecewise
-from cluster.style.presets import check_style_arg, load_style, load_view
+from cluster.style.presets import check_fits_volume, check_style_arg, load_style, load_view
 from cluster.style.view import View, ViewError
 
 __all__ = [
@@ -48,6 +48,7 @@ __all__ = [
     "View",
     "ViewError",
     "build_palettes",
+    "check_fits_volume",
     "check_style_arg",
     "load_style",
     "load_view",

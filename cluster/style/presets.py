@@ -279,9 +279,15 @@ def load_style(arg: str | Path | None, meta: Any) -> Style:
     if text.startswith("preset:"):
         return get(text[len("preset:") :], meta)
     style = Style.from_json(text)
-    check_volume(style, meta)  # (2-D transfer functions within the volume's range)
-    contours.check_volume(style, meta)  # (curvature contours need curvatures)
+    check_fits_volume(style, meta)
     return style
+
+
+def check_fits_volume(style: Style, meta: Any) -> None:
+    """StyleError naming the field where ``style`` asks what ``meta``'s volume lacks: a 2-D
+    primitive outside its range, or contours on a volume prepared without curvatures."""
+    check_volume(style, meta)
+    contours.check_volume(style, meta)
 
 
 def check_style_arg(arg: str | Path | None) -> None:
