@@ -27,7 +27,7 @@ import numpy as np
 
 from cluster import node
 from cluster.compositing import composite_serial, visibility_order
-from cluster.node.levels import LevelRenderer, choose_level
+from cluster.node.levels import choose_level, renderer_for
 from cluster.style.halo import frame_with_halo
 from cluster.style.refinement import Refinement
 from cluster.style.sampling import frame_inputs
@@ -92,11 +92,7 @@ class OfflineRenderer:
         made: list[Any] = []
         try:
             for k in range(meta.workers):
-                b = brick(k)
-                if b.levels:
-                    made.append(LevelRenderer(b, meta, self.backend, self.ctx))
-                else:
-                    made.append(node.create_renderer(b, meta, self.backend, self.ctx))
+                made.append(renderer_for(brick(k), meta, self.backend, self.ctx))
         except Exception:
             for r in made:
                 r.release()

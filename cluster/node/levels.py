@@ -92,6 +92,14 @@ class LevelRenderer:
         self.release()
 
 
+def renderer_for(brick: Any, meta: Any, backend: str, ctx: Any) -> Any:
+    """The renderer of one brick: a :class:`LevelRenderer` when it carries coarser levels,
+    else the backend's brick renderer."""
+    if brick.levels:
+        return LevelRenderer(brick, meta, backend, ctx)
+    return create_renderer(brick, meta, backend, ctx)
+
+
 def choose_level(renderer: Any, quality: Any) -> None:
     """:meth:`LevelRenderer.choose` on ``renderer``, or on each of a brick set's renderers
     (anything else: level 0 only, nothing to choose)."""

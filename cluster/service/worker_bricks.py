@@ -19,7 +19,7 @@ from typing import Any
 from cluster import node
 from cluster.compositing import SparseImage, assign_bricks, composite_serial, visibility_order
 from cluster.errors import UserError
-from cluster.node.levels import LevelRenderer
+from cluster.node.levels import renderer_for
 from cluster.service.steps import StepWindow, slow_steps
 from cluster.volume import is_prepared_series, open_prepared, open_prepared_series
 
@@ -103,7 +103,7 @@ def create_renderers(
     """The brick renderer of one brick, or a :class:`BrickSet` of several (a brick read
     with its levels: a :class:`~cluster.node.levels.LevelRenderer`)."""
     if len(bricks) == 1:
-        return _renderer(next(iter(bricks.values())), meta, backend, None)
+        return renderer_for(next(iter(bricks.values())), meta, backend, None)
     ctx = None
     if backend != "cpu":
         try:
@@ -114,7 +114,7 @@ def create_renderers(
     made: dict[int, Any] = {}
     try:
         for k, brick in bricks.items():
-            made[k] = _renderer(brick, meta, backend, ctx)
+            made[k] = renderer_for(brick, meta, backend, ctx)
     except BaseException:
         for r in made.values():
             r.release()
@@ -125,9 +125,3 @@ def create_renderers(
         ctx.release()  # "auto" chose the CPU renderer: the context is not used
         ctx = None
     return BrickSet(made, subtree, ctx)
-
-
-def _renderer(brick: Any, meta: Any, backend: str, ctx: Any) -> Any:
-    if brick.levels:
-        return LevelRenderer(brick, meta, backend, ctx)
-    return node.create_renderer(brick, meta, backend, ctx)
