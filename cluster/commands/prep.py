@@ -130,10 +130,13 @@ def run(args: argparse.Namespace) -> int:
     args.split_for, args.workers = args.workers, brick_count(args.workers, args.bricks)
     if args.workers > args.split_for:
         refuse_series(args)
-    if args.curvature and (under_mpiexec() or open_series(args.input, args.dataset, args.level)):
-        raise UserError("--curvature prepares a 3-D volume in one process (no mpiexec, no series)")
-    if args.levels and (under_mpiexec() or open_series(args.input, args.dataset, args.level)):
-        raise UserError("--levels prepares a 3-D volume in one process (no mpiexec, no series)")
+    one_process = [
+        opt for opt, on in (("--curvature", args.curvature), ("--levels", args.levels)) if on
+    ]
+    if one_process and (under_mpiexec() or open_series(args.input, args.dataset, args.level)):
+        raise UserError(
+            f"{one_process[0]} prepares a 3-D volume in one process (no mpiexec, no series)"
+        )
     if under_mpiexec():
         # deferred: cluster.service.mpi_prep imports mpi4py, which initialises
         # MPI; only a prep started under mpiexec may do that.
