@@ -110,25 +110,28 @@ def contour(ctab, k, andv, kv, px, py, pz):
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _corner_sil(curv, ctab, idx, v, st, sf, op):
+    """:func:`_curve` of one texel (``idx``, packed voxel ``v``; 0 without a normal).
+
+    Without a branch: most texels of a curved or noisy surface have one
+    principal curvature large enough to pass any test that skips the others,
+    and the branches' mispredictions cost more than the arithmetic they skip
+    (docs/performance.md, "Curvature contours").
+    """
+    one, two, z32 = np.float32(1.0), np.float32(2.0), np.float32(0.0)
     d = (v >> 8) & 255
-    if d >= 240:
-        return np.float32(0.0)
-    ndv = ld_f32(ctab, CT_NDV + d)
-    andv = abs(ndv)
-    # |kv| <= max(|k1|, |k2|), packed in the voxel's top byte: beyond the widest
-    # fade that allows, nothing to draw (and the curvature texel is not read)
-    tf = min(sf * ld_f32(ctab, CT_DEC + (v >> 24)), np.float32(1.0))
-    if andv * andv >= tf * (np.float32(2.0) - tf):
-        return np.float32(0.0)
-    b1, b2 = ld_u8(curv, 3 * idx), ld_u8(curv, 3 * idx + 1)
-    k1 = ld_f32(ctab, CT_DEC + b1)
-    k2 = ld_f32(ctab, CT_DEC + b2)
-    kv = k1
-    if b1 != b2:
-        ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
-        ratio = ev * ev * ld_f32(ctab, CT_INV + d)
-        kv = k2 + (k1 - k2) * min(max(ratio, np.float32(0.0)), np.float32(1.0))
-    return _curve(andv, abs(kv), st, sf, op)
+    andv = abs(ld_f32(ctab, CT_NDV + d))
+    k1 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx))
+    k2 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx + 1))
+    ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
+    ratio = min(max(ev * ev * ld_f32(ctab, CT_INV + d), z32), one)
+    akv = abs(k2 + (k1 - k2) * ratio)
+    tau = min(st * akv, one)
+    tf = min(sf * akv, one)
+    w = np.sqrt(tau * (two - tau))
+    wf = np.sqrt(tf * (two - tf))
+    fade = op * min(max((wf - andv) / max(wf - w, np.float32(1e-20)), z32), one)
+    line = op if andv <= w else fade
+    return line if d < 240 else z32
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -203,18 +206,12 @@ def blended_kv(
     return np.float32(0.0)
 
 
-def curvature_texels(brick: Any, vox: np.ndarray) -> np.ndarray | None:
-    """The brick's curvature texels, C-contiguous (None: prepared without them); the
-    packed voxels ``vox`` get each texel's ``max(|k1|, |k2|)`` byte in their top byte
-    (which nothing else reads), so a corner far from any line is passed over
-    without reading its curvature texel."""
+def curvature_texels(brick: Any) -> np.ndarray | None:
+    """The brick's curvature texels, C-contiguous (None: prepared without them)."""
     curv = getattr(brick, "curvature", None)
     if curv is None:
         return None
-    curv = np.ascontiguousarray(curv, np.uint8)
-    dev = np.abs(curv[..., :2].astype(np.int16) - 128).max(axis=-1)
-    vox |= (128 + dev).astype(np.uint32) << np.uint32(24)
-    return curv
+    return np.ascontiguousarray(curv, np.uint8)
 
 
 def contour_inputs(palettes: Any, curv: np.ndarray | None, ipar: np.ndarray) -> np.ndarray | None:

@@ -120,7 +120,7 @@ class CpuBrickRenderer(BrickFrames):
         self._released = False
         self._setup_frames(brick, meta, block)
         self._vox = self._pack(brick)
-        self._curv = curvature_texels(brick, self._vox)
+        self._curv = curvature_texels(brick)
         self._dist = np.zeros(self.block_min.shape, np.uint8)
         self._boxes = np.zeros((0, 6), np.float64)
         nz, ny, nx = self._vox.shape
