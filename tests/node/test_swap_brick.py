@@ -64,6 +64,8 @@ def test_a_brick_of_another_geometry_is_refused(series):
     renderer = node.create_renderer(series.brick(0, 0), series.meta, "cpu")
     try:
         other = series.brick(1, 0)
+        packed = []
+        renderer._pack = lambda brick: packed.append(brick)  # the check comes first
         with pytest.raises(ValueError, match="differs in geometry"):
             renderer.swap_brick(other)
         moved = dataclasses.replace(
@@ -71,6 +73,7 @@ def test_a_brick_of_another_geometry_is_refused(series):
         )
         with pytest.raises(ValueError, match="differs in geometry"):
             renderer.swap_brick(moved)
+        assert packed == []
         renderer.release()
         with pytest.raises(RuntimeError, match="after release"):
             renderer.swap_brick(series.brick(0, 1))

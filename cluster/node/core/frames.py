@@ -243,18 +243,18 @@ class BrickFrames:
         """
         if self._released:
             raise RuntimeError(f"{type(self).__name__}.swap_brick() after release()")
-        step = brick if isinstance(brick, PreparedStep) else self.prepare_step(brick)
-        brick = step.brick
-        bounds = BrickBounds.of(brick, self._meta)
-        same = tuple(brick.scalar.shape) == self._shape and all(
+        new = brick.brick if isinstance(brick, PreparedStep) else brick
+        bounds = BrickBounds.of(new, self._meta)
+        same = tuple(new.scalar.shape) == self._shape and all(
             np.array_equal(getattr(bounds, k), getattr(self.bounds, k))
             for k in ("origin", "step", "own_lo", "own_hi")
         )
         if not same:
-            raise ValueError(f"brick {brick.index} differs in geometry from the held brick")
-        self._setup_frames(brick, self._meta, self.block, step.blocks)
+            raise ValueError(f"brick {new.index} differs in geometry from the held brick")
+        step = brick if isinstance(brick, PreparedStep) else self.prepare_step(new)
+        self._setup_frames(step.brick, self._meta, self.block, step.blocks)
         self._occupancy = None
-        self._swap_voxels(brick, step.packed)
+        self._swap_voxels(step.brick, step.packed)
 
     def _pack(self, brick: Brick) -> Any:
         raise NotImplementedError
