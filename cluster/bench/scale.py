@@ -34,7 +34,7 @@ from typing import Any
 
 from cluster.bench import prep_ooc
 from cluster.bench.report import Headline, pyplot, save_figure
-from cluster.bench.scale_parts import describe, prep_footprint, prep_native, served
+from cluster.bench.scale_parts import describe, prep_footprint, prep_native, read_meta, served
 from cluster.volume import resolve
 from cluster.volume.bricksize import DEFAULT_MEMORY, brick_size, requested
 
@@ -93,9 +93,10 @@ def run(quick: bool = False) -> dict:
             path = resolve(c["volume"], workers, spec, progress=False)
             prep_s = time.perf_counter() - t
             drag_s = c["drag_s"] if workers == 2 else None
-            result = served(path, workers, image, frames, drag_s)
+            meta = read_meta(path)
+            result = served(path, workers, image, frames, drag_s, meta=meta)
             configs.append(
-                {"brick": label, "prep_s": prep_s, **describe(path), **result, "P": workers}
+                {"brick": label, "prep_s": prep_s, **describe(path, meta), **result, "P": workers}
             )
     with tempfile.TemporaryDirectory(prefix="npr-bench-scale-") as tmp:
         d = Path(tmp)
@@ -106,8 +107,9 @@ def run(quick: bool = False) -> dict:
         big["write_s"] = time.perf_counter() - t
         big["prep"] = prep_native(d / "big.h5", d / "big-native.h5", workers, 7200.0)
         (d / "big.h5").unlink()
-        big.update(describe(d / "big-native.h5"))
-        big.update(served(d / "big-native.h5", workers, image, c["big_frames"]))
+        meta = read_meta(d / "big-native.h5")
+        big.update(describe(d / "big-native.h5", meta))
+        big.update(served(d / "big-native.h5", workers, image, c["big_frames"], meta=meta))
         footprint = prep_footprint(c["footprint_n"], 2, d)
     return {
         "volume": c["volume"],

@@ -27,24 +27,27 @@ from cluster.compositing import assign_bricks
 from cluster.service.launch import fair_threads
 from cluster.volume import open_prepared
 from cluster.volume.bricksize import BYTES_PER_TEXEL, texels_zyx
+from cluster.volume.types import VolumeMeta
 
 STYLE = latency.STYLE
 RATE_HZ = latency.RATE_HZ
 
 
-def worker_brick_bytes(path: str | Path, workers: int) -> list[int]:
-    """Per worker (rank 1..P in order): the bytes its bricks take in memory."""
+def read_meta(path: str | Path) -> VolumeMeta:
+    """The prepared file's metadata (the file opened once, for all that follows)."""
     with open_prepared(path) as pf:
-        meta = pf.meta
+        return pf.meta
+
+
+def worker_brick_bytes(meta: VolumeMeta, workers: int) -> list[int]:
+    """Per worker (rank 1..P in order): the bytes its bricks take in memory."""
     per_brick = [int(np.prod(texels_zyx(meta, b))) * BYTES_PER_TEXEL for b in meta.bricks]
     owned = assign_bricks(meta.tree, workers).bricks
     return [sum(per_brick[i] for i in mine) for mine in owned]
 
 
-def describe(path: str | Path) -> dict[str, Any]:
+def describe(path: str | Path, meta: VolumeMeta) -> dict[str, Any]:
     """The prepared file's shape, brick count and largest brick (texels, x y z)."""
-    with open_prepared(path) as pf:
-        meta = pf.meta
     texels = [texels_zyx(meta, b) for b in meta.bricks]
     big = max(texels, key=lambda t: int(np.prod(t)))
     return {
@@ -62,8 +65,12 @@ def served(
     frames: int,
     drag_s: float | None = None,
     timeout_s: float = 1800.0,
+    meta: VolumeMeta | None = None,
 ) -> dict[str, Any]:
-    """One configuration: still frame times over an orbit, the drag, workers' peak RSS."""
+    """One configuration: still frame times over an orbit, the drag, workers' peak RSS.
+
+    ``meta``: the file's (:func:`read_meta`) when the caller has it.
+    """
     t0 = time.perf_counter()
     out: dict[str, Any] = {"workers": workers, "threads_per_rank": fair_threads(workers)}
     with ServiceRun(path, workers, fair_threads(workers), deadline_s=timeout_s) as svc:
@@ -81,7 +88,8 @@ def served(
         peaks = {rank: peak_rss(pid) for rank, pid in ranks_of(svc.pid).items()}
     out["worker_peak_rss_bytes"] = [peaks.get(r, 0) for r in range(1, workers + 1)]
     out["host_peak_rss_bytes"] = peaks.get(0, 0)
-    out["worker_brick_bytes"] = worker_brick_bytes(path, workers)
+    meta = meta if meta is not None else read_meta(path)
+    out["worker_brick_bytes"] = worker_brick_bytes(meta, workers)
     return out
 
 
