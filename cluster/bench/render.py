@@ -281,8 +281,7 @@ def run(quick: bool = False, frames: int = 10, size: int = 512) -> dict:
         timed = _time_in_turn(jobs, views, meta, peers)
         if "cpu_threads" in results:
             results["styles"] = _time_features(stack, brick, meta, views)
-            cpu = stack.enter_context(CpuBrickRenderer(brick, meta))
-            results["halo_ms"] = halo_ms(cpu, styles["one"], views, meta)
+            results["halo_ms"] = halo_ms(jobs["cpu_1set"][0], styles["one"], views, meta)
     if "vtk_fixed" in timed:
         results["vtk"]["fixed"] = timed.pop("vtk_fixed")
     results.update(timed)

@@ -138,6 +138,7 @@ def test_quick_run_records_frames_of_every_configuration(tmp_path):
         assert rec["min_s"] == min(rec["frame_s"]) and rec["max_s"] == max(rec["frame_s"])
         assert rec["min_s"] <= rec["median_s"] <= rec["max_s"]
     assert render_report.plot(results, tmp_path)[0].stat().st_size > 1000
+    assert results["halo_ms"] > 0  # on one of the CPU renderers already timed
     # Every style feature timed beside the base frame, in the same turns.
     styles = results["styles"]
     assert set(styles) == {"classification", *render_styles.FEATURES}
