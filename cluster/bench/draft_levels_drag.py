@@ -65,7 +65,7 @@ def _drag(path: Path, workers: int, image: int, seconds: float, options: tuple[s
         ServiceRun(path, workers, fair_threads(workers), options=options) as svc,
         Client(str(svc.address), timeout=600) as client,
     ):
-        drag = latency._drag(client, image, seconds, latency.RATE_HZ)
+        drag = latency.measure_drag(client, image, seconds, latency.RATE_HZ)
     out = {k: drag[k] for k in KEEP}
     out["loadavg_1min"] = [load_before, os.getloadavg()[0]]
     return out

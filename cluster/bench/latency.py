@@ -75,7 +75,7 @@ def _still_frame(client: Any, image: int, frames: int) -> dict[str, Any]:
     return {"frame_s": one["frame_s"], "stages": one["stages"]}
 
 
-def _drag(client: Any, image: int, seconds: float, rate: float) -> dict[str, Any]:
+def measure_drag(client: Any, image: int, seconds: float, rate: float) -> dict[str, Any]:
     """The 30 Hz drag while subscribed; latencies, fps, times to the still after it."""
     base = client.set_view(_view(image))
     v0, start_view = base["version"], base["view"]
@@ -209,7 +209,7 @@ def run(
                     "interactive_fps": fps,
                     "still_frame_s": still["frame_s"],
                     "still_stages": still["stages"],
-                    "drag": _drag(client, size, seconds, rate),
+                    "drag": measure_drag(client, size, seconds, rate),
                 }
             if mode == "interactive":
                 burst = _burst(client, sizes[0], updates)

@@ -82,7 +82,7 @@ def served(
             out["cpu_s_per_frame"] = orbit.get("cpu_s_per_frame")
             out["loadavg_1min"] = orbit["loadavg_1min"]
             if drag_s:
-                drag = latency._drag(client, image, drag_s, RATE_HZ)
+                drag = latency.measure_drag(client, image, drag_s, RATE_HZ)
                 drag.pop("latency_s")  # the spread stays; the raw list is long
                 out["drag"] = drag
         peaks = {rank: peak_rss(pid) for rank, pid in ranks_of(svc.pid).items()}
