@@ -25,6 +25,7 @@ import json
 import math
 import os
 import time
+from contextlib import ExitStack
 from typing import Any
 
 from cluster import node
@@ -65,41 +66,40 @@ def run(
     path = resolve(f"builtin:phantom@{size}", 1, requested(brick_size("native", memory)),
                    progress=False)  # fmt: skip
     volume = load(f"builtin:phantom@{size}")
-    off = OfflineRenderer(path, backend="cpu")
-    level0 = list(off.renderers)
-    coarse = {}
-    t = time.perf_counter()
-    for k in levels:
-        meta_k, brick_k = coarse_level(volume, off.meta, k, sigma)
-        coarse[k] = node.create_renderer(brick_k, meta_k, "cpu")
-    build_s = time.perf_counter() - t
-    del volume
-    style = presets.get(PRESET, off.meta)
     rows: dict[str, dict[str, Any]] = {}
-    for view_doc in orbit_views(views, image):
-        view = View.from_dict(view_doc)
-        off.renderers = level0
-        still_img, pal = off.render(style, view)
-        still = to_rgb8(still_img, pal.background)
-        for ratio, spacing in DRAFTS:
-            quality = Quality("draft", ratio=ratio, spacing=spacing, seed=1)
-            finest = int(math.log2(spacing / ratio))
-            for k in (0, *[k for k in levels if k <= finest]):
-                off.renderers = level0 if k == 0 else [coarse[k]]
-                t = time.perf_counter()
-                draft, _ = off.render_pass(style, view, quality)
-                dt = time.perf_counter() - t
-                err = error(upscale(to_rgb8(draft, pal.background), (image, image)), still)
-                row = rows.setdefault(
-                    f"{ratio:g}/{spacing:g}/L{k}", {"s": [], "rmse": [], "p99": []}
-                )
-                row["s"].append(dt)
-                row["rmse"].append(err["rmse"])
-                row["p99"].append(err["p99"])
-    off.renderers = level0
-    off.release()
-    for r in coarse.values():
-        r.release()
+    with ExitStack() as stack:  # every renderer released, on every path
+        off = stack.enter_context(OfflineRenderer(path, backend="cpu"))
+        level0 = list(off.renderers)
+        # (unwound in reverse: level 0's renderers handed back before off releases them)
+        stack.callback(setattr, off, "renderers", level0)
+        coarse = {}
+        t = time.perf_counter()
+        for k in levels:
+            meta_k, brick_k = coarse_level(volume, off.meta, k, sigma)
+            coarse[k] = stack.enter_context(node.create_renderer(brick_k, meta_k, "cpu"))
+        build_s = time.perf_counter() - t
+        del volume
+        style = presets.get(PRESET, off.meta)
+        for view_doc in orbit_views(views, image):
+            view = View.from_dict(view_doc)
+            off.renderers = level0
+            still_img, pal = off.render(style, view)
+            still = to_rgb8(still_img, pal.background)
+            for ratio, spacing in DRAFTS:
+                quality = Quality("draft", ratio=ratio, spacing=spacing, seed=1)
+                finest = int(math.log2(spacing / ratio))
+                for k in (0, *[k for k in levels if k <= finest]):
+                    off.renderers = level0 if k == 0 else [coarse[k]]
+                    t = time.perf_counter()
+                    draft, _ = off.render_pass(style, view, quality)
+                    dt = time.perf_counter() - t
+                    err = error(upscale(to_rgb8(draft, pal.background), (image, image)), still)
+                    row = rows.setdefault(
+                        f"{ratio:g}/{spacing:g}/L{k}", {"s": [], "rmse": [], "p99": []}
+                    )
+                    row["s"].append(dt)
+                    row["rmse"].append(err["rmse"])
+                    row["p99"].append(err["p99"])
     return {
         "size": size,
         "image": image,
