@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 
 from .h5files import HeldWrites, Padded
 from .joint import DATASET as JOINT_DATASET
-from .joint import JOINT_BINS, of_brick
+from .joint import counted, zero_counts
 from .types import FORMAT_NAME, FORMAT_VERSION, Brick, Prepared, VolumeMeta
 
 COMPRESSION = "lzf"
@@ -129,14 +129,13 @@ def write_bricks(path: str | Path, meta: VolumeMeta, bricks: Iterable[Brick]) ->
         _write_meta(fh, meta)
         target.check()
         count = 0
-        joint = np.zeros((JOINT_BINS, JOINT_BINS), dtype=np.int64)
-        for brick in bricks:
+        joint = zero_counts()
+        for brick in counted(bricks, joint):
             if len(brick.levels) != meta.pyramid:
                 raise RuntimeError(
                     f"brick {brick.index}: {len(brick.levels)} levels, meta asks {meta.pyramid}"
                 )
             _write_brick(fh, brick)
-            joint += of_brick(brick)
             del brick  # before the next one is computed
             target.check()
             count += 1

@@ -17,7 +17,7 @@ by brick on open (:func:`joint_histogram`).
 from __future__ import annotations
 
 import base64
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any, Protocol
 
 import numpy as np
@@ -62,6 +62,23 @@ def of_brick(brick: Brick) -> np.ndarray:
     return brick_joint(brick.scalar, brick.magnitude)
 
 
+def zero_counts() -> np.ndarray:
+    """(256, 256) int64 zeros, to sum bricks' counts into (:func:`counted`)."""
+    return np.zeros((JOINT_BINS, JOINT_BINS), dtype=np.int64)
+
+
+def counted(bricks: Iterable[Brick], total: np.ndarray) -> Iterator[Brick]:
+    """``bricks`` passed through, each one's :func:`of_brick` added to ``total`` as it passes.
+
+    The sum a writer stores as ``meta/histogram2d``. No brick is held here while
+    the next one is computed, so a writer's ``del brick`` frees it.
+    """
+    for brick in bricks:
+        total += of_brick(brick)
+        yield brick
+        del brick
+
+
 def joint_histogram(source: _Bricks, tick: Callable[[int, int], None] | None = None) -> np.ndarray:
     """The volume's (256, 256) counts: the file's, else summed over its bricks (read in turn).
 
@@ -70,7 +87,7 @@ def joint_histogram(source: _Bricks, tick: Callable[[int, int], None] | None = N
     meta = source.meta
     if meta.histogram2d is not None:
         return meta.histogram2d
-    total = np.zeros((JOINT_BINS, JOINT_BINS), dtype=np.int64)
+    total = zero_counts()
     for i in range(meta.workers):
         total += of_brick(source.brick(i))
         if tick is not None:

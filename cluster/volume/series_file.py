@@ -32,7 +32,7 @@ from .fileformat import (
     held_hdf5,
 )
 from .joint import DATASET as JOINT_DATASET
-from .joint import JOINT_BINS, of_brick
+from .joint import counted, zero_counts
 from .series import step_index
 from .types import Brick, VolumeMeta
 
@@ -127,17 +127,16 @@ def write_series(
         ranges = series.create_dataset("value_range", (count, 2), np.float64)
         target.check()
         done = 0
-        joint = np.zeros((JOINT_BINS, JOINT_BINS), dtype=np.int64)  # over every step
+        joint = zero_counts()  # over every step
         for t, step in enumerate(steps):
             if t >= count:
                 raise RuntimeError(f"more steps than the {count} times given")
             ranges[t] = step.value_range
             written = 0
-            for brick in step.bricks:
+            for brick in counted(step.bricks, joint):
                 if t == 0:
                     _create(fh, brick, count, layout)
                 _put(fh, t, brick)
-                joint += of_brick(brick)
                 del brick  # before the next one is computed
                 target.check()
                 written += 1

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
+import weakref
 
 import h5py
 import numpy as np
@@ -20,7 +22,15 @@ from cluster.volume import (
     prepare_series,
 )
 from cluster.volume.bricksize import DEFAULT_MEMORY, brick_size
-from cluster.volume.joint import brick_joint, compact, decode, joint_histogram
+from cluster.volume.joint import (
+    brick_joint,
+    compact,
+    counted,
+    decode,
+    joint_histogram,
+    of_brick,
+    zero_counts,
+)
 from cluster.volume.readers import load
 from testkit.volumes import volume
 
@@ -49,6 +59,30 @@ def test_every_voxel_counts_once_whatever_the_split(files):
         want = np.zeros((256, 256), np.int64)
         np.add.at(want, (brick.scalar[1:-1, 1:-1, 1:-1], brick.magnitude[1:-1, 1:-1, 1:-1]), 1)
         assert np.array_equal(h1, want)
+
+
+def test_counted_sums_the_bricks_it_passes_and_holds_none_while_the_next_is_made(files):
+    with open_prepared(files[3]) as pf:
+        bricks = [pf.brick(i) for i in range(3)]
+    want = sum(of_brick(b) for b in bricks)
+    freed = []
+
+    def made():  # each brick a fresh copy; the previous one must be gone by the next
+        last = None
+        for b in bricks:
+            freed.append(last is None or last() is None)
+            fresh = dataclasses.replace(b, scalar=b.scalar.copy())
+            last = weakref.ref(fresh)
+            yield fresh
+            del fresh
+
+    total = zero_counts()
+    passed = []
+    for brick in counted(made(), total):
+        passed.append(brick.index)
+        del brick
+    assert passed == [0, 1, 2] and freed == [True, True, True]
+    assert np.array_equal(total, want) and total.sum() == 14 * 17 * 19
 
 
 def test_a_file_without_it_is_counted_from_its_bricks(files, tmp_path, capsys):
