@@ -20,8 +20,8 @@ from collections.abc import Callable
 from typing import Any
 
 from cluster.client.client import Client, ClientError, ClientTimeout
-from cluster.protocol.errors import E_BAD_VALUE
-from cluster.protocol.playback import MAX_RATE, MODES, REALTIME
+from cluster.protocol.errors import E_BAD_VALUE, ProtocolError
+from cluster.protocol.playback import MAX_RATE, MODES, REALTIME, play_rate
 
 #: Seconds between progress reports (the host's ``stats``).
 PROGRESS_S = 1.0
@@ -75,9 +75,13 @@ def series_range(
 
 
 def check_rate(rate: float) -> float:
-    """A playback rate the host takes: (0, MAX_RATE] steps per second; ValueError."""
-    if not (math.isfinite(rate) and 0 < rate <= MAX_RATE):
-        raise ValueError(f"--rate must be in (0, {MAX_RATE:g}] steps per second, got {rate:g}")
+    """A playback rate the host takes (the protocol's ``play_rate``); ValueError naming --rate."""
+    try:
+        play_rate(rate)
+    except ProtocolError:
+        raise ValueError(
+            f"--rate must be in (0, {MAX_RATE:g}] steps per second, got {rate:g}"
+        ) from None
     return rate
 
 

@@ -30,7 +30,8 @@ def _bool(header: dict[str, Any], name: str) -> bool | None:
     return value
 
 
-def _rate(value: Any) -> float | None:
+def play_rate(value: Any) -> float | None:
+    """A ``play`` request's ``rate``: steps per second in (0, MAX_RATE], None when absent."""
     if value is None:
         return None
     ok = isinstance(value, int | float) and not isinstance(value, bool)
@@ -72,7 +73,7 @@ def play_request(header: dict[str, Any]) -> dict[str, Any]:
         )
     return {
         "playing": playing,
-        "rate": _rate(header.get("rate")),
+        "rate": play_rate(header.get("rate")),
         "mode": mode,
         "loop": _bool(header, "loop"),
         "steps": _steps(header.get("steps")),

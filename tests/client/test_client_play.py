@@ -15,7 +15,8 @@ import pytest
 
 from cluster.cli import main
 from cluster.client import Client, ClientError
-from cluster.client.play import Watch, format_summary, parse_steps, runs, runs_text
+from cluster.client.play import Watch, check_rate, format_summary, parse_steps, runs, runs_text
+from cluster.protocol.playback import MAX_RATE
 from cluster.service.local import LocalService
 from testkit import wait_until
 
@@ -190,6 +191,13 @@ def test_client_play_on_a_3d_volume_is_one_line_exit_2(capsys):
 
 
 # ------------------------------------------------------------ pure parts
+
+
+def test_check_rate_is_the_protocols_in_the_clis_words():
+    assert check_rate(30.0) == 30.0 and check_rate(MAX_RATE) == MAX_RATE
+    for bad in (0.0, -2.0, MAX_RATE + 1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match=r"^--rate must be in \(0, 240\] steps per second"):
+            check_rate(bad)
 
 
 def test_parse_steps():
