@@ -4,6 +4,7 @@ kernels compile from changed (no kernel is compiled here)."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +12,7 @@ from pathlib import Path
 import pytest
 from numba.core import config
 
+import cluster
 from cluster.node.cpu import cache_guard
 
 STALE = ("kernels.render_rect-151.py311.nbi", "kernels.render_rect-151.py311.1.nbc")
@@ -38,6 +40,27 @@ def test_sources_follow_the_inlined_and_imported_modules():
     assert {"cluster.style.opacity", "cluster.style.palettes", "cluster.style.spheres"} <= names
     # the renderer's Python side is not compiled
     assert "cluster.node.cpu.renderer" not in names
+
+
+def test_an_edit_of_a_module_the_kernels_compile_from_changes_the_digest(tmp_path, monkeypatch):
+    here = cache_guard.digest(cache_guard.sources())
+    copy = tmp_path / "cluster"
+    shutil.copytree(
+        Path(cluster.__file__).parent, copy, ignore=shutil.ignore_patterns("__pycache__")
+    )
+    monkeypatch.setattr(cache_guard, "_TOP", tmp_path)
+
+    def edited(name: str) -> str:
+        path = copy / name
+        path.write_text(path.read_text() + "\n# edited\n")
+        return cache_guard.digest(cache_guard.sources())
+
+    assert cache_guard.digest(cache_guard.sources()) == here
+    assert edited("node/cpu/renderer.py") == here  # not compiled
+    seen = {here}
+    for name in ("node/cpu/contours.py", "style/opacity.py", "style/palettes.py"):
+        seen.add(edited(name))
+    assert len(seen) == 4
 
 
 def test_imported_modules_reads_submodules_and_packages():
