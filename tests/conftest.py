@@ -19,8 +19,9 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     """Compile the CPU backend's kernel once, before any test starts a service.
 
     numba caches the compiled kernel beside its module; on a fresh checkout
-    every MPI worker would otherwise compile it at the same time (about 12 s
-    of CPU each), all inside their ready timeout.
+    the first MPI worker of a test would otherwise compile it (about a minute
+    of one core) while the others wait on its lock, all inside their ready
+    timeout.
     """
     from cluster.node.cpu import warm_up
 

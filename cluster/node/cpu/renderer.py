@@ -18,9 +18,12 @@ its cores, so each rank should get its share.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import os
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numba
@@ -36,7 +39,7 @@ from cluster.node.core.frames import (
     clip_planes,
     frame_stats,
 )
-from cluster.node.cpu import kernels
+from cluster.node.cpu import cache_guard, kernels
 from cluster.node.cpu import layout as L
 from cluster.node.cpu.contours import contour_inputs, curvature_texels
 from cluster.node.cpu.tables import pack_tables, super_boxes, tf2d_offset
@@ -60,10 +63,35 @@ def default_threads() -> int:
 
 
 _warm = False
+LOCK_NAME = "compile.lock"
+
+
+@contextlib.contextmanager
+def compile_lock() -> Iterator[None]:
+    """Held by one process of a machine at a time, beside numba's cache files.
+
+    The workers of a fresh node all start cold: without it each compiles the
+    kernels at once (about a minute of one core each, P of them sharing the
+    cores); with it the first compiles and the others, asleep in ``flock``,
+    then load its cache. Where the lock file cannot be made (a read-only
+    install), nothing is held.
+    """
+    try:
+        f = open(cache_guard.cache_folder() / LOCK_NAME, "a")  # noqa: SIM115 - held below
+    except OSError:
+        yield
+        return
+    with f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def warm_up() -> None:
-    """Load (the first time on a machine: compile, ~15 s) the kernels with an empty frame.
+    """Load (the first time on a machine: compile, about a minute) the kernels with an
+    empty frame, one process of the machine at a time (:func:`compile_lock`).
 
     Renderers call this when built, so the compile never lands inside a
     timed or watched frame.
@@ -71,6 +99,12 @@ def warm_up() -> None:
     global _warm
     if _warm:
         return
+    with compile_lock():
+        _load_kernels()
+    _warm = True
+
+
+def _load_kernels() -> None:
     kernels.render_rect(
         np.zeros((0, 0, 4), np.float32),
         np.zeros((0, len(COUNT_NAMES)), np.int64),
@@ -92,7 +126,6 @@ def warm_up() -> None:
         np.ones(L.N_GEO, np.float64),
         np.zeros(L.N_IPAR, np.int64),
     )
-    _warm = True
 
 
 class CpuBrickRenderer(BrickFrames):
