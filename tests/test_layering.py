@@ -28,10 +28,12 @@ MODULES = sorted(PKG.rglob("*.py"))
 OWNERS = {
     "moderngl": ("node/gl/",),
     "glcontext": ("node/gl/",),
-    # node/backend.py only probes whether numba imports; the reference's kernels are numba
+    # node/backend.py only probes whether numba imports; the reference's kernels are numba;
+    # numba_cache.py finds numba's cache folder of a kernel module
     "numba": (
         "node/cpu/",
         "node/backend.py",
+        "numba_cache.py",
         "reference/exact_kernel.py",
         "reference/continuous_kernel.py",
     ),

@@ -27,7 +27,12 @@ import math
 import numba
 import numpy as np
 
+from cluster import numba_cache
 from cluster.style.opacity import correct_opacity
+
+# numba checks a cached kernel against this file only: drop this module's cache
+# when a module it compiles from (correct_opacity) changed, before any kernel runs.
+numba_cache.drop_stale(__name__)
 
 _corr = numba.njit(inline="always")(correct_opacity)
 #: Below exp(-700) (1e-304) a highlight is 0: no denormals (they cost ~50x on x86).

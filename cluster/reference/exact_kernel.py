@@ -15,7 +15,12 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from cluster import numba_cache
 from cluster.style.opacity import correct_opacity
+
+# numba checks a cached kernel against this file only: drop this module's cache
+# when a module it compiles from (correct_opacity) changed, before any kernel runs.
+numba_cache.drop_stale(__name__)
 
 # Unit slots per set in ``chan`` / ``const``: tf r, g, b; tone r, g, b; sil;
 # spec r, g, b; g1; g2 (the TF alpha has its own array).
