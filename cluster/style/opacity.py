@@ -11,10 +11,9 @@ this same function (``numba.njit(inline="always")(correct_opacity)``) and call
 it on floats; the GL shader's ``corr`` (``cluster/node/gl/glsl/raycast.frag.glsl``)
 is its GLSL twin. Pure numpy, so it stays importable without numba.
 
-The kernels that compile it in are cached by numba on their own files: after
-editing this function, touch ``cluster/node/cpu/ray.py``, ``kernels.py`` beside
-it and ``cluster/reference/exact_kernel.py`` (or clear their ``__pycache__``)
-so they are compiled again.
+The kernels that compile it in are cached by numba on their own files; an
+edit of this file drops their caches when they are next imported
+(:mod:`cluster.numba_cache`), so they are compiled again.
 """
 
 from __future__ import annotations
