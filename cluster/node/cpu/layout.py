@@ -41,6 +41,10 @@ N_IPAR = 20
 #: curvature texels (0: none drawn this frame) and of the frame's contour table.
 I_CURV, I_CTAB = N_IPAR, N_IPAR + 1
 N_IPAR += 2
+#: 1 where the texels cover the owned box with a texel to spare inside (every brick
+#: the prep writes): a sample there reads its 8 neighbours without clamping.
+I_UNCLAMPED = N_IPAR
+N_IPAR += 1
 #: Magnitude rows of the 2-D table per (set, index).
 TF2D_ROWS = MAG_ENTRIES
 #: Palette columns per set and index (``pal``), one 64-byte line per (set, index), in

@@ -52,6 +52,7 @@ from cluster.node.cpu.layout import (
     I_PERSP,
     I_SHIFT,
     I_TF2D,
+    I_UNCLAMPED,
     POS_COLS,
     S_AXIS,
     S_POS,
@@ -157,9 +158,8 @@ def _march(
     iz = 1.0 / dz if mz else 0.0
     lox, loy, loz = geo[G_OWN_LO], geo[G_OWN_LO + 1], geo[G_OWN_LO + 2]
     hix, hiy, hiz = geo[G_OWN_HI], geo[G_OWN_HI + 1], geo[G_OWN_HI + 2]
-    # Far more than a sample position's rounding, per axis: a ray nearly
-    # parallel to a face moves so little per plane that its computed positions
-    # cross the face long before (or after) the exact crossing.
+    # Far more than a sample position's rounding, per axis: a ray nearly parallel
+    # to a face crosses it long before (or after) its computed positions do.
     eps_x = 1e-9 * (1.0 + max(abs(lox), abs(hix)))
     eps_y = 1e-9 * (1.0 + max(abs(loy), abs(hiy)))
     eps_z = 1e-9 * (1.0 + max(abs(loz), abs(hiz)))
@@ -170,9 +170,8 @@ def _march(
         geo[G_WALK_LO] - eps_x, geo[G_WALK_LO + 1] - eps_y, geo[G_WALK_LO + 2] - eps_z,
         geo[G_WALK_HI] + eps_x, geo[G_WALK_HI + 1] + eps_y, geo[G_WALK_HI + 2] + eps_z,
     )  # fmt: skip
-    # [s0, s1]: where every sample is owned and inside every clip plane for
-    # sure: the owned box and the clip planes pulled in by that much (a ray
-    # lying in a face is never inside).
+    # [s0, s1]: where every sample is owned and inside every clip plane for sure:
+    # the owned box and the planes pulled in by that much (never a ray in a face).
     s0, s1 = _slab(
         ox, oy, oz, ix, iy, iz, mx, my, mz,
         lox + eps_x, loy + eps_y, loz + eps_z, hix - eps_x, hiy - eps_y, hiz - eps_z,
@@ -217,6 +216,7 @@ def _march(
     shift = ipar[I_SHIFT]
     bsize = 1 << shift
     hx, hy, hz = ipar[I_HI_INCL] != 0, ipar[I_HI_INCL + 1] != 0, ipar[I_HI_INCL + 2] != 0
+    unclamped = ipar[I_UNCLAMPED] != 0
     orx, ory, orz = geo[G_ORIGIN], geo[G_ORIGIN + 1], geo[G_ORIGIN + 2]
     isx, isy, isz = geo[G_INV_STEP], geo[G_INV_STEP + 1], geo[G_INV_STEP + 2]
     stx, sty, stz = geo[G_STEP], geo[G_STEP + 1], geo[G_STEP + 2]
@@ -288,9 +288,10 @@ def _march(
         flx = math.floor(tx)
         fly = math.floor(ty)
         flz = math.floor(tz)
-        x0 = min(max(int(flx), 0), nx - 1)
-        y0 = min(max(int(fly), 0), ny - 1)
-        z0 = min(max(int(flz), 0), nz - 1)
+        inside = unclamped and safe_lo <= n <= safe_hi  # owned: no clamps (layout.I_UNCLAMPED)
+        x0, y0, z0 = int(flx), int(fly), int(flz)
+        if not inside:
+            x0, y0, z0 = min(max(x0, 0), nx - 1), min(max(y0, 0), ny - 1), min(max(z0, 0), nz - 1)
         bx = min(x0 >> shift, nbx - 1)
         by = min(y0 >> shift, nby - 1)
         bz = min(z0 >> shift, nbz - 1)
@@ -298,10 +299,9 @@ def _march(
         if block != last_block:
             empty = ld(dist, block)
             if empty > 0:
-                # Inside an empty cube of blocks: jump to the first lattice plane
-                # at or past its exit (staying on the lattice).
-                # (The cube pulled in by eps: a ray nearly parallel to its face
-                # leaves it no later than its computed positions do.)
+                # Inside an empty cube of blocks: jump to the first lattice plane at
+                # or past its exit (the cube pulled in by eps: a ray nearly parallel
+                # to its face leaves it no later than its computed positions do).
                 rr = empty - 1
                 _, t_exit = _slab(
                     ox, oy, oz, ix, iy, iz, mx, my, mz,
@@ -321,13 +321,12 @@ def _march(
         wx = tx - flx
         wy = ty - fly
         wz = tz - flz
-        x1 = min(max(int(flx) + 1, 0), nx - 1)
-        y1 = min(max(int(fly) + 1, 0), ny - 1)
-        z1 = min(max(int(flz) + 1, 0), nz - 1)
         i = (z0 * ny + y0) * nx + x0
-        ox1 = x1 - x0
-        oy1 = (y1 - y0) * nx
-        oz1 = (z1 - z0) * nxy
+        ox1, oy1, oz1 = 1, nx, nxy
+        if not inside:
+            ox1 = min(max(int(flx) + 1, 0), nx - 1) - x0
+            oy1 = (min(max(int(fly) + 1, 0), ny - 1) - y0) * nx
+            oz1 = (min(max(int(flz) + 1, 0), nz - 1) - z0) * nxy
         cont = (a_ctab, a_curv, i, ox1, oy1, oz1)
         v0 = ld(vox, i)
         v1 = ld(vox, i + ox1)

@@ -174,6 +174,11 @@ class CpuBrickRenderer(BrickFrames):
         ip[L.I_NB : L.I_NB + 3] = (bx, by, bz)
         ip[L.I_SHIFT] = int(block).bit_length() - 1
         ip[L.I_HI_INCL : L.I_HI_INCL + 3] = bounds.outer_hi.astype(np.int64)
+        # (texel coordinates of the owned box; the samples inside it stay inside)
+        own = (np.array([bounds.own_lo, bounds.own_hi]) - bounds.origin) / bounds.step
+        ip[L.I_UNCLAMPED] = int(
+            np.all(own[0] >= 0) and np.all(own[1] <= np.array([nx, ny, nz]) - 1)
+        )
         warm_up()
         self.stats: dict[str, Any] = frame_stats(last_kernel_s=0.0, threads=self.threads)
         self._count_upload(self._vox.nbytes)
