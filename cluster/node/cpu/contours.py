@@ -1,7 +1,8 @@
 """Curvature-controlled contours in the CPU kernels (docs/contract.md#curvature-contours).
 
-Inlined into the ray walk (:mod:`cluster.node.cpu.ray`) and the interpolated
-sample (:mod:`cluster.node.cpu.interpolated`) when ``ipar[I_CURV]`` holds the
+Called from the ray walk (:mod:`cluster.node.cpu.ray`: :func:`corners_sil`,
+per set and sample) and the interpolated sample (:mod:`cluster.node.cpu.interpolated`:
+:func:`blended_kv` and :func:`contour`) when ``ipar[I_CURV]`` holds the
 address of the brick's curvature texels (``(Bz, By, Bx, 3)`` uint8: kappa1,
 kappa2, e1 index; cluster.volume.curvature) and some set has a thickness.
 The per-frame table (``ipar[I_CTAB]``, float32, :func:`contour_table`):
@@ -101,7 +102,7 @@ def _curve(andv, akv, st, sf, op):
     return op * min(max((wf - andv) / (wf - w), np.float32(0.0)), one)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH)
 def contour(ctab, k, andv, kv, px, py, pz):
     """Set ``k``'s silhouette at ``|n . V|`` ``andv``, curvature ``kv``, position ``p``."""
     st, sf, op = reach(ctab, k, px, py, pz)
@@ -140,7 +141,7 @@ def addresses(ipar):
     return ipar[I_CURV], ipar[I_CTAB]
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH)
 def corners_sil(cont, k, vs, ws, px, py, pz):
     """The ``corners`` silhouette of set ``k``: each neighbour's contour, blended.
 
@@ -168,7 +169,7 @@ def _kv_term(curv, ctab, idx, v, w):
     return wm * texel_kv(curv, ctab, idx, (v >> 8) & 255), wm
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH)
 def blended_kv(
     curv, ctab, i, ox1, oy1, oz1, v0, v1, v2, v3, v4, v5, v6, v7, wx, wy, wz,
 ):  # fmt: skip

@@ -11,11 +11,10 @@ All three let go of Python's lock while they run (``nogil``): a worker's step
 reader thread (cluster/service/steps.py) packs the next step while this one renders.
 
 numba caches each compiled kernel beside its module and checks only that
-module's file: a kernel here holds the compiled :mod:`~cluster.node.cpu.ray`,
+module's file, though a kernel here holds the compiled :mod:`~cluster.node.cpu.ray`,
 :mod:`~cluster.node.cpu.simd` and :mod:`~cluster.node.cpu.layout` code and
-:func:`cluster.style.opacity.correct_opacity` too. After editing any of those,
-touch this file and ``ray.py`` (or clear ``cluster/node/cpu/__pycache__``) so
-the kernels are compiled again.
+:func:`cluster.style.opacity.correct_opacity` too: :mod:`~cluster.node.cpu.cache_guard`
+drops the cache when any of them changed.
 """
 
 from __future__ import annotations

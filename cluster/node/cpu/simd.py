@@ -13,8 +13,7 @@ in the hottest loop).
 The caller guarantees the flat offsets are in range; nothing is checked.
 
 numba's on-disk cache of the kernels is keyed on their own files, not on
-this module: after editing this file, touch ``ray.py`` and ``kernels.py`` (or
-clear ``cluster/node/cpu/__pycache__``) so the kernels are compiled again.
+this module; :mod:`~cluster.node.cpu.cache_guard` drops it when this file changed.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The lit sphere of one sample in the interpolated classification (docs/contract.md#lit-sphere).
 
-:func:`sphere_at` is inlined into :func:`cluster.node.cpu.interpolated.shade_sample`
+:func:`sphere_at` is called from :func:`cluster.node.cpu.interpolated.shade_sample`
 for a set whose ``T_SPHERE`` column is set: the blended, normalised normal's
 eye-space ``(x, y)`` read bilinearly from the set's table in the sphere block
 of ``itp`` (:data:`~cluster.node.cpu.layout.IT_SPHERE_TEXELS`), as
@@ -22,7 +22,7 @@ _HALF = np.float32(0.5 * SIZE)
 _TOP = np.float32(SIZE - 1)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH)
 def sphere_at(itp, sb, k, gx, gy, gz):
     """Set ``k``'s sphere colour ``(r, g, b)`` at the unit normal ``g*``; ``sb``: the block."""
     x = gx * ld_f32(itp, sb) + gy * ld_f32(itp, sb + 1) + gz * ld_f32(itp, sb + 2)

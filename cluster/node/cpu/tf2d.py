@@ -1,10 +1,9 @@
-"""The 2-D transfer function's read in the corners classification (numba, inlined).
+"""The 2-D transfer function's read in the corners classification (numba).
 
 The table (:func:`cluster.node.cpu.tables.pack_tables`, at the end of ``itp``)
 holds per set, scalar index and magnitude row one float32 RGBA entry
 (docs/contract.md#2-d-transfer-functions); a corner reads the entry of its
-index and of its magnitude byte's nearest row. Edit this file and touch
-``ray.py`` too (numba caches the kernels on their own files).
+index and of its magnitude byte's nearest row.
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ def _entry(v):
     return ((v & 255) * TF2D_ROWS + row) * 4
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH)
 def corners_tf(tb, v0, v1, v2, v3, v4, v5, v6, v7, w0, w1, w2, w3, w4, w5, w6, w7):
     """The 8 corners' entries of the set's table at address ``tb``, blended with ``w*``."""
     z32 = np.float32(0.0)
