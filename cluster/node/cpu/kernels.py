@@ -34,13 +34,15 @@ from cluster.node.cpu.layout import (
     G_RIGHT,
     G_UP,
     G_W,
+    I_CURV,
     I_INTERP,
     I_PERSP,
     I_RECT,
     I_SEED,
+    I_TF2D,
     I_THREADS,
 )
-from cluster.node.cpu.ray import shade_ray, shade_ray_interpolated
+from cluster.node.cpu.ray import shade_ray, shade_ray_interpolated, shade_ray_plain
 
 
 @njit(cache=True, inline="always")
@@ -63,8 +65,10 @@ def _jitter(px: int, py: int, seed: int) -> float:
 def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, bounds, itp):
     """Cast every ray of the rectangle ``ipar[I_RECT:I_RECT+4]`` into ``out`` (h, w, 4).
 
-    ``ipar[I_INTERP]`` picks the classification (per ray: the two walks are
-    compiled apart); ``itp`` holds the interpolated one's flat table.
+    ``ipar[I_INTERP]`` picks the classification (per ray: the walks are
+    compiled apart, corners twice: :func:`~cluster.node.cpu.ray.shade_ray_plain`
+    for a frame without a 2-D TF, contours or depth); ``itp`` holds the
+    interpolated one's flat table.
 
     ``counts[row]`` gets the row's work counts (see :func:`cluster.node.cpu.ray.shade_ray`);
     ``bounds[row, col]`` is the pixel's occupied depth range (:func:`depth_bounds`;
@@ -93,6 +97,8 @@ def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip
     hxw, hyw = geo[G_HALF_X], geo[G_HALF_Y]
     persp = ipar[I_PERSP] != 0
     interp = ipar[I_INTERP] != 0
+    # corners without a 2-D TF, contours or depth: the walk compiled without them
+    plain = ipar[I_TF2D] == 0 and ipar[I_CURV] == 0 and out.shape[2] == 4
     ex, ey, ez = geo[G_EYE], geo[G_EYE + 1], geo[G_EYE + 2]
     fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
     rx, ry, rz = geo[G_RIGHT], geo[G_RIGHT + 1], geo[G_RIGHT + 2]
@@ -126,6 +132,11 @@ def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip
             dx, dy, dz = fx, fy, fz
         if interp:
             k0, k1, k2, k3 = shade_ray_interpolated(
+                out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+                vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
+            )  # fmt: skip
+        elif plain:
+            k0, k1, k2, k3 = shade_ray_plain(
                 out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
                 vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
             )  # fmt: skip

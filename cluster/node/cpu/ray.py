@@ -60,6 +60,7 @@ from cluster.node.cpu.layout import (
     S_SIL,
 )
 from cluster.node.cpu.simd import fma4, fma8, ld
+from cluster.node.cpu.slabs import depth_lattice, ray_lattice, slab
 from cluster.node.cpu.tf2d import SET_BYTES as TF2D_SET_BYTES
 from cluster.node.cpu.tf2d import corners_tf
 from cluster.node.cpu.units import corr as _corr
@@ -71,40 +72,6 @@ def _corner(pal, base, v, w, accd, accm):
     accd = fma8(accd, w, pal, base + ((v >> 8) & 255) * COLS + C_DIR)
     accm = fma4(accm, w, pal, base + ((v >> 16) & 255) * COLS + C_MAG)
     return accd, accm
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _axis(o, inv, moves, lo, hi, tmin, tmax):
-    """``[tmin, tmax]`` narrowed to one slab ``lo <= o + t d <= hi`` (``inv`` = 1 / d)."""
-    if not moves:
-        # A ray not moving along this axis is inside the slab for every t or
-        # for none: decided by its origin (never 0 * inf).
-        if o < lo or o > hi:
-            return 1.0, 0.0
-        return tmin, tmax
-    a = (lo - o) * inv
-    b = (hi - o) * inv
-    return max(tmin, min(a, b)), min(tmax, max(a, b))
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _slab(o0, o1, o2, i0, i1, i2, m0, m1, m2, lo0, lo1, lo2, hi0, hi1, hi2):
-    """Ray parameter interval inside box [lo, hi] (``i*`` = 1 / direction, ``m*``: moves)."""
-    t0, t1 = _axis(o0, i0, m0, lo0, hi0, -1e300, 1e300)
-    t0, t1 = _axis(o1, i1, m1, lo1, hi1, t0, t1)
-    return _axis(o2, i2, m2, lo2, hi2, t0, t1)
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _plane(depth, inv_ds, jit):
-    """The lattice coordinate ``depth / ds - jitter`` of ``depth = dot(p, forward)``, clamped."""
-    return min(max(depth * inv_ds - jit, -1e15), 1e15)
-
-
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def _lattice(of, t, df, inv_ds, jit):
-    """:func:`_plane` at ray parameter ``t`` (``of``, ``df``: origin, direction along forward)."""
-    return _plane(of + t * df, inv_ds, jit)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -122,7 +89,20 @@ def shade_ray(
     """
     return _march(
         out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False, False,
+    )  # fmt: skip
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def shade_ray_plain(
+    out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+    vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
+):  # fmt: skip
+    """:func:`shade_ray` for a frame without a 2-D TF, contours or depth, compiled
+    without them (their branches cost such a frame 4-7 %: docs/performance.md)."""
+    return _march(
+        out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False, True,
     )  # fmt: skip
 
 
@@ -136,16 +116,17 @@ def shade_ray_interpolated(
     ``anya`` and ``itp``: :func:`cluster.node.cpu.tables.interpolated_tables`)."""
     return _march(
         out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, True,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, True, False,
     )  # fmt: skip
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _march(
     out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-    vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, interp,
+    vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, interp, plain,
 ):  # fmt: skip
-    """Both entry points' walk; ``interp`` (a constant in each) picks the classification."""
+    """The entry points' walk; ``interp`` and ``plain`` (constants in each) pick the
+    classification and whether the frame's features are compiled in."""
     ds = geo[G_DS]
     e = geo[G_CORR]
     r = geo[G_RADIUS]
@@ -165,14 +146,14 @@ def _march(
     eps_z = 1e-9 * (1.0 + max(abs(loz), abs(hiz)))
     # The walk: the walk box grown by that much, so the per-sample test (on
     # the computed positions, as the reference's) decides at its faces.
-    t0, t1 = _slab(
+    t0, t1 = slab(
         ox, oy, oz, ix, iy, iz, mx, my, mz,
         geo[G_WALK_LO] - eps_x, geo[G_WALK_LO + 1] - eps_y, geo[G_WALK_LO + 2] - eps_z,
         geo[G_WALK_HI] + eps_x, geo[G_WALK_HI + 1] + eps_y, geo[G_WALK_HI + 2] + eps_z,
     )  # fmt: skip
     # [s0, s1]: where every sample is owned and inside every clip plane for sure:
     # the owned box and the planes pulled in by that much (never a ray in a face).
-    s0, s1 = _slab(
+    s0, s1 = slab(
         ox, oy, oz, ix, iy, iz, mx, my, mz,
         lox + eps_x, loy + eps_y, loz + eps_z, hix - eps_x, hiy - eps_y, hiz - eps_z,
     )  # fmt: skip
@@ -201,15 +182,15 @@ def _march(
     df = dx * fx + dy * fy + dz * fz
     inv_df = 1.0 / df
     inv_ds = 1.0 / ds
-    n = int(math.ceil(_lattice(of, t0, df, inv_ds, jit))) - 1
-    n_end = int(math.floor(_lattice(of, t1, df, inv_ds, jit))) + 1
+    n = int(math.ceil(ray_lattice(of, t0, df, inv_ds, jit))) - 1
+    n_end = int(math.floor(ray_lattice(of, t1, df, inv_ds, jit))) + 1
     # Only where something is occupied (the lattice number is dot(p, forward) / ds).
-    n = max(n, int(math.floor(_plane(d_lo, inv_ds, jit))) - 1)
-    n_end = min(n_end, int(math.ceil(_plane(d_hi, inv_ds, jit))) + 1)
+    n = max(n, int(math.floor(depth_lattice(d_lo, inv_ds, jit))) - 1)
+    n_end = min(n_end, int(math.ceil(depth_lattice(d_hi, inv_ds, jit))) + 1)
     # Samples n with safe_lo <= n <= safe_hi lie inside [s0, s1] with a
     # lattice plane to spare on either side: no per-sample test.
-    safe_lo = int(math.ceil(_lattice(of, max(s0, t0), df, inv_ds, jit))) + 1
-    safe_hi = int(math.floor(_lattice(of, min(s1, t1), df, inv_ds, jit))) - 1
+    safe_lo = int(math.ceil(ray_lattice(of, max(s0, t0), df, inv_ds, jit))) + 1
+    safe_hi = int(math.floor(ray_lattice(of, min(s1, t1), df, inv_ds, jit))) - 1
     nx, ny, nz = ipar[I_DIM], ipar[I_DIM + 1], ipar[I_DIM + 2]
     nxy = nx * ny
     nbx, nby, nbz = ipar[I_NB], ipar[I_NB + 1], ipar[I_NB + 2]
@@ -231,8 +212,8 @@ def _march(
     a_pal, a_pos, a_anya = pal.ctypes.data, pos.ctypes.data, anya.ctypes.data
     a_setv, a_geo, a_itp = setv.ctypes.data, geo.ctypes.data, itp.ctypes.data
     # the 2-D TF's rows by address (0: none)
-    a_tf2 = a_itp + 4 * (ipar[I_TF2D] - 1) if ipar[I_TF2D] > 0 else 0
-    a_curv, a_ctab = addresses(ipar)  # curvature contours (0: none)
+    a_tf2 = a_itp + 4 * (ipar[I_TF2D] - 1) if ipar[I_TF2D] > 0 and not plain else 0
+    a_curv, a_ctab = (0, 0) if plain else addresses(ipar)  # curvature contours (0: none)
     z32 = np.float32(0.0)
     ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0
@@ -303,7 +284,7 @@ def _march(
                 # or past its exit (the cube pulled in by eps: a ray nearly parallel
                 # to its face leaves it no later than its computed positions do).
                 rr = empty - 1
-                _, t_exit = _slab(
+                _, t_exit = slab(
                     ox, oy, oz, ix, iy, iz, mx, my, mz,
                     orx + ((bx - rr) * bsize) * stx + eps_x,
                     ory + ((by - rr) * bsize) * sty + eps_y,
@@ -313,7 +294,7 @@ def _march(
                     orz + ((bz + rr + 1) * bsize) * stz - eps_z,
                 )  # fmt: skip
                 # (a hair early: rounding must never land past a visible sample)
-                n = max(n + 1, int(math.ceil(_lattice(of, t_exit, df, inv_ds, jit) - 1e-9)))
+                n = max(n + 1, int(math.ceil(ray_lattice(of, t_exit, df, inv_ds, jit) - 1e-9)))
                 jumps += 1
                 continue
             last_block = block
@@ -435,7 +416,7 @@ def _march(
                 ag += m * a1 * cg * tg * dg * pg
                 ab += m * a1 * cb * tb * db * pb
                 aa += m * a1
-        if not found and aa - aa0 > hit_a * (np.float32(1.0) - aa0):
+        if not plain and not found and aa - aa0 > hit_a * (np.float32(1.0) - aa0):
             found, first = True, n  # the sample's own opacity is above hit_a
         n += 1
         if aa > stop:

@@ -1,0 +1,52 @@
+"""The corners walk compiled twice (cluster.node.cpu.ray): the plain one and the full one
+draw the same image.
+
+A frame without a 2-D TF, contours or depth takes ``shade_ray_plain``; the
+same frame with the depth on (the halo's) takes ``shade_ray``, and its RGBA
+must not change by a bit's worth. Both equal the reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cluster.node.cpu import CpuBrickRenderer
+from cluster.reference import render_brick
+from cluster.style import Camera, Style, View, build_palettes
+from cluster.volume import prepare
+from testkit.scenes import blob_volume
+
+STYLE = Style.from_dict(
+    {
+        "sets": [
+            {
+                "transfer": {
+                    "space": "index",
+                    "points": [[0, 1, 1, 1, 0], [60, 0.9, 0.7, 0.5, 0.1], [255, 1, 1, 1, 0.7]],
+                },
+                "silhouette": {"enabled": True, "width": 0.3, "opacity": 0.8},
+                "specular": {"enabled": True, "strength": 0.4, "shininess": 16},
+            }
+        ],
+    }
+)
+
+
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+def test_the_plain_and_the_full_corners_walk_draw_one_image(projection):
+    prep = prepare(blob_volume((13, 11, 9)), 2, brick=8, progress=False)
+    view = View.from_dict({"eye": [2.0, 1.4, 1.7], "size": [64, 64], "projection": projection})
+    cam = Camera.from_view(view)
+    plain = build_palettes(STYLE, view, prep.meta, cam)
+    with_depth = build_palettes(STYLE.patch({"halo": {"enabled": True}}), view, prep.meta, cam)
+    assert plain.hit_alpha == 0 < with_depth.hit_alpha
+    for brick in prep.bricks:
+        with CpuBrickRenderer(brick, prep.meta, threads=1) as r:
+            a = r.render(plain, cam)
+            b = r.render(with_depth, cam)
+        assert a.to_full()[..., 3].max() > 0.3
+        assert b.depth_full() is not None
+        np.testing.assert_allclose(a.to_full(), b.to_full(), atol=1e-6)
+        want = render_brick(brick, prep.meta, plain, cam).to_full()
+        np.testing.assert_allclose(a.to_full(), want, atol=2 / 255)
