@@ -19,7 +19,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     """Compile the CPU backend's kernel once, before any test starts a service.
 
     numba caches the compiled kernel beside its module; on a fresh checkout
-    the first MPI worker of a test would otherwise compile it (about 50 s
+    the first MPI worker of a test would otherwise compile it (about a minute
     of one core) while the others wait on its lock, all inside their ready
     timeout.
     """

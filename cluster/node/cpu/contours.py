@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from cluster.node.cpu.contour8 import contour8
 from cluster.node.cpu.layout import FASTMATH, I_CTAB, I_CURV
 from cluster.node.cpu.simd import ld_f32, ld_u8
 from cluster.volume.curvature import decode_table
@@ -110,29 +111,16 @@ def contour(ctab, k, andv, kv, px, py, pz):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _corner_sil(curv, ctab, idx, v, st, sf, op):
-    """:func:`_curve` of one texel (``idx``, packed voxel ``v``; 0 without a normal).
-
-    Without a branch: most texels of a curved or noisy surface have one
-    principal curvature large enough to pass any test that skips the others,
-    and the branches' mispredictions cost more than the arithmetic they skip
-    (docs/performance.md, "Curvature contours").
-    """
-    one, two, z32 = np.float32(1.0), np.float32(2.0), np.float32(0.0)
+def _texel(curv, ctab, idx, v, w):
+    """One texel's inputs to :func:`~cluster.node.cpu.contour8.contour8`: ``|N . V|``,
+    its curvatures, ``(e1 . V)^2``'s factor ``1 / (1 - (N . V)^2)`` and its weight
+    (0 without a normal)."""
     d = (v >> 8) & 255
     andv = abs(ld_f32(ctab, CT_NDV + d))
     k1 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx))
     k2 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx + 1))
     ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
-    ratio = min(max(ev * ev * ld_f32(ctab, CT_INV + d), z32), one)
-    akv = abs(k2 + (k1 - k2) * ratio)
-    tau = min(st * akv, one)
-    tf = min(sf * akv, one)
-    w = np.sqrt(tau * (two - tau))
-    wf = np.sqrt(tf * (two - tf))
-    fade = op * min(max((wf - andv) / max(wf - w, np.float32(1e-20)), z32), one)
-    line = op if andv <= w else fade
-    return line if d < 240 else z32
+    return andv, k1, k2, ev, ld_f32(ctab, CT_INV + d), w if d < 240 else np.float32(0.0)
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -152,15 +140,26 @@ def corners_sil(cont, k, vs, ws, px, py, pz):
     v0, v1, v2, v3, v4, v5, v6, v7 = vs
     w0, w1, w2, w3, w4, w5, w6, w7 = ws
     st, sf, op = reach(ctab, k, px, py, pz)
-    s = w0 * _corner_sil(curv, ctab, i, v0, st, sf, op)
-    s += w1 * _corner_sil(curv, ctab, i + ox1, v1, st, sf, op)
-    s += w2 * _corner_sil(curv, ctab, i + oy1, v2, st, sf, op)
-    s += w3 * _corner_sil(curv, ctab, i + oy1 + ox1, v3, st, sf, op)
-    s += w4 * _corner_sil(curv, ctab, i + oz1, v4, st, sf, op)
-    s += w5 * _corner_sil(curv, ctab, i + oz1 + ox1, v5, st, sf, op)
-    s += w6 * _corner_sil(curv, ctab, i + oz1 + oy1, v6, st, sf, op)
-    s += w7 * _corner_sil(curv, ctab, i + oz1 + oy1 + ox1, v7, st, sf, op)
-    return s
+    # Every texel's contour without a branch (most texels of a curved or noisy
+    # surface have one principal curvature large enough to pass any test that
+    # would skip the rest: docs/performance.md, "Curvature contours"), 8 at once.
+    t0 = _texel(curv, ctab, i, v0, w0)
+    t1 = _texel(curv, ctab, i + ox1, v1, w1)
+    t2 = _texel(curv, ctab, i + oy1, v2, w2)
+    t3 = _texel(curv, ctab, i + oy1 + ox1, v3, w3)
+    t4 = _texel(curv, ctab, i + oz1, v4, w4)
+    t5 = _texel(curv, ctab, i + oz1 + ox1, v5, w5)
+    t6 = _texel(curv, ctab, i + oz1 + oy1, v6, w6)
+    t7 = _texel(curv, ctab, i + oz1 + oy1 + ox1, v7, w7)
+    return contour8(
+        (t0[0], t1[0], t2[0], t3[0], t4[0], t5[0], t6[0], t7[0]),
+        (t0[1], t1[1], t2[1], t3[1], t4[1], t5[1], t6[1], t7[1]),
+        (t0[2], t1[2], t2[2], t3[2], t4[2], t5[2], t6[2], t7[2]),
+        (t0[3], t1[3], t2[3], t3[3], t4[3], t5[3], t6[3], t7[3]),
+        (t0[4], t1[4], t2[4], t3[4], t4[4], t5[4], t6[4], t7[4]),
+        (t0[5], t1[5], t2[5], t3[5], t4[5], t5[5], t6[5], t7[5]),
+        st, sf, op,
+    )  # fmt: skip
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")

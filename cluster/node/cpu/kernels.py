@@ -42,7 +42,12 @@ from cluster.node.cpu.layout import (
     I_TF2D,
     I_THREADS,
 )
-from cluster.node.cpu.ray import shade_ray, shade_ray_interpolated, shade_ray_plain
+from cluster.node.cpu.ray import (
+    shade_ray,
+    shade_ray_contours,
+    shade_ray_interpolated,
+    shade_ray_plain,
+)
 
 
 @njit(cache=True, inline="always")
@@ -66,9 +71,9 @@ def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, b
     """Cast every ray of the rectangle ``ipar[I_RECT:I_RECT+4]`` into ``out`` (h, w, 4).
 
     ``ipar[I_INTERP]`` picks the classification (per ray: the walks are
-    compiled apart, corners twice: :func:`~cluster.node.cpu.ray.shade_ray_plain`
-    for a frame without a 2-D TF, contours or depth); ``itp`` holds the
-    interpolated one's flat table.
+    compiled apart, corners three times: :func:`~cluster.node.cpu.ray.shade_ray_plain`
+    for a frame without a 2-D TF, contours or depth, ``shade_ray_contours`` for one
+    with contours only); ``itp`` holds the interpolated one's flat table.
 
     ``counts[row]`` gets the row's work counts (see :func:`cluster.node.cpu.ray.shade_ray`);
     ``bounds[row, col]`` is the pixel's occupied depth range (:func:`depth_bounds`;
@@ -97,8 +102,9 @@ def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip
     hxw, hyw = geo[G_HALF_X], geo[G_HALF_Y]
     persp = ipar[I_PERSP] != 0
     interp = ipar[I_INTERP] != 0
-    # corners without a 2-D TF, contours or depth: the walk compiled without them
-    plain = ipar[I_TF2D] == 0 and ipar[I_CURV] == 0 and out.shape[2] == 4
+    # corners without a 2-D TF or depth: a walk compiled without them (and contours)
+    lean = ipar[I_TF2D] == 0 and out.shape[2] == 4
+    plain = lean and ipar[I_CURV] == 0
     ex, ey, ez = geo[G_EYE], geo[G_EYE + 1], geo[G_EYE + 2]
     fx, fy, fz = geo[G_FWD], geo[G_FWD + 1], geo[G_FWD + 2]
     rx, ry, rz = geo[G_RIGHT], geo[G_RIGHT + 1], geo[G_RIGHT + 2]
@@ -137,6 +143,11 @@ def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip
             )  # fmt: skip
         elif plain:
             k0, k1, k2, k3 = shade_ray_plain(
+                out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+                vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
+            )  # fmt: skip
+        elif lean:
+            k0, k1, k2, k3 = shade_ray_contours(
                 out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
                 vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
             )  # fmt: skip

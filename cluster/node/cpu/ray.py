@@ -89,7 +89,7 @@ def shade_ray(
     """
     return _march(
         out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False, False,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False, 0,
     )  # fmt: skip
 
 
@@ -99,10 +99,22 @@ def shade_ray_plain(
     vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
 ):  # fmt: skip
     """:func:`shade_ray` for a frame without a 2-D TF, contours or depth, compiled
-    without them (their branches cost such a frame 4-7 %: docs/performance.md)."""
+    without them (their branches cost such a frame 8-10 %: docs/performance.md)."""
     return _march(
         out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False, True,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False, 1,
+    )  # fmt: skip
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def shade_ray_contours(
+    out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+    vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
+):  # fmt: skip
+    """:func:`shade_ray` for a frame with contours but no 2-D TF or depth."""
+    return _march(
+        out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False, 2,
     )  # fmt: skip
 
 
@@ -116,17 +128,18 @@ def shade_ray_interpolated(
     ``anya`` and ``itp``: :func:`cluster.node.cpu.tables.interpolated_tables`)."""
     return _march(
         out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, True, False,
+        vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, True, 0,
     )  # fmt: skip
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _march(
     out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
-    vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, interp, plain,
+    vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, interp, lean,
 ):  # fmt: skip
-    """The entry points' walk; ``interp`` and ``plain`` (constants in each) pick the
-    classification and whether the frame's features are compiled in."""
+    """The entry points' walk; ``interp`` and ``lean`` (constants in each) pick the
+    classification and the features compiled in (``lean`` 0: all; 1: no 2-D TF,
+    contours or depth; 2: contours only)."""
     ds = geo[G_DS]
     e = geo[G_CORR]
     r = geo[G_RADIUS]
@@ -212,8 +225,8 @@ def _march(
     a_pal, a_pos, a_anya = pal.ctypes.data, pos.ctypes.data, anya.ctypes.data
     a_setv, a_geo, a_itp = setv.ctypes.data, geo.ctypes.data, itp.ctypes.data
     # the 2-D TF's rows by address (0: none)
-    a_tf2 = a_itp + 4 * (ipar[I_TF2D] - 1) if ipar[I_TF2D] > 0 and not plain else 0
-    a_curv, a_ctab = (0, 0) if plain else addresses(ipar)  # curvature contours (0: none)
+    a_tf2 = a_itp + 4 * (ipar[I_TF2D] - 1) if ipar[I_TF2D] > 0 and lean == 0 else 0
+    a_curv, a_ctab = (0, 0) if lean == 1 else addresses(ipar)  # curvature contours (0: none)
     z32 = np.float32(0.0)
     ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0
@@ -416,7 +429,7 @@ def _march(
                 ag += m * a1 * cg * tg * dg * pg
                 ab += m * a1 * cb * tb * db * pb
                 aa += m * a1
-        if not plain and not found and aa - aa0 > hit_a * (np.float32(1.0) - aa0):
+        if lean == 0 and not found and aa - aa0 > hit_a * (np.float32(1.0) - aa0):
             found, first = True, n  # the sample's own opacity is above hit_a
         n += 1
         if aa > stop:

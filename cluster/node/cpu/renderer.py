@@ -71,7 +71,7 @@ def compile_lock() -> Iterator[None]:
     """Held by one process of a machine at a time, beside numba's cache files.
 
     The workers of a fresh node all start cold: without it each compiles the
-    kernels at once (about 50 s of one core each, P of them sharing the
+    kernels at once (about a minute of one core each, P of them sharing the
     cores); with it the first compiles and the others, asleep in ``flock``,
     then load its cache. Where the lock file cannot be made (a read-only
     install), nothing is held.
@@ -90,7 +90,7 @@ def compile_lock() -> Iterator[None]:
 
 
 def warm_up() -> None:
-    """Load (the first time on a machine: compile, about 50 s) the kernels with an
+    """Load (the first time on a machine: compile, about a minute) the kernels with an
     empty frame, one process of the machine at a time (:func:`compile_lock`).
 
     Renderers call this when built, so the compile never lands inside a
