@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import copy
 import importlib.util
+import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -116,12 +119,26 @@ def test_plot_draws_one_bar_per_configuration(tmp_path):
     assert _bars(path2) == 2
 
 
+def _quick_run(out) -> dict:
+    """The quick run in a process of its own: VTK's EGL windows (the ``peer`` extra)
+    leave this process's other GL contexts, the tests' shared one among them, broken."""
+    code = (
+        "import json, sys; from cluster.bench import render; "
+        "open(sys.argv[1], 'w').write(json.dumps(render.run(quick=True, frames=3, size=64)))"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=110
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
 @pytest.mark.gl
 @pytest.mark.slow
 def test_quick_run_records_frames_of_every_configuration(tmp_path):
     # 64^2 frames, not the quick run's 256^2: what is checked is which
     # configurations are timed and what each records, at any frame size.
-    results = render.run(quick=True, frames=3, size=64)
+    results = _quick_run(tmp_path / "render.json")
     assert results["size"] == 64
     labels = [label for label, _, _ in render_report.configurations(results)]
     # GL and the CPU backend (numba is a dependency) always; VTK's two mappers
