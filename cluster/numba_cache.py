@@ -123,6 +123,7 @@ def _store(folder: Path, name: str, text: str) -> None:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text + "\n")
+        os.chmod(tmp, 0o644)  # (mkstemp makes it 0600: other users of the cache read it)
         os.replace(tmp, folder / name)
     finally:
         Path(tmp).unlink(missing_ok=True)

@@ -120,3 +120,16 @@ def test_importing_the_package_drops_a_stale_cache(cache_dir: Path):
     assert not any((cache_dir / name).exists() for name in STALE)
     stored = (cache_dir / cache_guard.DIGEST_NAME).read_text().strip()
     assert stored == cache_guard.digest(cache_guard.sources())
+
+
+def test_recheck_drops_what_a_compile_of_older_sources_wrote(monkeypatch, tmp_path):
+    monkeypatch.setattr(cache_guard, "cache_folder", lambda: tmp_path)
+    stale = tmp_path / "kernels.render_rect-1.py311.nbi"
+    stale.write_text("x")
+    (tmp_path / cache_guard.DIGEST_NAME).write_text("new\n")
+    now = cache_guard.digest(cache_guard.sources())
+    monkeypatch.setattr(cache_guard, "_read", now)  # the sources did not change: kept
+    assert cache_guard.recheck() is False and stale.exists()
+    monkeypatch.setattr(cache_guard, "_read", "the digest of older sources")
+    assert cache_guard.recheck() is True
+    assert not stale.exists() and not (tmp_path / cache_guard.DIGEST_NAME).exists()

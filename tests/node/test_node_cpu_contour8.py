@@ -1,4 +1,5 @@
-"""The 8-wide contour (cluster.node.cpu.contour8) against the per-texel formula in numpy."""
+"""The 8-wide contour (cluster.node.cpu.contour8), compiled as the kernels are (fastmath),
+against the contract's silhouette curve (cluster.style.palettes.silhouette_curve)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,11 @@ import pytest
 from numba import njit
 
 from cluster.node.cpu.contour8 import contour8
+from cluster.node.cpu.layout import FASTMATH
+from cluster.style.palettes import silhouette_curve
 
 
-@njit(cache=False)
+@njit(cache=False, fastmath=FASTMATH)
 def _call(a, k1, k2, ev, inv, wt, st, sf, op):
     f = np.float32
     return contour8(
@@ -25,12 +28,14 @@ def _call(a, k1, k2, ev, inv, wt, st, sf, op):
 
 def _expected(a, k1, k2, ev, inv, wt, st, sf, op):
     """docs/contract.md#curvature-contours, texel by texel, in float64."""
-    r = np.clip(ev * ev * inv, 0, 1)
-    akv = np.abs(k2 + (k1 - k2) * r)
-    tau, tf = np.minimum(st * akv, 1), np.minimum(sf * akv, 1)
-    w, wf = np.sqrt(tau * (2 - tau)), np.sqrt(tf * (2 - tf))
-    ramp = np.clip((wf - a) / np.maximum(wf - w, 1e-20), 0, 1)
-    return float(np.sum(wt * np.where(a <= w, op, op * ramp)))
+    akv = np.abs(k2 + (k1 - k2) * np.clip(ev * ev * inv, 0, 1))
+
+    def width(scale):
+        tau = np.clip(scale * akv, 0.0, 1.0)
+        return np.sqrt(tau * (2.0 - tau))
+
+    w = width(st)
+    return float(np.sum(wt * silhouette_curve(a, w, width(sf) - w, op)))
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -58,3 +63,13 @@ def test_contour8_draws_the_whole_line_where_the_curvature_saturates():
     wt = np.full(8, 1 / 8)
     got = _call(a, big, big, np.zeros(8), np.ones(8), wt, 0.01, 0.02, 0.5)
     assert got == pytest.approx(0.5, abs=1e-6)
+
+
+def test_contour8_takes_a_negative_pixel_size_as_zero():
+    # (a pixel's size rounded below 0 near a perspective eye: no line width, no NaN)
+    a = np.array([0, 0.2, 0.5, 0.9, 0.99, 0.3, 0.1, 1.0])
+    k = np.full(8, 50.0)
+    wt = np.full(8, 1 / 8)
+    got = _call(a, k, k, np.zeros(8), np.ones(8), wt, -1e-7, -1e-7, 0.5)
+    assert got == pytest.approx(_expected(a, k, k, np.zeros(8), np.ones(8), wt, 0, 0, 0.5))
+    assert got == pytest.approx(0.5 / 8)  # only |N . V| = 0 lies within a width of 0

@@ -1,9 +1,9 @@
-"""The corners walk compiled twice (cluster.node.cpu.ray): the plain one and the full one
-draw the same image.
+"""The corners walk compiled three times (cluster.node.cpu.ray): each draws the same image.
 
-A frame without a 2-D TF, contours or depth takes ``shade_ray_plain``; the
-same frame with the depth on (the halo's) takes ``shade_ray``, and its RGBA
-must not change by a bit's worth. Both equal the reference.
+A frame without a 2-D TF, contours or a depth channel takes
+``shade_ray_plain``, one with contours alone ``shade_ray_contours``; the
+same frames with the halo's depth channel on take ``shade_ray``, and their
+RGBA must not change by a bit's worth. All equal the reference.
 """
 
 from __future__ import annotations
@@ -33,14 +33,21 @@ STYLE = Style.from_dict(
 )
 
 
+@pytest.mark.parametrize("contours", [False, True], ids=["plain", "contours"])
 @pytest.mark.parametrize("projection", ["orthographic", "perspective"])
-def test_the_plain_and_the_full_corners_walk_draw_one_image(projection):
-    prep = prepare(blob_volume((13, 11, 9)), 2, brick=8, progress=False)
+def test_the_lean_and_the_full_corners_walk_draw_one_image(projection, contours):
+    prep = prepare(blob_volume((13, 11, 9)), 2, brick=8, progress=False, curvature=contours)
     view = View.from_dict({"eye": [2.0, 1.4, 1.7], "size": [64, 64], "projection": projection})
     cam = Camera.from_view(view)
-    plain = build_palettes(STYLE, view, prep.meta, cam)
-    with_depth = build_palettes(STYLE.patch({"halo": {"enabled": True}}), view, prep.meta, cam)
+    style = STYLE
+    if contours:
+        style = Style.from_dict(
+            {"sets": [dict(STYLE.to_dict()["sets"][0], silhouette={"thickness": 2.0})]}
+        )
+    plain = build_palettes(style, view, prep.meta, cam)
+    with_depth = build_palettes(style.patch({"halo": {"enabled": True}}), view, prep.meta, cam)
     assert plain.hit_alpha == 0 < with_depth.hit_alpha
+    assert bool(np.any(np.asarray(plain.sil_thickness) > 0)) == contours
     for brick in prep.bricks:
         with CpuBrickRenderer(brick, prep.meta, threads=1) as r:
             a = r.render(plain, cam)

@@ -11,6 +11,11 @@ imports from) beside numba's cache files of this package and, when it differs
 or is missing, removes every ``*.nbi`` and ``*.nbc`` of the package's cache
 folder (:func:`cluster.numba_cache.drop_stale` does the work). The package's
 ``__init__`` calls it before the kernels load.
+
+The digest is stored when the sources are read, the kernels compiled later:
+:func:`recheck` (after the compile, under the compile lock) removes what this
+process wrote if the sources changed meanwhile, so kernels of old sources
+never stay in the cache under the new sources' digest.
 """
 
 from __future__ import annotations
@@ -20,7 +25,15 @@ from pathlib import Path
 from cluster import numba_cache
 from cluster.numba_cache import digest, imported_modules, module_file
 
-__all__ = ["cache_folder", "digest", "drop_stale", "imported_modules", "module_file", "sources"]
+__all__ = [
+    "cache_folder",
+    "digest",
+    "drop_stale",
+    "imported_modules",
+    "module_file",
+    "recheck",
+    "sources",
+]
 
 ROOT_MODULE = "cluster.node.cpu.kernels"
 DIGEST_NAME = "kernel-sources.sha256"
@@ -28,6 +41,8 @@ CACHE_PATTERNS = ("*.nbi", "*.nbc")
 
 # Where the sources are read: the folder that holds the `cluster` package.
 _TOP = numba_cache.TOP
+# The digest of the sources this process read when it imported the package.
+_read: str | None = None
 
 
 def sources(root: str = ROOT_MODULE) -> dict[str, bytes]:
@@ -46,10 +61,28 @@ def drop_stale() -> bool:
     Returns whether the stored digest was missing or different (so the files,
     if any, were removed); False also when anything failed.
     """
+    global _read
     try:
         folder = cache_folder()
+        _read = digest(sources())
     except Exception:  # no locator for the folder: numba's own check stands alone
         return False
     return numba_cache.drop_stale(
         ROOT_MODULE, folder=folder, digest_name=DIGEST_NAME, patterns=CACHE_PATTERNS, top=_TOP
     )
+
+
+def recheck() -> bool:
+    """After a compile: if the kernels' sources changed since :func:`drop_stale` read
+    them, remove the package's cache files and digest (returns whether it did)."""
+    try:
+        if _read is None or digest(sources()) == _read:
+            return False
+        folder = cache_folder()
+        for pattern in CACHE_PATTERNS:
+            for path in folder.glob(pattern):
+                path.unlink(missing_ok=True)
+        (folder / DIGEST_NAME).unlink(missing_ok=True)
+        return True
+    except Exception:  # as drop_stale: never stops a renderer
+        return False

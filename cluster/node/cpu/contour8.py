@@ -3,12 +3,12 @@
 :func:`contour8` evaluates :func:`cluster.node.cpu.contours.corners_sil`'s per-texel
 contour (docs/contract.md#curvature-contours) for the 8 neighbours at once and
 returns their weighted sum. numba compiles the 8 texels' arithmetic as scalar
-code (16 square roots and 8 divisions per sample and set); here each step is one
-operation on ``<8 x float>``. Per lane, with ``a = |N . V|`` and ``kv`` the
-texel's curvature along the view::
+code (without branches, 16 square roots and 8 divisions per sample and set);
+here each step is one operation on ``<8 x float>``. Per lane, with ``a = |N . V|`` and ``kv`` the
+texel's curvature along the view (as :func:`cluster.reference.contours.contour_curve`)::
 
     r    = clamp(ev^2 * inv, 0, 1);  akv = |k2 + (k1 - k2) r|
-    tau  = min(st akv, 1);           tf  = min(sf akv, 1)
+    tau  = clamp(st akv, 0, 1);      tf  = clamp(sf akv, 0, 1)
     w    = sqrt(tau (2 - tau));      wf  = sqrt(tf (2 - tf))
     line = op                                       where a <= w
            op clamp((wf - a) / max(wf - w, 1e-20), 0, 1)   elsewhere
@@ -78,8 +78,9 @@ def _contour8(
         r = _min(builder, _max(builder, builder.fmul(builder.fmul(e, e), iv), zero), one)
         kv = builder.fadd(c2, builder.fmul(builder.fsub(c1, c2), r))
         akv = _call(builder, "llvm.fabs.v8f32", kv)
-        tau = _min(builder, builder.fmul(vst, akv), one)
-        tf = _min(builder, builder.fmul(vsf, akv), one)
+        # (clamped below too: a pixel's size near a perspective eye may round below 0)
+        tau = _min(builder, _max(builder, builder.fmul(vst, akv), zero), one)
+        tf = _min(builder, _max(builder, builder.fmul(vsf, akv), zero), one)
         w = _call(builder, "llvm.sqrt.v8f32", builder.fmul(tau, builder.fsub(two, tau)))
         wf = _call(builder, "llvm.sqrt.v8f32", builder.fmul(tf, builder.fsub(two, tf)))
         den = _max(builder, builder.fsub(wf, w), tiny)

@@ -72,7 +72,7 @@ def render_rect(out, counts, vox, dist, pal, pos, anya, setv, geo, ipar, clip, b
 
     ``ipar[I_INTERP]`` picks the classification (per ray: the walks are
     compiled apart, corners three times: :func:`~cluster.node.cpu.ray.shade_ray_plain`
-    for a frame without a 2-D TF, contours or depth, ``shade_ray_contours`` for one
+    for a frame without a 2-D TF, contours or depth channel, ``shade_ray_contours`` for one
     with contours only); ``itp`` holds the interpolated one's flat table.
 
     ``counts[row]`` gets the row's work counts (see :func:`cluster.node.cpu.ray.shade_ray`);
@@ -102,7 +102,7 @@ def _cast_row(out, counts, row, vox, dist, pal, pos, anya, setv, geo, ipar, clip
     hxw, hyw = geo[G_HALF_X], geo[G_HALF_Y]
     persp = ipar[I_PERSP] != 0
     interp = ipar[I_INTERP] != 0
-    # corners without a 2-D TF or depth: a walk compiled without them (and contours)
+    # corners without a 2-D TF or depth channel: a walk without them (and contours)
     lean = ipar[I_TF2D] == 0 and out.shape[2] == 4
     plain = lean and ipar[I_CURV] == 0
     ex, ey, ez = geo[G_EYE], geo[G_EYE + 1], geo[G_EYE + 2]

@@ -98,8 +98,8 @@ def shade_ray_plain(
     out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
     vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
 ):  # fmt: skip
-    """:func:`shade_ray` for a frame without a 2-D TF, contours or depth, compiled
-    without them (their branches cost such a frame 8-10 %: docs/performance.md)."""
+    """:func:`shade_ray` for a frame without a 2-D TF, contours or a depth channel,
+    compiled without them (their branches cost such a frame 8-10 %: docs/performance.md)."""
     return _march(
         out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
         vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False, 1,
@@ -111,7 +111,7 @@ def shade_ray_contours(
     out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
     vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp,
 ):  # fmt: skip
-    """:func:`shade_ray` for a frame with contours but no 2-D TF or depth."""
+    """:func:`shade_ray` for a frame with contours but no 2-D TF or depth channel."""
     return _march(
         out, row, col, ox, oy, oz, dx, dy, dz, jit, d_lo, d_hi,
         vox, dist, pal, pos, anya, setv, geo, ipar, clip, itp, False, 2,
@@ -139,7 +139,7 @@ def _march(
 ):  # fmt: skip
     """The entry points' walk; ``interp`` and ``lean`` (constants in each) pick the
     classification and the features compiled in (``lean`` 0: all; 1: no 2-D TF,
-    contours or depth; 2: contours only)."""
+    contours or depth channel (the halo's); 2: contours only)."""
     ds = geo[G_DS]
     e = geo[G_CORR]
     r = geo[G_RADIUS]
@@ -226,7 +226,8 @@ def _march(
     a_setv, a_geo, a_itp = setv.ctypes.data, geo.ctypes.data, itp.ctypes.data
     # the 2-D TF's rows by address (0: none)
     a_tf2 = a_itp + 4 * (ipar[I_TF2D] - 1) if ipar[I_TF2D] > 0 and lean == 0 else 0
-    a_curv, a_ctab = (0, 0) if lean == 1 else addresses(ipar)  # curvature contours (0: none)
+    # (int64 zeros: literal ones would compile the contour code again for that type)
+    a_curv, a_ctab = (np.int64(0), np.int64(0)) if lean == 1 else addresses(ipar)
     z32 = np.float32(0.0)
     ar = ag = ab = aa = z32
     steps = jumps = reads = shaded = 0

@@ -101,6 +101,7 @@ def warm_up() -> None:
         return
     with compile_lock():
         _load_kernels()
+        cache_guard.recheck()  # (sources edited while compiling: drop what was written)
     _warm = True
 
 
