@@ -129,6 +129,13 @@ def _store(folder: Path, name: str, text: str) -> None:
         Path(tmp).unlink(missing_ok=True)
 
 
+def remove(folder: Path, patterns: Sequence[str]) -> None:
+    """Remove the files of ``folder`` that match any of ``patterns`` (gone ones skipped)."""
+    for pattern in patterns:
+        for path in folder.glob(pattern):
+            path.unlink(missing_ok=True)
+
+
 def drop_stale(
     root: str,
     *,
@@ -136,31 +143,32 @@ def drop_stale(
     digest_name: str | None = None,
     patterns: Sequence[str] | None = None,
     top: Path = TOP,
+    new: str | None = None,
 ) -> bool:
     """Remove ``root``'s numba cache files if a source its kernels compile from changed.
 
     ``folder`` defaults to :func:`cache_folder` of ``root``, ``digest_name``
     and ``patterns`` to :func:`own_files` of it; ``top`` is where the sources
-    are read. Returns whether the stored digest was missing or different (so
-    the files, if any, were removed); False also when anything failed.
+    are read; ``new``: their digest, when the caller has it already. Returns
+    whether the stored digest was missing or different (so the files, if any,
+    were removed); False also when anything failed.
     """
     try:
         own_digest, own_patterns = own_files(root)
         folder = cache_folder(root) if folder is None else folder
         name = own_digest if digest_name is None else digest_name
-        texts = sources(root, top)
-        if root not in texts:
-            return False
-        new = digest(texts)
+        if new is None:
+            texts = sources(root, top)
+            if root not in texts:
+                return False
+            new = digest(texts)
         try:
             old = (folder / name).read_text().strip()
         except FileNotFoundError:
             old = ""
         if old == new:
             return False
-        for pattern in own_patterns if patterns is None else patterns:
-            for path in folder.glob(pattern):
-                path.unlink(missing_ok=True)
+        remove(folder, own_patterns if patterns is None else patterns)
         _store(folder, name, new)
         return True
     except Exception:  # a cache check must never stop the import (read-only install, ...)

@@ -68,7 +68,7 @@ def drop_stale() -> bool:
     except Exception:  # no locator for the folder: numba's own check stands alone
         return False
     return numba_cache.drop_stale(
-        ROOT_MODULE, folder=folder, digest_name=DIGEST_NAME, patterns=CACHE_PATTERNS, top=_TOP
+        ROOT_MODULE, folder=folder, digest_name=DIGEST_NAME, patterns=CACHE_PATTERNS, new=_read
     )
 
 
@@ -78,11 +78,7 @@ def recheck() -> bool:
     try:
         if _read is None or digest(sources()) == _read:
             return False
-        folder = cache_folder()
-        for pattern in CACHE_PATTERNS:
-            for path in folder.glob(pattern):
-                path.unlink(missing_ok=True)
-        (folder / DIGEST_NAME).unlink(missing_ok=True)
+        numba_cache.remove(cache_folder(), (*CACHE_PATTERNS, DIGEST_NAME))
         return True
     except Exception:  # as drop_stale: never stops a renderer
         return False

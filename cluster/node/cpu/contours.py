@@ -57,11 +57,17 @@ def contour_table(palettes: Any) -> np.ndarray:
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def texel_kv(curv, ctab, idx, d):
-    """The normal curvature along V of texel ``idx`` (direction index ``d``), world units."""
+def _curvatures(curv, ctab, idx):
+    """Texel ``idx``'s ``kappa1``, ``kappa2`` (world units) and ``e1 . V``."""
     k1 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx))
     k2 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx + 1))
-    ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
+    return k1, k2, ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def texel_kv(curv, ctab, idx, d):
+    """The normal curvature along V of texel ``idx`` (direction index ``d``), world units."""
+    k1, k2, ev = _curvatures(curv, ctab, idx)
     ratio = min(max(ev * ev * ld_f32(ctab, CT_INV + d), np.float32(0.0)), np.float32(1.0))
     return k2 + (k1 - k2) * ratio
 
@@ -117,9 +123,7 @@ def _texel(curv, ctab, idx, v, w):
     (0 without a normal)."""
     d = (v >> 8) & 255
     andv = abs(ld_f32(ctab, CT_NDV + d))
-    k1 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx))
-    k2 = ld_f32(ctab, CT_DEC + ld_u8(curv, 3 * idx + 1))
-    ev = ld_f32(ctab, CT_NDV + ld_u8(curv, 3 * idx + 2))
+    k1, k2, ev = _curvatures(curv, ctab, idx)
     return andv, k1, k2, ev, ld_f32(ctab, CT_INV + d), w if d < 240 else np.float32(0.0)
 
 
