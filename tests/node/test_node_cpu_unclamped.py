@@ -15,30 +15,17 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_node_seams import STYLE as SEAMS_STYLE
 
 from cluster.node.cpu import CpuBrickRenderer
 from cluster.node.cpu import layout as L
 from cluster.reference import render_brick
-from cluster.style import Camera, Style, View, build_palettes
+from cluster.style import Camera, View, build_palettes
 from cluster.volume import prepare
-from cluster.volume.bricksize import BrickSize
 from cluster.volume.pyramid import level_brick
-from testkit.scenes import blob_volume
+from testkit.scenes import NATIVE, PYRAMID_SHAPE, PYRAMID_SPACING, blob_volume
 
-STYLE = Style.from_dict(
-    {
-        "depth_cue": {"enabled": False},
-        "sets": [
-            {
-                "transfer": {
-                    "space": "index",
-                    "points": [[0, 1, 1, 1, 0], [60, 0.9, 0.7, 0.5, 0.1], [255, 1, 1, 1, 0.7]],
-                },
-                "silhouette": {"enabled": True, "width": 0.3, "opacity": 0.8},
-            }
-        ],
-    }
-)
+STYLE = SEAMS_STYLE.patch({"sampling": 1.0})  # (the seams tests' set, every plane)
 
 
 def _flag(brick, meta) -> int:
@@ -53,8 +40,7 @@ def test_every_prepared_brick_reads_unclamped(workers):
 
 
 def test_every_level_of_the_pyramid_reads_unclamped():
-    native = BrickSize("native", 1 << 30)
-    prep = prepare(blob_volume((35, 33, 37), (1.3, 1.0, 0.8)), 1, native, progress=False, levels=2)
+    prep = prepare(blob_volume(PYRAMID_SHAPE, PYRAMID_SPACING), 1, NATIVE, progress=False, levels=2)
     brick = prep.bricks[0]
     assert [_flag(level_brick(brick, k), prep.meta) for k in range(3)] == [1, 1, 1]
 

@@ -20,12 +20,10 @@ from cluster.compositing import composite_serial, visibility_order
 from cluster.node import BrickRenderer
 from cluster.reference import render_brick
 from cluster.style import Camera, build_palettes
-from cluster.volume.bricksize import BrickSize
-from testkit.scenes import blob_volume, prepared, save_diff
+from testkit.scenes import NATIVE, blob_volume, prepared, save_diff
 
 pytestmark = pytest.mark.timeout(300)
 
-NATIVE = BrickSize("native", 1 << 30)
 SHAPE = (13, 11, 17)  # (z, y, x)
 SPACING = (1.3, 1.0, 0.8)
 SPLIT_TOL = 1e-4  # as the cubic split tests: the same texels, coordinates rounded apart

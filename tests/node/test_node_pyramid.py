@@ -26,15 +26,12 @@ from cluster.reference import render_brick
 from cluster.style import Camera, Style, View
 from cluster.style.sampling import frame_inputs
 from cluster.volume import prepare, write_prepared
-from cluster.volume.bricksize import BrickSize
 from cluster.volume.pyramid import draft_level, level_brick, level_meta, texel_size
-from testkit.scenes import blob_volume, save_diff
+from testkit.scenes import NATIVE, PYRAMID_SHAPE, PYRAMID_SPACING, blob_volume, save_diff
 
 pytestmark = pytest.mark.timeout(300)
 
-NATIVE = BrickSize("native", 1 << 30)
-SHAPE = (35, 33, 37)
-SPACING = (1.3, 1.0, 0.8)
+SHAPE, SPACING = PYRAMID_SHAPE, PYRAMID_SPACING
 SPLIT_TOL = 1e-4  # as the native split tests
 #: A still pixel of VIEW covers one level-0 texel (a draft pixel 1 / ratio of them).
 PIXELS = 64

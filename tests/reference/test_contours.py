@@ -32,8 +32,8 @@ from cluster.reference.exact_grid import Sources, input_grid
 from cluster.style import Camera, Style, StyleError, View, build_palettes
 from cluster.style.sampling import frame_inputs
 from cluster.volume import Volume, prepare
-from cluster.volume.bricksize import BrickSize
 from cluster.volume.curvature import decode_table
+from testkit.scenes import NATIVE
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -219,9 +219,6 @@ def test_thickness_off_is_bit_identical(shapes):
             want = frame(backend, ball, style_of(classification), view)
             on = frame(backend, ball, style_of(classification, thickness=2.0), view)
             assert not np.array_equal(on, want)  # (the same volume, lines drawn otherwise)
-
-
-NATIVE = BrickSize("native", 1 << 30)
 
 
 @pytest.mark.parametrize("classification", ["corners", "interpolated"])

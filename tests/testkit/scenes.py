@@ -16,6 +16,7 @@ import numpy as np
 from cluster.node.core.occupancy import block_range
 from cluster.style import Style
 from cluster.volume import Brick, Volume, prepare
+from cluster.volume.bricksize import BrickSize
 
 # Two small views of the blob that the clip and sampling tests render.
 ORTHO = {"eye": [0.6, 0.5, 2.7], "size": [36, 32]}
@@ -47,6 +48,13 @@ def gl_frame(ctx, brick, meta, pal, cam, seed=0) -> np.ndarray:
 
     with BrickRenderer(brick, meta, ctx) as r:
         return r.render(pal, cam, seed=seed).to_full()
+
+
+#: One brick per worker, whatever the volume's size (the pyramid's and native bricks' tests).
+NATIVE = BrickSize("native", 1 << 30)
+#: The pyramid tests' volume: odd sides ``(z, y, x)``, so the lattice overhangs the
+#: upper faces, and anisotropic spacing (:func:`blob_volume`).
+PYRAMID_SHAPE, PYRAMID_SPACING = (35, 33, 37), (1.3, 1.0, 0.8)
 
 
 def blob_volume(shape_zyx=(14, 12, 16), spacing=(1.0, 1.0, 1.0)) -> Volume:

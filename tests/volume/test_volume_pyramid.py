@@ -22,16 +22,13 @@ from cluster.host.startup import StartupStatus
 from cluster.service.assemble import prepare_host
 from cluster.service.options import ServeOptions
 from cluster.volume import open_prepared, prepare, write_prepared
-from cluster.volume.bricksize import BrickSize
 from cluster.volume.kdtree import World
 from cluster.volume.prepare import iter_bricks
 from cluster.volume.pyramid import TRUNCATE, level_pitch, prefilter_sigma
 from cluster.volume.resample import axis_taps, resample_fields
-from testkit.scenes import blob_volume
+from testkit.scenes import NATIVE, PYRAMID_SHAPE, PYRAMID_SPACING, blob_volume
 
-NATIVE = BrickSize("native", 1 << 30)
-SHAPE = (35, 33, 37)  # (z, y, x): odd sides, so the lattice overhangs the upper faces
-SPACING = (1.3, 1.0, 0.8)
+SHAPE, SPACING = PYRAMID_SHAPE, PYRAMID_SPACING
 
 
 @pytest.fixture(scope="module")
