@@ -6,9 +6,11 @@ the helpers below."""
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -151,13 +153,18 @@ def preset_style(name: str):
 # ---------------------------------------------------------------- fixtures
 
 
+@contextlib.contextmanager
+def gateway_for(host: LocalService, token: str = TOKEN) -> Iterator[Any]:
+    """A gateway in front of ``host`` on a free port (``gw.host`` is ``host``)."""
+    with BackgroundGateway(GatewayConfig(connect=host.endpoint, port=0, token=token)) as gw:
+        gw.host = host
+        yield gw
+
+
 @pytest.fixture(scope="module")
 def fake_gateway():
-    with LocalService(delay_s=0.01) as host:
-        cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
-        with BackgroundGateway(cfg) as gw:
-            gw.host = host
-            yield gw
+    with LocalService(delay_s=0.01) as host, gateway_for(host) as gw:
+        yield gw
 
 
 @pytest.fixture(scope="module")

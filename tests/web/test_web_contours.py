@@ -6,10 +6,9 @@ a volume prepared without curvatures the host refuses it and keeps its style."""
 from __future__ import annotations
 
 import pytest
-from test_web_browser import open_page, wait_until
+from test_web_browser import gateway_for, open_page, wait_until
 
 from cluster.service.local import LocalService
-from cluster.web import BackgroundGateway, GatewayConfig
 
 TOKEN = "contours-test-token"
 
@@ -19,8 +18,7 @@ pytestmark = [pytest.mark.browser, pytest.mark.timeout(120)]
 @pytest.fixture(scope="module")
 def page(browser):
     with LocalService(delay_s=0.01) as host:
-        cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
-        with BackgroundGateway(cfg) as gw:
+        with gateway_for(host, TOKEN) as gw:
             driver = open_page(browser, gw.url + "&size=64x64")
             driver.wait_frame()
             driver.host = host

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 from PIL import Image
-from test_web_browser import TOKEN, PageDriver
+from test_web_browser import TOKEN, PageDriver, gateway_for
 
 from cluster.cli import main as cli
 from cluster.client import Client
@@ -28,7 +28,6 @@ from cluster.protocol.quality import Quality
 from cluster.service.local import BRICK, VOLUME, WORKERS, LocalService
 from cluster.style import View
 from cluster.volume import resolve
-from cluster.web import BackgroundGateway, GatewayConfig
 from testkit import wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(180)]
@@ -54,9 +53,7 @@ def gateway(offline):
     # Interactive (drafts while input moves), with a short idle gap: each edit settles fast.
     policy = Policy(DEFAULT_FPS, idle_gap_s=0.03)
     with LocalService(draw=draw, view=View(size=(SIZE, SIZE)), policy=policy) as host:
-        cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
-        with BackgroundGateway(cfg) as gw:
-            gw.host = host
+        with gateway_for(host) as gw:
             yield gw
 
 

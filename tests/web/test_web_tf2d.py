@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_web_browser import open_page, wait_until
+from test_web_browser import gateway_for, open_page, wait_until
 
 from cluster.service.local import VOLUME, LocalService
 from cluster.volume import load, prepare
 from cluster.volume.joint import compact
-from cluster.web import BackgroundGateway, GatewayConfig
 
 TOKEN = "tf2d-test-token"
 
@@ -25,8 +24,7 @@ def page(browser):
     counts = prepare(load(VOLUME), 2, 16, progress=False).meta.histogram2d
     with LocalService(delay_s=0.01) as host:
         host.service.info["histogram2d"] = compact(counts)  # the hello's, as serve sends it
-        cfg = GatewayConfig(connect=host.endpoint, port=0, token=TOKEN)
-        with BackgroundGateway(cfg) as gw:
+        with gateway_for(host, TOKEN) as gw:
             driver = open_page(browser, gw.url + "&size=96x96")
             driver.wait_frame()
             driver.host = host
