@@ -49,8 +49,9 @@ from cluster.reference.exact_classify import _exact_tf, _lights, curve
 from cluster.reference.exact_grid import Grid
 from cluster.style import spheres
 from cluster.style.camera import Camera
+from cluster.style.normals import MIN_NORMAL_LENGTH
 from cluster.style.opacity import correct_opacity
-from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes, build_palettes, silhouette_curve
+from cluster.style.palettes import Palettes, build_palettes, silhouette_curve
 from cluster.style.transfer2d import value_spans
 from cluster.volume.types import OUTER_FACE_EPS
 

@@ -20,8 +20,9 @@ import numpy as np
 from cluster.compositing import SparseImage
 from cluster.reference import contours
 from cluster.style.camera import Camera
+from cluster.style.normals import MIN_NORMAL_LENGTH
 from cluster.style.opacity import correct_opacity
-from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes, silhouette_curve
+from cluster.style.palettes import Palettes, silhouette_curve
 from cluster.style.sampling import jitter_image
 from cluster.style.spheres import lookup
 from cluster.style.transfer2d import mag_entry, mag_position

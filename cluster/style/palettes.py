@@ -160,11 +160,6 @@ def piecewise_many(curves: Sequence[tuple[Any, ...]], x: np.ndarray) -> np.ndarr
     return np.asarray(lo + w * (pts[rows, i + 1, 1:] - lo))
 
 
-#: An interpolated normal vector shorter than this (in units of the magnitude
-#: byte / 255) has no direction: the sample is lit as direction index 255 is
-#: (Tone(0), no silhouette, no highlight). docs/contract.md#classification.
-MIN_NORMAL_LENGTH = 1e-4
-
 #: Entries of the tone table over ``n . L``: entry i is ``n . L = -1 + 2 i / 255``.
 TONE_NL_ENTRIES = 256
 

@@ -37,9 +37,10 @@ def test_sources_follow_the_inlined_and_imported_modules():
     names = set(cache_guard.sources())
     cpu = {"kernels", "ray", "contours", "interpolated", "simd", "units", "sphere", "tf2d"}
     assert {f"cluster.node.cpu.{n}" for n in cpu | {"layout"}} <= names
-    assert {"cluster.style.opacity", "cluster.style.palettes", "cluster.style.spheres"} <= names
-    # the renderer's Python side is not compiled
+    assert {"cluster.style.opacity", "cluster.style.normals", "cluster.style.spheres"} <= names
+    # the renderer's Python side is not compiled, nor the style documents and palettes
     assert "cluster.node.cpu.renderer" not in names
+    assert not {"cluster.style.palettes", "cluster.style.document"} & names
 
 
 def test_an_edit_of_a_module_the_kernels_compile_from_changes_the_digest(tmp_path, monkeypatch):
@@ -58,7 +59,7 @@ def test_an_edit_of_a_module_the_kernels_compile_from_changes_the_digest(tmp_pat
     assert cache_guard.digest(cache_guard.sources()) == here
     assert edited("node/cpu/renderer.py") == here  # not compiled
     seen = {here}
-    for name in ("node/cpu/contours.py", "style/opacity.py", "style/palettes.py"):
+    for name in ("node/cpu/contours.py", "style/opacity.py", "style/normals.py"):
         seen.add(edited(name))
     assert len(seen) == 4
 

@@ -60,7 +60,7 @@ from cluster.node.cpu.simd import (
 )
 from cluster.node.cpu.sphere import sphere_at
 from cluster.node.cpu.units import corr, depth_cue_at, pos_rgba_at
-from cluster.style.palettes import MIN_NORMAL_LENGTH
+from cluster.style.normals import MIN_NORMAL_LENGTH
 
 _MIN_LENGTH2 = np.float32(MIN_NORMAL_LENGTH * MIN_NORMAL_LENGTH)
 

@@ -35,7 +35,8 @@ from cluster.node.core.frames import (
 from cluster.node.gl import contours, depth, packing, shaders, spheres, transfer2d
 from cluster.node.gl.context import create_context
 from cluster.style.camera import Camera
-from cluster.style.palettes import MIN_NORMAL_LENGTH, Palettes
+from cluster.style.normals import MIN_NORMAL_LENGTH
+from cluster.style.palettes import Palettes
 from cluster.volume.types import Brick, VolumeMeta
 
 MAX_CLIP = 6
