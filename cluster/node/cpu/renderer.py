@@ -127,6 +127,8 @@ def _load_kernels() -> None:
         np.ones(L.N_GEO, np.float64),
         np.zeros(L.N_IPAR, np.int64),
     )
+    tiny = np.zeros((1, 1, 1), np.uint8)
+    kernels.pack_voxels(tiny, tiny, tiny)
 
 
 class CpuBrickRenderer(BrickFrames):
@@ -153,6 +155,7 @@ class CpuBrickRenderer(BrickFrames):
         self.threads = min(threads or default_threads(), max_threads())
         self._released = False
         self._setup_frames(brick, meta, block)
+        warm_up()  # (before the packing: pack_voxels compiles under the lock too)
         self._vox = self._pack(brick)
         self._curv = curvature_texels(brick)
         self._dist = np.zeros(self.block_min.shape, np.uint8)
@@ -180,7 +183,6 @@ class CpuBrickRenderer(BrickFrames):
         ip[L.I_UNCLAMPED] = int(
             np.all(own[0] >= 0) and np.all(own[1] <= np.array([nx, ny, nz]) - 1)
         )
-        warm_up()
         self.stats: dict[str, Any] = frame_stats(last_kernel_s=0.0, threads=self.threads)
         self._count_upload(self._vox.nbytes)
 
